@@ -34,14 +34,14 @@ TILE = 32
 """Tile side in pixels."""
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _lerp_vertex(ca, cb, ba, bb, t, out_c, out_b, k):
     for q in range(3):
         out_c[k, q] = ca[q] + t * (cb[q] - ca[q])
         out_b[k, q] = ba[q] + t * (bb[q] - ba[q])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def clip_and_project(cam, faces, near, perspective, scale_x, scale_y, width, height):
     """Clip faces against ``depth >= near`` and project the pieces to raster space.
 
@@ -72,7 +72,7 @@ def clip_and_project(cam, faces, near, perspective, scale_x, scale_y, width, hei
     return xy, zkey, inv_w, beta, face
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _clip_face(f, cam, faces, near, perspective, scale_x, scale_y, width, height,
                poly_c, poly_b, tri_c, tri_b, xy, zkey, inv_w, beta, face):
     inside = 0
@@ -130,7 +130,7 @@ def _clip_face(f, cam, faces, near, perspective, scale_x, scale_y, width, height
         face[m] = f
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pixel_bounds(xy, t, width, height):
     """Inclusive pixel index range whose centres can lie in triangle t: (x0, x1, y0, y1)."""
     minx = min(xy[t, 0, 0], min(xy[t, 1, 0], xy[t, 2, 0]))
@@ -145,7 +145,7 @@ def _pixel_bounds(xy, t, width, height):
     return int(x0), int(x1), int(y0), int(y1)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _tile_range(xy, face, t, width, height, tile):
     """Inclusive tile index range (tx0, tx1, ty0, ty1) of slot t's pixel bounds; empty
     (tx0 > tx1) for an unused slot or a triangle that covers no pixel centre."""
@@ -157,7 +157,7 @@ def _tile_range(xy, face, t, width, height, tile):
     return x0 // tile, x1 // tile, y0 // tile, y1 // tile
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def bin_triangles(xy, face, width, height, tile):
     """Bin triangles to tiles. Returns ``(offsets (T+1,), items (K,))``: the triangles of tile
     ``k`` (row-major tiles of ``tile`` × ``tile`` pixels) are ``items[offsets[k]:offsets[k+1]]``,
@@ -184,7 +184,7 @@ def bin_triangles(xy, face, width, height, tile):
     return offsets, items
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _edge(ax, ay, bx, by, px, py):
     """Edge function of a→b at p, evaluated in a canonical vertex order so that the shared
     edge of two triangles gives exactly opposite values (watertight coverage)."""
@@ -193,7 +193,7 @@ def _edge(ax, ay, bx, by, px, py):
     return -((ax - bx) * (py - by) - (ay - by) * (px - bx))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _covers(e, ax, ay, bx, by):
     """Top-left rule for a triangle of positive area in y-down raster space."""
     if e > 0.0:
@@ -204,7 +204,7 @@ def _covers(e, ax, ay, bx, by):
     return dy < 0.0 or (dy == 0.0 and bx > ax)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _edge_setup(ax, ay, bx, by):
     """Canonical form of edge a→b for :func:`_edge`: ``(sign, ox, oy, dx, dy, top_left)`` with
     E(p) = sign·(dx·(py − oy) − dy·(px − ox)); ``top_left`` is the top-left rule for a→b."""
@@ -215,7 +215,7 @@ def _edge_setup(ax, ay, bx, by):
     return -1.0, bx, by, ax - bx, ay - by, top_left
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _inside(e, top_left):
     """A pixel centre on the inner side of an edge, or on it when the edge is top-left."""
     return e > 0.0 or (e == 0.0 and top_left)
@@ -232,87 +232,149 @@ def interleaved_order(n):
     return (np.arange(n, dtype=np.int64) * stride) % n if n > 0 else np.zeros(0, np.int64)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", inline="always")
+def _span(lo, hi, s, dy, ox, r):
+    """Narrow the pixel range [lo, hi] of a row to the pixels whose centre can be on the inner
+    side of an edge (E = s·(r − dy·(x − ox)) ≥ 0, with x the centre): the root x* = ox + r/dy,
+    widened by one pixel, so that the exact per-pixel test inside the range decides. Returns
+    the range unchanged where the root is not finite or too large to locate to a pixel."""
+    if dy == 0.0:
+        return lo, hi
+    u = r / dy
+    if not abs(u) < 1e12 or not abs(ox) < 1e12:
+        return lo, hi
+    x = ox + u - 0.5  # pixel index whose centre is at the root
+    if s * dy > 0.0:  # E decreases with x: an upper bound
+        hi = min(hi, np.floor(x) + 1.0)
+    else:
+        lo = max(lo, np.ceil(x) - 1.0)
+    return lo, hi
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
 def _rasterize_tiles(xy, zkey, inv_w, beta, face, offsets, items, order, width, height, tile,
                      face_id, bary, zbuf):
+    """Rasterize every tile into ``face_id``, ``bary`` and, unless it has no rows, ``zbuf``.
+
+    Each tile keeps its depth, face and barycentrics in tile-sized scratch arrays (in the
+    L1 cache) while its triangles are drawn, and writes the G-buffer once at the end. Per
+    row, a triangle's pixels are narrowed to its span (:func:`_span`) and the span is tested
+    pixel by pixel with selects instead of branches, so LLVM vectorizes the loop."""
     tiles_x = (width + tile - 1) // tile
-    for kk in prange(order.shape[0]):
-        k = order[kk]
-        tx0 = (k % tiles_x) * tile
-        ty0 = (k // tiles_x) * tile
-        tx1 = min(tx0 + tile, width) - 1
-        ty1 = min(ty0 + tile, height) - 1
-        # each tile clears its own pixels: the buffers come uninitialised, and this is parallel
-        for py in range(ty0, ty1 + 1):
-            for px in range(tx0, tx1 + 1):
-                face_id[py, px] = -1
-                bary[py, px, 0] = 0.0
-                bary[py, px, 1] = 0.0
-                zbuf[py, px] = -np.inf
-        for it in range(offsets[k], offsets[k + 1]):
-            t = items[it]
-            i0, i1, i2 = 0, 1, 2
-            x0, y0 = xy[t, 0, 0], xy[t, 0, 1]
-            x1, y1 = xy[t, 1, 0], xy[t, 1, 1]
-            x2, y2 = xy[t, 2, 0], xy[t, 2, 1]
-            area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
-            if area == 0.0 or not np.isfinite(area):
-                continue
-            if area < 0.0:  # make the area positive: swap vertices 1 and 2
-                i1, i2 = 2, 1
-                x1, y1, x2, y2 = x2, y2, x1, y1
-                area = -area
-            bx0, bx1, by0, by1 = _pixel_bounds(xy, t, width, height)
-            bx0 = max(bx0, tx0)
-            bx1 = min(bx1, tx1)
-            by0 = max(by0, ty0)
-            by1 = min(by1, ty1)
-            inv_area = 1.0 / area
-            # Edge k is opposite vertex k. Each is evaluated as in _edge, in its canonical vertex
-            # order (origin o, direction d, sign sg), with the row term hoisted: the same
-            # operations in the same order, so the values are bitwise those of _edge.
-            s0, o0x, o0y, d0x, d0y, t0 = _edge_setup(x1, y1, x2, y2)
-            s1, o1x, o1y, d1x, d1y, t1 = _edge_setup(x2, y2, x0, y0)
-            s2, o2x, o2y, d2x, d2y, t2 = _edge_setup(x0, y0, x1, y1)
-            for py in range(by0, by1 + 1):
-                cy = py + 0.5
-                r0 = d0x * (cy - o0y)
-                r1 = d1x * (cy - o1y)
-                r2 = d2x * (cy - o2y)
-                entered = False
-                for px in range(bx0, bx1 + 1):
-                    cx = px + 0.5
-                    e0 = s0 * (r0 - d0y * (cx - o0x))
-                    e1 = s1 * (r1 - d1y * (cx - o1x))
-                    e2 = s2 * (r2 - d2y * (cx - o2x))
-                    if not (_inside(e0, t0) and _inside(e1, t1) and _inside(e2, t2)):
-                        if entered:
-                            break  # a triangle's pixels in a row are one span
-                        continue
-                    entered = True
-                    l0 = e0 * inv_area
-                    l1 = e1 * inv_area
-                    l2 = e2 * inv_area
-                    z = l0 * zkey[t, i0] + l1 * zkey[t, i1] + l2 * zkey[t, i2]
-                    if z <= zbuf[py, px]:
-                        continue
-                    zbuf[py, px] = z
-                    q0 = l0 * inv_w[t, i0]
-                    q1 = l1 * inv_w[t, i1]
-                    q2 = l2 * inv_w[t, i2]
-                    s = q0 + q1 + q2
-                    if not s > 0.0:
-                        continue
-                    inv_s = 1.0 / s
-                    q0 *= inv_s
-                    q1 *= inv_s
-                    q2 *= inv_s
-                    face_id[py, px] = face[t]
-                    bary[py, px, 0] = q0 * beta[t, i0, 1] + q1 * beta[t, i1, 1] + q2 * beta[t, i2, 1]
-                    bary[py, px, 1] = q0 * beta[t, i0, 2] + q1 * beta[t, i1, 2] + q2 * beta[t, i2, 2]
+    n_tiles = order.shape[0]
+    n_items = min(n_tiles, 64)
+    keep_z = zbuf.shape[0] > 0
+    for item in prange(n_items):
+        tz = np.empty(tile * tile)
+        tf = np.empty(tile * tile, dtype=np.int32)
+        tb1 = np.empty(tile * tile)
+        tb2 = np.empty(tile * tile)
+        for kk in range(item * n_tiles // n_items, (item + 1) * n_tiles // n_items):
+            k = order[kk]
+            tx0 = (k % tiles_x) * tile
+            ty0 = (k // tiles_x) * tile
+            tx1 = min(tx0 + tile, width) - 1
+            ty1 = min(ty0 + tile, height) - 1
+            tz[:] = -np.inf
+            tf[:] = -1
+            tb1[:] = 0.0
+            tb2[:] = 0.0
+            for it in range(offsets[k], offsets[k + 1]):
+                _draw_triangle(items[it], xy, zkey, inv_w, beta, face, width, height,
+                               tx0, ty0, tx1, ty1, tile, tz, tf, tb1, tb2)
+            for py in range(ty0, ty1 + 1):
+                row = (py - ty0) * tile - tx0
+                for px in range(tx0, tx1 + 1):
+                    face_id[py, px] = tf[row + px]
+                    bary[py, px, 0] = tb1[row + px]
+                    bary[py, px, 1] = tb2[row + px]
+                if keep_z:
+                    for px in range(tx0, tx1 + 1):
+                        zbuf[py, px] = tz[row + px]
 
 
-def rasterize(cam, faces, *, near, perspective, scale_x, scale_y, width, height, tile=TILE):
+@njit(cache=True, error_model="numpy")
+def _draw_triangle(t, xy, zkey, inv_w, beta, face, width, height, tx0, ty0, tx1, ty1, tile,
+                   tz, tf, tb1, tb2):
+    """Draw slot t into one tile's scratch buffers (index (py − ty0)·tile + px − tx0)."""
+    i0, i1, i2 = 0, 1, 2
+    x0, y0 = xy[t, 0, 0], xy[t, 0, 1]
+    x1, y1 = xy[t, 1, 0], xy[t, 1, 1]
+    x2, y2 = xy[t, 2, 0], xy[t, 2, 1]
+    area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+    if area == 0.0 or not np.isfinite(area):
+        return
+    if area < 0.0:  # make the area positive: swap vertices 1 and 2
+        i1, i2 = 2, 1
+        x1, y1, x2, y2 = x2, y2, x1, y1
+        area = -area
+    bx0, bx1, by0, by1 = _pixel_bounds(xy, t, width, height)
+    bx0 = max(bx0, tx0)
+    bx1 = min(bx1, tx1)
+    by0 = max(by0, ty0)
+    by1 = min(by1, ty1)
+    inv_area = 1.0 / area
+    z0 = zkey[t, i0]
+    z1 = zkey[t, i1]
+    z2 = zkey[t, i2]
+    w0 = inv_w[t, i0]
+    w1 = inv_w[t, i1]
+    w2 = inv_w[t, i2]
+    p01, p11, p21 = beta[t, i0, 1], beta[t, i1, 1], beta[t, i2, 1]
+    p02, p12, p22 = beta[t, i0, 2], beta[t, i1, 2], beta[t, i2, 2]
+    f = face[t]
+    # Edge k is opposite vertex k. Each is evaluated as in _edge, in its canonical vertex order
+    # (origin o, direction d, sign sg), with the row term hoisted: the same operations in the
+    # same order, so the values are bitwise those of _edge.
+    s0, o0x, o0y, d0x, d0y, t0 = _edge_setup(x1, y1, x2, y2)
+    s1, o1x, o1y, d1x, d1y, t1 = _edge_setup(x2, y2, x0, y0)
+    s2, o2x, o2y, d2x, d2y, t2 = _edge_setup(x0, y0, x1, y1)
+    for py in range(by0, by1 + 1):
+        cy = py + 0.5
+        r0 = d0x * (cy - o0y)
+        r1 = d1x * (cy - o1y)
+        r2 = d2x * (cy - o2y)
+        lo, hi = float(bx0), float(bx1)
+        lo, hi = _span(lo, hi, s0, d0y, o0x, r0)
+        lo, hi = _span(lo, hi, s1, d1y, o1x, r1)
+        lo, hi = _span(lo, hi, s2, d2y, o2x, r2)
+        row = (py - ty0) * tile - tx0
+        for px in range(int(lo), int(hi) + 1):
+            cx = px + 0.5
+            e0 = s0 * (r0 - d0y * (cx - o0x))
+            e1 = s1 * (r1 - d1y * (cx - o1x))
+            e2 = s2 * (r2 - d2y * (cx - o2x))
+            inside = (((e0 > 0.0) | ((e0 == 0.0) & t0)) & ((e1 > 0.0) | ((e1 == 0.0) & t1))
+                      & ((e2 > 0.0) | ((e2 == 0.0) & t2)))
+            l0 = e0 * inv_area
+            l1 = e1 * inv_area
+            l2 = e2 * inv_area
+            z = l0 * z0 + l1 * z1 + l2 * z2
+            q = np.uint64(row + px)  # unsigned: no negative-index wraparound, which stops SIMD
+            z_old = tz[q]
+            nearer = inside & (z > z_old)
+            tz[q] = z if nearer else z_old
+            q0 = l0 * w0
+            q1 = l1 * w1
+            q2 = l2 * w2
+            s = q0 + q1 + q2
+            inv_s = 1.0 / s
+            q0 *= inv_s
+            q1 *= inv_s
+            q2 *= inv_s
+            b1 = q0 * p01 + q1 * p11 + q2 * p21
+            b2 = q0 * p02 + q1 * p12 + q2 * p22
+            take = nearer & (s > 0.0)
+            f_old = tf[q]
+            b1_old = tb1[q]
+            b2_old = tb2[q]
+            tf[q] = f if take else f_old
+            tb1[q] = b1 if take else b1_old
+            tb2[q] = b2 if take else b2_old
+
+
+def rasterize(cam, faces, *, near, perspective, scale_x, scale_y, width, height, tile=TILE,
+              depth=True):
     """G-buffer of a mesh given in camera space.
 
     Parameters
@@ -328,17 +390,18 @@ def rasterize(cam, faces, *, near, perspective, scale_x, scale_y, width, height,
         Nearest face per pixel, −1 where no face covers the pixel centre.
     bary : (H, W, 2) float64
         Perspective-correct barycentrics (b1, b2) of the pixel centre in that face.
-    depth_key : (H, W) float64
-        The depth key of the nearest surface (1/depth or −depth), −inf where uncovered.
+    depth_key : (H, W) float64 or None
+        The depth key of the nearest surface (1/depth or −depth), −inf where uncovered; None
+        with ``depth=False`` (a render does not need it, and writing it costs 8 bytes a pixel).
     """
     cam = np.ascontiguousarray(cam, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
     if faces.shape[0] == 0:
         return (np.full((height, width), -1, dtype=np.int32), np.zeros((height, width, 2)),
-                np.full((height, width), -np.inf))
+                np.full((height, width), -np.inf) if depth else None)
     face_id = np.empty((height, width), dtype=np.int32)
     bary = np.empty((height, width, 2), dtype=np.float64)
-    zbuf = np.empty((height, width))
+    zbuf = np.empty((height, width) if depth else (0, 0))
     xy, zkey, inv_w, beta, face = clip_and_project(cam, faces, float(near), bool(perspective),
                                                    float(scale_x), float(scale_y),
                                                    int(width), int(height))
@@ -346,4 +409,4 @@ def rasterize(cam, faces, *, near, perspective, scale_x, scale_y, width, height,
     order = interleaved_order(offsets.shape[0] - 1)
     _rasterize_tiles(xy, zkey, inv_w, beta, face, offsets, items, order, int(width), int(height),
                      int(tile), face_id, bary, zbuf)
-    return face_id, bary, zbuf
+    return face_id, bary, zbuf if depth else None

@@ -291,7 +291,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     t = time.perf_counter()
     face_id, bary, _ = rasterize(cam_coords, geo.faces, near=cam.near, perspective=cam.perspective,
                                  scale_x=cam.scale_x, scale_y=cam.scale_y,
-                                 width=settings.width, height=settings.height)
+                                 width=settings.width, height=settings.height, depth=False)
     timings["raster"] = time.perf_counter() - t
 
     t = time.perf_counter()

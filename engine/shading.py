@@ -43,79 +43,7 @@ _TINY = 1e-300
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
-@njit(cache=True, inline="always")
-def _accumulate(px, py, pz, nx, ny, nz, vx, vy, vz, m, light_kind, light_pos, light_dir, light_att,
-                att_const, shininess, blinn, has_spec, amb, diff, spec, acc):
-    """Add the lighting equation at one point to ``acc`` (C,), starting from the ambient term."""
-    nch = acc.shape[0]
-    for c in range(nch):
-        acc[c] = amb[m, c]
-    for li in range(light_kind.shape[0]):
-        if light_kind[li] == POINT:
-            lx = light_pos[li, 0] - px
-            ly = light_pos[li, 1] - py
-            lz = light_pos[li, 2] - pz
-            d = math.sqrt(lx * lx + ly * ly + lz * lz)
-            if not d > 1e-12:
-                continue
-            inv_d = 1.0 / d  # one division instead of three: the pass is bound by their latency
-            lx *= inv_d
-            ly *= inv_d
-            lz *= inv_d
-            if att_const[li]:
-                f = 1.0  # folded into the tables
-            else:
-                denom = light_att[li, 0] + light_att[li, 1] * d + light_att[li, 2] * d * d
-                f = 1.0 if denom <= 1.0 else 1.0 / denom
-        else:
-            lx = light_dir[li, 0]
-            ly = light_dir[li, 1]
-            lz = light_dir[li, 2]
-            f = 1.0
-        ndotl = nx * lx + ny * ly + nz * lz
-        if not ndotl > 0.0:
-            continue
-        g = f * ndotl
-        h = 0.0
-        if has_spec[m]:
-            if blinn[m]:
-                hx = lx + vx
-                hy = ly + vy
-                hz = lz + vz
-                hn = math.sqrt(hx * hx + hy * hy + hz * hz)
-                x = (nx * hx + ny * hy + nz * hz) / hn if hn > 1e-12 else 0.0
-            else:
-                rx = 2.0 * ndotl * nx - lx
-                ry = 2.0 * ndotl * ny - ly
-                rz = 2.0 * ndotl * nz - lz
-                x = vx * rx + vy * ry + vz * rz
-            x = min(max(x, 0.0), 1.0)
-            n = shininess[m]
-            if n == 0.0:
-                h = f
-            elif x > 0.0:
-                h = f * math.exp(n * math.log(x)) if x < 1.0 else f
-        for c in range(nch):
-            acc[c] += g * diff[m, li, c]
-        if h > 0.0:
-            for c in range(nch):
-                acc[c] += h * spec[m, li, c]
-
-
-@njit(cache=True, inline="always")
-def _view(px, py, pz, eye, perspective, view_dir):
-    if perspective:
-        vx = eye[0] - px
-        vy = eye[1] - py
-        vz = eye[2] - pz
-        vn = math.sqrt(vx * vx + vy * vy + vz * vz)
-        if vn > _TINY:
-            inv = 1.0 / vn
-            return vx * inv, vy * inv, vz * inv
-    return view_dir[0], view_dir[1], view_dir[2]
-
-
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def back_facing(positions, faces, face_normals, eye, perspective, view_dir):
     """``(F,)`` bool: faces the viewer sees from behind (face normal · (eye − vertex 0) < 0, or
     · view direction for an orthographic camera); two-sided lighting flips their normals.
@@ -136,49 +64,281 @@ def back_facing(positions, faces, face_normals, eye, perspective, view_dir):
     return out
 
 
-@njit(cache=True, parallel=True)
-def shade_points(points, normals, material, eye, perspective, view_dir, light_kind, light_pos,
-                 light_dir, light_att, att_const, shininess, blinn, has_spec, amb, diff, spec, out):
-    """Evaluate the equation at K points: ``points``, ``normals`` (K, 3), ``material`` (K,);
-    writes ``out`` (K, C) float32. Used for Gouraud vertices and flat-shaded faces."""
-    nch = out.shape[1]
-    for k in prange(points.shape[0]):
-        acc = np.empty(nch)
-        px, py, pz = points[k, 0], points[k, 1], points[k, 2]
-        vx, vy, vz = _view(px, py, pz, eye, perspective, view_dir)
-        _accumulate(px, py, pz, normals[k, 0], normals[k, 1], normals[k, 2], vx, vy, vz,
-                    material[k], light_kind, light_pos, light_dir, light_att, att_const,
-                    shininess, blinn, has_spec, amb, diff, spec, acc)
-        for c in range(nch):
-            out[k, c] = acc[c]
+# ---------------------------------------------------------------------------------------------
+# How the kernels are written, and why (each point measured on the benchmark scene):
+# * The equation is evaluated in passes over arrays of points ("structure of arrays"): one loop
+#   per light over all the lit points of a row, with no branch that depends on the point, so
+#   LLVM turns it into SIMD code (4 float64 lanes with AVX2). Guarded cases select their
+#   result instead of branching; the values are those of the scalar formulas above.
+# * error_model="numpy": a division is not checked for zero (Python's ZeroDivisionError check
+#   keeps a loop scalar); every division here is guarded by a select.
+# * Scalar hot loops index flat 1-D views: numba's multi-dimensional indexing costs more than
+#   the arithmetic. SIMD loops index whole 2-D scratch arrays instead: LLVM must prove at run
+#   time that a loop's output arrays do not overlap its inputs, and gives up (stays scalar)
+#   for more than a few pairs of separate arrays.
+# * Three channels (RGB, XYZ) have their own loops: a loop over 3 channels per point costs
+#   more in loop set-up than in arithmetic.
+
+# rows of the per-point scratch array `pt` (fields × points)
+(_PX, _PY, _PZ, _NX, _NY, _NZ, _VX, _VY, _VZ, _FNX, _FNY, _FNZ, _SIGN, _HAS_SPEC, _BLINN,
+ _SHININESS) = range(16)
+_POINT_FIELDS = 16
 
 
-@njit(cache=True, inline="always")
-def _store(i, j, acc, n_spec, to_other, out_main, out_other, out_spec):
-    """Write one pixel: channels [0, n_spec) to the spectral buffer, the last three to
-    ``out_main`` and their image under ``to_other`` (3×3) to ``out_other``, clamped to the
-    float32 range. The tables are finite and bounded (:mod:`engine.tables`), so ``acc`` is
-    finite in float64 and only float32 overflow needs handling; spectral channels are never
-    negative. Returns the number of values clamped."""
+@njit(cache=True, error_model="numpy")
+def _view_vectors(pt, k_end, eye, perspective, view_dir):
+    """Rows V of ``pt`` for points [0, k_end): unit vector to the eye (perspective) or the
+    camera's view direction reversed (orthographic, ``view_dir``)."""
+    ex, ey, ez = eye[0], eye[1], eye[2]
+    dx, dy, dz = view_dir[0], view_dir[1], view_dir[2]
+    if perspective:
+        for k in range(k_end):
+            vx = ex - pt[_PX, k]
+            vy = ey - pt[_PY, k]
+            vz = ez - pt[_PZ, k]
+            vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+            ok = vn > _TINY
+            inv = 1.0 / vn
+            pt[_VX, k] = vx * inv if ok else dx
+            pt[_VY, k] = vy * inv if ok else dy
+            pt[_VZ, k] = vz * inv if ok else dz
+    else:
+        for k in range(k_end):
+            pt[_VX, k] = dx
+            pt[_VY, k] = dy
+            pt[_VZ, k] = dz
+
+
+@njit(cache=True, error_model="numpy")
+def _light_factors(pt, k_end, li, light_kind, light_pos, light_dir, light_att, att_const, gh):
+    """Geometric factors of light ``li`` at points [0, k_end): ``gh[0, k]`` = g_L and
+    ``gh[1, k]`` = h_L of the module docstring (0 where the light does not reach the point);
+    ``gh[2]`` is scratch."""
+    point = light_kind[li] == POINT
+    attenuate = point and not att_const[li]
+    c1, c2, c3 = light_att[li, 0], light_att[li, 1], light_att[li, 2]
+    qx, qy, qz = light_pos[li, 0], light_pos[li, 1], light_pos[li, 2]
+    ux, uy, uz = light_dir[li, 0], light_dir[li, 1], light_dir[li, 2]
+    for k in range(k_end):
+        if point:
+            lx = qx - pt[_PX, k]
+            ly = qy - pt[_PY, k]
+            lz = qz - pt[_PZ, k]
+            d = math.sqrt(lx * lx + ly * ly + lz * lz)
+            reach = d > 1e-12
+            inv_d = 1.0 / d
+            lx *= inv_d
+            ly *= inv_d
+            lz *= inv_d
+            if attenuate:
+                denom = c1 + c2 * d + c3 * d * d
+                f = 1.0 if denom <= 1.0 else 1.0 / denom
+            else:
+                f = 1.0  # folded into the tables
+        else:
+            lx = ux
+            ly = uy
+            lz = uz
+            reach = True
+            f = 1.0
+        nx = pt[_NX, k]
+        ny = pt[_NY, k]
+        nz = pt[_NZ, k]
+        vx = pt[_VX, k]
+        vy = pt[_VY, k]
+        vz = pt[_VZ, k]
+        ndotl = nx * lx + ny * ly + nz * lz
+        lit = reach and ndotl > 0.0
+        # Blinn: x = N·H with H = (L + V)/|L + V|; Phong: x = V·R with R = 2N(N·L) − L
+        hx = lx + vx
+        hy = ly + vy
+        hz = lz + vz
+        hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+        xb = (nx * hx + ny * hy + nz * hz) / hn if hn > 1e-12 else 0.0
+        xp = (vx * (2.0 * ndotl * nx - lx) + vy * (2.0 * ndotl * ny - ly)
+              + vz * (2.0 * ndotl * nz - lz))
+        x = xb if pt[_BLINN, k] != 0.0 else xp
+        spec_on = lit and pt[_HAS_SPEC, k] != 0.0
+        gh[0, k] = f * ndotl if lit else 0.0
+        gh[1, k] = f if spec_on else 0.0
+        gh[2, k] = min(max(x, 0.0), 1.0)
+    # x^n = exp(n ln x) for 0 < x < 1; 1 at x = 1 and for n = 0 (0^0 = 1); 0 at x = 0. A scalar
+    # pass over the points that need it: exp and log have no SIMD form here (no SVML).
+    for k in range(k_end):
+        h = gh[1, k]
+        if h > 0.0:
+            x = gh[2, k]
+            n = pt[_SHININESS, k]
+            if n != 0.0 and x < 1.0:
+                gh[1, k] = h * math.exp(n * math.log(x)) if x > 0.0 else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _combine(pt_material, idx, k_end, gh_all, amb, diff, spec, acc):
+    """Rows ``idx[k]`` of ``acc`` (W, C) = I of the module docstring for points [0, k_end),
+    from the factors ``gh_all`` (L, 3, K) and the C-contiguous channel tables;
+    ``pt_material`` (K,) int32. Terms are added in the order of the scalar equation: ambient,
+    then per light diffuse and specular."""
+    nch = acc.shape[1]
+    n_lights = gh_all.shape[0]
+    stride = gh_all.shape[2]
+    a_f = amb.reshape(amb.size)
+    d_f = diff.reshape(diff.size)
+    s_f = spec.reshape(spec.size)
+    g_f = gh_all.reshape(gh_all.size)
+    acc_f = acc.reshape(acc.size)
+    for k in range(k_end):
+        m = pt_material[k]
+        base = idx[k] * nch
+        o = m * nch
+        if nch == 3:
+            a0 = a_f[o]
+            a1 = a_f[o + 1]
+            a2 = a_f[o + 2]
+        else:
+            for c in range(nch):
+                acc_f[base + c] = a_f[o + c]
+        o = m * (n_lights * nch)
+        q = k
+        for li in range(n_lights):
+            g = g_f[q]
+            h = g_f[q + stride]
+            q += 3 * stride
+            if nch == 3:
+                a0 += g * d_f[o]
+                a1 += g * d_f[o + 1]
+                a2 += g * d_f[o + 2]
+                if h > 0.0:
+                    a0 += h * s_f[o]
+                    a1 += h * s_f[o + 1]
+                    a2 += h * s_f[o + 2]
+            else:
+                if g != 0.0:
+                    for c in range(nch):
+                        acc_f[base + c] += g * d_f[o + c]
+                if h > 0.0:
+                    for c in range(nch):
+                        acc_f[base + c] += h * s_f[o + c]
+            o += nch
+        if nch == 3:
+            acc_f[base] = a0
+            acc_f[base + 1] = a1
+            acc_f[base + 2] = a2
+
+
+@njit(cache=True, error_model="numpy")
+def _store_row(i, acc, n_spec, to_other, out_main, out_other, out_spec):
+    """Write row i from ``acc`` (W, C): channels [0, n_spec) to the spectral buffer, the last
+    three to ``out_main`` and their image under ``to_other`` (3×3) to ``out_other``, clamped
+    to the float32 range. The tables are finite and bounded (:mod:`engine.tables`), so
+    ``acc`` is finite in float64 and only float32 overflow needs handling; spectral channels
+    are never negative. Returns the number of values clamped."""
+    width, nch = acc.shape
+    acc_f = acc.reshape(acc.size)
     changed = 0
-    for c in range(n_spec):
-        v = acc[c]
-        changed += v > FLOAT32_MAX
-        out_spec[i, j, c] = min(v, FLOAT32_MAX)
-    m0 = acc[n_spec]
-    m1 = acc[n_spec + 1]
-    m2 = acc[n_spec + 2]
-    changed += (abs(m0) > FLOAT32_MAX) + (abs(m1) > FLOAT32_MAX) + (abs(m2) > FLOAT32_MAX)
-    out_main[i, j, 0] = min(max(m0, -FLOAT32_MAX), FLOAT32_MAX)
-    out_main[i, j, 1] = min(max(m1, -FLOAT32_MAX), FLOAT32_MAX)
-    out_main[i, j, 2] = min(max(m2, -FLOAT32_MAX), FLOAT32_MAX)
-    for r in range(3):
-        v = to_other[r, 0] * m0 + to_other[r, 1] * m1 + to_other[r, 2] * m2
-        out_other[i, j, r] = min(max(v, -FLOAT32_MAX), FLOAT32_MAX)
+    if n_spec > 0:
+        spec_row = out_spec[i].reshape(width * n_spec)
+        for j in range(width):
+            a = j * nch
+            b = j * n_spec
+            for c in range(n_spec):
+                v = acc_f[a + c]
+                changed += v > FLOAT32_MAX
+                spec_row[b + c] = min(v, FLOAT32_MAX)
+    main_row = out_main[i].reshape(width * 3)
+    other_row = out_other[i].reshape(width * 3)
+    t00, t01, t02 = to_other[0, 0], to_other[0, 1], to_other[0, 2]
+    t10, t11, t12 = to_other[1, 0], to_other[1, 1], to_other[1, 2]
+    t20, t21, t22 = to_other[2, 0], to_other[2, 1], to_other[2, 2]
+    for j in range(width):
+        a = j * nch + n_spec
+        m0 = acc_f[a]
+        m1 = acc_f[a + 1]
+        m2 = acc_f[a + 2]
+        o0 = t00 * m0 + t01 * m1 + t02 * m2
+        o1 = t10 * m0 + t11 * m1 + t12 * m2
+        o2 = t20 * m0 + t21 * m1 + t22 * m2
+        changed += ((abs(m0) > FLOAT32_MAX) + (abs(m1) > FLOAT32_MAX) + (abs(m2) > FLOAT32_MAX))
+        b = j * 3
+        main_row[b] = min(max(m0, -FLOAT32_MAX), FLOAT32_MAX)
+        main_row[b + 1] = min(max(m1, -FLOAT32_MAX), FLOAT32_MAX)
+        main_row[b + 2] = min(max(m2, -FLOAT32_MAX), FLOAT32_MAX)
+        other_row[b] = min(max(o0, -FLOAT32_MAX), FLOAT32_MAX)
+        other_row[b + 1] = min(max(o1, -FLOAT32_MAX), FLOAT32_MAX)
+        other_row[b + 2] = min(max(o2, -FLOAT32_MAX), FLOAT32_MAX)
     return changed
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy")
+def _unit_normals(pt, k_end):
+    """Normalise the interpolated normals in ``pt`` (the face normal, rows _FN*, where one
+    vanishes) and turn them towards the viewer (row _SIGN = −1 for faces seen from behind)."""
+    for k in range(k_end):
+        nx = pt[_NX, k]
+        ny = pt[_NY, k]
+        nz = pt[_NZ, k]
+        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+        ok = nn > 1e-12
+        inv = 1.0 / nn
+        s = pt[_SIGN, k]
+        pt[_NX, k] = s * (nx * inv if ok else pt[_FNX, k])
+        pt[_NY, k] = s * (ny * inv if ok else pt[_FNY, k])
+        pt[_NZ, k] = s * (nz * inv if ok else pt[_FNZ, k])
+
+
+@njit(cache=True, error_model="numpy")
+def _lighting(pt, pt_material, idx, k_end, eye, perspective, view_dir, light_kind, light_pos,
+              light_dir, light_att, att_const, gh, amb, diff, spec, acc):
+    """The equation at the ``k_end`` points of ``pt`` (P, unit N and material fields filled),
+    into rows ``idx`` of ``acc``; ``gh`` (L, 3, ≥k_end) is scratch."""
+    _view_vectors(pt, k_end, eye, perspective, view_dir)
+    for li in range(light_kind.shape[0]):
+        _light_factors(pt, k_end, li, light_kind, light_pos, light_dir, light_att, att_const, gh[li])
+    _combine(pt_material, idx, k_end, gh, amb, diff, spec, acc)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _set_material(pt, k, m, shininess, blinn, has_spec):
+    pt[_HAS_SPEC, k] = 1.0 if has_spec[m] else 0.0
+    pt[_BLINN, k] = 1.0 if blinn[m] else 0.0
+    pt[_SHININESS, k] = shininess[m]
+
+
+_CHUNK = 256
+"""Points per work item of :func:`shade_points`."""
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def shade_points(points, normals, material, eye, perspective, view_dir, light_kind, light_pos,
+                 light_dir, light_att, att_const, shininess, blinn, has_spec, amb, diff, spec, out):
+    """Evaluate the equation at K points: ``points``, unit ``normals`` (K, 3), ``material``
+    (K,); writes ``out`` (K, C) float32. Used for Gouraud vertices and flat-shaded faces."""
+    n_points = points.shape[0]
+    nch = out.shape[1]
+    n_chunks = (n_points + _CHUNK - 1) // _CHUNK
+    for ch in prange(n_chunks):
+        k0 = ch * _CHUNK
+        k_end = min(n_points, k0 + _CHUNK) - k0
+        pt = np.empty((_POINT_FIELDS, _CHUNK))
+        pt_material = np.empty(_CHUNK, dtype=np.int32)
+        idx = np.arange(_CHUNK)
+        gh = np.empty((max(light_kind.shape[0], 1), 3, _CHUNK))
+        acc = np.empty((_CHUNK, nch))
+        for k in range(k_end):
+            for r in range(3):
+                pt[_PX + r, k] = points[k0 + k, r]
+                pt[_NX + r, k] = normals[k0 + k, r]
+            m = material[k0 + k]
+            pt_material[k] = m
+            _set_material(pt, k, m, shininess, blinn, has_spec)
+        _lighting(pt, pt_material, idx, k_end, eye, perspective, view_dir, light_kind, light_pos,
+                  light_dir, light_att, att_const, gh, amb, diff, spec, acc)
+        for k in range(k_end):
+            for c in range(nch):
+                out[k0 + k, c] = acc[k, c]
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
 def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, face_material,
                  face_shading, face_back, face_colour, vertex_colour, eye, perspective, view_dir,
                  light_kind, light_pos, light_dir, light_att, att_const, shininess, blinn,
@@ -192,69 +352,92 @@ def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, 
     (H, W, 3) = ``to_other`` · main (linear sRGB from XYZ, or XYZ from RGB) and ``out_spec``
     (H, W, n_spec), all float32, so no per-frame colour conversion pass is needed, and
     ``out_object`` (H, W) int32, the object index of each pixel's face (−1: background).
-    Returns the number of values clamped to the float32 range.
+    All arrays C-contiguous. Returns the number of values clamped to the float32 range.
 
     Flat faces copy ``face_colour[f]``; Gouraud faces interpolate ``vertex_colour[side, v]``
     (side 1 for faces seen from behind); Phong faces interpolate position and normal
     (renormalised; the face normal where the interpolated one vanishes) and evaluate the
-    equation per pixel. Uncovered pixels get ``background``.
+    equation per pixel. Uncovered pixels get ``background``. Rows are shaded in
+    ``row_order``, in a fixed number of work items so that each allocates its scratch once.
     """
     height, width = face_id.shape
     nch = amb.shape[1] if amb.shape[0] > 0 else background.shape[0]
-    changed = np.zeros(height, dtype=np.int64)
-    for rr in prange(height):
-        i = row_order[rr]
-        acc = np.empty(nch)
+    n_items = min(height, 64)
+    changed = np.zeros(n_items, dtype=np.int64)
+    pos_f = positions.reshape(positions.size)
+    vn_f = vertex_normals.reshape(vertex_normals.size)
+    faces_f = faces.reshape(faces.size)
+    fn_f = face_normals.reshape(face_normals.size)
+    fc_f = face_colour.reshape(face_colour.size)
+    vc_f = vertex_colour.reshape(vertex_colour.size)
+    side_stride = vertex_colour.shape[1] * nch
+    for item in prange(n_items):
+        pt = np.empty((_POINT_FIELDS, width))
+        pt_material = np.empty(width, dtype=np.int32)
+        idx = np.empty(width, dtype=np.int64)
+        gh = np.empty((max(light_kind.shape[0], 1), 3, width))
+        acc = np.empty((width, nch))
+        acc_f = acc.reshape(acc.size)
+        PX, PY, PZ, NX, NY, NZ = pt[_PX], pt[_PY], pt[_PZ], pt[_NX], pt[_NY], pt[_NZ]
+        FX, FY, FZ, SG = pt[_FNX], pt[_FNY], pt[_FNZ], pt[_SIGN]
         count = 0
-        for j in range(width):
-            f = face_id[i, j]
-            if f < 0:
-                out_object[i, j] = -1
-                for c in range(nch):
-                    acc[c] = background[c]
-                count += _store(i, j, acc, n_spec, to_other, out_main, out_other, out_spec)
-                continue
-            out_object[i, j] = face_object[f]
-            b1 = bary[i, j, 0]
-            b2 = bary[i, j, 1]
-            b0 = 1.0 - b1 - b2
-            v0 = faces[f, 0]
-            v1 = faces[f, 1]
-            v2 = faces[f, 2]
-            mode = face_shading[f]
-            if mode == FLAT:
-                for c in range(nch):
-                    acc[c] = face_colour[f, c]
-            elif mode == GOURAUD:
-                side = 1 if face_back[f] else 0
-                for c in range(nch):
-                    acc[c] = (b0 * vertex_colour[side, v0, c] + b1 * vertex_colour[side, v1, c]
-                              + b2 * vertex_colour[side, v2, c])
-            else:
-                px = b0 * positions[v0, 0] + b1 * positions[v1, 0] + b2 * positions[v2, 0]
-                py = b0 * positions[v0, 1] + b1 * positions[v1, 1] + b2 * positions[v2, 1]
-                pz = b0 * positions[v0, 2] + b1 * positions[v1, 2] + b2 * positions[v2, 2]
-                nx = b0 * vertex_normals[v0, 0] + b1 * vertex_normals[v1, 0] + b2 * vertex_normals[v2, 0]
-                ny = b0 * vertex_normals[v0, 1] + b1 * vertex_normals[v1, 1] + b2 * vertex_normals[v2, 1]
-                nz = b0 * vertex_normals[v0, 2] + b1 * vertex_normals[v1, 2] + b2 * vertex_normals[v2, 2]
-                nn = math.sqrt(nx * nx + ny * ny + nz * nz)
-                if nn > 1e-12:
-                    inv = 1.0 / nn
-                    nx *= inv
-                    ny *= inv
-                    nz *= inv
+        for rr in range(item * height // n_items, (item + 1) * height // n_items):
+            i = row_order[rr]
+            fid_row = face_id[i]
+            obj_row = out_object[i]
+            bary_row = bary[i].reshape(2 * width)
+            k = 0
+            for j in range(width):
+                f = fid_row[j]
+                a = j * nch
+                if f < 0:
+                    obj_row[j] = -1
+                    if nch == 3:
+                        acc_f[a] = background[0]
+                        acc_f[a + 1] = background[1]
+                        acc_f[a + 2] = background[2]
+                    else:
+                        for c in range(nch):
+                            acc_f[a + c] = background[c]
+                    continue
+                uf = f
+                obj_row[j] = face_object[uf]
+                b1 = bary_row[2 * j]
+                b2 = bary_row[2 * j + 1]
+                b0 = 1.0 - b1 - b2
+                v0 = faces_f[3 * uf]
+                v1 = faces_f[3 * uf + 1]
+                v2 = faces_f[3 * uf + 2]
+                mode = face_shading[uf]
+                if mode == FLAT:
+                    o = uf * nch
+                    for c in range(nch):
+                        acc_f[a + c] = fc_f[o + c]
+                elif mode == GOURAUD:
+                    o = side_stride if face_back[uf] else 0
+                    for c in range(nch):
+                        acc_f[a + c] = (b0 * vc_f[o + v0 * nch + c] + b1 * vc_f[o + v1 * nch + c]
+                                        + b2 * vc_f[o + v2 * nch + c])
                 else:
-                    nx = face_normals[f, 0]
-                    ny = face_normals[f, 1]
-                    nz = face_normals[f, 2]
-                if face_back[f]:
-                    nx = -nx
-                    ny = -ny
-                    nz = -nz
-                vx, vy, vz = _view(px, py, pz, eye, perspective, view_dir)
-                _accumulate(px, py, pz, nx, ny, nz, vx, vy, vz, face_material[f], light_kind,
-                            light_pos, light_dir, light_att, att_const, shininess, blinn, has_spec,
-                            amb, diff, spec, acc)
-            count += _store(i, j, acc, n_spec, to_other, out_main, out_other, out_spec)
-        changed[i] = count
+                    p0, p1, p2 = 3 * v0, 3 * v1, 3 * v2
+                    PX[k] = b0 * pos_f[p0] + b1 * pos_f[p1] + b2 * pos_f[p2]
+                    PY[k] = b0 * pos_f[p0 + 1] + b1 * pos_f[p1 + 1] + b2 * pos_f[p2 + 1]
+                    PZ[k] = b0 * pos_f[p0 + 2] + b1 * pos_f[p1 + 2] + b2 * pos_f[p2 + 2]
+                    NX[k] = b0 * vn_f[p0] + b1 * vn_f[p1] + b2 * vn_f[p2]
+                    NY[k] = b0 * vn_f[p0 + 1] + b1 * vn_f[p1 + 1] + b2 * vn_f[p2 + 1]
+                    NZ[k] = b0 * vn_f[p0 + 2] + b1 * vn_f[p1 + 2] + b2 * vn_f[p2 + 2]
+                    FX[k] = fn_f[3 * uf]
+                    FY[k] = fn_f[3 * uf + 1]
+                    FZ[k] = fn_f[3 * uf + 2]
+                    SG[k] = -1.0 if face_back[uf] else 1.0
+                    m = face_material[uf]
+                    pt_material[k] = m
+                    _set_material(pt, k, m, shininess, blinn, has_spec)
+                    idx[k] = j
+                    k += 1
+            _unit_normals(pt, k)
+            _lighting(pt, pt_material, idx, k, eye, perspective, view_dir, light_kind, light_pos,
+                      light_dir, light_att, att_const, gh, amb, diff, spec, acc)
+            count += _store_row(i, acc, n_spec, to_other, out_main, out_other, out_spec)
+        changed[item] = count
     return changed.sum()
