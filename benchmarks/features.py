@@ -91,9 +91,9 @@ for kw in ({{"mode": "rgb"}}, {{"mode": "spectral", "samples": 31}},
            {{"shading": "flat"}}, {{"shading": "gouraud"}}):
     render(scene, **kw)
 t2 = time.perf_counter()
-kernels = {{name: len(getattr(mod, name).signatures) for mod, names in
-           ((raster, ("clip_and_project", "bin_triangles", "_rasterize_tiles")),
-            (shading, ("back_facing", "shade_points", "shade_pixels"))) for name in names}}
+from engine.render import KERNELS
+mods = {{"raster": raster, "shading": shading}}
+kernels = {{k: len(getattr(mods[k.split(".")[0]], k.split(".")[1]).signatures) for k in KERNELS}}
 print(json.dumps({{"import_s": t1 - t0, "compile_s": t2 - t1, "kernels": kernels}}))
 """
 

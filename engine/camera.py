@@ -43,7 +43,7 @@ class CameraFrame:
     def to_camera(self, points: np.ndarray) -> np.ndarray:
         """``(..., 3)`` world points → ``(..., 3)`` (x_c, y_c, depth) with depth along forward."""
         d = np.asarray(points, dtype=np.float64) - self.eye
-        return np.stack([d @ self.right, d @ self.up, d @ self.forward], axis=-1)
+        return d @ np.stack([self.right, self.up, self.forward], axis=1)  # one (.., 3)·(3, 3) product
 
     def to_raster(self, points: np.ndarray) -> np.ndarray:
         """``(..., 3)`` world points in front of the camera → ``(..., 2)`` raster (x, y)."""

@@ -6,15 +6,11 @@ import numpy as np
 
 from spectra import SpectrumError, normalise_light
 
-from .render import effective_settings, estimate_bytes, render_sampling
+from .camera import camera_frame
+from .render import KERNELS, effective_settings, estimate_bytes, hidden_back_faces, render_sampling
+from .shading import back_facing
 from .scene import Scene
 from .tables import constant_attenuation
-
-KERNELS = ("raster.clip_and_project", "raster.bin_triangles", "raster._rasterize_tiles",
-           "shading.back_facing", "shading.shade_points", "shading.shade_pixels")
-"""The numba kernels a render may run; their argument types never change, so each is
-compiled once (see benchmarks/features.py --jit for the count and cold compile time)."""
-
 
 def scene_features(scene: Scene) -> dict[str, object]:
     """The lighting terms, light kinds and shading models ``scene`` uses.
@@ -38,6 +34,24 @@ def scene_features(scene: Scene) -> dict[str, object]:
         "lights": lights,
         "shading": {scene.render.shading or o.shading for o in scene.objects},
     }
+
+
+def hidden_faces(scene: Scene) -> int:
+    """How many back faces of closed objects a render of ``scene`` skips, as it is framed
+    (:func:`engine.render.hidden_back_faces`)."""
+    if not scene.objects:
+        return 0
+    s = effective_settings(scene)
+    cam = camera_frame(scene.camera, s.width, s.height)
+    positions = np.concatenate([o.mesh.vertices for o in scene.objects])
+    faces = np.concatenate([o.mesh.faces + base for o, base in
+                            zip(scene.objects, np.cumsum([0] + [o.mesh.vertices.shape[0]
+                                                              for o in scene.objects]))])
+    normals = np.concatenate([o.mesh.face_normals for o in scene.objects])
+    back = back_facing(positions, faces, normals, np.ascontiguousarray(cam.eye), cam.perspective,
+                       np.ascontiguousarray(cam.view_direction()))
+    hidden = hidden_back_faces(scene, cam.to_camera(positions), back, cam.near)
+    return 0 if hidden is None else int(hidden.sum())
 
 
 def scene_info(scene: Scene) -> str:
@@ -92,6 +106,9 @@ def scene_info(scene: Scene) -> str:
         skipped.append("ambient")
     missing = {"flat": "per-face pass", "gouraud": "per-vertex pass"}
     skipped += [f"{v} ({k} unused)" for k, v in missing.items() if k not in f["shading"]]
+    hidden = hidden_faces(scene)
+    if hidden:
+        skipped.append(f"{hidden} hidden back faces (closed objects seen from outside)")
     lines.append("  skips     " + (", ".join(skipped) or "nothing"))
     per_pixel = "3 channels (XYZ)" if s.mode != "rgb" else "3 channels (linear sRGB)"
     lines.append(f"  outputs   PNG / RGB or XYZ EXR: {per_pixel} per pixel, N = {sampling.n} only in "

@@ -73,12 +73,15 @@ class Mesh:
             normals cancel, or no face uses the vertex).
         face_normals: (F, 3) float64 unit normals from the winding, exactly 0 for zero-area
             faces.
+        closed: the faces bound a solid (see :func:`is_closed_solid`): seen from outside,
+            only front faces can be visible, so the renderer may skip the back faces.
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     vertex_normals: np.ndarray
     face_normals: np.ndarray
+    closed: bool = False
 
     def __post_init__(self) -> None:
         v, f = self.vertices, self.faces
@@ -551,6 +554,29 @@ def _vertex_normals(
     return _unit_rows(summed, zero=cancelled)
 
 
+def is_closed_solid(vertices: np.ndarray, faces: np.ndarray) -> bool:
+    """Whether the faces bound a solid with outward normals: every directed edge a→b occurs
+    exactly once and its reverse b→a occurs too (closed, consistently wound, each edge
+    shared by two faces), and the signed volume Σ v0·(v1 × v2)/6 is positive
+    (counter-clockwise fronts face outwards). A ray from outside then always meets a front
+    face first, whichever way the surface is cut into triangles. (A self-intersecting
+    surface can pass both tests; one whose parts are turned inside out is not a solid, and
+    its back faces may show where they poke out; this engine does not test for that.)"""
+    if len(faces) < 4:
+        return False
+    n = np.int64(len(vertices))
+    a = faces.ravel()
+    b = faces[:, [1, 2, 0]].ravel()
+    keys = np.sort(a * n + b)
+    if np.any(keys[1:] == keys[:-1]):
+        return False  # an edge used twice in one direction: not a consistently wound 2-manifold
+    if not np.array_equal(keys, np.sort(b * n + a)):
+        return False  # an edge without its reverse: a boundary
+    tri = vertices[faces]
+    volume = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0
+    return volume > 0.0
+
+
 def build_mesh(
     tm: trimesh.Trimesh,
     *,
@@ -652,4 +678,5 @@ def build_mesh(
         faces=np.ascontiguousarray(faces),
         vertex_normals=np.ascontiguousarray(vn),
         face_normals=np.ascontiguousarray(face_normals),
+        closed=is_closed_solid(vertices, faces),
     )

@@ -25,6 +25,7 @@ from spectra.sampling import SCENE_ADAPTIVE
 
 from .camera import camera_frame
 from .errors import SceneError
+from .meshes import Mesh
 from .raster import interleaved_order, rasterize
 from .scene import (EXR_LAYOUTS, MODES, SHADING_MODELS, SPECULAR_MODELS, Scene, RenderSettings)
 from .shading import (DIRECTIONAL, FLAT, GOURAUD, PHONG, POINT, back_facing, shade_pixels,
@@ -160,6 +161,32 @@ class _Geometry:
     face_object: np.ndarray
 
 
+_GEOMETRY_CACHE: dict[tuple, tuple[list[Mesh], _Geometry]] = {}
+
+
+def _scene_geometry(scene: Scene, settings: RenderSettings, material_index: dict[str, int]) -> _Geometry:
+    """The scene's meshes concatenated for the kernels, with the Gouraud fix-up below.
+
+    The last result is kept (with references to its meshes, so that their ids stay theirs):
+    rendering the same objects again (a sweep, a benchmark) skips the copy, which for a mesh
+    of 328k triangles costs about 10 ms. Meshes are immutable (:class:`Mesh` is frozen and
+    its arrays are not changed in place)."""
+    key = (tuple((id(o.mesh), o.material, o.shading) for o in scene.objects), settings.shading,
+           tuple(sorted(material_index.items())))
+    hit = _GEOMETRY_CACHE.get(key)
+    if hit is not None:
+        return hit[1]
+    geo = _gather_geometry(scene, settings, material_index)
+    # Gouraud needs every vertex normal: faces with an undefined (zero) one are shaded per pixel
+    # instead, like Phong faces, which use the face normal where the interpolated one vanishes.
+    undefined = ~np.any(geo.vertex_normals != 0.0, axis=1)
+    if undefined.any():
+        geo.face_shading[(geo.face_shading == GOURAUD) & undefined[geo.faces].any(axis=1)] = PHONG
+    _GEOMETRY_CACHE.clear()
+    _GEOMETRY_CACHE[key] = ([o.mesh for o in scene.objects], geo)
+    return geo
+
+
 def _gather_geometry(scene: Scene, settings: RenderSettings, material_index: dict[str, int]) -> _Geometry:
     pos, vn, faces, fn, fm, fs, fo = [], [], [], [], [], [], []
     base = 0
@@ -185,14 +212,22 @@ def _gather_geometry(scene: Scene, settings: RenderSettings, material_index: dic
                      np.concatenate(fm), np.concatenate(fs), np.concatenate(fo))
 
 
+KERNELS = ("raster.project_vertices", "raster.classify_faces", "raster.clip_faces",
+           "raster.bin_triangles", "raster._rasterize_tiles", "shading.back_facing",
+           "shading.shade_points", "shading.shade_pixels")
+"""The numba kernels a render may run (each calls helpers compiled into it); their argument
+types never change, so each is compiled once (see benchmarks/features.py --jit for the count
+and cold compile time)."""
+
+
 def kernels_cached() -> bool:
     """Whether numba's on-disk cache holds every kernel (False: the next render compiles them,
     about 25 s on 2 cores). Reads numba's cache index paths; True if that cannot be told."""
     from . import raster, shading
 
-    kernels = (raster.clip_and_project, raster.bin_triangles, raster._rasterize_tiles,
-               shading.back_facing, shading.shade_points, shading.shade_pixels)
+    modules = {"raster": raster, "shading": shading}
     try:
+        kernels = [getattr(modules[m], k) for m, k in (name.split(".") for name in KERNELS)]
         return all(os.path.exists(k._cache._cache_file._index_path) for k in kernels)
     except AttributeError:  # a numba without these internals: do not guess
         return True
@@ -275,12 +310,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
 
     t = time.perf_counter()
     material_index = {name: i for i, name in enumerate(tables.material_names)}
-    geo = _gather_geometry(scene, settings, material_index)
-    # Gouraud needs every vertex normal: faces with an undefined (zero) one are shaded per pixel
-    # instead, like Phong faces, which use the face normal where the interpolated one vanishes.
-    undefined = ~np.any(geo.vertex_normals != 0.0, axis=1)
-    if undefined.any():
-        geo.face_shading[(geo.face_shading == GOURAUD) & undefined[geo.faces].any(axis=1)] = PHONG
+    geo = _scene_geometry(scene, settings, material_index)
     cam = camera_frame(scene.camera, settings.width, settings.height)
     cam_coords = cam.to_camera(geo.positions) if geo.positions.size else np.zeros((0, 3))
     eye = np.ascontiguousarray(cam.eye)
@@ -289,9 +319,11 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     timings["vertex"] = time.perf_counter() - t
 
     t = time.perf_counter()
+    hidden = hidden_back_faces(scene, cam_coords, face_back, cam.near)
     face_id, bary, _ = rasterize(cam_coords, geo.faces, near=cam.near, perspective=cam.perspective,
                                  scale_x=cam.scale_x, scale_y=cam.scale_y,
-                                 width=settings.width, height=settings.height, depth=False)
+                                 width=settings.width, height=settings.height, depth=False,
+                                 skip=hidden)
     timings["raster"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -352,6 +384,27 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     return RenderResult(xyz=xyz, rgb=rgb, spectrum=spec_out if spectrum else None,
                         wavelengths=np.array(sampling.wavelengths), mask=mask, object_id=object_id,
                         timings=timings, settings=settings, sampling=sampling, notes=notes)
+
+
+def hidden_back_faces(scene: Scene, cam_coords: np.ndarray, face_back: np.ndarray,
+                      near: float) -> np.ndarray | None:
+    """``(F,)`` bool: faces no pixel can show, which the rasterizer may skip; None if none.
+
+    The back faces of a closed object (:attr:`engine.meshes.Mesh.closed`) that lies wholly at
+    depth ≥ ``near``: the camera is then outside it (it is at depth 0 < near) and the near
+    plane does not cut it open, so every ray meets one of its front faces before any of its
+    back faces. The image is the same as with every face drawn (a test renders both)."""
+    hidden = None
+    v0 = f0 = 0
+    for obj in scene.objects:
+        nv, nf = obj.mesh.vertices.shape[0], obj.mesh.faces.shape[0]
+        if obj.mesh.closed and nv and cam_coords[v0:v0 + nv, 2].min() >= near:
+            if hidden is None:
+                hidden = np.zeros(face_back.shape[0], dtype=np.bool_)
+            hidden[f0:f0 + nf] = face_back[f0:f0 + nf]
+        v0 += nv
+        f0 += nf
+    return hidden
 
 
 def _display_rgb(scene: Scene, settings: RenderSettings, xyz: np.ndarray) -> np.ndarray:
