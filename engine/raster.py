@@ -457,8 +457,12 @@ def rasterize(cam, faces, *, near, perspective, scale_x, scale_y, width, height,
         raise ValueError(f"skip has {skip.shape[0]} entries for {faces.shape[0]} faces")
     kind = classify_faces(cam, faces, near, skip)
     clipped = np.flatnonzero(kind == _CLIPPED)
-    cxy, ckey, cbeta, cface = clip_faces(cam, faces, clipped, near, perspective,
-                                         float(scale_x), float(scale_y), width, height)
+    if clipped.size:
+        cxy, ckey, cbeta, cface = clip_faces(cam, faces, clipped, near, perspective,
+                                             float(scale_x), float(scale_y), width, height)
+    else:  # the usual case: no kernel to load
+        cxy, ckey, cbeta = np.zeros((0, 3, 2)), np.zeros((0, 3)), np.zeros((0, 3, 3))
+        cface = np.zeros(0, dtype=np.int64)
     offsets, items = bin_triangles(vxy, vkey, faces, kind, cxy, ckey, cface, width, height,
                                    int(tile))
     order = interleaved_order(offsets.shape[0] - 1)

@@ -181,30 +181,21 @@ def _combine(pt_material, idx, k_end, gh_all, amb, diff, spec, acc):
     then per light diffuse and specular."""
     nch = acc.shape[1]
     n_lights = gh_all.shape[0]
-    stride = gh_all.shape[2]
     a_f = amb.reshape(amb.size)
     d_f = diff.reshape(diff.size)
     s_f = spec.reshape(spec.size)
-    g_f = gh_all.reshape(gh_all.size)
     acc_f = acc.reshape(acc.size)
-    for k in range(k_end):
-        m = pt_material[k]
-        base = idx[k] * nch
-        o = m * nch
-        if nch == 3:
+    if nch == 3:
+        for k in range(k_end):
+            m = pt_material[k]
+            o = 3 * m
             a0 = a_f[o]
             a1 = a_f[o + 1]
             a2 = a_f[o + 2]
-        else:
-            for c in range(nch):
-                acc_f[base + c] = a_f[o + c]
-        o = m * (n_lights * nch)
-        q = k
-        for li in range(n_lights):
-            g = g_f[q]
-            h = g_f[q + stride]
-            q += 3 * stride
-            if nch == 3:
+            o = 3 * n_lights * m
+            for li in range(n_lights):
+                g = gh_all[li, 0, k]
+                h = gh_all[li, 1, k]
                 a0 += g * d_f[o]
                 a1 += g * d_f[o + 1]
                 a2 += g * d_f[o + 2]
@@ -212,18 +203,33 @@ def _combine(pt_material, idx, k_end, gh_all, amb, diff, spec, acc):
                     a0 += h * s_f[o]
                     a1 += h * s_f[o + 1]
                     a2 += h * s_f[o + 2]
-            else:
-                if g != 0.0:
-                    for c in range(nch):
-                        acc_f[base + c] += g * d_f[o + c]
-                if h > 0.0:
-                    for c in range(nch):
-                        acc_f[base + c] += h * s_f[o + c]
-            o += nch
-        if nch == 3:
-            acc_f[base] = a0
-            acc_f[base + 1] = a1
-            acc_f[base + 2] = a2
+                o += 3
+            j = 3 * idx[k]
+            acc_f[j] = a0
+            acc_f[j + 1] = a1
+            acc_f[j + 2] = a2
+        return
+    # N channels: SIMD loops over the channels, with unsigned indices (numba's wraparound of
+    # negative indices would hide the access pattern from the vectorizer)
+    u_nch = np.uint64(nch)
+    u_lights = np.uint64(n_lights)
+    for k in range(k_end):
+        m = np.uint64(pt_material[k])
+        base = np.uint64(idx[k]) * u_nch
+        o = m * u_nch
+        for c in range(u_nch):
+            acc_f[base + c] = a_f[o + c]
+        o = m * u_lights * u_nch
+        for li in range(n_lights):
+            g = gh_all[li, 0, k]
+            h = gh_all[li, 1, k]
+            if g != 0.0:
+                for c in range(u_nch):
+                    acc_f[base + c] += g * d_f[o + c]
+            if h > 0.0:
+                for c in range(u_nch):
+                    acc_f[base + c] += h * s_f[o + c]
+            o += u_nch
 
 
 @njit(cache=True, error_model="numpy")
@@ -238,10 +244,12 @@ def _store_row(i, acc, n_spec, to_other, out_main, out_other, out_spec):
     changed = 0
     if n_spec > 0:
         spec_row = out_spec[i].reshape(width * n_spec)
+        u_nch = np.uint64(nch)  # unsigned indices: see _combine
+        u_spec = np.uint64(n_spec)
         for j in range(width):
-            a = j * nch
-            b = j * n_spec
-            for c in range(n_spec):
+            a = np.uint64(j) * u_nch
+            b = np.uint64(j) * u_spec
+            for c in range(u_spec):
                 v = acc_f[a + c]
                 changed += v > FLOAT32_MAX
                 spec_row[b + c] = min(v, FLOAT32_MAX)
@@ -302,6 +310,27 @@ def _set_material(pt, k, m, shininess, blinn, has_spec):
     pt[_HAS_SPEC, k] = 1.0 if has_spec[m] else 0.0
     pt[_BLINN, k] = 1.0 if blinn[m] else 0.0
     pt[_SHININESS, k] = shininess[m]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _copy_channels(dst, d0, src, s0, n):
+    """``dst[d0:d0 + n] = src[s0:s0 + n]`` (1-D arrays), as a SIMD loop: unsigned indices
+    (see :func:`_combine`)."""
+    d = np.uint64(d0)
+    s = np.uint64(s0)
+    for c in range(np.uint64(n)):
+        dst[d + c] = src[s + c]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _blend_channels(dst, d0, src, s0, s1, s2, b0, b1, b2, n):
+    """``dst[d0 + c] = b0·src[s0 + c] + b1·src[s1 + c] + b2·src[s2 + c]`` for c < n."""
+    d = np.uint64(d0)
+    u0 = np.uint64(s0)
+    u1 = np.uint64(s1)
+    u2 = np.uint64(s2)
+    for c in range(np.uint64(n)):
+        dst[d + c] = b0 * src[u0 + c] + b1 * src[u1 + c] + b2 * src[u2 + c]
 
 
 _CHUNK = 256
@@ -397,8 +426,7 @@ def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, 
                         acc_f[a + 1] = background[1]
                         acc_f[a + 2] = background[2]
                     else:
-                        for c in range(nch):
-                            acc_f[a + c] = background[c]
+                        _copy_channels(acc_f, a, background, 0, nch)
                     continue
                 uf = f
                 obj_row[j] = face_object[uf]
@@ -410,14 +438,11 @@ def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, 
                 v2 = faces_f[3 * uf + 2]
                 mode = face_shading[uf]
                 if mode == FLAT:
-                    o = uf * nch
-                    for c in range(nch):
-                        acc_f[a + c] = fc_f[o + c]
+                    _copy_channels(acc_f, a, fc_f, uf * nch, nch)
                 elif mode == GOURAUD:
                     o = side_stride if face_back[uf] else 0
-                    for c in range(nch):
-                        acc_f[a + c] = (b0 * vc_f[o + v0 * nch + c] + b1 * vc_f[o + v1 * nch + c]
-                                        + b2 * vc_f[o + v2 * nch + c])
+                    _blend_channels(acc_f, a, vc_f, o + v0 * nch, o + v1 * nch, o + v2 * nch,
+                                    b0, b1, b2, nch)
                 else:
                     p0, p1, p2 = 3 * v0, 3 * v1, 3 * v2
                     PX[k] = b0 * pos_f[p0] + b1 * pos_f[p1] + b2 * pos_f[p2]
