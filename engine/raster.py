@@ -291,7 +291,8 @@ def _span(lo, hi, s, dy, ox, r):
 @njit(cache=True, error_model="numpy", parallel=True)
 def _rasterize_tiles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface, perspective, offsets,
                      items, order, width, height, tile, face_id, bary, zbuf):
-    """Rasterize every tile into ``face_id``, ``bary`` and, unless it has no rows, ``zbuf``.
+    """Rasterize every tile into ``face_id``, ``bary`` (written at covered pixels only: it
+    must come zeroed) and, unless it has no rows, ``zbuf``.
 
     Each tile keeps its depth, face and barycentrics in tile-sized scratch arrays (in the
     L1 cache) while its triangles are drawn, and writes the G-buffer once at the end."""
@@ -334,10 +335,12 @@ def _rasterize_tiles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface, perspectiv
                 row = (py - ty0) * tile - tx0
                 for px in range(tx0, tx1 + 1):
                     q = row + px
-                    covered = tz[q] > -np.inf
-                    face_id[py, px] = tf[q] if covered else -1
-                    bary[py, px, 0] = tb1[q]
-                    bary[py, px, 1] = tb2[q]
+                    if tz[q] > -np.inf:
+                        face_id[py, px] = tf[q]
+                        bary[py, px, 0] = tb1[q]
+                        bary[py, px, 1] = tb2[q]
+                    else:  # bary stays 0 (the array comes zeroed): untouched pages cost nothing
+                        face_id[py, px] = -1
                 if keep_z:
                     for px in range(tx0, tx1 + 1):
                         zbuf[py, px] = tz[row + px]
@@ -448,7 +451,7 @@ def rasterize(cam, faces, *, near, perspective, scale_x, scale_y, width, height,
     if faces.shape[0] >= 2**31 - 1:
         raise ValueError(f"{faces.shape[0]} faces: at most {2**31 - 2} can be rasterized")
     face_id = np.empty((height, width), dtype=np.int32)
-    bary = np.empty((height, width, 2), dtype=np.float64)
+    bary = np.zeros((height, width, 2), dtype=np.float64)
     zbuf = np.empty((height, width) if depth else (0, 0))
     vxy, vkey = project_vertices(cam, near, perspective, float(scale_x), float(scale_y),
                                  width, height)
