@@ -43,7 +43,12 @@ class CameraFrame:
     def to_camera(self, points: np.ndarray) -> np.ndarray:
         """``(..., 3)`` world points → ``(..., 3)`` (x_c, y_c, depth) with depth along forward."""
         d = np.asarray(points, dtype=np.float64) - self.eye
-        return d @ np.stack([self.right, self.up, self.forward], axis=1)  # one (.., 3)·(3, 3) product
+        out = np.empty(d.shape)
+        # element-wise, not a matrix product: BLAS would start threads that then spin while
+        # the numba kernels run, and take a core from them
+        for k, axis in enumerate((self.right, self.up, self.forward)):
+            out[..., k] = d[..., 0] * axis[0] + d[..., 1] * axis[1] + d[..., 2] * axis[2]
+        return out
 
     def to_raster(self, points: np.ndarray) -> np.ndarray:
         """``(..., 3)`` world points in front of the camera → ``(..., 2)`` raster (x, y)."""

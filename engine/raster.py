@@ -420,7 +420,7 @@ def _draw_triangle(f, x0, y0, x1, y1, x2, y2, z0, z1, z2, p01, p11, p21, p02, p1
 
 
 def rasterize(cam, faces, *, near, perspective, scale_x, scale_y, width, height, tile=TILE,
-              depth=True, skip=None):
+              depth=True, skip=None, out=None):
     """G-buffer of a mesh given in camera space.
 
     Parameters
@@ -431,6 +431,10 @@ def rasterize(cam, faces, *, near, perspective, scale_x, scale_y, width, height,
         Vertex indices.
     skip : (F,) bool or None
         Faces not to draw (e.g. hidden back faces, :func:`engine.render.hidden_back_faces`).
+    out : (face_id, bary) or None
+        Arrays of the right shapes and types to write into instead of new ones (a renderer
+        reusing its G-buffer: fresh pages cost a page fault each). ``bary`` is then only
+        written at covered pixels; elsewhere it keeps finite values from before.
 
     Returns
     -------
@@ -450,8 +454,15 @@ def rasterize(cam, faces, *, near, perspective, scale_x, scale_y, width, height,
                 np.full((height, width), -np.inf) if depth else None)
     if faces.shape[0] >= 2**31 - 1:
         raise ValueError(f"{faces.shape[0]} faces: at most {2**31 - 2} can be rasterized")
-    face_id = np.empty((height, width), dtype=np.int32)
-    bary = np.zeros((height, width, 2), dtype=np.float64)
+    if out is None:
+        face_id = np.empty((height, width), dtype=np.int32)
+        bary = np.zeros((height, width, 2), dtype=np.float64)
+    else:
+        face_id, bary = out
+        if (face_id.shape != (height, width) or face_id.dtype != np.int32
+                or bary.shape != (height, width, 2) or bary.dtype != np.float64
+                or not (face_id.flags.c_contiguous and bary.flags.c_contiguous)):
+            raise ValueError("out: expected C-contiguous (H, W) int32 and (H, W, 2) float64 arrays")
     zbuf = np.empty((height, width) if depth else (0, 0))
     vxy, vkey = project_vertices(cam, near, perspective, float(scale_x), float(scale_y),
                                  width, height)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -323,7 +324,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     face_id, bary, _ = rasterize(cam_coords, geo.faces, near=cam.near, perspective=cam.perspective,
                                  scale_x=cam.scale_x, scale_y=cam.scale_y,
                                  width=settings.width, height=settings.height, depth=False,
-                                 skip=hidden)
+                                 skip=hidden, out=_gbuffer(settings.height, settings.width))
     timings["raster"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -384,6 +385,20 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     return RenderResult(xyz=xyz, rgb=rgb, spectrum=spec_out if spectrum else None,
                         wavelengths=np.array(sampling.wavelengths), mask=mask, object_id=object_id,
                         timings=timings, settings=settings, sampling=sampling, notes=notes)
+
+
+_GBUFFERS = threading.local()
+
+
+def _gbuffer(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """This thread's G-buffer (face ids, barycentrics) for an image size, kept between renders:
+    at 1080p it is 41 MB whose fresh pages would each cost a page fault, every frame. Only
+    the last size is kept; it never leaves :func:`render` (the result's arrays are new)."""
+    buf = getattr(_GBUFFERS, "arrays", None)
+    if buf is None or buf[0].shape != (height, width):
+        buf = (np.empty((height, width), dtype=np.int32), np.zeros((height, width, 2)))
+        _GBUFFERS.arrays = buf
+    return buf
 
 
 def hidden_back_faces(scene: Scene, cam_coords: np.ndarray, face_back: np.ndarray,

@@ -19,8 +19,9 @@ channels.
 
 Edge conventions (all finite, no NaN; each is a case in tests/test_extreme.py): ``x^0 = 1``
 for x ≥ 0, 0^0 included, so shininess 0 gives spec = 1 wherever N·L > 0 — also where V·R ≤ 0
-or H is undefined — and spec = 0 wherever N·L ≤ 0; ``x^n = exp(n·ln x)`` is exactly 1 at
-x = 1 for any n and underflows to 0 for huge n (1e6), never NaN; a Blinn half-vector of zero
+or H is undefined — and spec = 0 wherever N·L ≤ 0; ``x^n`` (repeated squaring for whole n up
+to 4096, else ``exp(n·ln x)``) is exactly 1 at x = 1 for any n and underflows to 0 for huge
+n (1e6), never NaN; a Blinn half-vector of zero
 length (light exactly opposite the viewer) gives spec = 0 for n > 0; a point light at
 distance 0 from the point contributes nothing (its direction is undefined; in the limit
 along the surface N·L → 0); an attenuation denominator of 0, or below 1 (c1 = 0 with the
@@ -162,15 +163,35 @@ def _light_factors(pt, k_end, li, light_kind, light_pos, light_dir, light_att, a
         gh[0, k] = f * ndotl if lit else 0.0
         gh[1, k] = f if spec_on else 0.0
         gh[2, k] = min(max(x, 0.0), 1.0)
-    # x^n = exp(n ln x) for 0 < x < 1; 1 at x = 1 and for n = 0 (0^0 = 1); 0 at x = 0. A scalar
-    # pass over the points that need it: exp and log have no SIMD form here (no SVML).
+    # x^n (see _power); 1 at x = 1 and for n = 0 (0^0 = 1). A scalar pass over the points that
+    # need it: exp and log have no SIMD form here (no SVML).
     for k in range(k_end):
         h = gh[1, k]
         if h > 0.0:
             x = gh[2, k]
             n = pt[_SHININESS, k]
             if n != 0.0 and x < 1.0:
-                gh[1, k] = h * math.exp(n * math.log(x)) if x > 0.0 else 0.0
+                gh[1, k] = h * _power(x, n)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _power(x, n):
+    """x^n for 0 ≤ x < 1 and n > 0: by repeated squaring for a whole n up to 4096 (at most 24
+    products, relative error below n·2⁻⁵² like exp(n·ln x); several times faster than the two
+    libm calls), else exp(n·ln x). 0 at x = 0; underflows to 0, never NaN."""
+    if x <= 0.0:
+        return 0.0
+    if n <= 4096.0 and n == math.floor(n):
+        k = int(n)
+        r = 1.0
+        b = x
+        while k > 0:
+            if k & 1:
+                r *= b
+            b *= b
+            k >>= 1
+        return r
+    return math.exp(n * math.log(x))
 
 
 @njit(cache=True, error_model="numpy")
@@ -258,8 +279,12 @@ def _store_row(i, acc, n_spec, to_other, out_main, out_other, out_spec):
     t00, t01, t02 = to_other[0, 0], to_other[0, 1], to_other[0, 2]
     t10, t11, t12 = to_other[1, 0], to_other[1, 1], to_other[1, 2]
     t20, t21, t22 = to_other[2, 0], to_other[2, 1], to_other[2, 2]
+    u_nch = np.uint64(nch)  # unsigned indices: see _combine
+    u_off = np.uint64(n_spec)
+    u3 = np.uint64(3)
     for j in range(width):
-        a = j * nch + n_spec
+        uj = np.uint64(j)
+        a = uj * u_nch + u_off
         m0 = acc_f[a]
         m1 = acc_f[a + 1]
         m2 = acc_f[a + 2]
@@ -267,7 +292,7 @@ def _store_row(i, acc, n_spec, to_other, out_main, out_other, out_spec):
         o1 = t10 * m0 + t11 * m1 + t12 * m2
         o2 = t20 * m0 + t21 * m1 + t22 * m2
         changed += ((abs(m0) > FLOAT32_MAX) + (abs(m1) > FLOAT32_MAX) + (abs(m2) > FLOAT32_MAX))
-        b = j * 3
+        b = uj * u3
         main_row[b] = min(max(m0, -FLOAT32_MAX), FLOAT32_MAX)
         main_row[b + 1] = min(max(m1, -FLOAT32_MAX), FLOAT32_MAX)
         main_row[b + 2] = min(max(m2, -FLOAT32_MAX), FLOAT32_MAX)
@@ -391,7 +416,9 @@ def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, 
     """
     height, width = face_id.shape
     nch = amb.shape[1] if amb.shape[0] > 0 else background.shape[0]
-    n_items = min(height, 64)
+    # few work items: each allocates ~0.4 MB of scratch (fresh pages cost a fault each), and
+    # the interleaved row order keeps even 16 items balanced
+    n_items = min(height, 16)
     changed = np.zeros(n_items, dtype=np.int64)
     pos_f = positions.reshape(positions.size)
     vn_f = vertex_normals.reshape(vertex_normals.size)
@@ -409,6 +436,7 @@ def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, 
         acc_f = acc.reshape(acc.size)
         PX, PY, PZ, NX, NY, NZ = pt[_PX], pt[_PY], pt[_PZ], pt[_NX], pt[_NY], pt[_NZ]
         FX, FY, FZ, SG = pt[_FNX], pt[_FNY], pt[_FNZ], pt[_SIGN]
+        HS, BL, SH = pt[_HAS_SPEC], pt[_BLINN], pt[_SHININESS]
         count = 0
         for rr in range(item * height // n_items, (item + 1) * height // n_items):
             i = row_order[rr]
@@ -457,7 +485,9 @@ def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, 
                     SG[k] = -1.0 if face_back[uf] else 1.0
                     m = face_material[uf]
                     pt_material[k] = m
-                    _set_material(pt, k, m, shininess, blinn, has_spec)
+                    HS[k] = 1.0 if has_spec[m] else 0.0
+                    BL[k] = 1.0 if blinn[m] else 0.0
+                    SH[k] = shininess[m]
                     idx[k] = j
                     k += 1
             _unit_normals(pt, k)

@@ -5,6 +5,7 @@ stderr and no traceback (DESIGN.md "Command line")."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -266,4 +267,6 @@ def test_info_reports_what_the_scene_leaves_out(capsys):
     assert "1 directional" in board and "N = 31" in board
     assert cli_main(["info", str(scenes / "spheres.toml")]) == 0
     spheres = capsys.readouterr().out
-    assert "skips     nothing" in spheres and "distance attenuation" in spheres
+    # every term is used; only the spheres' hidden back faces are left out
+    assert re.search(r"skips     \d+ hidden back faces \(closed objects seen from outside\)\n",
+                     spheres) and "distance attenuation" in spheres

@@ -567,3 +567,29 @@ def test_no_kernel_uses_fastmath():
     assert len(kernels) >= 6
     for k in kernels:
         assert not k.targetoptions.get("fastmath"), k.__name__
+
+
+# ------------------------------------------------------------------------------ x^n
+
+@pytest.mark.parametrize("n", [1.0, 2.0, 7.0, 32.0, 40.0, 255.0, 4096.0, 0.5, 13.7, 4097.0, 1e4])
+def test_specular_power_matches_math_pow(n):
+    """The kernels' x^n (repeated squaring for whole n ≤ 4096, else exp(n ln x)) against
+    math.pow: relative error within max(n, n·|ln x|)·2⁻⁵² (squaring rounds once per product;
+    exp(n ln x) carries the rounding of n ln x), plus a few ulps, and 0 at x = 0."""
+    from engine.shading import _power
+
+    xs = np.concatenate([np.linspace(0.0, 1.0, 257, endpoint=False)[1:], [1e-300, 0.999999999]])
+    for x in xs:
+        expected = math.pow(x, n)
+        got = _power(x, n)
+        assert math.isfinite(got)
+        bound = (max(n, n * abs(math.log(x))) + 4) * 2.0**-52 * expected
+        assert abs(got - expected) <= bound + 1e-300, (x, n, got, expected)
+    assert _power(0.0, n) == 0.0
+
+
+def test_specular_power_of_huge_exponents_underflows_to_zero():
+    from engine.shading import _power
+
+    assert _power(0.999, 1e6) == pytest.approx(math.pow(0.999, 1e6), rel=1e-9)
+    assert _power(0.5, 1e6) == 0.0 and _power(0.5, 4096.0) == 0.0
