@@ -8,8 +8,8 @@ from spectra import SpectrumError, normalise_light
 
 from .camera import camera_frame
 from .render import KERNELS, effective_settings, estimate_bytes, hidden_back_faces, render_sampling
-from .shading import back_facing
 from .scene import Scene
+from .shading import back_facing
 from .tables import constant_attenuation
 
 def scene_features(scene: Scene) -> dict[str, object]:

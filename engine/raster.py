@@ -318,7 +318,7 @@ def _rasterize_tiles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface, perspectiv
             tb2[:] = 0.0
             for it in range(offsets[k], offsets[k + 1]):
                 t = items[it]
-                ok, x0, y0, x1, y1, x2, y2, z0, z1, z2 = _triangle(t, vxy, vkey, faces, kind,
+                _, x0, y0, x1, y1, x2, y2, z0, z1, z2 = _triangle(t, vxy, vkey, faces, kind,
                                                                    cxy, ckey, cface)
                 if t < nf:
                     f = t

@@ -114,7 +114,7 @@ def test_no_culling_where_back_faces_can_show(eye, near, monkeypatch):
 def test_rasterize_skip():
     cam = np.array([[-1.0, -1.0, 2.0], [1.0, -1.0, 2.0], [0.0, 1.0, 2.0]])
     faces = np.array([[0, 1, 2], [0, 1, 2]])
-    kw = dict(near=0.1, perspective=True, scale_x=1.0, scale_y=1.0, width=16, height=16)
+    kw = {"near": 0.1, "perspective": True, "scale_x": 1.0, "scale_y": 1.0, "width": 16, "height": 16}
     fid, _, _ = rasterize(cam, faces, **kw)
     assert set(np.unique(fid)) == {-1, 0}        # the tie keeps the lower index
     fid, _, _ = rasterize(cam, faces, skip=np.array([True, False]), **kw)
@@ -130,7 +130,7 @@ def test_depth_ties_keep_the_lower_face_index(first_vertex_depth):
     duplicate's vertices have."""
     tri = np.array([[-1.0, -1.0, first_vertex_depth], [1.0, -1.0, 2.0], [0.0, 1.0, 2.0]])
     cam = np.vstack([tri, tri])
-    kw = dict(near=0.1, perspective=True, scale_x=1.0, scale_y=1.0, width=32, height=32)
+    kw = {"near": 0.1, "perspective": True, "scale_x": 1.0, "scale_y": 1.0, "width": 32, "height": 32}
     for faces in (np.array([[0, 1, 2], [3, 4, 5]]), np.array([[3, 4, 5], [0, 1, 2]])):
         fid, _, _ = rasterize(cam, faces, **kw)
         assert set(np.unique(fid)) == {-1, 0}
