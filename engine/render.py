@@ -29,8 +29,8 @@ from .errors import SceneError
 from .meshes import Mesh
 from .raster import interleaved_order, rasterize
 from .scene import (EXR_LAYOUTS, MODES, SHADING_MODELS, SPECULAR_MODELS, Scene, RenderSettings)
-from .shading import (DIRECTIONAL, FLAT, GOURAUD, PHONG, POINT, back_facing, shade_pixels,
-                      shade_points)
+from .shading import (DIRECTIONAL, FLAT, GOURAUD, PHONG, POINT, back_facing, frame_bound,
+                      shade_pixels, shade_points)
 from .tables import build_tables, constant_attenuation, scene_light_spectrum
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -364,12 +364,14 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     rgb_mode = settings.mode == "rgb"
     # main channels are XYZ (spectral, exact) or linear sRGB (rgb); `other` is the other one
     to_other = sampling.xyz_weights.T if rgb_mode else XYZ_TO_SRGB_MATRIX
+    clamp = not frame_bound(tables.amb, tables.diff, tables.spec, tables.background,
+                            face_colour, vertex_colour, to_other)
     clamped = shade_pixels(face_id, bary, geo.positions, geo.vertex_normals, geo.faces, geo.face_normals,
                            geo.face_material, geo.face_shading, face_back, face_colour, vertex_colour,
                            eye, cam.perspective, view_dir, *light_args, *mat_args, *kernel_tables,
                            np.ascontiguousarray(tables.background), np.ascontiguousarray(interleaved_order(height)), n_spec,
-                           np.ascontiguousarray(to_other), geo.face_object, main, other, spec_out,
-                           object_id)
+                           np.ascontiguousarray(to_other), clamp, geo.face_object, main, other,
+                           spec_out, object_id)
     timings["shade"] = time.perf_counter() - t
 
     t = time.perf_counter()

@@ -254,34 +254,54 @@ def _combine(pt_material, idx, k_end, gh_all, amb, diff, spec, acc):
 
 
 @njit(cache=True, error_model="numpy")
-def _store_row(i, acc, n_spec, to_other, out_main, out_other, out_spec):
+def _store_row(i, acc, n_spec, to_other, clamp, out_main, out_other, out_spec):
     """Write row i from ``acc`` (W, C): channels [0, n_spec) to the spectral buffer, the last
-    three to ``out_main`` and their image under ``to_other`` (3×3) to ``out_other``, clamped
-    to the float32 range. The tables are finite and bounded (:mod:`engine.tables`), so
-    ``acc`` is finite in float64 and only float32 overflow needs handling; spectral channels
-    are never negative. Returns the number of values clamped."""
+    three to ``out_main`` and their image under ``to_other`` (3×3) to ``out_other``.
+
+    With ``clamp``, values are clamped to the float32 range and counted (returned): the
+    tables are finite and bounded (:mod:`engine.tables`), so ``acc`` is finite in float64 and
+    only float32 overflow needs handling; spectral channels are never negative. Without it
+    (the caller has bounded every value below float32's largest, :func:`frame_bound`) the
+    loops are plain loads, products and stores, which LLVM vectorizes; returns 0."""
     width, nch = acc.shape
     acc_f = acc.reshape(acc.size)
+    u_nch = np.uint64(nch)  # unsigned indices: see _combine
+    u_off = np.uint64(n_spec)
+    u3 = np.uint64(3)
     changed = 0
     if n_spec > 0:
         spec_row = out_spec[i].reshape(width * n_spec)
-        u_nch = np.uint64(nch)  # unsigned indices: see _combine
-        u_spec = np.uint64(n_spec)
         for j in range(width):
             a = np.uint64(j) * u_nch
-            b = np.uint64(j) * u_spec
-            for c in range(u_spec):
-                v = acc_f[a + c]
-                changed += v > FLOAT32_MAX
-                spec_row[b + c] = min(v, FLOAT32_MAX)
+            b = np.uint64(j) * u_off
+            if clamp:
+                for c in range(u_off):
+                    v = acc_f[a + c]
+                    changed += v > FLOAT32_MAX
+                    spec_row[b + c] = min(v, FLOAT32_MAX)
+            else:
+                for c in range(u_off):
+                    spec_row[b + c] = acc_f[a + c]
     main_row = out_main[i].reshape(width * 3)
     other_row = out_other[i].reshape(width * 3)
     t00, t01, t02 = to_other[0, 0], to_other[0, 1], to_other[0, 2]
     t10, t11, t12 = to_other[1, 0], to_other[1, 1], to_other[1, 2]
     t20, t21, t22 = to_other[2, 0], to_other[2, 1], to_other[2, 2]
-    u_nch = np.uint64(nch)  # unsigned indices: see _combine
-    u_off = np.uint64(n_spec)
-    u3 = np.uint64(3)
+    if not clamp and nch == 3:
+        # indices 3·j with a constant stride: LLVM bounds them and vectorizes (not with an
+        # unsigned product, which may wrap, nor with the stride nch known only at run time)
+        for j in range(width):
+            b = 3 * j
+            m0 = acc_f[b]
+            m1 = acc_f[b + 1]
+            m2 = acc_f[b + 2]
+            main_row[b] = m0
+            main_row[b + 1] = m1
+            main_row[b + 2] = m2
+            other_row[b] = t00 * m0 + t01 * m1 + t02 * m2
+            other_row[b + 1] = t10 * m0 + t11 * m1 + t12 * m2
+            other_row[b + 2] = t20 * m0 + t21 * m1 + t22 * m2
+        return 0
     for j in range(width):
         uj = np.uint64(j)
         a = uj * u_nch + u_off
@@ -300,6 +320,27 @@ def _store_row(i, acc, n_spec, to_other, out_main, out_other, out_spec):
         other_row[b + 1] = min(max(o1, -FLOAT32_MAX), FLOAT32_MAX)
         other_row[b + 2] = min(max(o2, -FLOAT32_MAX), FLOAT32_MAX)
     return changed
+
+
+def frame_bound(amb, diff, spec, background, face_colour, vertex_colour, to_other) -> bool:
+    """Whether every value a frame can produce is provably below float32's largest, so the
+    store pass may skip clamping (:func:`_store_row`).
+
+    A channel of the equation is ``A + Σ_L g_L·D_L + h_L·S_L`` with 0 ≤ g_L, h_L ≤ 1 (up to
+    rounding: f ≤ 1, N·L ≤ 1, x^n ≤ 1), so its magnitude is at most ``|A| + Σ_L |D_L| + |S_L|``;
+    flat and Gouraud pixels are (convex combinations of) such values, computed ahead;
+    the background is itself. The other output is ``to_other`` times the main channels.
+    A 1 % margin covers the rounding."""
+    bound = float(np.abs(background).max(initial=0.0))
+    if amb.size:
+        per_channel = np.abs(amb) + np.abs(diff).sum(axis=1) + np.abs(spec).sum(axis=1)
+        bound = max(bound, float(per_channel.max()))
+    for colours in (face_colour, vertex_colour):
+        if colours.size:
+            bound = max(bound, float(np.abs(colours).max()))
+    bound *= 1.01
+    other = bound * float(np.abs(to_other).sum(axis=1).max())
+    return bool(np.isfinite(bound) and bound < FLOAT32_MAX and other < FLOAT32_MAX)
 
 
 @njit(cache=True, error_model="numpy")
@@ -396,7 +437,7 @@ def shade_points(points, normals, material, eye, perspective, view_dir, light_ki
 def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, face_material,
                  face_shading, face_back, face_colour, vertex_colour, eye, perspective, view_dir,
                  light_kind, light_pos, light_dir, light_att, att_const, shininess, blinn,
-                 has_spec, amb, diff, spec, background, row_order, n_spec, to_other,
+                 has_spec, amb, diff, spec, background, row_order, n_spec, to_other, clamp,
                  face_object, out_main, out_other, out_spec, out_object):
     """Shading pass over the G-buffer.
 
@@ -406,7 +447,8 @@ def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, 
     (H, W, 3) = ``to_other`` · main (linear sRGB from XYZ, or XYZ from RGB) and ``out_spec``
     (H, W, n_spec), all float32, so no per-frame colour conversion pass is needed, and
     ``out_object`` (H, W) int32, the object index of each pixel's face (−1: background).
-    All arrays C-contiguous. Returns the number of values clamped to the float32 range.
+    All arrays C-contiguous. Returns the number of values clamped to the float32 range
+    (``clamp`` False: the caller has shown that none can exceed it, :func:`frame_bound`).
 
     Flat faces copy ``face_colour[f]``; Gouraud faces interpolate ``vertex_colour[side, v]``
     (side 1 for faces seen from behind); Phong faces interpolate position and normal
@@ -493,6 +535,6 @@ def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, 
             _unit_normals(pt, k)
             _lighting(pt, pt_material, idx, k, eye, perspective, view_dir, light_kind, light_pos,
                       light_dir, light_att, att_const, gh, amb, diff, spec, acc)
-            count += _store_row(i, acc, n_spec, to_other, out_main, out_other, out_spec)
+            count += _store_row(i, acc, n_spec, to_other, clamp, out_main, out_other, out_spec)
         changed[item] = count
     return changed.sum()

@@ -593,3 +593,44 @@ def test_specular_power_of_huge_exponents_underflows_to_zero():
 
     assert _power(0.999, 1e6) == pytest.approx(math.pow(0.999, 1e6), rel=1e-9)
     assert _power(0.5, 1e6) == 0.0 and _power(0.5, 4096.0) == 0.0
+
+
+# ------------------------------------------------------------------------- store-pass clamp
+
+def test_frame_bound_decides_when_clamping_can_be_skipped():
+    """frame_bound: |A| + Σ|D| + |S| (and the background, flat and Gouraud colours, and
+    to_other times the lot) below float32's largest, with a 1 % margin."""
+    from engine.shading import frame_bound
+
+    z = np.zeros((0, 3), np.float32)
+    zv = np.zeros((2, 0, 3), np.float32)
+    amb = np.full((1, 3), 0.1)
+    diff = np.full((1, 2, 3), 0.5)
+    spec = np.full((1, 2, 3), 0.25)
+    bg = np.full(3, 0.02)
+    eye = np.eye(3)
+    assert frame_bound(amb, diff, spec, bg, z, zv, eye)
+    # Σ_L |D| = 1 per channel here: scale it to just inside and just outside the margin
+    assert frame_bound(amb * 0, diff * FLOAT32_MAX * 0.98, spec * 0, bg, z, zv, eye)
+    assert not frame_bound(amb * 0, diff * FLOAT32_MAX * 0.995, spec * 0, bg, z, zv, eye)
+    assert not frame_bound(amb, diff, spec, bg, z, zv, eye * FLOAT32_MAX)  # the other output
+    assert not frame_bound(amb, diff, spec, np.full(3, np.inf), z, zv, eye)
+    flat = np.full((4, 3), np.float32(FLOAT32_MAX))
+    assert not frame_bound(amb, diff, spec, bg, flat, zv, eye)
+
+
+@pytest.mark.parametrize("mode, spectrum", [("rgb", False), ("spectral", False),
+                                            ("spectral", True)])
+def test_unclamped_store_pass_matches_the_clamping_one(mode, spectrum, monkeypatch):
+    """Where frame_bound allows it the store pass skips clamping; forcing the clamping pass
+    must give bit-identical images and no note."""
+    import sys
+
+    scene = make([plane()], _head_on(1.0), {"m": {"kd": 0.5, "ks": 0.3, "shininess": 20.0}})
+    fast = render(scene, mode=mode, spectrum=spectrum)
+    monkeypatch.setattr(sys.modules["engine.render"], "frame_bound", lambda *a: False)
+    safe = render(scene, mode=mode, spectrum=spectrum)
+    assert np.array_equal(fast.xyz, safe.xyz) and np.array_equal(fast.rgb, safe.rgb)
+    if spectrum:
+        assert np.array_equal(fast.spectrum, safe.spectrum)
+    assert not fast.notes and not safe.notes
