@@ -8,7 +8,9 @@ median render time after a warm-up, and the difference from the base. The engine
 what a scene does not need at run time, per material and per light: no specular work for a
 material whose ks is 0 everywhere, no distance attenuation for a light whose c2 = c3 = 0 (the
 constant factor is folded into its tables), no N-wide buffer unless a spectral output is
-asked for, no per-vertex or per-face pass for shading models the scene does not use.
+asked for, no per-vertex or per-face pass for shading models the scene does not use, and no
+rasterization of the back faces of a closed object the camera sees from outside (the row
+"hidden back faces drawn too" turns that off; the image is the same).
 
 With ``--jit`` it also compiles every kernel from a cold cache (in a temporary
 NUMBA_CACHE_DIR, in a subprocess, so the project's cache is untouched) and reports the number
@@ -59,6 +61,12 @@ def variants(base: dict) -> list[tuple[str, dict, dict]]:
     changed("no ambient", lambda d: d["ambient"].update(intensity=0.0))
     changed("Gouraud shading", lambda d: [o.update(shading="gouraud") for o in d["object"]])
     changed("flat shading", lambda d: [o.update(shading="flat") for o in d["object"]])
+    changed("hidden back faces drawn too (the closed sphere not culled)", lambda d: None,
+            draw_hidden=True)
+    changed("hidden back faces drawn too, sphere of 327680 triangles",
+            lambda d: d["object"][0]["params"].update(subdivisions=7), draw_hidden=True)
+    changed("sphere of 327680 triangles (culled, for the row above)",
+            lambda d: d["object"][0]["params"].update(subdivisions=7))
     changed("spectral buffer kept (N = 31)", lambda d: None, spectrum=True)
     changed("spectral buffer kept (N = 301)", lambda d: None, spectrum=True, samples=301)
     changed("RGB mode", lambda d: None, mode="rgb")
@@ -66,13 +74,20 @@ def variants(base: dict) -> list[tuple[str, dict, dict]]:
     return out
 
 
-def median_ms(scene, repeats: int, **kw) -> float:
-    render(scene, **kw)
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
+def median_ms(scene, repeats: int, draw_hidden: bool = False, **kw) -> float:
+    module = sys.modules["engine.render"]
+    keep = module.hidden_back_faces
+    if draw_hidden:  # benchmark-only switch: rasterize every face
+        module.hidden_back_faces = lambda *args: None
+    try:
         render(scene, **kw)
-        times.append(time.perf_counter() - t)
+        times = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            render(scene, **kw)
+            times.append(time.perf_counter() - t)
+    finally:
+        module.hidden_back_faces = keep
     return statistics.median(times) * 1e3
 
 

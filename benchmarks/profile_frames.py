@@ -1,0 +1,89 @@
+"""Render the benchmark scene in a loop, with numba's kernels visible to ``perf``.
+
+    python benchmarks/profile_frames.py [--subdivisions 5] [--mode rgb] [--seconds 8]
+
+numba's JIT code has no symbols, so ``perf report`` shows bare addresses. This script compiles
+the kernels afresh (a temporary NUMBA_CACHE_DIR: cached code carries no LLVM module to read
+names from), writes ``/tmp/perf-<pid>.map`` (address, size, name of every compiled function
+of ``engine.raster`` and ``engine.shading``, the file ``perf`` looks for), prints its process
+id and renders frames for ``--seconds``. In another shell::
+
+    perf record -F 2000 -p <pid> -- sleep 6
+    perf report --no-children --sort sym
+
+The names are numba's mangled ones: ``engine7shading10_store_row`` is
+``engine.shading._store_row``; ``__numba_parfor_gufunc_…`` are the bodies of ``prange``
+loops (the per-row pass of shade_pixels, the per-tile pass of the rasterizer).
+"""
+
+from __future__ import annotations
+
+import argparse
+import atexit
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+
+def write_perf_map(modules) -> int:
+    """Write /tmp/perf-<pid>.map for the compiled functions of ``modules``; return how many."""
+    entries = set()
+    for mod in modules:
+        for obj in vars(mod).values():
+            for cres in getattr(obj, "overloads", {}).values():
+                module = getattr(cres.library, "_final_module", None)
+                if module is None:
+                    continue
+                for fn in module.functions:
+                    if not fn.is_declaration:
+                        address = cres.library.get_pointer_to_function(fn.name)
+                        if address:
+                            entries.add((address, fn.name))
+    ordered = sorted(entries)
+    with open(f"/tmp/perf-{os.getpid()}.map", "w") as fh:
+        for k, (address, name) in enumerate(ordered):
+            size = ordered[k + 1][0] - address if k + 1 < len(ordered) else 0x10000
+            fh.write(f"{address:x} {min(size, 0x100000):x} {name[:100]}\n")
+    return len(ordered)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--subdivisions", type=int, default=5)
+    ap.add_argument("--mode", default="rgb", choices=("rgb", "spectral", "exact"))
+    ap.add_argument("--spectrum", action="store_true", help="keep the spectral buffer")
+    ap.add_argument("--seconds", type=float, default=8.0)
+    args = ap.parse_args()
+    if "NUMBA_CACHE_DIR" not in os.environ:  # must be set before numba is imported
+        cache = tempfile.mkdtemp(prefix="spectrashade-profile-")
+        atexit.register(shutil.rmtree, cache, ignore_errors=True)
+        os.environ["NUMBA_CACHE_DIR"] = cache
+    from render_speed import benchmark_scene
+
+    import engine.raster
+    import engine.shading
+    from engine import render, scene_from_dict
+
+    scene = scene_from_dict(benchmark_scene(args.subdivisions, 1920, 1080))
+    kw = {"mode": args.mode, "spectrum": args.spectrum}
+    print("compiling the kernels (a fresh cache, so that perf can be given their names)…", flush=True)
+    render(scene, **kw)
+    n = write_perf_map([engine.raster, engine.shading])
+    print(f"pid {os.getpid()}: {n} functions in /tmp/perf-{os.getpid()}.map; rendering for "
+          f"{args.seconds:g} s", flush=True)
+    frames, start = 0, time.perf_counter()
+    while time.perf_counter() - start < args.seconds:
+        render(scene, **kw)
+        frames += 1
+    print(f"{frames} frames, {(time.perf_counter() - start) / frames * 1e3:.1f} ms each")
+
+
+if __name__ == "__main__":
+    main()
