@@ -485,6 +485,42 @@ def measure(subdivisions=(5, 7), width: int = 1920, height: int = 1080, repeats:
         ctx.release()
 
 
+def paired_ratios(ours, subdivisions=(5, 7), width: int = 1920, height: int = 1080,
+                  repeats: int = 5) -> dict[tuple[str, int], list[float]]:
+    """``{(case, subdivisions): [our time / peer time, ...]}``, each ratio from one of our
+    frames and one peer frame (with read-back) run back to back, so that both see the same
+    load on a shared machine. ``ours(case, subdivisions)`` returns a callable that renders one
+    of our frames."""
+    ctx = _create_context()
+    out: dict[tuple[str, int], list[float]] = {}
+    try:
+        for sub in subdivisions:
+            for case in CASES:
+                ours_frame = ours(case, int(sub))
+                r = PeerRenderer(ctx, case, scene_data(case, int(sub), width, height), width, height)
+                try:
+                    for _ in range(WARMUP_FRAMES):
+                        r.frame()
+                        r.read()
+                    ours_frame()
+                    ratios = []
+                    for _ in range(repeats):
+                        t0 = time.perf_counter()
+                        ours_frame()
+                        t1 = time.perf_counter()
+                        r.frame()
+                        image = r.read()
+                        t2 = time.perf_counter()
+                        del image
+                        ratios.append((t1 - t0) / (t2 - t1))
+                finally:
+                    r.release()
+                out[(case, int(sub))] = ratios
+    finally:
+        ctx.release()
+    return out
+
+
 def peer_times(subdivisions=(5, 7), width: int = 1920, height: int = 1080, repeats: int = 5,
                readback: bool = True) -> dict[tuple[str, int], float]:
     """``{(case, subdivisions): ms per frame}`` for case in ("rgb", "spectral").

@@ -65,6 +65,23 @@ def time_render(scene, repeats: int, **kwargs) -> tuple[float, dict]:
     return median, {k: statistics.median(s[k] for s in stages) for k in keys}
 
 
+def interleaved_ratio(scene, repeats: int, a: dict, b: dict) -> tuple[float, float, float]:
+    """Median, min and max over ``repeats`` pairs of time(b) / time(a), the two renders of
+    each pair run back to back: on a shared machine this is steadier than a ratio of
+    medians taken minutes apart."""
+    render(scene, **a)
+    render(scene, **b)
+    ratios = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        render(scene, **a)
+        t1 = time.perf_counter()
+        render(scene, **b)
+        t2 = time.perf_counter()
+        ratios.append((t2 - t1) / (t1 - t0))
+    return statistics.median(ratios), min(ratios), max(ratios)
+
+
 def cli_wall(repeats: int) -> tuple[float, float]:
     scene = ROOT / "data" / "scenes" / "spheres.toml"
     with tempfile.TemporaryDirectory() as tmp:
@@ -91,14 +108,21 @@ def peer_comparison(ours: dict, subdivisions: tuple[int, ...], args) -> None:
     report = peer_llvmpipe.measure(subdivisions, args.width, args.height, args.repeats)
     print(f"\npeer: {report.renderer}, {report.threads} threads; ms per frame with read-back "
           "(our output is an in-memory array too)\n")
-    print("| triangles | case | ours ms | llvmpipe ms | ours / peer |")
-    print("|---:|---|---:|---:|---:|")
+    print("| triangles | case | ours ms | llvmpipe ms | ours / peer | ours / peer, back-to-back pairs: median (range) |")
+    print("|---:|---|---:|---:|---:|---:|")
+    scenes = {sub: scene_from_dict(benchmark_scene(sub, args.width, args.height)) for sub in subdivisions}
+    settings = {"rgb": {"mode": "rgb"}, "spectral": {"mode": "spectral", "samples": 31}}
+    pairs = peer_llvmpipe.paired_ratios(
+        lambda case, sub: (lambda: render(scenes[sub], **settings[case])),
+        subdivisions, args.width, args.height, 2 * args.repeats)
     for sub in subdivisions:
         tris = report.triangles.get(sub, 20 * 4**sub + 2)
         for label, case in (("rgb", "rgb"), ("spectral N=31, XYZ", "spectral")):
             peer = report.with_readback[(case, sub)]
+            r = pairs[(case, sub)]
             print(f"| {tris} | {label} | {ours[(label, sub)]:.0f} | {peer:.0f} | "
-                  f"{ours[(label, sub)] / peer:.2f} |")
+                  f"{ours[(label, sub)] / peer:.2f} | {statistics.median(r):.2f} "
+                  f"({min(r):.2f}–{max(r):.2f}) |")
 
 
 def main() -> None:
@@ -130,8 +154,11 @@ def main() -> None:
             print(f"| {tris} | {label} | {total * 1e3:.0f} | {st['raster'] * 1e3:.0f} | "
                   f"{st['shade'] * 1e3:.0f} | {st['colour'] * 1e3:.0f} |", flush=True)
     for sub in subdivisions:
-        print(f"\nexact / rgb ({sub} subdivisions): "
-              f"{ours[('exact (1 nm)', sub)] / ours[('rgb', sub)]:.2f}")
+        scene = scene_from_dict(benchmark_scene(sub, args.width, args.height))
+        med, lo, hi = interleaved_ratio(scene, 2 * args.repeats, {"mode": "rgb"}, {"mode": "exact"})
+        print(f"\nexact / rgb ({sub} subdivisions): {ours[('exact (1 nm)', sub)] / ours[('rgb', sub)]:.2f} "
+              f"from the table; {med:.2f} (range {lo:.2f}–{hi:.2f}) over {2 * args.repeats} "
+              "back-to-back pairs")
     if not args.no_peer:
         peer_comparison(ours, subdivisions, args)
     median, best = cli_wall(args.repeats)
