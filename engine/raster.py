@@ -312,10 +312,7 @@ def _rasterize_tiles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface, perspectiv
             ty0 = (k // tiles_x) * tile
             tx1 = min(tx0 + tile, width) - 1
             ty1 = min(ty0 + tile, height) - 1
-            tz[:] = -np.inf
-            tf[:] = np.iinfo(np.int32).max
-            tb1[:] = 0.0
-            tb2[:] = 0.0
+            tz[:] = -np.inf  # the only scratch to clear: the others are read where tz was set
             for it in range(offsets[k], offsets[k + 1]):
                 t = items[it]
                 _, x0, y0, x1, y1, x2, y2, z0, z1, z2 = _triangle(t, vxy, vkey, faces, kind,
@@ -410,6 +407,7 @@ def _draw_triangle(f, x0, y0, x1, y1, x2, y2, z0, z1, z2, p01, p11, p21, p02, p1
             z_old = tz[q]
             f_old = tf[q]
             # nearer, or as near and a lower face index: the result does not depend on the order
+            # (f_old is stale where z_old is still −inf, but then z > z_old decides)
             take = inside & (s > 0.0) & ((z > z_old) | ((z == z_old) & (f < f_old)))
             tz[q] = z if take else z_old
             tf[q] = f if take else f_old

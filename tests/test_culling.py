@@ -152,3 +152,24 @@ def test_info_reports_the_skipped_back_faces(monkeypatch):
     assert hidden_faces(scene) == n > 0
     assert f"{n} hidden back faces" in scene_info(scene)
     assert hidden_faces(_sphere_scene((0.0, 0.0, 0.2))) == 0
+
+
+def test_rasterize_into_reused_buffers_clears_what_is_no_longer_covered():
+    """``out=`` reuses a G-buffer: pixels covered before and not now get face −1; covered
+    pixels get the barycentrics of fresh arrays, and the rest stay finite."""
+    kw = {"near": 0.1, "perspective": True, "scale_x": 1.0, "scale_y": 1.0, "width": 40,
+          "height": 24}
+    big = np.array([[-3.0, -3.0, 2.0], [3.0, -3.0, 2.0], [0.0, 3.0, 2.0]])
+    small = np.array([[-0.2, -0.2, 2.0], [0.2, -0.2, 2.0], [0.0, 0.2, 2.0]])
+    faces = np.array([[0, 1, 2]])
+    out = (np.empty((24, 40), np.int32), np.empty((24, 40, 2)))
+    first = rasterize(big, faces, out=out, **kw)
+    assert (first[0] == 0).mean() > 0.5
+    fid, bary, _ = rasterize(small, faces, out=out, **kw)
+    fresh_fid, fresh_bary, _ = rasterize(small, faces, **kw)
+    assert fid is out[0] and np.array_equal(fid, fresh_fid)
+    covered = fid >= 0
+    assert np.array_equal(bary[covered], fresh_bary[covered]) and np.isfinite(bary).all()
+    assert np.all(fresh_bary[~covered] == 0.0)
+    with pytest.raises(ValueError, match="out: expected"):
+        rasterize(small, faces, out=(out[0][:, :20], out[1]), **kw)
