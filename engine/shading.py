@@ -476,9 +476,6 @@ def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, 
         gh = np.empty((max(light_kind.shape[0], 1), 3, width))
         acc = np.empty((width, nch))
         acc_f = acc.reshape(acc.size)
-        PX, PY, PZ, NX, NY, NZ = pt[_PX], pt[_PY], pt[_PZ], pt[_NX], pt[_NY], pt[_NZ]
-        FX, FY, FZ, SG = pt[_FNX], pt[_FNY], pt[_FNZ], pt[_SIGN]
-        HS, BL, SH = pt[_HAS_SPEC], pt[_BLINN], pt[_SHININESS]
         count = 0
         for rr in range(item * height // n_items, (item + 1) * height // n_items):
             i = row_order[rr]
@@ -515,21 +512,21 @@ def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, 
                                     b0, b1, b2, nch)
                 else:
                     p0, p1, p2 = 3 * v0, 3 * v1, 3 * v2
-                    PX[k] = b0 * pos_f[p0] + b1 * pos_f[p1] + b2 * pos_f[p2]
-                    PY[k] = b0 * pos_f[p0 + 1] + b1 * pos_f[p1 + 1] + b2 * pos_f[p2 + 1]
-                    PZ[k] = b0 * pos_f[p0 + 2] + b1 * pos_f[p1 + 2] + b2 * pos_f[p2 + 2]
-                    NX[k] = b0 * vn_f[p0] + b1 * vn_f[p1] + b2 * vn_f[p2]
-                    NY[k] = b0 * vn_f[p0 + 1] + b1 * vn_f[p1 + 1] + b2 * vn_f[p2 + 1]
-                    NZ[k] = b0 * vn_f[p0 + 2] + b1 * vn_f[p1 + 2] + b2 * vn_f[p2 + 2]
-                    FX[k] = fn_f[3 * uf]
-                    FY[k] = fn_f[3 * uf + 1]
-                    FZ[k] = fn_f[3 * uf + 2]
-                    SG[k] = -1.0 if face_back[uf] else 1.0
+                    pt[_PX, k] = b0 * pos_f[p0] + b1 * pos_f[p1] + b2 * pos_f[p2]
+                    pt[_PY, k] = b0 * pos_f[p0 + 1] + b1 * pos_f[p1 + 1] + b2 * pos_f[p2 + 1]
+                    pt[_PZ, k] = b0 * pos_f[p0 + 2] + b1 * pos_f[p1 + 2] + b2 * pos_f[p2 + 2]
+                    pt[_NX, k] = b0 * vn_f[p0] + b1 * vn_f[p1] + b2 * vn_f[p2]
+                    pt[_NY, k] = b0 * vn_f[p0 + 1] + b1 * vn_f[p1 + 1] + b2 * vn_f[p2 + 1]
+                    pt[_NZ, k] = b0 * vn_f[p0 + 2] + b1 * vn_f[p1 + 2] + b2 * vn_f[p2 + 2]
+                    pt[_FNX, k] = fn_f[3 * uf]
+                    pt[_FNY, k] = fn_f[3 * uf + 1]
+                    pt[_FNZ, k] = fn_f[3 * uf + 2]
+                    pt[_SIGN, k] = -1.0 if face_back[uf] else 1.0
                     m = face_material[uf]
                     pt_material[k] = m
-                    HS[k] = 1.0 if has_spec[m] else 0.0
-                    BL[k] = 1.0 if blinn[m] else 0.0
-                    SH[k] = shininess[m]
+                    pt[_HAS_SPEC, k] = 1.0 if has_spec[m] else 0.0
+                    pt[_BLINN, k] = 1.0 if blinn[m] else 0.0
+                    pt[_SHININESS, k] = shininess[m]
                     idx[k] = j
                     k += 1
             _unit_normals(pt, k)
