@@ -77,6 +77,10 @@ def back_facing(positions, faces, face_normals, eye, perspective, view_dir):
 #   the arithmetic. SIMD loops index whole 2-D scratch arrays instead: LLVM must prove at run
 #   time that a loop's output arrays do not overlap its inputs, and gives up (stays scalar)
 #   for more than a few pairs of separate arrays.
+# * Loops over channels from a data-dependent offset (a material's table row, a pixel's
+#   accumulator) use unsigned indices: numba's wraparound of negative indices hides their
+#   access pattern from the vectorizer. Indices proportional to the loop counter with a
+#   constant stride (3·j) stay signed: an unsigned product may wrap, so LLVM cannot bound it.
 # * Three channels (RGB, XYZ) have their own loops: a loop over 3 channels per point costs
 #   more in loop set-up than in arithmetic.
 
@@ -495,19 +499,18 @@ def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, 
                     else:
                         _copy_channels(acc_f, a, background, 0, nch)
                     continue
-                uf = f
-                obj_row[j] = face_object[uf]
+                obj_row[j] = face_object[f]
                 b1 = bary_row[2 * j]
                 b2 = bary_row[2 * j + 1]
                 b0 = 1.0 - b1 - b2
-                v0 = faces_f[3 * uf]
-                v1 = faces_f[3 * uf + 1]
-                v2 = faces_f[3 * uf + 2]
-                mode = face_shading[uf]
+                v0 = faces_f[3 * f]
+                v1 = faces_f[3 * f + 1]
+                v2 = faces_f[3 * f + 2]
+                mode = face_shading[f]
                 if mode == FLAT:
-                    _copy_channels(acc_f, a, fc_f, uf * nch, nch)
+                    _copy_channels(acc_f, a, fc_f, f * nch, nch)
                 elif mode == GOURAUD:
-                    o = side_stride if face_back[uf] else 0
+                    o = side_stride if face_back[f] else 0
                     _blend_channels(acc_f, a, vc_f, o + v0 * nch, o + v1 * nch, o + v2 * nch,
                                     b0, b1, b2, nch)
                 else:
@@ -518,15 +521,13 @@ def shade_pixels(face_id, bary, positions, vertex_normals, faces, face_normals, 
                     pt[_NX, k] = b0 * vn_f[p0] + b1 * vn_f[p1] + b2 * vn_f[p2]
                     pt[_NY, k] = b0 * vn_f[p0 + 1] + b1 * vn_f[p1 + 1] + b2 * vn_f[p2 + 1]
                     pt[_NZ, k] = b0 * vn_f[p0 + 2] + b1 * vn_f[p1 + 2] + b2 * vn_f[p2 + 2]
-                    pt[_FNX, k] = fn_f[3 * uf]
-                    pt[_FNY, k] = fn_f[3 * uf + 1]
-                    pt[_FNZ, k] = fn_f[3 * uf + 2]
-                    pt[_SIGN, k] = -1.0 if face_back[uf] else 1.0
-                    m = face_material[uf]
+                    pt[_FNX, k] = fn_f[3 * f]
+                    pt[_FNY, k] = fn_f[3 * f + 1]
+                    pt[_FNZ, k] = fn_f[3 * f + 2]
+                    pt[_SIGN, k] = -1.0 if face_back[f] else 1.0
+                    m = face_material[f]
                     pt_material[k] = m
-                    pt[_HAS_SPEC, k] = 1.0 if has_spec[m] else 0.0
-                    pt[_BLINN, k] = 1.0 if blinn[m] else 0.0
-                    pt[_SHININESS, k] = shininess[m]
+                    _set_material(pt, k, m, shininess, blinn, has_spec)
                     idx[k] = j
                     k += 1
             _unit_normals(pt, k)
