@@ -74,21 +74,31 @@ def variants(base: dict) -> list[tuple[str, dict, dict]]:
     return out
 
 
-def median_ms(scene, repeats: int, draw_hidden: bool = False, **kw) -> float:
+def _timed_render(scene, draw_hidden: bool = False, **kw) -> float:
     module = sys.modules["engine.render"]
     keep = module.hidden_back_faces
     if draw_hidden:  # benchmark-only switch: rasterize every face
         module.hidden_back_faces = lambda *args: None
     try:
+        t = time.perf_counter()
         render(scene, **kw)
-        times = []
-        for _ in range(repeats):
-            t = time.perf_counter()
-            render(scene, **kw)
-            times.append(time.perf_counter() - t)
+        return time.perf_counter() - t
     finally:
         module.hidden_back_faces = keep
-    return statistics.median(times) * 1e3
+
+
+def paired_ms(base_scene, scene, repeats: int, **kw) -> tuple[float, float]:
+    """(median ms of the variant, median of variant time / base time over back-to-back
+    pairs): on a shared machine the load changes within minutes, and a pair sees one load."""
+    _timed_render(base_scene)
+    _timed_render(scene, **kw)
+    times, ratios = [], []
+    for _ in range(repeats):
+        b = _timed_render(base_scene)
+        v = _timed_render(scene, **kw)
+        times.append(v)
+        ratios.append(v / b)
+    return statistics.median(times) * 1e3, statistics.median(ratios)
 
 
 _JIT_SCRIPT = r"""
@@ -133,14 +143,14 @@ def main() -> None:
     args = ap.parse_args()
     base = benchmark_scene(5, args.width, args.height)
     print(f"{args.width}×{args.height}, icosphere (20480 triangles) on a plane; spectral N = 31 "
-          f"to XYZ unless stated; median of {args.repeats} after a warm-up\n")
+          f"to XYZ unless stated; median of {args.repeats} after a warm-up; 'vs base' is the "
+          "median over back-to-back pairs (base render, then the variant)\n")
     print("| variant | ms | vs base |")
     print("|---|---:|---:|")
-    base_ms = None
+    base_scene = scene_from_dict(base)
     for label, data, kw in variants(base):
-        ms = median_ms(scene_from_dict(data), args.repeats, **kw)
-        base_ms = base_ms or ms
-        print(f"| {label} | {ms:.0f} | {ms / base_ms:.2f}× |", flush=True)
+        ms, ratio = paired_ms(base_scene, scene_from_dict(data), args.repeats, **kw)
+        print(f"| {label} | {ms:.0f} | {ratio:.2f}× |", flush=True)
     if args.jit:
         r = cold_jit()
         total = sum(r["kernels"].values())

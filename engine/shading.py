@@ -115,10 +115,12 @@ def _view_vectors(pt, k_end, eye, perspective, view_dir):
 
 
 @njit(cache=True, error_model="numpy")
-def _light_factors(pt, k_end, li, light_kind, light_pos, light_dir, light_att, att_const, gh):
+def _light_factors(pt, k_end, li, light_kind, light_pos, light_dir, light_att, att_const,
+                   with_spec, gh):
     """Geometric factors of light ``li`` at points [0, k_end): ``gh[0, k]`` = g_L and
     ``gh[1, k]`` = h_L of the module docstring (0 where the light does not reach the point);
-    ``gh[2]`` is scratch."""
+    ``gh[2]`` is scratch. ``with_spec`` False (no point has a specular term): h_L = 0 and no
+    specular work is done (the condition is loop-invariant, so LLVM makes two loops)."""
     point = light_kind[li] == POINT
     attenuate = point and not att_const[li]
     c1, c2, c3 = light_att[li, 0], light_att[li, 1], light_att[li, 2]
@@ -149,11 +151,15 @@ def _light_factors(pt, k_end, li, light_kind, light_pos, light_dir, light_att, a
         nx = pt[_NX, k]
         ny = pt[_NY, k]
         nz = pt[_NZ, k]
+        ndotl = nx * lx + ny * ly + nz * lz
+        lit = reach and ndotl > 0.0
+        gh[0, k] = f * ndotl if lit else 0.0
+        if not with_spec:
+            gh[1, k] = 0.0
+            continue
         vx = pt[_VX, k]
         vy = pt[_VY, k]
         vz = pt[_VZ, k]
-        ndotl = nx * lx + ny * ly + nz * lz
-        lit = reach and ndotl > 0.0
         # Blinn: x = N·H with H = (L + V)/|L + V|; Phong: x = V·R with R = 2N(N·L) − L
         hx = lx + vx
         hy = ly + vy
@@ -164,9 +170,10 @@ def _light_factors(pt, k_end, li, light_kind, light_pos, light_dir, light_att, a
               + vz * (2.0 * ndotl * nz - lz))
         x = xb if pt[_BLINN, k] != 0.0 else xp
         spec_on = lit and pt[_HAS_SPEC, k] != 0.0
-        gh[0, k] = f * ndotl if lit else 0.0
         gh[1, k] = f if spec_on else 0.0
         gh[2, k] = min(max(x, 0.0), 1.0)
+    if not with_spec:
+        return
     # x^n (see _power); 1 at x = 1 and for n = 0 (0^0 = 1). A scalar pass over the points that
     # need it: exp and log have no SIMD form here (no SVML).
     for k in range(k_end):
@@ -368,10 +375,19 @@ def _unit_normals(pt, k_end):
 def _lighting(pt, pt_material, idx, k_end, eye, perspective, view_dir, light_kind, light_pos,
               light_dir, light_att, att_const, gh, amb, diff, spec, acc):
     """The equation at the ``k_end`` points of ``pt`` (P, unit N and material fields filled),
-    into rows ``idx`` of ``acc``; ``gh`` (L, 3, ≥k_end) is scratch."""
-    _view_vectors(pt, k_end, eye, perspective, view_dir)
+    into rows ``idx`` of ``acc``; ``gh`` (L, 3, ≥k_end) is scratch. The view vectors and the
+    specular terms are computed only if some point has a specular term (the view vector
+    enters nothing else)."""
+    with_spec = False
+    for k in range(k_end):
+        if pt[_HAS_SPEC, k] != 0.0:
+            with_spec = True
+            break
+    if with_spec:
+        _view_vectors(pt, k_end, eye, perspective, view_dir)
     for li in range(light_kind.shape[0]):
-        _light_factors(pt, k_end, li, light_kind, light_pos, light_dir, light_att, att_const, gh[li])
+        _light_factors(pt, k_end, li, light_kind, light_pos, light_dir, light_att, att_const,
+                       with_spec, gh[li])
     _combine(pt_material, idx, k_end, gh, amb, diff, spec, acc)
 
 
