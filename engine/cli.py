@@ -143,7 +143,7 @@ def _render(args: argparse.Namespace) -> int:
     check_output(args.output, layout=layout, mode=mode)
     suffix = Path(args.output).suffix.lower()
     if not args.quiet and not kernels_cached():
-        print("compiling the numba kernels (first run only; about 40 s on 2 cores) ...",
+        print("compiling the numba kernels (first run only; 40–50 s on 2 cores) ...",
               file=sys.stderr, flush=True)
     result = render(scene, spectrum=(suffix == ".exr" and layout == "spectral"),
                     mode=args.mode, samples=args.samples, target_de=args.target_de,

@@ -114,7 +114,7 @@ def scene_info(scene: Scene) -> str:
     lines.append(f"  outputs   PNG / RGB or XYZ EXR: {per_pixel} per pixel, N = {sampling.n} only in "
                  f"the per-frame tables; spectral EXR: {sampling.n} + 3 channels per pixel")
     lines.append(f"  kernels   {len(KERNELS)} numba kernels, one compiled specialisation each, "
-                 "cached next to the package (a cold cache compiles them in about 40 s)")
+                 "cached next to the package (a cold cache compiles them in 40–50 s)")
     channels = 3
     vertices = sum(o.mesh.vertices.shape[0] for o in scene.objects)
     mem = estimate_bytes(s.width, s.height, channels, faces, vertices)

@@ -223,7 +223,7 @@ and cold compile time)."""
 
 def kernels_cached() -> bool:
     """Whether numba's on-disk cache holds every kernel (False: the next render compiles them,
-    about 40 s on 2 cores). Reads numba's cache index paths; True if that cannot be told."""
+    40–50 s on 2 cores). Reads numba's cache index paths; True if that cannot be told."""
     from . import raster, shading
 
     modules = {"raster": raster, "shading": shading}
