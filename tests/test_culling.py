@@ -173,3 +173,30 @@ def test_rasterize_into_reused_buffers_clears_what_is_no_longer_covered():
     assert np.all(fresh_bary[~covered] == 0.0)
     with pytest.raises(ValueError, match="out: expected"):
         rasterize(small, faces, out=(out[0][:, :20], out[1]), **kw)
+
+
+@pytest.mark.parametrize("shading", ["phong", "flat"])
+def test_culling_does_not_change_an_orthographic_image(shading, monkeypatch):
+    """Orthographic camera: a closed box and torus (and an open plane behind them) render the
+    same with the hidden back faces skipped."""
+    scene = scene_from_dict({
+        "render": {"width": 96, "height": 64, "background": 0.05},
+        "camera": {"projection": "orthographic", "eye": [2.0, 3.0, 5.0], "target": [0.0, 0.0, 0.0],
+                   "height": 5.0},
+        "ambient": {"spectrum": "D65", "intensity": 0.1},
+        "light": [{"type": "point", "position": [3.0, 4.0, 2.0], "spectrum": "A",
+                   "intensity": 1.0, "attenuation": [1.0, 0.0, 0.05]}],
+        "material": {"m": {"kd": 0.6, "ks": 0.4, "shininess": 30.0}},
+        "object": [
+            {"mesh": "box", "material": "m", "shading": shading, "translate": [-1.0, 0.0, 0.0],
+             "rotate": [20.0, 30.0, 0.0]},
+            {"mesh": "torus", "material": "m", "shading": shading, "translate": [1.2, 0.0, 0.0]},
+            {"mesh": "plane", "params": {"size": 8.0}, "material": "m", "translate": [0.0, -1.5, 0.0]},
+        ],
+    })
+    from engine.info import hidden_faces
+
+    assert hidden_faces(scene) > 0  # both solids lose their back faces
+    culled, full = _two_renders(scene, monkeypatch, mode="rgb")
+    assert np.array_equal(culled.rgb, full.rgb) and np.array_equal(culled.object_id, full.object_id)
+    assert (culled.object_id == 0).any() and (culled.object_id == 1).any()
