@@ -21,8 +21,8 @@ Edge conventions (all finite, no NaN; each is a case in tests/test_extreme.py): 
 for x ≥ 0, 0^0 included, so shininess 0 gives spec = 1 wherever N·L > 0 — also where V·R ≤ 0
 or H is undefined — and spec = 0 wherever N·L ≤ 0; ``x^n`` (repeated squaring for whole n up
 to 4096, else ``exp(n·ln x)``) is exactly 1 at x = 1 for any n and underflows to 0 for huge
-n (1e6), never NaN; a Blinn half-vector of zero
-length (light exactly opposite the viewer) gives spec = 0 for n > 0; a point light at
+n (1e6), never NaN; a Blinn half-vector of zero length (light exactly opposite the viewer)
+gives spec = 0 for n > 0; a point light at
 distance 0 from the point contributes nothing (its direction is undefined; in the limit
 along the surface N·L → 0); an attenuation denominator of 0, or below 1 (c1 = 0 with the
 light very near), gives f = 1 (the clamp), never ∞. Two-sided lighting: a face seen from
