@@ -44,9 +44,9 @@ def hidden_faces(scene: Scene) -> int:
     s = effective_settings(scene)
     cam = camera_frame(scene.camera, s.width, s.height)
     positions = np.concatenate([o.mesh.vertices for o in scene.objects])
-    faces = np.concatenate([o.mesh.faces + base for o, base in
-                            zip(scene.objects, np.cumsum([0] + [o.mesh.vertices.shape[0]
-                                                              for o in scene.objects]))])
+    starts = np.cumsum([0] + [o.mesh.vertices.shape[0] for o in scene.objects])[:-1]
+    faces = np.concatenate([o.mesh.faces + base
+                            for o, base in zip(scene.objects, starts, strict=True)])
     normals = np.concatenate([o.mesh.face_normals for o in scene.objects])
     back = back_facing(positions, faces, normals, np.ascontiguousarray(cam.eye), cam.perspective,
                        np.ascontiguousarray(cam.view_direction()))
