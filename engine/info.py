@@ -6,10 +6,8 @@ import numpy as np
 
 from spectra import SpectrumError, normalise_light
 
-from .camera import camera_frame
-from .render import KERNELS, effective_settings, estimate_bytes, hidden_back_faces, render_sampling
+from .render import KERNELS, effective_settings, estimate_bytes, hidden_face_count, render_sampling
 from .scene import Scene
-from .shading import back_facing
 from .tables import constant_attenuation
 
 def scene_features(scene: Scene) -> dict[str, object]:
@@ -34,24 +32,6 @@ def scene_features(scene: Scene) -> dict[str, object]:
         "lights": lights,
         "shading": {scene.render.shading or o.shading for o in scene.objects},
     }
-
-
-def hidden_faces(scene: Scene) -> int:
-    """How many back faces of closed objects a render of ``scene`` skips, as it is framed
-    (:func:`engine.render.hidden_back_faces`)."""
-    if not scene.objects:
-        return 0
-    s = effective_settings(scene)
-    cam = camera_frame(scene.camera, s.width, s.height)
-    positions = np.concatenate([o.mesh.vertices for o in scene.objects])
-    starts = np.cumsum([0] + [o.mesh.vertices.shape[0] for o in scene.objects])[:-1]
-    faces = np.concatenate([o.mesh.faces + base
-                            for o, base in zip(scene.objects, starts, strict=True)])
-    normals = np.concatenate([o.mesh.face_normals for o in scene.objects])
-    back = back_facing(positions, faces, normals, np.ascontiguousarray(cam.eye), cam.perspective,
-                       np.ascontiguousarray(cam.view_direction()))
-    hidden = hidden_back_faces(scene, cam.to_camera(positions), back, cam.near)
-    return 0 if hidden is None else int(hidden.sum())
 
 
 def scene_info(scene: Scene) -> str:
@@ -106,7 +86,7 @@ def scene_info(scene: Scene) -> str:
         skipped.append("ambient")
     missing = {"flat": "per-face pass", "gouraud": "per-vertex pass"}
     skipped += [f"{v} ({k} unused)" for k, v in missing.items() if k not in f["shading"]]
-    hidden = hidden_faces(scene)
+    hidden = hidden_face_count(scene)
     if hidden:
         skipped.append(f"{hidden} hidden back faces (closed objects seen from outside)")
     lines.append("  skips     " + (", ".join(skipped) or "nothing"))

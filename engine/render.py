@@ -312,11 +312,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     t = time.perf_counter()
     material_index = {name: i for i, name in enumerate(tables.material_names)}
     geo = _scene_geometry(scene, settings, material_index)
-    cam = camera_frame(scene.camera, settings.width, settings.height)
-    cam_coords = cam.to_camera(geo.positions) if geo.positions.size else np.zeros((0, 3))
-    eye = np.ascontiguousarray(cam.eye)
-    view_dir = np.ascontiguousarray(cam.view_direction())
-    face_back = back_facing(geo.positions, geo.faces, geo.face_normals, eye, cam.perspective, view_dir)
+    cam, cam_coords, eye, view_dir, face_back = _vertex_stage(scene, settings, geo)
     timings["vertex"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -401,6 +397,27 @@ def _gbuffer(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
         buf = (np.empty((height, width), dtype=np.int32), np.zeros((height, width, 2)))
         _GBUFFERS.arrays = buf
     return buf
+
+
+def _vertex_stage(scene: Scene, settings: RenderSettings, geo: _Geometry):
+    """The camera frame, camera-space vertices (V, 3), eye and view direction (3,) and which
+    faces are seen from behind (F,)."""
+    cam = camera_frame(scene.camera, settings.width, settings.height)
+    cam_coords = cam.to_camera(geo.positions) if geo.positions.size else np.zeros((0, 3))
+    eye = np.ascontiguousarray(cam.eye)
+    view_dir = np.ascontiguousarray(cam.view_direction())
+    face_back = back_facing(geo.positions, geo.faces, geo.face_normals, eye, cam.perspective, view_dir)
+    return cam, cam_coords, eye, view_dir, face_back
+
+
+def hidden_face_count(scene: Scene) -> int:
+    """How many faces a render of ``scene`` (with its own settings) skips as hidden back
+    faces (:func:`hidden_back_faces`)."""
+    settings = effective_settings(scene)
+    geo = _gather_geometry(scene, settings, {o.material: 0 for o in scene.objects})
+    cam, cam_coords, _, _, face_back = _vertex_stage(scene, settings, geo)
+    hidden = hidden_back_faces(scene, cam_coords, face_back, cam.near)
+    return 0 if hidden is None else int(hidden.sum())
 
 
 def hidden_back_faces(scene: Scene, cam_coords: np.ndarray, face_back: np.ndarray,

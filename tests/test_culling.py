@@ -139,7 +139,8 @@ def test_depth_ties_keep_the_lower_face_index(first_vertex_depth):
 def test_info_reports_the_skipped_back_faces(monkeypatch):
     import sys
 
-    from engine.info import hidden_faces, scene_info
+    from engine.info import scene_info
+    from engine.render import hidden_face_count
 
     mod = sys.modules["engine.render"]
     seen = {}
@@ -149,9 +150,9 @@ def test_info_reports_the_skipped_back_faces(monkeypatch):
     scene = _sphere_scene((0.0, 0.0, 4.0))
     render(scene, mode="rgb")
     n = int(seen["hidden"].sum())
-    assert hidden_faces(scene) == n > 0
+    assert hidden_face_count(scene) == n > 0
     assert f"{n} hidden back faces" in scene_info(scene)
-    assert hidden_faces(_sphere_scene((0.0, 0.0, 0.2))) == 0
+    assert hidden_face_count(_sphere_scene((0.0, 0.0, 0.2))) == 0
 
 
 def test_rasterize_into_reused_buffers_clears_what_is_no_longer_covered():
@@ -194,9 +195,9 @@ def test_culling_does_not_change_an_orthographic_image(shading, monkeypatch):
             {"mesh": "plane", "params": {"size": 8.0}, "material": "m", "translate": [0.0, -1.5, 0.0]},
         ],
     })
-    from engine.info import hidden_faces
+    from engine.render import hidden_face_count
 
-    assert hidden_faces(scene) > 0  # both solids lose their back faces
+    assert hidden_face_count(scene) > 0  # both solids lose their back faces
     culled, full = _two_renders(scene, monkeypatch, mode="rgb")
     assert np.array_equal(culled.rgb, full.rgb) and np.array_equal(culled.object_id, full.object_id)
     assert (culled.object_id == 0).any() and (culled.object_id == 1).any()
