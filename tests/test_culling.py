@@ -150,6 +150,7 @@ def test_info_reports_the_skipped_back_faces(monkeypatch):
     scene = _sphere_scene((0.0, 0.0, 4.0))
     render(scene, mode="rgb")
     n = int(seen["hidden"].sum())
+    monkeypatch.setattr(mod, "hidden_back_faces", real)
     assert hidden_face_count(scene) == n > 0
     assert f"{n} hidden back faces" in scene_info(scene)
     assert hidden_face_count(_sphere_scene((0.0, 0.0, 0.2))) == 0
