@@ -26,14 +26,13 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from render_speed import benchmark_scene  # noqa: E402
+from render_speed import benchmark_scene, paired  # noqa: E402
 
 from engine import render, scene_from_dict  # noqa: E402
 
@@ -74,30 +73,21 @@ def variants(base: dict) -> list[tuple[str, dict, dict]]:
     return out
 
 
-def _timed_render(scene, draw_hidden: bool = False, **kw) -> float:
+def _render(scene, draw_hidden: bool = False, **kw) -> None:
     module = sys.modules["engine.render"]
     keep = module.hidden_back_faces
     if draw_hidden:  # benchmark-only switch: rasterize every face
         module.hidden_back_faces = lambda *args: None
     try:
-        t = time.perf_counter()
         render(scene, **kw)
-        return time.perf_counter() - t
     finally:
         module.hidden_back_faces = keep
 
 
 def paired_ms(base_scene, scene, repeats: int, **kw) -> tuple[float, float]:
     """(median ms of the variant, median of variant time / base time over back-to-back
-    pairs): on a shared machine the load changes within minutes, and a pair sees one load."""
-    _timed_render(base_scene)
-    _timed_render(scene, **kw)
-    times, ratios = [], []
-    for _ in range(repeats):
-        b = _timed_render(base_scene)
-        v = _timed_render(scene, **kw)
-        times.append(v)
-        ratios.append(v / b)
+    pairs, :func:`render_speed.paired`)."""
+    times, ratios = paired(lambda: _render(base_scene), lambda: _render(scene, **kw), repeats)
     return statistics.median(times) * 1e3, statistics.median(ratios)
 
 

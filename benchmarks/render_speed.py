@@ -65,20 +65,27 @@ def time_render(scene, repeats: int, **kwargs) -> tuple[float, dict]:
     return median, {k: statistics.median(s[k] for s in stages) for k in keys}
 
 
-def interleaved_ratio(scene, repeats: int, a: dict, b: dict) -> tuple[float, float, float]:
-    """Median, min and max over ``repeats`` pairs of time(b) / time(a), the two renders of
-    each pair run back to back: on a shared machine this is steadier than a ratio of
-    medians taken minutes apart."""
-    render(scene, **a)
-    render(scene, **b)
-    ratios = []
+def paired(first, second, repeats: int) -> tuple[list[float], list[float]]:
+    """Call ``first()`` then ``second()`` back to back ``repeats`` times, after one warm-up call
+    of each; return (seconds of each ``second()``, time(second) / time(first) per pair). On a
+    shared machine the load drifts within minutes, and a pair sees one load."""
+    first()
+    second()
+    times, ratios = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        render(scene, **a)
+        first()
         t1 = time.perf_counter()
-        render(scene, **b)
+        second()
         t2 = time.perf_counter()
+        times.append(t2 - t1)
         ratios.append((t2 - t1) / (t1 - t0))
+    return times, ratios
+
+
+def interleaved_ratio(scene, repeats: int, a: dict, b: dict) -> tuple[float, float, float]:
+    """Median, min and max over ``repeats`` back-to-back pairs of time(b) / time(a)."""
+    _, ratios = paired(lambda: render(scene, **a), lambda: render(scene, **b), repeats)
     return statistics.median(ratios), min(ratios), max(ratios)
 
 
