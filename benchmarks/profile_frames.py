@@ -1,6 +1,6 @@
 """Render the benchmark scene in a loop, with numba's kernels visible to ``perf``.
 
-    python benchmarks/profile_frames.py [--subdivisions 5] [--mode rgb] [--seconds 8]
+    python benchmarks/profile_frames.py [--subdivisions 5] [--mode rgb|spectral|exact] [--spectrum] [--seconds 8]
 
 numba's JIT code has no symbols, so ``perf report`` shows bare addresses. This script compiles
 the kernels afresh (a temporary NUMBA_CACHE_DIR: cached code carries no LLVM module to read
