@@ -13,8 +13,8 @@ from importlib import import_module
 
 _EXPORTS = {
     "SceneError": ".errors",
-    "RenderResult": ".render",
-    "render": ".render",
+    "RenderResult": ".rendering",
+    "render": ".rendering",
     "Scene": ".scene",
     "load_scene": ".scene",
     "scene_from_dict": ".scene",

@@ -1,8 +1,11 @@
 """Look-at cameras: world → camera space → normalised device coordinates → raster space.
 
-Camera space is right-handed with the camera looking down −z, x to the right and y up (the
-OpenGL convention). Raster space has x to the right and y *down*, row 0 at the top; pixel
-(row i, column j) is sampled at (j + 0.5, i + 0.5), as in OpenGL, pbrt and Mitsuba.
+Camera space, as the rasterizer takes it: (x_c, y_c, depth) with x_c to the right, y_c up
+and depth > 0 in front of the camera, along the unit view direction ``forward`` (a
+right-handed world; OpenGL's eye space is the same with z = −depth). Raster space has x to the
+right and y *down*, row 0 at the top; pixel (row i, column j) is sampled at (j + 0.5, i + 0.5),
+as in OpenGL, pbrt and Mitsuba. The projection to raster space is
+:func:`engine.kernels.raster.project_vertices`.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .kernels.raster import Projection
 from .scene import Camera
 
 
@@ -50,14 +54,10 @@ class CameraFrame:
             out[..., k] = d[..., 0] * axis[0] + d[..., 1] * axis[1] + d[..., 2] * axis[2]
         return out
 
-    def to_raster(self, points: np.ndarray) -> np.ndarray:
-        """``(..., 3)`` world points in front of the camera → ``(..., 2)`` raster (x, y)."""
-        c = self.to_camera(points)
-        if self.perspective:
-            xn, yn = self.scale_x * c[..., 0] / c[..., 2], self.scale_y * c[..., 1] / c[..., 2]
-        else:
-            xn, yn = self.scale_x * c[..., 0], self.scale_y * c[..., 1]
-        return np.stack([(xn + 1.0) * 0.5 * self.width, (1.0 - yn) * 0.5 * self.height], axis=-1)
+    def projection(self) -> Projection:
+        """The rasterizer's :class:`~engine.kernels.raster.Projection` of this camera."""
+        return Projection(float(self.near), bool(self.perspective), float(self.scale_x),
+                          float(self.scale_y), int(self.width), int(self.height))
 
 
 def camera_frame(camera: Camera, width: int, height: int) -> CameraFrame:

@@ -133,7 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _render(args: argparse.Namespace) -> int:
     from .output import check_output, save_result
-    from .render import kernels_cached, render
+    from .kernels import COLD_COMPILE_SECONDS, kernels_cached
+    from .rendering import render
     from .scene import load_scene
 
     t0 = time.perf_counter()
@@ -143,7 +144,7 @@ def _render(args: argparse.Namespace) -> int:
     check_output(args.output, layout=layout, mode=mode)
     suffix = Path(args.output).suffix.lower()
     if not args.quiet and not kernels_cached():
-        print("compiling the numba kernels (first run only; 40–50 s on 2 cores) ...",
+        print(f"compiling the numba kernels (first run only; {COLD_COMPILE_SECONDS} on 2 cores) ...",
               file=sys.stderr, flush=True)
     result = render(scene, spectrum=(suffix == ".exr" and layout == "spectral"),
                     mode=args.mode, samples=args.samples, target_de=args.target_de,

@@ -57,7 +57,7 @@ from spectra import Spectrum, SpectrumError, delta_e_2000, display_map, resolve_
 
 from .atomic import atomic_write
 from .errors import SceneError
-from .render import RenderResult, effective_settings, render
+from .rendering import RenderResult, effective_settings, render
 from .scene import RenderSettings, Scene, load_scene
 from .tables import scene_white
 

@@ -6,7 +6,8 @@ import numpy as np
 
 from spectra import SpectrumError, normalise_light
 
-from .render import KERNELS, effective_settings, estimate_bytes, hidden_face_count, render_sampling
+from .kernels import COLD_COMPILE_SECONDS, KERNELS
+from .rendering import effective_settings, estimate_bytes, hidden_face_count, render_sampling
 from .scene import Scene
 from .tables import constant_attenuation
 
@@ -94,7 +95,7 @@ def scene_info(scene: Scene) -> str:
     lines.append(f"  outputs   PNG / RGB or XYZ EXR: {per_pixel} per pixel, N = {sampling.n} only in "
                  f"the per-frame tables; spectral EXR: {sampling.n} + 3 channels per pixel")
     lines.append(f"  kernels   {len(KERNELS)} numba kernels, one compiled specialisation each, "
-                 "cached next to the package (a cold cache compiles them in 40–50 s)")
+                 f"cached next to the package (a cold cache compiles them in {COLD_COMPILE_SECONDS})")
     channels = 3
     vertices = sum(o.mesh.vertices.shape[0] for o in scene.objects)
     mem = estimate_bytes(s.width, s.height, channels, faces, vertices)

@@ -1,4 +1,4 @@
-"""Write a :class:`~engine.render.RenderResult` to PNG or EXR (chosen by the extension).
+"""Write a :class:`~engine.rendering.RenderResult` to PNG or EXR (chosen by the extension).
 
 * ``.png``: 8-bit, display-mapped sRGB (:func:`spectra.display_map`: exposure, then the
   ``srgb`` / ``gamma`` / ``log`` / ``linear`` mapping, per-channel clipping).
@@ -26,7 +26,7 @@ from spectra import display_map
 
 from .atomic import check_output_path
 from .errors import SceneError
-from .render import RenderResult
+from .rendering import RenderResult
 
 OUTPUT_SUFFIXES = (".png", ".exr")
 LUMINOUS_EFFICACY = 683.0

@@ -5,7 +5,7 @@ warm up (numba kernels loaded or compiled, spectra sampled), then ``repeats`` ti
 median wall time is reported twice: XYZ only (what a PNG or an RGB/XYZ EXR needs) and with
 the per-pixel spectral buffer kept (what a spectral EXR needs; N-wide, so the cost grows
 with N). The error is CIEDE2000 against the exact mode (the 1 nm integral, see
-:func:`engine.render.render` with ``mode="exact"``) over covered pixels, on Lab relative to
+:func:`engine.rendering.render` with ``mode="exact"``) over covered pixels, on Lab relative to
 the scene's white (:func:`engine.tables.scene_white_xyz`): mean, median, p95 and max.
 
 Outputs in the folder: ``sweep.csv``, ``sweep.md`` (the table and the recommendations) and
@@ -30,7 +30,7 @@ from spectra import delta_e_2000
 
 from .atomic import atomic_write
 from .errors import SceneError
-from .render import RenderResult, render
+from .rendering import RenderResult, render
 from .scene import Scene
 from .tables import scene_white_xyz
 

@@ -1,7 +1,8 @@
 """Channel tables for the shading kernels: the scene's spectra, sampled and multiplied.
 
 For material m and light L, the kernels need the per-channel products
-``A[m] = ka_m ⊙ Ia``, ``D[m, L] = f_L · kd_m ⊙ I_L`` and ``S[m, L] = f_L · ks_m ⊙ I_L``, where
+``A[m] = k_a,m ⊙ I_a``, ``D[m, L] = f_L · k_d,m ⊙ I_L`` and ``S[m, L] = f_L · k_s,m ⊙ I_L``
+(:class:`ChannelTables`), where
 every spectrum has been brought to the render's :class:`~spectra.Sampling` (reflectances with
 its reflectance operator, lights with its light operator and normalised to Y = intensity),
 and ``f_L`` is a light's attenuation when it does not depend on distance (folded in here so
@@ -15,7 +16,7 @@ that the kernel skips it). Three channel layouts:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections import namedtuple
 
 import numpy as np
 
@@ -29,20 +30,11 @@ TABLE_LIMIT = 1e300
 """Largest magnitude a table entry may have (intensities near float64's limit are clamped)."""
 
 
-@dataclass(frozen=True)
-class ChannelTables:
-    """Per-channel tables, float64: ``amb`` (M, C), ``diff`` and ``spec`` (M, L, C),
-    ``background`` (C,); ``material_names`` gives the order of M; ``lights`` (L, N) and
-    ``ambient`` (N,) are the normalised sampled light spectra, kept for reporting."""
-
-    layout: str
-    amb: np.ndarray
-    diff: np.ndarray
-    spec: np.ndarray
-    background: np.ndarray
-    material_names: tuple[str, ...]
-    lights: np.ndarray
-    ambient: np.ndarray
+ChannelTables = namedtuple("ChannelTables", "ambient diffuse specular background")
+ChannelTables.__doc__ = """The kernels' channel tables, float64, C-contiguous: ``ambient``
+A = k_a ⊙ I_a (M, C), ``diffuse`` D = f_L · k_d ⊙ I_L and ``specular`` S = f_L · k_s ⊙ I_L
+(M, L, C), ``background`` (C,). A namedtuple, so that the numba kernels take it as one
+argument."""
 
 
 def constant_attenuation(attenuation: tuple[float, float, float]) -> float | None:
@@ -108,8 +100,10 @@ def background_radiance(scene: Scene, sampling: Sampling) -> np.ndarray:
     return sampling.sample_reflectance(scene.render.background.values) * d65
 
 
-def build_tables(scene: Scene, sampling: Sampling, layout: str = "xyz") -> ChannelTables:
-    """Sample every material and light of ``scene`` and build the kernels' channel tables."""
+def build_tables(scene: Scene, sampling: Sampling,
+                 layout: str = "xyz") -> tuple[ChannelTables, tuple[str, ...]]:
+    """Sample every material and light of ``scene`` and build the kernels' channel tables;
+    returns them and the material names in the order of their rows (M)."""
     names = tuple(scene.materials)
     mats = [scene.materials[n] for n in names]
     ambient = normalise_light(scene.ambient.spectrum, scene.ambient.intensity, sampling,
@@ -123,29 +117,30 @@ def build_tables(scene: Scene, sampling: Sampling, layout: str = "xyz") -> Chann
             f = constant_attenuation(light.attenuation)
             if f is not None:
                 lights[i] *= f
-    kd, ks, ka = (np.array([sampling.sample_reflectance(getattr(m, k).values) for m in mats])
-                  .reshape(len(mats), sampling.n) for k in ("kd", "ks", "ka"))
-    amb = ka * ambient[None, :]
-    diff = kd[:, None, :] * lights[None, :, :]
-    spec = ks[:, None, :] * lights[None, :, :]
+    k_d, k_s, k_a = (np.array([sampling.sample_reflectance(getattr(m, k).values) for m in mats])
+                     .reshape(len(mats), sampling.n) for k in ("kd", "ks", "ka"))
+    A = k_a * ambient[None, :]
+    D = k_d[:, None, :] * lights[None, :, :]
+    S = k_s[:, None, :] * lights[None, :, :]
     bg = background_radiance(scene, sampling)
     if layout == "xyz":
         w = sampling.xyz_weights
-        amb, diff, spec, bg = amb @ w, diff @ w, spec @ w, bg @ w
+        A, D, S, bg = A @ w, D @ w, S @ w, bg @ w
     elif layout == "samples+xyz":
         w = sampling.xyz_weights
-        amb = np.concatenate([amb, amb @ w], axis=-1)
-        diff = np.concatenate([diff, diff @ w], axis=-1)
-        spec = np.concatenate([spec, spec @ w], axis=-1)
+        A = np.concatenate([A, A @ w], axis=-1)
+        D = np.concatenate([D, D @ w], axis=-1)
+        S = np.concatenate([S, S @ w], axis=-1)
         bg = np.concatenate([bg, bg @ w])
     elif layout != "samples":
         raise ValueError(f"unknown channel layout {layout!r}; known: {LAYOUTS}")
-    c = amb.shape[-1]
+    c = bg.shape[-1]
     # Bound the tables so that a pixel's sum of a few terms cannot overflow float64 (and so
     # can never become Inf or NaN in the kernels); float32 outputs are clamped there.
-    amb, diff, spec, bg = (np.clip(np.nan_to_num(a, nan=0.0), -TABLE_LIMIT, TABLE_LIMIT)
-                           for a in (amb, diff, spec, bg))
-    return ChannelTables(layout, np.ascontiguousarray(amb.reshape(len(mats), c)),
-                         np.ascontiguousarray(diff.reshape(len(mats), len(scene.lights), c)),
-                         np.ascontiguousarray(spec.reshape(len(mats), len(scene.lights), c)),
-                         np.ascontiguousarray(bg), names, lights, ambient)
+    A, D, S, bg = (np.clip(np.nan_to_num(a, nan=0.0), -TABLE_LIMIT, TABLE_LIMIT)
+                   for a in (A, D, S, bg))
+    tables = ChannelTables(np.ascontiguousarray(A.reshape(len(mats), c)),
+                           np.ascontiguousarray(D.reshape(len(mats), len(scene.lights), c)),
+                           np.ascontiguousarray(S.reshape(len(mats), len(scene.lights), c)),
+                           np.ascontiguousarray(bg))
+    return tables, names

@@ -213,7 +213,7 @@ def colorchecker_references(illuminant: Any = "D65", observer: str | None = None
 
 def render_reference(scene_or_path: Any, mode: str = "exact", samples: int | None = None,
                      **overrides: Any):
-    """Render a reference image of a scene; returns :class:`engine.render.RenderResult`.
+    """Render a reference image of a scene; returns :class:`engine.rendering.RenderResult`.
 
     Parameters
     ----------
@@ -232,7 +232,7 @@ def render_reference(scene_or_path: Any, mode: str = "exact", samples: int | Non
     """
     # Imported here, not at module level: the rasterizer is numba-jitted and the plugin must
     # not pull it into every pytest run.
-    from engine.render import render
+    from engine.rendering import render
     from engine.scene import MODES, Scene, load_scene, scene_from_dict
 
     if isinstance(scene_or_path, Scene):

@@ -1,7 +1,7 @@
 """Hidden back faces of closed objects are skipped, and the image does not change.
 
 ``engine.meshes.is_closed_solid`` decides which meshes bound a solid;
-``engine.render.hidden_back_faces`` skips their back faces only where no pixel can show one
+``engine.rendering.hidden_back_faces`` skips their back faces only where no pixel can show one
 (the object lies wholly beyond the near plane, so the camera is outside it and nothing is
 cut open). Each render here is compared with the same render drawing every face.
 """
@@ -13,7 +13,7 @@ import pytest
 
 from engine import load_scene, render, scene_from_dict
 from engine.meshes import build_mesh, is_closed_solid, make_primitive
-from engine.raster import rasterize
+from engine.kernels.raster import Projection, rasterize
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
@@ -41,7 +41,7 @@ def test_open_inverted_and_non_manifold_meshes_are_not_closed():
 def _two_renders(scene, monkeypatch, **kw):
     import sys
 
-    mod = sys.modules["engine.render"]
+    mod = sys.modules["engine.rendering"]
     culled = render(scene, **kw)
     with monkeypatch.context() as m:
         m.setattr(mod, "hidden_back_faces", lambda *a: None)
@@ -78,7 +78,7 @@ def _sphere_scene(eye, near=None, subdivisions=3):
 def test_back_faces_of_a_sphere_seen_from_outside_are_skipped(monkeypatch):
     import sys
 
-    mod = sys.modules["engine.render"]
+    mod = sys.modules["engine.rendering"]
     seen = {}
     real = mod.hidden_back_faces
 
@@ -98,7 +98,7 @@ def test_no_culling_where_back_faces_can_show(eye, near, monkeypatch):
     scene = _sphere_scene(eye, near)
     import sys
 
-    mod = sys.modules["engine.render"]
+    mod = sys.modules["engine.rendering"]
     from engine.camera import camera_frame
 
     obj = scene.objects[0]
@@ -115,12 +115,12 @@ def test_rasterize_skip():
     cam = np.array([[-1.0, -1.0, 2.0], [1.0, -1.0, 2.0], [0.0, 1.0, 2.0]])
     faces = np.array([[0, 1, 2], [0, 1, 2]])
     kw = {"near": 0.1, "perspective": True, "scale_x": 1.0, "scale_y": 1.0, "width": 16, "height": 16}
-    fid, _, _ = rasterize(cam, faces, **kw)
+    fid, _, _ = rasterize(cam, faces, Projection(**kw))
     assert set(np.unique(fid)) == {-1, 0}        # the tie keeps the lower index
-    fid, _, _ = rasterize(cam, faces, skip=np.array([True, False]), **kw)
+    fid, _, _ = rasterize(cam, faces, Projection(**kw), skip=np.array([True, False]))
     assert set(np.unique(fid)) == {-1, 1}
     with pytest.raises(ValueError, match="skip has 3 entries for 2 faces"):
-        rasterize(cam, faces, skip=np.zeros(3, bool), **kw)
+        rasterize(cam, faces, Projection(**kw), skip=np.zeros(3, bool))
 
 
 @pytest.mark.parametrize("first_vertex_depth", [2.0, 0.05])  # uncut, and cut by the near plane
@@ -132,7 +132,7 @@ def test_depth_ties_keep_the_lower_face_index(first_vertex_depth):
     cam = np.vstack([tri, tri])
     kw = {"near": 0.1, "perspective": True, "scale_x": 1.0, "scale_y": 1.0, "width": 32, "height": 32}
     for faces in (np.array([[0, 1, 2], [3, 4, 5]]), np.array([[3, 4, 5], [0, 1, 2]])):
-        fid, _, _ = rasterize(cam, faces, **kw)
+        fid, _, _ = rasterize(cam, faces, Projection(**kw))
         assert set(np.unique(fid)) == {-1, 0}
 
 
@@ -140,9 +140,9 @@ def test_info_reports_the_skipped_back_faces(monkeypatch):
     import sys
 
     from engine.info import scene_info
-    from engine.render import hidden_face_count
+    from engine.rendering import hidden_face_count
 
-    mod = sys.modules["engine.render"]
+    mod = sys.modules["engine.rendering"]
     seen = {}
     real = mod.hidden_back_faces
     monkeypatch.setattr(mod, "hidden_back_faces",
@@ -165,16 +165,16 @@ def test_rasterize_into_reused_buffers_clears_what_is_no_longer_covered():
     small = np.array([[-0.2, -0.2, 2.0], [0.2, -0.2, 2.0], [0.0, 0.2, 2.0]])
     faces = np.array([[0, 1, 2]])
     out = (np.empty((24, 40), np.int32), np.empty((24, 40, 2)))
-    first = rasterize(big, faces, out=out, **kw)
+    first = rasterize(big, faces, Projection(**kw), out=out)
     assert (first[0] == 0).mean() > 0.5
-    fid, bary, _ = rasterize(small, faces, out=out, **kw)
-    fresh_fid, fresh_bary, _ = rasterize(small, faces, **kw)
+    fid, bary, _ = rasterize(small, faces, Projection(**kw), out=out)
+    fresh_fid, fresh_bary, _ = rasterize(small, faces, Projection(**kw))
     assert fid is out[0] and np.array_equal(fid, fresh_fid)
     covered = fid >= 0
     assert np.array_equal(bary[covered], fresh_bary[covered]) and np.isfinite(bary).all()
     assert np.all(fresh_bary[~covered] == 0.0)
     with pytest.raises(ValueError, match="out: expected"):
-        rasterize(small, faces, out=(out[0][:, :20], out[1]), **kw)
+        rasterize(small, faces, Projection(**kw), out=(out[0][:, :20], out[1]))
 
 
 @pytest.mark.parametrize("shading", ["phong", "flat"])
@@ -196,7 +196,7 @@ def test_culling_does_not_change_an_orthographic_image(shading, monkeypatch):
             {"mesh": "plane", "params": {"size": 8.0}, "material": "m", "translate": [0.0, -1.5, 0.0]},
         ],
     })
-    from engine.render import hidden_face_count
+    from engine.rendering import hidden_face_count
 
     assert hidden_face_count(scene) > 0  # both solids lose their back faces
     culled, full = _two_renders(scene, monkeypatch, mode="rgb")

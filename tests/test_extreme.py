@@ -558,11 +558,13 @@ def test_huge_exposure_stays_finite_in_exr(tmp_path):
 
 def test_no_kernel_uses_fastmath():
     """fastmath lets LLVM assume no NaN/Inf and delete the guards (x != x, isfinite) the
-    kernels rely on: no kernel of engine.shading or engine.raster may enable it."""
-    import engine.raster
-    import engine.shading
+    kernels rely on: no kernel of engine.kernels may enable it."""
+    import engine.kernels.lighting
+    import engine.kernels.raster
+    import engine.kernels.shading
 
-    kernels = [obj for mod in (engine.shading, engine.raster) for obj in vars(mod).values()
+    kernels = [obj for mod in (engine.kernels.lighting, engine.kernels.shading,
+                               engine.kernels.raster) for obj in vars(mod).values()
                if hasattr(obj, "targetoptions")]
     assert len(kernels) >= 6
     for k in kernels:
@@ -576,7 +578,7 @@ def test_specular_power_matches_math_pow(n):
     """The kernels' x^n (repeated squaring for whole n ≤ 4096, else exp(n ln x)) against
     math.pow: relative error within max(n, n·|ln x|)·2⁻⁵² (squaring rounds once per product;
     exp(n ln x) carries the rounding of n ln x), plus a few ulps, and 0 at x = 0."""
-    from engine.shading import _power
+    from engine.kernels.lighting import specular_power as _power
 
     xs = np.concatenate([np.linspace(0.0, 1.0, 257, endpoint=False)[1:], [1e-300, 0.999999999]])
     for x in xs:
@@ -589,7 +591,7 @@ def test_specular_power_matches_math_pow(n):
 
 
 def test_specular_power_of_huge_exponents_underflows_to_zero():
-    from engine.shading import _power
+    from engine.kernels.lighting import specular_power as _power
 
     assert _power(0.999, 1e6) == pytest.approx(math.pow(0.999, 1e6), rel=1e-9)
     assert _power(0.5, 1e6) == 0.0 and _power(0.5, 4096.0) == 0.0
@@ -600,7 +602,8 @@ def test_specular_power_of_huge_exponents_underflows_to_zero():
 def test_frame_bound_decides_when_clamping_can_be_skipped():
     """frame_bound: |A| + Σ|D| + |S| (and the background, flat and Gouraud colours, and
     to_other times the lot) below float32's largest, with a 1 % margin."""
-    from engine.shading import frame_bound
+    from engine.kernels.shading import frame_bound
+    from engine.tables import ChannelTables
 
     z = np.zeros((0, 3), np.float32)
     zv = np.zeros((2, 0, 3), np.float32)
@@ -609,14 +612,18 @@ def test_frame_bound_decides_when_clamping_can_be_skipped():
     spec = np.full((1, 2, 3), 0.25)
     bg = np.full(3, 0.02)
     eye = np.eye(3)
-    assert frame_bound(amb, diff, spec, bg, z, zv, eye)
+
+    def bound(a, d, s, b, flat=z, gouraud=zv, to_other=eye):
+        return frame_bound(ChannelTables(a, d, s, b), (flat, gouraud), to_other)
+
+    assert bound(amb, diff, spec, bg)
     # Σ_L |D| = 1 per channel here: scale it to just inside and just outside the margin
-    assert frame_bound(amb * 0, diff * FLOAT32_MAX * 0.98, spec * 0, bg, z, zv, eye)
-    assert not frame_bound(amb * 0, diff * FLOAT32_MAX * 0.995, spec * 0, bg, z, zv, eye)
-    assert not frame_bound(amb, diff, spec, bg, z, zv, eye * FLOAT32_MAX)  # the other output
-    assert not frame_bound(amb, diff, spec, np.full(3, np.inf), z, zv, eye)
+    assert bound(amb * 0, diff * FLOAT32_MAX * 0.98, spec * 0, bg)
+    assert not bound(amb * 0, diff * FLOAT32_MAX * 0.995, spec * 0, bg)
+    assert not bound(amb, diff, spec, bg, to_other=eye * FLOAT32_MAX)  # the other output
+    assert not bound(amb, diff, spec, np.full(3, np.inf))
     flat = np.full((4, 3), np.float32(FLOAT32_MAX))
-    assert not frame_bound(amb, diff, spec, bg, flat, zv, eye)
+    assert not bound(amb, diff, spec, bg, flat=flat)
 
 
 @pytest.mark.parametrize("mode, spectrum", [("rgb", False), ("spectral", False),
@@ -628,7 +635,7 @@ def test_unclamped_store_pass_matches_the_clamping_one(mode, spectrum, monkeypat
 
     scene = make([plane()], _head_on(1.0), {"m": {"kd": 0.5, "ks": 0.3, "shininess": 20.0}})
     fast = render(scene, mode=mode, spectrum=spectrum)
-    monkeypatch.setattr(sys.modules["engine.render"], "frame_bound", lambda *a: False)
+    monkeypatch.setattr(sys.modules["engine.rendering"], "frame_bound", lambda *a: False)
     safe = render(scene, mode=mode, spectrum=spectrum)
     assert np.array_equal(fast.xyz, safe.xyz) and np.array_equal(fast.rgb, safe.rgb)
     if spectrum:

@@ -1,4 +1,4 @@
-"""``engine.raster.rasterize``: coverage, perspective-correct barycentrics, near clipping,
+"""``engine.kernels.raster.rasterize``: coverage, perspective-correct barycentrics, near clipping,
 watertight shared edges and the depth test, checked against per-pixel analytic geometry.
 
 Camera space (the rasterizer's input) is ``(x_c, y_c, depth)`` with depth > 0 in front of
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.raster import rasterize
+from engine.kernels.raster import Projection, rasterize
 
 
 def ndc_centres(width, height):
@@ -52,8 +52,7 @@ QUAD_FACES = np.array([[0, 1, 2], [0, 2, 3]])
 def test_perspective_barycentrics_reconstruct_the_point_on_the_pixel_ray():
     W = H = 64
     sx = sy = 1.2
-    face_id, bary, zkey = rasterize(TILTED_QUAD, QUAD_FACES, near=0.1, perspective=True,
-                                    scale_x=sx, scale_y=sy, width=W, height=H)
+    face_id, bary, zkey = rasterize(TILTED_QUAD, QUAD_FACES, Projection(near=0.1, perspective=True, scale_x=sx, scale_y=sy, width=W, height=H))
     P, ii, jj, b = reconstruct(TILTED_QUAD, QUAD_FACES, face_id, bary)
     assert ii.size > 500
     # the point projects back to the pixel centre
@@ -75,8 +74,7 @@ def test_affine_barycentrics_would_miss_the_pixel_ray():
     pixel ray on this tilted quad, so the test above can fail."""
     W = H = 64
     sx = sy = 1.2
-    face_id, bary, _ = rasterize(TILTED_QUAD, QUAD_FACES, near=0.1, perspective=True,
-                                 scale_x=sx, scale_y=sy, width=W, height=H)
+    face_id, bary, _ = rasterize(TILTED_QUAD, QUAD_FACES, Projection(near=0.1, perspective=True, scale_x=sx, scale_y=sy, width=W, height=H))
     ii, jj = np.nonzero(face_id >= 0)
     f = face_id[ii, jj]
     tri = project(TILTED_QUAD, sx, sy, W, H)[QUAD_FACES[f]]   # (K, 3, 2) raster vertices
@@ -101,8 +99,7 @@ def test_affine_barycentrics_would_miss_the_pixel_ray():
 def test_orthographic_barycentrics_are_affine():
     W, H = 48, 40
     sx, sy = 0.5, 0.6
-    face_id, bary, zkey = rasterize(TILTED_QUAD, QUAD_FACES, near=0.1, perspective=False,
-                                    scale_x=sx, scale_y=sy, width=W, height=H)
+    face_id, bary, zkey = rasterize(TILTED_QUAD, QUAD_FACES, Projection(near=0.1, perspective=False, scale_x=sx, scale_y=sy, width=W, height=H))
     P, ii, jj, _ = reconstruct(TILTED_QUAD, QUAD_FACES, face_id, bary)
     assert ii.size > 300
     r = project(P, sx, sy, W, H, perspective=False)
@@ -153,8 +150,7 @@ def test_triangle_crossing_the_near_plane(tri_xz):
     sx, sy = 0.75, 1.0
     cam = np.array([[x, GROUND_Y, z] for x, z in tri_xz])
     faces = np.array([[0, 1, 2]])
-    face_id, bary, zkey = rasterize(cam, faces, near=NEAR, perspective=True, scale_x=sx,
-                                    scale_y=sy, width=W, height=H)
+    face_id, bary, zkey = rasterize(cam, faces, Projection(near=NEAR, perspective=True, scale_x=sx, scale_y=sy, width=W, height=H))
     covered, t, x, margin, inside = ground_coverage(tri_xz, NEAR, sx, sy, W, H)
     assert margin.min() > 1e-6           # no pixel centre on a boundary: the count is exact
     np.testing.assert_array_equal(face_id >= 0, covered)
@@ -175,16 +171,14 @@ def test_triangle_crossing_the_near_plane(tri_xz):
 @pytest.mark.parametrize("depths", [(1.0, 1.5, 1.99), (-1.0, -3.0, -0.5), (-2.0, 0.5, 1.9)])
 def test_triangle_wholly_behind_the_near_plane_covers_nothing(depths):
     cam = np.array([[-5.0, -5.0, depths[0]], [5.0, -5.0, depths[1]], [0.0, 5.0, depths[2]]])
-    face_id, bary, zkey = rasterize(cam, np.array([[0, 1, 2]]), near=NEAR, perspective=True,
-                                    scale_x=1.0, scale_y=1.0, width=32, height=32)
+    face_id, bary, zkey = rasterize(cam, np.array([[0, 1, 2]]), Projection(near=NEAR, perspective=True, scale_x=1.0, scale_y=1.0, width=32, height=32))
     assert np.all(face_id == -1)
     assert np.all(np.isneginf(zkey))
 
 
 def test_vertex_exactly_on_the_near_plane_and_huge_coordinates_stay_finite():
     cam = np.array([[0.0, 0.0, NEAR], [1e12, -1e12, 1e6], [-1e12, -1e12, -1e6]])
-    face_id, bary, zkey = rasterize(cam, np.array([[0, 1, 2]]), near=NEAR, perspective=True,
-                                    scale_x=1.0, scale_y=1.0, width=32, height=32)
+    face_id, bary, zkey = rasterize(cam, np.array([[0, 1, 2]]), Projection(near=NEAR, perspective=True, scale_x=1.0, scale_y=1.0, width=32, height=32))
     assert np.all(np.isfinite(bary))
     assert np.all(zkey[face_id >= 0] > 0)
 
@@ -204,8 +198,7 @@ def coverage_per_face(cam, faces, width, height, perspective=False, s=1.0):
     count = np.zeros((height, width), dtype=int)
     per_face = []
     for f in faces:
-        fid, _, _ = rasterize(cam, f[None, :], near=0.1, perspective=perspective, scale_x=s,
-                              scale_y=s, width=width, height=height)
+        fid, _, _ = rasterize(cam, f[None, :], Projection(near=0.1, perspective=perspective, scale_x=s, scale_y=s, width=width, height=height))
         per_face.append(int((fid >= 0).sum()))
         count += fid >= 0
     return count, per_face
@@ -228,8 +221,7 @@ def test_two_triangles_sharing_an_edge_through_pixel_centres(faces):
     np.testing.assert_array_equal(count == 1, expected)
     assert sum(per_face) == 100
     # drawn together: each pixel gets the face that covers it alone
-    fid, _, _ = rasterize(cam, faces, near=0.1, perspective=False, scale_x=1.0, scale_y=1.0,
-                          width=W, height=H)
+    fid, _, _ = rasterize(cam, faces, Projection(near=0.1, perspective=False, scale_x=1.0, scale_y=1.0, width=W, height=H))
     assert (fid >= 0).sum() == 100
     assert [(fid == k).sum() for k in range(2)] == per_face
     # the diagonal's 10 pixel centres are shared; each went to exactly one face
@@ -304,24 +296,20 @@ def test_nearest_face_wins_and_ties_keep_the_first():
         if perspective:   # keep the same raster positions in perspective
             c[:, 0] *= c[:, 2]
             c[:, 1] *= c[:, 2]
-        fid, _, zkey = rasterize(c, faces, near=0.1, perspective=perspective, scale_x=1.0,
-                                 scale_y=1.0, width=W, height=H)
+        fid, _, zkey = rasterize(c, faces, Projection(near=0.1, perspective=perspective, scale_x=1.0, scale_y=1.0, width=W, height=H))
         assert np.all(fid >= 2)
         expected = 1 / 3.0 if perspective else -3.0
         np.testing.assert_allclose(zkey, expected, rtol=1e-12)
     # exact ties: the lower face index is kept
     cam2 = np.vstack([far, far])
-    fid, _, _ = rasterize(cam2, faces, near=0.1, perspective=False, scale_x=1.0, scale_y=1.0,
-                          width=W, height=H)
+    fid, _, _ = rasterize(cam2, faces, Projection(near=0.1, perspective=False, scale_x=1.0, scale_y=1.0, width=W, height=H))
     assert np.all(fid <= 1)
 
 
 def test_degenerate_and_empty_input():
-    fid, bary, z = rasterize(np.zeros((0, 3)), np.zeros((0, 3), np.int64), near=0.1,
-                             perspective=True, scale_x=1.0, scale_y=1.0, width=8, height=4)
+    fid, bary, z = rasterize(np.zeros((0, 3)), np.zeros((0, 3), np.int64), Projection(near=0.1, perspective=True, scale_x=1.0, scale_y=1.0, width=8, height=4))
     assert fid.shape == (4, 8) and np.all(fid == -1) and bary.shape == (4, 8, 2)
     # a zero-area triangle covers nothing
     cam = np.array([[0.0, 0.0, 2.0], [0.5, 0.5, 2.0], [1.0, 1.0, 2.0]])
-    fid, _, _ = rasterize(cam, np.array([[0, 1, 2]]), near=0.1, perspective=True,
-                          scale_x=1.0, scale_y=1.0, width=8, height=8)
+    fid, _, _ = rasterize(cam, np.array([[0, 1, 2]]), Projection(near=0.1, perspective=True, scale_x=1.0, scale_y=1.0, width=8, height=8))
     assert np.all(fid == -1)

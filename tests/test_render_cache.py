@@ -23,8 +23,8 @@ def _scene(mesh: str, material: str = "a", shading: str = "phong", width: int = 
 
 
 def _fresh(scene, **kw):
-    mod = sys.modules["engine.render"]
-    mod._GEOMETRY_CACHE.clear()
+    mod = sys.modules["engine.rendering"]
+    mod._MESHES_CACHE.clear()
     mod._GBUFFERS.__dict__.clear()
     return render(scene, **kw)
 

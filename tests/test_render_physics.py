@@ -476,7 +476,7 @@ def test_gouraud_sphere_equals_phong_at_projected_vertices():
 
 def test_flat_shading_constant_per_face_and_equals_centroid_equation():
     from engine.camera import camera_frame
-    from engine.raster import rasterize
+    from engine.kernels.raster import Projection, rasterize
 
     W, H = 80, 64
     eye, fov = np.array([0.5, 0.8, 4.0]), 35.0
@@ -496,9 +496,7 @@ def test_flat_shading_constant_per_face_and_equals_centroid_equation():
     r = render(scene)
     mesh = scene.objects[0].mesh
     cam = camera_frame(scene.camera, W, H)
-    face_id, _, _ = rasterize(cam.to_camera(mesh.vertices), mesh.faces, near=cam.near,
-                              perspective=True, scale_x=cam.scale_x, scale_y=cam.scale_y,
-                              width=W, height=H)
+    face_id, _, _ = rasterize(cam.to_camera(mesh.vertices), mesh.faces, Projection(near=cam.near, perspective=True, scale_x=cam.scale_x, scale_y=cam.scale_y, width=W, height=H))
     np.testing.assert_array_equal(face_id >= 0, r.mask)
     faces = np.unique(face_id[face_id >= 0])
     assert faces.size > 15

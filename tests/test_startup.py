@@ -28,13 +28,13 @@ def test_kernels_cached_tells_a_cold_numba_cache(tmp_path):
     from pathlib import Path
 
     from engine import load_scene, render
-    from engine.render import kernels_cached
+    from engine.kernels import kernels_cached
 
     # flat, Gouraud and Phong objects: every kernel runs, so every one is loaded or compiled
     render(load_scene(Path(__file__).resolve().parents[1] / "data" / "scenes" / "spheres.toml"),
            width=16, height=12)
     assert kernels_cached()
-    code = "from engine.render import kernels_cached; print(kernels_cached())"
+    code = "from engine.kernels import kernels_cached; print(kernels_cached())"
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "empty"))
     out = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True,
                          text=True).stdout.strip()

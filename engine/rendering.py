@@ -1,17 +1,16 @@
 """``render()``: scene → XYZ, linear sRGB and (on request) per-pixel spectra.
 
-Pipeline (data flows one way): settings → wavelength sampling → channel tables
-(:mod:`engine.tables`) → vertex stage (world → camera space) → visibility
-(:mod:`engine.raster`, a G-buffer of face ids and perspective-correct barycentrics) →
-per-face / per-vertex shading for flat and Gouraud faces → per-pixel shading pass
-(:mod:`engine.shading`) → XYZ → linear sRGB.
+Pipeline (data flows one way; docs/design.md, "Architecture"): settings → wavelength
+sampling → channel tables (:mod:`engine.tables`) → vertex stage (world → camera space,
+facing) → visibility (:mod:`engine.kernels.raster`, a G-buffer of face ids and
+perspective-correct barycentrics) → flat faces and Gouraud vertices → per-pixel shading
+pass (:mod:`engine.kernels.shading`) → XYZ → linear sRGB.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -24,14 +23,15 @@ from spectra import (Sampling, SpectrumError, luminance_rgb, make_sampling, rgb_
 from spectra.colorimetry import XYZ_TO_SRGB_MATRIX
 from spectra.sampling import SCENE_ADAPTIVE
 
-from .camera import camera_frame
+from .camera import CameraFrame, camera_frame
 from .errors import SceneError
+from .kernels.lighting import DIRECTIONAL, POINT, Lights, Materials, View
+from .kernels.raster import interleaved_order, rasterize
+from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, back_facing,
+                              frame_bound, shade_pixels, shade_points)
 from .meshes import Mesh
-from .raster import interleaved_order, rasterize
-from .scene import (EXR_LAYOUTS, MODES, SHADING_MODELS, SPECULAR_MODELS, Scene, RenderSettings)
-from .shading import (DIRECTIONAL, FLAT, GOURAUD, PHONG, POINT, back_facing, frame_bound,
-                      shade_pixels, shade_points)
-from .tables import build_tables, constant_attenuation, scene_light_spectrum
+from .scene import EXR_LAYOUTS, MODES, SHADING_MODELS, SPECULAR_MODELS, RenderSettings, Scene
+from .tables import ChannelTables, build_tables, constant_attenuation, scene_light_spectrum
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 _SHADING_CODES = {"flat": FLAT, "gouraud": GOURAUD, "phong": PHONG}
@@ -137,14 +137,15 @@ def available_bytes() -> int | None:
     return None
 
 
-def _check_memory(settings: RenderSettings, channels: int, n_faces: int, n_vertices: int,
-                  where: str = "<scene>") -> None:
+def _check_memory(settings: RenderSettings, channels: int, scene: Scene) -> None:
+    n_faces = sum(o.mesh.faces.shape[0] for o in scene.objects)
+    n_vertices = sum(o.mesh.vertices.shape[0] for o in scene.objects)
     need = estimate_bytes(settings.width, settings.height, channels, n_faces, n_vertices)
     have = available_bytes()
     limit = int(0.8 * have) if have else 2**46
     if need > limit:
         raise SceneError(
-            f"{where}: render.width × render.height: {settings.width}×{settings.height} with "
+            f"{scene.name}: render.width × render.height: {settings.width}×{settings.height} with "
             f"{channels} channels needs about "
             f"{need / 2**30:.1f} GiB but only {limit / 2**30:.1f} GiB may be used (80 % of the "
             "available memory); lower the resolution or the number of samples, or drop the "
@@ -152,7 +153,11 @@ def _check_memory(settings: RenderSettings, channels: int, n_faces: int, n_verti
 
 
 @dataclass
-class _Geometry:
+class _Meshes:
+    """The scene's meshes concatenated (world space), with per-face material, shading model
+    and object indices; :class:`~engine.kernels.shading.Geometry` less the camera-dependent
+    facing."""
+
     positions: np.ndarray
     vertex_normals: np.ndarray
     faces: np.ndarray
@@ -162,10 +167,10 @@ class _Geometry:
     face_object: np.ndarray
 
 
-_GEOMETRY_CACHE: dict[tuple, tuple[list[Mesh], _Geometry]] = {}
+_MESHES_CACHE: dict[tuple, tuple[list[Mesh], _Meshes]] = {}
 
 
-def _scene_geometry(scene: Scene, settings: RenderSettings, material_index: dict[str, int]) -> _Geometry:
+def _scene_meshes(scene: Scene, settings: RenderSettings, material_index: dict[str, int]) -> _Meshes:
     """The scene's meshes concatenated for the kernels, with the Gouraud fix-up below.
 
     The last result is kept (with references to its meshes, so that their ids stay theirs):
@@ -174,21 +179,23 @@ def _scene_geometry(scene: Scene, settings: RenderSettings, material_index: dict
     its arrays are not changed in place)."""
     key = (tuple((id(o.mesh), o.material, o.shading) for o in scene.objects), settings.shading,
            tuple(sorted(material_index.items())))
-    hit = _GEOMETRY_CACHE.get(key)
+    hit = _MESHES_CACHE.get(key)
     if hit is not None:
         return hit[1]
-    geo = _gather_geometry(scene, settings, material_index)
+    meshes = _concatenate_meshes(scene, settings, material_index)
     # Gouraud needs every vertex normal: faces with an undefined (zero) one are shaded per pixel
     # instead, like Phong faces, which use the face normal where the interpolated one vanishes.
-    undefined = ~np.any(geo.vertex_normals != 0.0, axis=1)
+    undefined = ~np.any(meshes.vertex_normals != 0.0, axis=1)
     if undefined.any():
-        geo.face_shading[(geo.face_shading == GOURAUD) & undefined[geo.faces].any(axis=1)] = PHONG
-    _GEOMETRY_CACHE.clear()
-    _GEOMETRY_CACHE[key] = ([o.mesh for o in scene.objects], geo)
-    return geo
+        shading = meshes.face_shading
+        shading[(shading == GOURAUD) & undefined[meshes.faces].any(axis=1)] = PHONG
+    _MESHES_CACHE.clear()
+    _MESHES_CACHE[key] = ([o.mesh for o in scene.objects], meshes)
+    return meshes
 
 
-def _gather_geometry(scene: Scene, settings: RenderSettings, material_index: dict[str, int]) -> _Geometry:
+def _concatenate_meshes(scene: Scene, settings: RenderSettings,
+                        material_index: dict[str, int]) -> _Meshes:
     pos, vn, faces, fn, fm, fs, fo = [], [], [], [], [], [], []
     base = 0
     for k, obj in enumerate(scene.objects):
@@ -204,34 +211,13 @@ def _gather_geometry(scene: Scene, settings: RenderSettings, material_index: dic
         base += m.vertices.shape[0]
     if not pos:
         z3 = np.zeros((0, 3))
-        return _Geometry(z3, z3, np.zeros((0, 3), np.int64), z3, np.zeros(0, np.int32),
-                         np.zeros(0, np.int8), np.zeros(0, np.int32))
-    return _Geometry(np.ascontiguousarray(np.concatenate(pos), dtype=np.float64),
-                     np.ascontiguousarray(np.concatenate(vn), dtype=np.float64),
-                     np.ascontiguousarray(np.concatenate(faces), dtype=np.int64),
-                     np.ascontiguousarray(np.concatenate(fn), dtype=np.float64),
-                     np.concatenate(fm), np.concatenate(fs), np.concatenate(fo))
-
-
-KERNELS = ("raster.project_vertices", "raster.classify_faces", "raster.clip_faces",
-           "raster.bin_triangles", "raster._rasterize_tiles", "shading.back_facing",
-           "shading.shade_points", "shading.shade_pixels")
-"""The numba kernels a render may run (each calls helpers compiled into it); their argument
-types never change, so each is compiled once (see benchmarks/features.py --jit for the count
-and cold compile time)."""
-
-
-def kernels_cached() -> bool:
-    """Whether numba's on-disk cache holds every kernel (False: the next render compiles them,
-    40–50 s on 2 cores). Reads numba's cache index paths; True if that cannot be told."""
-    from . import raster, shading
-
-    modules = {"raster": raster, "shading": shading}
-    try:
-        kernels = [getattr(modules[m], k) for m, k in (name.split(".") for name in KERNELS)]
-        return all(os.path.exists(k._cache._cache_file._index_path) for k in kernels)
-    except AttributeError:  # a numba without these internals: do not guess
-        return True
+        return _Meshes(z3, z3, np.zeros((0, 3), np.int64), z3, np.zeros(0, np.int32),
+                       np.zeros(0, np.int8), np.zeros(0, np.int32))
+    return _Meshes(np.ascontiguousarray(np.concatenate(pos), dtype=np.float64),
+                   np.ascontiguousarray(np.concatenate(vn), dtype=np.float64),
+                   np.ascontiguousarray(np.concatenate(faces), dtype=np.int64),
+                   np.ascontiguousarray(np.concatenate(fn), dtype=np.float64),
+                   np.concatenate(fm), np.concatenate(fs), np.concatenate(fo))
 
 
 def render_sampling(settings: RenderSettings, scene: Scene | None = None) -> Sampling:
@@ -276,9 +262,56 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
 
     Raises :class:`SceneError` for bad settings, a light no sample sees, or a render that
     would not fit in memory.
+
+    The stages, each one call: settings → wavelength sampling → channel tables → vertex
+    stage → visibility (G-buffer) → flat faces and Gouraud vertices → pixels → colour.
     """
-    t_start = time.perf_counter()
-    timings: dict[str, float] = {}
+    clock = _Stopwatch()
+    settings, scene, notes = _settings_stage(scene, overrides, spectrum)
+    sampling = render_sampling(settings, scene)
+    tables, material_names = _tables_stage(scene, sampling, spectrum)
+    _check_memory(settings, tables.background.shape[0], scene)
+    clock.lap("tables")
+    geometry, camera, view = _vertex_stage(scene, settings, material_names)
+    clock.lap("vertex")
+    face_id, bary = _visibility_stage(scene, geometry, camera, settings)
+    clock.lap("raster")
+    lights, materials = light_bundle(scene), material_bundle(scene, material_names)
+    colours = _point_stage(geometry, view, lights, materials, tables)
+    frame = _new_frame(settings, sampling, tables, colours, spectrum)
+    clamped = shade_pixels(face_id, bary, geometry, colours, view, lights, materials, tables, frame)
+    clock.lap("shade")
+    xyz, rgb = _colour_stage(scene, settings, frame)
+    if clamped:
+        notes.append(f"{int(clamped)} values beyond the float32 range (±{FLOAT32_MAX:.3g}) or NaN "
+                     "were clamped")
+    clock.lap("colour")
+    return RenderResult(xyz=xyz, rgb=rgb, spectrum=frame.spectrum if spectrum else None,
+                        wavelengths=np.array(sampling.wavelengths), mask=face_id >= 0,
+                        object_id=frame.object_id, timings=clock.timings(), settings=settings,
+                        sampling=sampling, notes=notes)
+
+
+class _Stopwatch:
+    """Seconds per stage of a render, and the total."""
+
+    def __init__(self) -> None:
+        self.start = self.last = time.perf_counter()
+        self.laps: dict[str, float] = {}
+
+    def lap(self, stage: str) -> None:
+        now = time.perf_counter()
+        self.laps[stage] = now - self.last
+        self.last = now
+
+    def timings(self) -> dict[str, float]:
+        return {**self.laps, "total": time.perf_counter() - self.start}
+
+
+def _settings_stage(scene: Scene, overrides: dict[str, Any],
+                    spectrum: bool) -> tuple[RenderSettings, Scene, list[str]]:
+    """The settings in force, the scene with the specular override applied, and notes (the
+    N chosen by ``samples = "auto"``)."""
     settings = effective_settings(scene, **overrides)
     if spectrum and settings.mode == "rgb":
         raise SceneError("a spectral output (spectrum=True, --exr-layout spectral) needs "
@@ -294,95 +327,111 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
         settings = dataclasses.replace(settings, samples=choice.samples, placement=choice.placement)
         notes.append(f"samples auto: N={choice.samples} {choice.placement} (estimated worst term "
                      f"ΔE2000 {choice.estimate:.3f} <= target {settings.target_de:g})")
-    sampling = render_sampling(settings, scene)
-    if settings.mode == "rgb":
+    return settings, scene, notes
+
+
+def _tables_stage(scene: Scene, sampling: Sampling,
+                  spectrum: bool) -> tuple[ChannelTables, tuple[str, ...]]:
+    """The channel tables: the N samples in RGB mode (N = 3), else XYZ, after the N samples
+    when the per-pixel spectrum is kept (:mod:`engine.tables`)."""
+    if not sampling.is_spectral:
         layout = "samples"
     else:
         layout = "samples+xyz" if spectrum else "xyz"
     try:
-        tables = build_tables(scene, sampling, layout)
+        return build_tables(scene, sampling, layout)
     except SpectrumError as exc:
         raise SceneError(str(exc)) from None
-    channels = tables.amb.shape[-1] if tables.amb.size else tables.background.shape[0]
-    n_faces = sum(o.mesh.faces.shape[0] for o in scene.objects)
-    n_vertices = sum(o.mesh.vertices.shape[0] for o in scene.objects)
-    _check_memory(settings, channels, n_faces, n_vertices, where=scene.name)
-    timings["tables"] = time.perf_counter() - t_start
 
-    t = time.perf_counter()
-    material_index = {name: i for i, name in enumerate(tables.material_names)}
-    geo = _scene_geometry(scene, settings, material_index)
-    cam, cam_coords, eye, view_dir, face_back = _vertex_stage(scene, settings, geo)
-    timings["vertex"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    hidden = hidden_back_faces(scene, cam_coords, face_back, cam.near)
-    face_id, bary, _ = rasterize(cam_coords, geo.faces, near=cam.near, perspective=cam.perspective,
-                                 scale_x=cam.scale_x, scale_y=cam.scale_y,
-                                 width=settings.width, height=settings.height, depth=False,
+def _vertex_stage(scene: Scene, settings: RenderSettings,
+                  material_names: tuple[str, ...]) -> tuple[Geometry, CameraFrame, View]:
+    """The scene's meshes for the kernels (with which faces are seen from behind), the
+    camera frame and the viewer."""
+    meshes = _scene_meshes(scene, settings, {name: i for i, name in enumerate(material_names)})
+    camera = camera_frame(scene.camera, settings.width, settings.height)
+    view = View(np.ascontiguousarray(camera.eye), np.ascontiguousarray(camera.view_direction()),
+                bool(camera.perspective))
+    face_back = back_facing(meshes.positions, meshes.faces, meshes.face_normals, view)
+    geometry = Geometry(meshes.positions, meshes.vertex_normals, meshes.faces, meshes.face_normals,
+                        meshes.face_material, meshes.face_shading, face_back, meshes.face_object)
+    return geometry, camera, view
+
+
+def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame,
+                      settings: RenderSettings) -> tuple[np.ndarray, np.ndarray]:
+    """The G-buffer: face id (H, W) int32 and barycentrics (H, W, 2) of each pixel centre,
+    in this thread's kept arrays (:func:`_gbuffer`)."""
+    cam_coords = _camera_space(camera, geometry.positions)
+    hidden = hidden_back_faces(scene, cam_coords, geometry.face_back, camera.near)
+    face_id, bary, _ = rasterize(cam_coords, geometry.faces, camera.projection(), depth=False,
                                  skip=hidden, out=_gbuffer(settings.height, settings.width))
-    timings["raster"] = time.perf_counter() - t
+    return face_id, bary
 
-    t = time.perf_counter()
-    light_args = _light_arrays(scene)
-    mat_args = _material_arrays(scene, tables.material_names)
-    kernel_tables = (tables.amb, tables.diff, tables.spec)
+
+def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Materials,
+                 tables: ChannelTables) -> PointColours:
+    """Radiance at the centroid of every flat face (with its face normal, turned towards the
+    viewer) and at both sides of every Gouraud vertex; empty arrays where no face uses the
+    model."""
+    channels = tables.background.shape[0]
     face_colour = np.zeros((0, channels), dtype=np.float32)
     vertex_colour = np.zeros((2, 0, channels), dtype=np.float32)
-    if np.any(geo.face_shading == FLAT):
-        face_colour = np.zeros((geo.faces.shape[0], channels), dtype=np.float32)
-        flat = np.nonzero(geo.face_shading == FLAT)[0]
-        centroids = geo.positions[geo.faces[flat]].mean(axis=1)
-        normals = geo.face_normals[flat] * np.where(face_back[flat], -1.0, 1.0)[:, None]
+    positions, faces = geometry.positions, geometry.faces
+    flat = np.nonzero(geometry.face_shading == FLAT)[0]
+    if flat.size:
+        face_colour = np.zeros((faces.shape[0], channels), dtype=np.float32)
+        centroids = positions[faces[flat]].mean(axis=1)
+        normals = geometry.face_normals[flat] * np.where(geometry.face_back[flat], -1.0, 1.0)[:, None]
         out = np.empty((flat.size, channels), dtype=np.float32)
         shade_points(np.ascontiguousarray(centroids), np.ascontiguousarray(normals),
-                     geo.face_material[flat], eye, cam.perspective, view_dir, *light_args,
-                     *mat_args, *kernel_tables, out)
+                     geometry.face_material[flat], view, lights, materials, tables, out)
         face_colour[flat] = out
-    if np.any(geo.face_shading == GOURAUD):
-        gf = geo.face_shading == GOURAUD
-        verts = np.unique(geo.faces[gf])
-        vmat = np.zeros(geo.positions.shape[0], dtype=np.int32)
-        vmat[geo.faces[gf].ravel()] = np.repeat(geo.face_material[gf], 3)
-        vertex_colour = np.zeros((2, geo.positions.shape[0], channels), dtype=np.float32)
-        pts = np.ascontiguousarray(geo.positions[verts])
+    gouraud = geometry.face_shading == GOURAUD
+    if gouraud.any():
+        verts = np.unique(faces[gouraud])
+        vertex_material = np.zeros(positions.shape[0], dtype=np.int32)
+        vertex_material[faces[gouraud].ravel()] = np.repeat(geometry.face_material[gouraud], 3)
+        vertex_colour = np.zeros((2, positions.shape[0], channels), dtype=np.float32)
+        points = np.ascontiguousarray(positions[verts])
         for side, sign in ((0, 1.0), (1, -1.0)):
             out = np.empty((verts.size, channels), dtype=np.float32)
-            shade_points(pts, np.ascontiguousarray(sign * geo.vertex_normals[verts]), vmat[verts],
-                         eye, cam.perspective, view_dir, *light_args, *mat_args, *kernel_tables, out)
+            shade_points(points, np.ascontiguousarray(sign * geometry.vertex_normals[verts]),
+                         vertex_material[verts], view, lights, materials, tables, out)
             vertex_colour[side, verts] = out
-    height, width = settings.height, settings.width
-    n_spec = sampling.n if spectrum else 0
-    main = np.empty((height, width, 3), dtype=np.float32)
-    other = np.empty((height, width, 3), dtype=np.float32)
-    spec_out = np.empty((height, width, n_spec), dtype=np.float32) if spectrum else np.empty((1, 1, 0), np.float32)
-    object_id = np.empty((height, width), dtype=np.int32)
-    rgb_mode = settings.mode == "rgb"
-    # main channels are XYZ (spectral, exact) or linear sRGB (rgb); `other` is the other one
-    to_other = sampling.xyz_weights.T if rgb_mode else XYZ_TO_SRGB_MATRIX
-    clamp = not frame_bound(tables.amb, tables.diff, tables.spec, tables.background,
-                            face_colour, vertex_colour, to_other)
-    clamped = shade_pixels(face_id, bary, geo.positions, geo.vertex_normals, geo.faces, geo.face_normals,
-                           geo.face_material, geo.face_shading, face_back, face_colour, vertex_colour,
-                           eye, cam.perspective, view_dir, *light_args, *mat_args, *kernel_tables,
-                           np.ascontiguousarray(tables.background), np.ascontiguousarray(interleaved_order(height)), n_spec,
-                           np.ascontiguousarray(to_other), clamp, geo.face_object, main, other,
-                           spec_out, object_id)
-    timings["shade"] = time.perf_counter() - t
+    return PointColours(face_colour, vertex_colour)
 
-    t = time.perf_counter()
-    if clamped:
-        notes.append(f"{int(clamped)} values beyond the float32 range (±{FLOAT32_MAX:.3g}) or NaN "
-                     "were clamped")
-    mask = face_id >= 0
-    xyz, rgb = (other, main) if rgb_mode else (main, other)
+
+def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
+               colours: PointColours, spectrum: bool) -> Frame:
+    """New output arrays for the shading pass. The main channels are XYZ (spectral, exact)
+    or linear sRGB (RGB mode); ``other`` is the other of the two."""
+    height, width = settings.height, settings.width
+    n_spectrum = sampling.n if spectrum else 0
+    to_other = XYZ_TO_SRGB_MATRIX if sampling.is_spectral else sampling.xyz_weights.T
+    return Frame(main=np.empty((height, width, 3), dtype=np.float32),
+                 other=np.empty((height, width, 3), dtype=np.float32),
+                 spectrum=np.empty((height, width, n_spectrum) if n_spectrum else (1, 1, 0),
+                                   dtype=np.float32),
+                 object_id=np.empty((height, width), dtype=np.int32),
+                 n_spectrum=n_spectrum,
+                 to_other=np.ascontiguousarray(to_other),
+                 clamp=not frame_bound(tables, colours, to_other),
+                 row_order=np.ascontiguousarray(interleaved_order(height)))
+
+
+def _colour_stage(scene: Scene, settings: RenderSettings,
+                  frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+    """XYZ and linear sRGB (H, W, 3) float32, with the luminance-only output or white balance
+    applied to the sRGB when asked for."""
+    xyz, rgb = (frame.other, frame.main) if settings.mode == "rgb" else (frame.main, frame.other)
     if settings.achromatic or settings.white_balance:
         rgb = _display_rgb(scene, settings, xyz)
-    timings["colour"] = time.perf_counter() - t
-    timings["total"] = time.perf_counter() - t_start
-    return RenderResult(xyz=xyz, rgb=rgb, spectrum=spec_out if spectrum else None,
-                        wavelengths=np.array(sampling.wavelengths), mask=mask, object_id=object_id,
-                        timings=timings, settings=settings, sampling=sampling, notes=notes)
+    return xyz, rgb
+
+
+def _camera_space(camera: CameraFrame, positions: np.ndarray) -> np.ndarray:
+    return camera.to_camera(positions) if positions.size else np.zeros((0, 3))
 
 
 _GBUFFERS = threading.local()
@@ -399,24 +448,13 @@ def _gbuffer(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
     return buf
 
 
-def _vertex_stage(scene: Scene, settings: RenderSettings, geo: _Geometry):
-    """The camera frame, camera-space vertices (V, 3), eye and view direction (3,) and which
-    faces are seen from behind (F,)."""
-    cam = camera_frame(scene.camera, settings.width, settings.height)
-    cam_coords = cam.to_camera(geo.positions) if geo.positions.size else np.zeros((0, 3))
-    eye = np.ascontiguousarray(cam.eye)
-    view_dir = np.ascontiguousarray(cam.view_direction())
-    face_back = back_facing(geo.positions, geo.faces, geo.face_normals, eye, cam.perspective, view_dir)
-    return cam, cam_coords, eye, view_dir, face_back
-
-
 def hidden_face_count(scene: Scene) -> int:
     """How many faces a render of ``scene`` (with its own settings) skips as hidden back
     faces (:func:`hidden_back_faces`)."""
     settings = effective_settings(scene)
-    geo = _gather_geometry(scene, settings, {o.material: 0 for o in scene.objects})
-    cam, cam_coords, _, _, face_back = _vertex_stage(scene, settings, geo)
-    hidden = hidden_back_faces(scene, cam_coords, face_back, cam.near)
+    geometry, camera, _ = _vertex_stage(scene, settings, tuple(scene.materials))
+    hidden = hidden_back_faces(scene, _camera_space(camera, geometry.positions),
+                               geometry.face_back, camera.near)
     return 0 if hidden is None else int(hidden.sum())
 
 
@@ -459,28 +497,31 @@ def _adopted_white(scene: Scene, settings: RenderSettings) -> np.ndarray:
     return spectrum_xyz(ref.values, settings.observer)
 
 
-def _light_arrays(scene: Scene) -> tuple[np.ndarray, ...]:
+def light_bundle(scene: Scene) -> Lights:
+    """The scene's lights for the kernels (:class:`~engine.kernels.lighting.Lights`)."""
     n = len(scene.lights)
     kind = np.zeros(n, dtype=np.int8)
-    pos = np.zeros((n, 3))
+    position = np.zeros((n, 3))
     direction = np.zeros((n, 3))
     att = np.zeros((n, 3))
-    att_const = np.ones(n, dtype=np.bool_)
+    constant = np.ones(n, dtype=np.bool_)
     for i, light in enumerate(scene.lights):
         if light.type == "point":
             kind[i] = POINT
-            pos[i] = light.position
+            position[i] = light.position
             att[i] = light.attenuation
-            att_const[i] = constant_attenuation(light.attenuation) is not None
+            constant[i] = constant_attenuation(light.attenuation) is not None
         else:
             kind[i] = DIRECTIONAL
             direction[i] = -np.asarray(light.direction)  # L points from the surface to the light
-    return kind, pos, direction, att, att_const
+    return Lights(kind, position, direction, att, constant)
 
 
-def _material_arrays(scene: Scene, names: tuple[str, ...]) -> tuple[np.ndarray, ...]:
+def material_bundle(scene: Scene, names: tuple[str, ...]) -> Materials:
+    """The materials ``names`` (in the tables' row order) for the kernels
+    (:class:`~engine.kernels.lighting.Materials`)."""
     mats = [scene.materials[n] for n in names]
     shininess = np.array([m.shininess for m in mats], dtype=np.float64)
     blinn = np.array([m.specular == "blinn" for m in mats], dtype=np.bool_)
-    has_spec = np.array([bool(np.any(m.ks.values > 0)) for m in mats], dtype=np.bool_)
-    return shininess, blinn, has_spec
+    has_specular = np.array([bool(np.any(m.ks.values > 0)) for m in mats], dtype=np.bool_)
+    return Materials(shininess, blinn, has_specular)

@@ -34,6 +34,8 @@ in front), ``t = F + s`` is slot s of the clipped pieces (two slots per clipped 
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit, prange
 
@@ -42,11 +44,33 @@ TILE = 32
 
 _CULLED, _DIRECT, _CLIPPED = 0, 1, 2
 
+Projection = namedtuple("Projection", "near perspective scale_x scale_y width height")
+Projection.__doc__ = """Camera space → raster space: ``near`` clipping depth; ``perspective``
+bool; ``scale_x``, ``scale_y`` camera-space x, y → NDC (divided by depth when perspective);
+``width``, ``height`` pixels. NDC (x, y) ↦ raster ((x + 1)/2 · width, (1 − y)/2 · height)."""
+
+Triangles = namedtuple("Triangles", "vxy vkey faces kind cxy ckey cbeta cface")
+Triangles.__doc__ = """What the rasterizer draws: the projected vertices ``vxy`` (V, 2) and
+depth keys ``vkey`` (V,), the ``faces`` (F, 3) int64 and their ``kind`` (F,) int8 (direct,
+clipped, culled), and the clipped pieces of :func:`clip_faces` (``cxy`` (2C, 3, 2), ``ckey``
+(2C, 3), ``cbeta`` (2C, 3, 3), ``cface`` (2C,) int64)."""
+
+Bins = namedtuple("Bins", "offsets items order")
+Bins.__doc__ = """Triangles per tile (:func:`bin_triangles`): tile k's triangles are
+``items[offsets[k]:offsets[k + 1]]``; ``order`` (T,) int64 is the order tiles are drawn in."""
+
+GBuffer = namedtuple("GBuffer", "face_id bary zbuf")
+GBuffer.__doc__ = """``face_id`` (H, W) int32, ``bary`` (H, W, 2) float64 and ``zbuf`` (H, W)
+float64 (or (0, 0): not kept); see :func:`rasterize`."""
+
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def project_vertices(cam, near, perspective, scale_x, scale_y, width, height):
+def project_vertices(cam, projection):
     """Raster position ``vxy`` (V, 2) and depth key ``vkey`` (V,) of each camera-space vertex
     ``cam`` (V, 3); values for vertices behind the near plane are not used."""
+    perspective = projection.perspective
+    scale_x, scale_y = projection.scale_x, projection.scale_y
+    width, height = projection.width, projection.height
     nv = cam.shape[0]
     vxy = np.empty((nv, 2))
     vkey = np.empty(nv)
@@ -83,7 +107,7 @@ def classify_faces(cam, faces, near, skip):
 
 
 @njit(cache=True, error_model="numpy")
-def clip_faces(cam, faces, clipped, near, perspective, scale_x, scale_y, width, height):
+def clip_faces(cam, faces, clipped, projection):
     """Clip the faces listed in ``clipped`` against ``depth >= near`` and project the pieces.
 
     Returns ``(xy (2C,3,2), zkey (2C,3), beta (2C,3,3), face (2C,))``: clipped face c owns
@@ -91,6 +115,9 @@ def clip_faces(cam, faces, clipped, near, perspective, scale_x, scale_y, width, 
     triangles); unused slots have ``face = -1``. Per slot: raster coordinates, depth key, the
     barycentrics of each sub-triangle vertex in its original face, and the face index.
     """
+    near, perspective = projection.near, projection.perspective
+    scale_x, scale_y = projection.scale_x, projection.scale_y
+    width, height = projection.width, projection.height
     nc = clipped.shape[0]
     xy = np.zeros((2 * nc, 3, 2))
     zkey = np.zeros((2 * nc, 3))
@@ -152,9 +179,11 @@ def clip_faces(cam, faces, clipped, near, perspective, scale_x, scale_y, width, 
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _triangle(t, vxy, vkey, faces, kind, cxy, ckey, cface):
+def _triangle(t, tris):
     """Raster positions and depth keys of triangle t: ``(ok, x0, y0, x1, y1, x2, y2, z0, z1,
     z2)``; ok is False for a culled face, a clipped face's own index or an unused slot."""
+    vxy, vkey, faces, kind = tris.vxy, tris.vkey, tris.faces, tris.kind
+    cxy, ckey, cface = tris.cxy, tris.ckey, tris.cface
     nf = faces.shape[0]
     if t < nf:
         if kind[t] != _DIRECT:
@@ -190,10 +219,10 @@ def _pixel_bounds(x0, y0, x1, y1, x2, y2, width, height):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _tile_range(t, vxy, vkey, faces, kind, cxy, ckey, cface, width, height, tile):
+def _tile_range(t, tris, width, height, tile):
     """Inclusive tile index range (tx0, tx1, ty0, ty1) of triangle t's pixel bounds; empty
     (tx0 > tx1) for a triangle that is not drawn or covers no pixel centre."""
-    ok, x0, y0, x1, y1, x2, y2, _, _, _ = _triangle(t, vxy, vkey, faces, kind, cxy, ckey, cface)
+    ok, x0, y0, x1, y1, x2, y2, _, _, _ = _triangle(t, tris)
     if not ok:
         return 1, 0, 1, 0
     bx0, bx1, by0, by1 = _pixel_bounds(x0, y0, x1, y1, x2, y2, width, height)
@@ -203,7 +232,7 @@ def _tile_range(t, vxy, vkey, faces, kind, cxy, ckey, cface, width, height, tile
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def bin_triangles(vxy, vkey, faces, kind, cxy, ckey, cface, width, height, tile):
+def bin_triangles(tris, width, height, tile):
     """Bin triangles to tiles. Returns ``(offsets (T+1,), items (K,) int32)``: the triangles
     of tile ``k`` (row-major tiles of ``tile`` × ``tile`` pixels) are
     ``items[offsets[k]:offsets[k+1]]``, in increasing triangle order. Both passes run in
@@ -212,13 +241,12 @@ def bin_triangles(vxy, vkey, faces, kind, cxy, ckey, cface, width, height, tile)
     tiles_x = (width + tile - 1) // tile
     tiles_y = (height + tile - 1) // tile
     n_tiles = tiles_x * tiles_y
-    n_tri = faces.shape[0] + cface.shape[0]
+    n_tri = tris.faces.shape[0] + tris.cface.shape[0]
     n_chunks = max(1, min(64, n_tri // 2048))
     counts = np.zeros((n_chunks, n_tiles), dtype=np.int64)
     for c in prange(n_chunks):
         for t in range(c * n_tri // n_chunks, (c + 1) * n_tri // n_chunks):
-            tx0, tx1, ty0, ty1 = _tile_range(t, vxy, vkey, faces, kind, cxy, ckey, cface,
-                                             width, height, tile)
+            tx0, tx1, ty0, ty1 = _tile_range(t, tris, width, height, tile)
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
                     counts[c, ty * tiles_x + tx] += 1
@@ -235,8 +263,7 @@ def bin_triangles(vxy, vkey, faces, kind, cxy, ckey, cface, width, height, tile)
     for c in prange(n_chunks):
         fill = start[c]
         for t in range(c * n_tri // n_chunks, (c + 1) * n_tri // n_chunks):
-            tx0, tx1, ty0, ty1 = _tile_range(t, vxy, vkey, faces, kind, cxy, ckey, cface,
-                                             width, height, tile)
+            tx0, tx1, ty0, ty1 = _tile_range(t, tris, width, height, tile)
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
                     k = ty * tiles_x + tx
@@ -289,13 +316,16 @@ def _span(lo, hi, s, dy, ox, r):
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def _rasterize_tiles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface, perspective, offsets,
-                     items, order, width, height, tile, face_id, bary, zbuf):
-    """Rasterize every tile into ``face_id``, ``bary`` (written at covered pixels only: it
-    must come zeroed) and, unless it has no rows, ``zbuf``.
+def _rasterize_tiles(tris, bins, projection, tile, gbuffer):
+    """Rasterize every tile into ``gbuffer``: ``face_id``, ``bary`` (written at covered pixels
+    only: it must come zeroed) and, unless it has no rows, ``zbuf``.
 
     Each tile keeps its depth, face and barycentrics in tile-sized scratch arrays (in the
     L1 cache) while its triangles are drawn, and writes the G-buffer once at the end."""
+    offsets, items, order = bins.offsets, bins.items, bins.order
+    face_id, bary, zbuf = gbuffer.face_id, gbuffer.bary, gbuffer.zbuf
+    perspective, width, height = projection.perspective, projection.width, projection.height
+    faces, cbeta, cface = tris.faces, tris.cbeta, tris.cface
     tiles_x = (width + tile - 1) // tile
     n_tiles = order.shape[0]
     n_items = min(n_tiles, 64)
@@ -315,8 +345,7 @@ def _rasterize_tiles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface, perspectiv
             tz[:] = -np.inf  # the only scratch to clear: the others are read where tz was set
             for it in range(offsets[k], offsets[k + 1]):
                 t = items[it]
-                _, x0, y0, x1, y1, x2, y2, z0, z1, z2 = _triangle(t, vxy, vkey, faces, kind,
-                                                                   cxy, ckey, cface)
+                _, x0, y0, x1, y1, x2, y2, z0, z1, z2 = _triangle(t, tris)
                 if t < nf:
                     f = t
                     p01, p11, p21, p02, p12, p22 = 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
@@ -325,9 +354,9 @@ def _rasterize_tiles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface, perspectiv
                     f = cface[s]
                     p01, p11, p21 = cbeta[s, 0, 1], cbeta[s, 1, 1], cbeta[s, 2, 1]
                     p02, p12, p22 = cbeta[s, 0, 2], cbeta[s, 1, 2], cbeta[s, 2, 2]
-                _draw_triangle(f, x0, y0, x1, y1, x2, y2, z0, z1, z2, p01, p11, p21, p02, p12,
-                               p22, perspective, width, height, tx0, ty0, tx1, ty1, tile,
-                               tz, tf, tb1, tb2)
+                _draw_triangle(f, (x0, y0, x1, y1, x2, y2, z0, z1, z2),
+                               (p01, p11, p21, p02, p12, p22), perspective,
+                               (tx0, ty0, tx1, ty1, width, height, tile), (tz, tf, tb1, tb2))
             for py in range(ty0, ty1 + 1):
                 row = (py - ty0) * tile - tx0
                 for px in range(tx0, tx1 + 1):
@@ -344,10 +373,18 @@ def _rasterize_tiles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface, perspectiv
 
 
 @njit(cache=True, error_model="numpy")
-def _draw_triangle(f, x0, y0, x1, y1, x2, y2, z0, z1, z2, p01, p11, p21, p02, p12, p22,
-                   perspective, width, height, tx0, ty0, tx1, ty1, tile, tz, tf, tb1, tb2):
-    """Draw one triangle of face f into a tile's scratch buffers (index (py − ty0)·tile +
-    px − tx0). ``p_ij`` are barycentric coordinate j (1 or 2) of vertex i in the face."""
+def _draw_triangle(f, corners, weights, perspective, window, scratch):
+    """Draw one triangle of face f into a tile's scratch buffers.
+
+    ``corners`` = (x0, y0, x1, y1, x2, y2, z0, z1, z2): raster positions and depth keys;
+    ``weights`` = (p01, p11, p21, p02, p12, p22): barycentric coordinate j (1 or 2) of vertex
+    i in the face; ``window`` = (tx0, ty0, tx1, ty1, width, height, tile): the tile's pixel
+    range and the image size; ``scratch`` = (tz, tf, tb1, tb2): the tile's depth, face and
+    barycentric buffers, index (py − ty0)·tile + px − tx0."""
+    x0, y0, x1, y1, x2, y2, z0, z1, z2 = corners
+    p01, p11, p21, p02, p12, p22 = weights
+    tx0, ty0, tx1, ty1, width, height, tile = window
+    tz, tf, tb1, tb2 = scratch
     area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
     if area == 0.0 or not np.isfinite(area):
         return
@@ -417,8 +454,7 @@ def _draw_triangle(f, x0, y0, x1, y1, x2, y2, z0, z1, z2, p01, p11, p21, p02, p1
             tb2[q] = b2 if take else b2_old
 
 
-def rasterize(cam, faces, *, near, perspective, scale_x, scale_y, width, height, tile=TILE,
-              depth=True, skip=None, out=None):
+def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=None):
     """G-buffer of a mesh given in camera space.
 
     Parameters
@@ -427,8 +463,12 @@ def rasterize(cam, faces, *, near, perspective, scale_x, scale_y, width, height,
         Vertices in camera space: x_c, y_c and depth along the view direction.
     faces : (F, 3) int64
         Vertex indices.
+    projection : Projection
+        Near plane, projection and image size (:meth:`engine.camera.CameraFrame.projection`).
+    tile : int
+        Tile side in pixels.
     skip : (F,) bool or None
-        Faces not to draw (e.g. hidden back faces, :func:`engine.render.hidden_back_faces`).
+        Faces not to draw (e.g. hidden back faces, :func:`engine.rendering.hidden_back_faces`).
     out : (face_id, bary) or None
         Arrays of the right shapes and types to write into instead of new ones (a renderer
         reusing its G-buffer: fresh pages cost a page fault each). ``bary`` is then only
@@ -446,7 +486,10 @@ def rasterize(cam, faces, *, near, perspective, scale_x, scale_y, width, height,
     """
     cam = np.ascontiguousarray(cam, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
-    width, height, near, perspective = int(width), int(height), float(near), bool(perspective)
+    near, perspective = float(projection.near), bool(projection.perspective)
+    width, height = int(projection.width), int(projection.height)
+    projection = Projection(near, perspective, float(projection.scale_x),
+                            float(projection.scale_y), width, height)
     if faces.shape[0] == 0:
         return (np.full((height, width), -1, dtype=np.int32), np.zeros((height, width, 2)),
                 np.full((height, width), -np.inf) if depth else None)
@@ -462,22 +505,19 @@ def rasterize(cam, faces, *, near, perspective, scale_x, scale_y, width, height,
                 or not (face_id.flags.c_contiguous and bary.flags.c_contiguous)):
             raise ValueError("out: expected C-contiguous (H, W) int32 and (H, W, 2) float64 arrays")
     zbuf = np.empty((height, width) if depth else (0, 0))
-    vxy, vkey = project_vertices(cam, near, perspective, float(scale_x), float(scale_y),
-                                 width, height)
+    vxy, vkey = project_vertices(cam, projection)
     skip = np.zeros(0, np.bool_) if skip is None else np.ascontiguousarray(skip, dtype=np.bool_)
     if skip.shape[0] not in (0, faces.shape[0]):
         raise ValueError(f"skip has {skip.shape[0]} entries for {faces.shape[0]} faces")
     kind = classify_faces(cam, faces, near, skip)
     clipped = np.flatnonzero(kind == _CLIPPED)
     if clipped.size:
-        cxy, ckey, cbeta, cface = clip_faces(cam, faces, clipped, near, perspective,
-                                             float(scale_x), float(scale_y), width, height)
+        cxy, ckey, cbeta, cface = clip_faces(cam, faces, clipped, projection)
     else:  # the usual case: no kernel to load
         cxy, ckey, cbeta = np.zeros((0, 3, 2)), np.zeros((0, 3)), np.zeros((0, 3, 3))
         cface = np.zeros(0, dtype=np.int64)
-    offsets, items = bin_triangles(vxy, vkey, faces, kind, cxy, ckey, cface, width, height,
-                                   int(tile))
-    order = interleaved_order(offsets.shape[0] - 1)
-    _rasterize_tiles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface, perspective, offsets,
-                     items, order, width, height, int(tile), face_id, bary, zbuf)
+    tris = Triangles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface)
+    offsets, items = bin_triangles(tris, width, height, int(tile))
+    bins = Bins(offsets, items, interleaved_order(offsets.shape[0] - 1))
+    _rasterize_tiles(tris, bins, projection, int(tile), GBuffer(face_id, bary, zbuf))
     return face_id, bary, zbuf if depth else None

@@ -1,0 +1,334 @@
+"""Shading passes: the lighting equation (:mod:`engine.kernels.lighting`) at flat faces,
+Gouraud vertices and the pixels of the G-buffer.
+
+* :func:`shade_points` evaluates :func:`~engine.kernels.lighting.phong_radiance` at a list
+  of points: the centroid of each flat face, each vertex of a Gouraud face.
+* :func:`shade_pixels` is the deferred shading pass over the G-buffer: flat faces copy their
+  face colour, Gouraud faces interpolate their vertex colours, Phong faces interpolate the
+  position and the normal and evaluate the equation per pixel; then one store pass writes
+  the main channels (XYZ, or linear sRGB in RGB mode), their image under a 3×3 matrix (the
+  other of the two) and, on request, the per-pixel spectrum.
+
+Two-sided lighting: a face seen from behind (:func:`back_facing`) is shaded with its normals
+flipped towards the viewer, so a thin surface shows, on each side, the light that falls on
+that side.
+
+Bundles: :class:`Geometry`, :class:`PointColours`, :class:`Frame`, and the lighting bundles
+of :mod:`engine.kernels.lighting`. How the loops are written for the vectorizer, and why:
+docs/design.md, "Kernels".
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+from numba import njit, prange
+
+from .lighting import (BLINN, FNX, FNY, FNZ, HAS_SPECULAR, NX, NY, NZ, POINT_FIELDS, PX, PY, PZ,
+                       SHININESS, SIGN, phong_radiance, shade_row)
+
+FLAT, GOURAUD, PHONG = 0, 1, 2
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+Geometry = namedtuple("Geometry", "positions vertex_normals faces face_normals face_material "
+                                  "face_shading face_back face_object")
+Geometry.__doc__ = """The scene's meshes concatenated, world space, C-contiguous:
+``positions`` and ``vertex_normals`` (V, 3) float64; ``faces`` (F, 3) int64; ``face_normals``
+(F, 3) float64; ``face_material`` (F,) int32; ``face_shading`` (F,) int8 (FLAT, GOURAUD,
+PHONG); ``face_back`` (F,) bool, seen from behind; ``face_object`` (F,) int32, index into
+``scene.objects``."""
+
+PointColours = namedtuple("PointColours", "face vertex")
+PointColours.__doc__ = """Radiance computed ahead of the pixel pass, float32: ``face`` (F, C)
+at flat faces (or (0, C)), ``vertex`` (2, V, C) at Gouraud vertices, side 0 for faces seen
+from the front and 1 from behind (or (2, 0, C))."""
+
+Frame = namedtuple("Frame", "main other spectrum object_id n_spectrum to_other clamp row_order")
+Frame.__doc__ = """The shading pass's outputs, C-contiguous: ``main`` and ``other`` (H, W, 3)
+float32, the last three table channels and their image under ``to_other`` (3, 3);
+``spectrum`` (H, W, n_spectrum) float32, the first ``n_spectrum`` channels (0: none);
+``object_id`` (H, W) int32; ``clamp`` bool, clamp to the float32 range and count (False when
+:func:`frame_bound` has shown no value can exceed it); ``row_order`` (H,) int64, the order
+rows are shaded in (interleaved, for balanced work items)."""
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def back_facing(positions, faces, face_normals, view):
+    """``(F,)`` bool: faces the viewer sees from behind (face normal · (eye − vertex 0) < 0, or
+    · view direction for an orthographic camera). A plane's facing is the same at every
+    point, so one vertex decides."""
+    nf = faces.shape[0]
+    out = np.empty(nf, dtype=np.bool_)
+    eye = view.eye
+    view_dir = view.direction
+    perspective = view.perspective
+    for f in prange(nf):
+        if perspective:
+            v = faces[f, 0]
+            tx = eye[0] - positions[v, 0]
+            ty = eye[1] - positions[v, 1]
+            tz = eye[2] - positions[v, 2]
+        else:
+            tx = view_dir[0]
+            ty = view_dir[1]
+            tz = view_dir[2]
+        out[f] = face_normals[f, 0] * tx + face_normals[f, 1] * ty + face_normals[f, 2] * tz < 0.0
+    return out
+
+
+_CHUNK = 256
+"""Points per work item of :func:`shade_points`."""
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def shade_points(points, normals, material, view, lights, materials, tables, out):
+    """:func:`~engine.kernels.lighting.phong_radiance` at K points: ``points``, unit
+    ``normals`` (K, 3) float64, ``material`` (K,) int32; writes ``out`` (K, C) float32."""
+    n_points = points.shape[0]
+    nch = out.shape[1]
+    n_chunks = (n_points + _CHUNK - 1) // _CHUNK
+    for ch in prange(n_chunks):
+        radiance = np.empty(nch)  # float64: the sum is rounded to float32 once, at the end
+        for k in range(ch * _CHUNK, min(n_points, (ch + 1) * _CHUNK)):
+            phong_radiance(points[k], normals[k], material[k], view, lights, materials, tables,
+                           radiance)
+            for c in range(nch):
+                out[k, c] = radiance[c]
+
+
+@njit(cache=True, error_model="numpy")
+def store_row(i, acc, frame):
+    """Write row i from ``acc`` (W, C): channels [0, n_spectrum) to the spectral buffer, the
+    last three to ``frame.main`` and their image under ``frame.to_other`` to ``frame.other``.
+
+    With ``frame.clamp``, values are clamped to the float32 range and counted (returned):
+    the tables are finite and bounded (:mod:`engine.tables`), so ``acc`` is finite in float64
+    and only float32 overflow needs handling; spectral channels are never negative. Without
+    it the loops are plain loads, products and stores, which LLVM vectorizes; returns 0."""
+    width, nch = acc.shape
+    n_spec = frame.n_spectrum
+    clamp = frame.clamp
+    to_other = frame.to_other
+    acc_f = acc.reshape(acc.size)
+    u_nch = np.uint64(nch)  # unsigned indices: see combine_terms
+    u_off = np.uint64(n_spec)
+    u3 = np.uint64(3)
+    changed = 0
+    if n_spec > 0:
+        spec_row = frame.spectrum[i].reshape(width * n_spec)
+        for j in range(width):
+            a = np.uint64(j) * u_nch
+            b = np.uint64(j) * u_off
+            if clamp:
+                for c in range(u_off):
+                    v = acc_f[a + c]
+                    changed += v > FLOAT32_MAX
+                    spec_row[b + c] = min(v, FLOAT32_MAX)
+            else:
+                for c in range(u_off):
+                    spec_row[b + c] = acc_f[a + c]
+    main_row = frame.main[i].reshape(width * 3)
+    other_row = frame.other[i].reshape(width * 3)
+    t00, t01, t02 = to_other[0, 0], to_other[0, 1], to_other[0, 2]
+    t10, t11, t12 = to_other[1, 0], to_other[1, 1], to_other[1, 2]
+    t20, t21, t22 = to_other[2, 0], to_other[2, 1], to_other[2, 2]
+    if not clamp and nch == 3:
+        # indices 3·j with a constant stride: LLVM bounds them and vectorizes (not with an
+        # unsigned product, which may wrap, nor with the stride nch known only at run time)
+        for j in range(width):
+            b = 3 * j
+            m0 = acc_f[b]
+            m1 = acc_f[b + 1]
+            m2 = acc_f[b + 2]
+            main_row[b] = m0
+            main_row[b + 1] = m1
+            main_row[b + 2] = m2
+            other_row[b] = t00 * m0 + t01 * m1 + t02 * m2
+            other_row[b + 1] = t10 * m0 + t11 * m1 + t12 * m2
+            other_row[b + 2] = t20 * m0 + t21 * m1 + t22 * m2
+        return 0
+    for j in range(width):
+        uj = np.uint64(j)
+        a = uj * u_nch + u_off
+        m0 = acc_f[a]
+        m1 = acc_f[a + 1]
+        m2 = acc_f[a + 2]
+        o0 = t00 * m0 + t01 * m1 + t02 * m2
+        o1 = t10 * m0 + t11 * m1 + t12 * m2
+        o2 = t20 * m0 + t21 * m1 + t22 * m2
+        changed += ((abs(m0) > FLOAT32_MAX) + (abs(m1) > FLOAT32_MAX) + (abs(m2) > FLOAT32_MAX))
+        b = uj * u3
+        main_row[b] = min(max(m0, -FLOAT32_MAX), FLOAT32_MAX)
+        main_row[b + 1] = min(max(m1, -FLOAT32_MAX), FLOAT32_MAX)
+        main_row[b + 2] = min(max(m2, -FLOAT32_MAX), FLOAT32_MAX)
+        other_row[b] = min(max(o0, -FLOAT32_MAX), FLOAT32_MAX)
+        other_row[b + 1] = min(max(o1, -FLOAT32_MAX), FLOAT32_MAX)
+        other_row[b + 2] = min(max(o2, -FLOAT32_MAX), FLOAT32_MAX)
+    return changed
+
+
+def frame_bound(tables, colours, to_other) -> bool:
+    """Whether every value a frame can produce is provably below float32's largest, so the
+    store pass may skip clamping (:func:`store_row`).
+
+    A channel of the equation is ``A + Σ_L g_L·D_L + h_L·S_L`` with 0 ≤ g_L, h_L ≤ 1 (up to
+    rounding: f ≤ 1, N·L ≤ 1, x^n ≤ 1), so its magnitude is at most ``|A| + Σ_L |D_L| + |S_L|``;
+    flat and Gouraud pixels are (convex combinations of) such values, computed ahead (the
+    :class:`PointColours`); the background is itself. The other output is ``to_other`` times
+    the main channels. A 1 % margin covers the rounding."""
+    bound = float(np.abs(tables.background).max(initial=0.0))
+    if tables.ambient.size:
+        per_channel = (np.abs(tables.ambient) + np.abs(tables.diffuse).sum(axis=1)
+                       + np.abs(tables.specular).sum(axis=1))
+        bound = max(bound, float(per_channel.max()))
+    for values in colours:
+        if values.size:
+            bound = max(bound, float(np.abs(values).max()))
+    bound *= 1.01
+    other = bound * float(np.abs(to_other).sum(axis=1).max())
+    return bool(np.isfinite(bound) and bound < FLOAT32_MAX and other < FLOAT32_MAX)
+
+
+@njit(cache=True, error_model="numpy")
+def unit_normals(pt, k_end):
+    """Normalise the interpolated normals in ``pt`` (the face normal, rows FN*, where one
+    vanishes) and turn them towards the viewer (row SIGN = −1 for faces seen from behind)."""
+    for k in range(k_end):
+        nx = pt[NX, k]
+        ny = pt[NY, k]
+        nz = pt[NZ, k]
+        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+        ok = nn > 1e-12
+        inv = 1.0 / nn
+        s = pt[SIGN, k]
+        pt[NX, k] = s * (nx * inv if ok else pt[FNX, k])
+        pt[NY, k] = s * (ny * inv if ok else pt[FNY, k])
+        pt[NZ, k] = s * (nz * inv if ok else pt[FNZ, k])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _copy_channels(dst, d0, src, s0, n):
+    """``dst[d0:d0 + n] = src[s0:s0 + n]`` (1-D arrays), as a SIMD loop: unsigned indices
+    (see :func:`~engine.kernels.lighting.combine_terms`)."""
+    d = np.uint64(d0)
+    s = np.uint64(s0)
+    for c in range(np.uint64(n)):
+        dst[d + c] = src[s + c]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _blend_channels(dst, d0, src, s0, s1, s2, b0, b1, b2, n):
+    """``dst[d0 + c] = b0·src[s0 + c] + b1·src[s1 + c] + b2·src[s2 + c]`` for c < n."""
+    d = np.uint64(d0)
+    u0 = np.uint64(s0)
+    u1 = np.uint64(s1)
+    u2 = np.uint64(s2)
+    for c in range(np.uint64(n)):
+        dst[d + c] = b0 * src[u0 + c] + b1 * src[u1 + c] + b2 * src[u2 + c]
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def shade_pixels(face_id, bary, geometry, colours, view, lights, materials, tables, frame):
+    """Shading pass over the G-buffer (``face_id`` (H, W) int32, −1 for background, and
+    ``bary`` (H, W, 2) float64 perspective-correct b1, b2; :mod:`engine.kernels.raster`).
+
+    The C table channels are the per-pixel spectrum (``frame.n_spectrum`` samples, 0 when no
+    spectral output is asked for) followed by the three main channels: XYZ in spectral and
+    exact mode, linear sRGB in RGB mode. Writes every array of ``frame`` (:class:`Frame`) and
+    returns the number of values clamped to the float32 range.
+
+    Flat faces copy ``colours.face[f]``; Gouraud faces interpolate ``colours.vertex[side, v]``
+    (side 1 for faces seen from behind); Phong faces interpolate position and normal
+    (renormalised; the face normal where the interpolated one vanishes) and evaluate the
+    equation per pixel, a row at a time (:func:`~engine.kernels.lighting.shade_row`).
+    Uncovered pixels get the background. Rows are shaded in ``frame.row_order``, in a fixed
+    number of work items so that each allocates its scratch once.
+    """
+    height, width = face_id.shape
+    background = tables.background
+    nch = background.shape[0]
+    row_order = frame.row_order
+    # few work items: each allocates ~0.4 MB of scratch (fresh pages cost a fault each), and
+    # the interleaved row order keeps even 16 items balanced
+    n_items = min(height, 16)
+    changed = np.zeros(n_items, dtype=np.int64)
+    pos_f = geometry.positions.reshape(geometry.positions.size)
+    vn_f = geometry.vertex_normals.reshape(geometry.vertex_normals.size)
+    faces_f = geometry.faces.reshape(geometry.faces.size)
+    fn_f = geometry.face_normals.reshape(geometry.face_normals.size)
+    face_material = geometry.face_material
+    face_shading = geometry.face_shading
+    face_back = geometry.face_back
+    face_object = geometry.face_object
+    fc_f = colours.face.reshape(colours.face.size)
+    vc_f = colours.vertex.reshape(colours.vertex.size)
+    side_stride = colours.vertex.shape[1] * nch
+    shininess = materials.shininess
+    blinn = materials.blinn
+    has_specular = materials.has_specular
+    for item in prange(n_items):
+        pt = np.empty((POINT_FIELDS, width))
+        pt_material = np.empty(width, dtype=np.int32)
+        idx = np.empty(width, dtype=np.int64)
+        gh = np.empty((max(lights.kind.shape[0], 1), 3, width))
+        acc = np.empty((width, nch))
+        acc_f = acc.reshape(acc.size)
+        count = 0
+        for rr in range(item * height // n_items, (item + 1) * height // n_items):
+            i = row_order[rr]
+            fid_row = face_id[i]
+            obj_row = frame.object_id[i]
+            bary_row = bary[i].reshape(2 * width)
+            k = 0
+            for j in range(width):
+                f = fid_row[j]
+                a = j * nch
+                if f < 0:
+                    obj_row[j] = -1
+                    if nch == 3:
+                        acc_f[a] = background[0]
+                        acc_f[a + 1] = background[1]
+                        acc_f[a + 2] = background[2]
+                    else:
+                        _copy_channels(acc_f, a, background, 0, nch)
+                    continue
+                obj_row[j] = face_object[f]
+                b1 = bary_row[2 * j]
+                b2 = bary_row[2 * j + 1]
+                b0 = 1.0 - b1 - b2
+                v0 = faces_f[3 * f]
+                v1 = faces_f[3 * f + 1]
+                v2 = faces_f[3 * f + 2]
+                mode = face_shading[f]
+                if mode == FLAT:
+                    _copy_channels(acc_f, a, fc_f, f * nch, nch)
+                elif mode == GOURAUD:
+                    o = side_stride if face_back[f] else 0
+                    _blend_channels(acc_f, a, vc_f, o + v0 * nch, o + v1 * nch, o + v2 * nch,
+                                    b0, b1, b2, nch)
+                else:
+                    p0, p1, p2 = 3 * v0, 3 * v1, 3 * v2
+                    pt[PX, k] = b0 * pos_f[p0] + b1 * pos_f[p1] + b2 * pos_f[p2]
+                    pt[PY, k] = b0 * pos_f[p0 + 1] + b1 * pos_f[p1 + 1] + b2 * pos_f[p2 + 1]
+                    pt[PZ, k] = b0 * pos_f[p0 + 2] + b1 * pos_f[p1 + 2] + b2 * pos_f[p2 + 2]
+                    pt[NX, k] = b0 * vn_f[p0] + b1 * vn_f[p1] + b2 * vn_f[p2]
+                    pt[NY, k] = b0 * vn_f[p0 + 1] + b1 * vn_f[p1 + 1] + b2 * vn_f[p2 + 1]
+                    pt[NZ, k] = b0 * vn_f[p0 + 2] + b1 * vn_f[p1 + 2] + b2 * vn_f[p2 + 2]
+                    pt[FNX, k] = fn_f[3 * f]
+                    pt[FNY, k] = fn_f[3 * f + 1]
+                    pt[FNZ, k] = fn_f[3 * f + 2]
+                    pt[SIGN, k] = -1.0 if face_back[f] else 1.0
+                    m = face_material[f]
+                    pt_material[k] = m
+                    pt[HAS_SPECULAR, k] = 1.0 if has_specular[m] else 0.0
+                    pt[BLINN, k] = 1.0 if blinn[m] else 0.0
+                    pt[SHININESS, k] = shininess[m]
+                    idx[k] = j
+                    k += 1
+            unit_normals(pt, k)
+            shade_row(pt, pt_material, idx, k, view, lights, gh, tables, acc)
+            count += store_row(i, acc, frame)
+        changed[item] = count
+    return changed.sum()
