@@ -75,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scene", metavar="SCENE.toml")
     r.add_argument("-o", "--output", required=True, metavar="OUT",
                    help="output file: .png (8-bit, display-mapped) or .exr (scene-linear HDR)")
-    r.add_argument("--mode", choices=MODES, help="spectral (N wavelength samples) or rgb (3 channels)")
+    r.add_argument("--mode", choices=MODES, help="spectral (N wavelength samples), rgb (3 channels) or exact (the 1 nm integral)")
     r.add_argument("--samples", type=_samples, metavar="N|auto",
                    help="wavelength samples, 1..301, or 'auto' to choose N and placement for --target-de")
     r.add_argument("--target-de", type=_number, metavar="X",
@@ -158,7 +158,8 @@ def _render(args: argparse.Namespace) -> int:
     t2 = time.perf_counter()
     if not args.quiet:
         s = result.settings
-        what = "rgb mode" if s.mode == "rgb" else f"spectral, N={result.sampling.n} {result.sampling.placement}"
+        what = {"rgb": "rgb mode", "exact": "exact (1 nm grid, N=301)"}.get(
+            s.mode, f"spectral, N={result.sampling.n} {result.sampling.placement}")
         stages = ", ".join(f"{k} {v * 1000:.0f} ms" for k, v in result.timings.items() if k != "total")
         print(f"{args.output}: {s.width}×{s.height}, {what}; render {t1 - t0:.2f} s ({stages}), "
               f"write {t2 - t1:.2f} s")

@@ -21,6 +21,7 @@ from engine.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECKER = ROOT / "data" / "scenes" / "colorchecker.toml"
+SPHERES = ROOT / "data" / "scenes" / "spheres.toml"
 SHAPE = colour.SpectralShape(400, 700, 1)
 SMALL = ["--width", "66", "--height", "46"]
 
@@ -270,3 +271,39 @@ def test_info_reports_what_the_scene_leaves_out(capsys):
     # every term is used; only the spheres' hidden back faces are left out
     assert re.search(r"skips     \d+ hidden back faces \(closed objects seen from outside\)\n",
                      spheres) and "distance attenuation" in spheres
+
+
+class _Uncached:
+    """Stands for a numba dispatcher whose on-disk cache has no entry yet."""
+
+    class _cache:
+        class _cache_file:
+            _index_path = "/nonexistent/kernel.nbi"
+
+
+@pytest.mark.parametrize("uncached, announced", [((), False), (("raster.clip_faces",), False),
+                                                 (("shading.shade_pixels",), True)])
+def test_compile_notice_only_when_a_kernel_will_be_compiled(tmp_path, capsys, monkeypatch,
+                                                            uncached, announced):
+    """The demo never clips a face, so an uncached clip_faces alone is no reason to announce
+    a compilation; an uncached kernel every render runs is. The notice states the cold
+    compile time once (engine.kernels.COLD_COMPILE_SECONDS)."""
+    import engine.kernels as kernels
+
+    real = kernels.kernel
+    monkeypatch.setattr(kernels, "kernel", lambda name: _Uncached if name in uncached else real(name))
+    code, _, err = run(["render", str(SPHERES), "-o", str(tmp_path / "a.png"), "--width", "16",
+                        "--height", "12"], capsys)
+    assert code == 0
+    assert ("compiling the numba kernels" in err) == announced
+    if announced:
+        assert kernels.COLD_COMPILE_SECONDS in err
+
+
+def test_exact_mode_summary_says_exact(tmp_path, capsys):
+    code, out, _ = run(["render", str(SPHERES), "-o", str(tmp_path / "a.png"), "--mode", "exact",
+                        "--width", "16", "--height", "12"], capsys)
+    assert code == 0 and "exact (1 nm grid, N=301)" in out and "spectral" not in out
+    help_text = subprocess.run([sys.executable, "-m", "engine.cli", "render", "--help"],
+                               capture_output=True, text=True, check=True).stdout
+    assert "exact" in help_text.split("--mode")[1].split("--samples")[0]

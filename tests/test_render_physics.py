@@ -695,3 +695,35 @@ def test_shininess_zero_gives_full_specular_where_lit(model):
         objects=[facing_plane("m", 4.0, 1, "phong")], width=16, height=16)
     r = render(scene, samples=8)
     np.testing.assert_allclose(r.xyz[..., 1], intensity * (kd * -travel[2] + ks), rtol=RTOL)
+
+
+# ------------------------------------------------------------------------- ambient only
+
+@pytest.mark.parametrize("mode", ["spectral", "exact", "rgb"])
+@pytest.mark.parametrize("shading", SHADINGS)
+def test_ambient_only_scene_renders_ka_times_ia_exactly(mode, shading):
+    """No [[light]] at all (the lecture's first model, I = k_a·I_a): every covered pixel is
+    the ambient term, the same at every pixel and in every shading model, and finite. A grey
+    k_a = 0.5 under ambient D65 of intensity 0.2 has Y = 0.1 (RGB mode: half its white
+    diffuser's Y, :func:`rgb_mode_white_y`); in exact mode a
+    ColorChecker k_a gives colour-science's XYZ of the patch under D65, scaled to Y_white = 0.2."""
+    materials = {"grey": {"kd": 0.5}, "red": {"kd": 0.5, "ka": "colorchecker:red"}}
+    objects = [{"mesh": "plane", "params": {"size": 1.0}, "material": "grey", "shading": shading,
+                "translate": [-0.6, 0.0, 0.0], "rotate": [90.0, 0.0, 0.0]},
+               {"mesh": "sphere", "params": {"subdivisions": 2, "radius": 0.5},
+                "material": "red", "shading": shading, "translate": [0.6, 0.0, 0.0]}]
+    scene = scene_from_dict({"render": {"width": 48, "height": 24},
+                             "camera": ortho_camera(1.5), "ambient": {"intensity": 0.2},
+                             "material": materials, "object": objects})
+    for _ in range(2):  # uninitialised memory showed differently from one run to the next
+        result = render(scene, mode=mode)
+        assert np.isfinite(result.xyz).all() and np.isfinite(result.rgb).all()
+        grey = result.xyz[result.object_id == 0]
+        red = result.xyz[result.object_id == 1]
+        assert grey.shape[0] > 50 and red.shape[0] > 50
+        assert np.ptp(grey, axis=0).max() == 0.0 and np.ptp(red, axis=0).max() == 0.0
+        y_white = rgb_mode_white_y("D65", 0.2) if mode == "rgb" else 0.2
+        np.testing.assert_allclose(grey[0, 1], 0.5 * y_white, rtol=RTOL)
+        if mode == "exact":
+            expected = 0.2 * colour_xyz(patch("red"), "D65") / white_xyz("D65")[1]
+            np.testing.assert_allclose(red[0], expected, rtol=RTOL)
