@@ -9,6 +9,7 @@ import colour
 import numpy as np
 import pytest
 
+from conftest import OBSERVER, SHAPE, SRGB, WL
 from spectra import (
     SpectrumError,
     linear_srgb_to_xyz,
@@ -25,10 +26,6 @@ from spectra import (
     xyz_to_linear_srgb,
 )
 
-SHAPE = colour.SpectralShape(400, 700, 1)
-WL = np.arange(400, 701, dtype=float)
-OBSERVER = "CIE 1931 2 Degree Standard Observer"
-SRGB = colour.RGB_COLOURSPACES["sRGB"]
 RNG = np.random.default_rng(20240601)
 
 # colour-science's two sRGB matrices are the rounded IEC 61966-2-1 ones, not exact inverses:

@@ -14,23 +14,16 @@ an orthographic camera's ``height`` is the view height in world units; the persp
 from __future__ import annotations
 
 import math
-from functools import lru_cache
-from pathlib import Path
 
 import colour
 import numpy as np
 import pytest
 
+from conftest import (OHTA, SCENES, SRGB, cmfs_aligned, colour_xyz, illuminant_aligned, patch_aligned,
+                      white_xyz)
 from engine import load_scene, render, scene_from_dict
 from engine.errors import SceneError
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENES = ROOT / "data" / "scenes"
-
-SHAPE = colour.SpectralShape(400, 700, 1)
-OBSERVER = "CIE 1931 2 Degree Standard Observer"
-OHTA = "ColorChecker N Ohta"
-SRGB = colour.RGB_COLOURSPACES["sRGB"]
 SHADINGS = ("flat", "gouraud", "phong")
 
 # float32 output: 2^-24 ≈ 6e-8 relative per rounding; 1e-5 leaves room for the float64
@@ -38,33 +31,12 @@ SHADINGS = ("flat", "gouraud", "phong")
 RTOL = 1e-5
 
 
-# ----------------------------------------------------------------------------- colour side
-
-@lru_cache(maxsize=None)
-def cmfs_aligned() -> colour.MultiSpectralDistributions:
-    return colour.MSDS_CMFS[OBSERVER].copy().align(SHAPE)
-
-
-@lru_cache(maxsize=None)
 def illuminant(name: str) -> colour.SpectralDistribution:
-    return colour.SDS_ILLUMINANTS[name].copy().align(SHAPE)
+    return illuminant_aligned(name)
 
 
-@lru_cache(maxsize=None)
 def patch(name: str) -> colour.SpectralDistribution:
-    return colour.SDS_COLOURCHECKERS[OHTA][name].copy().align(SHAPE)
-
-
-def colour_xyz(reflectance: colour.SpectralDistribution, light: str) -> np.ndarray:
-    """colour-science's XYZ (0–1 scale) of a diffuse reflectance lit by a unit-Y light."""
-    return np.asarray(colour.sd_to_XYZ(reflectance, cmfs_aligned(), illuminant(light),
-                                       method="Integration", shape=SHAPE)) / 100.0
-
-
-@lru_cache(maxsize=None)
-def white_xyz(light: str) -> np.ndarray:
-    """XYZ of a perfect white diffuser under ``light`` normalised to Y = 1 (over 400–700)."""
-    return colour_xyz(colour.sd_ones(SHAPE), light)
+    return patch_aligned(name)
 
 
 def rgb_mode_white_y(light: str, intensity: float) -> float:

@@ -10,12 +10,13 @@ CIE Lab whose white is the XYZ of the perfect white diffuser under the same ligh
 from __future__ import annotations
 
 import warnings
-from functools import lru_cache
 
 import colour
 import numpy as np
 import pytest
 
+from conftest import (OBSERVER, SHAPE, SRGB, WL, cmfs_aligned, colour_xyz, illuminant_aligned,
+                      patch_aligned)
 from spectra import (
     SpectrumError,
     make_sampling,
@@ -25,37 +26,9 @@ from spectra import (
     rgb_sampling,
 )
 
-SHAPE = colour.SpectralShape(400, 700, 1)
-WL = np.arange(400, 701, dtype=float)
-OBSERVER = "CIE 1931 2 Degree Standard Observer"
 OHTA = colour.SDS_COLOURCHECKERS["ColorChecker N Ohta"]
 PATCHES = list(OHTA)
 LIGHTS = ["D65", "A", "FL2", "FL11", "LED-RGB1"]
-SRGB = colour.RGB_COLOURSPACES["sRGB"]
-
-
-@lru_cache(maxsize=None)
-def cmfs_aligned() -> colour.MultiSpectralDistributions:
-    return colour.MSDS_CMFS[OBSERVER].copy().align(SHAPE)
-
-
-@lru_cache(maxsize=None)
-def illuminant_aligned(name: str) -> colour.SpectralDistribution:
-    return colour.SDS_ILLUMINANTS[name].copy().align(SHAPE)
-
-
-@lru_cache(maxsize=None)
-def patch_aligned(name: str) -> colour.SpectralDistribution:
-    return OHTA[name].copy().align(SHAPE)
-
-
-def colour_xyz(reflectance, light: colour.SpectralDistribution) -> np.ndarray:
-    """colour-science's 1 nm XYZ (0–1) of a reflectance (SD or (..., 301) array) under light."""
-    if isinstance(reflectance, colour.SpectralDistribution):
-        return colour.sd_to_XYZ(reflectance, cmfs_aligned(), light, method="Integration",
-                                shape=SHAPE) / 100
-    return colour.sd_to_XYZ(np.asarray(reflectance, dtype=float), cmfs_aligned(), light,
-                            method="Integration", shape=SHAPE) / 100
 
 
 def sd(values) -> colour.SpectralDistribution:

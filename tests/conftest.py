@@ -1,0 +1,60 @@
+"""Shared helpers of the test suite: paths, and colour-science references computed
+independently of the engine (datasets aligned onto 400–700 nm at 1 nm with colour's own
+``align``, integrated with ``colour.sd_to_XYZ(..., method='Integration', shape=SHAPE) / 100``).
+
+Test modules import these as ``from conftest import ...`` (pytest puts this folder on the
+import path).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import colour
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENES = ROOT / "data" / "scenes"
+SPECTRA = ROOT / "data" / "spectra"
+
+SHAPE = colour.SpectralShape(400, 700, 1)
+WL = np.arange(400, 701, dtype=float)
+OBSERVER = "CIE 1931 2 Degree Standard Observer"
+OHTA = "ColorChecker N Ohta"
+SRGB = colour.RGB_COLOURSPACES["sRGB"]
+
+
+@lru_cache(maxsize=None)
+def cmfs_aligned() -> colour.MultiSpectralDistributions:
+    """The CIE 1931 2° CMFs on 400–700 nm at 1 nm."""
+    return colour.MSDS_CMFS[OBSERVER].copy().align(SHAPE)
+
+
+@lru_cache(maxsize=None)
+def illuminant_aligned(name: str) -> colour.SpectralDistribution:
+    """``colour.SDS_ILLUMINANTS[name]`` on 400–700 nm at 1 nm."""
+    return colour.SDS_ILLUMINANTS[name].copy().align(SHAPE)
+
+
+@lru_cache(maxsize=None)
+def patch_aligned(name: str) -> colour.SpectralDistribution:
+    """A ColorChecker N Ohta patch on 400–700 nm at 1 nm."""
+    return colour.SDS_COLOURCHECKERS[OHTA][name].copy().align(SHAPE)
+
+
+def colour_xyz(reflectance, light) -> np.ndarray:
+    """colour-science's 1 nm XYZ (0–1 scale) of a reflectance (a SpectralDistribution or a
+    (..., 301) array) under ``light`` (an illuminant name or a SpectralDistribution) of unit
+    luminance: a perfect white diffuser has Y = 1."""
+    if isinstance(light, str):
+        light = illuminant_aligned(light)
+    if not isinstance(reflectance, colour.SpectralDistribution):
+        reflectance = np.asarray(reflectance, dtype=float)
+    return np.asarray(colour.sd_to_XYZ(reflectance, cmfs_aligned(), light, method="Integration",
+                                       shape=SHAPE), dtype=np.float64) / 100
+
+
+def white_xyz(light) -> np.ndarray:
+    """XYZ of the perfect white diffuser under ``light`` normalised to Y = 1 (over 400–700)."""
+    return colour_xyz(colour.sd_ones(SHAPE), light)
