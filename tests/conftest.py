@@ -8,6 +8,8 @@ import path).
 
 from __future__ import annotations
 
+import copy
+import tomllib
 from functools import lru_cache
 from pathlib import Path
 
@@ -58,3 +60,33 @@ def colour_xyz(reflectance, light) -> np.ndarray:
 def white_xyz(light) -> np.ndarray:
     """XYZ of the perfect white diffuser under ``light`` normalised to Y = 1 (over 400–700)."""
     return colour_xyz(colour.sd_ones(SHAPE), light)
+
+
+LIGHTS = ("D65", "A", "FL2", "FL11", "LED-RGB1")
+"""Lights the colorimetric tests run under: a daylight, tungsten, two fluorescents, an LED."""
+
+
+def colorchecker_board(light: str = "D65", **render_keys):
+    """``data/scenes/colorchecker.toml`` (24 patches lit head-on) under ``light``, with
+    ``[render]`` keys replaced."""
+    from engine import scene_from_dict
+
+    data = copy.deepcopy(tomllib.loads((SCENES / "colorchecker.toml").read_text()))
+    data["light"][0]["spectrum"] = light
+    data["render"].update(render_keys)
+    return scene_from_dict(data, base_dir=SCENES, source=f"colorchecker under {light}")
+
+
+def patch_centres(result, scene) -> np.ndarray:
+    """(K,) XYZ at the centre pixel of each object (patch), found through result.object_id."""
+    out = []
+    for k in range(len(scene.objects)):
+        rows, cols = np.nonzero(result.object_id == k)
+        out.append(result.xyz[int(np.median(rows)), int(np.median(cols))])
+    return np.array(out, dtype=np.float64)
+
+
+def colorchecker_reference(light: str) -> np.ndarray:
+    """(24, 3) colour-science XYZ of the ColorChecker N Ohta patches under unit-Y ``light``."""
+    return np.array([colour_xyz(patch_aligned(name), light)
+                     for name in colour.SDS_COLOURCHECKERS[OHTA]])

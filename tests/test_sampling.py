@@ -15,8 +15,9 @@ import colour
 import numpy as np
 import pytest
 
-from conftest import (OBSERVER, SHAPE, SRGB, WL, cmfs_aligned, colour_xyz, illuminant_aligned,
-                      patch_aligned)
+import spectra
+from conftest import (OBSERVER, SHAPE, SRGB, WL, cmfs_aligned, colorchecker_reference, colour_xyz,
+                      illuminant_aligned, patch_aligned)
 from spectra import (
     SpectrumError,
     make_sampling,
@@ -403,3 +404,56 @@ def test_rgb_sampling_shape():
     assert np.all(np.diff(s.edges) > 0)
     # dominant wavelengths of the primaries: red > green > blue
     assert s.wavelengths[0] > s.wavelengths[1] > s.wavelengths[2]
+
+
+# ------------------------------------------------------------------ prefiltered placement
+
+@pytest.mark.parametrize("light", LIGHTS)
+def test_prefiltered_reaches_the_issue_targets_on_the_colorchecker(light):
+    """Mean CIEDE2000 ≤ 0.3 at N = 16 and ≤ 0.1 at N = 31 against colour-science's 1 nm XYZ."""
+    reference = colorchecker_reference(light)
+    white = spectra.reference_xyz(np.ones(301), spectra.resolve_spectrum(light))
+    lab_ref = colour.XYZ_to_Lab(reference / white[1], colour.XYZ_to_xy(white))
+    S = spectra.resolve_spectrum(light).values
+    patches = np.array([spectra.resolve_spectrum("colorchecker:" + n).values
+                        for n in spectra.colorchecker_patch_names()])
+    for n, bound in ((16, 0.3), (31, 0.1)):
+        s = spectra.make_sampling(n, "prefiltered", reference=S)
+        light_n = spectra.normalise_light(S, 1.0, s)
+        xyz = s.to_xyz(s.sample_reflectance(patches) * light_n)
+        de = colour.delta_E(colour.XYZ_to_Lab(xyz / white[1], colour.XYZ_to_xy(white)), lab_ref,
+                            method="CIE 2000")
+        assert de.mean() <= bound, (light, n, de.mean())
+        # and it beats box sampling at the same N
+        b = spectra.make_sampling(n, "box")
+        xyz_box = b.to_xyz(b.sample_reflectance(patches) * spectra.normalise_light(S, 1.0, b))
+        de_box = colour.delta_E(colour.XYZ_to_Lab(xyz_box / white[1], colour.XYZ_to_xy(white)),
+                                lab_ref, method="CIE 2000")
+        assert de.mean() < de_box.mean()
+
+
+@pytest.mark.parametrize("n", [1, 3, 16, 31, 301])
+def test_prefiltered_white_diffuser_has_y_equal_to_intensity(n):
+    reference = spectra.resolve_spectrum("FL11").values
+    s = spectra.make_sampling(n, "prefiltered", reference=reference)
+    for light in ("FL11", "A"):  # the reference light, and another one
+        l = spectra.normalise_light(spectra.resolve_spectrum(light), 0.37, s)
+        assert s.to_xyz(s.sample_reflectance(np.ones(301)) * l)[1] == pytest.approx(0.37, rel=1e-12)
+
+
+def test_prefiltered_is_exact_for_bin_constant_reflectances_under_the_reference():
+    S = spectra.resolve_spectrum("FL11").values
+    s = spectra.make_sampling(10, "prefiltered", reference=S)
+    # a reflectance constant over each of the 10 bins (cells split by a bin edge excluded)
+    edges = s.edges
+    grid = spectra.wavelength_grid()
+    R = 0.1 + 0.08 * np.floor((grid - edges[0]) / (edges[1] - edges[0]))
+    exact = spectra.reference_xyz(R, S)
+    got = s.to_xyz(s.sample_reflectance(R) * spectra.normalise_light(S, 1.0, s))
+    # cells straddling a bin edge carry a blend; everything else is exact
+    np.testing.assert_allclose(got, exact, rtol=2e-3)
+
+
+def test_prefiltered_needs_a_reference():
+    with pytest.raises(spectra.SpectrumError, match="light spectrum"):
+        spectra.make_sampling(16, "prefiltered")
