@@ -199,12 +199,13 @@ def _write_text(path: Path, text: str) -> None:
 
 
 def _plot(result: SweepResult, path: Path, scene: Scene) -> None:
-    import matplotlib
+    # the object-oriented API: no global backend or pyplot state (as in engine.compare)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7.5, 5.0), dpi=110)
+    fig = Figure(figsize=(7.5, 5.0), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
     floor = 1e-4  # log axis: a zero error is drawn at the floor
     for placement in dict.fromkeys(r.placement for r in result.rows if r.mode == "spectral"):
         rows = sorted((r for r in result.rows if r.placement == placement and r.mode == "spectral"),
@@ -235,8 +236,5 @@ def _plot(result: SweepResult, path: Path, scene: Scene) -> None:
     def write(tmp: str) -> None:
         fig.savefig(tmp, format="png")
 
-    try:
-        atomic_write(path, write)
-    finally:
-        plt.close(fig)
+    atomic_write(path, write)
 

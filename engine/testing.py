@@ -19,15 +19,15 @@ fixture                               what it gives
 
 There are no autouse fixtures and no hooks besides the option, so unrelated suites are not
 changed. This module imports only the standard library, numpy and pytest; ``spectra`` (and
-colour-science), ``engine.render`` (numba) and matplotlib are imported on first use. (Loading
-it still runs ``engine/__init__.py``, which at present imports ``engine.render`` and with it
-colour-science and numba: about 3 s added to every pytest start-up in the environment.)
+colour-science), ``engine.rendering`` (numba) and matplotlib are imported on first use, and
+``engine/__init__.py`` imports its names lazily, so an unrelated suite's start-up pays for
+none of them.
 
 Load it explicitly with ``-p spectrashade`` (the entry point's name), which also works with
 ``PYTEST_DISABLE_PLUGIN_AUTOLOAD=1``; ``-p engine.testing`` next to the autoloaded entry point
 makes pytest register the module twice and stop.
 
-Conventions (DESIGN.md): XYZ on the 0–1 scale; the reference XYZ of a reflectance R under a
+Conventions (docs/design.md, "Numerical conventions"): XYZ on the 0–1 scale; the reference XYZ of a reflectance R under a
 light S is the 1 nm integral ``sum(R·S·cmf) / sum(S·ȳ)`` over 400–700 nm
 (:func:`spectra.reference_xyz`); colour differences are CIEDE2000 on CIE Lab relative to a
 stated white (:func:`spectra.delta_e_2000`).
@@ -233,7 +233,7 @@ def render_reference(scene_or_path: Any, mode: str = "exact", samples: int | Non
     # Imported here, not at module level: the rasterizer is numba-jitted and the plugin must
     # not pull it into every pytest run.
     from engine.rendering import render
-    from engine.scene import MODES, Scene, load_scene, scene_from_dict
+    from engine.scene import Scene, load_scene, scene_from_dict
 
     if isinstance(scene_or_path, Scene):
         scene = scene_or_path
@@ -245,19 +245,7 @@ def render_reference(scene_or_path: Any, mode: str = "exact", samples: int | Non
         if samples is not None:
             raise ValueError("render_reference: samples= applies to mode='spectral' only; "
                              "mode='exact' integrates on the 1 nm grid")
-        # Checked at call time, not import time: the engine's mode="exact" is recent. Where it
-        # is missing, box sampling with N = 301 bins is the same computation (the bins are the
-        # 1 nm grid cells, so the result is exactly the 1 nm integral).
-        if "exact" in MODES:
-            return render(scene, mode="exact", **overrides)
-        if overrides.get("placement", "box") != "box":
-            raise ValueError("render_reference: mode='exact' is the 1 nm integral; it takes no "
-                             "placement")
-        overrides.pop("placement", None)
-        result = render(scene, mode="spectral", samples=301, placement="box", **overrides)
-        result.notes.append("render_reference: this engine has no mode='exact'; rendered with "
-                            "box sampling at N = 301, which is exactly the 1 nm integral")
-        return result
+        return render(scene, mode="exact", **overrides)
     if mode == "spectral":
         return render(scene, mode="spectral", samples=samples, **overrides)
     if mode == "rgb":

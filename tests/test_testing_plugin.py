@@ -214,16 +214,14 @@ def test_spectral_references_take_any_spectrum_reference_and_observer():
         et.spectral_references([0.2], names=["a", "b"])
 
 
-def test_render_reference_exact_and_its_box_301_fallback(monkeypatch):
+def test_render_reference_exact_is_the_301_bin_box_integral():
     small = {"width": 66, "height": 46}
     exact = et.render_reference(SCENE, **small)
     n8 = et.render_reference(SCENE, mode="spectral", samples=8, **small)
     assert n8.sampling.n == 8 and exact.xyz.shape == (46, 66, 3)
-    monkeypatch.setattr("engine.scene.MODES", ("spectral", "rgb"))  # an engine without "exact"
-    fallback = et.render_reference(SCENE, **small)
-    assert fallback.settings.mode == "spectral" and fallback.sampling.n == 301
-    assert any("no mode='exact'" in note for note in fallback.notes)
-    np.testing.assert_allclose(fallback.xyz, exact.xyz, rtol=1e-5, atol=1e-6)
+    assert exact.settings.mode == "exact"
+    box = et.render_reference(SCENE, mode="spectral", samples=301, placement="box", **small)
+    np.testing.assert_allclose(box.xyz, exact.xyz, rtol=1e-5, atol=1e-6)
     # the patches' pixels are the 1 nm reference (directional D65 light, head-on, diffuse)
     refs = et.colorchecker_references("D65")
     covered = exact.xyz[exact.mask].astype(np.float64)
