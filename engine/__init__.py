@@ -18,8 +18,8 @@ _EXPORTS = {
     "Scene": ".scene",
     "load_scene": ".scene",
     "scene_from_dict": ".scene",
-    "ComparisonResult": ".compare",
-    "compare": ".compare",
+    "ComparisonResult": ".tools.compare",
+    "compare": ".tools.compare",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -175,7 +175,7 @@ def _render(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     from .scene import load_scene
-    from .sweep import DEFAULT_PLACEMENTS, DEFAULT_SAMPLES, markdown_table, recommendation_lines, sweep
+    from .tools.sweep import DEFAULT_PLACEMENTS, DEFAULT_SAMPLES, markdown_table, recommendation_lines, sweep
 
     scene = load_scene(args.scene)
     out = Path(args.output)
@@ -194,7 +194,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from .compare import compare
+    from .tools.compare import compare
     from .scene import load_scene
 
     compare(load_scene(args.scene), args.output, samples=args.samples, placement=args.placement,
@@ -212,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
             return _sweep(args)
         if args.command == "compare":
             return _compare(args)
-        from .info import scene_info
+        from .tools.info import scene_info
         from .scene import load_scene
 
         print(scene_info(load_scene(args.scene)))

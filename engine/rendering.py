@@ -321,7 +321,7 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
             k: dataclasses.replace(m, specular=settings.specular) for k, m in scene.materials.items()})
     notes: list[str] = []
     if settings.mode == "spectral" and settings.samples == "auto":
-        from .autosample import choose_sampling
+        from .tools.autosample import choose_sampling
 
         choice = choose_sampling(scene, settings.target_de)
         settings = dataclasses.replace(settings, samples=choice.samples, placement=choice.placement)

@@ -1,4 +1,4 @@
-"""``engine.autosample`` (``--samples auto``): the chosen N keeps the rendered error under
+"""``engine.tools.autosample`` (``--samples auto``): the chosen N keeps the rendered error under
 the target, and is not wasteful."""
 
 from __future__ import annotations
@@ -7,9 +7,9 @@ import pytest
 
 from conftest import SCENES, colorchecker_board
 from engine import load_scene, render
-from engine.autosample import choose_sampling
+from engine.tools.autosample import choose_sampling
 from engine.cli import main
-from engine.sweep import error_stats
+from engine.tools.sweep import error_stats
 from engine.tables import scene_white_xyz
 
 

@@ -1,4 +1,4 @@
-"""``spectrashade compare`` / ``engine.compare``: spectral vs RGB rendering, ΔE2000 maps.
+"""``spectrashade compare`` / ``engine.tools.compare``: spectral vs RGB rendering, ΔE2000 maps.
 
 Expected values are computed independently here with colour-science:
 
@@ -28,9 +28,9 @@ from PIL import Image
 
 from engine import compare, load_scene, scene_from_dict
 from engine.cli import main
-from engine.compare import FILES
+from engine.tools.compare import FILES
 from engine.tables import scene_white
-from engine.exr import read_exr
+from engine.output.exr import read_exr
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ROOT / "data" / "scenes"

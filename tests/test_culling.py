@@ -139,7 +139,7 @@ def test_depth_ties_keep_the_lower_face_index(first_vertex_depth):
 def test_info_reports_the_skipped_back_faces(monkeypatch):
     import sys
 
-    from engine.info import scene_info
+    from engine.tools.info import scene_info
     from engine.rendering import hidden_face_count
 
     mod = sys.modules["engine.rendering"]

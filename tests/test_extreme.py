@@ -27,7 +27,7 @@ from PIL import Image
 
 import spectra
 from engine import render, scene_from_dict
-from engine.exr import read_exr, write_rgb_exr
+from engine.output.exr import read_exr, write_rgb_exr
 from engine.output import save_result
 
 W, H = 16, 12

@@ -10,11 +10,11 @@ import OpenEXR
 import pytest
 from PIL import Image
 
-from engine import atomic
-from engine.atomic import atomic_write, check_output_path
+from engine.output import atomic
+from engine.output.atomic import atomic_write, check_output_path
 from engine.errors import SceneError
-from engine import exr
-from engine.png import write_png
+from engine.output import exr
+from engine.output.png import write_png
 
 RNG = np.random.default_rng(1234)
 
@@ -395,7 +395,7 @@ def test_png_and_atomic_do_not_import_openexr():
     import subprocess
     import sys
 
-    code = "import sys, engine.png, engine.atomic; print('OpenEXR' in sys.modules)"
+    code = "import sys, engine.output.png, engine.output.atomic; print('OpenEXR' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     assert out.stdout.strip() == "False", out.stderr

@@ -1,4 +1,4 @@
-"""``engine.sweep``: rows, statistics against an independent ΔE computation, the Pareto
+"""``engine.tools.sweep``: rows, statistics against an independent ΔE computation, the Pareto
 front, recommendations and the files it writes; the ``sweep`` command."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import pytest
 from conftest import SCENES, colorchecker_board
 from engine import render
 from engine.cli import main
-from engine.sweep import recommend, sweep
+from engine.tools.sweep import recommend, sweep
 from engine.tables import scene_white_xyz
 
 

@@ -22,9 +22,9 @@ import numpy as np
 from spectra import SpectrumError, delta_e_2000, make_sampling, normalise_light
 from spectra.cmfs import cmfs
 
-from .errors import SceneError
-from .scene import Scene
-from .tables import scene_light_spectrum, scene_white_xyz
+from ..errors import SceneError
+from ..scene import Scene
+from ..tables import scene_light_spectrum, scene_white_xyz
 
 CANDIDATE_SAMPLES = (1, 2, 3, 4, 5, 6, 8, 10, 12, 16, 20, 24, 31, 40, 50, 61, 81, 101, 151, 201, 301)
 """The values of N that ``auto`` considers, smallest first."""

@@ -29,7 +29,7 @@ Common to all writers:
   a Python float as a 32-bit float attribute and an int as a 32-bit int, so floats must lie
   within float32 range and ints within int32 (ValueError otherwise, rather than the silent
   Inf / wrap-around the bindings would produce). Names the layout sets itself are refused.
-- The file is written through engine.atomic.atomic_write (temp file in the same folder, then
+- The file is written through engine.output.atomic.atomic_write (temp file in the same folder, then
   rename), so a failed write leaves any previous file intact.
 """
 
@@ -43,7 +43,7 @@ import colour
 import numpy as np
 import OpenEXR
 
-from engine.atomic import atomic_write
+from engine.output.atomic import atomic_write
 
 __all__ = [
     "REC709_D65_CHROMATICITIES",

@@ -6,10 +6,10 @@ import numpy as np
 
 from spectra import SpectrumError, normalise_light
 
-from .kernels import COLD_COMPILE_SECONDS, KERNELS
-from .rendering import effective_settings, estimate_bytes, hidden_face_count, render_sampling
-from .scene import Scene
-from .tables import constant_attenuation
+from ..kernels import COLD_COMPILE_SECONDS, KERNELS
+from ..rendering import effective_settings, estimate_bytes, hidden_face_count, render_sampling
+from ..scene import Scene
+from ..tables import constant_attenuation
 
 def scene_features(scene: Scene) -> dict[str, object]:
     """The lighting terms, light kinds and shading models ``scene`` uses.

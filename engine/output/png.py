@@ -11,7 +11,7 @@ import numpy as np
 from PIL import Image
 from PIL.PngImagePlugin import PngInfo
 
-from engine.atomic import atomic_write
+from engine.output.atomic import atomic_write
 
 __all__ = ["write_png"]
 
@@ -36,7 +36,7 @@ def _png_info(metadata: dict[str, str]) -> PngInfo:
 def write_png(path, image: np.ndarray, *, metadata: dict[str, str] | None = None) -> None:
     """Write an 8-bit PNG atomically.
 
-    path     : str or os.PathLike, destination (written via engine.atomic.atomic_write).
+    path     : str or os.PathLike, destination (written via engine.output.atomic.atomic_write).
     image    : (H, W, 3) uint8 -> 8-bit RGB, or (H, W) uint8 -> 8-bit greyscale (L);
                display-referred code values 0-255, row 0 = top of the image.
     metadata : optional text chunks, keyword -> value (tEXt; iTXt for non-Latin-1 values).

@@ -14,7 +14,7 @@ use. XYZ is divided by the white's Y, and the white's chromaticity is the Lab re
 (:func:`spectra.delta_e_2000`). ``white=`` overrides it. The white used is written into
 ``stats.json`` (XYZ and xy) and printed.
 
-Outputs written into ``out_dir`` (each file atomically, through :mod:`engine.atomic`):
+Outputs written into ``out_dir`` (each file atomically, through :mod:`engine.output.atomic`):
 
 ``spectral.png``, ``rgb.png``
     the two renders, display-mapped as ``render`` would (the scene's display settings);
@@ -55,11 +55,11 @@ import numpy as np
 
 from spectra import Spectrum, SpectrumError, delta_e_2000, display_map, resolve_spectrum, spectrum_xyz
 
-from .atomic import atomic_write
-from .errors import SceneError
-from .rendering import RenderResult, effective_settings, render
-from .scene import RenderSettings, Scene, load_scene
-from .tables import scene_white
+from ..output.atomic import atomic_write
+from ..errors import SceneError
+from ..rendering import RenderResult, effective_settings, render
+from ..scene import RenderSettings, Scene, load_scene
+from ..tables import scene_white
 
 FILES = ("spectral.png", "rgb.png", "delta_e.png", "side_by_side.png", "spectral.exr", "rgb.exr",
          "stats.json")
@@ -292,7 +292,7 @@ def _display(result: RenderResult) -> np.ndarray:
 
 def write_outputs(result: ComparisonResult, folder: Path, scene: Scene) -> dict[str, Path]:
     """Write :data:`FILES` into ``folder`` (each atomically); returns name → path."""
-    from .output import save_result
+    from ..output import save_result
 
     paths = {name: folder / name for name in FILES}
     clip = {}

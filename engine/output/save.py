@@ -25,8 +25,8 @@ import numpy as np
 from spectra import display_map
 
 from .atomic import check_output_path
-from .errors import SceneError
-from .rendering import RenderResult
+from ..errors import SceneError
+from ..rendering import RenderResult
 
 OUTPUT_SUFFIXES = (".png", ".exr")
 LUMINOUS_EFFICACY = 683.0

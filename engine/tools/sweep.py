@@ -28,11 +28,11 @@ import numpy as np
 
 from spectra import delta_e_2000
 
-from .atomic import atomic_write
-from .errors import SceneError
-from .rendering import RenderResult, render
-from .scene import Scene
-from .tables import scene_white_xyz
+from ..output.atomic import atomic_write
+from ..errors import SceneError
+from ..rendering import RenderResult, render
+from ..scene import Scene
+from ..tables import scene_white_xyz
 
 DEFAULT_SAMPLES = (3, 4, 5, 8, 10, 16, 31, 61, 121)
 DEFAULT_PLACEMENTS = ("box", "midpoint")
@@ -199,7 +199,7 @@ def _write_text(path: Path, text: str) -> None:
 
 
 def _plot(result: SweepResult, path: Path, scene: Scene) -> None:
-    # the object-oriented API: no global backend or pyplot state (as in engine.compare)
+    # the object-oriented API: no global backend or pyplot state (as in engine.tools.compare)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

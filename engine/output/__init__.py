@@ -1,0 +1,12 @@
+"""File outputs of a render: PNG (display-mapped sRGB) and EXR (scene-linear HDR: RGB, XYZ and
+spectral layouts), written atomically.
+
+* :mod:`engine.output.save` — :func:`save_result`: the format from the file's extension.
+* :mod:`engine.output.png` — 8-bit PNG writing.
+* :mod:`engine.output.exr` — the three EXR layouts, and reading them back.
+* :mod:`engine.output.atomic` — a temporary file in the target folder, then a rename.
+"""
+
+from .save import check_output, save_result
+
+__all__ = ["check_output", "save_result"]

@@ -1,0 +1,9 @@
+"""Tools built on :func:`engine.render`, one job a module.
+
+* :mod:`engine.tools.compare` — spectral against RGB rendering of one scene: images, ΔE maps,
+  tables (``spectrashade compare``).
+* :mod:`engine.tools.sweep` — error against run time over N and placements
+  (``spectrashade sweep``).
+* :mod:`engine.tools.autosample` — the smallest N meeting a ΔE target (``--samples auto``).
+* :mod:`engine.tools.info` — what a scene uses and needs (``spectrashade info``).
+"""
