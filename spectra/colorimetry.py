@@ -1,6 +1,6 @@
 """Colorimetry: spectra → CIE XYZ → linear sRGB, light normalisation, white balance.
 
-Conventions (DESIGN.md "Numerical conventions"):
+Conventions (docs/design.md, "Numerical conventions"):
 
 * XYZ is on the 0–1 scale (a perfect white diffuser under a light of intensity 1 has Y = 1),
   not colour-science's 0–100 scale of ``sd_to_XYZ``.

@@ -23,7 +23,7 @@ Placements (the registry :data:`PLACEMENTS`; a new one is added there):
     and the CMFs (spectral prefiltering per bin); see :func:`prefiltered_sampling`.
 ``rgb``
     Not a wavelength sampling but the classic RGB renderer expressed in the same terms
-    (N = 3, linear sRGB channels, DESIGN.md "RGB mode"): a reflectance's sample values are the
+    (N = 3, linear sRGB channels, docs/design.md "Modes"): a reflectance's sample values are the
     linear sRGB of its XYZ under D65 (Y of D65 = 1), a light's are the linear sRGB of its XYZ,
     and ``xyz_weights`` is the sRGB → XYZ matrix (transposed), so the same kernels and the same
     light normalisation serve both renderers. Built by :func:`rgb_sampling`.

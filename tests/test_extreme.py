@@ -9,7 +9,7 @@ pixel (row i, column j) is centred on the world point
 of the plane z = 0, and the view vector is V = (0, 0, 1) everywhere. Materials and lights use
 constant spectra (or say why not), so the luminance of every term is its scalar factor times
 the light's intensity, independently of N: for a light of intensity I and a material
-(kd, ks), Y = I·(kd·g + ks·h) with g = f·max(N·L, 0), h = f·spec (README "Shading").
+(kd, ks), Y = I·(kd·g + ks·h) with g = f·max(N·L, 0), h = f·spec (docs/shading.md).
 
 Expected values are computed here from the geometry and the equation, never copied from the
 engine; colorimetric ones come from colour-science directly. float32 outputs: RTOL = 2e-6.
@@ -496,7 +496,7 @@ def test_n_1_and_n_301():
 def test_out_of_gamut_kept_in_exr_clipped_in_png(tmp_path):
     """A 520 nm line on a white diffuser: XYZ = I·cmf(520)/ȳ(520), whose linear sRGB
     M·XYZ has negative R and B. The EXR keeps them (bit for bit as float32); the PNG clips
-    each negative channel to code 0 (README "Display mapping") and counts the pixels."""
+    each negative channel to code 0 (docs/colour.md, "Display mapping") and counts the pixels."""
     scene = make([plane(size=8.0)], [directional([0, 0, -1], 0.5, spectrum={"line": 520.0, "width": 0.1})],
                  background=0.0)
     r = render(scene, samples=301)

@@ -1,11 +1,11 @@
-"""Physics of ``engine.render``: rendered values against the lighting equation of DESIGN.md.
+"""Physics of ``engine.rendering``: rendered values against the lighting equation of docs/design.md.
 
 Every expected value here is computed independently in the test: analytic formulas for the
 geometry (pixel centres of the camera, ray–plane intersections, the Phong equation) and
 colour-science for the colorimetry (``colour.sd_to_XYZ(..., method='Integration')/100`` over
 400–700 nm at 1 nm). No expected value is copied from the engine's own output.
 
-Conventions used by the helpers (DESIGN.md): pixel (row i, column j) is sampled at raster
+Conventions used by the helpers (docs/design.md): pixel (row i, column j) is sampled at raster
 (j + 0.5, i + 0.5), row 0 at the top; the camera's ``up`` points to the top of the image;
 an orthographic camera's ``height`` is the view height in world units; the perspective
 ``fov`` is vertical.
@@ -40,7 +40,7 @@ def patch(name: str) -> colour.SpectralDistribution:
 
 
 def rgb_mode_white_y(light: str, intensity: float) -> float:
-    """Y of a white diffuser lit head-on in RGB mode, from DESIGN.md's definition of RGB mode.
+    """Y of a white diffuser lit head-on in RGB mode, from docs/design.md's definition of RGB mode.
 
     A reflectance's RGB is the linear sRGB of its XYZ under D65 (Y_D65 = 1); a light's RGB is
     the linear sRGB of its XYZ, scaled so that its Y (in RGB) is ``intensity``; the rendered
@@ -163,7 +163,7 @@ def test_white_diffuser_head_on_rgb_mode(light, shading):
     """RGB mode: the white reflector's RGB is the sRGB of the 400–700 nm D65 white, ≈ (1,1,1)
     but not exactly (|RGB − 1| ≤ 3.2e-3), so Y is not exactly I. The measured deviation is
     4.7e-5 (D65), 4.8e-4 (A), 1.8e-4 (FL11) relative; 1e-3 bounds it. The exact RGB-mode value,
-    from DESIGN.md's definition, is matched to float32 precision."""
+    from docs/design.md's definition, is matched to float32 precision."""
     intensity = 0.7
     scene = make_scene(lights=[{"type": "directional", "direction": [0, 0, -1],
                                 "spectrum": light, "intensity": intensity}],

@@ -33,7 +33,7 @@ PLUGIN = ("-p", "spectrashade",   # the entry point's name: works with or withou
 # ------------------------------------------------------------------------- independent maths
 
 def _colour_xyz(reflectance_sd, illuminant: str) -> np.ndarray:
-    """DESIGN.md's reference, straight from colour-science: sd_to_XYZ over 400–700 nm / 100."""
+    """docs/design.md's reference, straight from colour-science: sd_to_XYZ over 400–700 nm / 100."""
     cmfs = colour.MSDS_CMFS[spectra.DEFAULT_OBSERVER].copy().align(SHAPE)
     light = colour.SDS_ILLUMINANTS[illuminant].copy().align(SHAPE)
     return colour.sd_to_XYZ(reflectance_sd.copy().align(SHAPE), cmfs, light,

@@ -1,7 +1,7 @@
 """``--samples auto``: choose N and the placement from the scene's own spectra.
 
 No image is rendered. Every pixel of a render is a non-negative combination of a few
-*terms*, each the product of one material spectrum and one light spectrum (DESIGN.md's
+*terms*, each the product of one material spectrum and one light spectrum (docs/design.md's
 equation): ka·Ia, kd·I_L and ks·I_L for every material in use and every light. For each
 candidate sampling the error of a term is the CIEDE2000 between its XYZ in that sampling
 and its exact 1 nm XYZ, on Lab relative to the scene's white (:func:`scene_white_xyz`), with
@@ -9,8 +9,8 @@ the term at full strength (head-on, unattenuated, the brightest it can appear un
 specular highlights add up). The estimate also includes each material lit head-on by all
 lights at once (ambient + diffuse + specular). The chosen setting is the smallest N, among
 :data:`CANDIDATE_SAMPLES` and the placements, whose *worst* term error is at most the
-target; rendered pixels are mostly dimmer mixtures of these terms, so the image's mean and
-95th-percentile ΔE come out below the target (the tests check this on the demo scenes).
+target; rendered pixels are mostly dimmer mixtures of these terms, so the image's ΔE comes out
+below the target (the tests check its maximum on the demo scenes).
 """
 
 from __future__ import annotations
