@@ -21,8 +21,18 @@ Common to all writers:
 - NaN or Inf in the input raise ValueError (the engine guarantees finite values; this is a
   safety net).
 - Values beyond the largest finite value of the stored type (65504 for half, about 3.4e38 for
-  float32) are clamped to it, with their sign, instead of becoming Inf. Every writer returns
-  the number of clamped values (0 when nothing was clamped).
+  float32) are clamped to it, with their sign, instead of becoming Inf.
+- Values below the stored type's normal range are counted: non-zero values that become 0
+  (underflow: |v| <= 2**-25 for half) and values stored as subnormals (2**-25 < |v| <
+  2**-14 for half, i.e. below 6.1e-5, with fewer than 11 significant bits: relative errors up
+  to 100 %). Spectral radiances of ordinary scenes (1e-8 to 1e-4 W.m^-2.sr^-1.nm^-1) lie
+  there, so a half spectral layout multiplies its spectral channels by a power of two (see
+  `write_spectral_exr`, header attribute `spectralScale`) whenever that loses fewer values.
+  RGB and XYZ channels (and the spectral layout's R, G, B previews) are never scaled; their
+  losses are counted.
+- Every writer returns a `WriteStats`: an int equal to the number of clamped values (what
+  the writers have always returned), which also carries the underflow and subnormal counts,
+  the scale applied and a list of notes for the user (empty when nothing was lost).
 - ZIP compression (lossless, one scanline block of 16 lines), scanline image, row 0 = top
   (INCREASING_Y line order, as in the EXR pixel space where y grows downwards).
 - Extra `attributes` (name -> str | int | float) are added to the header. The bindings store
@@ -37,6 +47,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from collections.abc import Mapping
 
 import colour
@@ -49,7 +60,10 @@ __all__ = [
     "REC709_D65_CHROMATICITIES",
     "XYZ_CHROMATICITIES",
     "SPECTRAL_LAYOUT_VERSION",
+    "SPECTRAL_SCALE_ATTRIBUTE",
+    "WriteStats",
     "read_exr",
+    "read_spectral_exr",
     "spectral_channel_name",
     "write_rgb_exr",
     "write_spectral_exr",
@@ -69,9 +83,25 @@ XYZ_CHROMATICITIES: tuple[float, ...] = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1 / 3, 1 
 #: Value of the `spectralLayoutVersion` attribute (Fichet et al. 2021).
 SPECTRAL_LAYOUT_VERSION = "1.0"
 
+#: Header attribute (float) of the spectral layout: the factor the spectral channels were
+#: multiplied by before storing, an exact power of two; divide by it to get `emissiveUnits`.
+#: Fichet et al. define no scale attribute (their `EV` is an exposure compensation of the RGB
+#: image a viewer derives from the spectral channels, not a statement about the stored
+#: values), so this one is the engine's own; it is 1.0 when nothing was scaled.
+SPECTRAL_SCALE_ATTRIBUTE = "spectralScale"
+
 _HALF_MAX = float(np.finfo(np.float16).max)  # 65504.0
 _FLOAT_MAX = float(np.finfo(np.float32).max)
 _INT32 = (-(2**31), 2**31 - 1)
+# Half-float rounding limits (round to nearest even): |v| <= 2**-25 becomes 0; below
+# 2**-14 - 2**-25 the result is subnormal; 2**-14 (6.1e-5) is the smallest normal half.
+_HALF_UNDERFLOW = 2.0**-25
+_HALF_SUBNORMAL = 2.0**-14 - 2.0**-25
+# Where scaling puts the largest |value| of the spectral channels: within (2**14, 2**15], a
+# factor 2 to 4 below 65504, so that a reader summing or brightening a little stays finite.
+_HALF_SCALED_TOP = 2.0**15
+# Rows per block when converting: about 4 MB of input, so that temporaries stay in cache.
+_BLOCK_BYTES = 1 << 22
 
 # Attributes every file gets from the bindings or from this module; user attributes may not
 # replace them (that would break the layout or the file).
@@ -79,14 +109,64 @@ _RESERVED = frozenset(
     {
         "channels", "compression", "dataWindow", "displayWindow", "lineOrder",
         "pixelAspectRatio", "screenWindowCenter", "screenWindowWidth", "type", "tiles",
-        "chromaticities", "spectralLayoutVersion", "emissiveUnits",
+        "chromaticities", "spectralLayoutVersion", "emissiveUnits", SPECTRAL_SCALE_ATTRIBUTE,
     }
 )
 
 
-def _to_channels(name: str, array, depth: int, half: bool) -> tuple[list[np.ndarray], int]:
-    """Validate an (H, W, depth) float array; return its planes in the stored dtype and the
-    number of clamped values."""
+class WriteStats(int):
+    """What an EXR writer stored. An ``int`` equal to ``clamped`` (so ``n == 0`` still tests
+    "nothing clamped"), with these read-only attributes:
+
+    clamped   : values beyond the stored type's range, clamped to ±max (65504 for half).
+    underflow : non-zero values stored as 0 (below half's smallest subnormal, 6e-8).
+    subnormal : values stored as subnormals (for half: below 6.1e-5), which keep fewer than
+                11 significant bits.
+    values    : number of values written (pixels × channels).
+    scale     : the power of two the spectral channels were multiplied by (1.0: none).
+    notes     : tuple of sentences for the user, one per group of channels that lost values
+                (and one saying how the spectral channels were scaled); empty when nothing
+                was lost.
+    """
+
+    clamped: int
+    underflow: int
+    subnormal: int
+    values: int
+    scale: float
+    notes: tuple[str, ...]
+
+    def __new__(cls, clamped: int = 0, underflow: int = 0, subnormal: int = 0, values: int = 0,
+                scale: float = 1.0, notes=()):
+        self = super().__new__(cls, int(clamped))
+        for key, value in (("clamped", int(clamped)), ("underflow", int(underflow)),
+                           ("subnormal", int(subnormal)), ("values", int(values)),
+                           ("scale", float(scale)), ("notes", tuple(notes))):
+            object.__setattr__(self, key, value)
+        return self
+
+    def __setattr__(self, key, value):
+        raise AttributeError("WriteStats is read-only")
+
+    def __repr__(self) -> str:
+        return (f"WriteStats(clamped={self.clamped}, underflow={self.underflow}, "
+                f"subnormal={self.subnormal}, values={self.values}, scale={self.scale:g})")
+
+    @property
+    def lost(self) -> int:
+        """Values stored with less than the stored type's precision: clamped, underflowed to
+        0 or subnormal."""
+        return self.clamped + self.underflow + self.subnormal
+
+
+def _add(*stats: WriteStats, scale: float = 1.0) -> WriteStats:
+    return WriteStats(sum(s.clamped for s in stats), sum(s.underflow for s in stats),
+                      sum(s.subnormal for s in stats), sum(s.values for s in stats), scale,
+                      tuple(n for s in stats for n in s.notes))
+
+
+def _validate(name: str, array, depth: int) -> np.ndarray:
+    """An (H, W, depth) (or (H, W, N) for depth 0) finite float array, else ValueError."""
     a = np.asarray(array)
     if not np.issubdtype(a.dtype, np.floating):
         raise ValueError(f"{name} must be a float array, got dtype {a.dtype}")
@@ -98,15 +178,117 @@ def _to_channels(name: str, array, depth: int, half: bool) -> tuple[list[np.ndar
     bad = a.size - int(np.count_nonzero(np.isfinite(a)))
     if bad:
         raise ValueError(f"{name} has {bad} NaN or infinite values; EXR outputs must be finite")
+    return a
+
+
+def _blocks(a: np.ndarray):
+    """Row blocks ``a[r0:r1]`` of about _BLOCK_BYTES each, C-contiguous."""
+    rows = max(1, _BLOCK_BYTES // max(1, a.shape[1] * a.shape[2] * a.itemsize))
+    for r0 in range(0, a.shape[0], rows):
+        yield r0, np.ascontiguousarray(a[r0:r0 + rows])
+
+
+def _half_losses(a: np.ndarray, scales: tuple[float, ...]) -> list[int]:
+    """For each power of two in ``scales``: how many values of ``a`` × scale would be clamped
+    or stored as 0 or subnormal as half. Thresholds divided by a power of two are exact, so
+    this compares ``a`` itself, one pass over it in row blocks."""
+    # thresholds in at least float32 (in half, 6.1e-5 / 2**30 would be 0)
+    wide = np.promote_types(a.dtype, np.float32)
+    limits = [(wide.type(_HALF_MAX / s), wide.type(_HALF_SUBNORMAL / s)) for s in scales]
+    lost = [0] * len(scales)
+    for _, block in _blocks(a):
+        mag = np.abs(block).astype(wide, copy=False)
+        nonzero = int(np.count_nonzero(mag))
+        for i, (over, normal) in enumerate(limits):
+            # clamped + (non-zero and below the normal range)
+            lost[i] += (int(np.count_nonzero(mag > over)) + nonzero
+                        - int(np.count_nonzero(mag >= normal)))
+    return lost
+
+
+def choose_half_scale(array) -> float:
+    """The power of two to multiply ``array`` by before storing it as half floats.
+
+    1.0 when every non-zero value already lies in half's normal range (6.1e-5 to 65504) or
+    when there is nothing to gain. Otherwise the power of two that puts the largest |value|
+    in [2**14, 2**15), a factor 2 to 4 below 65504 (headroom for a reader that sums or
+    brightens), so that every value down to 2**-28 (3.7e-9) of the largest one stays a normal
+    half — provided that loses fewer values (clamped, 0 or subnormal) than storing the data as
+    it is. Within 2**±126 (the factor is stored as a float32 attribute).
+    """
+    a = np.asarray(array)
+    if a.size == 0:
+        return 1.0
+    top = max(abs(float(a.max())), abs(float(a.min())))
+    if top == 0.0 or not math.isfinite(top):
+        return 1.0
+    # top = m * 2**e with 0.5 <= m < 1, so top * 2**(15 - e) lies in [2**14, 2**15)
+    exponent = max(-126, min(126, 15 - math.frexp(top)[1]))
+    if exponent == 0:
+        return 1.0
+    scale = math.ldexp(1.0, exponent)
+    as_is, scaled = _half_losses(a, (1.0, scale))
+    return scale if scaled < as_is else 1.0
+
+
+# Integer view, |x| bit mask and the bits of the smallest normal number of each stored type:
+# a value is 0 when its magnitude bits are 0 and subnormal when they are below the smallest
+# normal's (IEEE 754), which counts without float16 arithmetic (slow in numpy).
+_BITS = {np.dtype(np.float16): (np.uint16, 0x7FFF, 0x0400),
+         np.dtype(np.float32): (np.uint32, 0x7FFFFFFF, 0x00800000)}
+
+
+def _to_channels(name: str, array, depth: int, half: bool, *, scale: float = 1.0,
+                 what: str | None = None) -> tuple[list[np.ndarray], WriteStats]:
+    """Validate an (H, W, depth) float array; return its planes in the stored dtype, (H, W)
+    C-contiguous each, and the WriteStats of the conversion.
+
+    ``scale`` (a power of two) multiplies the values first (exact). ``what`` names the
+    channels in the notes (default ``name``).
+    """
+    a = _validate(name, array, depth)
     dtype, limit = (np.float16, _HALF_MAX) if half else (np.float32, _FLOAT_MAX)
-    over = np.abs(a) > limit
-    clamped = int(np.count_nonzero(over))
+    # Counting the values that leave the normal range only costs something when the stored
+    # type is narrower than the input's.
+    narrowing = np.dtype(dtype).itemsize < a.itemsize
+    tiny = float(np.finfo(dtype).tiny)
+    uint, magnitude, smallest_normal = _BITS[np.dtype(dtype)]
+    h, w, n = a.shape
+    # One (N, H, W) block of output: plane i is out[i], C-contiguous (the bindings ignore
+    # strides, a strided view would be written as garbage). Rows are converted in blocks of
+    # whole pixels, read contiguously, so the input is traversed once.
+    out = np.empty((n, h, w), dtype=dtype)
+    clamped = underflow = subnormal = 0
+    for r0, block in _blocks(a):
+        if scale != 1.0:  # exact (a power of two), in at least float32: 2**30 is inf in half
+            wide = np.promote_types(block.dtype, np.float32)
+            block = block.astype(wide, copy=False) * wide.type(scale)
+        over = np.abs(block) > limit
+        k = int(np.count_nonzero(over))
+        if k:
+            clamped += k
+            block = np.clip(block, -limit, limit)
+        with np.errstate(under="ignore"):
+            stored = block.astype(dtype)
+        if narrowing:
+            bits = stored.view(uint) & uint(magnitude)
+            zeros = block.size - int(np.count_nonzero(bits))
+            underflow += zeros - (block.size - int(np.count_nonzero(block)))
+            subnormal += int(np.count_nonzero(bits < uint(smallest_normal))) - zeros
+        out[:, r0:r0 + block.shape[0], :] = np.moveaxis(stored, 2, 0)
+    notes = []
+    label = what or name
+    kind = "half" if half else "float32"
     if clamped:
-        a = np.clip(a, -limit, limit)
-    # One C-contiguous plane per channel: the bindings ignore strides (a strided view is
-    # written as garbage), so every plane is copied.
-    planes = [np.ascontiguousarray(a[:, :, i], dtype=dtype) for i in range(a.shape[2])]
-    return planes, clamped
+        notes.append(f"{label}: {clamped} of {a.size} values beyond the {kind} range clamped to "
+                     f"±{limit:g}")
+    if underflow or subnormal:
+        after = f" after scaling by 2^{round(math.log2(scale))}" if scale != 1.0 else ""
+        notes.append(f"{label}: {underflow + subnormal} of {a.size} values below the {kind} "
+                     f"normal range ({tiny:.3g}){after}: {underflow} stored as 0, {subnormal} as "
+                     f"subnormals (reduced precision); write float32 (without --half) to keep them")
+    stats = WriteStats(clamped, underflow, subnormal, a.size, scale, notes)
+    return [out[i] for i in range(n)], stats
 
 
 def _check_attributes(attributes: Mapping | None) -> dict:
@@ -148,41 +330,43 @@ def _write(path, channels: dict[str, np.ndarray], chromaticities, extra: dict, a
     atomic_write(path, lambda tmp: OpenEXR.File(header, channels).write(tmp))
 
 
-def write_rgb_exr(path, rgb, *, half: bool = False, attributes=None) -> int:
+def write_rgb_exr(path, rgb, *, half: bool = False, attributes=None) -> WriteStats:
     """Write scene-linear sRGB as an EXR with channels R, G, B.
 
     path       : str or os.PathLike.
     rgb        : (H, W, 3) float, linear sRGB (Rec.709 primaries, D65 white), row 0 = top;
                  any scale (relative luminance Y = 1 for the reference white).
     half       : store float16 (HALF) instead of float32 (FLOAT); |values| > 65504 are
-                 clamped to ±65504.
+                 clamped to ±65504, values below 6.1e-5 lose precision (counted, not scaled).
     attributes : extra header attributes, name -> str | int | float.
 
-    Header `chromaticities` = REC709_D65_CHROMATICITIES. Returns the number of clamped values.
+    Header `chromaticities` = REC709_D65_CHROMATICITIES. Returns a WriteStats (an int: the
+    number of clamped values).
     """
-    planes, clamped = _to_channels("rgb", rgb, 3, half)
+    planes, stats = _to_channels("rgb", rgb, 3, half, what="R, G, B")
     channels = dict(zip("RGB", planes))
     _write(path, channels, REC709_D65_CHROMATICITIES, {}, attributes)
-    return clamped
+    return stats
 
 
-def write_xyz_exr(path, xyz, *, half: bool = False, attributes=None) -> int:
+def write_xyz_exr(path, xyz, *, half: bool = False, attributes=None) -> WriteStats:
     """Write CIE XYZ as an EXR with channels X, Y, Z.
 
     path       : str or os.PathLike.
     xyz        : (H, W, 3) float, CIE 1931 XYZ on the 0-1 scale (Y = 1 for the reference
                  white), row 0 = top.
     half       : store float16 (HALF) instead of float32 (FLOAT); |values| > 65504 are
-                 clamped to ±65504.
+                 clamped to ±65504, values below 6.1e-5 lose precision (counted, not scaled).
     attributes : extra header attributes, name -> str | int | float.
 
     Header `chromaticities` = XYZ_CHROMATICITIES (R=(1,0), G=(0,1), B=(0,0), W=(1/3,1/3)), so
-    readers that interpret chromaticities recover XYZ. Returns the number of clamped values.
+    readers that interpret chromaticities recover XYZ. Returns a WriteStats (an int: the
+    number of clamped values).
     """
-    planes, clamped = _to_channels("xyz", xyz, 3, half)
+    planes, stats = _to_channels("xyz", xyz, 3, half, what="X, Y, Z")
     channels = dict(zip("XYZ", planes))
     _write(path, channels, XYZ_CHROMATICITIES, {}, attributes)
-    return clamped
+    return stats
 
 
 def spectral_channel_name(wavelength_nm: float) -> str:
@@ -207,8 +391,9 @@ def write_spectral_exr(
     *,
     half: bool = False,
     emissive_units: str = "W.m^-2.sr^-1",
+    scale: float | str = "auto",
     attributes=None,
-) -> int:
+) -> WriteStats:
     """Write a spectral image in the OpenEXR layout of Fichet, Pacanowski & Wilkie (2021).
 
     path           : str or os.PathLike.
@@ -220,6 +405,13 @@ def write_spectral_exr(
     half           : store every channel as float16 (HALF); |values| > 65504 are clamped
                      to ±65504.
     emissive_units : value of the `emissiveUnits` attribute.
+    scale          : factor the spectral channels are multiplied by before storing, a power
+                     of two (exact), written as the `spectralScale` attribute (always, 1.0
+                     when unscaled): stored value = spectrum × spectralScale. "auto" (default)
+                     is 1.0 for float32 and `choose_half_scale(spectrum)` for half: spectral
+                     radiances of ordinary scenes (1e-8 to 1e-4) lie below half's normal range
+                     (6.1e-5), where half keeps few or no significant bits, so they are
+                     scaled up to it. The R, G, B previews are never scaled.
     attributes     : extra header attributes, name -> str | int | float.
 
     What the layout (JCGT 10(3), 2021; https://github.com/afichet/spectral-exr) prescribes and
@@ -233,7 +425,10 @@ def write_spectral_exr(
       (see `spectral_channel_name`). Reflective images use `T.<wl>nm` instead (not written).
     - `spectralLayoutVersion` (string) = "1.0".
     - `emissiveUnits` (string) for emissive images; "W.m^-2.sr^-1" (spectral radiance) is the
-      value the paper defines and the one colour-science and pbrt-v4 write.
+      value the paper defines and the one colour-science and pbrt-v4 write. The layout has no
+      attribute for a scale of the stored values (`EV` is the exposure compensation of the
+      RGB image a viewer computes from the spectral channels), hence `spectralScale`: a
+      reader that ignores it sees radiances × spectralScale. `read_spectral_exr` undoes it.
     - `polarisationHandedness` ("left" | "right") only for polarised images (S1-S3): not
       written, this image is unpolarised.
     - Optional `lensTransmission`, `cameraResponse`, per-channel sensitivity (attribute named
@@ -241,7 +436,8 @@ def write_spectral_exr(
     - R, G, B channels are recommended for viewers that do not know the layout; they get the
       Rec.709/D65 `chromaticities`.
 
-    Returns the number of clamped values over all channels.
+    Returns a WriteStats over all channels (an int: the number of clamped values; `scale` is
+    the spectralScale written; `notes` name the channels that lost values).
     """
     wl = np.asarray(wavelengths, dtype=np.float64)
     if wl.ndim != 1 or wl.size == 0:
@@ -252,24 +448,41 @@ def write_spectral_exr(
         raise ValueError(f"wavelengths must be strictly increasing, got {wl.tolist()}")
     if not isinstance(emissive_units, str) or not emissive_units:
         raise ValueError(f"emissive_units must be a non-empty string, got {emissive_units!r}")
-    spectral, clamped_s = _to_channels("spectrum", spectrum, 0, half)
-    if len(spectral) != wl.size:
+    spectrum = _validate("spectrum", spectrum, 0)
+    if spectrum.shape[2] != wl.size:
         raise ValueError(
-            f"spectrum has {len(spectral)} samples on its last axis but {wl.size} wavelengths"
+            f"spectrum has {spectrum.shape[2]} samples on its last axis but {wl.size} wavelengths"
         )
-    preview, clamped_p = _to_channels("rgb_preview", rgb_preview, 3, half)
-    if preview[0].shape != spectral[0].shape:
+    if isinstance(scale, str):
+        if scale != "auto":
+            raise ValueError(f"scale must be 'auto' or a power of two, got {scale!r}")
+        factor = choose_half_scale(spectrum) if half else 1.0
+    else:
+        factor = float(scale)
+        if not (math.isfinite(factor) and factor > 0 and math.frexp(factor)[0] == 0.5
+                and abs(math.frexp(factor)[1] - 1) <= 126):
+            raise ValueError(f"scale must be a power of two within 2**±126, got {scale!r}")
+    preview, stats_p = _to_channels("rgb_preview", rgb_preview, 3, half, what="R, G, B preview")
+    if preview[0].shape != spectrum.shape[:2]:
         raise ValueError(
-            f"rgb_preview is {preview[0].shape} pixels but spectrum is {spectral[0].shape}"
+            f"rgb_preview is {preview[0].shape} pixels but spectrum is {spectrum.shape[:2]}"
         )
     names = [spectral_channel_name(w) for w in wl]
     if len(set(names)) != len(names):
         raise ValueError("wavelengths closer than 1e-6 nm give the same channel name")
+    spectral, stats_s = _to_channels("spectrum", spectrum, 0, half, scale=factor,
+                                     what="spectral channels")
+    notes = []
+    if factor != 1.0:
+        notes.append(f"spectral channels stored × 2^{round(math.log2(factor))} "
+                     f"(header {SPECTRAL_SCALE_ATTRIBUTE} = {factor:g}; divide by it for "
+                     f"{emissive_units}) to keep them in the half-float normal range")
     channels = dict(zip("RGB", preview))
     channels.update(zip(names, spectral))
-    extra = {"spectralLayoutVersion": SPECTRAL_LAYOUT_VERSION, "emissiveUnits": emissive_units}
+    extra = {"spectralLayoutVersion": SPECTRAL_LAYOUT_VERSION, "emissiveUnits": emissive_units,
+             SPECTRAL_SCALE_ATTRIBUTE: factor}
     _write(path, channels, REC709_D65_CHROMATICITIES, extra, attributes)
-    return clamped_s + clamped_p
+    return _add(WriteStats(notes=notes), stats_s, stats_p, scale=factor)
 
 
 def read_exr(path) -> tuple[dict[str, np.ndarray], dict]:
@@ -280,6 +493,8 @@ def read_exr(path) -> tuple[dict[str, np.ndarray], dict]:
     the bindings' header dict (e.g. header["chromaticities"] is a tuple of 8 floats stored as
     float32, header["compression"] an OpenEXR.Compression).
     Channels are read separately, never merged into "RGB", so mixed pixel types are fine.
+    Values are as stored: the spectral channels of a spectral file are radiance ×
+    header["spectralScale"]; `read_spectral_exr` divides it out.
     """
     path = os.fspath(path)
     if not os.path.isfile(path):
@@ -288,3 +503,43 @@ def read_exr(path) -> tuple[dict[str, np.ndarray], dict]:
         header = dict(f.header())
         channels = {name: np.array(ch.pixels) for name, ch in f.channels().items()}
     return channels, header
+
+
+_SPECTRAL_CHANNEL = re.compile(r"^S0\.(\d*,?\d*(?:[Ee][+-]?\d+)?)nm$")
+
+
+def read_spectral_exr(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, dict]:
+    """Read an emissive spectral EXR (the S0 channels of the Fichet et al. layout, in nm).
+
+    Returns (spectrum, wavelengths, rgb, header):
+
+    spectrum    : (H, W, N) float32, the spectral channels divided by the header's
+                  `spectralScale` (1 when absent), i.e. in the file's `emissiveUnits`.
+    wavelengths : (N,) float64 nm, increasing (channels are sorted by wavelength).
+    rgb         : (H, W, 3) float32 R, G, B preview, or None when the file has none.
+    header      : the bindings' header dict.
+
+    Raises ValueError for a file without S0.<wavelength>nm channels.
+    """
+    channels, header = read_exr(path)
+    found = []
+    for name in channels:
+        m = _SPECTRAL_CHANNEL.match(name)
+        if m:
+            found.append((float(m.group(1).replace(",", ".")), name))
+    if not found:
+        raise ValueError(f"{os.fspath(path)}: no spectral channels (S0.<wavelength>nm)")
+    found.sort()
+    scale = float(header.get(SPECTRAL_SCALE_ATTRIBUTE, 1.0))
+    if not (math.isfinite(scale) and scale > 0):
+        raise ValueError(f"{os.fspath(path)}: {SPECTRAL_SCALE_ATTRIBUTE} = {scale!r} is not a "
+                         "positive number")
+    h, w = channels[found[0][1]].shape
+    spectrum = np.empty((h, w, len(found)), dtype=np.float32)
+    inverse = np.float32(1.0 / scale)  # a power of two for this writer's files: exact
+    for i, (_, name) in enumerate(found):
+        spectrum[:, :, i] = channels[name].astype(np.float32) * inverse
+    rgb = None
+    if all(c in channels for c in "RGB"):
+        rgb = np.stack([channels[c].astype(np.float32) for c in "RGB"], axis=-1)
+    return spectrum, np.array([wl for wl, _ in found]), rgb, header

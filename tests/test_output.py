@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 
 import colour
@@ -288,7 +289,8 @@ def test_spectral_exr_half_and_units(tmp_path):
     preview = np.zeros((2, 2, 3), np.float32)
     preview[1, 1, 0] = -1e5
     path = tmp_path / "spec16.exr"
-    n = exr.write_spectral_exr(path, spectrum, [500, 600], preview, half=True,
+    # scale=1.0: no rescaling, so the 1e5 sample is clamped (scale="auto" would avoid that)
+    n = exr.write_spectral_exr(path, spectrum, [500, 600], preview, half=True, scale=1.0,
                                emissive_units="W.m^-2.sr^-1.nm^-1")
     assert n == 2
     channels, header = exr.read_exr(path)
@@ -399,3 +401,174 @@ def test_png_and_atomic_do_not_import_openexr():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     assert out.stdout.strip() == "False", out.stderr
+
+
+# --------------------------------------------------------------------------- half precision
+
+HALF_TINY = float(np.finfo(np.float16).tiny)  # 2**-14, the smallest normal half
+
+
+def _half_losses(values):
+    """(underflow, subnormal) of storing ``values`` as half, by numpy's own conversion."""
+    v = np.asarray(values, dtype=np.float64)
+    with np.errstate(over="ignore"):
+        h = v.astype(np.float16).astype(np.float64)
+    return (int(np.count_nonzero((h == 0) & (v != 0))),
+            int(np.count_nonzero((h != 0) & (np.abs(h) < HALF_TINY))))
+
+
+def _radiance_like(h=24, w=30, n=31, seed=7):
+    """Spectral radiances of an ordinary render, W.m^-2.sr^-1.nm^-1: about 2e-8 to 3e-5 (below
+    half's normal range), with exact zeros for the background."""
+    rng = np.random.default_rng(seed)
+    shape = np.exp(-((np.arange(n) - n / 2) / (n / 3)) ** 2)
+    a = rng.uniform(1e-3, 1.0, (h, w, 1)) * 3e-5 * shape
+    a[:4] = 0.0
+    return a.astype(np.float32)
+
+
+def test_half_spectral_exr_is_scaled_into_the_normal_range_and_read_back(tmp_path):
+    spectrum = _radiance_like()
+    assert spectrum[spectrum > 0].max() < HALF_TINY  # all of it would be subnormal or 0
+    underflow_as_is, subnormal_as_is = _half_losses(spectrum)
+    assert subnormal_as_is > 0.9 * np.count_nonzero(spectrum)
+    wl = np.linspace(405, 695, spectrum.shape[2])
+    preview = np.full(spectrum.shape[:2] + (3,), 0.5, np.float32)
+    path = tmp_path / "s16.exr"
+    stats = exr.write_spectral_exr(path, spectrum, wl, preview, half=True)
+    # the factor: the power of two that puts the largest value in [2**14, 2**15)
+    exponent = 15 - math.frexp(float(spectrum.max()))[1]
+    assert stats.scale == 2.0**exponent and stats == 0
+    assert stats.underflow == 0 and stats.subnormal == 0
+    assert any("2^%d" % exponent in n and "spectralScale" in n for n in stats.notes)
+    channels, header = exr.read_exr(path)
+    assert header[exr.SPECTRAL_SCALE_ATTRIBUTE] == 2.0**exponent
+    stored = np.stack([channels[exr.spectral_channel_name(x)] for x in wl], -1)
+    assert stored.dtype == np.float16
+    assert 2**14 <= float(stored.max()) < 2**15
+    np.testing.assert_array_equal(stored, (spectrum.astype(np.float64) * 2.0**exponent).astype(np.float16))
+    back, wavelengths, rgb, _ = exr.read_spectral_exr(path)
+    np.testing.assert_allclose(wavelengths, wl, rtol=0, atol=5e-7)   # names hold 6 decimals
+    assert back.dtype == np.float32 and back.shape == spectrum.shape
+    nz = spectrum > 0
+    rel = np.abs(back[nz].astype(np.float64) - spectrum[nz]) / spectrum[nz]
+    assert rel.max() <= 2.0**-11             # half rounding of a normal number, no worse
+    assert np.all(back[~nz] == 0)
+    np.testing.assert_array_equal(rgb, preview)  # previews are never scaled
+
+
+def test_half_spectral_exr_from_half_input(tmp_path):
+    spectrum = _radiance_like(h=8, w=4, n=3) * np.float32(100)   # normal float16 values...
+    spectrum = spectrum.astype(np.float16)                       # ...and subnormal ones
+    assert 0 < spectrum[spectrum > 0].min() < HALF_TINY < spectrum.max()
+    stats = exr.write_spectral_exr(tmp_path / "h.exr", spectrum, [450, 550, 650],
+                                   np.zeros((8, 4, 3), np.float16), half=True)
+    assert stats.scale > 1
+    back = exr.read_spectral_exr(tmp_path / "h.exr")[0]
+    np.testing.assert_array_equal(back, spectrum.astype(np.float32))   # exact: powers of two
+
+
+def test_half_spectral_exr_counts_what_even_scaling_cannot_keep(tmp_path):
+    spectrum = _radiance_like(h=8, w=9, n=5).astype(np.float64)
+    spectrum[5, 0, :] = [1e-20, 3e-14, 1e-12, 1e-11, 2e-13]   # 1e9 below the largest value
+    path = tmp_path / "wide.exr"
+    stats = exr.write_spectral_exr(path, spectrum, [450, 500, 550, 600, 650],
+                                   np.zeros((8, 9, 3)), half=True)
+    expected = _half_losses(spectrum * stats.scale)
+    assert (stats.underflow, stats.subnormal) == expected
+    assert expected[0] > 0 and expected[1] > 0
+    assert any(f"{expected[0]} stored as 0, {expected[1]} as subnormals" in n for n in stats.notes)
+    back = exr.read_spectral_exr(path)[0]
+    np.testing.assert_array_equal(back[5, 0, 0], 0.0)          # lost, and said so
+
+
+def test_half_spectral_exr_scales_down_rather_than_clamp(tmp_path):
+    spectrum = np.full((2, 3, 2), 1.0)
+    spectrum[0, 0, 1] = 2.0e5                                  # beyond 65504
+    stats = exr.write_spectral_exr(tmp_path / "b.exr", spectrum, [500, 600], np.zeros((2, 3, 3)),
+                                   half=True)
+    assert stats.scale == 2.0**-3 and stats.clamped == 0       # 2e5 / 8 = 25000
+    back = exr.read_spectral_exr(tmp_path / "b.exr")[0]
+    np.testing.assert_allclose(back, spectrum, rtol=2.0**-11)
+
+
+def test_spectral_exr_scale_is_one_when_nothing_is_lost(tmp_path):
+    spectrum = np.linspace(0.01, 100.0, 2 * 3 * 4).reshape(2, 3, 4)   # all normal halves
+    spectrum[0, 0, 0] = 0.0
+    for half in (True, False):
+        stats = exr.write_spectral_exr(tmp_path / "n.exr", spectrum, [1, 2, 3, 4],
+                                       np.zeros((2, 3, 3)), half=half)
+        assert stats.scale == 1.0 and stats.lost == 0 and stats.notes == ()
+        assert exr.read_exr(tmp_path / "n.exr")[1][exr.SPECTRAL_SCALE_ATTRIBUTE] == 1.0
+    # float32 is never scaled, however small the values
+    stats = exr.write_spectral_exr(tmp_path / "f.exr", _radiance_like(), np.arange(31) + 400.0,
+                                   np.zeros((24, 30, 3)))
+    assert stats.scale == 1.0 and stats.lost == 0
+
+
+def test_choose_half_scale_edges():
+    assert exr.choose_half_scale(np.zeros((2, 2, 1))) == 1.0
+    assert exr.choose_half_scale(np.full((1, 1, 1), HALF_TINY)) == 1.0       # smallest normal
+    assert exr.choose_half_scale(np.full((1, 1, 1), 65504.0)) == 1.0
+    assert exr.choose_half_scale(np.full((1, 1, 1), 2.0**-20)) == 2.0**34    # -> 2**14
+    assert exr.choose_half_scale(np.full((1, 1, 1), -3e-6)) == 2.0**33       # sign ignored
+    # a range too wide for any factor to help: 1e-12 .. 6e4 loses as much either way
+    a = np.array([1e-12, 6e4]).reshape(1, 1, 2)
+    assert exr.choose_half_scale(a) == 1.0
+
+
+@pytest.mark.parametrize("writer", [exr.write_rgb_exr, exr.write_xyz_exr])
+def test_half_rgb_and_xyz_of_a_dim_image_count_their_losses(tmp_path, writer):
+    rng = np.random.default_rng(3)
+    dim = rng.uniform(0.0, 2e-4, (6, 7, 3)) * rng.choice([1.0, 1e-4], (6, 7, 3))
+    dim[0, 0] = [2.0**-25, np.nextafter(2.0**-25, 1.0), 2.0**-14 - 2.0**-25]  # rounding edges
+    path = tmp_path / "dim.exr"
+    stats = writer(path, dim, half=True)
+    underflow, subnormal = _half_losses(dim)
+    assert (stats.underflow, stats.subnormal, stats.clamped) == (underflow, subnormal, 0)
+    assert underflow > 0 and subnormal > 0 and stats.values == dim.size and stats.scale == 1.0
+    (note,) = stats.notes
+    assert f"{underflow + subnormal} of {dim.size} values below the half normal range" in note
+    assert f"{underflow} stored as 0, {subnormal} as subnormals" in note
+    channels, _ = exr.read_exr(path)
+    names = "RGB" if writer is exr.write_rgb_exr else "XYZ"
+    for i, c in enumerate(names):   # not scaled: the stored values are plain half roundings
+        np.testing.assert_array_equal(channels[c], dim[..., i].astype(np.float16))
+    # float32 keeps them all
+    assert writer(tmp_path / "dim32.exr", dim).lost == 0
+
+
+def test_float32_from_float64_counts_values_below_float32_range(tmp_path):
+    a = np.full((1, 2, 3), 0.5)
+    a[0, 0] = [1e-40, 1e-46, 1e-30]            # subnormal float32, 0 in float32, normal
+    stats = exr.write_rgb_exr(tmp_path / "t.exr", a)
+    assert (stats.underflow, stats.subnormal) == (1, 1)
+    ch = exr.read_exr(tmp_path / "t.exr")[0]
+    assert ch["R"][0, 0] == np.float32(1e-40) and ch["G"][0, 0] == 0
+
+
+@pytest.mark.parametrize("scale", [3.0, 0.0, -2.0, float("nan"), 2.0**200, "big"])
+def test_spectral_exr_rejects_bad_scale(tmp_path, scale):
+    with pytest.raises(ValueError, match="scale"):
+        exr.write_spectral_exr(tmp_path / "s.exr", _hdr(2, 2, 1), [555], _hdr(2, 2), scale=scale)
+    assert os.listdir(tmp_path) == []
+
+
+def test_spectral_scale_is_reserved(tmp_path):
+    with pytest.raises(ValueError, match="spectralScale"):
+        exr.write_spectral_exr(tmp_path / "s.exr", _hdr(2, 2, 1), [555], _hdr(2, 2),
+                               attributes={"spectralScale": 2.0})
+
+
+def test_read_spectral_exr_sorts_channels_and_needs_spectral_channels(tmp_path):
+    wl = [700.0, 400.0, 555.5]
+    planes = {exr.spectral_channel_name(w): np.full((2, 2), w, np.float32) for w in wl}
+    OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
+                 planes).write(str(tmp_path / "foreign.exr"))
+    spectrum, wavelengths, rgb, _ = exr.read_spectral_exr(tmp_path / "foreign.exr")
+    np.testing.assert_array_equal(wavelengths, sorted(wl))
+    np.testing.assert_array_equal(spectrum[0, 0], sorted(wl))      # no spectralScale: 1
+    assert rgb is None
+    exr.write_rgb_exr(tmp_path / "rgb.exr", _hdr())
+    with pytest.raises(ValueError, match="no spectral channels"):
+        exr.read_spectral_exr(tmp_path / "rgb.exr")
