@@ -164,10 +164,14 @@ def _render(args: argparse.Namespace) -> int:
         if counts.get("negative") or counts.get("over"):
             print(f"  display clipping: {counts['negative']} pixels out of gamut (negative "
                   f"channel set to 0), {counts['over']} pixels above 1 (clipped per channel)")
-        if counts.get("clamped"):
-            print(f"  {counts['clamped']} values beyond the half-float range clamped to ±65504")
+        for note in counts.get("notes", ()):  # EXR values clamped, lost to 0, subnormal, scaled
+            print(f"  {note}")
         for note in result.notes:
             print(f"  note: {note}")
+    elif counts.get("clamped") or counts.get("underflow") or counts.get("subnormal"):
+        # -q silences success, not a file that lost values: say so on stderr
+        for note in counts["notes"]:
+            print(f"spectrashade: warning: {args.output}: {note}", file=sys.stderr)
     return 0
 
 

@@ -298,7 +298,10 @@ def write_outputs(result: ComparisonResult, folder: Path, scene: Scene) -> dict[
     clip = {}
     for key, r in (("spectral", result.spectral), ("rgb", result.rgb)):
         clip[key] = save_result(r, paths[f"{key}.png"])
-        save_result(dataclasses.replace(r, settings=_exr_settings(r.settings)), paths[f"{key}.exr"])
+        written = save_result(dataclasses.replace(r, settings=_exr_settings(r.settings)),
+                              paths[f"{key}.exr"])
+        # a half EXR of a dim scene loses values: say so in stats.json and the summary
+        result.stats["notes"].extend(f"{key}.exr: {note}" for note in written["notes"])
     images = {"spectral": _display(result.spectral), "rgb": _display(result.rgb)}
     plot_delta_e(result, paths["delta_e.png"])
     plot_side_by_side(result, images, paths["side_by_side.png"], scene)

@@ -47,11 +47,16 @@ def check_output(path: str | os.PathLike, *, layout: str = "rgb", mode: str = "s
     return suffix
 
 
-def save_result(result: RenderResult, path: str | os.PathLike) -> dict[str, int]:
+def save_result(result: RenderResult, path: str | os.PathLike) -> dict:
     """Write ``result`` to ``path`` with the display / EXR settings in ``result.settings``.
 
-    Returns counts for the user: ``{"clamped": values clamped by a half-float EXR}`` or
-    ``{"negative": ..., "over": ...}`` pixels clipped by the PNG display mapping.
+    Returns what the user should know. PNG: ``{"negative": ..., "over": ...}`` pixels
+    clipped by the display mapping. EXR: ``{"clamped", "underflow", "subnormal"}`` value
+    counts (values beyond the stored type's range clamped; non-zero values stored as 0;
+    values stored as half subnormals, below 6.1e-5, with reduced precision),
+    ``"spectral_scale"`` (the power of two the spectral channels of a half spectral EXR were
+    multiplied by, recorded in the header as ``spectralScale``; 1.0 otherwise) and
+    ``"notes"``, a list of sentences saying what was lost or scaled (empty when nothing).
     """
     s = result.settings
     suffix = check_output(path, layout=s.exr_layout, mode=s.mode)
@@ -74,17 +79,18 @@ def save_result(result: RenderResult, path: str | os.PathLike) -> dict[str, int]
              "spectrashadePlacement": result.sampling.placement}
     scale = s.exposure
     if s.exr_layout == "rgb":
-        clamped = exr.write_rgb_exr(path, _exposed(result.rgb, scale), half=s.half, attributes=attrs)
+        stats = exr.write_rgb_exr(path, _exposed(result.rgb, scale), half=s.half, attributes=attrs)
     elif s.exr_layout == "xyz":
-        clamped = exr.write_xyz_exr(path, _exposed(result.xyz, scale), half=s.half, attributes=attrs)
+        stats = exr.write_xyz_exr(path, _exposed(result.xyz, scale), half=s.half, attributes=attrs)
     else:
         if result.spectrum is None:
             raise SceneError("output: the spectral EXR layout needs the per-pixel spectrum; "
                              "render with spectrum=True")
-        clamped = exr.write_spectral_exr(path, _exposed(result.spectrum, scale / LUMINOUS_EFFICACY),
-                                         result.wavelengths, _exposed(result.rgb, scale), half=s.half,
-                                         attributes=attrs)
-    return {"clamped": int(clamped)}
+        stats = exr.write_spectral_exr(path, _exposed(result.spectrum, scale / LUMINOUS_EFFICACY),
+                                       result.wavelengths, _exposed(result.rgb, scale), half=s.half,
+                                       attributes=attrs)
+    return {"clamped": stats.clamped, "underflow": stats.underflow, "subnormal": stats.subnormal,
+            "spectral_scale": stats.scale, "notes": list(stats.notes)}
 
 
 def _exposed(a: np.ndarray, factor: float) -> np.ndarray:

@@ -153,6 +153,48 @@ def test_render_rgb_exr_default_layout(tmp_path, capsys):
     assert channels["R"].dtype == np.float32
 
 
+def test_render_half_spectral_exr_keeps_its_precision_and_says_how(tmp_path, capsys):
+    """Per-wavelength radiances (~1e-7 to 1e-5) lie below half's normal range (6.1e-5): the
+    spectral channels are stored × a power of two, recorded as spectralScale."""
+    out = tmp_path / "h.exr"
+    code, stdout, err = run(["render", CHECKER, "-o", out, "--exr-layout", "spectral", "--half",
+                             "--samples", "8", *SMALL], capsys)
+    assert code == 0, err
+    assert "spectralScale" in stdout
+    from engine.exr import read_spectral_exr
+
+    spectrum, wavelengths, rgb, header = read_spectral_exr(out)
+    scale = header["spectralScale"]
+    assert scale > 1 and np.log2(scale) == round(np.log2(scale))
+    r = render(load_scene(CHECKER), samples=8, width=66, height=46, spectrum=True)
+    radiance = r.spectrum.astype(np.float64) / 683.0          # W.m^-2.sr^-1.nm^-1
+    assert radiance[radiance > 0].max() < np.finfo(np.float16).tiny   # all below half normal
+    nz = radiance > 0
+    rel = np.abs(spectrum[nz] - radiance[nz]) / radiance[nz]
+    assert rel.max() <= 2.0**-11 * (1 + 1e-6)                  # one half rounding, no worse
+    assert np.all(spectrum[~nz] == 0)
+    np.testing.assert_allclose(rgb, r.rgb, rtol=2.0**-11, atol=2.0**-24)
+
+
+def test_render_half_rgb_exr_of_a_dim_scene_says_what_it_lost(tmp_path, capsys):
+    out = tmp_path / "dim.exr"
+    args = ["render", CHECKER, "-o", out, "--half", "--exposure", "1e-5", *SMALL]
+    code, stdout, err = run(args, capsys)
+    assert code == 0, err
+    dim = render(load_scene(CHECKER), width=66, height=46).rgb * np.float32(1e-5)
+    stored = dim.astype(np.float16)
+    underflow = int(np.count_nonzero((stored == 0) & (dim != 0)))
+    subnormal = int(np.count_nonzero((stored != 0) & (np.abs(stored) < np.finfo(np.float16).tiny)))
+    assert subnormal > 0
+    assert f"{underflow} stored as 0, {subnormal} as subnormals" in stdout
+    channels, _ = read_exr(out)
+    np.testing.assert_array_equal(np.stack([channels[c] for c in "RGB"], -1), stored)
+    # -q silences success, not a lossy file: the counts go to stderr
+    code, stdout, err = run([*args, "-q"], capsys)
+    assert code == 0 and stdout == ""
+    assert "warning" in err and f"{underflow} stored as 0, {subnormal} as subnormals" in err
+
+
 # ----------------------------------------------------------------------------- bad input
 
 def test_bad_scene_exit_2(tmp_path, capsys, bad_scene):
