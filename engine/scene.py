@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from spectra import Spectrum, SpectrumError, resolve_spectrum
-from spectra.cmfs import DEFAULT_OBSERVER, observer_names
+from spectra.cmfs import DEFAULT_OBSERVER, xyz_observer
 from spectra.display import DEFAULT_GAMMA, DEFAULT_LOG_MIN, DISPLAY_MAPPINGS
 from spectra.sampling import PLACEMENTS
 
@@ -45,7 +45,7 @@ class RenderSettings:
     samples: int | str = 31       # or "auto": chosen from the scene's spectra (target_de)
     target_de: float = 1.0        # ΔE2000 target of samples = "auto"
     placement: str = "box"
-    observer: str = DEFAULT_OBSERVER
+    observer: str = DEFAULT_OBSERVER  # a CIE XYZ observer (spectra.cmfs.XYZ_OBSERVERS)
     display: str = "srgb"
     exposure: float = 1.0
     gamma: float = DEFAULT_GAMMA
@@ -353,8 +353,10 @@ def _read_render(r: _Reader, base: Path) -> RenderSettings:
     )
     if s.samples != "auto" and s.samples > 301:
         raise r.error(f"expected a whole number from 1 to 301 (the 1 nm grid), got {s.samples}", "samples")
-    if s.observer not in observer_names():
-        raise r.error(f"unknown observer {s.observer!r}" + _suggest(s.observer, observer_names()), "observer")
+    try:
+        s.observer = xyz_observer(s.observer)
+    except SpectrumError as exc:
+        raise r.error(str(exc), "observer") from None
     if s.white_balance is not None:
         from spectra.colorimetry import chromatic_adaptation_names
 

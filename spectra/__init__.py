@@ -5,7 +5,7 @@ This package never imports :mod:`engine`.
 
 from . import _import_colour  # noqa: F401  (first: keeps matplotlib out of start-up)
 
-from .cmfs import DEFAULT_OBSERVER, cmfs, observer_names
+from .cmfs import DEFAULT_OBSERVER, XYZ_OBSERVERS, cmfs, observer_names, xyz_observer
 from .colorimetry import (
     linear_srgb_to_xyz,
     luminance_rgb,
@@ -32,5 +32,5 @@ __all__ = [
     "linear_srgb_to_xyz", "log_levels", "luminance_rgb", "make_sampling", "normalise_light",
     "observer_names", "reference_xyz", "resolve_spectrum", "rgb_sampling", "sampled_luminance",
     "spectral_to_xyz", "spectrum_xyz", "srgb_white_xyz", "wavelength_grid", "white_balance",
-    "xyz_to_lab", "xyz_to_linear_srgb",
+    "xyz_to_lab", "xyz_to_linear_srgb", "XYZ_OBSERVERS", "xyz_observer",
 ]

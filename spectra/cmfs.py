@@ -13,26 +13,86 @@ from .grid import SHAPE
 DEFAULT_OBSERVER = "CIE 1931 2 Degree Standard Observer"
 """The observer used everywhere unless another is asked for (DESIGN.md)."""
 
+XYZ_OBSERVERS = (
+    "CIE 1931 2 Degree Standard Observer",
+    "CIE 1964 10 Degree Standard Observer",
+    "CIE 2015 2 Degree Standard Observer",
+    "CIE 2015 10 Degree Standard Observer",
+)
+"""The observers the engine accepts: colour-science's CIE XYZ colour matching functions
+(x̄, ȳ, z̄, with ȳ the luminous efficiency function). The other ``colour.MSDS_CMFS`` entries
+are RGB colour matching functions (Wright & Guild, Stiles & Burch) or cone fundamentals
+(Stockman & Sharpe, Smith & Pokorny): integrating with them gives RGB or LMS, not XYZ, and
+their second function is not luminance, so they cannot stand in for an XYZ observer."""
+
 
 def observer_names() -> list[str]:
-    """Observers colour-science knows (``colour.MSDS_CMFS``)."""
-    return list(colour.MSDS_CMFS)
+    """Observers the engine accepts (:data:`XYZ_OBSERVERS`, colour-science's names)."""
+    return list(XYZ_OBSERVERS)
+
+
+@lru_cache(maxsize=None)
+def _datasets():
+    from colour.colorimetry.datasets import cmfs as datasets
+
+    return datasets
+
+
+@lru_cache(maxsize=None)
+def _accepted() -> dict[str, str]:
+    """Lower-case name or colour-science alias (``cie_2_1931``) → canonical XYZ observer."""
+    names = {name.lower(): name for name in XYZ_OBSERVERS}
+    standard = _datasets().MSDS_CMFS_STANDARD_OBSERVER
+    for key in standard:
+        if key.lower() not in names and standard[key].name in XYZ_OBSERVERS:
+            names[key.lower()] = standard[key].name
+    return names
+
+
+def _kind(name: str) -> str:
+    """What the colour-science CMFs ``name`` are, when they are not an XYZ observer."""
+    datasets = _datasets()
+    if name in datasets.MSDS_CMFS_RGB:
+        return "RGB colour matching functions"
+    if name in datasets.MSDS_CMFS_LMS:
+        return "cone fundamentals (LMS)"
+    return "colour matching functions of another kind"
+
+
+def xyz_observer(observer: str) -> str:
+    """The canonical colour-science name of a CIE XYZ observer.
+
+    Accepts the names of :data:`XYZ_OBSERVERS` in any case and colour-science's aliases
+    (``"cie_2_1931"``, ``"cie_10_1964"``). Raises :class:`SpectrumError` for other colour
+    matching functions (RGB CMFs, cone fundamentals), naming what they are, and for unknown
+    names; the message lists the accepted observers.
+    """
+    accepted = "; accepted observers: " + ", ".join(repr(n) for n in XYZ_OBSERVERS)
+    if not isinstance(observer, str):
+        raise SpectrumError(f"observer must be a string (a colour-science observer name), "
+                            f"got {type(observer).__name__}{accepted}")
+    name = _accepted().get(observer.strip().lower())
+    if name is not None:
+        return name
+    if observer in colour.MSDS_CMFS:  # case-insensitive, like colour-science's own look-ups
+        raise SpectrumError(f"observer {observer!r}: {_kind(observer)}, not CIE XYZ colour "
+                            f"matching functions; its output would not be XYZ{accepted}")
+    import difflib
+
+    close = difflib.get_close_matches(observer, list(XYZ_OBSERVERS), n=3, cutoff=0.4)
+    hint = f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
+    raise SpectrumError(f"unknown observer {observer!r}{hint}{accepted}")
 
 
 @lru_cache(maxsize=None)
 def cmfs(observer: str = DEFAULT_OBSERVER) -> np.ndarray:
     """x̄, ȳ, z̄ of ``observer`` at 400, 401, ..., 700 nm: ``(301, 3)`` float64, read-only.
 
+    ``observer`` is a CIE XYZ observer (see :func:`xyz_observer`; SpectrumError otherwise).
     colour-science tabulates the CIE observers at 1 nm over 360–830 nm, so restricting them to
     400–700 nm is a trim, not an interpolation. Values beyond 700 nm never enter an integral.
     """
-    if observer not in colour.MSDS_CMFS:
-        import difflib
-
-        close = difflib.get_close_matches(observer, observer_names(), n=3, cutoff=0.4)
-        hint = f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
-        raise SpectrumError(f"unknown observer {observer!r}{hint}")
-    table = colour.MSDS_CMFS[observer].copy().align(SHAPE)
+    table = colour.MSDS_CMFS[xyz_observer(observer)].copy().align(SHAPE)
     values = np.ascontiguousarray(table.values, dtype=np.float64)
     values.setflags(write=False)
     return values

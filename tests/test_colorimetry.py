@@ -239,3 +239,31 @@ def test_luminance_rgb():
     for k in range(3):
         np.testing.assert_array_equal(out[..., k], xyz[..., 1])
     np.testing.assert_array_equal(luminance_rgb(np.array([0.2, 0.7, 0.1])), [0.7, 0.7, 0.7])
+
+
+# --------------------------------------------------------------------------- observers
+
+@pytest.mark.parametrize("observer", ["CIE 1931 2 Degree Standard Observer",
+                                      "CIE 1964 10 Degree Standard Observer",
+                                      "CIE 2015 2 Degree Standard Observer",
+                                      "CIE 2015 10 Degree Standard Observer"])
+def test_cmfs_of_the_cie_xyz_observers_are_colour_sciences(observer):
+    from spectra import cmfs, observer_names, xyz_observer
+
+    expected = colour.MSDS_CMFS[observer].copy().trim(SHAPE).values
+    np.testing.assert_array_equal(cmfs(observer), expected)
+    assert xyz_observer(observer.upper()) == observer and observer in observer_names()
+
+
+@pytest.mark.parametrize("observer", ["Wright & Guild 1931 2 Degree RGB CMFs",
+                                      "Stiles & Burch 1959 10 Degree RGB CMFs",
+                                      "Stockman & Sharpe 10 Degree Cone Fundamentals",
+                                      "Smith & Pokorny 1975 Normal Trichromats", "CIE 1931 2"])
+def test_cmfs_refuse_colour_matching_functions_that_are_not_xyz(observer):
+    from spectra import XYZ_OBSERVERS, cmfs
+
+    with pytest.raises(SpectrumError) as info:
+        cmfs(observer)
+    assert all(repr(name) in str(info.value) for name in XYZ_OBSERVERS)
+    with pytest.raises(SpectrumError):
+        make_sampling(8, "box", observer)
