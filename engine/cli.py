@@ -4,7 +4,8 @@
     spectrashade compare SCENE.toml -o DIR [--samples N]
     spectrashade info   SCENE.toml
 
-Flags override the scene file's ``[render]`` table. Exit status: 0 on success, 2 on bad input
+Flags override the scene file's ``[render]`` table (``--observer`` for render, sweep and
+compare). Exit status: 0 on success, 2 on bad input
 (one paragraph on stderr, no traceback), 1 on an internal error (with a traceback to report).
 """
 
@@ -64,6 +65,12 @@ def _number(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
+OBSERVER_HELP = ("CIE XYZ observer (colour-science's name, overrides [render] observer): "
+                 "'CIE 1931 2 Degree Standard Observer' (default), 'CIE 1964 10 Degree Standard "
+                 "Observer', 'CIE 2015 2 Degree Standard Observer', 'CIE 2015 10 Degree Standard "
+                 "Observer'")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="spectrashade",
@@ -95,6 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--white-balance", metavar="CAT",
                    help="adapt the scene white to D65 with a colour-science CAT (CAT02, Bradford, ...)")
     r.add_argument("--achromatic", action="store_true", default=None, help="luminance-only output")
+    r.add_argument("--observer", metavar="NAME", help=OBSERVER_HELP)
     r.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
 
     w = sub.add_parser("sweep", help="colour error against run time for several N and placements",
@@ -111,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--width", type=_positive_int, metavar="W")
     w.add_argument("--height", type=_positive_int, metavar="H")
     w.add_argument("--no-rgb", action="store_true", help="leave out the RGB-mode row")
+    w.add_argument("--observer", metavar="NAME", help=OBSERVER_HELP)
     w.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
 
     c = sub.add_parser("compare", help="spectral vs RGB render of a scene, with CIEDE2000 maps",
@@ -124,6 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--placement", choices=tuple(PLACEMENTS), help="wavelength placement (default box)")
     c.add_argument("--width", type=_positive_int, metavar="W", help="image width in pixels")
     c.add_argument("--height", type=_positive_int, metavar="H", help="image height in pixels")
+    c.add_argument("--observer", metavar="NAME", help=OBSERVER_HELP)
     c.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
 
     i = sub.add_parser("info", help="validate a scene and print what it uses and needs")
@@ -131,13 +141,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _load(args: argparse.Namespace):
+    """The scene of ``args.scene`` with ``--observer`` (if given) as its ``[render] observer``,
+    so that everything reading the scene's observer (tables, the white, --samples auto) uses
+    it. Raises SceneError naming --observer for a name that is not a CIE XYZ observer."""
+    import dataclasses
+
+    from spectra.cmfs import xyz_observer
+
+    from .scene import load_scene
+
+    observer = None
+    if args.observer is not None:  # checked before the scene is read: a typo fails at once
+        try:
+            observer = xyz_observer(args.observer)
+        except SpectrumError as exc:
+            raise SceneError(f"--observer: {exc}") from None
+    scene = load_scene(args.scene)
+    if observer is None:
+        return scene
+    return dataclasses.replace(scene, render=dataclasses.replace(scene.render, observer=observer))
+
+
 def _render(args: argparse.Namespace) -> int:
     from .output import check_output, save_result
     from .render import kernels_cached, render
-    from .scene import load_scene
 
     t0 = time.perf_counter()
-    scene = load_scene(args.scene)
+    scene = _load(args)
     layout = args.exr_layout or scene.render.exr_layout
     mode = args.mode or scene.render.mode
     check_output(args.output, layout=layout, mode=mode)
@@ -176,10 +207,9 @@ def _render(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from .scene import load_scene
     from .sweep import DEFAULT_PLACEMENTS, DEFAULT_SAMPLES, markdown_table, recommendation_lines, sweep
 
-    scene = load_scene(args.scene)
+    scene = _load(args)
     out = Path(args.output)
     if not out.parent.exists():
         raise SceneError(f"-o: folder {str(out.parent)!r} does not exist")
@@ -197,9 +227,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     from .compare import compare
-    from .scene import load_scene
 
-    compare(load_scene(args.scene), args.output, samples=args.samples, placement=args.placement,
+    compare(_load(args), args.output, samples=args.samples, placement=args.placement,
             width=args.width, height=args.height, progress=None if args.quiet else print)
     return 0
 

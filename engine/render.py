@@ -21,6 +21,7 @@ import numpy as np
 
 from spectra import (Sampling, SpectrumError, luminance_rgb, make_sampling, rgb_sampling,
                      spectrum_xyz, white_balance, xyz_to_linear_srgb)
+from spectra.cmfs import xyz_observer
 from spectra.colorimetry import XYZ_TO_SRGB_MATRIX
 from spectra.sampling import SCENE_ADAPTIVE
 
@@ -94,6 +95,10 @@ def effective_settings(scene: Scene, **overrides: Any) -> RenderSettings:
     if unknown:
         raise SceneError(f"render(): unknown option {unknown[0]!r}; known: {', '.join(_OVERRIDES)}")
     s = dataclasses.replace(scene.render, **{k: v for k, v in overrides.items() if v is not None})
+    try:  # only CIE XYZ observers: RGB CMFs or cone fundamentals would not give XYZ
+        s.observer = xyz_observer(s.observer)
+    except SpectrumError as exc:
+        raise SceneError(str(exc)) from None
     checks = {"mode": MODES, "shading": SHADING_MODELS + (None,), "specular": SPECULAR_MODELS + (None,),
               "exr_layout": EXR_LAYOUTS}
     for key, allowed in checks.items():
@@ -280,6 +285,8 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
     settings = effective_settings(scene, **overrides)
+    if settings.observer != scene.render.observer:  # tables, white and samples=auto read it there
+        scene = dataclasses.replace(scene, render=dataclasses.replace(scene.render, observer=settings.observer))
     if spectrum and settings.mode == "rgb":
         raise SceneError("a spectral output (spectrum=True, --exr-layout spectral) needs "
                          "--mode spectral or exact; RGB mode has no per-wavelength samples")

@@ -4,6 +4,7 @@ stderr and no traceback (DESIGN.md "Command line")."""
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -18,6 +19,7 @@ from PIL import Image
 
 from engine import load_scene, render
 from engine.cli import main
+from engine.errors import SceneError
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECKER = ROOT / "data" / "scenes" / "colorchecker.toml"
@@ -193,6 +195,86 @@ def test_render_half_rgb_exr_of_a_dim_scene_says_what_it_lost(tmp_path, capsys):
     code, stdout, err = run([*args, "-q"], capsys)
     assert code == 0 and stdout == ""
     assert "warning" in err and f"{underflow} stored as 0, {subnormal} as subnormals" in err
+
+
+# ----------------------------------------------------------------------------- --observer
+
+XYZ_OBSERVERS = ["CIE 1931 2 Degree Standard Observer", "CIE 1964 10 Degree Standard Observer",
+                 "CIE 2015 2 Degree Standard Observer", "CIE 2015 10 Degree Standard Observer"]
+NOT_XYZ = {"Wright & Guild 1931 2 Degree RGB CMFs": "RGB colour matching functions",
+           "Stiles & Burch 1955 2 Degree RGB CMFs": "RGB colour matching functions",
+           "Stiles & Burch 1959 10 Degree RGB CMFs": "RGB colour matching functions",
+           "Stockman & Sharpe 2 Degree Cone Fundamentals": "cone fundamentals",
+           "Stockman & Sharpe 10 Degree Cone Fundamentals": "cone fundamentals",
+           "Smith & Pokorny 1975 Normal Trichromats": "cone fundamentals"}
+
+
+def white_patch_xyz(observer: str) -> np.ndarray:
+    """colour-science's XYZ (0-1) of the white 9.5 patch under unit-luminance D65."""
+    white = colour.SDS_COLOURCHECKERS["ColorChecker N Ohta"]["white 9.5 (.05 D)"].copy().align(SHAPE)
+    cmfs = colour.MSDS_CMFS[observer].copy().align(SHAPE)
+    d65 = colour.SDS_ILLUMINANTS["D65"].copy().align(SHAPE)
+    return np.asarray(colour.sd_to_XYZ(white, cmfs, d65, method="Integration", shape=SHAPE)) / 100
+
+
+def test_colour_science_has_no_other_cie_xyz_observer():
+    assert set(colour.MSDS_CMFS) - {"cie_2_1931", "cie_10_1964"} == set(XYZ_OBSERVERS) | set(NOT_XYZ)
+
+
+@pytest.mark.parametrize("observer", XYZ_OBSERVERS[1:])
+def test_render_observer_flag_overrides_the_scene(tmp_path, capsys, observer):
+    out = tmp_path / "x.exr"
+    code, _, err = run(["render", CHECKER, "-o", out, "--exr-layout", "xyz", "--mode", "exact",
+                        "--observer", observer, *SMALL], capsys)
+    assert code == 0, err
+    channels, _ = read_exr(out)
+    xyz = np.stack([channels[c] for c in "XYZ"], -1)[38, 8]   # the white 9.5 patch
+    np.testing.assert_allclose(xyz, white_patch_xyz(observer), rtol=2e-6)
+    assert np.abs(white_patch_xyz(observer) - white_patch_xyz(XYZ_OBSERVERS[0])).max() > 1e-3
+
+
+@pytest.mark.parametrize("observer", sorted(NOT_XYZ))
+def test_render_refuses_colour_matching_functions_that_are_not_xyz(tmp_path, capsys, observer):
+    out = tmp_path / "x.png"
+    code, _, err = run(["render", CHECKER, "-o", out, "--observer", observer, *SMALL], capsys)
+    assert code == 2
+    assert_clean_error(err, "--observer", observer, NOT_XYZ[observer], *XYZ_OBSERVERS)
+    assert not out.exists()
+    with pytest.raises(SceneError, match="not CIE XYZ"):   # the Python API refuses it too
+        render(load_scene(CHECKER), observer=observer, width=4, height=4)
+
+
+def test_observer_flag_takes_any_case_and_colour_science_aliases(tmp_path, capsys):
+    for name in ("cie 1964 10 degree standard observer", "cie_10_1964"):
+        code, _, err = run(["render", CHECKER, "-o", tmp_path / "x.exr", "--exr-layout", "xyz",
+                            "--mode", "exact", "--observer", name, *SMALL], capsys)
+        assert code == 0, err
+        xyz = np.stack([read_exr(tmp_path / "x.exr")[0][c] for c in "XYZ"], -1)[38, 8]
+        np.testing.assert_allclose(xyz, white_patch_xyz(XYZ_OBSERVERS[1]), rtol=2e-6)
+
+
+def test_compare_observer_flag(tmp_path, capsys):
+    observer = "CIE 2015 10 Degree Standard Observer"
+    code, _, err = run(["compare", CHECKER, "-o", tmp_path / "cmp", "--samples", "8", *SMALL,
+                        "--observer", observer, "-q"], capsys)
+    assert code == 0, err
+    stats = json.loads((tmp_path / "cmp" / "stats.json").read_text())
+    assert stats["observer"] == observer
+    # the Lab white: the white diffuser under the unit-luminance D65 light, in that observer
+    cmfs = colour.MSDS_CMFS[observer].copy().align(SHAPE)
+    d65 = colour.SDS_ILLUMINANTS["D65"].copy().align(SHAPE)
+    ones = colour.SpectralDistribution(np.ones(301), SHAPE.wavelengths)
+    expected = np.asarray(colour.sd_to_XYZ(ones, cmfs, d65, method="Integration", shape=SHAPE)) / 100
+    np.testing.assert_allclose(stats["white"]["XYZ"], expected, rtol=1e-9)
+
+
+@pytest.mark.parametrize("command", ["sweep", "compare"])
+def test_sweep_and_compare_refuse_a_non_xyz_observer(tmp_path, capsys, command):
+    code, _, err = run([command, CHECKER, "-o", tmp_path / "d", "--observer",
+                        "Stockman & Sharpe 10 Degree Cone Fundamentals"], capsys)
+    assert code == 2
+    assert_clean_error(err, "--observer", "cone fundamentals", *XYZ_OBSERVERS)
+    assert not (tmp_path / "d").exists()
 
 
 # ----------------------------------------------------------------------------- bad input
