@@ -250,8 +250,10 @@ def test_luminance_rgb():
 def test_cmfs_of_the_cie_xyz_observers_are_colour_sciences(observer):
     from spectra import cmfs, observer_names, xyz_observer
 
-    expected = colour.MSDS_CMFS[observer].copy().trim(SHAPE).values
-    np.testing.assert_array_equal(cmfs(observer), expected)
+    expected = colour.MSDS_CMFS[observer].copy().trim(SHAPE)   # tabulated at 1 nm: a trim
+    np.testing.assert_array_equal(expected.wavelengths, WL)
+    # (align evaluates its interpolator at the nodes: rounding, and +-1e-20 where z̄ is 0)
+    np.testing.assert_allclose(cmfs(observer), expected.values, rtol=1e-12, atol=1e-18)
     assert xyz_observer(observer.upper()) == observer and observer in observer_names()
 
 
