@@ -20,7 +20,9 @@ reference                                    meaning
 
 Tabulated spectra are brought onto the grid with colour-science's own
 ``SpectralDistribution.align`` (Sprague interpolation for uniform tables, cubic spline
-otherwise). A table must cover 400–700 nm: colour-science would otherwise extrapolate it by
+otherwise). Both need at least 6 points, so a table of 2 to 5 points is interpolated
+linearly (``colour.LinearInterpolator``, i.e. ``numpy.interp``); :attr:`Spectrum.interpolation`
+records which was used. A table must cover 400–700 nm: colour-science would otherwise extrapolate it by
 holding its end values, silently inventing data inside the integral, so a short table is an
 error. Interpolation can overshoot below zero next to sharp features; such values are set to
 0 (a spectrum cannot be negative). Negative values in the input itself are an error.
@@ -38,6 +40,7 @@ import csv
 import difflib
 import math
 import os
+import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -73,10 +76,17 @@ class Spectrum:
         lights are normalised later by :func:`spectra.colorimetry.normalise_light`).
     label
         The reference as the user wrote it, for messages and ``info``.
+    interpolation
+        How the source was brought onto the grid: ``"none"`` (defined on the grid: constants,
+        arrays, blackbodies, lines, tables that hold every grid wavelength), ``"sprague"``
+        (uniform table of >= 6 points), ``"cubic spline"`` (non-uniform table of >= 6
+        points) or ``"linear"`` (a table of 2 to 5 points: colour-science's interpolators
+        need 6).
     """
 
     values: np.ndarray
     label: str
+    interpolation: str = "none"
 
     def __post_init__(self) -> None:
         self.values.setflags(write=False)
@@ -120,12 +130,34 @@ def colorchecker_patch_names() -> list[str]:
     return list(colour.SDS_COLOURCHECKERS[COLORCHECKER])
 
 
+MIN_POINTS_SMOOTH = 6
+"""Fewest points colour-science's Sprague and cubic spline interpolators take; tables with
+fewer are interpolated linearly."""
+
+
+def interpolation_of(sd: colour.SpectralDistribution) -> str:
+    """How :func:`align_to_grid` brings ``sd`` onto the grid (see :attr:`Spectrum.interpolation`)."""
+    wl = np.asarray(sd.wavelengths, dtype=np.float64)
+    if np.isin(np.arange(WAVELENGTH_MIN, WAVELENGTH_MAX + 1), wl).all():
+        return "none"
+    if wl.size < MIN_POINTS_SMOOTH:
+        return "linear"
+    return "sprague" if sd.is_uniform() else "cubic spline"
+
+
 def align_to_grid(sd: colour.SpectralDistribution, *, where: str = "", ref: Any = None) -> np.ndarray:
     """Bring a colour-science spectrum onto the grid; ``(301,)`` float64.
 
     The spectrum must cover 400–700 nm (no extrapolation); it is aligned with
-    ``SpectralDistribution.align`` and negative interpolation overshoot is set to 0.
+    ``SpectralDistribution.align`` (its default interpolator, or ``LinearInterpolator`` for
+    fewer than 6 points, see :func:`interpolation_of`) and negative interpolation overshoot
+    is set to 0.
     """
+    return _align(sd, where=where, ref=ref)[0]
+
+
+def _align(sd: colour.SpectralDistribution, *, where: str, ref: Any) -> tuple[np.ndarray, str]:
+    """:func:`align_to_grid` and :func:`interpolation_of` of ``sd``."""
     ref = sd.name if ref is None else ref
     lo, hi = float(sd.wavelengths[0]), float(sd.wavelengths[-1])
     if lo > WAVELENGTH_MIN or hi < WAVELENGTH_MAX:
@@ -141,11 +173,19 @@ def align_to_grid(sd: colour.SpectralDistribution, *, where: str = "", ref: Any 
         i = int(np.argmin(raw))
         raise _fail(where, ref, f"has a negative value {raw[i]:g} at {sd.wavelengths[i]:g} nm; "
                                 "spectra must be >= 0")
-    values = np.asarray(sd.copy().align(SHAPE).values, dtype=np.float64)
-    return np.maximum(values, 0.0)
+    interpolation = interpolation_of(sd)
+    # None: colour-science's default (Sprague for uniform tables, cubic spline otherwise)
+    interpolator = colour.LinearInterpolator if interpolation == "linear" else None
+    with warnings.catch_warnings():
+        # "not uniform, using minimum interval": only the default interval of the table's own
+        # shape, which the explicit 1 nm SHAPE replaces; nothing for the user to act on
+        warnings.filterwarnings("ignore", message=".*is not uniform", category=Warning)
+        values = np.asarray(sd.copy().align(SHAPE, interpolator=interpolator).values,
+                            dtype=np.float64)
+    return np.maximum(values, 0.0), interpolation
 
 
-def _from_table(wavelengths: Any, values: Any, *, where: str, ref: Any) -> np.ndarray:
+def _from_table(wavelengths: Any, values: Any, *, where: str, ref: Any) -> tuple[np.ndarray, str]:
     try:
         wl = np.asarray(wavelengths, dtype=np.float64)
         v = np.asarray(values, dtype=np.float64)
@@ -155,13 +195,20 @@ def _from_table(wavelengths: Any, values: Any, *, where: str, ref: Any) -> np.nd
         raise _fail(where, ref, f"wavelengths ({wl.size}) and values ({v.size}) must be "
                                 "1-D lists of the same length")
     if wl.size < 2:
-        raise _fail(where, ref, "needs at least two (wavelength, value) pairs")
+        raise _fail(where, ref, f"has {wl.size} (wavelength, value) pair{'s' * (wl.size != 1)}; "
+                                "a spectrum needs at least 2 (linear between them)")
     if not (np.all(np.isfinite(wl)) and np.all(np.isfinite(v))):
         raise _fail(where, ref, "has NaN or infinite entries")
-    if np.any(np.diff(wl) <= 0):
-        i = int(np.argmax(np.diff(wl) <= 0))
-        raise _fail(where, ref, f"wavelengths must be strictly increasing ({wl[i]:g} then {wl[i + 1]:g})")
-    return align_to_grid(colour.SpectralDistribution(v, wl), where=where, ref=ref)
+    step = np.diff(wl)
+    if np.any(step == 0):
+        i = int(np.argmax(step == 0))
+        raise _fail(where, ref, f"wavelength {wl[i]:g} nm appears twice (entries {i + 1} and "
+                                f"{i + 2}); wavelengths must be strictly increasing, one value each")
+    if np.any(step < 0):
+        i = int(np.argmax(step < 0))
+        raise _fail(where, ref, f"wavelengths must be strictly increasing: {wl[i + 1]:g} nm "
+                                f"(entry {i + 2}) comes after {wl[i]:g} nm; sort the table")
+    return _align(colour.SpectralDistribution(v, wl), where=where, ref=ref)
 
 
 def read_spectrum_csv(path: str | os.PathLike, *, where: str = "") -> tuple[np.ndarray, np.ndarray]:
@@ -197,7 +244,8 @@ def read_spectrum_csv(path: str | os.PathLike, *, where: str = "") -> tuple[np.n
         wl.append(a)
         val.append(b)
     if len(wl) < 2:
-        raise _fail(where, ref, "needs at least two data rows (nm, value)")
+        raise _fail(where, ref, f"has {len(wl)} data row{'s' * (len(wl) != 1)}; a spectrum needs "
+                                "at least 2 (nm, value) rows (linear between them)")
     return np.array(wl), np.array(val)
 
 
@@ -218,7 +266,7 @@ def _line(centre: Any, width: Any, *, where: str, ref: Any) -> np.ndarray:
     return np.maximum(values, 0.0)
 
 
-def _from_string(ref: str, *, where: str) -> np.ndarray:
+def _from_string(ref: str, *, where: str) -> tuple[np.ndarray, str]:
     text = ref.strip()
     prefix, sep, rest = text.partition(":")
     if sep:
@@ -231,7 +279,7 @@ def _from_string(ref: str, *, where: str) -> np.ndarray:
                             + _suggest(arg, colorchecker_patch_names())
                             + "; patches: " + ", ".join(colorchecker_patch_names()))
             sd = colour.SDS_COLOURCHECKERS[COLORCHECKER][name]
-            return align_to_grid(sd, where=where, ref=ref)
+            return _align(sd, where=where, ref=ref)
         if kind == "blackbody":
             try:
                 kelvin = float(arg)
@@ -239,7 +287,7 @@ def _from_string(ref: str, *, where: str) -> np.ndarray:
                 raise _fail(where, ref, "expected 'blackbody:<temperature in kelvin>', e.g. 'blackbody:3200'") from None
             if not (math.isfinite(kelvin) and 1.0 <= kelvin <= 1e6):
                 raise _fail(where, ref, f"blackbody temperature {kelvin:g} K must be within 1–1e6 K")
-            return np.asarray(colour.sd_blackbody(kelvin, SHAPE).values, dtype=np.float64)
+            return np.asarray(colour.sd_blackbody(kelvin, SHAPE).values, dtype=np.float64), "none"
         raise _fail(where, ref, f"unknown prefix {prefix!r}" + _suggest(prefix, ["colorchecker", "blackbody"])
                     + "; expected 'colorchecker:<patch>' or 'blackbody:<kelvin>'")
     name = _illuminant_names().get(text.lower())
@@ -247,10 +295,10 @@ def _from_string(ref: str, *, where: str) -> np.ndarray:
         raise _fail(where, ref, "is not a known illuminant" + _suggest(text, illuminant_names())
                     + "; use a colour-science illuminant name (D65, A, FL11, LED-B1, ...), "
                       "'colorchecker:<patch>', 'blackbody:<kelvin>', a number or a table")
-    return align_to_grid(colour.SDS_ILLUMINANTS[name], where=where, ref=ref)
+    return _align(colour.SDS_ILLUMINANTS[name], where=where, ref=ref)
 
 
-def _from_rgb(rgb: Any, *, where: str, ref: Any) -> np.ndarray:
+def _from_rgb(rgb: Any, *, where: str, ref: Any) -> tuple[np.ndarray, str]:
     try:
         arr = np.asarray(rgb, dtype=np.float64)
     except (TypeError, ValueError):
@@ -260,10 +308,11 @@ def _from_rgb(rgb: Any, *, where: str, ref: Any) -> np.ndarray:
     if np.any(arr < 0):
         raise _fail(where, ref, "rgb components must be >= 0")
     sd = colour.recovery.RGB_to_sd_Mallett2019(arr)
-    return np.clip(align_to_grid(sd, where=where, ref=ref), 0.0, 1.0)
+    values, interpolation = _align(sd, where=where, ref=ref)
+    return np.clip(values, 0.0, 1.0), interpolation
 
 
-def _from_dict(ref: dict, *, base_dir: Path | None, where: str) -> np.ndarray:
+def _from_dict(ref: dict, *, base_dir: Path | None, where: str) -> tuple[np.ndarray, str]:
     keys = set(ref)
     unknown = sorted(keys - set(_ALL_TABLE_KEYS))
     if unknown:
@@ -292,7 +341,7 @@ def _from_dict(ref: dict, *, base_dir: Path | None, where: str) -> np.ndarray:
     if "line" in keys:
         if not keys <= {"line", "width"}:
             raise _fail(where, ref, "'line' takes only 'width'")
-        return _line(ref["line"], ref.get("width", 1.0), where=where, ref=ref)
+        return _line(ref["line"], ref.get("width", 1.0), where=where, ref=ref), "none"
     raise _fail(where, ref, "empty table; expected 'csv', 'wavelengths'+'values', 'rgb' or 'line'")
 
 
@@ -315,6 +364,7 @@ def resolve_spectrum(ref: Any, *, base_dir: str | os.PathLike | None = None, whe
         come with the closest known names.
     """
     base = Path(base_dir) if base_dir is not None else None
+    interpolation = "none"
     if isinstance(ref, Spectrum):
         return ref
     if isinstance(ref, bool):
@@ -328,13 +378,13 @@ def resolve_spectrum(ref: Any, *, base_dir: str | os.PathLike | None = None, whe
         values = np.full(GRID_SIZE, x)
         label = f"{x:g}"
     elif isinstance(ref, str):
-        values = _from_string(ref, where=where)
+        values, interpolation = _from_string(ref, where=where)
         label = ref
     elif isinstance(ref, colour.SpectralDistribution):
-        values = align_to_grid(ref, where=where, ref=ref.name)
+        values, interpolation = _align(ref, where=where, ref=ref.name)
         label = ref.name
     elif isinstance(ref, dict):
-        values = _from_dict(ref, base_dir=base, where=where)
+        values, interpolation = _from_dict(ref, base_dir=base, where=where)
         label = _dict_label(ref)
     elif isinstance(ref, np.ndarray | list | tuple):
         arr = np.asarray(ref, dtype=np.float64) if np.size(ref) else np.zeros(0)
@@ -348,7 +398,7 @@ def resolve_spectrum(ref: Any, *, base_dir: str | os.PathLike | None = None, whe
     else:
         raise _fail(where, ref, f"expected a number, a name, a table or a SpectralDistribution, "
                                 f"not {type(ref).__name__}")
-    return Spectrum(np.ascontiguousarray(values, dtype=np.float64), label)
+    return Spectrum(np.ascontiguousarray(values, dtype=np.float64), label, interpolation)
 
 
 def _dict_label(ref: dict) -> str:

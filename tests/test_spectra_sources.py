@@ -122,6 +122,46 @@ def test_inline_table_equals_colour_align(wl):
     np.testing.assert_allclose(got, expected, rtol=1e-12, atol=0)
 
 
+@pytest.mark.parametrize("wl, v", [
+    ([400.0, 700.0], [0.1, 0.5]),                                     # 2 points
+    ([400.0, 550.0, 700.0], [0.1, 0.5, 0.3]),                         # 3, uniform
+    ([400.0, 520.0, 700.0], [0.1, 0.5, 0.3]),                         # 3, uneven (scipy failed)
+    ([390.0, 470.5, 600.0, 710.0], [0.2, 0.9, 0.0, 0.4]),             # 4, beyond the domain
+    ([400.0, 475.0, 550.0, 625.0, 700.0], [0.3, 0.1, 0.7, 0.2, 0.6]),  # 5, uniform
+])
+def test_short_tables_are_interpolated_linearly(wl, v, tmp_path):
+    """Below 6 points (colour-science's Sprague and cubic spline minimum) the table is
+    interpolated linearly: exactly numpy.interp on the grid."""
+    expected = np.interp(WL, wl, v)
+    inline = resolve_spectrum({"wavelengths": wl, "values": v})
+    np.testing.assert_allclose(inline.values, expected, rtol=1e-14, atol=1e-16)
+    assert inline.interpolation == "linear"
+    path = tmp_path / "short.csv"
+    path.write_text("nm,value\n" + "".join(f"{a!r},{b!r}\n" for a, b in zip(wl, v)))
+    from_csv = resolve_spectrum({"csv": str(path)})
+    np.testing.assert_allclose(from_csv.values, expected, rtol=1e-14, atol=1e-16)
+    assert from_csv.interpolation == "linear"
+    sd = resolve_spectrum(colour.SpectralDistribution(v, wl))   # from Python too
+    np.testing.assert_allclose(sd.values, expected, rtol=1e-14, atol=1e-16)
+
+
+@pytest.mark.filterwarnings("ignore:.*not uniform")
+def test_interpolation_is_recorded():
+    six = np.linspace(400.0, 700.0, 6)
+    uneven = np.array([400.0, 420, 480, 560, 650, 700])
+    table = lambda wl: {"wavelengths": wl.tolist(), "values": (0.5 + 0.1 * np.sin(wl / 40)).tolist()}
+    assert resolve_spectrum(table(six)).interpolation == "sprague"
+    assert resolve_spectrum(table(uneven)).interpolation == "cubic spline"
+    assert resolve_spectrum(table(WL)).interpolation == "none"
+    # 6 points keep colour-science's own interpolator
+    np.testing.assert_allclose(resolve_spectrum(table(uneven)).values,
+                               aligned(colour.SpectralDistribution(table(uneven)["values"], uneven)),
+                               rtol=1e-12)
+    assert resolve_spectrum("colorchecker:red").interpolation == "sprague"   # 5 nm data
+    for ref in (0.5, "blackbody:3200", {"line": 550.0}, np.ones(301)):
+        assert resolve_spectrum(ref).interpolation == "none"
+
+
 def test_interpolation_overshoot_is_clipped_to_zero():
     wl = np.arange(400.0, 701.0, 10.0)
     v = np.where(wl == 550.0, 1.0, 0.0)
@@ -323,6 +363,33 @@ def test_table_wavelengths_must_increase(wl):
     ref = {"wavelengths": wl, "values": [1.0] * len(wl)}
     msg = _error(ref)
     assert "increasing" in msg and repr(ref) in msg
+
+
+@pytest.mark.parametrize("rows, expected", [
+    ("400,0.5\n550,0.5\n550,0.6\n700,0.5\n", "550 nm appears twice"),
+    ("400,0.5\n700,0.5\n550,0.6\n", "550 nm (entry 3) comes after 700 nm; sort the table"),
+    ("550,0.5\n", "has 1 data row; a spectrum needs at least 2"),
+    ("400,0.5\n550,nan\n700,0.5\n", "NaN or infinite"),
+    ("400,0.5\n550,inf\n700,0.5\n", "NaN or infinite"),
+])
+def test_csv_tables_that_cannot_be_a_spectrum(tmp_path, rows, expected):
+    path = tmp_path / "bad.csv"
+    path.write_text(rows)
+    msg = _error({"csv": "bad.csv"}, base_dir=tmp_path, where="s.toml: material.m.kd")
+    assert msg.startswith("s.toml: material.m.kd: ") and str(path) in msg and expected in msg
+
+
+@pytest.mark.parametrize("ref, expected", [
+    ({"wavelengths": [400, 550, 550, 700], "values": [1, 1, 1, 1]}, "550 nm appears twice"),
+    ({"wavelengths": [700, 400, 550], "values": [1, 1, 1]}, "400 nm (entry 2) comes after 700 nm"),
+    ({"wavelengths": [550], "values": [1.0]}, "has 1 (wavelength, value) pair"),
+    ({"wavelengths": [], "values": []}, "has 0 (wavelength, value) pairs"),
+    ({"wavelengths": [400, float("inf"), 700], "values": [1, 1, 1]}, "NaN or infinite"),
+    ({"wavelengths": [400, 550, 700], "values": [1, 1]}, "(3) and values (2)"),
+])
+def test_inline_tables_that_cannot_be_a_spectrum(ref, expected):
+    msg = _error(ref, where="s.toml: light[0].spectrum")
+    assert msg.startswith("s.toml: light[0].spectrum: ") and expected in msg
 
 
 @pytest.mark.parametrize("ref", [{"wavelengths": [400, 700], "values": [1.0]},
