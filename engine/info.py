@@ -4,11 +4,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from spectra import SpectrumError, normalise_light
+from spectra import Spectrum, SpectrumError, normalise_light
 
 from .render import KERNELS, effective_settings, estimate_bytes, hidden_face_count, render_sampling
 from .scene import Scene
 from .tables import constant_attenuation
+
+_INTERPOLATIONS = {"linear": "linear interpolation: fewer than 6 points",
+                   "sprague": "Sprague interpolation", "cubic spline": "cubic spline interpolation"}
+
+
+def describe_spectrum(spectrum: Spectrum) -> str:
+    """A spectrum's label, with how it was brought onto the 1 nm grid when it was
+    interpolated (:attr:`spectra.Spectrum.interpolation`), e.g. ``"table (linear
+    interpolation: fewer than 6 points)"``."""
+    how = _INTERPOLATIONS.get(spectrum.interpolation, spectrum.interpolation)
+    return spectrum.label if spectrum.interpolation == "none" else f"{spectrum.label} ({how})"
+
 
 def scene_features(scene: Scene) -> dict[str, object]:
     """The lighting terms, light kinds and shading models ``scene`` uses.
@@ -47,7 +59,8 @@ def scene_info(scene: Scene) -> str:
              f"target {list(scene.camera.target)}"
              + (f", fov {scene.camera.fov:g}°" if scene.camera.projection == "perspective"
                 else f", height {scene.camera.height:g}")]
-    lines.append(f"  ambient   {scene.ambient.spectrum.label}, intensity {scene.ambient.intensity:g}")
+    lines.append(f"  ambient   {describe_spectrum(scene.ambient.spectrum)}, "
+                 f"intensity {scene.ambient.intensity:g}")
     for light in scene.lights:
         where = (f"at {list(light.position)}, attenuation {list(light.attenuation)}"
                  if light.type == "point" else f"direction {[round(v, 4) for v in light.direction]}")
@@ -56,10 +69,11 @@ def scene_info(scene: Scene) -> str:
             seen = ""
         except SpectrumError:
             seen = "  ← NOT SEEN by this sampling (zero luminance)"
-        lines.append(f"  light     {light.name}: {light.type} {light.spectrum.label}, "
+        lines.append(f"  light     {light.name}: {light.type} {describe_spectrum(light.spectrum)}, "
                      f"intensity {light.intensity:g}, {where}{seen}")
     for name, m in scene.materials.items():
-        lines.append(f"  material  {name}: kd {m.kd.label}, ks {m.ks.label}, ka {m.ka.label}, "
+        lines.append(f"  material  {name}: kd {describe_spectrum(m.kd)}, ks {describe_spectrum(m.ks)}, "
+                     f"ka {describe_spectrum(m.ka)}, "
                      f"shininess {m.shininess:g}, {scene.render.specular or m.specular}")
     faces = 0
     for o in scene.objects:

@@ -277,6 +277,58 @@ def test_sweep_and_compare_refuse_a_non_xyz_observer(tmp_path, capsys, command):
     assert not (tmp_path / "d").exists()
 
 
+# ----------------------------------------------------------------------------- short tables
+
+SHORT_TABLE_SCENE = """
+[render]
+width = 8
+height = 6
+mode = "exact"
+exr_layout = "xyz"
+
+[camera]
+projection = "orthographic"
+eye = [0.0, 0.0, 5.0]
+height = 1.0
+
+[[light]]
+type = "directional"
+direction = [0.0, 0.0, -1.0]
+spectrum = { wavelengths = [400.0, 520.0, 700.0], values = [0.4, 1.0, 0.7] }
+
+[material.m]
+kd = { csv = "three.csv" }
+ka = 0.0
+
+[[object]]
+mesh = "plane"
+params = { size = 4.0 }
+rotate = [90.0, 0.0, 0.0]
+material = "m"
+"""
+
+
+def test_three_point_tables_render_and_info_names_their_interpolation(tmp_path, capsys):
+    (tmp_path / "three.csv").write_text("nm,reflectance\n400,0.2\n550,0.8\n700,0.4\n")
+    scene = tmp_path / "short.toml"
+    scene.write_text(SHORT_TABLE_SCENE)
+    out = tmp_path / "x.exr"
+    code, _, err = run(["render", scene, "-o", out], capsys)
+    assert code == 0, err
+    xyz = np.stack([read_exr(out)[0][c] for c in "XYZ"], -1)
+    # independently: both tables linear on the 1 nm grid, the 1 nm reference integral
+    wl = SHAPE.wavelengths
+    kd = colour.SpectralDistribution(np.interp(wl, [400, 550, 700], [0.2, 0.8, 0.4]), wl)
+    light = colour.SpectralDistribution(np.interp(wl, [400, 520, 700], [0.4, 1.0, 0.7]), wl)
+    cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"].copy().align(SHAPE)
+    expected = colour.sd_to_XYZ(kd, cmfs, light, method="Integration", shape=SHAPE) / 100
+    np.testing.assert_allclose(xyz.reshape(-1, 3), np.broadcast_to(expected, (48, 3)), rtol=2e-6)
+    code, info, err = run(["info", scene], capsys)
+    assert code == 0, err
+    assert "kd three.csv (linear interpolation: fewer than 6 points)" in info
+    assert "directional table (linear interpolation: fewer than 6 points)" in info
+
+
 # ----------------------------------------------------------------------------- bad input
 
 def test_bad_scene_exit_2(tmp_path, capsys, bad_scene):
