@@ -309,7 +309,8 @@ def _describe(loaded) -> str:
 
 
 def load_mesh_file(
-    path: str | os.PathLike, *, process: bool = True, where: str = ""
+    path: str | os.PathLike, *, process: bool = True, where: str = "",
+    relative_to: str | os.PathLike | None = None,
 ) -> trimesh.Trimesh:
     """Read a triangle mesh from an OBJ, PLY, STL, GLB or glTF file (object space).
 
@@ -321,6 +322,9 @@ def load_mesh_file(
             way (trimesh 5 does not drop them; after merging, one may name a vertex twice)
             and get zero face normals in :func:`build_mesh`.
         where: prefix for error messages.
+        relative_to: the folder a relative path written in a scene file was joined to (the
+            scene file's folder), or None; a missing file's message names it, since a path
+            taken from the current folder is the usual mistake.
 
     A GLB/glTF scene with several geometries is flattened into one Trimesh with the
     scene-graph transforms applied (an instanced geometry appears once per node; a node
@@ -346,7 +350,11 @@ def load_mesh_file(
             f"expected one of {', '.join(MESH_FILE_EXTENSIONS)}",
         )
     if not os.path.exists(name):
-        raise _fail(where, f"mesh file not found: '{name}'")
+        hint = ""
+        if relative_to is not None:
+            hint = ("; relative paths are taken from the scene file's folder "
+                    f"{os.path.abspath(os.fspath(relative_to))}")
+        raise _fail(where, f"mesh file not found: '{os.path.abspath(name)}'{hint}")
     if not os.path.isfile(name):
         raise _fail(where, f"mesh file '{name}' is not a regular file")
     if os.path.getsize(name) == 0:

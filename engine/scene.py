@@ -465,9 +465,11 @@ def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> Scen
         if params:
             raise r.error("params are for primitives; a mesh file takes none", "params")
         file = Path(mesh_ref)
-        if not file.is_absolute():
+        relative_to = None if file.is_absolute() else base
+        if relative_to is not None:
             file = base / file
-        tm = load_mesh_file(file, process=r.boolean("process", True), where=r.loc("mesh"))
+        tm = load_mesh_file(file, process=r.boolean("process", True), where=r.loc("mesh"),
+                            relative_to=relative_to)
     else:
         if r.has("process"):
             raise r.error("'process' applies to mesh files, not primitives", "process")

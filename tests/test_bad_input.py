@@ -165,7 +165,8 @@ CASES = [
          replace('spectrum = "D65"', 'spectrum = { line = 550.5, width = 0.1 }'),
          args=["--samples", "2", "--placement", "midpoint"]),
     # ------------------------------------------------------------------ meshes
-    Case("missing mesh file", ["{scene}", "object[0].mesh", "nothere.obj", "not found"],
+    Case("missing mesh file", ["{scene}", "object[0].mesh", "{dir}/nothere.obj", "not found",
+                               "relative paths are taken from the scene file's folder {dir}"],
          replace('mesh = "plane"', 'mesh = "nothere.obj"')),
     Case("unreadable mesh file (garbage PLY)", ["{scene}", "object[0].mesh", "bad.ply", "cannot read"],
          replace('mesh = "plane"', 'mesh = "bad.ply"'), files={"bad.ply": b"ply\n\x00\x01garbage"}),

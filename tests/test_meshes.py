@@ -685,3 +685,36 @@ def test_directory_and_bad_path_type(tmp_path):
         load_mesh_file(d)
     with pytest.raises(SceneError, match="path"):
         load_mesh_file(42)
+
+
+def test_missing_file_says_where_relative_paths_are_taken_from(tmp_path, monkeypatch):
+    scenes = tmp_path / "scenes"
+    scenes.mkdir()
+    monkeypatch.chdir(tmp_path)
+    # a relative folder (a scene loaded as "scenes/x.toml") is named as an absolute one
+    with pytest.raises(SceneError) as e:
+        load_mesh_file(Path("scenes") / "meshes" / "gone.obj", where=WHERE, relative_to="scenes")
+    msg = str(e.value)
+    assert msg.startswith(WHERE + ": mesh file not found: ")
+    assert f"'{scenes / 'meshes' / 'gone.obj'}'" in msg
+    assert msg.endswith(f"relative paths are taken from the scene file's folder {scenes}")
+    # an absolute path in the scene was not joined to anything: no such hint
+    with pytest.raises(SceneError) as e:
+        load_mesh_file(tmp_path / "gone.obj", where=WHERE)
+    assert "relative paths" not in str(e.value) and str(tmp_path / "gone.obj") in str(e.value)
+
+
+def test_scene_with_a_missing_relative_mesh_names_the_scene_folder(tmp_path, monkeypatch):
+    from engine.scene import load_scene
+
+    folder = tmp_path / "project"
+    folder.mkdir()
+    (folder / "s.toml").write_text('[[object]]\nmesh = "meshes/knot.obj"\n')
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "knot.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    monkeypatch.chdir(tmp_path)          # the file exists relative to the cwd, not the scene
+    with pytest.raises(SceneError) as e:
+        load_scene("project/s.toml")
+    msg = str(e.value)
+    assert "object[0].mesh" in msg and f"'{folder / 'meshes' / 'knot.obj'}'" in msg
+    assert f"relative paths are taken from the scene file's folder {folder}" in msg
