@@ -336,7 +336,9 @@ def load_mesh_file(
     A flattened scene has file normals only if every geometry in it has them.
 
     Raises SceneError naming the path for a missing, empty, unreadable or unsupported file,
-    and for a file without triangles.
+    for a file with NaN or Inf vertex coordinates (checked on the vertices as the file lists
+    them, before trimesh's processing, which would drop them and their faces silently) and
+    for a file without triangles.
     """
     try:
         name = os.fsdecode(os.fspath(path))
@@ -375,7 +377,10 @@ def load_mesh_file(
             source,
             file_type=ext[1:],
             resolver=trimesh.resolvers.FilePathResolver(name),  # for .mtl, .bin, textures
-            process=process,
+            # never process while loading: trimesh's processing silently drops vertices with
+            # NaN or Inf coordinates (and the faces using them), so the file's vertices are
+            # checked first and the geometries processed afterwards (_process)
+            process=False,
         )
     except ImportError as exc:
         raise _fail(
@@ -387,6 +392,9 @@ def load_mesh_file(
         detail = f"{type(exc).__name__}: {exc}"
         raise _fail(where, f"cannot read mesh file '{name}' as {fmt} ({detail[:200]})") from exc
 
+    _check_finite(loaded, name, where)
+    if process:
+        _process(loaded)
     if isinstance(loaded, trimesh.Trimesh):
         parts = [(None, loaded)]
     elif isinstance(loaded, trimesh.Scene):
@@ -410,6 +418,43 @@ def load_mesh_file(
     if normals is not None:
         tm.vertex_attributes[FILE_NORMALS] = normals
     return tm
+
+
+def _geometries(loaded) -> list[tuple[str | None, trimesh.Trimesh]]:
+    """(name, mesh) of every Trimesh a loader returned (name None for a single mesh)."""
+    if isinstance(loaded, trimesh.Trimesh):
+        return [(None, loaded)]
+    if isinstance(loaded, trimesh.Scene):
+        return [(k, g) for k, g in loaded.geometry.items() if isinstance(g, trimesh.Trimesh)]
+    return []
+
+
+def _check_finite(loaded, name: str, where: str) -> None:
+    """SceneError naming the file, how many vertex coordinates are NaN or Inf and the first
+    vertex that has one (0-based, in the order the file lists them), before any processing
+    (which would drop those vertices and their faces without a word)."""
+    for geometry, tm in _geometries(loaded):
+        v = np.asarray(tm.vertices, dtype=np.float64).reshape(-1, 3)
+        bad = ~np.isfinite(v)
+        count = int(np.count_nonzero(bad))
+        if count:
+            k = int(np.argmax(bad.any(axis=1)))
+            part = f" (geometry '{geometry}')" if geometry is not None else ""
+            raise _fail(
+                where,
+                f"mesh file '{name}'{part} has {count} non-finite (NaN or Inf) vertex "
+                f"coordinate{'s' * (count != 1)} in {int(np.count_nonzero(bad.any(axis=1)))} of "
+                f"{len(v)} vertices, first at vertex index {k} (0-based; "
+                f"{', '.join(f'{c:g}' for c in v[k])}); expected finite numbers",
+            )
+
+
+def _process(loaded) -> None:
+    """What ``trimesh.load(..., process=True)`` does to each geometry: merge duplicate
+    vertices (keeping apart those whose file normals differ); after _check_finite there are
+    no NaN or Inf values left for it to remove."""
+    for _, tm in _geometries(loaded):
+        tm.process()
 
 
 def _flatten(parts) -> tuple[trimesh.Trimesh, np.ndarray | None]:

@@ -718,3 +718,51 @@ def test_scene_with_a_missing_relative_mesh_names_the_scene_folder(tmp_path, mon
     msg = str(e.value)
     assert "object[0].mesh" in msg and f"'{folder / 'meshes' / 'knot.obj'}'" in msg
     assert f"relative paths are taken from the scene file's folder {folder}" in msg
+
+
+@pytest.mark.parametrize("process", [True, False])
+@pytest.mark.parametrize("name, text, count, vertices, first", [
+    # one face, its third vertex NaN: trimesh's processing dropped it and said "no triangles"
+    ("nan.obj", "v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n", 1, 1, 2),
+    # two faces, one of them with the NaN vertex: processing silently dropped that face
+    ("half.obj", "v 0 0 0\nv 1 0 0\nv 0 nan nan\nv 0 0 1\nf 1 2 3\nf 1 2 4\n", 2, 1, 2),
+    ("inf.ply", "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+                "property float z\nelement face 2\nproperty list uchar int vertex_indices\n"
+                "end_header\n0 0 0\ninf 0 0\n0 1 0\n0 0 -inf\n3 0 1 2\n3 0 2 3\n", 2, 2, 1),
+])
+def test_non_finite_vertices_are_reported_before_processing(tmp_path, process, name, text,
+                                                            count, vertices, first):
+    path = write(tmp_path / name, text)
+    expected_v = np.array([[float(x) for x in line.split()[-3:]]
+                           for line in text.splitlines() if line.startswith("v ")]) \
+        if name.endswith(".obj") else None
+    if expected_v is not None:   # the counts, independently of the engine
+        bad = ~np.isfinite(expected_v)
+        assert (int(bad.sum()), int(bad.any(1).sum()), int(np.argmax(bad.any(1)))) == \
+            (count, vertices, first)
+    with pytest.raises(SceneError) as e:
+        load_mesh_file(path, process=process, where=WHERE)
+    msg = str(e.value)
+    assert msg.startswith(WHERE + ": ") and str(path) in msg
+    plural = "s" if count != 1 else ""
+    assert f"has {count} non-finite (NaN or Inf) vertex coordinate{plural} in {vertices} of" in msg
+    assert f"first at vertex index {first} (0-based" in msg
+    assert "no triangles" not in msg
+
+
+def test_processing_after_the_check_is_trimeshs(tmp_path):
+    """Loading unprocessed, checking, then processing gives what trimesh.load(process=True)
+    gives (merged vertices, file normals kept)."""
+    cube = trimesh.creation.box()
+    for ext in ("obj", "stl", "ply"):
+        path = tmp_path / f"cube.{ext}"
+        cube.export(path)
+        ours = load_mesh_file(path, process=True)
+        theirs = trimesh.load(path, process=True)
+        np.testing.assert_array_equal(ours.vertices, theirs.vertices)
+        np.testing.assert_array_equal(ours.faces, theirs.faces)
+    ours = load_mesh_file(DATA / "knot.obj", process=True)
+    theirs = trimesh.load(DATA / "knot.obj", process=True)
+    np.testing.assert_array_equal(ours.vertices, theirs.vertices)
+    np.testing.assert_array_equal(ours.vertex_attributes[FILE_NORMALS],
+                                  theirs._cache["vertex_normals"])
