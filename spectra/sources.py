@@ -9,6 +9,7 @@ reference                                    meaning
 ``0.5``                                      constant spectrum (50 % grey reflectance)
 ``"D65"``, ``"A"``, ``"FL11"``, ``"LED-B1"``  colour-science illuminant (``colour.SDS_ILLUMINANTS``)
 ``"colorchecker:dark skin"``                 patch of colour-science's ``"ColorChecker N Ohta"``
+                                             (or a unique start: ``"colorchecker:white 9.5"``)
 ``"blackbody:3200"``                         Planck radiator at 3200 K (``colour.sd_blackbody``)
 ``{csv = "file.csv"}``                       two columns, nm and value; relative to ``base_dir``
 ``{wavelengths = [...], values = [...]}``    inline table
@@ -118,6 +119,26 @@ def _illuminant_names() -> dict[str, str]:
 @lru_cache(maxsize=None)
 def _patch_names() -> dict[str, str]:
     return {name.lower(): name for name in colour.SDS_COLOURCHECKERS[COLORCHECKER]}
+
+
+def _patch_name(arg: str, *, where: str, ref: Any) -> str:
+    """The ColorChecker patch ``arg`` names: its full name or a unique start of it, in any case
+    and with any spacing ("white 9.5" is "white 9.5 (.05 D)"); a full name wins over the
+    longer names it starts ("blue" is not "blue sky"). SpectrumError listing the candidates
+    when the start is ambiguous ("neutral"), with suggestions when nothing matches."""
+    key = " ".join(arg.lower().split())
+    names = {" ".join(low.split()): name for low, name in _patch_names().items()}
+    if key in names:
+        return names[key]
+    matches = [name for low, name in names.items() if key and low.startswith(key)]
+    if len(matches) == 1:
+        return matches[0]
+    if matches:
+        raise _fail(where, ref, f"{arg!r} is the start of {len(matches)} ColorChecker patch names: "
+                    + ", ".join(repr(m) for m in matches) + "; write more of the name")
+    raise _fail(where, ref, f"no ColorChecker patch named {arg!r}"
+                + _suggest(arg, colorchecker_patch_names())
+                + "; patches: " + ", ".join(colorchecker_patch_names()))
 
 
 def illuminant_names() -> list[str]:
@@ -273,12 +294,7 @@ def _from_string(ref: str, *, where: str) -> tuple[np.ndarray, str]:
         kind = prefix.strip().lower()
         arg = rest.strip()
         if kind == "colorchecker":
-            name = _patch_names().get(arg.lower())
-            if name is None:
-                raise _fail(where, ref, f"no ColorChecker patch named {arg!r}"
-                            + _suggest(arg, colorchecker_patch_names())
-                            + "; patches: " + ", ".join(colorchecker_patch_names()))
-            sd = colour.SDS_COLOURCHECKERS[COLORCHECKER][name]
+            sd = colour.SDS_COLOURCHECKERS[COLORCHECKER][_patch_name(arg, where=where, ref=ref)]
             return _align(sd, where=where, ref=ref)
         if kind == "blackbody":
             try:

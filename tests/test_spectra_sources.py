@@ -62,6 +62,36 @@ def test_colorchecker_patches(patch):
                                expected, rtol=1e-12, atol=0)
 
 
+def _starting_with(prefix: str) -> list[str]:
+    return [n for n in OHTA if n.lower().startswith(prefix.lower())]
+
+
+@pytest.mark.parametrize("prefix", ["white 9.5", "White", "neutral 8", "NEUTRAL 6.5", "neutral 3",
+                                    "black", "dark", "moderate", "purplish", "  white   9.5 "])
+def test_colorchecker_unique_prefix(prefix):
+    (patch,) = _starting_with(" ".join(prefix.split()))      # unique, by colour's names
+    np.testing.assert_allclose(resolve_spectrum(f"colorchecker:{prefix}").values,
+                               aligned(OHTA[patch]), rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("name", ["blue", "orange", "yellow", "green"])
+def test_colorchecker_full_name_wins_over_longer_names(name):
+    assert len(_starting_with(name)) > 1 or name == "green"   # e.g. "blue" starts "blue sky"
+    np.testing.assert_allclose(resolve_spectrum(f"colorchecker:{name}").values,
+                               aligned(OHTA[name]), rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("prefix", ["neutral", "b", "p", "Bl"])
+def test_colorchecker_ambiguous_prefix_lists_the_matches(prefix):
+    matches = _starting_with(prefix)
+    assert len(matches) > 1
+    msg = _error(f"colorchecker:{prefix}", where="s.toml: material.m.kd")
+    assert msg.startswith("s.toml: material.m.kd: ")
+    assert f"is the start of {len(matches)} ColorChecker patch names" in msg
+    assert all(repr(m) in msg for m in matches)
+    assert not any(repr(m) in msg for m in OHTA if m not in matches)
+
+
 def test_colorchecker_patch_names_are_the_ohta_chart():
     assert colorchecker_patch_names() == list(OHTA)
     assert len(colorchecker_patch_names()) == 24
