@@ -4,6 +4,7 @@ stderr and no traceback (DESIGN.md "Command line")."""
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -18,6 +19,7 @@ from PIL import Image
 
 from engine import load_scene, render
 from engine.cli import main
+from engine.errors import SceneError
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECKER = ROOT / "data" / "scenes" / "colorchecker.toml"
@@ -152,6 +154,180 @@ def test_render_rgb_exr_default_layout(tmp_path, capsys):
     channels, _ = read_exr(out)
     assert set(channels) == {"R", "G", "B"}
     assert channels["R"].dtype == np.float32
+
+
+def test_render_half_spectral_exr_keeps_its_precision_and_says_how(tmp_path, capsys):
+    """Per-wavelength radiances (~1e-7 to 1e-5) lie below half's normal range (6.1e-5): the
+    spectral channels are stored × a power of two, recorded as spectralScale."""
+    out = tmp_path / "h.exr"
+    code, stdout, err = run(["render", CHECKER, "-o", out, "--exr-layout", "spectral", "--half",
+                             "--samples", "8", *SMALL], capsys)
+    assert code == 0, err
+    assert "spectralScale" in stdout
+    from engine.output.exr import read_spectral_exr
+
+    spectrum, wavelengths, rgb, header = read_spectral_exr(out)
+    scale = header["spectralScale"]
+    assert scale > 1 and np.log2(scale) == round(np.log2(scale))
+    r = render(load_scene(CHECKER), samples=8, width=66, height=46, spectrum=True)
+    radiance = r.spectrum.astype(np.float64) / 683.0          # W.m^-2.sr^-1.nm^-1
+    assert radiance[radiance > 0].max() < np.finfo(np.float16).tiny   # all below half normal
+    nz = radiance > 0
+    rel = np.abs(spectrum[nz] - radiance[nz]) / radiance[nz]
+    assert rel.max() <= 2.0**-11 * (1 + 1e-6)                  # one half rounding, no worse
+    assert np.all(spectrum[~nz] == 0)
+    np.testing.assert_allclose(rgb, r.rgb, rtol=2.0**-11, atol=2.0**-24)
+
+
+def test_render_half_rgb_exr_of_a_dim_scene_says_what_it_lost(tmp_path, capsys):
+    out = tmp_path / "dim.exr"
+    args = ["render", CHECKER, "-o", out, "--half", "--exposure", "1e-5", *SMALL]
+    code, stdout, err = run(args, capsys)
+    assert code == 0, err
+    dim = render(load_scene(CHECKER), width=66, height=46).rgb * np.float32(1e-5)
+    stored = dim.astype(np.float16)
+    underflow = int(np.count_nonzero((stored == 0) & (dim != 0)))
+    subnormal = int(np.count_nonzero((stored != 0) & (np.abs(stored) < np.finfo(np.float16).tiny)))
+    assert subnormal > 0
+    assert f"{underflow} stored as 0, {subnormal} as subnormals" in stdout
+    channels, _ = read_exr(out)
+    np.testing.assert_array_equal(np.stack([channels[c] for c in "RGB"], -1), stored)
+    # -q silences success, not a lossy file: the counts go to stderr
+    code, stdout, err = run([*args, "-q"], capsys)
+    assert code == 0 and stdout == ""
+    assert "warning" in err and f"{underflow} stored as 0, {subnormal} as subnormals" in err
+
+
+# ----------------------------------------------------------------------------- --observer
+
+XYZ_OBSERVERS = ["CIE 1931 2 Degree Standard Observer", "CIE 1964 10 Degree Standard Observer",
+                 "CIE 2015 2 Degree Standard Observer", "CIE 2015 10 Degree Standard Observer"]
+NOT_XYZ = {"Wright & Guild 1931 2 Degree RGB CMFs": "RGB colour matching functions",
+           "Stiles & Burch 1955 2 Degree RGB CMFs": "RGB colour matching functions",
+           "Stiles & Burch 1959 10 Degree RGB CMFs": "RGB colour matching functions",
+           "Stockman & Sharpe 2 Degree Cone Fundamentals": "cone fundamentals",
+           "Stockman & Sharpe 10 Degree Cone Fundamentals": "cone fundamentals",
+           "Smith & Pokorny 1975 Normal Trichromats": "cone fundamentals"}
+
+
+def white_patch_xyz(observer: str) -> np.ndarray:
+    """colour-science's XYZ (0-1) of the white 9.5 patch under unit-luminance D65."""
+    white = colour.SDS_COLOURCHECKERS["ColorChecker N Ohta"]["white 9.5 (.05 D)"].copy().align(SHAPE)
+    cmfs = colour.MSDS_CMFS[observer].copy().align(SHAPE)
+    d65 = colour.SDS_ILLUMINANTS["D65"].copy().align(SHAPE)
+    return np.asarray(colour.sd_to_XYZ(white, cmfs, d65, method="Integration", shape=SHAPE)) / 100
+
+
+def test_colour_science_has_no_other_cie_xyz_observer():
+    assert set(colour.MSDS_CMFS) - {"cie_2_1931", "cie_10_1964"} == set(XYZ_OBSERVERS) | set(NOT_XYZ)
+
+
+@pytest.mark.parametrize("observer", XYZ_OBSERVERS[1:])
+def test_render_observer_flag_overrides_the_scene(tmp_path, capsys, observer):
+    out = tmp_path / "x.exr"
+    code, _, err = run(["render", CHECKER, "-o", out, "--exr-layout", "xyz", "--mode", "exact",
+                        "--observer", observer, *SMALL], capsys)
+    assert code == 0, err
+    channels, _ = read_exr(out)
+    xyz = np.stack([channels[c] for c in "XYZ"], -1)[38, 8]   # the white 9.5 patch
+    np.testing.assert_allclose(xyz, white_patch_xyz(observer), rtol=2e-6)
+    assert np.abs(white_patch_xyz(observer) - white_patch_xyz(XYZ_OBSERVERS[0])).max() > 1e-3
+
+
+@pytest.mark.parametrize("observer", sorted(NOT_XYZ))
+def test_render_refuses_colour_matching_functions_that_are_not_xyz(tmp_path, capsys, observer):
+    out = tmp_path / "x.png"
+    code, _, err = run(["render", CHECKER, "-o", out, "--observer", observer, *SMALL], capsys)
+    assert code == 2
+    assert_clean_error(err, "--observer", observer, NOT_XYZ[observer], *XYZ_OBSERVERS)
+    assert not out.exists()
+    with pytest.raises(SceneError, match="not CIE XYZ"):   # the Python API refuses it too
+        render(load_scene(CHECKER), observer=observer, width=4, height=4)
+
+
+def test_observer_flag_takes_any_case_and_colour_science_aliases(tmp_path, capsys):
+    for name in ("cie 1964 10 degree standard observer", "cie_10_1964"):
+        code, _, err = run(["render", CHECKER, "-o", tmp_path / "x.exr", "--exr-layout", "xyz",
+                            "--mode", "exact", "--observer", name, *SMALL], capsys)
+        assert code == 0, err
+        xyz = np.stack([read_exr(tmp_path / "x.exr")[0][c] for c in "XYZ"], -1)[38, 8]
+        np.testing.assert_allclose(xyz, white_patch_xyz(XYZ_OBSERVERS[1]), rtol=2e-6)
+
+
+def test_compare_observer_flag(tmp_path, capsys):
+    observer = "CIE 2015 10 Degree Standard Observer"
+    code, _, err = run(["compare", CHECKER, "-o", tmp_path / "cmp", "--samples", "8", *SMALL,
+                        "--observer", observer, "-q"], capsys)
+    assert code == 0, err
+    stats = json.loads((tmp_path / "cmp" / "stats.json").read_text())
+    assert stats["observer"] == observer
+    # the Lab white: the white diffuser under the unit-luminance D65 light, in that observer
+    cmfs = colour.MSDS_CMFS[observer].copy().align(SHAPE)
+    d65 = colour.SDS_ILLUMINANTS["D65"].copy().align(SHAPE)
+    ones = colour.SpectralDistribution(np.ones(301), SHAPE.wavelengths)
+    expected = np.asarray(colour.sd_to_XYZ(ones, cmfs, d65, method="Integration", shape=SHAPE)) / 100
+    np.testing.assert_allclose(stats["white"]["XYZ"], expected, rtol=1e-9)
+
+
+@pytest.mark.parametrize("command", ["sweep", "compare"])
+def test_sweep_and_compare_refuse_a_non_xyz_observer(tmp_path, capsys, command):
+    code, _, err = run([command, CHECKER, "-o", tmp_path / "d", "--observer",
+                        "Stockman & Sharpe 10 Degree Cone Fundamentals"], capsys)
+    assert code == 2
+    assert_clean_error(err, "--observer", "cone fundamentals", *XYZ_OBSERVERS)
+    assert not (tmp_path / "d").exists()
+
+
+# ----------------------------------------------------------------------------- short tables
+
+SHORT_TABLE_SCENE = """
+[render]
+width = 8
+height = 6
+mode = "exact"
+exr_layout = "xyz"
+
+[camera]
+projection = "orthographic"
+eye = [0.0, 0.0, 5.0]
+height = 1.0
+
+[[light]]
+type = "directional"
+direction = [0.0, 0.0, -1.0]
+spectrum = { wavelengths = [400.0, 520.0, 700.0], values = [0.4, 1.0, 0.7] }
+
+[material.m]
+kd = { csv = "three.csv" }
+ka = 0.0
+
+[[object]]
+mesh = "plane"
+params = { size = 4.0 }
+rotate = [90.0, 0.0, 0.0]
+material = "m"
+"""
+
+
+def test_three_point_tables_render_and_info_names_their_interpolation(tmp_path, capsys):
+    (tmp_path / "three.csv").write_text("nm,reflectance\n400,0.2\n550,0.8\n700,0.4\n")
+    scene = tmp_path / "short.toml"
+    scene.write_text(SHORT_TABLE_SCENE)
+    out = tmp_path / "x.exr"
+    code, _, err = run(["render", scene, "-o", out], capsys)
+    assert code == 0, err
+    xyz = np.stack([read_exr(out)[0][c] for c in "XYZ"], -1)
+    # independently: both tables linear on the 1 nm grid, the 1 nm reference integral
+    wl = SHAPE.wavelengths
+    kd = colour.SpectralDistribution(np.interp(wl, [400, 550, 700], [0.2, 0.8, 0.4]), wl)
+    light = colour.SpectralDistribution(np.interp(wl, [400, 520, 700], [0.4, 1.0, 0.7]), wl)
+    cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"].copy().align(SHAPE)
+    expected = colour.sd_to_XYZ(kd, cmfs, light, method="Integration", shape=SHAPE) / 100
+    np.testing.assert_allclose(xyz.reshape(-1, 3), np.broadcast_to(expected, (48, 3)), rtol=2e-6)
+    code, info, err = run(["info", scene], capsys)
+    assert code == 0, err
+    assert "kd three.csv (linear interpolation: fewer than 6 points)" in info
+    assert "directional table (linear interpolation: fewer than 6 points)" in info
 
 
 # ----------------------------------------------------------------------------- bad input
