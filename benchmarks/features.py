@@ -74,7 +74,7 @@ def variants(base: dict) -> list[tuple[str, dict, dict]]:
 
 
 def _render(scene, draw_hidden: bool = False, **kw) -> None:
-    module = sys.modules["engine.render"]
+    module = sys.modules["engine.rendering"]
     keep = module.hidden_back_faces
     if draw_hidden:  # benchmark-only switch: rasterize every face
         module.hidden_back_faces = lambda *args: None
@@ -94,7 +94,6 @@ def paired_ms(base_scene, scene, repeats: int, **kw) -> tuple[float, float]:
 _JIT_SCRIPT = r"""
 import time, json
 t0 = time.perf_counter()
-import engine.raster as raster, engine.shading as shading
 from engine import render, scene_from_dict
 import sys
 sys.path.insert(0, {bench!r})
@@ -106,9 +105,8 @@ for kw in ({{"mode": "rgb"}}, {{"mode": "spectral", "samples": 31}},
            {{"shading": "flat"}}, {{"shading": "gouraud"}}):
     render(scene, **kw)
 t2 = time.perf_counter()
-from engine.render import KERNELS
-mods = {{"raster": raster, "shading": shading}}
-kernels = {{k: len(getattr(mods[k.split(".")[0]], k.split(".")[1]).signatures) for k in KERNELS}}
+from engine.kernels import KERNELS, kernel
+kernels = {{k: len(kernel(k).signatures) for k in KERNELS}}
 print(json.dumps({{"import_s": t1 - t0, "compile_s": t2 - t1, "kernels": kernels}}))
 """
 

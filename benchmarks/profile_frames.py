@@ -5,14 +5,14 @@
 numba's JIT code has no symbols, so ``perf report`` shows bare addresses. This script compiles
 the kernels afresh (a temporary NUMBA_CACHE_DIR: cached code carries no LLVM module to read
 names from), writes ``/tmp/perf-<pid>.map`` (address, size, name of every compiled function
-of ``engine.raster`` and ``engine.shading``, the file ``perf`` looks for), prints its process
+of ``engine.kernels.raster``, ``engine.kernels.lighting`` and ``engine.kernels.shading``, the file ``perf`` looks for), prints its process
 id and renders frames for ``--seconds``. In another shell::
 
     perf record -F 2000 -p <pid> -- sleep 6
     perf report --no-children --sort sym
 
 The names are numba's mangled ones: ``engine7shading10_store_row`` is
-``engine.shading._store_row``; ``__numba_parfor_gufunc_…`` are the bodies of ``prange``
+``engine.kernels.shading.store_row``; ``__numba_parfor_gufunc_…`` are the bodies of ``prange``
 loops (the per-row pass of shade_pixels, the per-tile pass of the rasterizer).
 """
 
@@ -67,15 +67,16 @@ def main() -> None:
         os.environ["NUMBA_CACHE_DIR"] = cache
     from render_speed import benchmark_scene
 
-    import engine.raster
-    import engine.shading
+    import engine.kernels.lighting
+    import engine.kernels.raster
+    import engine.kernels.shading
     from engine import render, scene_from_dict
 
     scene = scene_from_dict(benchmark_scene(args.subdivisions, 1920, 1080))
     kw = {"mode": args.mode, "spectrum": args.spectrum}
     print("compiling the kernels (a fresh cache, so that perf can be given their names)…", flush=True)
     render(scene, **kw)
-    n = write_perf_map([engine.raster, engine.shading])
+    n = write_perf_map([engine.kernels.raster, engine.kernels.lighting, engine.kernels.shading])
     print(f"pid {os.getpid()}: {n} functions in /tmp/perf-{os.getpid()}.map; rendering for "
           f"{args.seconds:g} s", flush=True)
     frames, start = 0, time.perf_counter()
