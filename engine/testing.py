@@ -395,11 +395,7 @@ def assert_delta_e(actual: Any, expected: Any, *, mean: float | None = None,
     values = de[keep & finite]
     if values.size == 0 and n_bad == 0:
         raise ValueError("assert_delta_e: the mask leaves nothing to compare")
-    if values.size:
-        stats = {"mean": float(values.mean()), "median": float(np.median(values)),
-                 "p95": float(np.percentile(values, 95)), "max": float(values.max())}
-    else:
-        stats = dict.fromkeys(("mean", "median", "p95", "max"), math.nan)
+    stats = sp.delta_e_statistics(values, empty=math.nan)
     result = DeltaEResult(de, stats["mean"], stats["median"], stats["p95"], stats["max"],
                           int(values.size), n_bad, white_xyz)
     failed = [f"{k} {_fmt(stats[k])} > {v:g}" for k, v in limits.items()
@@ -635,12 +631,7 @@ class TransformTable:
     def overall(self) -> dict[str, float]:
         """mean / median / p95 / max over every patch and column, and the non-finite count."""
         v = self.delta_e[np.isfinite(self.delta_e)]
-        if not v.size:
-            return {"mean": math.nan, "median": math.nan, "p95": math.nan, "max": math.nan,
-                    "non_finite": int(self.delta_e.size)}
-        return {"mean": float(v.mean()), "median": float(np.median(v)),
-                "p95": float(np.percentile(v, 95)), "max": float(v.max()),
-                "non_finite": int(self.delta_e.size - v.size)}
+        return {**_spectra().delta_e_statistics(v, empty=math.nan), "non_finite": int(self.delta_e.size - v.size)}
 
     def worst(self, n: int = WORST_SHOWN) -> list[tuple[str, str, float]]:
         """The ``n`` largest (patch, column, ΔE), non-finite first."""

@@ -18,7 +18,7 @@ from .colorimetry import (
     white_balance,
     xyz_to_linear_srgb,
 )
-from .difference import delta_e_2000, xyz_to_lab
+from .difference import delta_e_2000, delta_e_statistics, xyz_to_lab
 from .display import DISPLAY_MAPPINGS, clip_counts, display_map, encode, encode_log, log_levels
 from .errors import SpectrumError
 from .grid import GRID_SIZE, SHAPE, WAVELENGTH_MAX, WAVELENGTH_MIN, wavelength_grid
@@ -28,7 +28,7 @@ from .sources import Spectrum, colorchecker_patch_names, illuminant_names, resol
 __all__ = [
     "DEFAULT_OBSERVER", "DISPLAY_MAPPINGS", "GRID_SIZE", "PLACEMENTS", "SHAPE", "WAVELENGTH_MAX",
     "WAVELENGTH_MIN", "Sampling", "Spectrum", "SpectrumError", "clip_counts", "cmfs",
-    "colorchecker_patch_names", "delta_e_2000", "display_map", "encode", "encode_log", "illuminant_names",
+    "colorchecker_patch_names", "delta_e_2000", "delta_e_statistics", "display_map", "encode", "encode_log", "illuminant_names",
     "linear_srgb_to_xyz", "log_levels", "luminance_rgb", "make_sampling", "normalise_light",
     "observer_names", "reference_xyz", "resolve_spectrum", "rgb_sampling", "sampled_luminance",
     "spectral_to_xyz", "spectrum_xyz", "srgb_white_xyz", "wavelength_grid", "white_balance",

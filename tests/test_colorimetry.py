@@ -266,3 +266,14 @@ def test_cmfs_refuse_colour_matching_functions_that_are_not_xyz(observer):
     assert all(repr(name) in str(info.value) for name in XYZ_OBSERVERS)
     with pytest.raises(SpectrumError):
         make_sampling(8, "box", observer)
+
+
+def test_delta_e_statistics_are_numpys():
+    from spectra import delta_e_statistics
+
+    v = np.random.default_rng(3).gamma(2.0, 0.5, (13, 7))
+    stats = delta_e_statistics(v)
+    assert stats == {"mean": float(np.mean(v)), "median": float(np.median(v)),
+                     "p95": float(np.percentile(v, 95)), "max": float(np.max(v))}
+    assert delta_e_statistics(np.zeros(0), empty=None) == dict.fromkeys(stats, None)
+    assert delta_e_statistics([], empty=0.0) == dict.fromkeys(stats, 0.0)

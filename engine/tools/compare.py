@@ -53,7 +53,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from spectra import Spectrum, SpectrumError, delta_e_2000, display_map, resolve_spectrum, spectrum_xyz
+from spectra import (Spectrum, SpectrumError, delta_e_2000, delta_e_statistics, display_map,
+                     resolve_spectrum, spectrum_xyz)
 
 from ..output.atomic import atomic_write
 from ..errors import SceneError
@@ -138,10 +139,7 @@ def _resolve_white(white: Any, scene: Scene, observer: str) -> tuple[np.ndarray,
 # ----------------------------------------------------------------------------- statistics
 
 def _stats(values: np.ndarray) -> dict[str, float | None]:
-    if values.size == 0:
-        return {"mean": None, "median": None, "p95": None, "max": None}
-    return {"mean": float(np.mean(values)), "median": float(np.median(values)),
-            "p95": float(np.percentile(values, 95)), "max": float(np.max(values))}
+    return delta_e_statistics(values, empty=None)
 
 
 def _object_stats(scene: Scene, delta_e: np.ndarray, mask: np.ndarray, object_id: np.ndarray,

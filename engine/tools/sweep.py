@@ -26,7 +26,7 @@ from typing import Callable
 
 import numpy as np
 
-from spectra import delta_e_2000
+from spectra import delta_e_2000, delta_e_statistics
 
 from ..output.atomic import atomic_write
 from ..errors import SceneError
@@ -72,11 +72,7 @@ class SweepResult:
 def error_stats(result: RenderResult, exact: RenderResult, white_xyz: np.ndarray) -> dict[str, float]:
     """CIEDE2000 of ``result`` against ``exact`` over covered pixels: mean, median, p95, max."""
     mask = exact.mask
-    if not np.any(mask):
-        return {"mean": 0.0, "median": 0.0, "p95": 0.0, "max": 0.0}
-    de = delta_e_2000(result.xyz[mask], exact.xyz[mask], white_xyz)
-    return {"mean": float(de.mean()), "median": float(np.median(de)),
-            "p95": float(np.percentile(de, 95)), "max": float(de.max())}
+    return delta_e_statistics(delta_e_2000(result.xyz[mask], exact.xyz[mask], white_xyz), empty=0.0)
 
 
 def _timed(scene: Scene, repeats: int, **kwargs) -> tuple[float, RenderResult]:
