@@ -25,15 +25,8 @@ from .cmfs import DEFAULT_OBSERVER, cmfs
 from .errors import SpectrumError
 from .sampling import Sampling
 from .sources import Spectrum
+from .srgb import SRGB, SRGB_TO_XYZ_MATRIX, XYZ_TO_SRGB_MATRIX  # noqa: F401  (re-exported)
 
-SRGB = colour.RGB_COLOURSPACES["sRGB"]
-"""colour-science's sRGB colourspace (Rec.709 primaries, D65 white)."""
-
-XYZ_TO_SRGB_MATRIX = np.asarray(SRGB.matrix_XYZ_to_RGB, dtype=np.float64)
-# colour-science's sRGB XYZ→RGB matrix is IEC 61966-2-1's (rounded to 4 decimals) while its
-# RGB→XYZ matrix is derived from the primaries; the two are inverses only to ~4e-5. The engine
-# uses the exact inverse of the former, so that XYZ → RGB → XYZ round-trips exactly.
-SRGB_TO_XYZ_MATRIX = np.linalg.inv(XYZ_TO_SRGB_MATRIX)
 
 LUMINANCE_FLOOR = 1e-300
 """A sampled light luminance at or below this is zero: no sample sees the light."""

@@ -41,6 +41,7 @@ import numpy as np
 from .cmfs import DEFAULT_OBSERVER, cmfs
 from .errors import SpectrumError
 from .grid import GRID_SIZE, cell_edges, wavelength_grid
+from .srgb import SRGB, SRGB_TO_XYZ_MATRIX, XYZ_TO_SRGB_MATRIX
 
 
 @dataclass(frozen=True)
@@ -255,7 +256,7 @@ def rgb_sampling(observer: str = DEFAULT_OBSERVER) -> Sampling:
 
     reflectance_operator = M · (cmf · D65 / Y_D65)ᵀ, light_operator = M · cmfᵀ and
     xyz_weights = M⁻¹ᵀ, with M colour-science's sRGB XYZ → RGB matrix (no adaptation; M⁻¹ its
-    exact inverse, see :mod:`spectra.colorimetry`): a
+    exact inverse, see :mod:`spectra.srgb`): a
     reflectance's RGB is the linear sRGB of its XYZ under D65, a light's RGB the linear sRGB of
     its XYZ; light normalisation then scales the light to Y = intensity as in spectral mode.
     """
@@ -263,9 +264,8 @@ def rgb_sampling(observer: str = DEFAULT_OBSERVER) -> Sampling:
 
     cmf = cmfs(observer)
     d65 = resolve_spectrum("D65").values
-    srgb = colour.RGB_COLOURSPACES["sRGB"]
-    m = np.asarray(srgb.matrix_XYZ_to_RGB, dtype=np.float64)
-    m_inv = np.linalg.inv(m)  # exact inverse; see spectra.colorimetry
+    m = XYZ_TO_SRGB_MATRIX
+    m_inv = SRGB_TO_XYZ_MATRIX
     reflectance_operator = m @ (cmf * (d65 / (d65 @ cmf[:, 1]))[:, None]).T
     light_operator = m @ cmf.T
     dominant = _primary_wavelengths()
@@ -278,7 +278,7 @@ def rgb_sampling(observer: str = DEFAULT_OBSERVER) -> Sampling:
 
 def _primary_wavelengths() -> np.ndarray:
     """Dominant wavelengths of the sRGB primaries (R, G, B), nm, relative to D65."""
-    srgb = colour.RGB_COLOURSPACES["sRGB"]
+    srgb = SRGB
     out = []
     for xy in srgb.primaries:
         wl, _, _ = colour.dominant_wavelength(xy, srgb.whitepoint)
