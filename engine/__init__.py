@@ -9,6 +9,8 @@ the pytest plugin :mod:`engine.testing` is loaded by every pytest run in an envi
 spectrashade is installed — does not pull in numba and colour-science.
 """
 
+import sys
+import types
 from importlib import import_module
 
 _EXPORTS = {
@@ -36,3 +38,21 @@ def __getattr__(name: str):
 
 def __dir__() -> list[str]:
     return sorted(list(globals()) + __all__)
+
+
+class _Package(types.ModuleType):
+    """This package's module type. The import system binds a loaded submodule as an
+    attribute of its package, so that loading ``engine.render`` or ``engine.compare`` first
+    (``from engine.render import RenderResult``) would hide the functions of the same names
+    exported above, and ``from engine import render`` would then give the module, depending
+    on what was imported before. The functions keep those names; the modules stay in
+    ``sys.modules``."""
+
+    def __setattr__(self, name: str, value) -> None:
+        if (isinstance(value, types.ModuleType) and _EXPORTS.get(name) == f".{name}"
+                and value.__name__ == f"{__name__}.{name}"):
+            value = getattr(value, name)
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
