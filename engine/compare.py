@@ -151,7 +151,7 @@ def _object_stats(scene: Scene, delta_e: np.ndarray, mask: np.ndarray, object_id
     for k in np.unique(ids):
         sel = mask & (object_id == k)
         d = delta_e[sel]
-        label = scene.objects[k].label if 0 <= k < len(scene.objects) else f"object {k}"
+        label = (scene.objects[k].name if 0 <= k < len(scene.objects) else "") or f"object {k}"
         rows, cols = np.nonzero(sel)
         out.append({"id": int(k), "label": label, "pixels": int(d.size),
                     "mean": float(d.mean()), "median": float(np.median(d)), "max": float(d.max()),

@@ -7,7 +7,7 @@ import numpy as np
 from spectra import SpectrumError, normalise_light
 
 from .render import KERNELS, effective_settings, estimate_bytes, hidden_face_count, render_sampling
-from .scene import Scene
+from .scene import Scene, check_scene, scene_notes
 from .tables import constant_attenuation
 
 def scene_features(scene: Scene) -> dict[str, object]:
@@ -36,6 +36,7 @@ def scene_features(scene: Scene) -> dict[str, object]:
 
 def scene_info(scene: Scene) -> str:
     """A human-readable summary: settings, lights, materials, objects, needs, memory."""
+    check_scene(scene)
     s = effective_settings(scene)
     sampling = render_sampling(s, scene)
     lines = [f"scene {scene.name}",
@@ -65,7 +66,7 @@ def scene_info(scene: Scene) -> str:
     for o in scene.objects:
         nf = o.mesh.faces.shape[0]
         faces += nf
-        lines.append(f"  object    {o.label}: {nf} triangles, {o.mesh.vertices.shape[0]} vertices, "
+        lines.append(f"  object    {o.name}: {nf} triangles, {o.mesh.vertices.shape[0]} vertices, "
                      f"{scene.render.shading or o.shading} shading, material {o.material}")
     if not scene.objects:
         lines.append("  object    none (the image is the background)")
@@ -90,6 +91,7 @@ def scene_info(scene: Scene) -> str:
     if hidden:
         skipped.append(f"{hidden} hidden back faces (closed objects seen from outside)")
     lines.append("  skips     " + (", ".join(skipped) or "nothing"))
+    lines += [f"  note      {note}" for note in scene_notes(scene)]
     per_pixel = "3 channels (XYZ)" if s.mode != "rgb" else "3 channels (linear sRGB)"
     lines.append(f"  outputs   PNG / RGB or XYZ EXR: {per_pixel} per pixel, N = {sampling.n} only in "
                  f"the per-frame tables; spectral EXR: {sampling.n} + 3 channels per pixel")

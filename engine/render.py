@@ -28,7 +28,8 @@ from .camera import camera_frame
 from .errors import SceneError
 from .meshes import Mesh
 from .raster import interleaved_order, rasterize
-from .scene import (EXR_LAYOUTS, MODES, SHADING_MODELS, SPECULAR_MODELS, Scene, RenderSettings)
+from .scene import (EXR_LAYOUTS, MODES, SHADING_MODELS, SPECULAR_MODELS, Scene, RenderSettings,
+                    check_scene, scene_notes)
 from .shading import (DIRECTIONAL, FLAT, GOURAUD, PHONG, POINT, back_facing, frame_bound,
                       shade_pixels, shade_points)
 from .tables import build_tables, constant_attenuation, scene_light_spectrum
@@ -279,6 +280,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     """
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
+    check_scene(scene)
     settings = effective_settings(scene, **overrides)
     if spectrum and settings.mode == "rgb":
         raise SceneError("a spectral output (spectrum=True, --exr-layout spectral) needs "
@@ -286,7 +288,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     if settings.specular is not None:
         scene = dataclasses.replace(scene, materials={
             k: dataclasses.replace(m, specular=settings.specular) for k, m in scene.materials.items()})
-    notes: list[str] = []
+    notes: list[str] = scene_notes(scene)
     if settings.mode == "spectral" and settings.samples == "auto":
         from .autosample import choose_sampling
 

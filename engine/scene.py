@@ -10,15 +10,19 @@ from __future__ import annotations
 
 import difflib
 import math
+import numbers
 import os
 import tomllib
+import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from spectra import Spectrum, SpectrumError, resolve_spectrum
+from spectra import GRID_SIZE, WAVELENGTH_MIN, Spectrum, SpectrumError, resolve_spectrum
 from spectra.cmfs import DEFAULT_OBSERVER, observer_names
 from spectra.display import DEFAULT_GAMMA, DEFAULT_LOG_MIN, DISPLAY_MAPPINGS
 from spectra.sampling import PLACEMENTS
@@ -33,11 +37,175 @@ PROJECTIONS = ("perspective", "orthographic")
 LIGHT_TYPES = ("point", "directional")
 EXR_LAYOUTS = ("rgb", "xyz", "spectral")
 NORMAL_MODES = ("angle", "average", "file")
+MAX_SAMPLES = 301
+"""Largest number of wavelength samples (the 1 nm grid)."""
 
 
-@dataclass
-class RenderSettings:
-    """``[render]``: defaults for the command-line flags (which override them)."""
+# ----------------------------------------------------------------------------- field checks
+#
+# The dataclasses below check every field on assignment, in their generated ``__init__`` as
+# well as afterwards (``scene.materials["red"].kd = "colorchecker:blue"``): each converter
+# takes the value and the field's name for messages (``material.red.kd``) and returns the
+# stored value (a Spectrum for any spectrum reference, a float for a number, a tuple for a
+# vector) or raises SceneError naming the field and what was expected. The scene-file reader
+# validates first, with the file name in its messages, so these only catch Python callers.
+
+def _field_error(where: str, message: str) -> SceneError:
+    return SceneError(f"{where}: {message}")
+
+
+def _as_spectrum(value: Any, where: str, base_dir: Path | None = None) -> Spectrum:
+    """Any spectrum reference (:func:`spectra.resolve_spectrum`: a number, a name,
+    ``"colorchecker:<patch>"``, ``{csv = ...}``, ``{rgb = [...]}``, a Spectrum, ...) → a
+    :class:`Spectrum` whose ``values`` are (301,) finite and >= 0 (400–700 nm, 1 nm)."""
+    if isinstance(value, Spectrum):
+        v = value.values
+        if not (isinstance(v, np.ndarray) and v.shape == (GRID_SIZE,) and np.all(np.isfinite(v))
+                and np.all(v >= 0)):
+            raise _field_error(where, f"Spectrum {value.label!r}: expected {GRID_SIZE} finite "
+                                      "values >= 0 (400–700 nm at 1 nm)")
+        return value
+    try:
+        return resolve_spectrum(value, base_dir=base_dir, where=where)
+    except SpectrumError as exc:
+        raise SceneError(str(exc)) from None
+    except OverflowError:  # an integer beyond float64 inside a reference
+        raise _field_error(where, f"spectrum {value!r}: a number is too large (beyond ±1.8e308); "
+                                  "expected finite numbers") from None
+
+
+def _as_optional_spectrum(value: Any, where: str) -> Spectrum | None:
+    return None if value is None else _as_spectrum(value, where)
+
+
+def _as_number(value: Any, where: str, *, minimum: float | None = None, positive: bool = False,
+               maximum: float | None = None, below: float | None = None) -> float:
+    """A finite real number (not a boolean) within the bounds → float."""
+    if positive and below is not None:
+        expect = f"a number between 0 and {below:g} (exclusive)"
+    else:
+        expect = "a finite number" + (" > 0" if positive else f" >= {minimum:g}" if minimum is not None
+                                      else "")
+        expect += f" <= {maximum:g}" if maximum is not None else f" < {below:g}" if below is not None else ""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise _field_error(where, f"expected {expect}, got {_describe(value)}")
+    x = _finite_float(value)
+    if not (math.isfinite(x) and (not positive or x > 0) and (minimum is None or x >= minimum)
+            and (maximum is None or x <= maximum) and (below is None or x < below)):
+        raise _field_error(where, f"expected {expect}, got {value!r}")
+    return x
+
+
+def _as_int(value: Any, where: str, *, minimum: int = 1, maximum: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise _field_error(where, f"expected a whole number, got {_describe(value)}")
+    if value < minimum or (maximum is not None and value > maximum):
+        bound = f"from {minimum} to {maximum}" if maximum is not None else f">= {minimum}"
+        raise _field_error(where, f"expected a whole number {bound}, got {value}")
+    return int(value)
+
+
+def _as_samples(value: Any, where: str) -> int | str:
+    if isinstance(value, str) and value.lower() == "auto":
+        return "auto"
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise _field_error(where, f"expected 'auto' or a whole number from 1 to {MAX_SAMPLES}, "
+                                  f"got {_describe(value)}")
+    return _as_int(value, where, minimum=1, maximum=MAX_SAMPLES)
+
+
+def _as_bool(value: Any, where: str) -> bool:
+    if not isinstance(value, bool | np.bool_):
+        raise _field_error(where, f"expected True or False, got {_describe(value)}")
+    return bool(value)
+
+
+def _as_choice(value: Any, where: str, choices: tuple[str, ...], *, optional: bool = False) -> str | None:
+    if value is None and optional:
+        return None
+    if not isinstance(value, str) or value.lower() not in choices:
+        hint = _suggest(value, choices) if isinstance(value, str) else ""
+        extra = " or None" if optional else ""
+        raise _field_error(where, f"expected one of {', '.join(map(repr, choices))}{extra}, "
+                                  f"got {_describe(value)}{hint}")
+    return value.lower()
+
+
+def _as_string(value: Any, where: str) -> str:
+    if not isinstance(value, str):
+        raise _field_error(where, f"expected a string, got {_describe(value)}")
+    return value
+
+
+def _as_vector(value: Any, where: str, *, optional: bool = False, non_negative: bool = False,
+               unit: bool = False) -> tuple[float, float, float] | None:
+    """Three finite numbers → a tuple of floats; ``unit``: not zero, normalised to length 1."""
+    if value is None and optional:
+        return None
+    if isinstance(value, str | bytes | dict) or not hasattr(value, "__len__") or len(value) != 3:
+        raise _field_error(where, f"expected a list of 3 numbers, got {_describe(value)}")
+    out = tuple(_as_number(v, f"{where}[{i}]", minimum=0.0 if non_negative else None)
+                for i, v in enumerate(value))
+    if unit:
+        n = float(np.linalg.norm(out))
+        big = max(abs(v) for v in out)
+        if not 0 < n < math.inf and big > 0:  # |v|² under- or overflows: scale first
+            out = tuple(v / big for v in out)
+            n = float(np.linalg.norm(out))
+        if not n > 0:
+            raise _field_error(where, f"must not be the zero vector; expected a direction, "
+                                      f"got {list(value)!r}")
+        out = tuple(v / n for v in out)
+    return out
+
+
+def _as_white_balance(value: Any, where: str) -> str | None:
+    """None, or a colour-science CAT name (any case) → its canonical spelling."""
+    if value is None:
+        return None
+    from spectra.colorimetry import chromatic_adaptation_names
+
+    known = chromatic_adaptation_names()
+    names = {n.lower(): n for n in known}
+    if not isinstance(value, str) or value.lower() not in names:
+        hint = _suggest(value, known) if isinstance(value, str) else ""
+        raise _field_error(where, f"unknown chromatic adaptation transform {value!r}{hint}; "
+                                  f"known: {', '.join(known)}")
+    return names[value.lower()]
+
+
+def _as_instance(cls: type, what: str):
+    def check(value: Any, where: str) -> Any:
+        if not isinstance(value, cls):
+            raise _field_error(where, f"expected {what}, got {_describe(value)}")
+        return value
+    return check
+
+
+class _Checked:
+    """Base of the scene dataclasses: assignments go through the class's ``_checks``
+    (field name → converter(value, where)), so a bad value fails where it is set, with a
+    :class:`SceneError` naming the field (``material.red.kd: ...``)."""
+
+    _checks: dict[str, Callable[[Any, str], Any]] = {}
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        check = self._checks.get(name)
+        if check is not None:
+            value = check(value, self._field_name(name))
+        object.__setattr__(self, name, value)
+
+    def _field_name(self, key: str) -> str:
+        return key
+
+
+@dataclass(repr=False)
+class RenderSettings(_Checked):
+    """``[render]``: defaults for the command-line flags (which override them).
+
+    ``width``, ``height`` in pixels; ``background`` a spectrum reference seen as a reflectance
+    under unit-luminance D65; ``white`` the adopted white of ``white_balance`` (a spectrum
+    reference, default the first light). Every field is checked when it is set."""
 
     width: int = 640
     height: int = 480
@@ -59,12 +227,42 @@ class RenderSettings:
     white: Spectrum | None = None     # adopted white for white balancing (default: first light)
     achromatic: bool = False
 
+    _checks = {
+        "width": _as_int, "height": _as_int, "samples": _as_samples,
+        "mode": partial(_as_choice, choices=MODES),
+        "target_de": partial(_as_number, positive=True),
+        "placement": partial(_as_choice, choices=tuple(PLACEMENTS)),
+        "display": partial(_as_choice, choices=DISPLAY_MAPPINGS),
+        "exposure": partial(_as_number, minimum=0.0),
+        "gamma": partial(_as_number, positive=True),
+        "log_min": partial(_as_number, positive=True, below=1.0),
+        "background": _as_spectrum, "white": _as_optional_spectrum,
+        "exr_layout": partial(_as_choice, choices=EXR_LAYOUTS),
+        "half": _as_bool, "achromatic": _as_bool,
+        "shading": partial(_as_choice, choices=SHADING_MODELS, optional=True),
+        "specular": partial(_as_choice, choices=SPECULAR_MODELS, optional=True),
+        "white_balance": _as_white_balance,
+    }
+
+    def _field_name(self, key: str) -> str:
+        return f"render.{key}"
+
+    def __repr__(self) -> str:
+        s = self
+        n = f" N={s.samples} {s.placement}" if s.mode == "spectral" else ""
+        extra = "".join(f", {k}={getattr(s, k)!r}" for k in ("shading", "specular", "white_balance")
+                        if getattr(s, k) is not None)
+        return (f"RenderSettings({s.width}×{s.height} {s.mode}{n}, display {s.display}, "
+                f"exposure {s.exposure:g}, background {s.background.label!r}{extra})")
+
 
 @dataclass
-class Camera:
-    """``[camera]``: a look-at camera. ``fov`` is the vertical field of view in degrees
-    (perspective); ``height`` the view height in world units (orthographic); ``near`` the
-    near clipping distance in world units."""
+class Camera(_Checked):
+    """``[camera]``: a look-at camera. ``eye``, ``target`` are world points and ``up`` a world
+    direction (3 numbers each); ``fov`` is the vertical field of view in degrees
+    (perspective, 0 < fov <= 179); ``height`` the view height in world units (orthographic);
+    ``near`` the near clipping distance in world units. Every field is checked when it is
+    set; that eye and target differ and up is not along the view is checked at render."""
 
     eye: tuple[float, float, float] = (0.0, 0.0, 5.0)
     target: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -74,19 +272,41 @@ class Camera:
     height: float = 2.0
     near: float = 0.01
 
+    _checks = {
+        "eye": _as_vector, "target": _as_vector, "up": _as_vector,
+        "fov": partial(_as_number, positive=True, maximum=179.0),
+        "projection": partial(_as_choice, choices=PROJECTIONS),
+        "height": partial(_as_number, positive=True),
+        "near": partial(_as_number, positive=True),
+    }
 
-@dataclass
-class Ambient:
-    """``[ambient]``: ambient light Ia, normalised to luminance ``intensity``."""
+    def _field_name(self, key: str) -> str:
+        return f"camera.{key}"
+
+
+@dataclass(repr=False)
+class Ambient(_Checked):
+    """``[ambient]``: ambient light Ia (a spectrum reference), normalised to luminance
+    ``intensity`` (>= 0)."""
 
     spectrum: Spectrum
     intensity: float = 0.0
 
+    _checks = {"spectrum": _as_spectrum, "intensity": partial(_as_number, minimum=0.0)}
 
-@dataclass
-class Light:
-    """``[[light]]``. ``direction`` is the way a directional light travels (unit vector);
-    ``attenuation`` the (c1, c2, c3) of f = min(1 / (c1 + c2·d + c3·d²), 1), point lights."""
+    def _field_name(self, key: str) -> str:
+        return f"ambient.{key}"
+
+    def __repr__(self) -> str:
+        return f"Ambient({self.spectrum.label!r}, intensity {self.intensity:g})"
+
+
+@dataclass(repr=False)
+class Light(_Checked):
+    """``[[light]]``. ``spectrum`` a spectrum reference, normalised to luminance ``intensity``
+    (>= 0); ``position`` a world point (point lights); ``direction`` the way a directional
+    light travels (normalised to a unit vector when set); ``attenuation`` the (c1, c2, c3)
+    >= 0 of f = min(1 / (c1 + c2·d + c3·d²), 1), point lights, d in world units."""
 
     type: str
     spectrum: Spectrum
@@ -96,10 +316,34 @@ class Light:
     attenuation: tuple[float, float, float] = (1.0, 0.0, 0.0)
     name: str = ""
 
+    _checks = {
+        "type": partial(_as_choice, choices=LIGHT_TYPES),
+        "spectrum": _as_spectrum,
+        "intensity": partial(_as_number, minimum=0.0),
+        "position": partial(_as_vector, optional=True),
+        "direction": partial(_as_vector, optional=True, unit=True),
+        "attenuation": partial(_as_vector, non_negative=True),
+        "name": _as_string,
+    }
 
-@dataclass
-class Material:
-    """``[material.<name>]``: Phong coefficients as spectra (reflectance factors)."""
+    def _field_name(self, key: str) -> str:
+        name = self.__dict__.get("name")
+        return f"light {name!r}.{key}" if name else f"light.{key}"
+
+    def __repr__(self) -> str:
+        where = (f"at {list(self.position)}" if self.type == "point" and self.position is not None
+                 else f"direction {[round(v, 4) for v in self.direction]}"
+                 if self.direction is not None else "unplaced")
+        return (f"Light({self.name!r}, {self.type} {self.spectrum.label!r}, intensity "
+                f"{self.intensity:g}, {where})")
+
+
+@dataclass(repr=False)
+class Material(_Checked):
+    """``[material.<name>]``: Phong coefficients as spectra (reflectance factors, any spectrum
+    reference; >= 0, values above 1 are accepted with a note: energy-non-conserving Phong
+    materials are legal), ``shininess`` the Phong exponent n >= 0, ``specular`` "phong" or
+    "blinn"."""
 
     name: str
     kd: Spectrum
@@ -108,20 +352,66 @@ class Material:
     shininess: float = 32.0
     specular: str = "phong"
 
+    _checks = {
+        "name": _as_string,
+        "kd": _as_spectrum, "ks": _as_spectrum, "ka": _as_spectrum,
+        "shininess": partial(_as_number, minimum=0.0),
+        "specular": partial(_as_choice, choices=SPECULAR_MODELS),
+    }
 
-@dataclass
-class SceneObject:
-    """``[[object]]`` after loading: a world-space mesh with its material and shading."""
+    def _field_name(self, key: str) -> str:
+        name = self.__dict__.get("name")
+        return f"material.{name}.{key}" if name else f"material.{key}"
+
+    def __repr__(self) -> str:
+        return (f"Material({self.name!r}, kd={self.kd.label!r}, ks={self.ks.label!r}, "
+                f"ka={self.ka.label!r}, shininess={self.shininess:g}, specular={self.specular!r})")
+
+
+@dataclass(repr=False)
+class SceneObject(_Checked):
+    """``[[object]]`` after loading: a world-space mesh with its material and shading.
+
+    The fields are named like the scene file's keys: ``material`` is the name of a material
+    of the scene, ``name`` the object's ``name`` (for messages, ``info`` and ``compare``;
+    from a file without one, ``"object[<i>] (<mesh>)"``). The file's ``mesh``, ``params``,
+    ``translate``, ``rotate``, ``scale``, ``normals`` and ``process`` are baked into
+    ``mesh``."""
 
     mesh: Mesh
     material: str
     shading: str = "phong"
-    label: str = ""
+    name: str = ""
+
+    _checks = {
+        "mesh": _as_instance(Mesh, "an engine.meshes.Mesh"),
+        "material": _as_string,
+        "shading": partial(_as_choice, choices=SHADING_MODELS),
+        "name": _as_string,
+    }
+
+    def _field_name(self, key: str) -> str:
+        name = self.__dict__.get("name")
+        return f"object {name!r}.{key}" if name else f"object.{key}"
+
+    @property
+    def label(self) -> str:
+        """Deprecated alias of :attr:`name` (read-only)."""
+        warnings.warn("SceneObject.label is deprecated; use SceneObject.name (the scene "
+                      "file's key)", DeprecationWarning, stacklevel=2)
+        return self.name
+
+    def __repr__(self) -> str:
+        return (f"SceneObject({self.name!r}, {self.mesh.faces.shape[0]} triangles, "
+                f"material {self.material!r}, {self.shading})")
 
 
-@dataclass
-class Scene:
-    """A whole scene. ``path`` is the file it came from (None when built in Python)."""
+@dataclass(repr=False)
+class Scene(_Checked):
+    """A whole scene. ``path`` is the file it came from (None when built in Python).
+
+    The containers (``lights``, ``materials``, ``objects``) can be changed in place; what is
+    in them is checked by :func:`check_scene` at render time."""
 
     render: RenderSettings
     camera: Camera
@@ -131,9 +421,44 @@ class Scene:
     objects: list[SceneObject]
     path: Path | None = None
 
+    _checks = {
+        "render": _as_instance(RenderSettings, "a RenderSettings"),
+        "camera": _as_instance(Camera, "a Camera"),
+        "ambient": _as_instance(Ambient, "an Ambient"),
+        "lights": _as_instance(list | tuple, "a list of Light"),
+        "materials": _as_instance(dict, "a dict of name → Material"),
+        "objects": _as_instance(list | tuple, "a list of SceneObject"),
+    }
+
+    def _field_name(self, key: str) -> str:
+        return f"scene.{key}"
+
     @property
     def name(self) -> str:
         return str(self.path) if self.path else "<scene>"
+
+    def __repr__(self) -> str:
+        triangles = sum(o.mesh.faces.shape[0] for o in self.objects if isinstance(o, SceneObject))
+        return "\n".join([
+            f"<Scene {self.name}: {self.render!r}",
+            f"  lights ({len(self.lights)}): " + _names_list(
+                [l.name if isinstance(l, Light) else repr(l) for l in self.lights]),
+            f"  materials ({len(self.materials)}): " + _names_list(list(self.materials)),
+            f"  objects ({len(self.objects)}, {triangles} triangles): " + _names_list(
+                [o.name if isinstance(o, SceneObject) else repr(o) for o in self.objects]) + ">",
+        ])
+
+
+def _names_list(names: list[str], limit: int = 6, width: int = 90) -> str:
+    """``a, b, c, … (+N more)``: at most ``limit`` names and about ``width`` characters."""
+    shown: list[str] = []
+    for n in names[:limit]:
+        n = n if len(n) <= 30 else n[:29] + "…"
+        if shown and len(", ".join(shown + [n])) > width:
+            break
+        shown.append(n)
+    rest = len(names) - len(shown)
+    return (", ".join(shown) or "none") + (f", … (+{rest} more)" if rest else "")
 
 
 DEFAULT_MATERIAL = "default"
@@ -144,6 +469,63 @@ def default_material() -> Material:
     grey = resolve_spectrum(0.8)
     return Material(DEFAULT_MATERIAL, kd=grey, ks=resolve_spectrum(0.0), ka=grey,
                     shininess=32.0, specular="phong")
+
+
+def check_scene(scene: Scene) -> None:
+    """Check what the field checks cannot see, before a render: the contents of the
+    ``lights``, ``materials`` and ``objects`` containers (which can be changed in place),
+    that point lights have a position and directional ones a direction, that every object's
+    material exists, and the camera's view frame. Raises :class:`SceneError` starting with
+    ``<scene name>: `` and naming the item (``objects[2].material``)."""
+    if not isinstance(scene, Scene):
+        raise SceneError(f"expected an engine.scene.Scene, got {_describe(scene)}")
+    where = scene.name
+    for i, light in enumerate(scene.lights):
+        if not isinstance(light, Light):
+            raise SceneError(f"{where}: lights[{i}]: expected a Light, got {_describe(light)}")
+        key = {"point": "position", "directional": "direction"}[light.type]
+        if getattr(light, key) is None:
+            raise SceneError(f"{where}: lights[{i}] ({light.name or 'unnamed'}).{key}: missing; a "
+                             f"{light.type} light needs {key} = [x, y, z]")
+    for key, m in scene.materials.items():
+        if not isinstance(key, str) or not isinstance(m, Material):
+            raise SceneError(f"{where}: materials[{key!r}]: expected a Material named by a string, "
+                             f"got {_describe(m)}")
+    for i, obj in enumerate(scene.objects):
+        if not isinstance(obj, SceneObject):
+            raise SceneError(f"{where}: objects[{i}]: expected a SceneObject, got {_describe(obj)}")
+        if obj.material not in scene.materials:
+            hint = (" (add engine.scene.default_material() as materials['default'])"
+                    if obj.material == DEFAULT_MATERIAL else _suggest(obj.material, scene.materials))
+            raise SceneError(f"{where}: objects[{i}] ({obj.name or 'unnamed'}).material: no material "
+                             f"named {obj.material!r}{hint}; materials: "
+                             f"{', '.join(scene.materials) or 'none'}")
+    problem = camera_problem(scene.camera)
+    if problem is not None:
+        raise SceneError(f"{where}: camera.{problem[0]}: {problem[1]}")
+
+
+def scene_notes(scene: Scene) -> list[str]:
+    """What a render of ``scene`` should tell the user about its input: coefficients above 1
+    (kd, ks or ka of a material an object uses). Such materials reflect more light than
+    they receive; Phong allows them, so they are rendered as given, never refused."""
+    notes = []
+    used = {o.material for o in scene.objects}
+    for name, m in scene.materials.items():
+        if name not in used:
+            continue
+        over = []
+        for key in ("kd", "ks", "ka"):
+            spectrum = getattr(m, key)
+            i = int(np.argmax(spectrum.values))
+            peak = spectrum.values[i]
+            if peak > 1.0:
+                over.append(f"{key} = {peak:.4g}" if spectrum.is_constant
+                            else f"{key} up to {peak:.4g} (at {WAVELENGTH_MIN + i:g} nm)")
+        if over:
+            notes.append(f"material {name}: {', '.join(over)} exceeds 1: not energy-conserving "
+                         "(legal in Phong, rendered as given)")
+    return notes
 
 
 # ----------------------------------------------------------------------------- validation
@@ -184,7 +566,7 @@ class _Reader:
         value = self.table.get(key, default)
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.error(f"expected a number, got {_describe(value)}", key)
-        x = float(value)
+        x = _finite_float(value)
         if not math.isfinite(x):
             raise self.error(f"expected a finite number, got {value!r}", key)
         if positive and not x > 0:
@@ -232,7 +614,7 @@ class _Reader:
         if (not isinstance(value, list | tuple) or len(value) != size
                 or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value)):
             raise self.error(f"expected a list of {size} numbers, got {_describe(value)}", key)
-        out = tuple(float(v) for v in value)
+        out = tuple(_finite_float(v) for v in value)
         if not all(math.isfinite(v) for v in out):
             raise self.error(f"expected finite numbers, got {value!r}", key)
         if non_negative and any(v < 0 for v in out):
@@ -240,11 +622,15 @@ class _Reader:
         return out
 
     def spectrum(self, key: str, default: Any, base_dir: Path) -> Spectrum:
-        value = self.table.get(key, default)
-        try:
-            return resolve_spectrum(value, base_dir=base_dir, where=self.loc(key))
-        except SpectrumError as exc:
-            raise SceneError(str(exc)) from None
+        return _as_spectrum(self.table.get(key, default), self.loc(key), base_dir)
+
+
+def _finite_float(value: int | float) -> float:
+    """``float(value)``, with inf for an integer beyond float64 (which ``float`` refuses)."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
 
 
 def _describe(value: Any) -> str:
@@ -330,11 +716,18 @@ def scene_from_dict(data: dict, *, base_dir: str | os.PathLike = ".", source: st
 
 def _read_render(r: _Reader, base: Path) -> RenderSettings:
     d = RenderSettings()
+    samples = "auto" if r.raw("samples") == "auto" else r.integer("samples", d.samples)
+    if samples != "auto" and samples > MAX_SAMPLES:
+        raise r.error(f"expected a whole number from 1 to {MAX_SAMPLES} (the 1 nm grid), got {samples}",
+                      "samples")
+    white_balance = r.string("white_balance", None)
+    if white_balance is not None:
+        white_balance = _as_white_balance(white_balance, r.loc("white_balance"))
     s = RenderSettings(
         width=r.integer("width", d.width),
         height=r.integer("height", d.height),
         mode=r.choice("mode", d.mode, MODES),
-        samples="auto" if r.raw("samples") == "auto" else r.integer("samples", d.samples),
+        samples=samples,
         target_de=r.number("target_de", d.target_de, positive=True),
         placement=r.choice("placement", d.placement, tuple(PLACEMENTS)),
         observer=r.string("observer", d.observer),
@@ -347,23 +740,12 @@ def _read_render(r: _Reader, base: Path) -> RenderSettings:
         half=r.boolean("half", d.half),
         shading=r.choice("shading", None, SHADING_MODELS),
         specular=r.choice("specular", None, SPECULAR_MODELS),
-        white_balance=r.string("white_balance", None),
+        white_balance=white_balance,
         white=r.spectrum("white", None, base) if r.has("white") else None,
         achromatic=r.boolean("achromatic", d.achromatic),
     )
-    if s.samples != "auto" and s.samples > 301:
-        raise r.error(f"expected a whole number from 1 to 301 (the 1 nm grid), got {s.samples}", "samples")
     if s.observer not in observer_names():
         raise r.error(f"unknown observer {s.observer!r}" + _suggest(s.observer, observer_names()), "observer")
-    if s.white_balance is not None:
-        from spectra.colorimetry import chromatic_adaptation_names
-
-        names = {n.lower(): n for n in chromatic_adaptation_names()}
-        if s.white_balance.lower() not in names:
-            raise r.error(f"unknown chromatic adaptation transform {s.white_balance!r}"
-                          + _suggest(s.white_balance, chromatic_adaptation_names())
-                          + f"; known: {', '.join(chromatic_adaptation_names())}", "white_balance")
-        s.white_balance = names[s.white_balance.lower()]
     return s
 
 
@@ -376,16 +758,31 @@ def _read_camera(r: _Reader) -> Camera:
         height=r.number("height", d.height, positive=True),
         near=r.number("near", d.near, positive=True),
     )
-    forward = np.subtract(cam.target, cam.eye)
-    if not np.linalg.norm(forward) > 0:
-        raise r.error("eye and target are the same point; the camera has no view direction", "target")
+    problem = camera_problem(cam)
+    if problem is not None:
+        raise r.error(problem[1], problem[0])
+    return cam
+
+
+def camera_problem(cam: Camera) -> tuple[str, str] | None:
+    """Why ``cam`` has no usable view frame, as (key, message), or None: eye and target
+    the same point (or so far apart that their distance overflows float64), up zero or
+    parallel to the view direction."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        forward = np.subtract(cam.target, cam.eye)
+        distance = float(np.linalg.norm(forward))
+    if not distance > 0:
+        return "target", "eye and target are the same point; the camera has no view direction"
+    if not math.isfinite(distance):
+        return "target", (f"eye {list(cam.eye)} and target {list(cam.target)} are too far apart "
+                          "(their distance overflows float64)")
     up = np.asarray(cam.up)
     if not np.linalg.norm(up) > 0:
-        raise r.error("up must not be the zero vector", "up")
-    if np.linalg.norm(np.cross(forward / np.linalg.norm(forward), up / np.linalg.norm(up))) < 1e-9:
-        raise r.error(f"up {list(cam.up)} is parallel to the view direction "
-                      f"{list(np.round(forward, 6))}; choose another up vector", "up")
-    return cam
+        return "up", "up must not be the zero vector"
+    if np.linalg.norm(np.cross(forward / distance, up / np.linalg.norm(up))) < 1e-9:
+        return "up", (f"up {list(cam.up)} is parallel to the view direction "
+                      f"{list(np.round(forward, 6))}; choose another up vector")
+    return None
 
 
 def _read_light(r: _Reader, base: Path) -> Light:
@@ -414,10 +811,9 @@ def _read_light(r: _Reader, base: Path) -> Light:
         if direction is None:
             raise r.error("missing; a directional light needs direction = [x, y, z] "
                           "(the way the light travels)", "direction")
-        n = float(np.linalg.norm(direction))
-        if not n > 0:
+        if not any(direction):
             raise r.error("must not be the zero vector", "direction")
-        light.direction = tuple(float(v) / n for v in direction)
+        light.direction = direction  # normalised by Light
     return light
 
 
@@ -473,4 +869,4 @@ def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> Scen
     mesh = build_mesh(tm, matrix=matrix, normals=normals, where=r.loc("normals"))
     return SceneObject(mesh=mesh, material=material,
                        shading=r.choice("shading", "phong", SHADING_MODELS),
-                       label=r.string("name", None) or f"{r.where} ({mesh_ref})")
+                       name=r.string("name", None) or f"{r.where} ({mesh_ref})")

@@ -231,7 +231,7 @@ def test_colorchecker_scene_patch_centres_match_colour_science():
     assert len(scene.objects) == 24
     seen = set()
     for k, obj in enumerate(scene.objects):
-        name = obj.label
+        name = obj.name
         assert name in names
         seen.add(name)
         rows, cols = np.nonzero(r.object_id == k)

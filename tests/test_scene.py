@@ -5,6 +5,7 @@ was expected")."""
 from __future__ import annotations
 
 import os
+import re
 import textwrap
 from pathlib import Path
 
@@ -90,7 +91,7 @@ def test_shipped_scene_loads(path):
 def test_colorchecker_scene_has_the_24_patches_lit_head_on():
     scene = load_scene(ROOT / "data" / "scenes" / "colorchecker.toml")
     names = list(colour.SDS_COLOURCHECKERS["ColorChecker N Ohta"])
-    assert sorted(o.label for o in scene.objects) == sorted(names)
+    assert sorted(o.name for o in scene.objects) == sorted(names)
     assert [l.type for l in scene.lights] == ["directional"]
     np.testing.assert_allclose(scene.lights[0].direction, [0.0, 0.0, -1.0])
     assert scene.camera.projection == "orthographic"
@@ -286,3 +287,229 @@ def test_missing_csv_names_the_resolved_path(tmp_path, monkeypatch):
     message = str(info.value)
     assert "material.m.kd" in message and "absent.csv" in message
     assert str(sub) in message     # resolved against the scene's folder, not the cwd
+
+
+# ----------------------------------------------------------------------------- Python API: fields
+#
+# Spectrum-valued fields of the dataclasses take any spectrum reference, in the constructor
+# and on assignment, resolved like the scene file's; bad values fail where they are set with
+# a SceneError naming the field. Expected spectra are computed here with colour-science.
+
+GRID = colour.SpectralShape(400, 700, 1)
+OHTA = "ColorChecker N Ohta"
+
+
+def _aligned(sd: colour.SpectralDistribution) -> np.ndarray:
+    return np.clip(np.asarray(sd.copy().align(GRID).values, dtype=np.float64), 0, None)
+
+
+def _reference_values(tmp_path: Path) -> list[tuple[object, np.ndarray]]:
+    """(reference, expected 301 values on 400–700 nm) pairs of every kind of reference."""
+    wl = np.arange(400, 701, 10)
+    table = 0.1 + 0.8 * (wl - 400) / 300
+    (tmp_path / "ramp.csv").write_text("nm,value\n" + "".join(f"{w},{v}\n" for w, v in zip(wl, table)))
+    rgb = colour.recovery.RGB_to_sd_Mallett2019(np.array([0.2, 0.4, 0.6]))
+    from spectra import Spectrum
+
+    own = Spectrum(np.linspace(0.0, 0.5, 301), "my ramp")
+    return [
+        (0.25, np.full(301, 0.25)),
+        (2, np.full(301, 2.0)),
+        ("D65", _aligned(colour.SDS_ILLUMINANTS["D65"])),
+        ("colorchecker:blue", _aligned(colour.SDS_COLOURCHECKERS[OHTA]["blue"])),
+        ({"rgb": [0.2, 0.4, 0.6]}, np.clip(_aligned(rgb), 0, 1)),
+        ({"csv": str(tmp_path / "ramp.csv")}, _aligned(colour.SpectralDistribution(table, wl))),
+        (own, np.linspace(0.0, 0.5, 301)),
+    ]
+
+
+def test_material_fields_take_any_spectrum_reference_when_set(tmp_path):
+    scene = load_scene(write(tmp_path, BASE))
+    m = scene.materials["m"]
+    for ref, expected in _reference_values(tmp_path):
+        for key in ("kd", "ks", "ka"):
+            setattr(m, key, ref)
+            got = getattr(m, key)
+            assert got.values.shape == (301,)
+            np.testing.assert_allclose(got.values, expected, rtol=1e-12, atol=1e-12, err_msg=f"{key}={ref!r}")
+
+
+def test_spectrum_fields_of_every_dataclass_take_references_in_the_constructor(tmp_path):
+    from engine.scene import Ambient, Light, Material
+
+    blue = _aligned(colour.SDS_COLOURCHECKERS[OHTA]["blue"])
+    d65 = _aligned(colour.SDS_ILLUMINANTS["D65"])
+    a = _aligned(colour.SDS_ILLUMINANTS["A"])
+    m = Material("paint", kd="colorchecker:blue", ks=0.04, ka={"rgb": [0.2, 0.4, 0.6]})
+    np.testing.assert_allclose(m.kd.values, blue, rtol=1e-12)
+    np.testing.assert_array_equal(m.ks.values, np.full(301, 0.04))
+    light = Light("directional", "A", 2.0, direction=(0.0, 0.0, -2.0))
+    np.testing.assert_allclose(light.spectrum.values, a, rtol=1e-12)
+    assert light.direction == (0.0, 0.0, -1.0)          # normalised
+    np.testing.assert_allclose(Ambient("D65", 0.1).spectrum.values, d65, rtol=1e-12)
+    s = RenderSettings(background=0.5, white="A", white_balance="cat02")
+    np.testing.assert_array_equal(s.background.values, np.full(301, 0.5))
+    np.testing.assert_allclose(s.white.values, a, rtol=1e-12)
+    assert s.white_balance == "CAT02"                   # canonical colour-science name
+    for key, value in (("spectrum", "colorchecker:blue"), ("intensity", 3)):
+        setattr(light, key, value)
+    np.testing.assert_allclose(light.spectrum.values, blue, rtol=1e-12)
+    assert light.intensity == 3.0 and isinstance(light.intensity, float)
+
+
+def test_assigned_kd_is_what_the_render_shows():
+    """The issue's example: a colorchecker name assigned to kd, then rendered. An orthographic
+    view of a plane lit head-on by a unit-luminance D65 light (N = 301 box, the 1 nm
+    integral): every pixel's XYZ is colour-science's XYZ of the patch under D65."""
+    from engine import render
+
+    scene = scene_from_dict({
+        "render": {"width": 8, "height": 6, "samples": 301},
+        "camera": {"projection": "orthographic", "height": 1.0},
+        "light": [{"type": "directional", "direction": [0, 0, -1], "spectrum": "D65", "intensity": 1.0}],
+        "material": {"red": {"kd": "colorchecker:red", "ka": 0.0}},
+        "object": [{"mesh": "plane", "rotate": [90, 0, 0], "material": "red", "params": {"size": 4.0}}],
+    })
+    scene.materials["red"].kd = "colorchecker:blue"
+    r = render(scene)
+    cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"].copy().align(GRID)
+    d65 = colour.SDS_ILLUMINANTS["D65"].copy().align(GRID)
+    blue = colour.SDS_COLOURCHECKERS[OHTA]["blue"].copy().align(GRID)
+    expected = colour.sd_to_XYZ(blue, cmfs, d65, method="Integration") / 100
+    assert r.mask.all()
+    np.testing.assert_allclose(r.xyz.reshape(-1, 3), np.broadcast_to(expected, (48, 3)), rtol=1e-5)
+
+
+@pytest.mark.parametrize("key, ref, expected", [
+    ("kd", "colorchecker:bleu", ["material.m.kd", "'blue'"]),
+    ("kd", "nosuchthing", ["material.m.kd", "nosuchthing", "illuminant"]),
+    ("ks", -0.5, ["material.m.ks", ">= 0"]),
+    ("ka", float("nan"), ["material.m.ka", "finite"]),
+    ("kd", True, ["material.m.kd", "boolean"]),
+    ("kd", {"csv": "absent.csv"}, ["material.m.kd", "absent.csv", "not found"]),
+    ("kd", {"rgb": [1, 2]}, ["material.m.kd", "three"]),
+    ("kd", object(), ["material.m.kd", "expected a number, a name"]),
+    pytest.param("kd", 10 ** 400, ["material.m.kd", "too large"], id="kd-10**400"),
+])
+def test_a_bad_spectrum_reference_is_refused_when_set(tmp_path, key, ref, expected):
+    scene = load_scene(write(tmp_path, BASE))
+    m = scene.materials["m"]
+    before = getattr(m, key)
+    with pytest.raises(SceneError) as info:
+        setattr(m, key, ref)
+    for word in expected:
+        assert word in str(info.value), str(info.value)
+    assert getattr(m, key) is before                    # the old value is kept
+
+
+def test_a_bad_spectrum_reference_is_refused_by_the_constructor():
+    from engine.scene import Ambient, Light, Material
+
+    with pytest.raises(SceneError, match=r"material\.paint\.kd: .*'blue'"):
+        Material("paint", kd="colorchecker:bleu", ks=0.0, ka=0.5)
+    with pytest.raises(SceneError, match=r"light\.spectrum: .*D65"):
+        Light("point", "D56", 1.0, position=(0, 0, 1))
+    with pytest.raises(SceneError, match=r"ambient\.spectrum: .*>= 0"):
+        Ambient(-1.0)
+    with pytest.raises(SceneError, match=r"render\.background: .*finite"):
+        RenderSettings(background=float("inf"))
+    with pytest.raises(SceneError, match=r"render\.white: .*'A'"):
+        RenderSettings(white="AA")
+
+
+@pytest.mark.parametrize("where, key, value, expected", [
+    ("material", "shininess", -1.0, ">= 0"),
+    ("material", "shininess", "very", "number"),
+    ("material", "shininess", float("nan"), "finite"),
+    ("material", "specular", "phongg", "'phong'"),
+    ("material", "name", 3, "string"),
+    ("light", "intensity", -2.0, ">= 0"),
+    ("light", "intensity", None, "number"),
+    ("light", "position", (0.0, 1.0), "3 numbers"),
+    ("light", "position", (0.0, float("inf"), 1.0), "finite"),
+    ("light", "attenuation", (1.0, -0.5, 0.0), ">= 0"),
+    ("light", "type", "spot", "'point'"),
+    ("camera", "fov", 0.0, "> 0"),
+    ("camera", "fov", 200.0, "<= 179"),
+    ("camera", "near", -1.0, "> 0"),
+    ("camera", "eye", "front", "3 numbers"),
+    ("camera", "projection", "fisheye", "'orthographic'"),
+    ("render", "width", 0, ">= 1"),
+    ("render", "width", 3.5, "whole number"),
+    ("render", "samples", 302, "1 to 301"),
+    ("render", "exposure", float("nan"), "finite number >= 0"),
+    ("render", "log_min", 1.5, "between 0 and 1"),
+    ("render", "half", "yes", "True or False"),
+    ("render", "white_balance", "CAT99", "CAT02"),
+    ("render", "mode", "cmyk", "'spectral'"),
+    ("ambient", "intensity", -0.1, ">= 0"),
+    ("object", "shading", "toon", "'gouraud'"),
+    ("object", "mesh", "sphere", "Mesh"),
+])
+def test_a_bad_field_value_fails_when_set_with_the_field_named(tmp_path, where, key, value, expected):
+    scene = load_scene(write(tmp_path, BASE))
+    target = {"material": scene.materials["m"], "light": scene.lights[0], "camera": scene.camera,
+              "render": scene.render, "ambient": scene.ambient, "object": scene.objects[0]}[where]
+    before = getattr(target, key)
+    with pytest.raises(SceneError) as info:
+        setattr(target, key, value)
+    message = str(info.value)
+    assert re.search(rf"^{where}\b.*\.{key}(\[\d\])?: ", message), message
+    assert expected in message, message
+    assert getattr(target, key) == before
+
+
+def test_what_assignment_cannot_see_fails_at_render_with_a_scene_error(tmp_path):
+    from engine import render
+    from engine.scene import default_material
+
+    path = write(tmp_path, BASE)
+    cases = [
+        (lambda s: setattr(s.objects[0], "material", "nosuch"), ["objects[0]", ".material", "'nosuch'", "materials: m"]),
+        (lambda s: s.lights.append("a lamp"), ["lights[1]", "expected a Light"]),
+        (lambda s: s.objects.append(None), ["objects[1]", "expected a SceneObject"]),
+        (lambda s: s.materials.update(x=0.5), ["materials['x']", "Material"]),
+        (lambda s: setattr(s.lights[0], "position", None), ["lights[0]", "position", "missing"]),
+        (lambda s: setattr(s.lights[0], "type", "directional"), ["lights[0]", "direction", "missing"]),
+        (lambda s: setattr(s.camera, "target", s.camera.eye), ["camera.target", "same point"]),
+        (lambda s: setattr(s.camera, "up", (0.0, 0.0, 1.0)), ["camera.up", "parallel"]),
+        (lambda s: setattr(s.objects[0], "material", "default"), ["'default'", "default_material()"]),
+    ]
+    for change, expected in cases:
+        scene = load_scene(path)
+        change(scene)
+        with pytest.raises(SceneError) as info:
+            render(scene, width=8, height=6)
+        message = str(info.value)
+        assert message.startswith(f"{path}: "), message
+        for word in expected:
+            assert word in message, message
+    scene = load_scene(path)
+    scene.materials["default"] = default_material()
+    scene.objects[0].material = "default"
+    assert render(scene, width=8, height=6).mask.any()
+    with pytest.raises(SceneError, match=r"scene\.lights: expected a list of Light"):
+        scene.lights = scene.lights[0]
+
+
+def test_a_coefficient_above_1_is_rendered_with_a_note(tmp_path):
+    """kd > 1 is not physical but legal in Phong: rendered as given (a diffuse 2.5 under a
+    unit-luminance light head-on has Y = 2.5), with a note in the result and in ``info``."""
+    from engine import render
+    from engine.info import scene_info
+
+    scene = scene_from_dict({
+        "render": {"width": 8, "height": 6, "samples": 301},
+        "camera": {"projection": "orthographic", "height": 1.0},
+        "light": [{"type": "directional", "direction": [0, 0, -1], "spectrum": "D65", "intensity": 1.0}],
+        "material": {"bright": {"kd": 2.5, "ka": 0.0}},
+        "object": [{"mesh": "plane", "rotate": [90, 0, 0], "material": "bright", "params": {"size": 4.0}}],
+    })
+    r = render(scene)
+    np.testing.assert_allclose(r.xyz[..., 1], 2.5, rtol=1e-5)
+    assert np.isfinite(r.rgb).all()
+    (note,) = [n for n in r.notes if "bright" in n]
+    assert "kd" in note and "2.5" in note and "exceeds 1" in note
+    assert note in scene_info(scene)
+    scene.materials["bright"].kd = 0.5
+    assert not [n for n in render(scene).notes if "bright" in n]
