@@ -90,6 +90,13 @@ class Mesh:
         if self.vertex_normals.shape != v.shape or self.face_normals.shape != f.shape:
             raise ValueError("Mesh normals must have the shapes of vertices and faces")
 
+    def __repr__(self) -> str:
+        v = self.vertices
+        box = (f", bounds {np.round(v.min(axis=0), 4).tolist()} to {np.round(v.max(axis=0), 4).tolist()}"
+               if v.size else "")
+        return (f"Mesh({v.shape[0]} vertices, {self.faces.shape[0]} faces"
+                f"{', closed' if self.closed else ''}{box})")
+
 
 # --------------------------------------------------------------------------- errors, values
 

@@ -55,18 +55,12 @@ def save_result(result: RenderResult, path: str | os.PathLike) -> dict[str, int]
     """
     s = result.settings
     suffix = check_output(path, layout=s.exr_layout, mode=s.mode)
-    meta = {"Software": "spectrashade", "spectrashade:mode": s.mode,
-            "spectrashade:samples": str(result.sampling.n),
-            "spectrashade:placement": result.sampling.placement}
     if suffix == ".png":
         from spectra import clip_counts
 
         from .png import write_png
 
-        image = display_map(result.rgb, s.display, exposure=s.exposure, gamma=s.gamma,
-                            log_min=s.log_min)
-        meta["spectrashade:display"] = s.display
-        write_png(path, image, metadata=meta)
+        write_png(path, display_image(result), metadata=_png_metadata(result))
         return clip_counts(result.rgb, exposure=s.exposure)
     from . import exr
 
@@ -85,6 +79,32 @@ def save_result(result: RenderResult, path: str | os.PathLike) -> dict[str, int]
                                          result.wavelengths, _exposed(result.rgb, scale), half=s.half,
                                          attributes=attrs)
     return {"clamped": int(clamped)}
+
+
+def display_image(result: RenderResult) -> np.ndarray:
+    """The 8-bit display image of ``result``: ``(H, W, 3)`` uint8 sRGB code values, row 0 at
+    the top, exactly what :func:`save_result` writes to a PNG.
+
+    :func:`spectra.display_map` of the scene-linear ``result.rgb`` with the result's own
+    settings (``display``, ``exposure``, ``gamma``, ``log_min``), per-channel clipping."""
+    s = result.settings
+    return display_map(result.rgb, s.display, exposure=s.exposure, gamma=s.gamma, log_min=s.log_min)
+
+
+def png_bytes(result: RenderResult) -> bytes:
+    """The PNG file :func:`save_result` would write for ``result``, as bytes (for Jupyter's
+    ``_repr_png_``)."""
+    from .png import encode_png
+
+    return encode_png(display_image(result), metadata=_png_metadata(result))
+
+
+def _png_metadata(result: RenderResult) -> dict[str, str]:
+    s = result.settings
+    return {"Software": "spectrashade", "spectrashade:mode": s.mode,
+            "spectrashade:samples": str(result.sampling.n),
+            "spectrashade:placement": result.sampling.placement,
+            "spectrashade:display": s.display}
 
 
 def _exposed(a: np.ndarray, factor: float) -> np.ndarray:

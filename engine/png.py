@@ -7,13 +7,15 @@ the image, as PNG stores scanlines top to bottom, so no flip is applied.
 
 from __future__ import annotations
 
+import io
+
 import numpy as np
 from PIL import Image
 from PIL.PngImagePlugin import PngInfo
 
 from engine.atomic import atomic_write
 
-__all__ = ["write_png"]
+__all__ = ["encode_png", "write_png"]
 
 
 def _png_info(metadata: dict[str, str]) -> PngInfo:
@@ -44,6 +46,21 @@ def write_png(path, image: np.ndarray, *, metadata: dict[str, str] | None = None
     Raises ValueError for another dtype or shape, an empty image or bad metadata, before any
     file is touched; SceneError (from atomic_write) for a missing or unwritable folder.
     """
+    pil, info = _prepare(image, metadata)
+    # format="PNG": do not rely on the temp file's extension.
+    atomic_write(path, lambda tmp: pil.save(tmp, format="PNG", pnginfo=info))
+
+
+def encode_png(image: np.ndarray, *, metadata: dict[str, str] | None = None) -> bytes:
+    """The bytes of the PNG file :func:`write_png` writes for ``image`` and ``metadata``
+    (same arguments and checks), in memory."""
+    pil, info = _prepare(image, metadata)
+    buffer = io.BytesIO()
+    pil.save(buffer, format="PNG", pnginfo=info)
+    return buffer.getvalue()
+
+
+def _prepare(image: np.ndarray, metadata: dict[str, str] | None) -> tuple[Image.Image, PngInfo]:
     image = np.asarray(image)
     if image.dtype != np.uint8:
         raise ValueError(f"PNG image must be uint8 (display-mapped), got dtype {image.dtype}")
@@ -53,6 +70,4 @@ def write_png(path, image: np.ndarray, *, metadata: dict[str, str] | None = None
         raise ValueError(f"PNG image must not be empty, got shape {image.shape}")
     info = _png_info(metadata or {})
     # Pillow infers "RGB" from (H, W, 3) uint8 and "L" from (H, W) uint8.
-    pil = Image.fromarray(np.ascontiguousarray(image))
-    # format="PNG": do not rely on the temp file's extension.
-    atomic_write(path, lambda tmp: pil.save(tmp, format="PNG", pnginfo=info))
+    return Image.fromarray(np.ascontiguousarray(image)), info

@@ -82,6 +82,37 @@ class RenderResult:
     def mode(self) -> str:
         return self.settings.mode
 
+    def display_image(self) -> np.ndarray:
+        """``(H, W, 3)`` uint8: the display-mapped sRGB image, as a PNG of this result holds it
+        (the result's own display settings; :func:`engine.output.display_image`)."""
+        from .output import display_image
+
+        return display_image(self)
+
+    def _repr_png_(self) -> bytes:
+        """PNG bytes of :meth:`display_image`, so that Jupyter shows the image inline."""
+        from .output import png_bytes
+
+        return png_bytes(self)
+
+    def __repr__(self) -> str:
+        s = self.settings
+        h, w = self.mask.shape
+        kind = f"{s.mode} N={self.sampling.n} {self.sampling.placement}" if s.mode == "spectral" else (
+            "exact (1 nm, N=301)" if s.mode == "exact" else "rgb (3 channels)")
+        spec = f"spectrum {self.spectrum.shape}" if self.spectrum is not None else "no spectrum"
+        y = self.xyz[..., 1]
+        lines = [f"<RenderResult {kind}, {w}×{h}, {int(np.count_nonzero(self.mask))} of {h * w} "
+                 f"pixels covered, {spec}",
+                 f"  xyz, rgb ({h}, {w}, 3) float32, Y {float(y.min()) if y.size else 0:.4g} to "
+                 f"{float(y.max()) if y.size else 0:.4g}; display {s.display}, exposure {s.exposure:g}",
+                 "  timings " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in self.timings.items())]
+        if self.notes:
+            first = self.notes[0] if len(self.notes[0]) <= 100 else self.notes[0][:99] + "…"
+            more = f" (+{len(self.notes) - 1} more)" if len(self.notes) > 1 else ""
+            lines.append(f"  notes: {first}{more}")
+        return "\n".join(lines) + ">"
+
 
 _OVERRIDES = ("mode", "samples", "target_de", "placement", "width", "height", "shading", "specular", "display",
               "exposure", "gamma", "log_min", "exr_layout", "half", "white_balance", "achromatic",

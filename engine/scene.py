@@ -440,7 +440,8 @@ class Scene(_Checked):
     def __repr__(self) -> str:
         triangles = sum(o.mesh.faces.shape[0] for o in self.objects if isinstance(o, SceneObject))
         return "\n".join([
-            f"<Scene {self.name}: {self.render!r}",
+            f"<Scene {self.name}",
+            f"  {self.render!r}",
             f"  lights ({len(self.lights)}): " + _names_list(
                 [l.name if isinstance(l, Light) else repr(l) for l in self.lights]),
             f"  materials ({len(self.materials)}): " + _names_list(list(self.materials)),

@@ -81,6 +81,15 @@ class Spectrum:
     def __post_init__(self) -> None:
         self.values.setflags(write=False)
 
+    def __repr__(self) -> str:
+        v = np.asarray(self.values)
+        if v.size == 0:
+            return f"Spectrum({self.label!r}, empty)"
+        if np.all(v == v.flat[0]):
+            return f"Spectrum({self.label!r}, constant {float(v.flat[0]):.4g})"
+        return (f"Spectrum({self.label!r}, {v.size} values, min {float(v.min()):.4g}, "
+                f"max {float(v.max()):.4g} at {WAVELENGTH_MIN + int(np.argmax(v)):g} nm)")
+
     @property
     def is_constant(self) -> bool:
         """True when every grid value is the same (a grey)."""

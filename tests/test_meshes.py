@@ -685,3 +685,10 @@ def test_directory_and_bad_path_type(tmp_path):
         load_mesh_file(d)
     with pytest.raises(SceneError, match="path"):
         load_mesh_file(42)
+
+
+def test_mesh_repr_is_one_short_line():
+    mesh = build_mesh(make_primitive("sphere", {"subdivisions": 4}))
+    text = repr(mesh)
+    assert text == (f"Mesh(2562 vertices, 5120 faces, closed, bounds [-1.0, -1.0, -1.0] to "
+                    f"[1.0, 1.0, 1.0])")

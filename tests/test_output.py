@@ -399,3 +399,47 @@ def test_png_and_atomic_do_not_import_openexr():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     assert out.stdout.strip() == "False", out.stderr
+
+
+# --------------------------------------------------------------------------- display image
+
+
+def _spheres_result(**overrides):
+    from pathlib import Path
+
+    from engine import load_scene, render
+
+    scene = load_scene(Path(__file__).resolve().parents[1] / "data" / "scenes" / "spheres.toml")
+    return render(scene, width=40, height=30, **overrides)
+
+
+@pytest.mark.parametrize("overrides", [{}, {"display": "gamma", "gamma": 1.8, "exposure": 3.0},
+                                       {"display": "log", "log_min": 0.01}, {"mode": "rgb"}],
+                         ids=["srgb", "gamma-exposed", "log", "rgb-mode"])
+def test_display_image_is_what_the_png_holds(tmp_path, overrides):
+    from engine.output import display_image, save_result
+
+    result = _spheres_result(**overrides)
+    image = display_image(result)
+    assert image.shape == (30, 40, 3) and image.dtype == np.uint8
+    np.testing.assert_array_equal(result.display_image(), image)
+    save_result(result, tmp_path / "out.png")
+    with Image.open(tmp_path / "out.png") as im:
+        assert im.mode == "RGB"
+        written = np.asarray(im)
+    np.testing.assert_array_equal(image, written)
+    import io
+
+    with Image.open(io.BytesIO(result._repr_png_())) as im:
+        assert im.format == "PNG" and im.mode == "RGB"
+        np.testing.assert_array_equal(np.asarray(im), image)
+    s = result.settings
+    if s.display == "srgb":
+        # colour-science's sRGB encoding of the exposed, clipped linear values
+        expected = np.round(255 * colour.cctf_encoding(np.clip(result.rgb.astype(np.float64) * s.exposure,
+                                                               0, 1), function="sRGB"))
+        np.testing.assert_array_equal(image, expected.astype(np.uint8))
+    elif s.display == "gamma":
+        expected = np.round(255 * np.clip(result.rgb.astype(np.float64) * 3.0, 0, 1) ** (1 / 1.8))
+        np.testing.assert_array_equal(image, expected.astype(np.uint8))
+    assert len(np.unique(image.reshape(-1, 3), axis=0)) > 50   # a real picture, not a flat fill

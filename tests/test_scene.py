@@ -513,3 +513,37 @@ def test_a_coefficient_above_1_is_rendered_with_a_note(tmp_path):
     assert note in scene_info(scene)
     scene.materials["bright"].kd = 0.5
     assert not [n for n in render(scene).notes if "bright" in n]
+
+
+# ----------------------------------------------------------------------------- reprs
+
+def _short(text: str, lines: int, width: int = 130) -> None:
+    assert len(text.splitlines()) <= lines and all(len(l) <= width for l in text.splitlines()), text
+    assert "array(" not in text and "\n\n" not in text
+
+
+@pytest.mark.parametrize("name", ["spheres.toml", "colorchecker.toml", "knot.toml"])
+def test_reprs_are_short_and_name_things(name):
+    scene = load_scene(ROOT / "data" / "scenes" / name)
+    text = repr(scene)
+    _short(text, 5)
+    assert len(text) <= 600
+    assert str(scene.path) in text
+    assert f"lights ({len(scene.lights)})" in text and scene.lights[0].name in text
+    assert f"materials ({len(scene.materials)})" in text and next(iter(scene.materials)) in text
+    assert f"objects ({len(scene.objects)}, " in text and scene.objects[0].name in text
+    assert str(sum(o.mesh.faces.shape[0] for o in scene.objects)) + " triangles" in text
+    for name, m in scene.materials.items():
+        r = repr(m)
+        _short(r, 1, 200)
+        assert repr(name) in r and m.kd.label in r and f"shininess={m.shininess:g}" in r
+    for light in scene.lights:
+        r = repr(light)
+        _short(r, 1)
+        assert light.name in r and light.spectrum.label in r and light.type in r
+    for obj in scene.objects:
+        r = repr(obj)
+        _short(r, 1)
+        assert obj.name in r and repr(obj.material) in r and f"{obj.mesh.faces.shape[0]} triangles" in r
+    _short(repr(scene.render), 1)
+    _short(repr(scene.ambient), 1)

@@ -404,3 +404,13 @@ def test_where_is_in_the_message():
 
 def test_unsupported_type():
     assert "object" in _error(object())
+
+
+def test_spectrum_repr_is_one_short_line():
+    assert repr(resolve_spectrum(0.25)) == "Spectrum('0.25', constant 0.25)"
+    blue = resolve_spectrum("colorchecker:blue")
+    values = aligned(OHTA["blue"])
+    text = repr(blue)
+    assert text == (f"Spectrum('colorchecker:blue', 301 values, min {values.min():.4g}, "
+                    f"max {values.max():.4g} at {400 + int(np.argmax(values))} nm)")
+    assert len(text) < 100
