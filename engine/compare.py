@@ -20,9 +20,10 @@ Outputs written into ``out_dir`` (each file atomically, through :mod:`engine.ato
     the two renders, display-mapped as ``render`` would (the scene's display settings);
 ``delta_e.png``
     the CIEDE2000 heatmap with a labelled colour bar (0 to max(max ΔE, 1)), background pixels
-    drawn in a flat grey and labelled as such, each object's mean ΔE written on it;
+    drawn in a flat grey and labelled as such, each object's name and mean ΔE written on it;
+    next to it the amplified difference (:func:`amplified_difference`);
 ``side_by_side.png``
-    spectral, RGB and the heatmap, labelled;
+    spectral, RGB, the heatmap and the amplified difference, labelled;
 ``spectral.exr``, ``rgb.exr``
     scene-linear float32 (or half with the scene's ``half``) EXRs, channels R, G, B (linear
     sRGB), exposure applied as ``render`` does;
@@ -47,13 +48,17 @@ import dataclasses
 import json
 import math
 import os
+import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
-from spectra import Spectrum, SpectrumError, delta_e_2000, display_map, resolve_spectrum, spectrum_xyz
+import colour
+
+from spectra import (Spectrum, SpectrumError, delta_e_2000, encode, resolve_spectrum, spectrum_xyz,
+                     xyz_to_lab, xyz_to_linear_srgb)
 
 from .atomic import atomic_write
 from .errors import SceneError
@@ -68,7 +73,14 @@ FILES = ("spectral.png", "rgb.png", "delta_e.png", "side_by_side.png", "spectral
 BACKGROUND_COLOUR = "#c8c8c8"
 """Flat grey of background (not covered) pixels in the ΔE heatmaps."""
 
+AMPLIFY_GAIN = 10.0
+"""Gain of the amplified-difference panel: a difference of ΔE 1 moves 10 Lab units."""
+AMPLIFY_L_OFFSET = 50.0
+"""L* of "no difference" in the amplified-difference panel (a mid grey)."""
+
 _DPI = 100
+SRGB_WHITE_XY = np.asarray(colour.RGB_COLOURSPACES["sRGB"].whitepoint, dtype=np.float64)
+"""xy of sRGB's D65 white: the reference white of the amplified-difference panel's Lab."""
 
 
 @dataclass
@@ -286,8 +298,32 @@ def _exr_settings(settings: RenderSettings) -> RenderSettings:
 
 
 def _display(result: RenderResult) -> np.ndarray:
-    s = result.settings
-    return display_map(result.rgb, s.display, exposure=s.exposure, gamma=s.gamma, log_min=s.log_min)
+    from .output import display_image
+
+    return display_image(result)
+
+
+def amplified_difference(result: ComparisonResult, gain: float = AMPLIFY_GAIN) -> np.ndarray:
+    """The amplified-difference image: ``(H, W, 3)`` float64 display sRGB in [0, 1].
+
+    Per pixel, the difference spectral − RGB mode in CIE Lab (the ΔE map's Lab: XYZ / white
+    Y, the white's chromaticity as reference white) is amplified by ``gain`` around a mid
+    grey, L* = 50 + gain·ΔL*, a* = gain·Δa*, b* = gain·Δb*, and that colour is shown as an
+    sRGB display would (Lab relative to the sRGB D65 white → XYZ → linear sRGB, clipped to
+    [0, 1], sRGB-encoded). Equal colours are the grey L* = 50; with the default gain 10 a
+    difference of ΔE 1 is a 10-unit step, plainly visible. Background pixels (``mask``
+    False) are :data:`BACKGROUND_COLOUR`.
+    """
+    xyz_s = result.spectral.xyz.astype(np.float64)
+    xyz_r = result.rgb.xyz.astype(np.float64)
+    diff = xyz_to_lab(xyz_s, result.white_xyz) - xyz_to_lab(xyz_r, result.white_xyz)
+    lab = np.stack([AMPLIFY_L_OFFSET + gain * diff[..., 0], gain * diff[..., 1], gain * diff[..., 2]],
+                   axis=-1)
+    lab = np.nan_to_num(lab, nan=AMPLIFY_L_OFFSET, posinf=1e6, neginf=-1e6)
+    xyz = colour.Lab_to_XYZ(lab, SRGB_WHITE_XY)
+    image = encode(xyz_to_linear_srgb(xyz), "srgb")       # clips to [0, 1], then the sRGB curve
+    image[~result.mask] = [int(BACKGROUND_COLOUR[i:i + 2], 16) / 255.0 for i in (1, 3, 5)]
+    return image
 
 
 def write_outputs(result: ComparisonResult, folder: Path, scene: Scene) -> dict[str, Path]:
@@ -351,41 +387,85 @@ def _heatmap(fig, ax, result: ComparisonResult, *, annotate: bool, fontsize: flo
     ax.legend(handles=[Patch(facecolor=BACKGROUND_COLOUR, edgecolor="0.3",
                              label="background (no geometry, not compared)")],
               loc="upper center", bbox_to_anchor=(0.5, -0.01), frameon=False, fontsize=fontsize)
-    if annotate and 0 < len(result.objects) <= 60:
-        for obj in result.objects:
-            if obj["pixels"] < 150:
-                continue
-            r, c = obj["centre_px"]
-            colour_ = "white" if obj["mean"] < 0.6 * vmax else "black"
-            ax.text(c, r, f"{obj['mean']:.1f}", ha="center", va="center", color=colour_,
-                    fontsize=fontsize)
+    if annotate:
+        # a character of `fontsize` points is about 0.6 em wide; in image pixels at this scale
+        scale = ax.get_window_extent().width / result.delta_e.shape[1]
+        for row, col, text, mean in object_labels(result, char_px=0.6 * fontsize * _DPI / 72 / scale):
+            ax.text(col, row, text, ha="center", va="center", fontsize=fontsize,
+                    color="white" if mean < 0.6 * vmax else "black")
     return im
 
 
+def object_labels(result: ComparisonResult, *, min_pixels: int = 150, max_objects: int = 60,
+                  char_px: float = 7.0) -> list[tuple[float, float, str, float]]:
+    """The per-object labels of the ΔE map: ``(row, column, text, mean ΔE)`` per object of
+    at least ``min_pixels`` covered pixels (none when more than ``max_objects`` are seen).
+
+    ``text`` is the object's name (its scene-file ``name``, else ``object[k] (<mesh>)``,
+    ``object k`` for an unnamed one) over its mean ΔE2000, the name wrapped onto at most two
+    lines as wide as the object (``char_px``: the width of a character in image pixels). The
+    label sits on the object's pixel nearest the centre of its pixels, so that it is on the
+    object even where the object is not convex (a floor behind spheres)."""
+    if not 0 < len(result.objects) <= max_objects:
+        return []
+    object_id = result.spectral.object_id
+    labels = []
+    for obj in result.objects:
+        if obj["pixels"] < min_pixels:
+            continue
+        rows, cols = np.nonzero(result.mask & (object_id == obj["id"]))
+        r0, c0 = obj["centre_px"]
+        k = int(np.argmin((rows - r0) ** 2 + (cols - c0) ** 2))
+        width = max(6, int((cols.max() - cols.min() + 1) / char_px))
+        name = "\n".join(textwrap.wrap(obj["label"], width, max_lines=2, placeholder="…",
+                                        break_long_words=False, break_on_hyphens=False))
+        labels.append((float(rows[k]), float(cols[k]), f"{name}\n{obj['mean']:.1f}", obj["mean"]))
+    return labels
+
+
+def _amplified_panel(ax, result: ComparisonResult, *, fontsize: float, gain: float = AMPLIFY_GAIN):
+    """Draw :func:`amplified_difference` on ``ax``, its gain in the title."""
+    ax.imshow(amplified_difference(result, gain), interpolation="nearest")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.set_title(f"spectral − RGB in CIE Lab, ×{gain:g}\n"
+                 f"L* = {AMPLIFY_L_OFFSET:g} + {gain:g}·ΔL*, a* = {gain:g}·Δa*, b* = {gain:g}·Δb* "
+                 "(grey: equal)", fontsize=fontsize)
+
+
 def plot_delta_e(result: ComparisonResult, path: Path) -> None:
-    """``delta_e.png``: the heatmap with a labelled colour bar and per-object means."""
+    """``delta_e.png``: :func:`delta_e_figure`, written atomically."""
+    _save_figure(delta_e_figure(result), path)
+
+
+def delta_e_figure(result: ComparisonResult):
+    """The figure of ``delta_e.png`` (a matplotlib ``Figure`` on an Agg canvas): the heatmap
+    with a labelled colour bar and each object's name and mean ΔE (:func:`object_labels`),
+    and next to it the amplified difference (:func:`amplified_difference`)."""
     h, w = result.delta_e.shape
     scale = max(1.0, 480.0 / w)
-    fig = _new_figure(w * scale / _DPI + 1.6, h * scale / _DPI + 1.0)
-    ax = fig.add_subplot()
+    fig = _new_figure(2 * w * scale / _DPI + 2.0, h * scale / _DPI + 1.3)
+    ax, amp = fig.subplots(1, 2)
     _heatmap(fig, ax, result, annotate=True, fontsize=9)
     st = result.stats["delta_e_2000"]
     if st["mean"] is None:
         ax.set_title("ΔE2000 spectral vs RGB: no covered pixels", fontsize=10)
     else:
-        ax.set_title(f"ΔE2000, spectral (N={result.stats['samples']}) vs RGB mode: mean "
+        ax.set_title(f"ΔE2000, spectral (N={result.stats['samples']}) vs RGB mode\nmean "
                      f"{st['mean']:.2f}, p95 {st['p95']:.2f}, max {st['max']:.2f}", fontsize=10)
-    _save_figure(fig, path)
+    _amplified_panel(amp, result, fontsize=10)
+    return fig
 
 
 def plot_side_by_side(result: ComparisonResult, images: dict[str, np.ndarray], path: Path,
                       scene: Scene) -> None:
-    """``side_by_side.png``: spectral render, RGB render and the ΔE map, labelled."""
+    """``side_by_side.png``: spectral render, RGB render, the ΔE map and the amplified
+    difference, labelled."""
     h, w = result.delta_e.shape
     panel_w = min(max(w, 300), 480)
     panel_h = panel_w * h / w
-    fig = _new_figure((3 * panel_w + 110) / _DPI, (panel_h + 120) / _DPI)
-    axes = fig.subplots(1, 3)
+    fig = _new_figure((4 * panel_w + 110) / _DPI, (panel_h + 130) / _DPI)
+    axes = fig.subplots(1, 4)
     sampling = result.spectral.sampling
     titles = (f"spectral, N={sampling.n} ({sampling.placement})", "RGB mode (3 channels)",
               "ΔE2000 spectral vs RGB")
@@ -396,6 +476,7 @@ def plot_side_by_side(result: ComparisonResult, images: dict[str, np.ndarray], p
         ax.set_yticks([])
     _heatmap(fig, axes[2], result, annotate=False, fontsize=8)
     axes[2].set_title(titles[2], fontsize=10)
+    _amplified_panel(axes[3], result, fontsize=9)
     st = result.stats["delta_e_2000"]
     lights = ", ".join(f"{l.spectrum.label}" for l in scene.lights) or "no lights"
     line = (f"mean {st['mean']:.2f}, median {st['median']:.2f}, p95 {st['p95']:.2f}, "

@@ -297,3 +297,101 @@ def test_cli_compare_exit_codes(tmp_path, capsys):
     (tmp_path / "file").write_text("", encoding="utf-8")
     assert main(["compare", scene, "-o", str(tmp_path / "file")]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- figure labels
+
+def _box_and_floor():
+    """A box and a floor (the issue's example) and an unnamed sphere under FL11."""
+    return scene_from_dict({
+        "render": {"width": 160, "height": 120, "samples": 31},
+        "camera": {"eye": [0.0, 2.5, 6.0], "target": [0.0, 0.0, 0.0], "fov": 45.0},
+        "light": [{"type": "point", "position": [2.0, 5.0, 4.0], "spectrum": "FL11", "intensity": 20.0}],
+        "ambient": {"spectrum": "D65", "intensity": 0.1},
+        "material": {"paint": {"kd": "colorchecker:cyan", "ks": 0.2},
+                     "grey": {"kd": "colorchecker:orange yellow"}},
+        "object": [{"name": "box", "mesh": "box", "material": "paint", "translate": [-1.2, 0.5, 0.0]},
+                   {"name": "floor", "mesh": "plane", "material": "grey", "params": {"size": 8.0},
+                    "translate": [0.0, -0.5, 0.0]},
+                   {"mesh": "sphere", "material": "paint", "params": {"radius": 0.7},
+                    "translate": [1.4, 0.3, 0.5]}],
+    })
+
+
+def test_delta_e_labels_carry_the_object_names():
+    from engine.compare import delta_e_figure
+
+    scene = _box_and_floor()
+    scene.objects[2].name = ""                       # unnamed in Python: "object 2"
+    r = compare(scene, progress=None)
+    texts = [t.get_text() for t in delta_e_figure(r).axes[0].texts]
+    assert len(texts) == 3, texts
+    de = _de_numpy(r)
+    oid = r.spectral.object_id[r.mask]
+    for k, name in enumerate(["box", "floor", "object 2"]):
+        mean = float(de[oid == k].mean())            # ΔE2000 recomputed with colour-science
+        (text,) = [t for t in texts if t.replace("\n", " ").startswith(name + " ")]
+        assert text.endswith(f"\n{mean:.1f}"), (text, mean)
+    assert {o["label"] for o in r.objects} == {"box", "floor", "object 2"}
+    assert de.max() > 1                              # FL11: a difference worth labelling
+
+
+def test_unnamed_objects_from_a_file_are_labelled_with_their_index_and_mesh():
+    from engine.compare import object_labels
+
+    data = {"render": {"width": 320, "height": 160},
+            "camera": {"projection": "orthographic", "height": 2.0},
+            "light": [{"type": "directional", "direction": [0, 0, -1], "spectrum": "FL11"}],
+            "object": [{"mesh": "plane", "rotate": [90, 0, 0], "translate": [-0.8, 0, 0]},
+                       {"mesh": "plane", "rotate": [90, 0, 0], "translate": [0.8, 0, 0], "name": "right"}]}
+    r = compare(scene_from_dict(data), progress=None)
+    texts = sorted(text.replace("\n", " ") for _, _, text, _ in object_labels(r))
+    assert texts[0].startswith("object[0] (plane) ") and texts[1].startswith("right ")
+
+
+# ----------------------------------------------------------------------------- amplified difference
+
+def _expected_panel(r, gain: float) -> np.ndarray:
+    """spectral − RGB in CIE Lab (white: the ΔE white), L* 50 + gain·ΔL*, gain·Δa*, gain·Δb*,
+    shown as sRGB (Lab on the sRGB D65 white → XYZ → sRGB, clipped), colour-science only."""
+    w = r.white_xyz
+    xy = colour.XYZ_to_xy(w)
+    lab_s = colour.XYZ_to_Lab(r.spectral.xyz.astype(np.float64) / w[1], xy)
+    lab_r = colour.XYZ_to_Lab(r.rgb.xyz.astype(np.float64) / w[1], xy)
+    d = lab_s - lab_r
+    lab = np.dstack([50 + gain * d[..., 0], gain * d[..., 1], gain * d[..., 2]])
+    d65 = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
+    linear = colour.XYZ_to_sRGB(colour.Lab_to_XYZ(lab, d65), d65, apply_cctf_encoding=False)
+    out = np.asarray(colour.cctf_encoding(np.clip(linear, 0, 1), function="sRGB"), dtype=np.float64)
+    out[~r.mask] = np.array([0xc8, 0xc8, 0xc8]) / 255.0
+    return out
+
+
+def test_amplified_difference_panel_uses_the_documented_gain():
+    from engine.compare import AMPLIFY_GAIN, amplified_difference, delta_e_figure
+
+    r = _compare("colorchecker_fl11.toml")
+    assert AMPLIFY_GAIN == 10
+    fig = delta_e_figure(r)
+    heat, amp = [ax for ax in fig.axes if ax.images]      # the colour bar's axes has no image
+    panel = np.asarray(amp.images[0].get_array(), dtype=np.float64)
+    expected = _expected_panel(r, 10.0)
+    np.testing.assert_allclose(panel, expected, atol=1e-9)
+    assert "×10" in amp.get_title() and "10·Δa*" in amp.get_title()
+    np.testing.assert_allclose(amplified_difference(r, gain=3.0), _expected_panel(r, 3.0), atol=1e-9)
+    # equal colours are mid grey (L* = 50); FL11's large differences are far from it
+    grey = np.asarray(colour.cctf_encoding(colour.XYZ_to_sRGB(colour.Lab_to_XYZ([50.0, 0, 0]),
+                                                              apply_cctf_encoding=False), function="sRGB"))
+    far = np.abs(panel[r.mask] - grey).max(axis=-1)
+    assert far.max() > 0.3 and np.median(far) > 0.05
+
+
+def test_outputs_show_the_amplified_panel(tmp_path):
+    r = compare(load_scene(SCENES / "colorchecker_fl11.toml"), tmp_path, samples=16, progress=None, **BOARD)
+    expected = _expected_panel(r, 10.0)
+    for name in ("delta_e.png", "side_by_side.png"):
+        with Image.open(tmp_path / name) as im:
+            pixels = np.asarray(im.convert("RGB"), dtype=np.float64) / 255
+        # the panel's most saturated patch colour appears in the figure (to 8-bit rounding)
+        patch = expected[r.mask][np.argmax(np.ptp(expected[r.mask], axis=-1))]
+        assert np.any(np.all(np.abs(pixels - patch) < 2.5 / 255, axis=-1)), name
