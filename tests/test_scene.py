@@ -547,3 +547,14 @@ def test_reprs_are_short_and_name_things(name):
         assert obj.name in r and repr(obj.material) in r and f"{obj.mesh.faces.shape[0]} triangles" in r
     _short(repr(scene.render), 1)
     _short(repr(scene.ambient), 1)
+
+
+def test_object_name_is_the_file_key_and_label_a_deprecated_alias(tmp_path):
+    scene = load_scene(write(tmp_path, BASE.replace('material = "m"', 'material = "m"\nname = "ball"')))
+    obj = scene.objects[0]
+    assert obj.name == "ball"
+    with pytest.warns(DeprecationWarning, match="SceneObject.name"):
+        assert obj.label == "ball"
+    with pytest.raises(AttributeError):
+        obj.label = "other"
+    assert load_scene(write(tmp_path, BASE)).objects[0].name == "object[0] (sphere)"
