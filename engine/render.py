@@ -362,6 +362,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     kernel_tables = (tables.amb, tables.diff, tables.spec)
     face_colour = np.zeros((0, channels), dtype=np.float32)
     vertex_colour = np.zeros((2, 0, channels), dtype=np.float32)
+    point_clamps = 0  # per-face / per-vertex colours beyond float32 (see _clamp_float32)
     if np.any(geo.face_shading == FLAT):
         face_colour = np.zeros((geo.faces.shape[0], channels), dtype=np.float32)
         flat = np.nonzero(geo.face_shading == FLAT)[0]
@@ -371,6 +372,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
         shade_points(np.ascontiguousarray(centroids), np.ascontiguousarray(normals),
                      geo.face_material[flat], eye, cam.perspective, view_dir, *light_args,
                      *mat_args, *kernel_tables, out)
+        point_clamps += _clamp_float32(out)
         face_colour[flat] = out
     if np.any(geo.face_shading == GOURAUD):
         gf = geo.face_shading == GOURAUD
@@ -383,6 +385,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
             out = np.empty((verts.size, channels), dtype=np.float32)
             shade_points(pts, np.ascontiguousarray(sign * geo.vertex_normals[verts]), vmat[verts],
                          eye, cam.perspective, view_dir, *light_args, *mat_args, *kernel_tables, out)
+            point_clamps += _clamp_float32(out)
             vertex_colour[side, verts] = out
     height, width = settings.height, settings.width
     n_spec = sampling.n if spectrum else 0
@@ -404,6 +407,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     timings["shade"] = time.perf_counter() - t
 
     t = time.perf_counter()
+    clamped += point_clamps
     if clamped:
         notes.append(f"{int(clamped)} values beyond the float32 range (±{FLOAT32_MAX:.3g}) or NaN "
                      "were clamped")
@@ -416,6 +420,18 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     return RenderResult(xyz=xyz, rgb=rgb, spectrum=spec_out if spectrum else None,
                         wavelengths=np.array(sampling.wavelengths), mask=mask, object_id=object_id,
                         timings=timings, settings=settings, sampling=sampling, notes=notes)
+
+
+def _clamp_float32(out: np.ndarray) -> int:
+    """Clamp a float32 colour array in place to the finite float32 range and count the
+    entries changed. The per-face and per-vertex colours of flat and Gouraud faces are stored
+    as float32, where a value beyond ±3.4e38 (a coefficient or intensity near float64's
+    limit) becomes ±inf, and the pixel pass would then turn inf − inf into NaN."""
+    bad = ~np.isfinite(out)
+    if not bad.any():
+        return 0
+    np.nan_to_num(out, copy=False, nan=0.0, posinf=FLOAT32_MAX, neginf=-FLOAT32_MAX)
+    return int(np.count_nonzero(bad))
 
 
 _GBUFFERS = threading.local()
@@ -485,11 +501,21 @@ def _display_rgb(scene: Scene, settings: RenderSettings, xyz: np.ndarray) -> np.
 
 
 def _adopted_white(scene: Scene, settings: RenderSettings) -> np.ndarray:
-    """XYZ of the white to adapt from: ``[render] white``, else the first light, else D65."""
+    """XYZ (3,) of the white to adapt from: ``[render] white``, else the first light, else the
+    ambient light; its chromaticity only (the scale is arbitrary). SceneError if it has no
+    luminance."""
     ref = settings.white or (scene.lights[0].spectrum if scene.lights else None)
+    key = "render.white" if settings.white else "light[0].spectrum"
     if ref is None:
-        ref = scene.ambient.spectrum
-    return spectrum_xyz(ref.values, settings.observer)
+        ref, key = scene.ambient.spectrum, "ambient.spectrum"
+    peak = float(ref.values.max())
+    # only the white's chromaticity matters: scale by the peak so that huge values cannot overflow
+    xyz = spectrum_xyz(ref.values / peak if peak > 0 else ref.values, settings.observer)
+    if not (np.all(np.isfinite(xyz)) and xyz[1] > 0):
+        raise SceneError(f"{scene.name}: {key}: the adopted white of white_balance, spectrum "
+                         f"{ref.label!r}, has XYZ {list(xyz)}; expected a finite white with "
+                         "luminance Y > 0 (set render.white)")
+    return xyz
 
 
 def _light_arrays(scene: Scene) -> tuple[np.ndarray, ...]:
