@@ -118,7 +118,10 @@ def _real(value, what: str, where: str) -> float:
     """A finite real number (bool is refused: ``true`` is no length)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise _fail(where, f"{what} must be a number, found {value!r} ({type(value).__name__})")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:  # an integer beyond float64
+        x = math.inf
     if not math.isfinite(x):
         raise _fail(where, f"{what} must be a finite number, found {value!r}")
     return x
@@ -671,7 +674,8 @@ def build_mesh(
         linear = m[:3, :3]
         det = float(np.linalg.det(linear))
         if det == 0 or not math.isfinite(det):
-            raise _fail(where, "matrix is singular (determinant 0); expected a non-zero scale")
+            raise _fail(where, f"matrix is singular or its scale overflows (determinant {det:g}); "
+                               "expected a non-zero, finite scale")
         vertices = vertices @ linear.T + m[:3, 3]
         vn = _unit_rows(vn @ _normal_matrix(linear).T)
         if det < 0:

@@ -147,8 +147,9 @@ def _as_vector(value: Any, where: str, *, optional: bool = False, non_negative: 
     out = tuple(_as_number(v, f"{where}[{i}]", minimum=0.0 if non_negative else None)
                 for i, v in enumerate(value))
     if unit:
-        n = float(np.linalg.norm(out))
         big = max(abs(v) for v in out)
+        with np.errstate(over="ignore", under="ignore"):
+            n = float(np.linalg.norm(out))
         if not 0 < n < math.inf and big > 0:  # |v|² under- or overflows: scale first
             out = tuple(v / big for v in out)
             n = float(np.linalg.norm(out))

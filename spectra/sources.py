@@ -213,7 +213,7 @@ def read_spectrum_csv(path: str | os.PathLike, *, where: str = "") -> tuple[np.n
 def _line(centre: Any, width: Any, *, where: str, ref: Any) -> np.ndarray:
     try:
         c, w = float(centre), float(width)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise _fail(where, ref, "line and width must be numbers (nm)") from None
     if not (math.isfinite(c) and WAVELENGTH_MIN <= c <= WAVELENGTH_MAX):
         raise _fail(where, ref, f"line centre {c:g} nm must lie within 400–700 nm")
@@ -262,7 +262,7 @@ def _from_string(ref: str, *, where: str) -> np.ndarray:
 def _from_rgb(rgb: Any, *, where: str, ref: Any) -> np.ndarray:
     try:
         arr = np.asarray(rgb, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise _fail(where, ref, "rgb must be three numbers (linear sRGB)") from None
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise _fail(where, ref, "rgb must be three finite numbers (linear sRGB)")
@@ -329,7 +329,10 @@ def resolve_spectrum(ref: Any, *, base_dir: str | os.PathLike | None = None, whe
     if isinstance(ref, bool):
         raise _fail(where, ref, "expected a number, a name or a table, not a boolean")
     if isinstance(ref, int | float | np.integer | np.floating):
-        x = float(ref)
+        try:
+            x = float(ref)
+        except OverflowError:  # an integer beyond float64
+            x = math.inf
         if not math.isfinite(x):
             raise _fail(where, ref, "a constant spectrum must be a finite number")
         if x < 0:
@@ -346,7 +349,11 @@ def resolve_spectrum(ref: Any, *, base_dir: str | os.PathLike | None = None, whe
         values = _from_dict(ref, base_dir=base, where=where)
         label = _dict_label(ref)
     elif isinstance(ref, np.ndarray | list | tuple):
-        arr = np.asarray(ref, dtype=np.float64) if np.size(ref) else np.zeros(0)
+        try:
+            arr = np.asarray(ref, dtype=np.float64) if np.size(ref) else np.zeros(0)
+        except (TypeError, ValueError, OverflowError):
+            raise _fail(where, ref, f"an array spectrum must be {GRID_SIZE} numbers (400–700 nm at "
+                                    "1 nm); for a named spectrum write the name without brackets") from None
         if arr.shape != (GRID_SIZE,):
             raise _fail(where, "<array>", f"an array spectrum must have {GRID_SIZE} values "
                                           f"(400–700 nm at 1 nm), got shape {arr.shape}")

@@ -389,7 +389,9 @@ def test_assigned_kd_is_what_the_render_shows():
     ("kd", {"csv": "absent.csv"}, ["material.m.kd", "absent.csv", "not found"]),
     ("kd", {"rgb": [1, 2]}, ["material.m.kd", "three"]),
     ("kd", object(), ["material.m.kd", "expected a number, a name"]),
-    pytest.param("kd", 10 ** 400, ["material.m.kd", "too large"], id="kd-10**400"),
+    pytest.param("kd", 10 ** 400, ["material.m.kd", "finite"], id="kd-10**400"),
+    pytest.param("kd", {"rgb": [10 ** 400, 0, 0]}, ["material.m.kd", "rgb must be three numbers"], id="rgb-10**400"),
+    pytest.param("kd", ["D65"], ["material.m.kd", "without brackets"], id="list-of-a-name"),
 ])
 def test_a_bad_spectrum_reference_is_refused_when_set(tmp_path, key, ref, expected):
     scene = load_scene(write(tmp_path, BASE))
