@@ -31,7 +31,8 @@ from .kernels.raster import interleaved_order, rasterize
 from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, back_facing,
                               frame_bound, shade_pixels, shade_points)
 from .meshes import Mesh
-from .scene import EXR_LAYOUTS, MODES, SHADING_MODELS, SPECULAR_MODELS, RenderSettings, Scene
+from .scene import (EXR_LAYOUTS, MODES, SHADING_MODELS, SPECULAR_MODELS, RenderSettings, Scene,
+                    check_scene, scene_notes)
 from .tables import ChannelTables, build_tables, constant_attenuation, scene_light_spectrum
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -81,6 +82,37 @@ class RenderResult:
     @property
     def mode(self) -> str:
         return self.settings.mode
+
+    def display_image(self) -> np.ndarray:
+        """``(H, W, 3)`` uint8: the display-mapped sRGB image, as a PNG of this result holds it
+        (the result's own display settings; :func:`engine.output.display_image`)."""
+        from .output import display_image
+
+        return display_image(self)
+
+    def _repr_png_(self) -> bytes:
+        """PNG bytes of :meth:`display_image`, so that Jupyter shows the image inline."""
+        from .output import png_bytes
+
+        return png_bytes(self)
+
+    def __repr__(self) -> str:
+        s = self.settings
+        h, w = self.mask.shape
+        kind = f"{s.mode} N={self.sampling.n} {self.sampling.placement}" if s.mode == "spectral" else (
+            "exact (1 nm, N=301)" if s.mode == "exact" else "rgb (3 channels)")
+        spec = f"spectrum {self.spectrum.shape}" if self.spectrum is not None else "no spectrum"
+        y = self.xyz[..., 1]
+        lines = [f"<RenderResult {kind}, {w}×{h}, {int(np.count_nonzero(self.mask))} of {h * w} "
+                 f"pixels covered, {spec}",
+                 f"  xyz, rgb ({h}, {w}, 3) float32, Y {float(y.min()) if y.size else 0:.4g} to "
+                 f"{float(y.max()) if y.size else 0:.4g}; display {s.display}, exposure {s.exposure:g}",
+                 "  timings " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in self.timings.items())]
+        if self.notes:
+            first = self.notes[0] if len(self.notes[0]) <= 100 else self.notes[0][:99] + "…"
+            more = f" (+{len(self.notes) - 1} more)" if len(self.notes) > 1 else ""
+            lines.append(f"  notes: {first}{more}")
+        return "\n".join(lines) + ">"
 
 
 _OVERRIDES = ("mode", "samples", "target_de", "placement", "width", "height", "shading", "specular", "display",
@@ -272,6 +304,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     stage → visibility (G-buffer) → flat faces and Gouraud vertices → pixels → colour.
     """
     clock = _Stopwatch()
+    check_scene(scene)
     settings, scene, notes = _settings_stage(scene, overrides, spectrum)
     sampling = render_sampling(settings, scene)
     tables, material_names = _tables_stage(scene, sampling, spectrum)
@@ -282,9 +315,9 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     face_id, bary = _visibility_stage(scene, geometry, camera, settings)
     clock.lap("raster")
     lights, materials = light_bundle(scene), material_bundle(scene, material_names)
-    colours = _point_stage(geometry, view, lights, materials, tables)
+    colours, clamped = _point_stage(geometry, view, lights, materials, tables)
     frame = _new_frame(settings, sampling, tables, colours, spectrum)
-    clamped = shade_pixels(face_id, bary, geometry, colours, view, lights, materials, tables, frame)
+    clamped += shade_pixels(face_id, bary, geometry, colours, view, lights, materials, tables, frame)
     clock.lap("shade")
     xyz, rgb = _colour_stage(scene, settings, frame)
     if clamped:
@@ -326,7 +359,7 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
     if settings.specular is not None:
         scene = dataclasses.replace(scene, materials={
             k: dataclasses.replace(m, specular=settings.specular) for k, m in scene.materials.items()})
-    notes: list[str] = []
+    notes: list[str] = scene_notes(scene)
     if settings.mode == "spectral" and settings.samples == "auto":
         from .tools.autosample import choose_sampling
 
@@ -377,13 +410,14 @@ def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame,
 
 
 def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Materials,
-                 tables: ChannelTables) -> PointColours:
+                 tables: ChannelTables) -> tuple[PointColours, int]:
     """Radiance at the centroid of every flat face (with its face normal, turned towards the
     viewer) and at both sides of every Gouraud vertex; empty arrays where no face uses the
-    model."""
+    model. Also returns how many values were clamped to the float32 range."""
     channels = tables.background.shape[0]
     face_colour = np.zeros((0, channels), dtype=np.float32)
     vertex_colour = np.zeros((2, 0, channels), dtype=np.float32)
+    clamped = 0
     positions, faces = geometry.positions, geometry.faces
     flat = np.nonzero(geometry.face_shading == FLAT)[0]
     if flat.size:
@@ -391,8 +425,8 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
         centroids = positions[faces[flat]].mean(axis=1)
         normals = geometry.face_normals[flat] * np.where(geometry.face_back[flat], -1.0, 1.0)[:, None]
         out = np.empty((flat.size, channels), dtype=np.float32)
-        shade_points(np.ascontiguousarray(centroids), np.ascontiguousarray(normals),
-                     geometry.face_material[flat], view, lights, materials, tables, out)
+        clamped += shade_points(np.ascontiguousarray(centroids), np.ascontiguousarray(normals),
+                                geometry.face_material[flat], view, lights, materials, tables, out)
         face_colour[flat] = out
     gouraud = geometry.face_shading == GOURAUD
     if gouraud.any():
@@ -403,10 +437,10 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
         points = np.ascontiguousarray(positions[verts])
         for side, sign in ((0, 1.0), (1, -1.0)):
             out = np.empty((verts.size, channels), dtype=np.float32)
-            shade_points(points, np.ascontiguousarray(sign * geometry.vertex_normals[verts]),
-                         vertex_material[verts], view, lights, materials, tables, out)
+            clamped += shade_points(points, np.ascontiguousarray(sign * geometry.vertex_normals[verts]),
+                                    vertex_material[verts], view, lights, materials, tables, out)
             vertex_colour[side, verts] = out
-    return PointColours(face_colour, vertex_colour)
+    return PointColours(face_colour, vertex_colour), int(clamped)
 
 
 def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
@@ -497,11 +531,21 @@ def _display_rgb(scene: Scene, settings: RenderSettings, xyz: np.ndarray) -> np.
 
 
 def _adopted_white(scene: Scene, settings: RenderSettings) -> np.ndarray:
-    """XYZ of the white to adapt from: ``[render] white``, else the first light, else D65."""
+    """XYZ (3,) of the white to adapt from: ``[render] white``, else the first light, else the
+    ambient light; its chromaticity only (the scale is arbitrary). SceneError if it has no
+    luminance."""
     ref = settings.white or (scene.lights[0].spectrum if scene.lights else None)
+    key = "render.white" if settings.white else "light[0].spectrum"
     if ref is None:
-        ref = scene.ambient.spectrum
-    return spectrum_xyz(ref.values, settings.observer)
+        ref, key = scene.ambient.spectrum, "ambient.spectrum"
+    peak = float(ref.values.max())
+    # only the white's chromaticity matters: scale by the peak so that huge values cannot overflow
+    xyz = spectrum_xyz(ref.values / peak if peak > 0 else ref.values, settings.observer)
+    if not (np.all(np.isfinite(xyz)) and xyz[1] > 0):
+        raise SceneError(f"{scene.name}: {key}: the adopted white of white_balance, spectrum "
+                         f"{ref.label!r}, has XYZ {list(xyz)}; expected a finite white with "
+                         "luminance Y > 0 (set render.white)")
+    return xyz
 
 
 def light_bundle(scene: Scene) -> Lights:

@@ -39,3 +39,16 @@ def test_kernels_cached_tells_a_cold_numba_cache(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True,
                          text=True).stdout.strip()
     assert out == "False"
+
+
+def test_public_names_stay_functions_whatever_was_imported_first():
+    """``engine.render`` and ``engine.compare`` are the functions even after every submodule
+    has been imported (a submodule of the same name would have replaced them)."""
+    code = ("import engine.rendering, engine.output, engine.tools.compare, engine.cli, engine.testing\n"
+            "from engine import render, compare\n"
+            "import types\n"
+            "assert callable(render) and not isinstance(render, types.ModuleType)\n"
+            "assert callable(compare) and not isinstance(compare, types.ModuleType)\n"
+            "print(render.__module__, compare.__module__)")
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
+    assert out.split() == ["engine.rendering", "engine.tools.compare"]

@@ -85,17 +85,27 @@ _CHUNK = 256
 @njit(cache=True, error_model="numpy", parallel=True)
 def shade_points(points, normals, material, view, lights, materials, tables, out):
     """:func:`~engine.kernels.lighting.phong_radiance` at K points: ``points``, unit
-    ``normals`` (K, 3) float64, ``material`` (K,) int32; writes ``out`` (K, C) float32."""
+    ``normals`` (K, 3) float64, ``material`` (K,) int32; writes ``out`` (K, C) float32.
+
+    Values beyond the float32 range (a coefficient or intensity near float64's limit) are
+    clamped to it, so that the pixel pass never meets ±inf (and never makes inf − inf = NaN);
+    returns how many were."""
     n_points = points.shape[0]
     nch = out.shape[1]
     n_chunks = (n_points + _CHUNK - 1) // _CHUNK
+    changed = np.zeros(max(n_chunks, 1), dtype=np.int64)
     for ch in prange(n_chunks):
         radiance = np.empty(nch)  # float64: the sum is rounded to float32 once, at the end
+        count = 0
         for k in range(ch * _CHUNK, min(n_points, (ch + 1) * _CHUNK)):
             phong_radiance(points[k], normals[k], material[k], view, lights, materials, tables,
                            radiance)
             for c in range(nch):
-                out[k, c] = radiance[c]
+                v = radiance[c]
+                count += abs(v) > FLOAT32_MAX
+                out[k, c] = min(max(v, -FLOAT32_MAX), FLOAT32_MAX)
+        changed[ch] = count
+    return changed.sum()
 
 
 @njit(cache=True, error_model="numpy")
