@@ -12,6 +12,7 @@ compare). Exit status: 0 on success, 2 on bad input
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 import traceback
@@ -170,7 +171,11 @@ def _render(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     scene = _load(args)
-    layout = args.exr_layout or scene.render.exr_layout
+    output = {k: getattr(args, k) for k in ("display", "exposure", "gamma", "log_min", "exr_layout", "half")
+              if getattr(args, k) is not None}
+    # checked now, not after a long render; the result then carries them to save_result
+    scene = dataclasses.replace(scene, output=dataclasses.replace(scene.output, **output))
+    layout = scene.output.exr_layout
     mode = args.mode or scene.render.mode
     check_output(args.output, layout=layout, mode=mode)
     suffix = Path(args.output).suffix.lower()
@@ -181,9 +186,8 @@ def _render(args: argparse.Namespace) -> int:
                     mode=args.mode, samples=args.samples, target_de=args.target_de,
                     placement=args.placement,
                     width=args.width, height=args.height, shading=args.shading,
-                    specular=args.specular, display=args.display, exposure=args.exposure,
-                    gamma=args.gamma, log_min=args.log_min, exr_layout=args.exr_layout,
-                    half=args.half, white_balance=args.white_balance, achromatic=args.achromatic)
+                    specular=args.specular, white_balance=args.white_balance,
+                    achromatic=args.achromatic)
     t1 = time.perf_counter()
     counts = save_result(result, args.output)
     t2 = time.perf_counter()

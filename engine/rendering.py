@@ -31,8 +31,7 @@ from .kernels.raster import interleaved_order, rasterize
 from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, back_facing,
                               frame_bound, shade_pixels, shade_points)
 from .meshes import Mesh
-from .scene import (EXR_LAYOUTS, MODES, SHADING_MODELS, SPECULAR_MODELS, RenderSettings, Scene,
-                    check_scene, scene_notes)
+from .scene import OutputSettings, RenderSettings, Scene, check_scene, scene_notes
 from .tables import ChannelTables, build_tables, constant_attenuation, scene_light_spectrum
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -66,6 +65,9 @@ class RenderResult:
         The wavelength sampling (or the RGB pseudo-sampling) used.
     notes : list[str]
         Things the user should know (e.g. values clamped to the float32 range).
+    output : OutputSettings
+        How the result is written by default (the scene's display, exposure and EXR keys;
+        :func:`engine.output.save_result` takes overrides).
     """
 
     xyz: np.ndarray
@@ -78,17 +80,18 @@ class RenderResult:
     settings: RenderSettings
     sampling: Sampling
     notes: list[str] = field(default_factory=list)
+    output: OutputSettings = field(default_factory=OutputSettings)
 
     @property
     def mode(self) -> str:
         return self.settings.mode
 
-    def display_image(self) -> np.ndarray:
+    def display_image(self, **output: Any) -> np.ndarray:
         """``(H, W, 3)`` uint8: the display-mapped sRGB image, as a PNG of this result holds it
-        (the result's own display settings; :func:`engine.output.display_image`)."""
+        (``self.output`` with the overrides given; :func:`engine.output.display_image`)."""
         from .output import display_image
 
-        return display_image(self)
+        return display_image(self, **output)
 
     def _repr_png_(self) -> bytes:
         """PNG bytes of :meth:`display_image`, so that Jupyter shows the image inline."""
@@ -106,7 +109,8 @@ class RenderResult:
         lines = [f"<RenderResult {kind}, {w}×{h}, {int(np.count_nonzero(self.mask))} of {h * w} "
                  f"pixels covered, {spec}",
                  f"  xyz, rgb ({h}, {w}, 3) float32, Y {float(y.min()) if y.size else 0:.4g} to "
-                 f"{float(y.max()) if y.size else 0:.4g}; display {s.display}, exposure {s.exposure:g}",
+                 f"{float(y.max()) if y.size else 0:.4g}; display {self.output.display}, exposure "
+                 f"{self.output.exposure:g}",
                  "  timings " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in self.timings.items())]
         if self.notes:
             first = self.notes[0] if len(self.notes[0]) <= 100 else self.notes[0][:99] + "…"
@@ -115,42 +119,25 @@ class RenderResult:
         return "\n".join(lines) + ">"
 
 
-_OVERRIDES = ("mode", "samples", "target_de", "placement", "width", "height", "shading", "specular", "display",
-              "exposure", "gamma", "log_min", "exr_layout", "half", "white_balance", "achromatic",
-              "observer")
+_OVERRIDES = ("mode", "samples", "target_de", "placement", "width", "height", "shading", "specular",
+              "white_balance", "achromatic", "observer")
+OUTPUT_OPTIONS = ("display", "exposure", "gamma", "log_min", "exr_layout", "half")
+"""Options of how a result is written (:class:`~engine.scene.OutputSettings`): they are
+:func:`engine.output.save_result`'s, not :func:`render`'s."""
 
 
 def effective_settings(scene: Scene, **overrides: Any) -> RenderSettings:
-    """The scene's ``[render]`` settings with keyword overrides (None = keep) applied and
-    validated; raises :class:`SceneError` naming the option."""
+    """The scene's ``[render]`` settings with keyword overrides (None = keep) applied; every
+    field is checked as it is set (:class:`~engine.scene.RenderSettings`), so a bad value
+    raises :class:`SceneError` naming the option."""
+    output = sorted(set(overrides) & set(OUTPUT_OPTIONS))
+    if output:
+        raise SceneError(f"render(): {output[0]!r} is an output setting, which does not change the "
+                         f"render: pass it to engine.output.save_result(result, path, {output[0]}=...)")
     unknown = sorted(set(overrides) - set(_OVERRIDES))
     if unknown:
         raise SceneError(f"render(): unknown option {unknown[0]!r}; known: {', '.join(_OVERRIDES)}")
-    s = dataclasses.replace(scene.render, **{k: v for k, v in overrides.items() if v is not None})
-    try:  # only CIE XYZ observers: RGB CMFs or cone fundamentals would not give XYZ
-        s.observer = xyz_observer(s.observer)
-    except SpectrumError as exc:
-        raise SceneError(str(exc)) from None
-    checks = {"mode": MODES, "shading": SHADING_MODELS + (None,), "specular": SPECULAR_MODELS + (None,),
-              "exr_layout": EXR_LAYOUTS}
-    for key, allowed in checks.items():
-        if getattr(s, key) not in allowed:
-            raise SceneError(f"{key}: expected one of {', '.join(str(a) for a in allowed if a)}, "
-                             f"got {getattr(s, key)!r}")
-    for key in ("width", "height"):
-        v = getattr(s, key)
-        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
-            raise SceneError(f"{key}: expected a whole number of pixels >= 1, got {v!r}")
-    if s.mode == "spectral" and s.samples != "auto":
-        if isinstance(s.samples, bool) or not isinstance(s.samples, int | np.integer) or not 1 <= s.samples <= 301:
-            raise SceneError(f"samples: expected a whole number from 1 to 301, got {s.samples!r}")
-    if not (isinstance(s.exposure, int | float) and math.isfinite(s.exposure) and s.exposure >= 0):
-        raise SceneError(f"exposure: expected a finite number >= 0, got {s.exposure!r}")
-    if not (isinstance(s.gamma, int | float) and math.isfinite(s.gamma) and s.gamma > 0):
-        raise SceneError(f"gamma: expected a finite number > 0, got {s.gamma!r}")
-    if not (isinstance(s.log_min, int | float) and 0 < s.log_min < 1):
-        raise SceneError(f"log_min: expected a number between 0 and 1 (exclusive), got {s.log_min!r}")
-    return s
+    return dataclasses.replace(scene.render, **{k: v for k, v in overrides.items() if v is not None})
 
 
 def estimate_bytes(width: int, height: int, channels: int, n_faces: int = 0, n_vertices: int = 0) -> int:
@@ -293,9 +280,11 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     **overrides
         Like the command-line flags: ``mode`` ("spectral", "rgb", "exact"), ``samples`` (1–301
         or "auto"), ``target_de`` (for "auto"), ``placement`` ("box", "midpoint",
-        "prefiltered"), ``width``, ``height``, ``shading``, ``specular``, ``display``,
-        ``exposure``, ``gamma``, ``log_min``, ``exr_layout``, ``half``, ``white_balance``,
-        ``achromatic``, ``observer``. None keeps the scene's value.
+        "prefiltered"), ``width``, ``height``, ``shading``, ``specular``, ``white_balance``,
+        ``achromatic``, ``observer``. None keeps the scene's value. How the result is written
+        (``display``, ``exposure``, ``gamma``, ``log_min``, ``exr_layout``, ``half``) is not
+        the render's: the result carries the scene's :class:`~engine.scene.OutputSettings`,
+        and :func:`engine.output.save_result` takes overrides of them.
 
     Raises :class:`SceneError` for bad settings, a light no sample sees, or a render that
     would not fit in memory.
@@ -327,7 +316,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     return RenderResult(xyz=xyz, rgb=rgb, spectrum=frame.spectrum if spectrum else None,
                         wavelengths=np.array(sampling.wavelengths), mask=face_id >= 0,
                         object_id=frame.object_id, timings=clock.timings(), settings=settings,
-                        sampling=sampling, notes=notes)
+                        sampling=sampling, notes=notes, output=scene.output)
 
 
 class _Stopwatch:

@@ -225,13 +225,7 @@ class RenderSettings(_Checked):
     target_de: float = 1.0        # ΔE2000 target of samples = "auto"
     placement: str = "box"
     observer: str = DEFAULT_OBSERVER  # a CIE XYZ observer (spectra.cmfs.XYZ_OBSERVERS)
-    display: str = "srgb"
-    exposure: float = 1.0
-    gamma: float = DEFAULT_GAMMA
-    log_min: float = DEFAULT_LOG_MIN
     background: Spectrum = field(default_factory=lambda: resolve_spectrum(0.0))
-    exr_layout: str = "rgb"
-    half: bool = False
     shading: str | None = None   # overrides every object's shading when set
     specular: str | None = None  # overrides every material's specular model when set
     white_balance: str | None = None  # colour-science CAT name, e.g. "CAT02"
@@ -244,13 +238,8 @@ class RenderSettings(_Checked):
         "target_de": partial(_as_number, positive=True),
         "placement": partial(_as_choice, choices=tuple(PLACEMENTS)),
         "observer": _as_observer,
-        "display": partial(_as_choice, choices=DISPLAY_MAPPINGS),
-        "exposure": partial(_as_number, minimum=0.0),
-        "gamma": partial(_as_number, positive=True),
-        "log_min": partial(_as_number, positive=True, below=1.0),
         "background": _as_spectrum, "white": _as_optional_spectrum,
-        "exr_layout": partial(_as_choice, choices=EXR_LAYOUTS),
-        "half": _as_bool, "achromatic": _as_bool,
+        "achromatic": _as_bool,
         "shading": partial(_as_choice, choices=SHADING_MODELS, optional=True),
         "specular": partial(_as_choice, choices=SPECULAR_MODELS, optional=True),
         "white_balance": _as_white_balance,
@@ -264,8 +253,41 @@ class RenderSettings(_Checked):
         n = f" N={s.samples} {s.placement}" if s.mode == "spectral" else ""
         extra = "".join(f", {k}={getattr(s, k)!r}" for k in ("shading", "specular", "white_balance")
                         if getattr(s, k) is not None)
-        return (f"RenderSettings({s.width}×{s.height} {s.mode}{n}, display {s.display}, "
-                f"exposure {s.exposure:g}, background {s.background.label!r}{extra})")
+        return (f"RenderSettings({s.width}×{s.height} {s.mode}{n}, "
+                f"background {s.background.label!r}{extra})")
+
+
+@dataclass(repr=False)
+class OutputSettings(_Checked):
+    """How a render is written (the file keys ``display``, ``exposure``, ``gamma``,
+    ``log_min``, ``exr_layout``, ``half`` of ``[render]``): the PNG display mapping and its
+    parameters, the exposure (a factor on the scene-linear image, PNG and EXR), the EXR layout
+    and half floats. They do not change the render; :func:`engine.output.save_result` takes
+    overrides of them. Every field is checked when it is set."""
+
+    display: str = "srgb"
+    exposure: float = 1.0
+    gamma: float = DEFAULT_GAMMA
+    log_min: float = DEFAULT_LOG_MIN
+    exr_layout: str = "rgb"
+    half: bool = False
+
+    _checks = {
+        "display": partial(_as_choice, choices=DISPLAY_MAPPINGS),
+        "exposure": partial(_as_number, minimum=0.0),
+        "gamma": partial(_as_number, positive=True),
+        "log_min": partial(_as_number, positive=True, below=1.0),
+        "exr_layout": partial(_as_choice, choices=EXR_LAYOUTS),
+        "half": _as_bool,
+    }
+
+    def _field_name(self, key: str) -> str:
+        return f"output.{key}"
+
+    def __repr__(self) -> str:
+        s = self
+        return (f"OutputSettings(display {s.display}, exposure {s.exposure:g}, EXR {s.exr_layout}"
+                f"{' half' if s.half else ''})")
 
 
 @dataclass
@@ -432,9 +454,11 @@ class Scene(_Checked):
     materials: dict[str, Material]
     objects: list[SceneObject]
     path: Path | None = None
+    output: OutputSettings = field(default_factory=OutputSettings)
 
     _checks = {
         "render": _as_instance(RenderSettings, "a RenderSettings"),
+        "output": _as_instance(OutputSettings, "an OutputSettings"),
         "camera": _as_instance(Camera, "a Camera"),
         "ambient": _as_instance(Ambient, "an Ambient"),
         "lights": _as_instance(list | tuple, "a list of Light"),
@@ -453,7 +477,7 @@ class Scene(_Checked):
         triangles = sum(o.mesh.faces.shape[0] for o in self.objects if isinstance(o, SceneObject))
         return "\n".join([
             f"<Scene {self.name}",
-            f"  {self.render!r}",
+            f"  {self.render!r}; {self.output!r}",
             f"  lights ({len(self.lights)}): " + _names_list(
                 [l.name if isinstance(l, Light) else repr(l) for l in self.lights]),
             f"  materials ({len(self.materials)}): " + _names_list(list(self.materials)),
@@ -702,7 +726,9 @@ def scene_from_dict(data: dict, *, base_dir: str | os.PathLike = ".", source: st
     """Build a :class:`Scene` from the parsed TOML structure (Python callers may use this)."""
     base = Path(base_dir)
     top = _Reader(data, "", _TOP, source)
-    render = _read_render(_Reader(top.raw("render", {}), "render", _RENDER, source), base)
+    render_table = _Reader(top.raw("render", {}), "render", _RENDER, source)
+    render = _read_render(render_table, base)
+    output = _read_output(render_table)
     camera = _read_camera(_Reader(top.raw("camera", {}), "camera", _CAMERA, source))
     amb = _Reader(top.raw("ambient", {}), "ambient", _AMBIENT, source)
     ambient = Ambient(amb.spectrum("spectrum", "D65", base),
@@ -724,7 +750,7 @@ def scene_from_dict(data: dict, *, base_dir: str | os.PathLike = ".", source: st
                for i, t in enumerate(objects_raw)]
     if any(o.material == DEFAULT_MATERIAL for o in objects) and DEFAULT_MATERIAL not in materials:
         materials[DEFAULT_MATERIAL] = default_material()
-    return Scene(render, camera, ambient, lights, materials, objects, path)
+    return Scene(render, camera, ambient, lights, materials, objects, path, output)
 
 
 def _read_render(r: _Reader, base: Path) -> RenderSettings:
@@ -748,13 +774,7 @@ def _read_render(r: _Reader, base: Path) -> RenderSettings:
         target_de=r.number("target_de", d.target_de, positive=True),
         placement=r.choice("placement", d.placement, tuple(PLACEMENTS)),
         observer=observer,
-        display=r.choice("display", d.display, DISPLAY_MAPPINGS),
-        exposure=r.number("exposure", d.exposure, minimum=0.0),
-        gamma=r.number("gamma", d.gamma, positive=True),
-        log_min=r.number("log_min", d.log_min, positive=True, maximum=0.999999),
         background=r.spectrum("background", 0.0, base),
-        exr_layout=r.choice("exr_layout", d.exr_layout, EXR_LAYOUTS),
-        half=r.boolean("half", d.half),
         shading=r.choice("shading", None, SHADING_MODELS),
         specular=r.choice("specular", None, SPECULAR_MODELS),
         white_balance=white_balance,
@@ -762,6 +782,19 @@ def _read_render(r: _Reader, base: Path) -> RenderSettings:
         achromatic=r.boolean("achromatic", d.achromatic),
     )
     return s
+
+
+def _read_output(r: _Reader) -> OutputSettings:
+    """The output keys of ``[render]`` (:class:`OutputSettings`)."""
+    d = OutputSettings()
+    return OutputSettings(
+        display=r.choice("display", d.display, DISPLAY_MAPPINGS),
+        exposure=r.number("exposure", d.exposure, minimum=0.0),
+        gamma=r.number("gamma", d.gamma, positive=True),
+        log_min=r.number("log_min", d.log_min, positive=True, maximum=0.999999),
+        exr_layout=r.choice("exr_layout", d.exr_layout, EXR_LAYOUTS),
+        half=r.boolean("half", d.half),
+    )
 
 
 def _read_camera(r: _Reader) -> Camera:

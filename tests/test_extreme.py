@@ -535,8 +535,8 @@ def test_half_float_exr_above_65504_is_clamped_and_counted(tmp_path):
     assert got.dtype == np.float16
     np.testing.assert_array_equal(got, [[[65504, -65504, 1], [65504, 65504, -3]]])
     # through a render: Y = 1e5 for a white diffuser; all three channels exceed 65504
-    r = render(make([plane()], _head_on(1e5)), half=True, exr_layout="xyz")
-    assert save_result(r, tmp_path / "r.exr")["clamped"] == 3 * W * H
+    r = render(make([plane()], _head_on(1e5)))
+    assert save_result(r, tmp_path / "r.exr", half=True, exr_layout="xyz")["clamped"] == 3 * W * H
     ch, _ = read_exr(tmp_path / "r.exr")
     assert np.all(ch["Y"] == np.float16(65504))
 
@@ -545,8 +545,8 @@ def test_huge_exposure_stays_finite_in_exr(tmp_path):
     """Exposure 1e39 overflows float32: the EXR gets ±3.4e38 where the image is non-zero and
     exactly 0 where it is black (0·exposure = 0, never 0·inf = NaN)."""
     scene = make([plane(size=8.0)], _head_on(1.0), background=0.0)
-    r = render(scene, exposure=1e39)
-    save_result(r, tmp_path / "x.exr")
+    r = render(scene)
+    save_result(r, tmp_path / "x.exr", exposure=1e39)
     ch, _ = read_exr(tmp_path / "x.exr")
     img = np.stack([ch[c] for c in "RGB"], axis=-1)
     assert np.isfinite(img).all()

@@ -578,12 +578,19 @@ def test_read_spectral_exr_sorts_channels_and_needs_spectral_channels(tmp_path):
 
 
 def _spheres_result(**overrides):
+    """A small render of the demo, with render overrides applied and output overrides made the
+    result's own output settings."""
+    import dataclasses
     from pathlib import Path
 
     from engine import load_scene, render
+    from engine.rendering import OUTPUT_OPTIONS
 
     scene = load_scene(Path(__file__).resolve().parents[1] / "data" / "scenes" / "spheres.toml")
-    return render(scene, width=40, height=30, **overrides)
+    output = {k: v for k, v in overrides.items() if k in OUTPUT_OPTIONS}
+    result = render(scene, width=40, height=30,
+                    **{k: v for k, v in overrides.items() if k not in OUTPUT_OPTIONS})
+    return dataclasses.replace(result, output=dataclasses.replace(result.output, **output))
 
 
 @pytest.mark.parametrize("overrides", [{}, {"display": "gamma", "gamma": 1.8, "exposure": 3.0},
@@ -606,7 +613,7 @@ def test_display_image_is_what_the_png_holds(tmp_path, overrides):
     with Image.open(io.BytesIO(result._repr_png_())) as im:
         assert im.format == "PNG" and im.mode == "RGB"
         np.testing.assert_array_equal(np.asarray(im), image)
-    s = result.settings
+    s = result.output
     if s.display == "srgb":
         # colour-science's sRGB encoding of the exposed, clipped linear values
         expected = np.round(255 * colour.cctf_encoding(np.clip(result.rgb.astype(np.float64) * s.exposure,

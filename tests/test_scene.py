@@ -439,9 +439,9 @@ def test_a_bad_spectrum_reference_is_refused_by_the_constructor():
     ("render", "width", 0, ">= 1"),
     ("render", "width", 3.5, "whole number"),
     ("render", "samples", 302, "1 to 301"),
-    ("render", "exposure", float("nan"), "finite number >= 0"),
-    ("render", "log_min", 1.5, "between 0 and 1"),
-    ("render", "half", "yes", "True or False"),
+    ("output", "exposure", float("nan"), "finite number >= 0"),
+    ("output", "log_min", 1.5, "between 0 and 1"),
+    ("output", "half", "yes", "True or False"),
     ("render", "white_balance", "CAT99", "CAT02"),
     ("render", "mode", "cmyk", "'spectral'"),
     ("ambient", "intensity", -0.1, ">= 0"),
@@ -451,7 +451,8 @@ def test_a_bad_spectrum_reference_is_refused_by_the_constructor():
 def test_a_bad_field_value_fails_when_set_with_the_field_named(tmp_path, where, key, value, expected):
     scene = load_scene(write(tmp_path, BASE))
     target = {"material": scene.materials["m"], "light": scene.lights[0], "camera": scene.camera,
-              "render": scene.render, "ambient": scene.ambient, "object": scene.objects[0]}[where]
+              "render": scene.render, "output": scene.output, "ambient": scene.ambient,
+              "object": scene.objects[0]}[where]
     before = getattr(target, key)
     with pytest.raises(SceneError) as info:
         setattr(target, key, value)

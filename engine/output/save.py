@@ -18,7 +18,9 @@ write leaves an existing file untouched.
 
 from __future__ import annotations
 
+import dataclasses
 import os
+from typing import Any
 
 import numpy as np
 
@@ -27,6 +29,7 @@ from spectra import display_map
 from .atomic import check_output_path
 from ..errors import SceneError
 from ..rendering import RenderResult
+from ..scene import OutputSettings
 
 OUTPUT_SUFFIXES = (".png", ".exr")
 LUMINOUS_EFFICACY = 683.0
@@ -47,8 +50,19 @@ def check_output(path: str | os.PathLike, *, layout: str = "rgb", mode: str = "s
     return suffix
 
 
-def save_result(result: RenderResult, path: str | os.PathLike) -> dict:
-    """Write ``result`` to ``path`` with the display / EXR settings in ``result.settings``.
+def output_settings(result: RenderResult, **overrides: Any) -> OutputSettings:
+    """``result.output`` with the keyword overrides (None = keep) applied, each checked as it
+    is set; an unknown name raises :class:`SceneError` naming the known ones."""
+    known = [f.name for f in dataclasses.fields(OutputSettings)]
+    unknown = sorted(set(overrides) - set(known))
+    if unknown:
+        raise SceneError(f"output: unknown option {unknown[0]!r}; known: {', '.join(known)}")
+    return dataclasses.replace(result.output, **{k: v for k, v in overrides.items() if v is not None})
+
+
+def save_result(result: RenderResult, path: str | os.PathLike, **output: Any) -> dict:
+    """Write ``result`` to ``path``, as ``result.output`` says with the keyword overrides
+    (``display``, ``exposure``, ``gamma``, ``log_min``, ``exr_layout``, ``half``; None keeps).
 
     Returns what the user should know. PNG: ``{"negative": ..., "over": ...}`` pixels
     clipped by the display mapping. EXR: ``{"clamped", "underflow", "subnormal"}`` value
@@ -58,59 +72,63 @@ def save_result(result: RenderResult, path: str | os.PathLike) -> dict:
     multiplied by, recorded in the header as ``spectralScale``; 1.0 otherwise) and
     ``"notes"``, a list of sentences saying what was lost or scaled (empty when nothing).
     """
-    s = result.settings
-    suffix = check_output(path, layout=s.exr_layout, mode=s.mode)
+    o = output_settings(result, **output)
+    suffix = check_output(path, layout=o.exr_layout, mode=result.settings.mode)
     if suffix == ".png":
         from spectra import clip_counts
 
         from .png import write_png
 
-        write_png(path, display_image(result), metadata=_png_metadata(result))
-        return clip_counts(result.rgb, exposure=s.exposure)
+        write_png(path, _display_image(result, o), metadata=_png_metadata(result, o))
+        return clip_counts(result.rgb, exposure=o.exposure)
     from . import exr
 
-    attrs = {"software": "spectrashade", "spectrashadeMode": s.mode,
+    attrs = {"software": "spectrashade", "spectrashadeMode": result.settings.mode,
              "spectrashadePlacement": result.sampling.placement}
-    scale = s.exposure
-    if s.exr_layout == "rgb":
-        stats = exr.write_rgb_exr(path, _exposed(result.rgb, scale), half=s.half, attributes=attrs)
-    elif s.exr_layout == "xyz":
-        stats = exr.write_xyz_exr(path, _exposed(result.xyz, scale), half=s.half, attributes=attrs)
+    scale = o.exposure
+    if o.exr_layout == "rgb":
+        stats = exr.write_rgb_exr(path, _exposed(result.rgb, scale), half=o.half, attributes=attrs)
+    elif o.exr_layout == "xyz":
+        stats = exr.write_xyz_exr(path, _exposed(result.xyz, scale), half=o.half, attributes=attrs)
     else:
         if result.spectrum is None:
             raise SceneError("output: the spectral EXR layout needs the per-pixel spectrum; "
                              "render with spectrum=True")
         stats = exr.write_spectral_exr(path, _exposed(result.spectrum, scale / LUMINOUS_EFFICACY),
-                                       result.wavelengths, _exposed(result.rgb, scale), half=s.half,
+                                       result.wavelengths, _exposed(result.rgb, scale), half=o.half,
                                        attributes=attrs)
     return {"clamped": stats.clamped, "underflow": stats.underflow, "subnormal": stats.subnormal,
             "spectral_scale": stats.scale, "notes": list(stats.notes)}
 
 
-def display_image(result: RenderResult) -> np.ndarray:
+def display_image(result: RenderResult, **output: Any) -> np.ndarray:
     """The 8-bit display image of ``result``: ``(H, W, 3)`` uint8 sRGB code values, row 0 at
-    the top, exactly what :func:`save_result` writes to a PNG.
+    the top, exactly what :func:`save_result` writes to a PNG with the same overrides.
 
-    :func:`spectra.display_map` of the scene-linear ``result.rgb`` with the result's own
-    settings (``display``, ``exposure``, ``gamma``, ``log_min``), per-channel clipping."""
-    s = result.settings
-    return display_map(result.rgb, s.display, exposure=s.exposure, gamma=s.gamma, log_min=s.log_min)
+    :func:`spectra.display_map` of the scene-linear ``result.rgb`` with ``result.output``'s
+    ``display``, ``exposure``, ``gamma`` and ``log_min`` (or the overrides), per-channel
+    clipping."""
+    return _display_image(result, output_settings(result, **output))
 
 
-def png_bytes(result: RenderResult) -> bytes:
+def _display_image(result: RenderResult, o: OutputSettings) -> np.ndarray:
+    return display_map(result.rgb, o.display, exposure=o.exposure, gamma=o.gamma, log_min=o.log_min)
+
+
+def png_bytes(result: RenderResult, **output: Any) -> bytes:
     """The PNG file :func:`save_result` would write for ``result``, as bytes (for Jupyter's
     ``_repr_png_``)."""
     from .png import encode_png
 
-    return encode_png(display_image(result), metadata=_png_metadata(result))
+    o = output_settings(result, **output)
+    return encode_png(_display_image(result, o), metadata=_png_metadata(result, o))
 
 
-def _png_metadata(result: RenderResult) -> dict[str, str]:
-    s = result.settings
-    return {"Software": "spectrashade", "spectrashade:mode": s.mode,
+def _png_metadata(result: RenderResult, o: OutputSettings) -> dict[str, str]:
+    return {"Software": "spectrashade", "spectrashade:mode": result.settings.mode,
             "spectrashade:samples": str(result.sampling.n),
             "spectrashade:placement": result.sampling.placement,
-            "spectrashade:display": s.display}
+            "spectrashade:display": o.display}
 
 
 def _exposed(a: np.ndarray, factor: float) -> np.ndarray:

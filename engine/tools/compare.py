@@ -290,10 +290,6 @@ def compare(scene: Scene | str | os.PathLike, out_dir: str | os.PathLike | None 
 
 # ----------------------------------------------------------------------------- outputs
 
-def _exr_settings(settings: RenderSettings) -> RenderSettings:
-    return dataclasses.replace(settings, exr_layout="rgb")
-
-
 def _display(result: RenderResult) -> np.ndarray:
     from ..output.save import display_image
 
@@ -331,8 +327,7 @@ def write_outputs(result: ComparisonResult, folder: Path, scene: Scene) -> dict[
     clip = {}
     for key, r in (("spectral", result.spectral), ("rgb", result.rgb)):
         clip[key] = save_result(r, paths[f"{key}.png"])
-        written = save_result(dataclasses.replace(r, settings=_exr_settings(r.settings)),
-                              paths[f"{key}.exr"])
+        written = save_result(r, paths[f"{key}.exr"], exr_layout="rgb")
         # a half EXR of a dim scene loses values: say so in stats.json and the summary
         result.stats["notes"].extend(f"{key}.exr: {note}" for note in written["notes"])
     images = {"spectral": _display(result.spectral), "rgb": _display(result.rgb)}

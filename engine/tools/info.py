@@ -56,7 +56,7 @@ def scene_info(scene: Scene) -> str:
              f"  image     {s.width}×{s.height}, mode {s.mode}"
              + (f", N={s.samples} {s.placement}" if s.mode == "spectral" else "")
              + (" (1 nm, N = 301)" if s.mode == "exact" else "")
-             + f", display {s.display}, exposure {s.exposure:g}",
+             + f", display {scene.output.display}, exposure {scene.output.exposure:g}",
              f"  camera    {scene.camera.projection}, eye {list(scene.camera.eye)}, "
              f"target {list(scene.camera.target)}"
              + (f", fov {scene.camera.fov:g}°" if scene.camera.projection == "perspective"
