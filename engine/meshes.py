@@ -17,7 +17,6 @@ Bad input (unknown names, wrong types, unreadable files) raises
 
 from __future__ import annotations
 
-import difflib
 import inspect
 import io
 import math
@@ -30,7 +29,9 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from engine.errors import SceneError
+from spectra.naming import did_you_mean
+
+from .errors import SceneError
 
 __all__ = [
     "FILE_NORMALS",
@@ -106,8 +107,7 @@ def _fail(where: str, message: str) -> SceneError:
 
 
 def _suggestion(word: str, options) -> str:
-    close = difflib.get_close_matches(word, list(options), n=1)
-    return f"; did you mean '{close[0]}'?" if close else ""
+    return did_you_mean(word, options, n=1)
 
 
 def _names(options) -> str:

@@ -8,7 +8,6 @@ closest known key. The file format is documented in the README ("Scene files") a
 
 from __future__ import annotations
 
-import difflib
 import math
 import numbers
 import os
@@ -25,6 +24,7 @@ import numpy as np
 from spectra import GRID_SIZE, WAVELENGTH_MIN, Spectrum, SpectrumError, resolve_spectrum
 from spectra.cmfs import DEFAULT_OBSERVER, xyz_observer
 from spectra.display import DEFAULT_GAMMA, DEFAULT_LOG_MIN, DISPLAY_MAPPINGS
+from spectra.naming import did_you_mean
 from spectra.sampling import PLACEMENTS
 
 from .errors import SceneError
@@ -681,8 +681,7 @@ def _describe(value: Any) -> str:
 
 
 def _suggest(word: str, choices: Any) -> str:
-    close = difflib.get_close_matches(str(word), list(choices), n=1, cutoff=0.5)
-    return f" (did you mean {close[0]!r}?)" if close else ""
+    return did_you_mean(word, choices, n=1)
 
 
 _TOP = ("render", "camera", "ambient", "light", "material", "object")

@@ -9,6 +9,7 @@ import numpy as np
 
 from .errors import SpectrumError
 from .grid import SHAPE
+from .naming import did_you_mean
 
 DEFAULT_OBSERVER = "CIE 1931 2 Degree Standard Observer"
 """The observer used everywhere unless another is asked for (DESIGN.md)."""
@@ -77,10 +78,7 @@ def xyz_observer(observer: str) -> str:
     if observer in colour.MSDS_CMFS:  # case-insensitive, like colour-science's own look-ups
         raise SpectrumError(f"observer {observer!r}: {_kind(observer)}, not CIE XYZ colour "
                             f"matching functions; its output would not be XYZ{accepted}")
-    import difflib
-
-    close = difflib.get_close_matches(observer, list(XYZ_OBSERVERS), n=3, cutoff=0.4)
-    hint = f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
+    hint = did_you_mean(observer, XYZ_OBSERVERS, cutoff=0.4)
     raise SpectrumError(f"unknown observer {observer!r}{hint}{accepted}")
 
 

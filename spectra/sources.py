@@ -38,7 +38,6 @@ reflectance is clipped to [0, 1] so that it stays physical for out-of-range inpu
 from __future__ import annotations
 
 import csv
-import difflib
 import math
 import os
 import warnings
@@ -52,6 +51,7 @@ import numpy as np
 
 from .errors import SpectrumError
 from .grid import GRID_SIZE, SHAPE, WAVELENGTH_MAX, WAVELENGTH_MIN, cell_edges
+from .naming import did_you_mean
 
 COLORCHECKER = "ColorChecker N Ohta"
 """colour-science dataset that ``colorchecker:<patch>`` references read."""
@@ -113,11 +113,7 @@ def _fail(where: str, ref: Any, problem: str) -> SpectrumError:
 
 
 def _suggest(word: str, choices: list[str]) -> str:
-    lowered = {c.lower(): c for c in choices}
-    close = difflib.get_close_matches(word.lower(), list(lowered), n=3, cutoff=0.5)
-    if not close:
-        return ""
-    return " (did you mean " + ", ".join(repr(lowered[c]) for c in close) + "?)"
+    return did_you_mean(word, choices)
 
 
 @lru_cache(maxsize=None)

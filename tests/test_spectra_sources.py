@@ -511,3 +511,12 @@ def test_spectrum_repr_is_one_short_line():
     assert text == (f"Spectrum('colorchecker:blue', 301 values, min {values.min():.4g}, "
                     f"max {values.max():.4g} at {400 + int(np.argmax(values))} nm)")
     assert len(text) < 100
+
+
+def test_did_you_mean_is_one_format_for_every_message():
+    from spectra.naming import did_you_mean
+
+    assert did_you_mean("sphre", ["sphere", "plane", "box"], n=1) == " (did you mean 'sphere'?)"
+    assert did_you_mean("D5", ["D65", "D50", "A"]) == " (did you mean 'D65', 'D50'?)"
+    assert did_you_mean("SPHRE", ["Sphere"]) == " (did you mean 'Sphere'?)"   # any case
+    assert did_you_mean("zzz", ["sphere"]) == ""
