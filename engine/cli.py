@@ -213,12 +213,11 @@ def _render(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from .output.atomic import check_output_folder
     from .tools.sweep import DEFAULT_PLACEMENTS, DEFAULT_SAMPLES, markdown_table, recommendation_lines, sweep
 
     scene = _load(args)
-    out = Path(args.output)
-    if not out.parent.exists():
-        raise SceneError(f"-o: folder {str(out.parent)!r} does not exist")
+    out = check_output_folder(args.output, where="-o")  # before the renders
     result = sweep(scene, out, samples=args.samples or DEFAULT_SAMPLES,
                    placements=args.placement or DEFAULT_PLACEMENTS, repeats=args.repeats,
                    include_rgb=not args.no_rgb, progress=None if args.quiet else print,

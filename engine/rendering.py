@@ -25,7 +25,7 @@ from spectra.colorimetry import XYZ_TO_SRGB_MATRIX
 from spectra.sampling import SCENE_ADAPTIVE
 
 from .camera import CameraFrame, camera_frame
-from .errors import SceneError
+from .errors import SceneError, spectral_output_error
 from .kernels.lighting import DIRECTIONAL, POINT, Lights, Materials, View
 from .kernels.raster import interleaved_order, rasterize
 from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, back_facing,
@@ -343,8 +343,7 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
     if settings.observer != scene.render.observer:  # tables, white and samples=auto read it there
         scene = dataclasses.replace(scene, render=dataclasses.replace(scene.render, observer=settings.observer))
     if spectrum and settings.mode == "rgb":
-        raise SceneError("a spectral output (spectrum=True, --exr-layout spectral) needs "
-                         "--mode spectral or exact; RGB mode has no per-wavelength samples")
+        raise spectral_output_error(scene.name)
     if settings.specular is not None:
         scene = dataclasses.replace(scene, materials={
             k: dataclasses.replace(m, specular=settings.specular) for k, m in scene.materials.items()})

@@ -217,7 +217,7 @@ CASES = [
          output="out.jpg"),
     Case("output without extension", ["output", "{dir}/out", "no suffix", "allowed: .exr, .png"],
          output="out"),
-    Case("spectral EXR asked of an RGB render", ["output", "{dir}/out.exr", "spectral EXR layout", "--mode"],
+    Case("spectral EXR asked of an RGB render", ["output", "{dir}/out.exr", "spectral output", "--exr-layout spectral", "--mode"],
          args=["--mode", "rgb", "--exr-layout", "spectral"], output="out.exr"),
 ]
 

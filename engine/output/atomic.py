@@ -15,10 +15,11 @@ from __future__ import annotations
 import os
 import secrets
 from collections.abc import Callable, Iterable
+from pathlib import Path
 
-from engine.errors import SceneError
+from ..errors import SceneError
 
-__all__ = ["atomic_write", "check_output_path"]
+__all__ = ["atomic_write", "check_output_folder", "check_output_path", "make_output_folder"]
 
 
 def _prefix(where: str) -> str:
@@ -67,6 +68,38 @@ def check_output_path(path, allowed_suffixes: Iterable[str], *, where: str = "")
         )
     _check_destination(path, where)
     return suffix
+
+
+def check_output_folder(path, *, where: str = "") -> Path:
+    """Validate an output folder before any long work: an existing writable folder, or a name
+    whose parent folder exists and is writable (:func:`make_output_folder` creates it later).
+    Returns it as a Path; raises SceneError naming it otherwise."""
+    d = Path(path)
+    if d.exists():
+        if not d.is_dir():
+            raise SceneError(f"{_prefix(where)}output folder '{d}' exists and is not a folder")
+        if not os.access(d, os.W_OK | os.X_OK):
+            raise SceneError(f"{_prefix(where)}output folder '{d}': permission denied")
+        return d
+    parent = d.parent
+    if not parent.is_dir():
+        raise SceneError(f"{_prefix(where)}output folder '{d}': its parent folder '{parent}' "
+                         "does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise SceneError(f"{_prefix(where)}output folder '{d}': cannot create it in '{parent}' "
+                         "(permission denied)")
+    return d
+
+
+def make_output_folder(path, *, where: str = "") -> Path:
+    """Create the output folder ``path`` if it is missing (its parent must exist)."""
+    d = Path(path)
+    try:
+        d.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise SceneError(f"{_prefix(where)}output folder '{d}': cannot create it "
+                         f"({exc.strerror or exc})") from None
+    return d
 
 
 def _make_temp(folder: str, path: str, where: str) -> str:

@@ -27,7 +27,7 @@ import numpy as np
 from spectra import display_map
 
 from .atomic import check_output_path
-from ..errors import SceneError
+from ..errors import SceneError, spectral_output_error
 from ..rendering import RenderResult
 from ..scene import OutputSettings
 
@@ -45,8 +45,7 @@ def check_output(path: str | os.PathLike, *, layout: str = "rgb", mode: str = "s
     """
     suffix = check_output_path(path, OUTPUT_SUFFIXES, where="output")
     if suffix == ".exr" and layout == "spectral" and mode == "rgb":
-        raise SceneError(f"output: {os.fspath(path)}: the spectral EXR layout needs --mode "
-                         "spectral or exact (RGB mode has no per-wavelength samples)")
+        raise spectral_output_error(f"output: {os.fspath(path)}")
     return suffix
 
 
@@ -92,8 +91,7 @@ def save_result(result: RenderResult, path: str | os.PathLike, **output: Any) ->
         stats = exr.write_xyz_exr(path, _exposed(result.xyz, scale), half=o.half, attributes=attrs)
     else:
         if result.spectrum is None:
-            raise SceneError("output: the spectral EXR layout needs the per-pixel spectrum; "
-                             "render with spectrum=True")
+            raise spectral_output_error(f"output: {os.fspath(path)}", missing="spectrum")
         stats = exr.write_spectral_exr(path, _exposed(result.spectrum, scale / LUMINOUS_EFFICACY),
                                        result.wavelengths, _exposed(result.rgb, scale), half=o.half,
                                        attributes=attrs)

@@ -60,7 +60,7 @@ import colour
 from spectra import (Spectrum, SpectrumError, delta_e_2000, delta_e_statistics, display_map,
                      encode, resolve_spectrum, spectrum_xyz, xyz_to_lab, xyz_to_linear_srgb)
 
-from ..output.atomic import atomic_write
+from ..output.atomic import atomic_write, check_output_folder, make_output_folder
 from ..errors import SceneError
 from ..rendering import RenderResult, effective_settings, render
 from ..scene import RenderSettings, Scene, load_scene
@@ -170,33 +170,6 @@ def _object_stats(scene: Scene, delta_e: np.ndarray, mask: np.ndarray, object_id
     return out
 
 
-# ----------------------------------------------------------------------------- output folder
-
-def _check_out_dir(out_dir: str | os.PathLike) -> Path:
-    """Validate the output folder before rendering: an existing writable folder, or a name
-    whose parent folder exists and is writable (it is created after the renders)."""
-    d = Path(out_dir)
-    if d.exists():
-        if not d.is_dir():
-            raise SceneError(f"output folder '{d}' exists and is not a folder")
-        if not os.access(d, os.W_OK | os.X_OK):
-            raise SceneError(f"output folder '{d}': permission denied")
-        return d
-    parent = d.parent
-    if not parent.is_dir():
-        raise SceneError(f"output folder '{d}': its parent folder '{parent}' does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise SceneError(f"output folder '{d}': cannot create it in '{parent}' (permission denied)")
-    return d
-
-
-def _make_out_dir(d: Path) -> None:
-    try:
-        d.mkdir(exist_ok=True)
-    except OSError as exc:
-        raise SceneError(f"output folder '{d}': cannot create it ({exc.strerror or exc})") from None
-
-
 # ----------------------------------------------------------------------------- compare
 
 def compare(scene: Scene | str | os.PathLike, out_dir: str | os.PathLike | None = None, *,
@@ -229,7 +202,7 @@ def compare(scene: Scene | str | os.PathLike, out_dir: str | os.PathLike | None 
     overrides = {"samples": samples, "placement": placement, "width": width, "height": height}
     settings = {mode: effective_settings(scene, mode=mode, **overrides) for mode in ("spectral", "rgb")}
     white_xyz, white_source = _resolve_white(white, scene, settings["spectral"].observer)
-    folder = _check_out_dir(out_dir) if out_dir is not None else None
+    folder = check_output_folder(out_dir) if out_dir is not None else None
 
     # Steady-state timings: load numba's compiled kernels outside the timed renders.
     render(scene, **{**overrides, "mode": "rgb", "width": 1, "height": 1})
@@ -281,7 +254,7 @@ def compare(scene: Scene | str | os.PathLike, out_dir: str | os.PathLike | None 
                               white_xyz=white_xyz, white_source=white_source, stats=stats,
                               objects=objects)
     if folder is not None:
-        _make_out_dir(folder)
+        make_output_folder(folder)
         result.paths = write_outputs(result, folder, scene)
     if progress is not None:
         progress(result.summary())

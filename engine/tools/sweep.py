@@ -28,7 +28,7 @@ import numpy as np
 
 from spectra import delta_e_2000, delta_e_statistics
 
-from ..output.atomic import atomic_write
+from ..output.atomic import atomic_write, check_output_folder, make_output_folder
 from ..errors import SceneError
 from ..rendering import RenderResult, render
 from ..scene import Scene
@@ -161,9 +161,7 @@ def recommendation_lines(result: SweepResult) -> list[str]:
 
 def write_sweep(result: SweepResult, out_dir: Path, scene: Scene) -> dict[str, Path]:
     """Write sweep.csv, sweep.md and sweep.png into ``out_dir`` (created if missing)."""
-    if not out_dir.parent.exists():
-        raise SceneError(f"-o: folder {str(out_dir.parent)!r} does not exist")
-    out_dir.mkdir(exist_ok=True)
+    make_output_folder(check_output_folder(out_dir, where="-o"), where="-o")
     files = {name: out_dir / name for name in ("sweep.csv", "sweep.md", "sweep.png")}
     buf = io.StringIO()
     w = csv.writer(buf)
