@@ -32,6 +32,7 @@ import trimesh
 from spectra.naming import did_you_mean
 
 from .errors import SceneError
+from .values import as_int, as_number, as_vector
 
 __all__ = [
     "FILE_NORMALS",
@@ -114,38 +115,25 @@ def _names(options) -> str:
     return ", ".join(f"'{o}'" for o in sorted(options))
 
 
+def _at(where: str, what: str) -> str:
+    return f"{where}: {what}" if where else what
+
+
 def _real(value, what: str, where: str) -> float:
     """A finite real number (bool is refused: ``true`` is no length)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise _fail(where, f"{what} must be a number, found {value!r} ({type(value).__name__})")
-    try:
-        x = float(value)
-    except OverflowError:  # an integer beyond float64
-        x = math.inf
-    if not math.isfinite(x):
-        raise _fail(where, f"{what} must be a finite number, found {value!r}")
-    return x
+    return as_number(value, _at(where, what))
 
 
 def _positive(value, what: str, where: str) -> float:
-    x = _real(value, what, where)
-    if x <= 0:
-        raise _fail(where, f"{what} must be a positive number (world units), found {value!r}")
-    return x
+    return as_number(value, _at(where, what), positive=True)
 
 
 def _integer(value, what: str, lo: int, hi: int, where: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise _fail(where, f"{what} must be an integer from {lo} to {hi}, found {value!r}")
-    if not lo <= int(value) <= hi:
-        raise _fail(where, f"{what} must be an integer from {lo} to {hi}, found {value!r}")
-    return int(value)
+    return as_int(value, _at(where, what), minimum=lo, maximum=hi)
 
 
 def _triple(value, what: str, where: str) -> tuple[float, float, float]:
-    if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__len__") or len(value) != 3:
-        raise _fail(where, f"{what} must be 3 numbers [x, y, z], found {value!r}")
-    return tuple(_real(x, f"{what}[{i}]", where) for i, x in enumerate(value))
+    return as_vector(value, _at(where, what))
 
 
 # ------------------------------------------------------------------------------ primitives

@@ -28,6 +28,16 @@ from spectra.naming import did_you_mean
 from spectra.sampling import PLACEMENTS
 
 from .errors import SceneError
+from .values import as_bool as _as_bool
+from .values import as_choice as _as_choice
+from .values import as_int as _as_int
+from .values import as_number as _as_number
+from .values import as_string as _as_string
+from .values import as_vector as _as_vector
+from .values import describe as _describe
+from .values import field_error as _field_error
+from .values import finite_float as _finite_float
+from .values import suggest as _suggest
 from .meshes import PRIMITIVES, Mesh, build_mesh, load_mesh_file, make_primitive, transform_matrix
 
 MODES = ("spectral", "rgb", "exact")
@@ -49,10 +59,6 @@ MAX_SAMPLES = 301
 # stored value (a Spectrum for any spectrum reference, a float for a number, a tuple for a
 # vector) or raises SceneError naming the field and what was expected. The scene-file reader
 # validates first, with the file name in its messages, so these only catch Python callers.
-
-def _field_error(where: str, message: str) -> SceneError:
-    return SceneError(f"{where}: {message}")
-
 
 def _as_spectrum(value: Any, where: str, base_dir: Path | None = None) -> Spectrum:
     """Any spectrum reference (:func:`spectra.resolve_spectrum`: a number, a name,
@@ -78,33 +84,6 @@ def _as_optional_spectrum(value: Any, where: str) -> Spectrum | None:
     return None if value is None else _as_spectrum(value, where)
 
 
-def _as_number(value: Any, where: str, *, minimum: float | None = None, positive: bool = False,
-               maximum: float | None = None, below: float | None = None) -> float:
-    """A finite real number (not a boolean) within the bounds → float."""
-    if positive and below is not None:
-        expect = f"a number between 0 and {below:g} (exclusive)"
-    else:
-        expect = "a finite number" + (" > 0" if positive else f" >= {minimum:g}" if minimum is not None
-                                      else "")
-        expect += f" <= {maximum:g}" if maximum is not None else f" < {below:g}" if below is not None else ""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise _field_error(where, f"expected {expect}, got {_describe(value)}")
-    x = _finite_float(value)
-    if not (math.isfinite(x) and (not positive or x > 0) and (minimum is None or x >= minimum)
-            and (maximum is None or x <= maximum) and (below is None or x < below)):
-        raise _field_error(where, f"expected {expect}, got {value!r}")
-    return x
-
-
-def _as_int(value: Any, where: str, *, minimum: int = 1, maximum: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise _field_error(where, f"expected a whole number, got {_describe(value)}")
-    if value < minimum or (maximum is not None and value > maximum):
-        bound = f"from {minimum} to {maximum}" if maximum is not None else f">= {minimum}"
-        raise _field_error(where, f"expected a whole number {bound}, got {value}")
-    return int(value)
-
-
 def _as_samples(value: Any, where: str) -> int | str:
     if isinstance(value, str) and value.lower() == "auto":
         return "auto"
@@ -112,52 +91,6 @@ def _as_samples(value: Any, where: str) -> int | str:
         raise _field_error(where, f"expected 'auto' or a whole number from 1 to {MAX_SAMPLES}, "
                                   f"got {_describe(value)}")
     return _as_int(value, where, minimum=1, maximum=MAX_SAMPLES)
-
-
-def _as_bool(value: Any, where: str) -> bool:
-    if not isinstance(value, bool | np.bool_):
-        raise _field_error(where, f"expected True or False, got {_describe(value)}")
-    return bool(value)
-
-
-def _as_choice(value: Any, where: str, choices: tuple[str, ...], *, optional: bool = False) -> str | None:
-    if value is None and optional:
-        return None
-    if not isinstance(value, str) or value.lower() not in choices:
-        hint = _suggest(value, choices) if isinstance(value, str) else ""
-        extra = " or None" if optional else ""
-        raise _field_error(where, f"expected one of {', '.join(map(repr, choices))}{extra}, "
-                                  f"got {_describe(value)}{hint}")
-    return value.lower()
-
-
-def _as_string(value: Any, where: str) -> str:
-    if not isinstance(value, str):
-        raise _field_error(where, f"expected a string, got {_describe(value)}")
-    return value
-
-
-def _as_vector(value: Any, where: str, *, optional: bool = False, non_negative: bool = False,
-               unit: bool = False) -> tuple[float, float, float] | None:
-    """Three finite numbers → a tuple of floats; ``unit``: not zero, normalised to length 1."""
-    if value is None and optional:
-        return None
-    if isinstance(value, str | bytes | dict) or not hasattr(value, "__len__") or len(value) != 3:
-        raise _field_error(where, f"expected a list of 3 numbers, got {_describe(value)}")
-    out = tuple(_as_number(v, f"{where}[{i}]", minimum=0.0 if non_negative else None)
-                for i, v in enumerate(value))
-    if unit:
-        big = max(abs(v) for v in out)
-        with np.errstate(over="ignore", under="ignore"):
-            n = float(np.linalg.norm(out))
-        if not 0 < n < math.inf and big > 0:  # |v|² under- or overflows: scale first
-            out = tuple(v / big for v in out)
-            n = float(np.linalg.norm(out))
-        if not n > 0:
-            raise _field_error(where, f"must not be the zero vector; expected a direction, "
-                                      f"got {list(value)!r}")
-        out = tuple(v / n for v in out)
-    return out
 
 
 def _as_white_balance(value: Any, where: str) -> str | None:
@@ -600,88 +533,30 @@ class _Reader:
 
     def number(self, key: str, default: float, *, minimum: float | None = None,
                positive: bool = False, maximum: float | None = None) -> float:
-        value = self.table.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.error(f"expected a number, got {_describe(value)}", key)
-        x = _finite_float(value)
-        if not math.isfinite(x):
-            raise self.error(f"expected a finite number, got {value!r}", key)
-        if positive and not x > 0:
-            raise self.error(f"expected a number > 0, got {value!r}", key)
-        if minimum is not None and x < minimum:
-            raise self.error(f"expected a number >= {minimum:g}, got {value!r}", key)
-        if maximum is not None and x > maximum:
-            raise self.error(f"expected a number <= {maximum:g}, got {value!r}", key)
-        return x
+        return _as_number(self.table.get(key, default), self.loc(key), minimum=minimum,
+                          positive=positive, maximum=maximum)
 
     def integer(self, key: str, default: int, *, minimum: int = 1) -> int:
-        value = self.table.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(f"expected a whole number, got {_describe(value)}", key)
-        if value < minimum:
-            raise self.error(f"expected a whole number >= {minimum}, got {value}", key)
-        return int(value)
+        return _as_int(self.table.get(key, default), self.loc(key), minimum=minimum)
 
     def boolean(self, key: str, default: bool) -> bool:
-        value = self.table.get(key, default)
-        if not isinstance(value, bool):
-            raise self.error(f"expected true or false, got {_describe(value)}", key)
-        return value
+        return _as_bool(self.table.get(key, default), self.loc(key))
 
     def choice(self, key: str, default: str | None, choices: tuple[str, ...]) -> str | None:
-        value = self.table.get(key, default)
-        if value is None:
-            return None
-        if not isinstance(value, str) or value.lower() not in choices:
-            hint = _suggest(str(value), choices) if isinstance(value, str) else ""
-            raise self.error(f"expected one of {', '.join(map(repr, choices))}, got {value!r}{hint}", key)
-        return value.lower()
+        return _as_choice(self.table.get(key, default), self.loc(key), choices, optional=True)
 
     def string(self, key: str, default: str | None) -> str | None:
         value = self.table.get(key, default)
-        if value is not None and not isinstance(value, str):
-            raise self.error(f"expected a string, got {_describe(value)}", key)
-        return value
+        return None if value is None else _as_string(value, self.loc(key))
 
-    def vector(self, key: str, default: tuple[float, ...] | None, *, size: int = 3,
+    def vector(self, key: str, default: tuple[float, ...] | None, *,
                non_negative: bool = False) -> tuple[float, ...] | None:
-        value = self.table.get(key, default)
-        if value is None:
-            return None
-        if (not isinstance(value, list | tuple) or len(value) != size
-                or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value)):
-            raise self.error(f"expected a list of {size} numbers, got {_describe(value)}", key)
-        out = tuple(_finite_float(v) for v in value)
-        if not all(math.isfinite(v) for v in out):
-            raise self.error(f"expected finite numbers, got {value!r}", key)
-        if non_negative and any(v < 0 for v in out):
-            raise self.error(f"expected numbers >= 0, got {value!r}", key)
-        return out
+        return _as_vector(self.table.get(key, default), self.loc(key), optional=True,
+                          non_negative=non_negative)
 
     def spectrum(self, key: str, default: Any, base_dir: Path) -> Spectrum:
         return _as_spectrum(self.table.get(key, default), self.loc(key), base_dir)
 
-
-def _finite_float(value: int | float) -> float:
-    """``float(value)``, with inf for an integer beyond float64 (which ``float`` refuses)."""
-    try:
-        return float(value)
-    except OverflowError:
-        return math.inf if value > 0 else -math.inf
-
-
-def _describe(value: Any) -> str:
-    if isinstance(value, dict):
-        return "a table"
-    if isinstance(value, list):
-        return f"a list of {len(value)}"
-    if isinstance(value, str):
-        return f"the string {value!r}"
-    return f"{type(value).__name__} {value!r}"
-
-
-def _suggest(word: str, choices: Any) -> str:
-    return did_you_mean(word, choices, n=1)
 
 
 _TOP = ("render", "camera", "ambient", "light", "material", "object")
