@@ -26,19 +26,13 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from conftest import OBSERVER, OHTA, ROOT, SCENES, SHAPE, SPECTRA, colour_xyz, white_xyz
 from engine import compare, load_scene, scene_from_dict
 from engine.cli import main
 from engine.tools.compare import FILES
 from engine.tables import scene_white
 from engine.output.exr import read_exr
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENES = ROOT / "data" / "scenes"
-SPECTRA = ROOT / "data" / "spectra"
-
-SHAPE = colour.SpectralShape(400, 700, 1)
-OBSERVER = "CIE 1931 2 Degree Standard Observer"
-OHTA = "ColorChecker N Ohta"
 M = np.asarray(colour.RGB_COLOURSPACES["sRGB"].matrix_XYZ_to_RGB, dtype=np.float64)
 M_INV = np.linalg.inv(M)
 BOARD = {"width": 132, "height": 92}
@@ -49,24 +43,12 @@ BOARD = {"width": 132, "height": 92}
 DE_TOL = 2e-4
 
 
-@lru_cache(maxsize=None)
-def _cmfs() -> colour.MultiSpectralDistributions:
-    return colour.MSDS_CMFS[OBSERVER].copy().align(SHAPE)
-
-
-@lru_cache(maxsize=None)
-def _illuminant(name: str) -> colour.SpectralDistribution:
-    return colour.SDS_ILLUMINANTS[name].copy().align(SHAPE)
-
-
 def xyz_of(sd: colour.SpectralDistribution, light: str) -> np.ndarray:
     """colour-science's XYZ (0–1) of a reflectance lit head-on by a unit-luminance light."""
-    return np.asarray(colour.sd_to_XYZ(sd.copy().align(SHAPE), _cmfs(), _illuminant(light),
-                                       method="Integration"), dtype=np.float64) / 100
+    return colour_xyz(sd.copy().align(SHAPE), light)
 
 
-def white_of(light: str) -> np.ndarray:
-    return xyz_of(colour.SpectralDistribution(np.ones(301), SHAPE.wavelengths), light)
+white_of = white_xyz
 
 
 def rgb_mode_xyz(sd: colour.SpectralDistribution, light: str, light_rgb=None) -> np.ndarray:
