@@ -1,12 +1,13 @@
 """The ``spectrashade`` command line.
 
-    spectrashade render SCENE.toml -o OUT.(png|exr) [options]
-    spectrashade compare SCENE.toml -o DIR [--samples N]
-    spectrashade info   SCENE.toml
+    spectrashade render  SCENE.toml -o OUT.(png|exr) [options]
+    spectrashade sweep   SCENE.toml -o DIR [--samples N,N,...] [--placement P,P,...] [options]
+    spectrashade compare SCENE.toml -o DIR [--samples N] [--placement P] [options]
+    spectrashade info    SCENE.toml
 
-Flags override the scene file's ``[render]`` table (``--observer`` for render, sweep and
-compare). Exit status: 0 on success, 2 on bad input
-(one paragraph on stderr, no traceback), 1 on an internal error (with a traceback to report).
+Flags override the scene file's ``[render]`` table (docs/design.md, "Command line"). Exit
+status: 0 on success, 2 on bad input (one paragraph on stderr, no traceback), 1 on an internal
+error (with a traceback to report), 130 on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -72,6 +73,11 @@ OBSERVER_HELP = ("CIE XYZ observer (colour-science's name, overrides [render] ob
                  "Observer'")
 
 
+def _add_size(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--width", type=_positive_int, metavar="W", help="image width in pixels")
+    parser.add_argument("--height", type=_positive_int, metavar="H", help="image height in pixels")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="spectrashade",
@@ -89,8 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--target-de", type=_number, metavar="X",
                    help="ΔE2000 target of --samples auto (default 1.0)")
     r.add_argument("--placement", choices=tuple(PLACEMENTS), help="wavelength placement (default box)")
-    r.add_argument("--width", type=_positive_int, metavar="W", help="image width in pixels")
-    r.add_argument("--height", type=_positive_int, metavar="H", help="image height in pixels")
+    _add_size(r)
     r.add_argument("--shading", choices=SHADING_MODELS, help="override every object's shading model")
     r.add_argument("--specular", choices=SPECULAR_MODELS, help="override every material's specular model")
     r.add_argument("--display", choices=DISPLAY_MAPPINGS, help="PNG display mapping (default srgb)")
@@ -117,8 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--placement", type=_placement_list, default=None, metavar="P,P,...",
                    help="placements (default box,midpoint; also prefiltered)")
     w.add_argument("--repeats", type=_positive_int, default=3, help="timed renders per setting (median)")
-    w.add_argument("--width", type=_positive_int, metavar="W")
-    w.add_argument("--height", type=_positive_int, metavar="H")
+    _add_size(w)
     w.add_argument("--no-rgb", action="store_true", help="leave out the RGB-mode row")
     w.add_argument("--observer", metavar="NAME", help=OBSERVER_HELP)
     w.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
@@ -132,8 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder (created if missing; its parent must exist)")
     c.add_argument("--samples", type=_positive_int, metavar="N", help="wavelength samples, 1..301")
     c.add_argument("--placement", choices=tuple(PLACEMENTS), help="wavelength placement (default box)")
-    c.add_argument("--width", type=_positive_int, metavar="W", help="image width in pixels")
-    c.add_argument("--height", type=_positive_int, metavar="H", help="image height in pixels")
+    _add_size(c)
     c.add_argument("--observer", metavar="NAME", help=OBSERVER_HELP)
     c.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
 
