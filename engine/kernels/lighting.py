@@ -93,10 +93,13 @@ def attenuation(c1, c2, c3, d):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def specular_cosine(nx, ny, nz, lx, ly, lz, vx, vy, vz, n_dot_l, blinn):
+def specular_cosine(N, L, V, n_dot_l, blinn):
     """The base of spec_L, clamped to [0, 1]: V·R with R = 2N(N·L) − L (Phong) or N·H with
-    H = (L + V)/|L + V| (Blinn; 0 where |L + V| ≤ 1e-12). Both are computed and one is
-    selected, so that a loop over points has no branch (SIMD)."""
+    H = (L + V)/|L + V| (Blinn; 0 where |L + V| ≤ 1e-12); N, L, V are 3-tuples. Both are
+    computed and one is selected, so that a loop over points has no branch (SIMD)."""
+    nx, ny, nz = N
+    lx, ly, lz = L
+    vx, vy, vz = V
     hx = lx + vx
     hy = ly + vy
     hz = lz + vz
@@ -189,7 +192,7 @@ def phong_radiance(P, N, m, view, lights, materials, tables, out):
         g_L = f_L * n_dot_l if lit else 0.0                     # f_L·max(N·L, 0)
         h_L = 0.0
         if lit and specular:
-            x = specular_cosine(N[0], N[1], N[2], lx, ly, lz, vx, vy, vz, n_dot_l, blinn)
+            x = specular_cosine((N[0], N[1], N[2]), (lx, ly, lz), (vx, vy, vz), n_dot_l, blinn)
             h_L = f_L * specular_power(x, n)                    # f_L·spec_L
         if n_channels == 3:
             for c in range(3):
@@ -240,7 +243,7 @@ def light_factors(pt, k_end, li, lights, with_specular, gh):
             continue
         specular = lit and pt[HAS_SPECULAR, k] != 0.0
         gh[1, k] = f_L if specular else 0.0
-        gh[2, k] = specular_cosine(nx, ny, nz, lx, ly, lz, pt[VX, k], pt[VY, k], pt[VZ, k],
+        gh[2, k] = specular_cosine((nx, ny, nz), (lx, ly, lz), (pt[VX, k], pt[VY, k], pt[VZ, k]),
                                    n_dot_l, pt[BLINN, k] != 0.0)
     if not with_specular:
         return
