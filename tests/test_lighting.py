@@ -85,7 +85,7 @@ def test_phong_radiance_is_the_equation(n_channels, perspective):
     for k in range(P.shape[0]):
         m = k % 4
         V = unit(view.eye - P[k]) if perspective else view.direction
-        phong_radiance(P[k], N[k], m, view, lights, materials, tables, out)
+        phong_radiance(tuple(P[k]), tuple(N[k]), m, view, lights, materials, tables, out)
         expected = equation(P[k], N[k], V, m, lights, materials, tables)
         np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-15)
         lit += not np.array_equal(out, tables.ambient[m])
@@ -102,12 +102,12 @@ def test_phong_radiance_edge_cases():
     out = np.empty(3)
     N = np.array([0.0, 0.0, 1.0])
     # the light 1 unit straight above: N·L = 1, d = 1, denominator 0.1 < 1 → f = 1
-    phong_radiance(np.zeros(3), N, 0, view, one, materials, tables, out)   # material 0: n = 0
+    phong_radiance((0.0, 0.0, 0.0), tuple(N), 0, view, one, materials, tables, out)   # material 0: n = 0
     np.testing.assert_allclose(out, tables.ambient[0] + tables.diffuse[0, 0] + tables.specular[0, 0],
                                rtol=1e-15)
-    phong_radiance(np.zeros(3), -N, 0, view, one, materials, tables, out)  # facing away
+    phong_radiance((0.0, 0.0, 0.0), tuple(-N), 0, view, one, materials, tables, out)  # facing away
     np.testing.assert_array_equal(out, tables.ambient[0])
-    phong_radiance(np.array([0.0, 0.0, 1.0]), N, 0, view, one, materials, tables, out)  # d = 0
+    phong_radiance((0.0, 0.0, 1.0), tuple(N), 0, view, one, materials, tables, out)  # d = 0
     np.testing.assert_array_equal(out, tables.ambient[0])
     assert np.isfinite(out).all()
 
@@ -133,7 +133,7 @@ def test_simd_row_pass_equals_phong_radiance_bit_for_bit(n_channels):
     shade_row(pt, material, idx, k, view, lights, gh, tables, acc)
     out = np.empty(n_channels)
     for j in range(k):
-        phong_radiance(P[j], N[j], material[j], view, lights, materials, tables, out)
+        phong_radiance(tuple(P[j]), tuple(N[j]), material[j], view, lights, materials, tables, out)
         assert np.array_equal(acc[idx[j]], out), j
 
 

@@ -167,11 +167,11 @@ def light_source(lights, li):
 
 # --- the equation at one point ------------------------------------------------------------
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def phong_radiance(P, N, m, view, lights, materials, tables, out):
     """I_c of the module docstring at one point, for every channel c: writes ``out`` (C,).
 
-    ``P`` and ``N`` are (3,) arrays: the world position and the unit normal (already turned
+    ``P`` and ``N`` are 3-tuples: the world position and the unit normal (already turned
     towards the viewer); ``m`` the material index."""
     A = tables.ambient
     D = tables.diffuse
@@ -180,19 +180,21 @@ def phong_radiance(P, N, m, view, lights, materials, tables, out):
     blinn = materials.blinn[m]
     specular = materials.has_specular[m]
     n_channels = out.shape[0]
+    px, py, pz = P
+    nx, ny, nz = N
     for c in range(n_channels):
         out[c] = A[m, c]                                        # k_a·I_a
-    vx, vy, vz = view_vector(view, P[0], P[1], P[2])            # V
+    vx, vy, vz = view_vector(view, px, py, pz)                  # V
     for li in range(lights.kind.shape[0]):
         kind, qx, qy, qz, c1, c2, c3, attenuate = light_source(lights, li)
-        lx, ly, lz, d, reach = light_vector(kind, qx, qy, qz, P[0], P[1], P[2])   # L, d
+        lx, ly, lz, d, reach = light_vector(kind, qx, qy, qz, px, py, pz)    # L, d
         f_L = attenuation(c1, c2, c3, d) if attenuate else 1.0
-        n_dot_l = N[0] * lx + N[1] * ly + N[2] * lz
+        n_dot_l = nx * lx + ny * ly + nz * lz
         lit = reach and n_dot_l > 0.0
         g_L = f_L * n_dot_l if lit else 0.0                     # f_L·max(N·L, 0)
         h_L = 0.0
         if lit and specular:
-            x = specular_cosine((N[0], N[1], N[2]), (lx, ly, lz), (vx, vy, vz), n_dot_l, blinn)
+            x = specular_cosine((nx, ny, nz), (lx, ly, lz), (vx, vy, vz), n_dot_l, blinn)
             h_L = f_L * specular_power(x, n)                    # f_L·spec_L
         if n_channels == 3:
             for c in range(3):

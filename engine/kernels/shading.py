@@ -98,8 +98,9 @@ def shade_points(points, normals, material, view, lights, materials, tables, out
         radiance = np.empty(nch)  # float64: the sum is rounded to float32 once, at the end
         count = 0
         for k in range(ch * _CHUNK, min(n_points, (ch + 1) * _CHUNK)):
-            phong_radiance(points[k], normals[k], material[k], view, lights, materials, tables,
-                           radiance)
+            phong_radiance((points[k, 0], points[k, 1], points[k, 2]),
+                           (normals[k, 0], normals[k, 1], normals[k, 2]), material[k], view,
+                           lights, materials, tables, radiance)
             for c in range(nch):
                 v = radiance[c]
                 count += abs(v) > FLOAT32_MAX
