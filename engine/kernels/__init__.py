@@ -23,7 +23,7 @@ KERNELS = ("raster.project_vertices", "raster.classify_faces", "raster.clip_face
 CONDITIONAL_KERNELS = ("raster.clip_faces",)
 """Kernels only some scenes run: ``clip_faces`` only when a face crosses the near plane."""
 
-COLD_COMPILE_SECONDS = "40–50 s"
+COLD_COMPILE_SECONDS = "30–40 s"
 """What compiling every kernel takes on a cold cache on 2 cores (benchmarks/features.py
 --jit measures it)."""
 
