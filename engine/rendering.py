@@ -433,18 +433,18 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
 
 def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
                colours: PointColours, spectrum: bool) -> Frame:
-    """New output arrays for the shading pass. The main channels are XYZ (spectral, exact)
-    or linear sRGB (RGB mode); ``other`` is the other of the two."""
+    """New output arrays for the shading pass. The shaded channels are XYZ (spectral, exact)
+    or linear sRGB (RGB mode); ``converted`` is the other of the two."""
     height, width = settings.height, settings.width
     n_spectrum = sampling.n if spectrum else 0
     to_other = XYZ_TO_SRGB_MATRIX if sampling.is_spectral else sampling.xyz_weights.T
-    return Frame(main=np.empty((height, width, 3), dtype=np.float32),
-                 other=np.empty((height, width, 3), dtype=np.float32),
+    return Frame(shaded=np.empty((height, width, 3), dtype=np.float32),
+                 converted=np.empty((height, width, 3), dtype=np.float32),
                  spectrum=np.empty((height, width, n_spectrum) if n_spectrum else (1, 1, 0),
                                    dtype=np.float32),
                  object_id=np.empty((height, width), dtype=np.int32),
                  n_spectrum=n_spectrum,
-                 to_other=np.ascontiguousarray(to_other),
+                 conversion=np.ascontiguousarray(to_other),
                  clamp=not frame_bound(tables, colours, to_other),
                  row_order=np.ascontiguousarray(interleaved_order(height)))
 
@@ -453,7 +453,8 @@ def _colour_stage(scene: Scene, settings: RenderSettings,
                   frame: Frame) -> tuple[np.ndarray, np.ndarray]:
     """XYZ and linear sRGB (H, W, 3) float32, with the luminance-only output or white balance
     applied to the sRGB when asked for."""
-    xyz, rgb = (frame.other, frame.main) if settings.mode == "rgb" else (frame.main, frame.other)
+    xyz, rgb = ((frame.converted, frame.shaded) if settings.mode == "rgb"
+                else (frame.shaded, frame.converted))
     if settings.achromatic or settings.white_balance:
         rgb = _display_rgb(scene, settings, xyz)
     return xyz, rgb

@@ -6,8 +6,8 @@ Gouraud vertices and the pixels of the G-buffer.
 * :func:`shade_pixels` is the deferred shading pass over the G-buffer: flat faces copy their
   face colour, Gouraud faces interpolate their vertex colours, Phong faces interpolate the
   position and the normal and evaluate the equation per pixel; then one store pass writes
-  the main channels (XYZ, or linear sRGB in RGB mode), their image under a 3×3 matrix (the
-  other of the two) and, on request, the per-pixel spectrum.
+  the shaded channels (XYZ, or linear sRGB in RGB mode), their conversion under a 3×3 matrix
+  (linear sRGB, or XYZ) and, on request, the per-pixel spectrum.
 
 Two-sided lighting: a face seen from behind (:func:`back_facing`) is shaded with its normals
 flipped towards the viewer, so a thin surface shows, on each side, the light that falls on
@@ -45,9 +45,10 @@ PointColours.__doc__ = """Radiance computed ahead of the pixel pass, float32: ``
 at flat faces (or (0, C)), ``vertex`` (2, V, C) at Gouraud vertices, side 0 for faces seen
 from the front and 1 from behind (or (2, 0, C))."""
 
-Frame = namedtuple("Frame", "main other spectrum object_id n_spectrum to_other clamp row_order")
-Frame.__doc__ = """The shading pass's outputs, C-contiguous: ``main`` and ``other`` (H, W, 3)
-float32, the last three table channels and their image under ``to_other`` (3, 3);
+Frame = namedtuple("Frame", "shaded converted spectrum object_id n_spectrum conversion clamp row_order")
+Frame.__doc__ = """The shading pass's outputs, C-contiguous: ``shaded`` (H, W, 3) float32, the
+last three table channels (XYZ; linear sRGB in RGB mode), and ``converted`` (H, W, 3) float32,
+their image under ``conversion`` (3, 3) (linear sRGB; XYZ in RGB mode);
 ``spectrum`` (H, W, n_spectrum) float32, the first ``n_spectrum`` channels (0: none);
 ``object_id`` (H, W) int32; ``clamp`` bool, clamp to the float32 range and count (False when
 :func:`frame_bound` has shown no value can exceed it); ``row_order`` (H,) int64, the order
@@ -112,23 +113,24 @@ def shade_points(points, normals, material, view, lights, materials, tables, out
 @njit(cache=True, error_model="numpy")
 def store_row(i, acc, frame):
     """Write row i from ``acc`` (W, C): channels [0, n_spectrum) to the spectral buffer, the
-    last three to ``frame.main`` and their image under ``frame.to_other`` to ``frame.other``.
+    last three to ``frame.shaded`` and their image under ``frame.conversion`` to
+    ``frame.converted``.
 
     With ``frame.clamp``, values are clamped to the float32 range and counted (returned):
     the tables are finite and bounded (:mod:`engine.tables`), so ``acc`` is finite in float64
     and only float32 overflow needs handling; spectral channels are never negative. Without
     it the loops are plain loads, products and stores, which LLVM vectorizes; returns 0."""
     width, nch = acc.shape
-    n_spec = frame.n_spectrum
+    n_spectrum = frame.n_spectrum
     clamp = frame.clamp
-    to_other = frame.to_other
+    to_other = frame.conversion
     acc_f = acc.reshape(acc.size)
     u_nch = np.uint64(nch)  # unsigned indices: see combine_terms
-    u_off = np.uint64(n_spec)
+    u_off = np.uint64(n_spectrum)
     u3 = np.uint64(3)
     changed = 0
-    if n_spec > 0:
-        spec_row = frame.spectrum[i].reshape(width * n_spec)
+    if n_spectrum > 0:
+        spectrum_row = frame.spectrum[i].reshape(width * n_spectrum)
         for j in range(width):
             a = np.uint64(j) * u_nch
             b = np.uint64(j) * u_off
@@ -136,12 +138,12 @@ def store_row(i, acc, frame):
                 for c in range(u_off):
                     v = acc_f[a + c]
                     changed += v > FLOAT32_MAX
-                    spec_row[b + c] = min(v, FLOAT32_MAX)
+                    spectrum_row[b + c] = min(v, FLOAT32_MAX)
             else:
                 for c in range(u_off):
-                    spec_row[b + c] = acc_f[a + c]
-    main_row = frame.main[i].reshape(width * 3)
-    other_row = frame.other[i].reshape(width * 3)
+                    spectrum_row[b + c] = acc_f[a + c]
+    shaded_row = frame.shaded[i].reshape(width * 3)
+    converted_row = frame.converted[i].reshape(width * 3)
     t00, t01, t02 = to_other[0, 0], to_other[0, 1], to_other[0, 2]
     t10, t11, t12 = to_other[1, 0], to_other[1, 1], to_other[1, 2]
     t20, t21, t22 = to_other[2, 0], to_other[2, 1], to_other[2, 2]
@@ -153,12 +155,12 @@ def store_row(i, acc, frame):
             m0 = acc_f[b]
             m1 = acc_f[b + 1]
             m2 = acc_f[b + 2]
-            main_row[b] = m0
-            main_row[b + 1] = m1
-            main_row[b + 2] = m2
-            other_row[b] = t00 * m0 + t01 * m1 + t02 * m2
-            other_row[b + 1] = t10 * m0 + t11 * m1 + t12 * m2
-            other_row[b + 2] = t20 * m0 + t21 * m1 + t22 * m2
+            shaded_row[b] = m0
+            shaded_row[b + 1] = m1
+            shaded_row[b + 2] = m2
+            converted_row[b] = t00 * m0 + t01 * m1 + t02 * m2
+            converted_row[b + 1] = t10 * m0 + t11 * m1 + t12 * m2
+            converted_row[b + 2] = t20 * m0 + t21 * m1 + t22 * m2
         return 0
     for j in range(width):
         uj = np.uint64(j)
@@ -171,12 +173,12 @@ def store_row(i, acc, frame):
         o2 = t20 * m0 + t21 * m1 + t22 * m2
         changed += ((abs(m0) > FLOAT32_MAX) + (abs(m1) > FLOAT32_MAX) + (abs(m2) > FLOAT32_MAX))
         b = uj * u3
-        main_row[b] = min(max(m0, -FLOAT32_MAX), FLOAT32_MAX)
-        main_row[b + 1] = min(max(m1, -FLOAT32_MAX), FLOAT32_MAX)
-        main_row[b + 2] = min(max(m2, -FLOAT32_MAX), FLOAT32_MAX)
-        other_row[b] = min(max(o0, -FLOAT32_MAX), FLOAT32_MAX)
-        other_row[b + 1] = min(max(o1, -FLOAT32_MAX), FLOAT32_MAX)
-        other_row[b + 2] = min(max(o2, -FLOAT32_MAX), FLOAT32_MAX)
+        shaded_row[b] = min(max(m0, -FLOAT32_MAX), FLOAT32_MAX)
+        shaded_row[b + 1] = min(max(m1, -FLOAT32_MAX), FLOAT32_MAX)
+        shaded_row[b + 2] = min(max(m2, -FLOAT32_MAX), FLOAT32_MAX)
+        converted_row[b] = min(max(o0, -FLOAT32_MAX), FLOAT32_MAX)
+        converted_row[b + 1] = min(max(o1, -FLOAT32_MAX), FLOAT32_MAX)
+        converted_row[b + 2] = min(max(o2, -FLOAT32_MAX), FLOAT32_MAX)
     return changed
 
 
@@ -187,8 +189,8 @@ def frame_bound(tables, colours, to_other) -> bool:
     A channel of the equation is ``A + Σ_L g_L·D_L + h_L·S_L`` with 0 ≤ g_L, h_L ≤ 1 (up to
     rounding: f ≤ 1, N·L ≤ 1, x^n ≤ 1), so its magnitude is at most ``|A| + Σ_L |D_L| + |S_L|``;
     flat and Gouraud pixels are (convex combinations of) such values, computed ahead (the
-    :class:`PointColours`); the background is itself. The other output is ``to_other`` times
-    the main channels. A 1 % margin covers the rounding."""
+    :class:`PointColours`); the background is itself. The converted output is ``to_other``
+    times the shaded channels. A 1 % margin covers the rounding."""
     bound = float(np.abs(tables.background).max(initial=0.0))
     if tables.ambient.size:
         per_channel = (np.abs(tables.ambient) + np.abs(tables.diffuse).sum(axis=1)
@@ -198,8 +200,8 @@ def frame_bound(tables, colours, to_other) -> bool:
         if values.size:
             bound = max(bound, float(np.abs(values).max()))
     bound *= 1.01
-    other = bound * float(np.abs(to_other).sum(axis=1).max())
-    return bool(np.isfinite(bound) and bound < FLOAT32_MAX and other < FLOAT32_MAX)
+    converted = bound * float(np.abs(to_other).sum(axis=1).max())
+    return bool(np.isfinite(bound) and bound < FLOAT32_MAX and converted < FLOAT32_MAX)
 
 
 @njit(cache=True, error_model="numpy")
@@ -246,7 +248,7 @@ def shade_pixels(face_id, bary, geometry, colours, view, lights, materials, tabl
     ``bary`` (H, W, 2) float64 perspective-correct b1, b2; :mod:`engine.kernels.raster`).
 
     The C table channels are the per-pixel spectrum (``frame.n_spectrum`` samples, 0 when no
-    spectral output is asked for) followed by the three main channels: XYZ in spectral and
+    spectral output is asked for) followed by the three shaded channels: XYZ in spectral and
     exact mode, linear sRGB in RGB mode. Writes every array of ``frame`` (:class:`Frame`) and
     returns the number of values clamped to the float32 range.
 

@@ -138,13 +138,13 @@ def _resolve_white(white: Any, scene: Scene, observer: str) -> tuple[np.ndarray,
             raise SceneError(f"white: expected an XYZ triple with Y > 0, got {white!r}")
         return xyz, "given as XYZ"
     try:
-        spec = white if isinstance(white, Spectrum) else resolve_spectrum(white, where="white")
+        spectrum = white if isinstance(white, Spectrum) else resolve_spectrum(white, where="white")
     except SpectrumError as exc:
         raise SceneError(str(exc)) from None
-    xyz = spectrum_xyz(spec.values, observer)
+    xyz = spectrum_xyz(spectrum.values, observer)
     if not xyz[1] > 0:
-        raise SceneError(f"white: spectrum {spec.label!r} has zero luminance over 400–700 nm")
-    return xyz * (default[1] / xyz[1]), f"given: {spec.label} (scaled to Y={default[1]:g})"
+        raise SceneError(f"white: spectrum {spectrum.label!r} has zero luminance over 400–700 nm")
+    return xyz * (default[1] / xyz[1]), f"given: {spectrum.label} (scaled to Y={default[1]:g})"
 
 
 # ----------------------------------------------------------------------------- statistics
@@ -206,14 +206,14 @@ def compare(scene: Scene | str | os.PathLike, out_dir: str | os.PathLike | None 
 
     # Steady-state timings: load numba's compiled kernels outside the timed renders.
     render(scene, **{**overrides, "mode": "rgb", "width": 1, "height": 1})
-    spec = render(scene, mode="spectral", **overrides)
+    spectral = render(scene, mode="spectral", **overrides)
     rgb = render(scene, mode="rgb", **overrides)
 
-    notes = [f"spectral: {n}" for n in spec.notes] + [f"rgb: {n}" for n in rgb.notes]
-    mask = spec.mask & rgb.mask
-    if not np.array_equal(spec.mask, rgb.mask):
+    notes = [f"spectral: {n}" for n in spectral.notes] + [f"rgb: {n}" for n in rgb.notes]
+    mask = spectral.mask & rgb.mask
+    if not np.array_equal(spectral.mask, rgb.mask):
         notes.append("the two renders cover different pixels; statistics use the pixels both cover")
-    xyz_s = spec.xyz.astype(np.float64)
+    xyz_s = spectral.xyz.astype(np.float64)
     xyz_r = rgb.xyz.astype(np.float64)
     delta_e = np.zeros(mask.shape, dtype=np.float64)
     if np.any(mask):
@@ -225,14 +225,14 @@ def compare(scene: Scene | str | os.PathLike, out_dir: str | os.PathLike | None 
         delta_e[mask] = values
     else:
         notes.append("no pixel is covered by geometry: nothing to compare")
-    objects = _object_stats(scene, delta_e, mask, spec.object_id, xyz_s, xyz_r)
+    objects = _object_stats(scene, delta_e, mask, spectral.object_id, xyz_s, xyz_r)
 
-    s = spec.settings
+    s = spectral.settings
     white_xy = white_xyz[:2] / white_xyz.sum()
     stats: dict[str, Any] = {
         "scene": scene.name,
         "width": int(s.width), "height": int(s.height),
-        "samples": int(spec.sampling.n), "placement": spec.sampling.placement,
+        "samples": int(spectral.sampling.n), "placement": spectral.sampling.placement,
         "observer": s.observer,
         "delta_e_2000": {**_stats(delta_e[mask]), "pixels": int(np.count_nonzero(mask))},
         "covered_pixels": int(np.count_nonzero(mask)),
@@ -242,15 +242,15 @@ def compare(scene: Scene | str | os.PathLike, out_dir: str | os.PathLike | None 
         "delta_e_method": "CIEDE2000 (colour.delta_E 'CIE 2000') on CIE Lab: XYZ / white Y, "
                           "reference white = the white's xy; spectral XYZ vs RGB-mode XYZ "
                           "(linear sRGB to XYZ)",
-        "render_seconds": {"spectral": float(spec.timings["total"]),
+        "render_seconds": {"spectral": float(spectral.timings["total"]),
                            "rgb": float(rgb.timings["total"])},
-        "timings": {"spectral": {k: float(v) for k, v in spec.timings.items()},
+        "timings": {"spectral": {k: float(v) for k, v in spectral.timings.items()},
                     "rgb": {k: float(v) for k, v in rgb.timings.items()}},
         "timing_note": "steady state: a 1x1 warm-up render loads the numba kernels first",
         "objects": objects,
         "notes": notes,
     }
-    result = ComparisonResult(spectral=spec, rgb=rgb, delta_e=delta_e, mask=mask,
+    result = ComparisonResult(spectral=spectral, rgb=rgb, delta_e=delta_e, mask=mask,
                               white_xyz=white_xyz, white_source=white_source, stats=stats,
                               objects=objects)
     if folder is not None:
@@ -455,8 +455,8 @@ def plot_side_by_side(result: ComparisonResult, images: dict[str, np.ndarray], p
 
 # ----------------------------------------------------------------------------- summary
 
-def _fmt(v: float | None, spec: str = ".2f") -> str:
-    return "—" if v is None or not math.isfinite(v) else format(v, spec)
+def _fmt(v: float | None, format_spec: str = ".2f") -> str:
+    return "—" if v is None or not math.isfinite(v) else format(v, format_spec)
 
 
 def summary_table(result: ComparisonResult, worst: int = 5) -> str:
