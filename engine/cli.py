@@ -100,8 +100,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lowest non-black intensity of --display log (default 0.005)")
     r.add_argument("--exr-layout", choices=EXR_LAYOUTS, help="EXR channels: rgb, xyz or spectral")
     r.add_argument("--half", action="store_true", default=None, help="write half-float EXR channels")
+    r.add_argument("--colourspace", metavar="NAME",
+                   help="RGB colourspace of the output, any colour.RGB_COLOURSPACES name ('sRGB' "
+                        "(default), 'ACEScg', 'ACES2065-1', 'ITU-R BT.2020', 'Display P3', 'ProPhoto "
+                        "RGB', ...): the scene's XYZ, relative to D65, through colour-science's "
+                        "XYZ_to_RGB; EXRs carry its chromaticities; a PNG needs H.273 primaries "
+                        "(sRGB, Display P3, DCI-P3, ITU-R BT.2020) and says them in a cICP chunk")
+    r.add_argument("--cat", metavar="NAME",
+                   help="chromatic adaptation from D65 to the --colourspace's white when they "
+                        "differ (ACES ~D60, ProPhoto D50): colour-science's default CAT02 unless "
+                        "another colour.CHROMATIC_ADAPTATION_TRANSFORMS name is given (Bradford, "
+                        "CAT16, Von Kries, ...)")
     r.add_argument("--white-balance", metavar="CAT",
-                   help="adapt the scene white to D65 with a colour-science CAT (CAT02, Bradford, ...)")
+                   help="adapt the scene white to the output colourspace's white (D65 for sRGB) "
+                        "with a colour-science CAT (CAT02, Bradford, ...)")
     r.add_argument("--achromatic", action="store_true", default=None, help="luminance-only output")
     r.add_argument("--observer", metavar="NAME", help=OBSERVER_HELP)
     r.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
@@ -171,13 +183,21 @@ def _render(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     scene = _load(args)
-    output = {k: getattr(args, k) for k in ("display", "exposure", "gamma", "log_min", "exr_layout", "half")
+    output = {k: getattr(args, k) for k in ("display", "exposure", "gamma", "log_min", "exr_layout",
+                                            "half", "colourspace", "cat")
               if getattr(args, k) is not None}
     # checked now, not after a long render; the result then carries them to save_result
-    scene = dataclasses.replace(scene, output=dataclasses.replace(scene.output, **output))
+    try:
+        scene = dataclasses.replace(scene, output=dataclasses.replace(scene.output, **output))
+    except SceneError as exc:  # name the flag: "output.cat: ..." → "--cat: ..."
+        message = str(exc)
+        for key in output:
+            message = message.replace(f"output.{key}:", f"--{key.replace('_', '-')} (output.{key}):")
+        raise SceneError(message) from None
     layout = scene.output.exr_layout
     mode = args.mode or scene.render.mode
-    check_output(args.output, layout=layout, mode=mode)
+    check_output(args.output, layout=layout, mode=mode, colourspace=scene.output.colourspace,
+                 display=scene.output.display)
     suffix = Path(args.output).suffix.lower()
     if not args.quiet and not kernels_cached():
         print(f"compiling the numba kernels (first run only; {COLD_COMPILE_SECONDS} on 2 cores) ...",

@@ -66,8 +66,11 @@ class RenderResult:
     notes : list[str]
         Things the user should know (e.g. values clamped to the float32 range).
     output : OutputSettings
-        How the result is written by default (the scene's display, exposure and EXR keys;
-        :func:`engine.output.save_result` takes overrides).
+        How the result is written by default (the scene's display, exposure, EXR and
+        colourspace keys; :func:`engine.output.save_result` takes overrides).
+    adopted_white : (3,) float64 or None
+        With ``white_balance``: XYZ of the white adapted from (its chromaticity is what
+        matters), so that an output in another colourspace adapts it to that space's white.
     """
 
     xyz: np.ndarray
@@ -81,6 +84,7 @@ class RenderResult:
     sampling: Sampling
     notes: list[str] = field(default_factory=list)
     output: OutputSettings = field(default_factory=OutputSettings)
+    adopted_white: np.ndarray | None = None
 
     @property
     def mode(self) -> str:
@@ -121,7 +125,8 @@ class RenderResult:
 
 _OVERRIDES = ("mode", "samples", "target_de", "placement", "width", "height", "shading", "specular",
               "white_balance", "achromatic", "observer")
-OUTPUT_OPTIONS = ("display", "exposure", "gamma", "log_min", "exr_layout", "half")
+OUTPUT_OPTIONS = ("display", "exposure", "gamma", "log_min", "exr_layout", "half", "colourspace",
+                  "cat")
 """Options of how a result is written (:class:`~engine.scene.OutputSettings`): they are
 :func:`engine.output.save_result`'s, not :func:`render`'s."""
 
@@ -308,7 +313,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     frame = _new_frame(settings, sampling, tables, colours, spectrum)
     clamped += shade_pixels(face_id, bary, geometry, colours, view, lights, materials, tables, frame)
     clock.lap("shade")
-    xyz, rgb = _colour_stage(scene, settings, frame)
+    xyz, rgb, white = _colour_stage(scene, settings, frame)
     if clamped:
         notes.append(f"{int(clamped)} values beyond the float32 range (±{FLOAT32_MAX:.3g}) or NaN "
                      "were clamped")
@@ -316,7 +321,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     return RenderResult(xyz=xyz, rgb=rgb, spectrum=frame.spectrum if spectrum else None,
                         wavelengths=np.array(sampling.wavelengths), mask=face_id >= 0,
                         object_id=frame.object_id, timings=clock.timings(), settings=settings,
-                        sampling=sampling, notes=notes, output=scene.output)
+                        sampling=sampling, notes=notes, output=scene.output, adopted_white=white)
 
 
 class _Stopwatch:
@@ -451,13 +456,16 @@ def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTabl
 
 
 def _colour_stage(scene: Scene, settings: RenderSettings,
-                  frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+                  frame: Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """XYZ and linear sRGB (H, W, 3) float32, with the luminance-only output or white balance
-    applied to the sRGB when asked for."""
+    applied to the sRGB when asked for, and the adopted white of the white balance (or None)."""
     xyz, rgb = (frame.other, frame.main) if settings.mode == "rgb" else (frame.main, frame.other)
+    white = None
+    if settings.white_balance and not settings.achromatic:
+        white = _adopted_white(scene, settings)
     if settings.achromatic or settings.white_balance:
-        rgb = _display_rgb(scene, settings, xyz)
-    return xyz, rgb
+        rgb = _display_rgb(scene, settings, xyz, white)
+    return xyz, rgb, white
 
 
 def _camera_space(camera: CameraFrame, positions: np.ndarray) -> np.ndarray:
@@ -509,11 +517,13 @@ def hidden_back_faces(scene: Scene, cam_coords: np.ndarray, face_back: np.ndarra
     return hidden
 
 
-def _display_rgb(scene: Scene, settings: RenderSettings, xyz: np.ndarray) -> np.ndarray:
+def _display_rgb(scene: Scene, settings: RenderSettings, xyz: np.ndarray,
+                 white: np.ndarray | None = None) -> np.ndarray:
     """Linear sRGB with the optional luminance-only output or white balance applied."""
     if settings.achromatic:
         return luminance_rgb(xyz).astype(np.float32)
-    white = _adopted_white(scene, settings)
+    if white is None:
+        white = _adopted_white(scene, settings)
     adapted = white_balance(xyz.astype(np.float64), white, transform=settings.white_balance)
     rgb = xyz_to_linear_srgb(adapted)
     return np.clip(rgb, -FLOAT32_MAX, FLOAT32_MAX).astype(np.float32)

@@ -175,6 +175,29 @@ def _as_white_balance(value: Any, where: str) -> str | None:
     return names[value.lower()]
 
 
+def _as_colourspace(value: Any, where: str) -> str:
+    """A colour-science RGB colourspace name (any case, or an alias) → its canonical name."""
+    from spectra.colourspaces import resolve_colourspace
+
+    try:
+        return resolve_colourspace(value)
+    except SpectrumError as exc:
+        raise _field_error(where, str(exc)) from None
+
+
+def _as_cat(value: Any, where: str) -> str:
+    """A colour-science chromatic adaptation transform name (any case) → its canonical name."""
+    from spectra.colourspaces import resolve_cat
+
+    if not isinstance(value, str):
+        raise _field_error(where, f"expected the name of a chromatic adaptation transform, "
+                                  f"got {_describe(value)}")
+    try:
+        return resolve_cat(value)
+    except SpectrumError as exc:
+        raise _field_error(where, str(exc)) from None
+
+
 def _as_observer(value: Any, where: str) -> str:
     """A CIE XYZ observer's name (any case, or a colour-science alias) → colour-science's name."""
     if not isinstance(value, str):
@@ -260,10 +283,12 @@ class RenderSettings(_Checked):
 @dataclass(repr=False)
 class OutputSettings(_Checked):
     """How a render is written (the file keys ``display``, ``exposure``, ``gamma``,
-    ``log_min``, ``exr_layout``, ``half`` of ``[render]``): the PNG display mapping and its
-    parameters, the exposure (a factor on the scene-linear image, PNG and EXR), the EXR layout
-    and half floats. They do not change the render; :func:`engine.output.save_result` takes
-    overrides of them. Every field is checked when it is set."""
+    ``log_min``, ``exr_layout``, ``half``, ``colourspace``, ``cat`` of ``[render]``): the PNG
+    display mapping and its parameters, the exposure (a factor on the scene-linear image, PNG
+    and EXR), the EXR layout and half floats, and the RGB colourspace of the output with the
+    CAT that adapts D65 to its white (docs/colour.md, "Output colourspaces"). They do not
+    change the render; :func:`engine.output.save_result` takes overrides of them. Every field
+    is checked when it is set."""
 
     display: str = "srgb"
     exposure: float = 1.0
@@ -271,6 +296,8 @@ class OutputSettings(_Checked):
     log_min: float = DEFAULT_LOG_MIN
     exr_layout: str = "rgb"
     half: bool = False
+    colourspace: str = "sRGB"  # any colour.RGB_COLOURSPACES name
+    cat: str = "CAT02"         # D65 → the colourspace's white, when they differ
 
     _checks = {
         "display": partial(_as_choice, choices=DISPLAY_MAPPINGS),
@@ -279,6 +306,8 @@ class OutputSettings(_Checked):
         "log_min": partial(_as_number, positive=True, below=1.0),
         "exr_layout": partial(_as_choice, choices=EXR_LAYOUTS),
         "half": _as_bool,
+        "colourspace": _as_colourspace,
+        "cat": _as_cat,
     }
 
     def _field_name(self, key: str) -> str:
@@ -286,8 +315,9 @@ class OutputSettings(_Checked):
 
     def __repr__(self) -> str:
         s = self
+        space = f", {s.colourspace} ({s.cat})" if s.colourspace != "sRGB" else ""
         return (f"OutputSettings(display {s.display}, exposure {s.exposure:g}, EXR {s.exr_layout}"
-                f"{' half' if s.half else ''})")
+                f"{' half' if s.half else ''}{space})")
 
 
 @dataclass
@@ -688,7 +718,7 @@ def _suggest(word: str, choices: Any) -> str:
 _TOP = ("render", "camera", "ambient", "light", "material", "object")
 _RENDER = ("width", "height", "mode", "samples", "target_de", "placement", "observer", "display", "exposure",
            "gamma", "log_min", "background", "exr_layout", "half", "shading", "specular",
-           "white_balance", "white", "achromatic")
+           "white_balance", "white", "achromatic", "colourspace", "cat")
 _CAMERA = ("eye", "target", "up", "fov", "projection", "height", "near")
 _AMBIENT = ("spectrum", "intensity")
 _LIGHT = ("type", "position", "direction", "spectrum", "intensity", "attenuation", "name")
@@ -794,7 +824,17 @@ def _read_output(r: _Reader) -> OutputSettings:
         log_min=r.number("log_min", d.log_min, positive=True, maximum=0.999999),
         exr_layout=r.choice("exr_layout", d.exr_layout, EXR_LAYOUTS),
         half=r.boolean("half", d.half),
+        colourspace=_reader_check(r, "colourspace", d.colourspace, _as_colourspace),
+        cat=_reader_check(r, "cat", d.cat, _as_cat),
     )
+
+
+def _reader_check(r: "_Reader", key: str, default: Any, check: Callable[[Any, str], Any]) -> Any:
+    """``check`` of the file's value of ``key`` (or ``default``), its error naming the file and key."""
+    value = r.raw(key, default)
+    if not isinstance(value, str):
+        raise r.error(f"expected a string, got {_describe(value)}", key)
+    return check(value, r.loc(key))
 
 
 def _read_camera(r: _Reader) -> Camera:

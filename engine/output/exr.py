@@ -323,14 +323,16 @@ def _write(path, channels: dict[str, np.ndarray], chromaticities, extra: dict, a
         "compression": OpenEXR.ZIP_COMPRESSION,
         "type": OpenEXR.scanlineimage,
         "lineOrder": OpenEXR.INCREASING_Y,
-        "chromaticities": tuple(float(c) for c in chromaticities),
+        **({} if chromaticities is None else
+           {"chromaticities": tuple(float(c) for c in chromaticities)}),
         **extra,
         **_check_attributes(attributes),
     }
     atomic_write(path, lambda tmp: OpenEXR.File(header, channels).write(tmp))
 
 
-def write_rgb_exr(path, rgb, *, half: bool = False, attributes=None) -> WriteStats:
+def write_rgb_exr(path, rgb, *, half: bool = False, attributes=None,
+                  chromaticities=REC709_D65_CHROMATICITIES) -> WriteStats:
     """Write scene-linear sRGB as an EXR with channels R, G, B.
 
     path       : str or os.PathLike.
@@ -339,13 +341,15 @@ def write_rgb_exr(path, rgb, *, half: bool = False, attributes=None) -> WriteSta
     half       : store float16 (HALF) instead of float32 (FLOAT); |values| > 65504 are
                  clamped to ±65504, values below 6.1e-5 lose precision (counted, not scaled).
     attributes : extra header attributes, name -> str | int | float.
+    chromaticities : the 8 floats (primaries and white) of the RGB space, default
+                 REC709_D65_CHROMATICITIES; None writes no `chromaticities` attribute (camera
+                 RGB, which is no colorimetric space).
 
-    Header `chromaticities` = REC709_D65_CHROMATICITIES. Returns a WriteStats (an int: the
-    number of clamped values).
+    Returns a WriteStats (an int: the number of clamped values).
     """
     planes, stats = _to_channels("rgb", rgb, 3, half, what="R, G, B")
     channels = dict(zip("RGB", planes))
-    _write(path, channels, REC709_D65_CHROMATICITIES, {}, attributes)
+    _write(path, channels, chromaticities, {}, attributes)
     return stats
 
 
@@ -393,6 +397,7 @@ def write_spectral_exr(
     emissive_units: str = "W.m^-2.sr^-1",
     scale: float | str = "auto",
     attributes=None,
+    chromaticities=REC709_D65_CHROMATICITIES,
 ) -> WriteStats:
     """Write a spectral image in the OpenEXR layout of Fichet, Pacanowski & Wilkie (2021).
 
@@ -413,6 +418,7 @@ def write_spectral_exr(
                      (6.1e-5), where half keeps few or no significant bits, so they are
                      scaled up to it. The R, G, B previews are never scaled.
     attributes     : extra header attributes, name -> str | int | float.
+    chromaticities : of the R, G, B previews (default Rec.709/D65; None: no attribute).
 
     What the layout (JCGT 10(3), 2021; https://github.com/afichet/spectral-exr) prescribes and
     what this writer uses of it:
@@ -481,7 +487,7 @@ def write_spectral_exr(
     channels.update(zip(names, spectral))
     extra = {"spectralLayoutVersion": SPECTRAL_LAYOUT_VERSION, "emissiveUnits": emissive_units,
              SPECTRAL_SCALE_ATTRIBUTE: factor}
-    _write(path, channels, REC709_D65_CHROMATICITIES, extra, attributes)
+    _write(path, channels, chromaticities, extra, attributes)
     return _add(WriteStats(notes=notes), stats_s, stats_p, scale=factor)
 
 

@@ -35,32 +35,40 @@ def _png_info(metadata: dict[str, str]) -> PngInfo:
     return info
 
 
-def write_png(path, image: np.ndarray, *, metadata: dict[str, str] | None = None) -> None:
+def write_png(path, image: np.ndarray, *, metadata: dict[str, str] | None = None,
+              chunks: list[tuple[bytes, bytes]] | None = None) -> None:
     """Write an 8-bit PNG atomically.
 
     path     : str or os.PathLike, destination (written via engine.output.atomic.atomic_write).
     image    : (H, W, 3) uint8 -> 8-bit RGB, or (H, W) uint8 -> 8-bit greyscale (L);
                display-referred code values 0-255, row 0 = top of the image.
     metadata : optional text chunks, keyword -> value (tEXt; iTXt for non-Latin-1 values).
+    chunks   : optional colour chunks, (type, data), written before the image data: b"cICP"
+               (ITU-T H.273 code points), b"cHRM", b"gAMA" (Pillow places them).
 
     Raises ValueError for another dtype or shape, an empty image or bad metadata, before any
     file is touched; SceneError (from atomic_write) for a missing or unwritable folder.
     """
-    pil, info = _prepare(image, metadata)
+    pil, info = _prepare(image, metadata, chunks)
     # format="PNG": do not rely on the temp file's extension.
     atomic_write(path, lambda tmp: pil.save(tmp, format="PNG", pnginfo=info))
 
 
-def encode_png(image: np.ndarray, *, metadata: dict[str, str] | None = None) -> bytes:
-    """The bytes of the PNG file :func:`write_png` writes for ``image`` and ``metadata``
-    (same arguments and checks), in memory."""
-    pil, info = _prepare(image, metadata)
+def encode_png(image: np.ndarray, *, metadata: dict[str, str] | None = None,
+               chunks: list[tuple[bytes, bytes]] | None = None) -> bytes:
+    """The bytes of the PNG file :func:`write_png` writes for ``image``, ``metadata`` and
+    ``chunks`` (same arguments and checks), in memory."""
+    pil, info = _prepare(image, metadata, chunks)
     buffer = io.BytesIO()
     pil.save(buffer, format="PNG", pnginfo=info)
     return buffer.getvalue()
 
 
-def _prepare(image: np.ndarray, metadata: dict[str, str] | None) -> tuple[Image.Image, PngInfo]:
+_COLOUR_CHUNKS = (b"cICP", b"cHRM", b"gAMA")
+
+
+def _prepare(image: np.ndarray, metadata: dict[str, str] | None,
+             chunks: list[tuple[bytes, bytes]] | None = None) -> tuple[Image.Image, PngInfo]:
     image = np.asarray(image)
     if image.dtype != np.uint8:
         raise ValueError(f"PNG image must be uint8 (display-mapped), got dtype {image.dtype}")
@@ -69,5 +77,9 @@ def _prepare(image: np.ndarray, metadata: dict[str, str] | None) -> tuple[Image.
     if image.shape[0] == 0 or image.shape[1] == 0:
         raise ValueError(f"PNG image must not be empty, got shape {image.shape}")
     info = _png_info(metadata or {})
+    for kind, data in chunks or ():
+        if kind not in _COLOUR_CHUNKS or not isinstance(data, bytes):
+            raise ValueError(f"PNG chunk {kind!r}: expected one of {_COLOUR_CHUNKS} with bytes")
+        info.add(kind, data)
     # Pillow infers "RGB" from (H, W, 3) uint8 and "L" from (H, W) uint8.
     return Image.fromarray(np.ascontiguousarray(image)), info

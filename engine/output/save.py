@@ -1,10 +1,16 @@
 """Write a :class:`~engine.rendering.RenderResult` to PNG or EXR (chosen by the extension).
 
-* ``.png``: 8-bit, display-mapped sRGB (:func:`spectra.display_map`: exposure, then the
-  ``srgb`` / ``gamma`` / ``log`` / ``linear`` mapping, per-channel clipping).
+* ``.png``: 8-bit, display-mapped RGB (:func:`spectra.display_map`: exposure, then the
+  ``srgb`` / ``gamma`` / ``log`` / ``linear`` mapping, per-channel clipping); sRGB unless
+  ``colourspace`` names another, which the PNG then signals (cICP and cHRM chunks).
 * ``.exr``: scene-linear, never clipped, in one of three layouts (DESIGN.md "EXR outputs"):
-  ``rgb`` (R, G, B linear sRGB), ``xyz`` (X, Y, Z) or ``spectral`` (one ``S0.<nm>nm``
-  channel per sample, Fichet et al. 2021, plus R, G, B). Exposure scales EXR values too.
+  ``rgb`` (R, G, B linear in the output colourspace, with its ``chromaticities``), ``xyz``
+  (X, Y, Z) or ``spectral`` (one ``S0.<nm>nm`` channel per sample, Fichet et al. 2021, plus
+  R, G, B). Exposure scales EXR values too.
+
+Output colourspaces (:func:`output_rgb`, :mod:`spectra.colourspaces`): the render's XYZ is
+relative to D65 and converted with colour-science's ``XYZ_to_RGB`` (CAT ``cat`` to the
+space's white); sRGB is the render's own linear sRGB, unchanged.
 
 Spectral EXR units: the engine's radiance is relative, scaled so that a light's luminance is
 its ``intensity``. Reading ``intensity`` as a luminance in cd/m², spectral radiance in
@@ -35,19 +41,83 @@ OUTPUT_SUFFIXES = (".png", ".exr")
 LUMINOUS_EFFICACY = 683.0
 """K_m, lm/W: maximum luminous efficacy of radiation (CIE), for the spectral EXR units."""
 _FLOAT64_MAX = float(np.finfo(np.float64).max)
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
-def check_output(path: str | os.PathLike, *, layout: str = "rgb", mode: str = "spectral") -> str:
+def check_output(path: str | os.PathLike, *, layout: str = "rgb", mode: str = "spectral",
+                 colourspace: str = "sRGB", display: str = "srgb") -> str:
     """Validate an output path before rendering; returns the suffix (``.png`` / ``.exr``).
 
-    Raises :class:`SceneError` for an unknown extension, a missing or unwritable folder, or
-    a spectral layout asked of an RGB render.
+    Raises :class:`SceneError` for an unknown extension, a missing or unwritable folder, a
+    spectral layout asked of an RGB render, or a PNG in a colourspace (other than sRGB) or
+    with a display mapping that a PNG cannot signal (:func:`spectra.colourspaces.png_cicp`).
     """
     suffix = check_output_path(path, OUTPUT_SUFFIXES, where="output")
     if suffix == ".exr" and layout == "spectral" and mode == "rgb":
         raise SceneError(f"output: {os.fspath(path)}: the spectral EXR layout needs --mode "
                          "spectral or exact (RGB mode has no per-wavelength samples)")
+    if suffix == ".png":
+        _png_chunks(colourspace, display, where=f"output: {os.fspath(path)}")
     return suffix
+
+
+def _png_chunks(colourspace: str, display: str, *, where: str = "output") -> list[tuple[bytes, bytes]]:
+    """The colour chunks of a PNG in ``colourspace`` (none for sRGB, as always); SceneError
+    naming ``where`` when the PNG could not say its colours."""
+    from spectra import SpectrumError
+    from spectra.colourspaces import is_srgb, png_chrm, png_cicp
+
+    if is_srgb(colourspace):
+        return []
+    try:
+        cicp = png_cicp(colourspace, display)
+    except SpectrumError as exc:
+        raise SceneError(f"{where}: colourspace (--colourspace, [render] colourspace): {exc}") from None
+    chunks = [(b"cICP", cicp), (b"cHRM", png_chrm(colourspace))]
+    if display == "linear":
+        chunks.append((b"gAMA", (100000).to_bytes(4, "big")))
+    return chunks
+
+
+def output_rgb(result: RenderResult, **output: Any) -> np.ndarray:
+    """``(H, W, 3)`` float32 scene-linear RGB in the output colourspace (``result.output``'s
+    ``colourspace`` and ``cat``, or the overrides), before exposure: what an RGB EXR holds.
+
+    sRGB: ``result.rgb`` itself. Another space: ``colour.XYZ_to_RGB(result.xyz, space,
+    illuminant=D65, chromatic_adaptation_transform=cat)`` as one 3×3 matrix; with white balance,
+    the render's adopted white adapted to the space's white instead (the render's CAT, no
+    further adaptation); with ``achromatic``, (Y, Y, Y)."""
+    return _output_rgb(result, output_settings(result, **output))
+
+
+def _output_rgb(result: RenderResult, o: OutputSettings) -> np.ndarray:
+    from spectra.colourspaces import balanced_matrix, is_srgb, xyz_to_rgb_matrix
+
+    if is_srgb(o.colourspace):
+        return result.rgb
+    s = result.settings
+    if s.achromatic:
+        from spectra import luminance_rgb
+
+        return luminance_rgb(result.xyz).astype(np.float32)
+    if s.white_balance and result.adopted_white is not None:
+        m = balanced_matrix(o.colourspace, result.adopted_white, s.white_balance)
+    else:
+        m = xyz_to_rgb_matrix(o.colourspace, o.cat)
+    with np.errstate(over="ignore", invalid="ignore"):
+        rgb = np.asarray(result.xyz, dtype=np.float64) @ m.T
+    return np.clip(np.nan_to_num(rgb, nan=0.0), -_FLOAT32_MAX, _FLOAT32_MAX).astype(np.float32)
+
+
+def _colour_attributes(o: OutputSettings) -> dict[str, str]:
+    from spectra.colourspaces import adapts, is_srgb
+
+    if is_srgb(o.colourspace):
+        return {}
+    attrs = {"spectrashadeColourspace": o.colourspace}
+    if adapts(o.colourspace):
+        attrs["spectrashadeAdaptation"] = f"{o.cat} from D65"
+    return attrs
 
 
 def output_settings(result: RenderResult, **overrides: Any) -> OutputSettings:
@@ -73,21 +143,29 @@ def save_result(result: RenderResult, path: str | os.PathLike, **output: Any) ->
     ``"notes"``, a list of sentences saying what was lost or scaled (empty when nothing).
     """
     o = output_settings(result, **output)
-    suffix = check_output(path, layout=o.exr_layout, mode=result.settings.mode)
+    suffix = check_output(path, layout=o.exr_layout, mode=result.settings.mode,
+                          colourspace=o.colourspace, display=o.display)
     if suffix == ".png":
         from spectra import clip_counts
 
         from .png import write_png
 
-        write_png(path, _display_image(result, o), metadata=_png_metadata(result, o))
-        return clip_counts(result.rgb, exposure=o.exposure)
+        rgb = _output_rgb(result, o)
+        write_png(path, _display_image(result, o, rgb), metadata=_png_metadata(result, o),
+                  chunks=_png_chunks(o.colourspace, o.display))
+        return clip_counts(rgb, exposure=o.exposure)
+    from spectra.colourspaces import chromaticities
+
     from . import exr
 
     attrs = {"software": "spectrashade", "spectrashadeMode": result.settings.mode,
-             "spectrashadePlacement": result.sampling.placement}
+             "spectrashadePlacement": result.sampling.placement, **_colour_attributes(o)}
     scale = o.exposure
+    rgb = _output_rgb(result, o)
+    chroma = chromaticities(o.colourspace)
     if o.exr_layout == "rgb":
-        stats = exr.write_rgb_exr(path, _exposed(result.rgb, scale), half=o.half, attributes=attrs)
+        stats = exr.write_rgb_exr(path, _exposed(rgb, scale), half=o.half, attributes=attrs,
+                                  chromaticities=chroma)
     elif o.exr_layout == "xyz":
         stats = exr.write_xyz_exr(path, _exposed(result.xyz, scale), half=o.half, attributes=attrs)
     else:
@@ -95,8 +173,8 @@ def save_result(result: RenderResult, path: str | os.PathLike, **output: Any) ->
             raise SceneError("output: the spectral EXR layout needs the per-pixel spectrum; "
                              "render with spectrum=True")
         stats = exr.write_spectral_exr(path, _exposed(result.spectrum, scale / LUMINOUS_EFFICACY),
-                                       result.wavelengths, _exposed(result.rgb, scale), half=o.half,
-                                       attributes=attrs)
+                                       result.wavelengths, _exposed(rgb, scale), half=o.half,
+                                       attributes=attrs, chromaticities=chroma)
     return {"clamped": stats.clamped, "underflow": stats.underflow, "subnormal": stats.subnormal,
             "spectral_scale": stats.scale, "notes": list(stats.notes)}
 
@@ -108,11 +186,14 @@ def display_image(result: RenderResult, **output: Any) -> np.ndarray:
     :func:`spectra.display_map` of the scene-linear ``result.rgb`` with ``result.output``'s
     ``display``, ``exposure``, ``gamma`` and ``log_min`` (or the overrides), per-channel
     clipping."""
-    return _display_image(result, output_settings(result, **output))
+    o = output_settings(result, **output)
+    _png_chunks(o.colourspace, o.display)  # an image that no PNG could label is refused here too
+    return _display_image(result, o)
 
 
-def _display_image(result: RenderResult, o: OutputSettings) -> np.ndarray:
-    return display_map(result.rgb, o.display, exposure=o.exposure, gamma=o.gamma, log_min=o.log_min)
+def _display_image(result: RenderResult, o: OutputSettings, rgb: np.ndarray | None = None) -> np.ndarray:
+    rgb = _output_rgb(result, o) if rgb is None else rgb
+    return display_map(rgb, o.display, exposure=o.exposure, gamma=o.gamma, log_min=o.log_min)
 
 
 def png_bytes(result: RenderResult, **output: Any) -> bytes:
@@ -121,14 +202,16 @@ def png_bytes(result: RenderResult, **output: Any) -> bytes:
     from .png import encode_png
 
     o = output_settings(result, **output)
-    return encode_png(_display_image(result, o), metadata=_png_metadata(result, o))
+    return encode_png(_display_image(result, o), metadata=_png_metadata(result, o),
+                      chunks=_png_chunks(o.colourspace, o.display))
 
 
 def _png_metadata(result: RenderResult, o: OutputSettings) -> dict[str, str]:
     return {"Software": "spectrashade", "spectrashade:mode": result.settings.mode,
             "spectrashade:samples": str(result.sampling.n),
             "spectrashade:placement": result.sampling.placement,
-            "spectrashade:display": o.display}
+            "spectrashade:display": o.display,
+            **({} if o.colourspace == "sRGB" else {"spectrashade:colourspace": o.colourspace})}
 
 
 def _exposed(a: np.ndarray, factor: float) -> np.ndarray:
