@@ -116,6 +116,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "with a colour-science CAT (CAT02, Bradford, ...)")
     r.add_argument("--achromatic", action="store_true", default=None, help="luminance-only output")
     r.add_argument("--observer", metavar="NAME", help=OBSERVER_HELP)
+    r.add_argument("--sensor", metavar="NAME",
+                   help="integrate against a camera's spectral sensitivities instead of the "
+                        "observer and write camera RGB (a colour.MSDS_CAMERA_SENSITIVITIES name, "
+                        "e.g. 'Nikon 5100 (NPL)'; overrides [render] sensor); spectral or exact mode")
     r.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
 
     w = sub.add_parser("sweep", help="colour error against run time for several N and placements",
@@ -196,8 +200,16 @@ def _render(args: argparse.Namespace) -> int:
         raise SceneError(message) from None
     layout = scene.output.exr_layout
     mode = args.mode or scene.render.mode
+    sensor = scene.render.sensor
+    if args.sensor is not None:
+        from spectra.sensors import resolve_sensor
+
+        try:
+            sensor = resolve_sensor(args.sensor, where="--sensor")
+        except SpectrumError as exc:
+            raise SceneError(str(exc)) from None
     check_output(args.output, layout=layout, mode=mode, colourspace=scene.output.colourspace,
-                 display=scene.output.display)
+                 display=scene.output.display, sensor=sensor)
     suffix = Path(args.output).suffix.lower()
     if not args.quiet and not kernels_cached():
         print(f"compiling the numba kernels (first run only; {COLD_COMPILE_SECONDS} on 2 cores) ...",
@@ -207,7 +219,7 @@ def _render(args: argparse.Namespace) -> int:
                     placement=args.placement,
                     width=args.width, height=args.height, shading=args.shading,
                     specular=args.specular, white_balance=args.white_balance,
-                    achromatic=args.achromatic)
+                    achromatic=args.achromatic, sensor=sensor if args.sensor is not None else None)
     t1 = time.perf_counter()
     counts = save_result(result, args.output)
     t2 = time.perf_counter()

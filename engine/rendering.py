@@ -44,11 +44,13 @@ class RenderResult:
 
     Attributes
     ----------
-    xyz : (H, W, 3) float32
+    xyz : (H, W, 3) float32, or None
         CIE XYZ, 0–1 scale (a white diffuser lit head-on by a light of intensity I has Y = I).
+        None with a camera sensor (``settings.sensor``): that render integrates against the
+        camera instead of the observer.
     rgb : (H, W, 3) float32
         Scene-linear sRGB (values below 0 and above 1 kept), white-balanced or achromatic
-        only if asked for.
+        only if asked for; with a sensor, camera RGB (:mod:`spectra.sensors`).
     spectrum : (H, W, N) float32 or None
         Per-pixel radiance at the N samples, only when ``spectrum=True`` (spectral mode).
     wavelengths : (N,) float64
@@ -109,10 +111,12 @@ class RenderResult:
         kind = f"{s.mode} N={self.sampling.n} {self.sampling.placement}" if s.mode == "spectral" else (
             "exact (1 nm, N=301)" if s.mode == "exact" else "rgb (3 channels)")
         spec = f"spectrum {self.spectrum.shape}" if self.spectrum is not None else "no spectrum"
-        y = self.xyz[..., 1]
+        y = self.xyz[..., 1] if self.xyz is not None else self.rgb[..., 1]
+        what = "xyz, rgb" if self.xyz is not None else f"camera rgb ({s.sensor.name}), no xyz"
         lines = [f"<RenderResult {kind}, {w}×{h}, {int(np.count_nonzero(self.mask))} of {h * w} "
                  f"pixels covered, {spec}",
-                 f"  xyz, rgb ({h}, {w}, 3) float32, Y {float(y.min()) if y.size else 0:.4g} to "
+                 f"  {what} ({h}, {w}, 3) float32, {'Y' if self.xyz is not None else 'G'} "
+                 f"{float(y.min()) if y.size else 0:.4g} to "
                  f"{float(y.max()) if y.size else 0:.4g}; display {self.output.display}, exposure "
                  f"{self.output.exposure:g}",
                  "  timings " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in self.timings.items())]
@@ -124,7 +128,7 @@ class RenderResult:
 
 
 _OVERRIDES = ("mode", "samples", "target_de", "placement", "width", "height", "shading", "specular",
-              "white_balance", "achromatic", "observer")
+              "white_balance", "achromatic", "observer", "sensor")
 OUTPUT_OPTIONS = ("display", "exposure", "gamma", "log_min", "exr_layout", "half", "colourspace",
                   "cat")
 """Options of how a result is written (:class:`~engine.scene.OutputSettings`): they are
@@ -286,7 +290,9 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
         Like the command-line flags: ``mode`` ("spectral", "rgb", "exact"), ``samples`` (1–301
         or "auto"), ``target_de`` (for "auto"), ``placement`` ("box", "midpoint",
         "prefiltered"), ``width``, ``height``, ``shading``, ``specular``, ``white_balance``,
-        ``achromatic``, ``observer``. None keeps the scene's value. How the result is written
+        ``achromatic``, ``observer``, ``sensor`` (a colour-science camera name, ``{"csv": ...}``
+        or a :class:`spectra.sensors.Sensor`: camera RGB instead of XYZ). None keeps the
+        scene's value. How the result is written
         (``display``, ``exposure``, ``gamma``, ``log_min``, ``exr_layout``, ``half``) is not
         the render's: the result carries the scene's :class:`~engine.scene.OutputSettings`,
         and :func:`engine.output.save_result` takes overrides of them.
@@ -301,7 +307,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     check_scene(scene)
     settings, scene, notes = _settings_stage(scene, overrides, spectrum)
     sampling = render_sampling(settings, scene)
-    tables, material_names = _tables_stage(scene, sampling, spectrum)
+    tables, material_names = _tables_stage(scene, sampling, spectrum, settings.sensor)
     _check_memory(settings, tables.background.shape[0], scene)
     clock.lap("tables")
     geometry, camera, view = _vertex_stage(scene, settings, material_names)
@@ -350,10 +356,15 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
     if spectrum and settings.mode == "rgb":
         raise SceneError("a spectral output (spectrum=True, --exr-layout spectral) needs "
                          "--mode spectral or exact; RGB mode has no per-wavelength samples")
+    if settings.sensor is not None:
+        _check_sensor(scene, settings)
     if settings.specular is not None:
         scene = dataclasses.replace(scene, materials={
             k: dataclasses.replace(m, specular=settings.specular) for k, m in scene.materials.items()})
     notes: list[str] = scene_notes(scene)
+    if settings.sensor is not None and settings.sensor.extended:
+        notes.append(f"sensor {settings.sensor.name!r}: sensitivities extended over "
+                     f"{settings.sensor.extended} with their end values (as colour-science extrapolates)")
     if settings.mode == "spectral" and settings.samples == "auto":
         from .tools.autosample import choose_sampling
 
@@ -364,15 +375,34 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
     return settings, scene, notes
 
 
-def _tables_stage(scene: Scene, sampling: Sampling,
-                  spectrum: bool) -> tuple[ChannelTables, tuple[str, ...]]:
-    """The channel tables: the N samples in RGB mode (N = 3), else XYZ, after the N samples
-    when the per-pixel spectrum is kept (:mod:`engine.tables`)."""
+def _check_sensor(scene: Scene, settings: RenderSettings) -> None:
+    """SceneError for what a camera-RGB render cannot do."""
+    name = settings.sensor.name
+    if settings.mode == "rgb":
+        raise SceneError(f"{scene.name}: render.sensor {name!r}: a camera sensor needs --mode "
+                         "spectral or exact; RGB mode has no spectra to integrate against the "
+                         "camera's sensitivities")
+    for key in ("white_balance", "achromatic"):
+        if getattr(settings, key):
+            raise SceneError(f"{scene.name}: render.sensor {name!r}: {key} applies to XYZ; a "
+                             "sensor render writes the camera's raw RGB (balance it in the "
+                             "camera transform under test)")
+
+
+def _tables_stage(scene: Scene, sampling: Sampling, spectrum: bool,
+                  sensor: Any = None) -> tuple[ChannelTables, tuple[str, ...]]:
+    """The channel tables: the N samples in RGB mode (N = 3), else XYZ (camera RGB with a
+    sensor: its weights replace the XYZ weights), after the N samples when the per-pixel
+    spectrum is kept (:mod:`engine.tables`)."""
     if not sampling.is_spectral:
         layout = "samples"
     else:
         layout = "samples+xyz" if spectrum else "xyz"
     try:
+        if sensor is not None:
+            from spectra.sensors import sensor_weights
+
+            return build_tables(scene, sampling, layout, sensor_weights(sampling, sensor))
         return build_tables(scene, sampling, layout)
     except SpectrumError as exc:
         raise SceneError(str(exc)) from None
@@ -444,6 +474,8 @@ def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTabl
     height, width = settings.height, settings.width
     n_spectrum = sampling.n if spectrum else 0
     to_other = XYZ_TO_SRGB_MATRIX if sampling.is_spectral else sampling.xyz_weights.T
+    if settings.sensor is not None:  # camera RGB: no matrix to anything; rgb is the main channels
+        to_other = np.eye(3)
     return Frame(main=np.empty((height, width, 3), dtype=np.float32),
                  other=np.empty((height, width, 3), dtype=np.float32),
                  spectrum=np.empty((height, width, n_spectrum) if n_spectrum else (1, 1, 0),
@@ -456,10 +488,12 @@ def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTabl
 
 
 def _colour_stage(scene: Scene, settings: RenderSettings,
-                  frame: Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+                  frame: Frame) -> tuple[np.ndarray | None, np.ndarray, np.ndarray | None]:
     """XYZ and linear sRGB (H, W, 3) float32, with the luminance-only output or white balance
     applied to the sRGB when asked for, and the adopted white of the white balance (or None)."""
     xyz, rgb = (frame.other, frame.main) if settings.mode == "rgb" else (frame.main, frame.other)
+    if settings.sensor is not None:
+        return None, frame.main, None
     white = None
     if settings.white_balance and not settings.achromatic:
         white = _adopted_white(scene, settings)

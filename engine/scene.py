@@ -198,6 +198,19 @@ def _as_cat(value: Any, where: str) -> str:
         raise _field_error(where, str(exc)) from None
 
 
+def _as_sensor(value: Any, where: str, base_dir: Path | None = None) -> Any:
+    """None, or a camera's sensitivities (:func:`spectra.sensors.resolve_sensor`: a
+    colour-science name, ``{csv = ...}``, a Sensor) → a :class:`spectra.sensors.Sensor`."""
+    if value is None:
+        return None
+    from spectra.sensors import resolve_sensor
+
+    try:
+        return resolve_sensor(value, base_dir=base_dir, where=where)
+    except SpectrumError as exc:
+        raise SceneError(str(exc)) from None
+
+
 def _as_observer(value: Any, where: str) -> str:
     """A CIE XYZ observer's name (any case, or a colour-science alias) → colour-science's name."""
     if not isinstance(value, str):
@@ -254,6 +267,7 @@ class RenderSettings(_Checked):
     white_balance: str | None = None  # colour-science CAT name, e.g. "CAT02"
     white: Spectrum | None = None     # adopted white for white balancing (default: first light)
     achromatic: bool = False
+    sensor: Any = None                # a spectra.sensors.Sensor: camera RGB instead of XYZ
 
     _checks = {
         "width": _as_int, "height": _as_int, "samples": _as_samples,
@@ -266,6 +280,7 @@ class RenderSettings(_Checked):
         "shading": partial(_as_choice, choices=SHADING_MODELS, optional=True),
         "specular": partial(_as_choice, choices=SPECULAR_MODELS, optional=True),
         "white_balance": _as_white_balance,
+        "sensor": _as_sensor,
     }
 
     def _field_name(self, key: str) -> str:
@@ -276,6 +291,7 @@ class RenderSettings(_Checked):
         n = f" N={s.samples} {s.placement}" if s.mode == "spectral" else ""
         extra = "".join(f", {k}={getattr(s, k)!r}" for k in ("shading", "specular", "white_balance")
                         if getattr(s, k) is not None)
+        extra += f", sensor {s.sensor.name!r}" if s.sensor is not None else ""
         return (f"RenderSettings({s.width}×{s.height} {s.mode}{n}, "
                 f"background {s.background.label!r}{extra})")
 
@@ -718,7 +734,7 @@ def _suggest(word: str, choices: Any) -> str:
 _TOP = ("render", "camera", "ambient", "light", "material", "object")
 _RENDER = ("width", "height", "mode", "samples", "target_de", "placement", "observer", "display", "exposure",
            "gamma", "log_min", "background", "exr_layout", "half", "shading", "specular",
-           "white_balance", "white", "achromatic", "colourspace", "cat")
+           "white_balance", "white", "achromatic", "colourspace", "cat", "sensor")
 _CAMERA = ("eye", "target", "up", "fov", "projection", "height", "near")
 _AMBIENT = ("spectrum", "intensity")
 _LIGHT = ("type", "position", "direction", "spectrum", "intensity", "attenuation", "name")
@@ -810,6 +826,7 @@ def _read_render(r: _Reader, base: Path) -> RenderSettings:
         white_balance=white_balance,
         white=r.spectrum("white", None, base) if r.has("white") else None,
         achromatic=r.boolean("achromatic", d.achromatic),
+        sensor=_as_sensor(r.raw("sensor"), r.loc("sensor"), base) if r.has("sensor") else None,
     )
     return s
 

@@ -100,10 +100,12 @@ def background_radiance(scene: Scene, sampling: Sampling) -> np.ndarray:
     return sampling.sample_reflectance(scene.render.background.values) * d65
 
 
-def build_tables(scene: Scene, sampling: Sampling,
-                 layout: str = "xyz") -> tuple[ChannelTables, tuple[str, ...]]:
+def build_tables(scene: Scene, sampling: Sampling, layout: str = "xyz",
+                 weights: np.ndarray | None = None) -> tuple[ChannelTables, tuple[str, ...]]:
     """Sample every material and light of ``scene`` and build the kernels' channel tables;
-    returns them and the material names in the order of their rows (M)."""
+    returns them and the material names in the order of their rows (M). ``weights`` (N, 3)
+    replace the sampling's XYZ weights in the contraction (a camera's sensor weights,
+    :func:`spectra.sensors.sensor_weights`); lights are normalised to luminance either way."""
     names = tuple(scene.materials)
     mats = [scene.materials[n] for n in names]
     ambient = normalise_light(scene.ambient.spectrum, scene.ambient.intensity, sampling,
@@ -123,11 +125,10 @@ def build_tables(scene: Scene, sampling: Sampling,
     D = k_d[:, None, :] * lights[None, :, :]
     S = k_s[:, None, :] * lights[None, :, :]
     bg = background_radiance(scene, sampling)
+    w = sampling.xyz_weights if weights is None else weights
     if layout == "xyz":
-        w = sampling.xyz_weights
         A, D, S, bg = A @ w, D @ w, S @ w, bg @ w
     elif layout == "samples+xyz":
-        w = sampling.xyz_weights
         A = np.concatenate([A, A @ w], axis=-1)
         D = np.concatenate([D, D @ w], axis=-1)
         S = np.concatenate([S, S @ w], axis=-1)

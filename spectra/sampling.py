@@ -64,6 +64,11 @@ class Sampling:
         ``(N, 3)``: XYZ of a per-sample radiance ``L`` is ``L @ xyz_weights``.
     observer
         The colour matching functions the weights were built from.
+    weight_operator
+        ``(N, 301)`` or None: the weights as an operator on 1 nm functions, so that
+        ``xyz_weights`` is ``weight_operator @ cmfs`` (to rounding) and a camera's weights are
+        ``weight_operator @ sensitivities`` (:func:`spectra.sensors.sensor_weights`). None for
+        the RGB pseudo-sampling.
     """
 
     placement: str
@@ -73,11 +78,13 @@ class Sampling:
     light_operator: np.ndarray
     xyz_weights: np.ndarray
     observer: str = DEFAULT_OBSERVER
+    weight_operator: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for a in (self.wavelengths, self.edges, self.reflectance_operator, self.light_operator,
-                  self.xyz_weights):
-            a.setflags(write=False)
+                  self.xyz_weights, self.weight_operator):
+            if a is not None:
+                a.setflags(write=False)
 
     @property
     def n(self) -> int:
@@ -121,7 +128,7 @@ def box_sampling(n: int, observer: str = DEFAULT_OBSERVER) -> Sampling:
     width = edges[1] - edges[0]
     operator = overlap / width
     return Sampling("box", 0.5 * (edges[:-1] + edges[1:]), edges, operator, operator.copy(),
-                    overlap @ cmfs(observer), observer)
+                    overlap @ cmfs(observer), observer, overlap)
 
 
 def _interpolation_matrix(x: np.ndarray) -> np.ndarray:
@@ -143,7 +150,8 @@ def midpoint_sampling(n: int, observer: str = DEFAULT_OBSERVER) -> Sampling:
     centres = 0.5 * (edges[:-1] + edges[1:])
     operator = _interpolation_matrix(centres)
     weights = (operator @ cmfs(observer)) * (edges[1] - edges[0])
-    return Sampling("midpoint", centres, edges, operator, operator.copy(), weights, observer)
+    return Sampling("midpoint", centres, edges, operator, operator.copy(), weights, observer,
+                    operator * (edges[1] - edges[0]))
 
 
 def prefiltered_sampling(n: int, observer: str = DEFAULT_OBSERVER,
@@ -192,8 +200,10 @@ def prefiltered_sampling(n: int, observer: str = DEFAULT_OBSERVER,
     weights = np.where(ok[:, None], (weight / c_hat[None, :].clip(1e-300)) @ cmf
                        / np.where(ok, s_bin, 1.0)[:, None], overlap @ cmf)
     # (weight / ĉ) is O·S; written this way to reuse the product. ĉ > 0 over 400–700 nm.
+    weight_operator = np.where(ok[:, None], (weight / c_hat[None, :].clip(1e-300))
+                               / np.where(ok, s_bin, 1.0)[:, None], overlap)
     return Sampling("prefiltered", 0.5 * (edges[:-1] + edges[1:]), edges, refl, light, weights,
-                    observer)
+                    observer, weight_operator)
 
 
 def _plain(builder: Callable[[int, str], Sampling]) -> Callable[..., Sampling]:

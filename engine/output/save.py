@@ -45,14 +45,28 @@ _FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 def check_output(path: str | os.PathLike, *, layout: str = "rgb", mode: str = "spectral",
-                 colourspace: str = "sRGB", display: str = "srgb") -> str:
+                 colourspace: str = "sRGB", display: str = "srgb", sensor: Any = None) -> str:
     """Validate an output path before rendering; returns the suffix (``.png`` / ``.exr``).
 
     Raises :class:`SceneError` for an unknown extension, a missing or unwritable folder, a
     spectral layout asked of an RGB render, or a PNG in a colourspace (other than sRGB) or
-    with a display mapping that a PNG cannot signal (:func:`spectra.colourspaces.png_cicp`).
+    with a display mapping that a PNG cannot signal (:func:`spectra.colourspaces.png_cicp`),
+    and for an XYZ layout or a colourspace asked of a camera-RGB (``sensor``) render.
     """
     suffix = check_output_path(path, OUTPUT_SUFFIXES, where="output")
+    if sensor is not None:
+        name = getattr(sensor, "name", sensor)
+        if suffix == ".exr" and layout == "xyz":
+            raise SceneError(f"output: {os.fspath(path)}: a render with sensor {name!r} has camera "
+                             "RGB, not XYZ: use --exr-layout rgb (or spectral), or render without "
+                             "the sensor for XYZ")
+        from spectra.colourspaces import is_srgb
+
+        if not is_srgb(colourspace):
+            raise SceneError(f"output: {os.fspath(path)}: a render with sensor {name!r} has camera "
+                             f"RGB, which is in no colourspace: --colourspace {colourspace!r} cannot "
+                             "apply (convert it with the camera transform under test)")
+        return suffix
     if suffix == ".exr" and layout == "spectral" and mode == "rgb":
         raise SceneError(f"output: {os.fspath(path)}: the spectral EXR layout needs --mode "
                          "spectral or exact (RGB mode has no per-wavelength samples)")
@@ -93,7 +107,7 @@ def output_rgb(result: RenderResult, **output: Any) -> np.ndarray:
 def _output_rgb(result: RenderResult, o: OutputSettings) -> np.ndarray:
     from spectra.colourspaces import balanced_matrix, is_srgb, xyz_to_rgb_matrix
 
-    if is_srgb(o.colourspace):
+    if is_srgb(o.colourspace) or result.xyz is None:  # sRGB, or camera RGB (no XYZ)
         return result.rgb
     s = result.settings
     if s.achromatic:
@@ -143,8 +157,9 @@ def save_result(result: RenderResult, path: str | os.PathLike, **output: Any) ->
     ``"notes"``, a list of sentences saying what was lost or scaled (empty when nothing).
     """
     o = output_settings(result, **output)
+    sensor = result.settings.sensor
     suffix = check_output(path, layout=o.exr_layout, mode=result.settings.mode,
-                          colourspace=o.colourspace, display=o.display)
+                          colourspace=o.colourspace, display=o.display, sensor=sensor)
     if suffix == ".png":
         from spectra import clip_counts
 
@@ -163,6 +178,10 @@ def save_result(result: RenderResult, path: str | os.PathLike, **output: Any) ->
     scale = o.exposure
     rgb = _output_rgb(result, o)
     chroma = chromaticities(o.colourspace)
+    if sensor is not None:  # camera RGB: no chromaticities claim, the camera named instead
+        chroma = None
+        attrs.update({"spectrashadeSensor": sensor.name,
+                      "spectrashadeSensorNormalisation": sensor.normalisation})
     if o.exr_layout == "rgb":
         stats = exr.write_rgb_exr(path, _exposed(rgb, scale), half=o.half, attributes=attrs,
                                   chromaticities=chroma)
@@ -211,7 +230,9 @@ def _png_metadata(result: RenderResult, o: OutputSettings) -> dict[str, str]:
             "spectrashade:samples": str(result.sampling.n),
             "spectrashade:placement": result.sampling.placement,
             "spectrashade:display": o.display,
-            **({} if o.colourspace == "sRGB" else {"spectrashade:colourspace": o.colourspace})}
+            **({} if o.colourspace == "sRGB" else {"spectrashade:colourspace": o.colourspace}),
+            **({} if result.settings.sensor is None else
+               {"spectrashade:sensor": f"{result.settings.sensor.name}: camera RGB, not sRGB"})}
 
 
 def _exposed(a: np.ndarray, factor: float) -> np.ndarray:

@@ -226,6 +226,9 @@ def compare(scene: Scene | str | os.PathLike, out_dir: str | os.PathLike | None 
     """
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
+    if scene.render.sensor is not None:
+        raise SceneError(f"{scene.name}: render.sensor: compare measures ΔE2000 between XYZ "
+                         "renders and a camera sensor gives camera RGB; remove the sensor for compare")
     overrides = {"samples": samples, "placement": placement, "width": width, "height": height}
     settings = {mode: effective_settings(scene, mode=mode, **overrides) for mode in ("spectral", "rgb")}
     white_xyz, white_source = _resolve_white(white, scene, settings["spectral"].observer)

@@ -61,6 +61,10 @@ def scene_info(scene: Scene) -> str:
              f"target {list(scene.camera.target)}"
              + (f", fov {scene.camera.fov:g}°" if scene.camera.projection == "perspective"
                 else f", height {scene.camera.height:g}")]
+    if s.sensor is not None:
+        ext = f"; extended over {s.sensor.extended} with its end values" if s.sensor.extended else ""
+        lines.append(f"  sensor    {s.sensor.name}: camera RGB instead of XYZ ({s.sensor.interpolation} "
+                     f"onto the grid{ext}); {s.sensor.normalisation}")
     lines.append(f"  ambient   {describe_spectrum(scene.ambient.spectrum)}, "
                  f"intensity {scene.ambient.intensity:g}")
     for light in scene.lights:

@@ -109,6 +109,9 @@ def sweep(scene: Scene, out_dir: str | os.PathLike | None = None, *,
     for n in samples:
         if not 1 <= int(n) <= 301:
             raise SceneError(f"samples: every N must be from 1 to 301, got {n}")
+    if scene.render.sensor is not None:
+        raise SceneError(f"{scene.name}: render.sensor: sweep measures ΔE2000 between XYZ "
+                         "renders and a camera sensor gives camera RGB; remove the sensor for sweep")
     say = progress or (lambda _msg: None)
     white = scene_white_xyz(scene)
     exact_ms, exact = _timed(scene, repeats, mode="exact", **overrides)
