@@ -8,8 +8,10 @@ reference                                    meaning
 ===========================================  ==================================================
 ``0.5``                                      constant spectrum (50 % grey reflectance)
 ``"D65"``, ``"A"``, ``"FL11"``, ``"LED-B1"``  colour-science illuminant (``colour.SDS_ILLUMINANTS``)
+``"Philips TL-84"``, ``"LPS"``, ...          colour-science light source (``colour.SDS_LIGHT_SOURCES``)
 ``"colorchecker:dark skin"``                 patch of colour-science's ``"ColorChecker N Ohta"``
                                              (or a unique start: ``"colorchecker:white 9.5"``)
+``"babelcolor:dark skin"``, ``"tcs:TCS01"``   patch of another reflectance set (:data:`REFLECTANCE_SETS`)
 ``"blackbody:3200"``                         Planck radiator at 3200 K (``colour.sd_blackbody``)
 ``{csv = "file.csv"}``                       two columns, nm and value; relative to ``base_dir``
 ``{wavelengths = [...], values = [...]}``    inline table
@@ -126,33 +128,149 @@ def _illuminant_names() -> dict[str, str]:
 
 
 @lru_cache(maxsize=None)
-def _patch_names() -> dict[str, str]:
-    return {name.lower(): name for name in colour.SDS_COLOURCHECKERS[COLORCHECKER]}
+def _light_source_names() -> dict[str, str]:
+    return {name.lower(): name for name in colour.SDS_LIGHT_SOURCES}
 
 
-def _patch_name(arg: str, *, where: str, ref: Any) -> str:
-    """The ColorChecker patch ``arg`` names: its full name or a unique start of it, in any case
-    and with any spacing ("white 9.5" is "white 9.5 (.05 D)"); a full name wins over the
-    longer names it starts ("blue" is not "blue sky"). SpectrumError listing the candidates
-    when the start is ambiguous ("neutral"), with suggestions when nothing matches."""
+def illuminant_names() -> list[str]:
+    """Names accepted as illuminant references (colour-science's ``SDS_ILLUMINANTS``)."""
+    return list(colour.SDS_ILLUMINANTS)
+
+
+def light_source_names() -> list[str]:
+    """Names accepted as light-source references (colour-science's ``SDS_LIGHT_SOURCES``:
+    measured lamps such as ``"Philips TL-84"``, ``"LPS"``, ``"3-LED-1 (457/540/605)"``)."""
+    return list(colour.SDS_LIGHT_SOURCES)
+
+
+def named_light(name: str) -> colour.SpectralDistribution | None:
+    """colour-science's spectrum called ``name`` (case-insensitive, surrounding spaces
+    ignored): an illuminant (``SDS_ILLUMINANTS``) or else a light source
+    (``SDS_LIGHT_SOURCES``; the two sets share no name); None when neither has it.
+
+    The one place where spectrum names are looked up in colour-science's light datasets."""
+    key = " ".join(name.split()).lower()
+    illuminant = _illuminant_names().get(key)
+    if illuminant is not None:
+        return colour.SDS_ILLUMINANTS[illuminant]
+    source = _light_source_names().get(key)
+    return colour.SDS_LIGHT_SOURCES[source] if source is not None else None
+
+
+def _colour_checkers(name: str):
+    return lambda: colour.SDS_COLOURCHECKERS[name]
+
+
+def _quality(kind: str, name: str):
+    def load():
+        from colour.quality import datasets
+
+        return getattr(datasets, kind)[name]
+    return load
+
+
+def _rawtoaces():
+    msds = colour.characterisation.read_training_data_rawtoaces_v1()
+    return {label: sd for label, sd in zip(msds.labels, msds.to_sds())}
+
+
+REFLECTANCE_SETS: dict[str, tuple[str, Any]] = {
+    "colorchecker": (COLORCHECKER, _colour_checkers(COLORCHECKER)),
+    "ohta": (COLORCHECKER, _colour_checkers(COLORCHECKER)),
+    "babelcolor": ("BabelColor Average", _colour_checkers("BabelColor Average")),
+    "iso17321": ("ISO 17321-1", _colour_checkers("ISO 17321-1")),
+    "pmc": ("PMC", _colour_checkers("PMC")),
+    "tcs": ("CIE 1995 test colour samples", _quality("SDS_TCS", "CIE 1995")),
+    "tcs2024": ("CIE 2024 test colour samples", _quality("SDS_TCS", "CIE 2024")),
+    "vs": ("NIST CQS 9.0 colour samples", _quality("SDS_VS", "NIST CQS 9.0")),
+    "vs74": ("NIST CQS 7.4 colour samples", _quality("SDS_VS", "NIST CQS 7.4")),
+    "rawtoaces": ("rawtoaces v1 training data (190 patches)", _rawtoaces),
+}
+"""Reflectance datasets colour-science ships, by the prefix that names them in a reference
+(``"babelcolor:dark skin"``): prefix → (dataset, loader of its name → SpectralDistribution
+mapping). ``colorchecker:`` is the ColorChecker N Ohta, as it always was; ``ohta:`` says so."""
+
+
+@lru_cache(maxsize=None)
+def reflectance_set(prefix: str) -> dict[str, colour.SpectralDistribution]:
+    """The spectra of the dataset ``prefix`` names (:data:`REFLECTANCE_SETS`), in its order."""
+    return dict(REFLECTANCE_SETS[prefix][1]())
+
+
+def reflectance_set_names(prefix: str) -> list[str]:
+    """The patch names of the dataset ``prefix`` names, in its order."""
+    return list(reflectance_set(prefix))
+
+
+@lru_cache(maxsize=None)
+def _patch_names(prefix: str = "colorchecker") -> dict[str, str]:
+    return {" ".join(name.lower().split()): name for name in reflectance_set(prefix)}
+
+
+@lru_cache(maxsize=None)
+def _all_names() -> dict[str, str]:
+    """Lower-case → as written, for every name a string reference may use: illuminants, light
+    sources and ``prefix:patch`` of every reflectance set (for suggestions)."""
+    names = {n.lower(): n for n in illuminant_names() + light_source_names()}
+    for prefix in REFLECTANCE_SETS:
+        if prefix == "ohta":
+            continue
+        for patch in reflectance_set(prefix):
+            names[f"{prefix}:{patch}".lower()] = f"{prefix}:{patch}"
+    return names
+
+
+def close_names(word: str, n: int = 5) -> list[str]:
+    """Close matches of ``word`` across every named spectrum (illuminants, light sources and
+    the patches of every reflectance set, as ``prefix:patch``): the whole reference, and the
+    patch name in every set ("colorchecker:dark skni" → "colorchecker:dark skin",
+    "babelcolor:dark skin", ...; "dark skin" → the sets that have it)."""
+    names = _all_names()
+    key = " ".join(word.lower().split())
+    close = difflib.get_close_matches(key, list(names), n=n, cutoff=0.6)
+    patch = key.partition(":")[2].strip() if ":" in key else key
+    bare: dict[str, list[str]] = {}
+    for low in names:
+        if ":" in low:
+            bare.setdefault(low.partition(":")[2], []).append(low)
+    for match in difflib.get_close_matches(patch, list(bare), n=3, cutoff=0.75):
+        close += bare[match]
+    return list(dict.fromkeys(names[c] for c in close))[:n + 3]
+
+
+def _suggest_all(word: str) -> str:
+    close = close_names(word)
+    return (" (did you mean " + ", ".join(repr(c) for c in close) + "?)") if close else ""
+
+
+def _patch_name(arg: str, *, where: str, ref: Any, prefix: str = "colorchecker") -> str:
+    """The patch of the set ``prefix`` that ``arg`` names: its full name or a unique start of
+    it, in any case and with any spacing ("white 9.5" is "white 9.5 (.05 D)"); a full name
+    wins over the longer names it starts ("blue" is not "blue sky"). SpectrumError listing the
+    candidates when the start is ambiguous ("neutral"), with close matches across every set
+    when nothing matches."""
+    dataset = "ColorChecker" if prefix == "colorchecker" else REFLECTANCE_SETS[prefix][0]
     key = " ".join(arg.lower().split())
-    names = {" ".join(low.split()): name for low, name in _patch_names().items()}
+    names = _patch_names(prefix)
     if key in names:
         return names[key]
     matches = [name for low, name in names.items() if key and low.startswith(key)]
     if len(matches) == 1:
         return matches[0]
     if matches:
-        raise _fail(where, ref, f"{arg!r} is the start of {len(matches)} ColorChecker patch names: "
+        raise _fail(where, ref, f"{arg!r} is the start of {len(matches)} {dataset} patch names: "
                     + ", ".join(repr(m) for m in matches) + "; write more of the name")
-    raise _fail(where, ref, f"no ColorChecker patch named {arg!r}"
-                + _suggest(arg, colorchecker_patch_names())
-                + "; patches: " + ", ".join(colorchecker_patch_names()))
-
-
-def illuminant_names() -> list[str]:
-    """Names accepted as illuminant references (colour-science's ``SDS_ILLUMINANTS``)."""
-    return list(colour.SDS_ILLUMINANTS)
+    listed = reflectance_set_names(prefix)
+    shown = ", ".join(listed) if len(listed) <= 40 else ", ".join(listed[:20]) + f", … ({len(listed)} patches)"
+    close = close_names(f"{prefix}:{arg}")
+    here = [c.partition(":")[2] for c in close if c.lower().startswith(prefix + ":")]
+    other = [c for c in close if not c.lower().startswith(prefix + ":")]
+    hint = ""
+    if here or other:
+        hint = " (did you mean " + ", ".join(repr(c) for c in here)
+        hint += ("; " if here else "") + ("in other sets: " + ", ".join(repr(c) for c in other)
+                                          if other else "") + "?)"
+    raise _fail(where, ref, f"no {dataset} patch named {arg!r}{hint}; patches: {shown}")
 
 
 def colorchecker_patch_names() -> list[str]:
@@ -166,12 +284,18 @@ fewer are interpolated linearly."""
 
 
 def interpolation_of(sd: colour.SpectralDistribution) -> str:
-    """How :func:`align_to_grid` brings ``sd`` onto the grid (see :attr:`Spectrum.interpolation`)."""
+    """How :func:`align_to_grid` brings ``sd`` onto the grid (see :attr:`Spectrum.interpolation`):
+    as colour-science's ``align`` does, with the interpolator the spectrum carries when that is
+    not one of its two defaults (colour-science's illuminants and light sources carry
+    ``LinearInterpolator``), else Sprague (uniform) or a cubic spline."""
     wl = np.asarray(sd.wavelengths, dtype=np.float64)
     if np.isin(np.arange(WAVELENGTH_MIN, WAVELENGTH_MAX + 1), wl).all():
         return "none"
     if wl.size < MIN_POINTS_SMOOTH:
         return "linear"
+    carried = sd.interpolator
+    if carried not in (colour.SpragueInterpolator, colour.CubicSplineInterpolator):
+        return "linear" if carried is colour.LinearInterpolator else getattr(carried, "__name__", "carried")
     return "sprague" if sd.is_uniform() else "cubic spline"
 
 
@@ -302,8 +426,8 @@ def _from_string(ref: str, *, where: str) -> tuple[np.ndarray, str]:
     if sep:
         kind = prefix.strip().lower()
         arg = rest.strip()
-        if kind == "colorchecker":
-            sd = colour.SDS_COLOURCHECKERS[COLORCHECKER][_patch_name(arg, where=where, ref=ref)]
+        if kind in REFLECTANCE_SETS:
+            sd = reflectance_set(kind)[_patch_name(arg, where=where, ref=ref, prefix=kind)]
             return _align(sd, where=where, ref=ref)
         if kind == "blackbody":
             try:
@@ -313,14 +437,19 @@ def _from_string(ref: str, *, where: str) -> tuple[np.ndarray, str]:
             if not (math.isfinite(kelvin) and 1.0 <= kelvin <= 1e6):
                 raise _fail(where, ref, f"blackbody temperature {kelvin:g} K must be within 1–1e6 K")
             return np.asarray(colour.sd_blackbody(kelvin, SHAPE).values, dtype=np.float64), "none"
-        raise _fail(where, ref, f"unknown prefix {prefix!r}" + _suggest(prefix, ["colorchecker", "blackbody"])
-                    + "; expected 'colorchecker:<patch>' or 'blackbody:<kelvin>'")
-    name = _illuminant_names().get(text.lower())
-    if name is None:
-        raise _fail(where, ref, "is not a known illuminant" + _suggest(text, illuminant_names())
-                    + "; use a colour-science illuminant name (D65, A, FL11, LED-B1, ...), "
-                      "'colorchecker:<patch>', 'blackbody:<kelvin>', a number or a table")
-    return _align(colour.SDS_ILLUMINANTS[name], where=where, ref=ref)
+        if named_light(text) is not None:  # a lamp whose name has a colon
+            return _align(named_light(text), where=where, ref=ref)
+        prefixes = [*REFLECTANCE_SETS, "blackbody"]
+        raise _fail(where, ref, f"unknown prefix {prefix!r}" + _suggest(prefix, prefixes)
+                    + "; expected '<set>:<patch>' with a set of " + ", ".join(REFLECTANCE_SETS)
+                    + ", or 'blackbody:<kelvin>'")
+    sd = named_light(text)
+    if sd is None:
+        raise _fail(where, ref, "is not a known illuminant or light source" + _suggest_all(text)
+                    + "; use a colour-science illuminant (D65, A, FL11, LED-B1, ...) or light "
+                      "source (Philips TL-84, LPS, ...), '<set>:<patch>' (colorchecker, "
+                      "babelcolor, ...), 'blackbody:<kelvin>', a number or a table")
+    return _align(sd, where=where, ref=ref)
 
 
 def _from_rgb(rgb: Any, *, where: str, ref: Any) -> tuple[np.ndarray, str]:

@@ -511,3 +511,84 @@ def test_spectrum_repr_is_one_short_line():
     assert text == (f"Spectrum('colorchecker:blue', 301 values, min {values.min():.4g}, "
                     f"max {values.max():.4g} at {400 + int(np.argmax(values))} nm)")
     assert len(text) < 100
+
+
+# ------------------------------------------------------------ every colour-science spectrum by name
+
+from spectra import REFLECTANCE_SETS, light_source_names, named_light, reflectance_set_names  # noqa: E402
+from spectra.sources import close_names  # noqa: E402
+
+
+def test_every_light_source_is_accepted_as_colour_science_resamples_it():
+    assert len(light_source_names()) == len(colour.SDS_LIGHT_SOURCES) == 56
+    for name, sd in colour.SDS_LIGHT_SOURCES.items():
+        assert sd.interpolator is colour.LinearInterpolator  # what they carry
+        spectrum = resolve_spectrum(name.upper())
+        expected = np.maximum(sd.copy().align(SHAPE).values, 0.0)  # colour's align: carried interpolator
+        assert np.array_equal(spectrum.values, expected), name
+        assert spectrum.interpolation == "linear"
+        assert named_light(f"  {name.lower()} ") is sd
+
+
+def test_illuminants_report_the_interpolator_they_carry():
+    assert resolve_spectrum("D65").interpolation == "linear"
+    assert named_light("nothing like it") is None
+
+
+@pytest.mark.parametrize("reference, dataset, patch", [
+    ("babelcolor:dark skin", ("BabelColor Average",), "dark skin"),
+    ("iso17321:blue sky", ("ISO 17321-1",), "blue sky"),
+    ("pmc:smurf", ("PMC",), "Smurf"),
+    ("tcs:tcs08", ("SDS_TCS", "CIE 1995"), "TCS08"),
+    ("vs:VS12", ("SDS_VS", "NIST CQS 9.0"), "VS12"),
+    ("ohta:red", ("ColorChecker N Ohta",), "red"),
+])
+def test_reflectance_sets_by_prefix(reference, dataset, patch):
+    if dataset[0].startswith("SDS_"):
+        from colour.quality import datasets
+
+        sd = getattr(datasets, dataset[0])[dataset[1]][patch]
+    else:
+        sd = colour.SDS_COLOURCHECKERS[dataset[0]][patch]
+    spectrum = resolve_spectrum(reference)
+    assert np.array_equal(spectrum.values, np.maximum(sd.copy().align(SHAPE).values, 0.0))
+    assert spectrum.interpolation == "sprague"
+
+
+def test_rawtoaces_training_patches():
+    msds = colour.characterisation.read_training_data_rawtoaces_v1()
+    names = reflectance_set_names("rawtoaces")
+    assert len(names) == 190 and names[0] == msds.labels[0]
+    sd = msds.to_sds()[41]
+    assert np.array_equal(resolve_spectrum(f"rawtoaces:{names[41]}").values,
+                          np.maximum(sd.copy().align(SHAPE).values, 0.0))
+
+
+def test_unqualified_colorchecker_is_still_ohta():
+    assert np.array_equal(resolve_spectrum("colorchecker:dark skin").values,
+                          resolve_spectrum("ohta:dark skin").values)
+    assert not np.array_equal(resolve_spectrum("colorchecker:dark skin").values,
+                              resolve_spectrum("babelcolor:dark skin").values)
+
+
+@pytest.mark.parametrize("reference, wanted", [
+    ("colorchecker:dark skni", ["dark skin", "babelcolor:dark skin"]),
+    ("dark skin", ["colorchecker:dark skin", "babelcolor:dark skin", "iso17321:dark skin"]),
+    ("Philips TL84", ["Philips TL-84"]),
+    ("babelcolour:red", ["babelcolor"]),
+    ("pmc:Gray 80", ["Gray-80"]),
+])
+def test_unknown_names_list_close_matches_across_every_set(reference, wanted):
+    with pytest.raises(SpectrumError) as info:
+        resolve_spectrum(reference, where="scene.toml: material.m.kd")
+    message = str(info.value)
+    assert message.startswith("scene.toml: material.m.kd: spectrum")
+    for want in wanted:
+        assert repr(want) in message, message
+
+
+def test_ambiguous_patch_start_lists_the_candidates():
+    with pytest.raises(SpectrumError, match="start of 4 BabelColor Average patch names"):
+        resolve_spectrum("babelcolor:neutral")
+    assert set(REFLECTANCE_SETS) >= {"colorchecker", "babelcolor", "tcs", "vs", "pmc"}
+    assert "babelcolor:dark skin" in close_names("babelcolor:dark skin")
