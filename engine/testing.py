@@ -10,9 +10,11 @@ as fixtures:
 fixture                               what it gives
 ====================================  ==========================================================
 ``colorchecker_references``           :func:`colorchecker_references` (a factory: call it)
+``chart_references``                  :func:`chart_references` (any chart of :data:`CHARTS`)
 ``spectral_references``               :func:`spectral_references`
 ``render_reference``                  :func:`render_reference`
-``check_transform``                   :func:`check_transform`
+``check_transform``                   :func:`check_transform` with ``heatmap_dir`` bound to the
+                                      test's ``tmp_path`` (for its ``mean=``/``p95=``/``max=``)
 ``delta_e``                           :func:`assert_delta_e` with ``heatmap_dir`` bound to the
                                       test's ``tmp_path`` (or ``--spectrashade-heatmaps=DIR``)
 ====================================  ==========================================================
@@ -52,9 +54,12 @@ except ImportError:  # pragma: no cover
     pytest = None
 
 SPACES = ("xyz", "linear_srgb", "srgb")
-"""Colour spaces :func:`assert_delta_e` accepts: CIE XYZ (0–1), scene-linear sRGB, encoded sRGB."""
+"""The plugin's own spaces: CIE XYZ (0–1), scene-linear sRGB, encoded sRGB (any case). Any
+other name is a colour-science RGB colourspace (``"ACEScg"``, ``"ITU-R BT.2020"``, ...):
+linear RGB in it, from the D65-relative XYZ by ``colour.XYZ_to_RGB`` with CAT02
+(:mod:`spectra.colourspaces`)."""
 
-DIRECTIONS = ("xyz->rgb", "rgb->xyz", "xyz->xyz", "adaptation")
+DIRECTIONS = ("xyz->rgb", "rgb->xyz", "xyz->xyz", "adaptation", "camera->xyz")
 """What :func:`check_transform` feeds the function and compares its output with."""
 
 DEFAULT_ILLUMINANTS = ("D65", "A", "FL2", "FL11")
@@ -64,6 +69,31 @@ WORST_SHOWN = 5
 """How many of the worst patches or pixels a failure message lists."""
 
 _SPACE_NAMES = {"xyz": "XYZ", "linear_srgb": "linear sRGB", "srgb": "sRGB (encoded)"}
+
+CHARTS = ("colorchecker", "babelcolor", "iso17321", "pmc", "tcs", "tcs2024", "vs", "vs74",
+          "rawtoaces", "narrowband", "metamers")
+"""Reflectance charts :func:`chart_references` and ``check_transform(reference=...)`` know:
+colour-science's datasets by their spectrum-reference prefix (``"colorchecker"`` is the
+ColorChecker N Ohta, ``"babelcolor"`` the BabelColor Average, ...), and two generated sets
+(:func:`narrowband_reflectances`, :func:`metameric_reflectances`)."""
+
+
+def _space(space: str) -> str:
+    """The plugin's name (``"xyz"``, ``"linear_srgb"``, ``"srgb"``) or a colour-science RGB
+    colourspace's canonical name; ValueError otherwise."""
+    if isinstance(space, str) and space.lower() in SPACES:
+        return space.lower()
+    try:
+        from spectra.colourspaces import resolve_colourspace
+
+        return resolve_colourspace(space)
+    except ValueError as exc:
+        raise ValueError(f"space must be one of {', '.join(SPACES)} or a colour-science RGB "
+                         f"colourspace: {exc}") from None
+
+
+def _space_name(space: str) -> str:
+    return _SPACE_NAMES.get(space, f"linear {space}")
 
 
 def _spectra():
@@ -104,6 +134,10 @@ class References:
         The light's reference as written (``"D65"``, ``"A"``, ``"blackbody:3200"``, ...).
     observer : str
         The colour matching functions used.
+    illuminant_spectrum : (301,) float64
+        The light's spectrum on the grid (relative; ``xyz`` normalises it to Y = 1).
+    cmfs : (301, 3) float64
+        The observer's x̄, ȳ, z̄ on the grid.
 
     All arrays are read-only (references are cached and shared); copy before editing.
     """
@@ -114,9 +148,42 @@ class References:
     white_xyz: np.ndarray
     illuminant: str
     observer: str
+    illuminant_spectrum: np.ndarray | None = None
+    cmfs: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.names)
+
+    @property
+    def wavelengths(self) -> np.ndarray:
+        """(301,) nm, the grid of :attr:`reflectances`, :attr:`illuminant_spectrum` and :attr:`cmfs`."""
+        return _spectra().wavelength_grid()
+
+    def rgb(self, space: str) -> np.ndarray:
+        """(N, 3) of :attr:`xyz` in ``space``: a colour-science RGB colourspace's linear RGB
+        (``colour.XYZ_to_RGB`` from D65 with CAT02), or ``"linear_srgb"`` / ``"srgb"``."""
+        space = _space(space)
+        if space == "xyz":
+            return np.array(self.xyz)
+        if space == "linear_srgb":
+            return self.linear_srgb
+        if space == "srgb":
+            return self.srgb
+        from spectra.colourspaces import xyz_to_rgb
+
+        return xyz_to_rgb(self.xyz, space)
+
+    def sensor_rgb(self, sensor: Any) -> np.ndarray:
+        """(N, 3) camera RGB of each patch under the light at unit luminance: the 1 nm
+        integral ``sum(R·S·s̄) / sum(S·ȳ)`` against a camera's sensitivities (a
+        ``colour.MSDS_CAMERA_SENSITIVITIES`` name, ``{"csv": path}`` or a
+        ``MultiSpectralDistributions``), normalised like a render's (one factor: an
+        equal-energy radiance of luminance Y has G = Y; docs/colour.md "Camera sensors"):
+        what an exact-mode render with ``sensor=`` gives for these patches lit head-on."""
+        from spectra.sensors import resolve_sensor, sensor_rgb
+
+        return sensor_rgb(self.reflectances, self.illuminant_spectrum, resolve_sensor(sensor),
+                          self.observer)
 
     @property
     def linear_srgb(self) -> np.ndarray:
@@ -184,7 +251,7 @@ def spectral_references(spectra_list: Sequence[Any], illuminant: Any = "D65",
     xyz = sp.reference_xyz(reflectances, light, obs)
     white = sp.reference_xyz(np.ones(sp.GRID_SIZE), light, obs)
     return References(labels, _readonly(reflectances), _readonly(xyz), _readonly(white),
-                      light.label, obs)
+                      light.label, obs, _readonly(light.values), _readonly(sp.cmfs(obs)))
 
 
 @lru_cache(maxsize=64)
@@ -209,6 +276,84 @@ def colorchecker_references(illuminant: Any = "D65", observer: str | None = None
     patches = sp.colorchecker_patch_names()
     return spectral_references([f"colorchecker:{p}" for p in patches], illuminant, obs,
                                names=patches)
+
+
+def narrowband_reflectances() -> tuple[tuple[str, ...], np.ndarray]:
+    """A generated chart of highly saturated reflectances: 29 band-pass patches (Gaussian,
+    FWHM 20 nm, centres 410–690 nm every 10 nm, from 0.02 to 0.9) and 8 band-stop patches
+    (the complement, 0.9 down to 0.02, centres 480–620 nm every 20 nm: purples and magentas
+    beyond any real chart). Returns (names, (37, 301) reflectances)."""
+    wl = _spectra().wavelength_grid()
+    sigma = 20.0 / (2.0 * math.sqrt(2.0 * math.log(2.0)))
+    names, rows = [], []
+    for c in range(410, 691, 10):
+        names.append(f"band {c} nm")
+        rows.append(0.02 + 0.88 * np.exp(-0.5 * ((wl - c) / sigma) ** 2))
+    for c in range(480, 621, 20):
+        names.append(f"notch {c} nm")
+        rows.append(0.9 - 0.88 * np.exp(-0.5 * ((wl - c) / sigma) ** 2))
+    return tuple(names), np.array(rows)
+
+
+def metameric_reflectances(observer: str | None = None) -> tuple[tuple[str, ...], np.ndarray]:
+    """The 24 ColorChecker N Ohta patches and, for each, a metamer under D65: the patch plus a
+    metameric black (a spectrum with zero XYZ under D65, the projection of a 3-cycle sine onto
+    the null space of the D65-weighted CMFs), scaled to stay within [0.01, 0.99]. The pairs
+    have the same XYZ under D65 and differ under other lights, so a transform is checked where
+    three numbers no longer tell the surfaces apart. Returns (names, (48, 301))."""
+    sp = _spectra()
+    obs = _observer(observer)
+    wl = sp.wavelength_grid()
+    a = (sp.cmfs(obs) * sp.resolve_spectrum("D65").values[:, None]).T  # (3, 301)
+    patches = sp.colorchecker_patch_names()
+    base = np.stack([sp.resolve_spectrum(f"colorchecker:{p}").values for p in patches])
+    wave = np.sin(2 * np.pi * 3 * (wl - wl[0]) / (wl[-1] - wl[0]))
+    black = wave - a.T @ np.linalg.solve(a @ a.T, a @ wave)
+    black /= np.abs(black).max()
+    rows = []
+    for r in base:
+        room = np.where(black > 0, (0.99 - r) / np.maximum(black, 1e-12),
+                        (r - 0.01) / np.maximum(-black, 1e-12))
+        rows.append(r + max(0.0, min(0.5, float(room.min()))) * black)
+    return tuple(patches) + tuple(f"{p} (metamer)" for p in patches), np.vstack([base, rows])
+
+
+@lru_cache(maxsize=64)
+def _chart_cached(chart: str, illuminant: str, observer: str) -> References:
+    return _chart(chart, illuminant, observer)
+
+
+def _chart(chart: str, illuminant: Any, observer: str) -> References:
+    sp = _spectra()
+    key = str(chart).strip().lower()
+    if key == "narrowband":
+        names, values = narrowband_reflectances()
+        return spectral_references(list(values), illuminant, observer, names=names)
+    if key == "metamers":
+        names, values = metameric_reflectances(observer)
+        return spectral_references(list(values), illuminant, observer, names=names)
+    if key not in CHARTS:
+        import difflib
+
+        close = difflib.get_close_matches(key, CHARTS, n=3, cutoff=0.5)
+        hint = f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
+        raise ValueError(f"unknown chart {chart!r}{hint}; charts: {', '.join(CHARTS)}")
+    patches = sp.reflectance_set_names(key)
+    return spectral_references([f"{key}:{p}" for p in patches], illuminant, observer, names=patches)
+
+
+def chart_references(chart: str = "colorchecker", illuminant: Any = "D65",
+                     observer: str | None = None) -> References:
+    """:class:`References` of a whole chart (:data:`CHARTS`) under ``illuminant``: one of
+    colour-science's reflectance datasets (``"colorchecker"`` = ColorChecker N Ohta,
+    ``"babelcolor"`` = BabelColor Average, ``"tcs"``, ``"vs"``, ``"pmc"``, ``"rawtoaces"``,
+    ...) or a generated set, ``"narrowband"`` (saturated band-pass and band-stop patches) or
+    ``"metamers"`` (ColorChecker patches and their metamers under D65). Named illuminants
+    are cached."""
+    obs = _observer(observer)
+    if isinstance(illuminant, str):
+        return _chart_cached(str(chart).strip().lower(), illuminant, obs)
+    return _chart(chart, illuminant, obs)
 
 
 def render_reference(scene_or_path: Any, mode: str = "exact", samples: int | None = None,
@@ -261,13 +406,18 @@ def to_xyz(values: Any, space: str = "xyz") -> np.ndarray:
     """``(..., 3)`` values in ``space`` → CIE XYZ (0–1), float64.
 
     ``"linear_srgb"`` uses :func:`spectra.linear_srgb_to_xyz` (no adaptation, D65 white);
-    ``"srgb"`` is first decoded with ``colour.cctf_decoding(..., function="sRGB")``.
+    ``"srgb"`` is first decoded with ``colour.cctf_decoding(..., function="sRGB")``; a
+    colour-science RGB colourspace (linear RGB) the exact inverse of ``colour.XYZ_to_RGB``
+    from D65 with CAT02 (:func:`spectra.colourspaces.rgb_to_xyz`).
     """
-    if space not in SPACES:
-        raise ValueError(f"space must be one of {', '.join(SPACES)}, got {space!r}")
+    space = _space(space)
     a = np.asarray(values, dtype=np.float64)
     if space == "xyz":
         return a
+    if space not in SPACES:
+        from spectra.colourspaces import rgb_to_xyz
+
+        return rgb_to_xyz(a, space)
     if space == "srgb":
         import colour
 
@@ -351,10 +501,8 @@ def assert_delta_e(actual: Any, expected: Any, *, mean: float | None = None,
     limits = {"mean": mean, "p95": p95, "max": max}
     if all(v is None for v in limits.values()):
         raise ValueError("assert_delta_e: give at least one limit: mean=, p95= or max=")
-    for key, v in limits.items():
-        if v is not None and (isinstance(v, bool) or not isinstance(v, int | float | np.number)
-                              or not math.isfinite(float(v)) or v < 0):
-            raise ValueError(f"assert_delta_e: {key}= must be a finite number >= 0, got {v!r}")
+    _check_limits(limits, "assert_delta_e")
+    space = _space(space)
     a = np.asarray(actual, dtype=np.float64)
     e = np.asarray(expected, dtype=np.float64)
     if a.shape != e.shape:
@@ -398,16 +546,43 @@ def assert_delta_e(actual: Any, expected: Any, *, mean: float | None = None,
     stats = sp.delta_e_statistics(values, empty=math.nan)
     result = DeltaEResult(de, stats["mean"], stats["median"], stats["p95"], stats["max"],
                           int(values.size), n_bad, white_xyz)
-    failed = [f"{k} {_fmt(stats[k])} > {v:g}" for k, v in limits.items()
-              if v is not None and not stats[k] <= v]
+    failed = _failed_limits(stats, limits)
     if not failed and n_bad == 0:
         return result
-
-    # -- failure: heatmap, then the message
     kind = "pixels" if image else "patches"
+    over = f"over {values.size} {kind}" + (f" ({lead[0]}×{lead[1]} image"
+                                            f"{', masked' if mask is not None else ''})" if image else "")
+    _fail_report(de, bad, keep, a, e, failed=failed, stats=stats, limits=limits, over=over,
+                 white_line=f"CIE Lab white: XYZ {_triple(white_xyz)}, {white_note}",
+                 space_name=_space_name(space), labels=labels, image=image, lead=lead,
+                 heatmap_dir=heatmap_dir)
+
+
+def _failed_limits(stats: dict[str, float], limits: dict[str, float | None]) -> list[str]:
+    return [f"{k} {_fmt(stats[k])} > {v:g}" for k, v in limits.items()
+            if v is not None and not stats[k] <= v]
+
+
+def _check_limits(limits: dict[str, float | None], where: str) -> None:
+    for key, v in limits.items():
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int | float | np.number)
+                              or not math.isfinite(float(v)) or v < 0):
+            raise ValueError(f"{where}: {key}= must be a finite number >= 0, got {v!r}")
+
+
+def _fail_report(de: np.ndarray, bad: np.ndarray, keep: np.ndarray, a: np.ndarray, e: np.ndarray, *,
+                 failed: list[str], stats: dict[str, float], limits: dict[str, float | None],
+                 over: str, white_line: str, space_name: str, labels: list[str] | None,
+                 image: bool, lead: tuple[int, ...], heatmap_dir: Any) -> None:
+    """Raise the AssertionError of a failed ΔE check (shared by :func:`assert_delta_e` and
+    :func:`check_transform`): the failed limits, the statistics, the white, the worst
+    patches or pixels with both values, and the heatmap's path."""
+    __tracebackhide__ = True
+    kind = "pixels" if image else "patches"
+    n_bad = int(np.count_nonzero(bad))
     if n_bad:
-        failed.append(f"{n_bad} {kind if n_bad > 1 else kind[:-1] if image else 'patch'} with "
-                      "non-finite (NaN/Inf) values")
+        failed = failed + [f"{n_bad} {kind if n_bad > 1 else kind[:-1] if image else 'patch'} with "
+                           "non-finite (NaN/Inf) values"]
     folder = Path(heatmap_dir) if heatmap_dir is not None else Path(
         tempfile.mkdtemp(prefix="spectrashade-delta-e-"))
     try:
@@ -418,15 +593,12 @@ def assert_delta_e(actual: Any, expected: Any, *, mean: float | None = None,
     order_key = np.where(bad, np.inf, np.where(np.isnan(de), -np.inf, de)).ravel()
     worst = np.argsort(-order_key, kind="stable")[:WORST_SHOWN]
     worst = [int(i) for i in worst if order_key[i] > 0]  # skip uncompared and exact matches
-    space_name = _SPACE_NAMES[space]
     limit_text = ", ".join(f"{k} {'-' if v is None else f'{v:g}'}" for k, v in limits.items())
     lines = [
         "ΔE2000 check failed: " + "; ".join(failed),
-        f"  over {values.size} {kind}" + (f" ({lead[0]}×{lead[1]} image"
-                                          f"{', masked' if mask is not None else ''})" if image else "")
-        + f": mean {_fmt(stats['mean'])}, median {_fmt(stats['median'])}, "
-          f"p95 {_fmt(stats['p95'])}, max {_fmt(stats['max'])}   (limits: {limit_text})",
-        f"  CIE Lab white: XYZ {_triple(white_xyz)}, {white_note}",
+        f"  {over}: mean {_fmt(stats['mean'])}, median {_fmt(stats['median'])}, "
+        f"p95 {_fmt(stats['p95'])}, max {_fmt(stats['max'])}   (limits: {limit_text})",
+        f"  {white_line}",
         f"  worst {len(worst)} {kind} (ΔE2000, actual vs expected {space_name}):",
     ]
     flat_a, flat_e, flat_de = a.reshape(-1, 3), e.reshape(-1, 3), de.ravel()
@@ -546,6 +718,8 @@ _COMPARED = {
     "adaptation": "fn(XYZ under the source illuminant, source white, target white) against the "
                   "spectral XYZ of the same patch under the target illuminant: the adaptation's "
                   "error against spectral ground truth (corresponding colours)",
+    "camera->xyz": "fn(camera RGB of each patch, {sensor}) against the reference XYZ: a camera "
+                   "input transform against spectral ground truth",
 }
 
 
@@ -679,7 +853,10 @@ def check_transform(fn: Callable[..., Any], *, illuminants: Sequence[Any] = DEFA
                     direction: str = "xyz->rgb", reference: Any = "colorchecker",
                     names: Sequence[str] | None = None, target: Any = "D65",
                     space: str = "linear_srgb", observer: str | None = None,
-                    name: str | None = None) -> TransformTable:
+                    name: str | None = None, sensor: Any = None,
+                    mean: float | None = None, p95: float | None = None,
+                    max: float | None = None,  # noqa: A002
+                    heatmap_dir: str | Path | None = None) -> TransformTable:
     """Run a colour transform over spectral references and tabulate ΔE2000 per patch and
     illuminant.
 
@@ -703,20 +880,38 @@ def check_transform(fn: Callable[..., Any], *, illuminants: Sequence[Any] = DEFA
         the reference XYZ of the same patches under ``target``: this measures the
         adaptation's error against the spectral ground truth (the corresponding colours a
         CAT predicts versus what the surfaces really look like under the target light).
+    ``"camera->xyz"``
+        ``fn(camera_rgb) -> xyz``: ``camera_rgb`` the patches' camera RGB under L
+        (:meth:`References.sensor_rgb` of ``sensor``), compared with the reference XYZ: a
+        camera input transform (e.g. a fitted 3×3 matrix) against spectral ground truth.
 
     CIE Lab is taken relative to L's white (the target's white for adaptations).
+
+    With limits (``mean=``, ``p95=``, ``max=``, over every patch and illuminant), a table
+    beyond them fails with the same ``AssertionError`` as :func:`assert_delta_e` (the failed
+    limits, the statistics, the worst patches as ``patch @ illuminant`` with both XYZ, a
+    heatmap in ``heatmap_dir``); any non-finite output then fails too.
 
     Parameters
     ----------
     illuminants
         Spectrum references of the lights (for adaptations: the sources).
     reference
-        ``"colorchecker"`` (the 24 ColorChecker N Ohta patches) or a list of spectrum references
-        (reflectances) with optional ``names``.
+        A chart name (:data:`CHARTS`: ``"colorchecker"``, the 24 ColorChecker N Ohta patches,
+        ``"babelcolor"``, ``"narrowband"``, ``"metamers"``, ...) or a list of spectrum
+        references (reflectances) with optional ``names``.
     target
         Destination illuminant of ``"adaptation"``.
     space
-        The RGB encoding of ``"xyz->rgb"`` outputs and ``"rgb->xyz"`` inputs.
+        The RGB of ``"xyz->rgb"`` outputs and ``"rgb->xyz"`` inputs: ``"linear_srgb"``,
+        ``"srgb"`` (encoded) or any colour-science RGB colourspace (linear; from D65 with CAT02).
+    sensor
+        The camera of ``"camera->xyz"`` (a ``colour.MSDS_CAMERA_SENSITIVITIES`` name, ...).
+    mean, p95, max
+        Optional ΔE2000 limits over the whole table.
+    heatmap_dir
+        Folder for the heatmap of a failure (the ``check_transform`` fixture: the test's
+        ``tmp_path``); default a new temporary folder.
     observer
         Colour matching functions (default CIE 1931 2°).
     name
@@ -725,8 +920,19 @@ def check_transform(fn: Callable[..., Any], *, illuminants: Sequence[Any] = DEFA
     if direction not in DIRECTIONS:
         raise ValueError(f"check_transform: direction must be one of {', '.join(DIRECTIONS)}, "
                          f"got {direction!r}")
-    if space not in ("linear_srgb", "srgb"):
-        raise ValueError(f"check_transform: space must be 'linear_srgb' or 'srgb', got {space!r}")
+    space = _space(space)
+    if space == "xyz":
+        raise ValueError("check_transform: space must be 'linear_srgb', 'srgb' or an RGB "
+                         "colourspace (the direction says where XYZ is)")
+    limits = {"mean": mean, "p95": p95, "max": max}
+    _check_limits(limits, "check_transform")
+    if direction == "camera->xyz":
+        if sensor is None:
+            raise ValueError("check_transform: direction 'camera->xyz' needs sensor= (a "
+                             "colour.MSDS_CAMERA_SENSITIVITIES name, {'csv': path}, ...)")
+        from spectra.sensors import resolve_sensor
+
+        sensor = resolve_sensor(sensor, where="check_transform: sensor")
     obs = _observer(observer)
     sources = list(illuminants) if not isinstance(illuminants, str) else [illuminants]
     if not sources:
@@ -734,10 +940,10 @@ def check_transform(fn: Callable[..., Any], *, illuminants: Sequence[Any] = DEFA
 
     def refs_under(light: Any) -> References:
         if isinstance(reference, str):
-            if reference.lower() != "colorchecker":
-                raise ValueError("check_transform: reference must be 'colorchecker' or a list of "
-                                 f"spectrum references, got {reference!r}")
-            return colorchecker_references(light, obs)
+            if reference.strip().lower() not in CHARTS:
+                raise ValueError("check_transform: reference must be a chart (" + ", ".join(CHARTS)
+                                 + f") or a list of spectrum references, got {reference!r}")
+            return chart_references(reference, light, obs)
         return spectral_references(reference, light, obs, names=names)
 
     label = name or getattr(fn, "__name__", None) or repr(fn)
@@ -751,7 +957,9 @@ def check_transform(fn: Callable[..., Any], *, illuminants: Sequence[Any] = DEFA
             column = f"{refs.illuminant}→{dst.illuminant}"
         else:
             if direction == "rgb->xyz":
-                out = fn(np.array(refs.srgb if space == "srgb" else refs.linear_srgb))
+                out = fn(np.array(refs.rgb(space)))
+            elif direction == "camera->xyz":
+                out = fn(np.array(refs.sensor_rgb(sensor)))
             else:
                 out = fn(np.array(refs.xyz))
             expected, white = refs.xyz, refs.white_xyz
@@ -777,14 +985,41 @@ def check_transform(fn: Callable[..., Any], *, illuminants: Sequence[Any] = DEFA
         expected_all.append(np.array(expected))
         whites.append(np.array(white))
     patch_names = dst.names if dst is not None else refs.names
-    return TransformTable(
+    table = TransformTable(
         name=label, direction=direction,
-        compared_with=_COMPARED[direction].format(space=_SPACE_NAMES[space]),
+        compared_with=_COMPARED[direction].format(space=_space_name(space),
+                                                  sensor=getattr(sensor, "name", sensor)),
         names=tuple(patch_names), columns=tuple(columns), illuminants=tuple(used),
         target=dst.illuminant if dst is not None else None,
         delta_e=_readonly(np.stack(de_cols, axis=1)), actual_xyz=_readonly(np.stack(actual_all)),
         expected_xyz=_readonly(np.stack(expected_all)), whites=_readonly(np.stack(whites)),
         observer=obs)
+    if any(v is not None for v in limits.values()):
+        _table_limits(table, limits, heatmap_dir)
+    return table
+
+
+def _table_limits(table: TransformTable, limits: dict[str, float | None], heatmap_dir: Any) -> None:
+    """:func:`check_transform`'s limits over the whole table, failing like :func:`assert_delta_e`."""
+    __tracebackhide__ = True
+    de = np.asarray(table.delta_e, dtype=np.float64)  # (N, K) → cells patch-major
+    bad = ~np.isfinite(de)
+    values = de[~bad]
+    stats = _spectra().delta_e_statistics(values, empty=math.nan)
+    failed = _failed_limits(stats, limits)
+    if not failed and not bad.any():
+        return
+    n, k = de.shape
+    labels = [f"{p} @ {c}" if k > 1 else p for p in table.names for c in table.columns]
+    actual = np.moveaxis(np.asarray(table.actual_xyz), 0, 1).reshape(-1, 3)
+    expected = np.moveaxis(np.asarray(table.expected_xyz), 0, 1).reshape(-1, 3)
+    white = ("the target's white" if table.direction == "adaptation" else "each illuminant's white")
+    _fail_report(de.ravel(), bad.ravel(), np.ones(n * k, dtype=bool), actual, expected,
+                 failed=failed, stats=stats, limits=limits,
+                 over=f"over {values.size} patches × illuminants of {table.name} ({table.direction}, "
+                      f"{n} patches, {', '.join(table.columns)})",
+                 white_line=f"CIE Lab white: {white} (Y = 1)", space_name="XYZ",
+                 labels=labels, image=False, lead=(n * k,), heatmap_dir=heatmap_dir)
 
 
 # ------------------------------------------------------------------------------ pytest plugin
@@ -823,10 +1058,26 @@ if pytest is not None:
         """``render_reference(scene_or_path, mode="exact", samples=None, **overrides)``."""
         return render_reference
 
-    @pytest.fixture(name="check_transform", scope="session")
-    def _check_transform_fixture() -> Callable[..., TransformTable]:
-        """``check_transform(fn, *, illuminants=..., direction=..., ...) -> TransformTable``."""
-        return check_transform
+    @pytest.fixture(name="check_transform")
+    def _check_transform_fixture(request: Any, tmp_path: Path) -> Callable[..., TransformTable]:
+        """``check_transform(fn, *, illuminants=..., direction=..., mean=, p95=, max=, ...)``
+        whose failure heatmaps go to this test's ``tmp_path`` (or ``--spectrashade-heatmaps``)."""
+        root = _heatmap_root(request.config)
+        folder = (Path(root) / re.sub(r"[^\w.\-]+", "_", request.node.nodeid).strip("_")[-150:]
+                  if root else tmp_path)
+
+        def bound(fn: Callable[..., Any], **kwargs: Any) -> TransformTable:
+            __tracebackhide__ = True
+            kwargs.setdefault("heatmap_dir", folder)
+            return check_transform(fn, **kwargs)
+
+        bound.__doc__ = check_transform.__doc__
+        return bound
+
+    @pytest.fixture(name="chart_references", scope="session")
+    def _chart_references_fixture() -> Callable[..., References]:
+        """``chart_references(chart="colorchecker", illuminant="D65", observer=None)``."""
+        return chart_references
 
     @pytest.fixture(name="delta_e")
     def _delta_e_fixture(request: Any, tmp_path: Path) -> DeltaEAssertion:

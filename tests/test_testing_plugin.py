@@ -410,3 +410,135 @@ def test_a_function_returning_the_wrong_shape_is_an_error():
         et.check_transform(lambda xyz: np.zeros((24, 4)), illuminants=("D65",))
     with pytest.raises(ValueError, match="direction"):
         et.check_transform(lambda xyz: xyz, direction="lab->xyz")
+
+
+# ------------------------------------------------------------------------- issue 17: limits, spaces, charts
+
+D65_XY = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
+
+
+def test_check_transform_limits_pass_and_fail_with_the_assert_delta_e_message(tmp_path):
+    m = np.asarray(colour.RGB_COLOURSPACES["sRGB"].matrix_XYZ_to_RGB)
+    table = et.check_transform(lambda xyz: xyz @ m.T, illuminants=("D65", "A"), max=1e-6)
+    assert table.overall["max"] < 1e-6
+
+    def transposed(xyz):
+        return xyz @ m
+
+    with pytest.raises(AssertionError) as info:
+        et.check_transform(transposed, illuminants=("D65", "A"), mean=1.0, max=3.0,
+                           heatmap_dir=tmp_path)
+    message = str(info.value)
+    table = et.check_transform(transposed, illuminants=("D65", "A"))
+    worst_patch, worst_column, worst = table.worst(1)[0]
+    assert message.startswith(f"ΔE2000 check failed: mean {table.overall['mean']:.4g} > 1; "
+                              f"max {worst:.4g} > 3")
+    assert "over 48 patches × illuminants of transposed" in message
+    assert f"1. {worst_patch} @ {worst_column}" in message
+    assert _heatmap_path(message).parent == tmp_path and _heatmap_path(message).exists()
+    # independent ΔE of the worst cell
+    k = table.columns.index(worst_column)
+    refs = et.colorchecker_references(worst_column)
+    i = refs.index(worst_patch)
+    assert abs(_colour_de(spectra.linear_srgb_to_xyz(refs.xyz @ m)[i], refs.xyz[i],
+                          refs.white_xyz) - table.delta_e[i, k]) < 1e-9
+
+
+def test_check_transform_non_finite_output_fails_a_limit(tmp_path):
+    def broken(xyz):
+        out = np.array(xyz)
+        out[3] = np.nan
+        return out
+
+    with pytest.raises(AssertionError, match="1 patch with non-finite"):
+        et.check_transform(broken, direction="xyz->xyz", illuminants=("D65",), max=1.0,
+                           heatmap_dir=tmp_path)
+
+
+@pytest.mark.parametrize("space", ["ACEScg", "ITU-R BT.2020", "ProPhoto RGB"])
+def test_any_colour_science_colourspace(space):
+    exact = et.check_transform(
+        lambda xyz: colour.XYZ_to_RGB(xyz, space, illuminant=D65_XY), space=space,
+        illuminants=("D65", "FL2"), max=1e-9)
+    assert exact.overall["max"] < 1e-9
+    # colour-science's RGB → XYZ matrices are its XYZ → RGB ones inverted, except where a
+    # standard rounds both (ProPhoto/ROMM: ΔE 0.016, like sRGB's 0.007)
+    tolerance = 0.02 if space == "ProPhoto RGB" else 1e-9
+    back = et.check_transform(
+        lambda rgb: colour.RGB_to_XYZ(rgb, space, illuminant=D65_XY), direction="rgb->xyz",
+        space=space, illuminants=("A",), max=tolerance)
+    assert back.overall["max"] < tolerance
+    refs = et.colorchecker_references("D65")
+    assert np.abs(refs.rgb(space) - colour.XYZ_to_RGB(refs.xyz, space, illuminant=D65_XY)).max() < 1e-12
+    wrong = et.check_transform(lambda xyz: colour.XYZ_to_RGB(xyz, space, illuminant=D65_XY,
+                                                             chromatic_adaptation_transform=None),
+                               space=space, illuminants=("D65",))
+    adapts = not np.allclose(colour.RGB_COLOURSPACES[space].whitepoint, D65_XY)
+    assert (wrong.overall["max"] > 0.1) == adapts
+
+
+def test_assert_delta_e_in_a_colourspace(tmp_path):
+    refs = et.colorchecker_references("D65")
+    p3 = colour.XYZ_to_RGB(refs.xyz, "Display P3", illuminant=D65_XY)
+    et.assert_delta_e(p3, refs.rgb("display p3"), space="Display P3", max=1e-9)
+    with pytest.raises(ValueError, match="colour-science RGB colourspace"):
+        et.assert_delta_e(p3, p3, space="P4", max=1)
+
+
+def test_references_carry_the_spectra_and_a_sensor_reading():
+    refs = et.colorchecker_references("FL11")
+    fl11 = colour.SDS_ILLUMINANTS["FL11"].copy().align(SHAPE).values
+    cmfs = colour.MSDS_CMFS[spectra.DEFAULT_OBSERVER].copy().align(SHAPE).values
+    assert np.allclose(refs.illuminant_spectrum, fl11, rtol=0, atol=1e-12)
+    assert np.allclose(refs.cmfs, cmfs, rtol=0, atol=1e-12)
+    assert np.array_equal(refs.wavelengths, SHAPE.wavelengths)
+    cam = colour.MSDS_CAMERA_SENSITIVITIES["Nikon 5100 (NPL)"].copy().align(SHAPE).values
+    k = cmfs[:, 1].sum() / cam[:, 1].sum()
+    patches = np.array([sd.copy().align(SHAPE).values for sd in _checker_sds().values()])
+    expected = (patches * fl11) @ (cam * k) / (fl11 @ cmfs[:, 1])
+    assert np.abs(refs.sensor_rgb("Nikon 5100 (NPL)") - expected).max() < 1e-12
+
+
+def test_charts():
+    babel = et.chart_references("babelcolor", "A")
+    sds = colour.SDS_COLOURCHECKERS["BabelColor Average"]
+    assert babel.names == tuple(sds)
+    expected = np.array([_colour_xyz(sd, "A") for sd in sds.values()])
+    assert np.abs(babel.xyz - expected).max() < 1e-12
+    names, values = et.narrowband_reflectances()
+    assert len(names) == 37 and values.shape == (37, 301)
+    assert values.min() >= 0.02 - 1e-12 and values.max() <= 0.9 + 1e-12
+    metamers_d65 = et.chart_references("metamers", "D65")
+    metamers_a = et.chart_references("metamers", "A")
+    assert len(metamers_d65) == 48
+    assert np.abs(metamers_d65.xyz[:24] - metamers_d65.xyz[24:]).max() < 1e-12
+    shift = _colour_de(metamers_a.xyz[:24], metamers_a.xyz[24:], metamers_a.white_xyz)
+    assert shift.max() > 1.0  # metamers under D65, told apart under A
+    assert 0.01 - 1e-9 <= metamers_a.reflectances.min() and metamers_a.reflectances.max() <= 0.99 + 1e-9
+    with pytest.raises(ValueError, match="did you mean 'babelcolor'"):
+        et.chart_references("babelcolour")
+    table = et.check_transform(lambda xyz: xyz, direction="xyz->xyz", reference="narrowband",
+                               illuminants=("D65",), max=0.0)
+    assert table.names[0] == "band 410 nm"
+
+
+def test_camera_direction_needs_a_sensor_and_compares_with_xyz():
+    with pytest.raises(ValueError, match="needs sensor="):
+        et.check_transform(lambda rgb: rgb, direction="camera->xyz")
+    refs = et.colorchecker_references("D65")
+    cam = refs.sensor_rgb("Nikon 5100 (NPL)")
+    m, *_ = np.linalg.lstsq(cam, refs.xyz, rcond=None)
+    table = et.check_transform(lambda rgb: rgb @ m, direction="camera->xyz",
+                               sensor="Nikon 5100 (NPL)", illuminants=("D65",))
+    assert np.abs(table["D65"] - _colour_de(cam @ m, refs.xyz, refs.white_xyz)).max() < 1e-9
+
+
+def test_the_check_transform_fixture_writes_its_heatmap_into_tmp_path(pytester):
+    pytester.makepyfile(test_limits="""
+        def test_identity_is_not_a_matrix(check_transform, tmp_path):
+            check_transform(lambda xyz: xyz, illuminants=("D65",), max=1.0)
+    """)
+    result = pytester.runpytest(*PLUGIN)
+    result.assert_outcomes(failed=1)
+    text = result.stdout.str()
+    assert "ΔE2000 check failed: max" in text and "test_identity_is_not_a_matrix0" in text
