@@ -129,3 +129,14 @@ def test_bad_sensor_requests_fail_clearly(tmp_path, capsys):
                  "--sensor", NIKON, "--exr-layout", "xyz", "--width", "8", "--height", "6"])
     assert code == 2 and "camera RGB, not XYZ" in capsys.readouterr().err
     assert not (tmp_path / "c.exr").exists()
+
+
+def test_info_names_the_sensor_and_the_output_colourspace(tmp_path, capsys):
+    scene = tmp_path / "s.toml"
+    scene.write_text('[render]\ncolourspace = "ProPhoto RGB"\nsensor = "Sigma SDMerill (NPL)"\n'
+                     '[[object]]\nmesh = "sphere"\n')
+    assert main(["info", str(scene)]) == 0
+    out = capsys.readouterr().out
+    assert "colourspace ProPhoto RGB (CAT02 from D65)" in out
+    assert "sensor    Sigma SDMerill (NPL): camera RGB instead of XYZ" in out
+    assert "extended over 680–700 nm" in out

@@ -15,6 +15,12 @@ _INTERPOLATIONS = {"linear": "linear interpolation: fewer than 6 points",
                    "sprague": "Sprague interpolation", "cubic spline": "cubic spline interpolation"}
 
 
+def _adapts(space: str) -> bool:
+    from spectra.colourspaces import adapts
+
+    return adapts(space)
+
+
 def describe_spectrum(spectrum: Spectrum) -> str:
     """A spectrum's label, with how it was brought onto the 1 nm grid when it was
     interpolated (:attr:`spectra.Spectrum.interpolation`), e.g. ``"table (linear
@@ -56,7 +62,10 @@ def scene_info(scene: Scene) -> str:
              f"  image     {s.width}×{s.height}, mode {s.mode}"
              + (f", N={s.samples} {s.placement}" if s.mode == "spectral" else "")
              + (" (1 nm, N = 301)" if s.mode == "exact" else "")
-             + f", display {scene.output.display}, exposure {scene.output.exposure:g}",
+             + f", display {scene.output.display}, exposure {scene.output.exposure:g}"
+             + (f", colourspace {scene.output.colourspace}"
+                + (f" ({scene.output.cat} from D65)" if _adapts(scene.output.colourspace) else "")
+                if scene.output.colourspace != "sRGB" else ""),
              f"  camera    {scene.camera.projection}, eye {list(scene.camera.eye)}, "
              f"target {list(scene.camera.target)}"
              + (f", fov {scene.camera.fov:g}°" if scene.camera.projection == "perspective"
