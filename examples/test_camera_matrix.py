@@ -17,10 +17,8 @@ CAMERA = "Nikon 5100 (NPL)"
 
 
 @pytest.fixture(scope="module")
-def nikon_matrix():
+def nikon_matrix(chart_references):
     """camera RGB → XYZ, the 3×3 least-squares fit on the ColorChecker under D65."""
-    from engine.testing import chart_references  # the fixture's function, for a module fixture
-
     train = chart_references("colorchecker", "D65")
     m, *_ = np.linalg.lstsq(train.sensor_rgb(CAMERA), train.xyz, rcond=None)
 
