@@ -44,11 +44,13 @@ class RenderResult:
 
     Attributes
     ----------
-    xyz : (H, W, 3) float32
+    xyz : (H, W, 3) float32, or None
         CIE XYZ, 0–1 scale (a white diffuser lit head-on by a light of intensity I has Y = I).
+        None with a camera sensor (``settings.sensor``): that render integrates against the
+        camera instead of the observer.
     rgb : (H, W, 3) float32
         Scene-linear sRGB (values below 0 and above 1 kept), white-balanced or achromatic
-        only if asked for.
+        only if asked for; with a sensor, camera RGB (:mod:`spectra.sensors`).
     spectrum : (H, W, N) float32 or None
         Per-pixel radiance at the N samples, only when ``spectrum=True`` (spectral mode).
     wavelengths : (N,) float64
@@ -66,8 +68,11 @@ class RenderResult:
     notes : list[str]
         Things the user should know (e.g. values clamped to the float32 range).
     output : OutputSettings
-        How the result is written by default (the scene's display, exposure and EXR keys;
-        :func:`engine.output.save_result` takes overrides).
+        How the result is written by default (the scene's display, exposure, EXR and
+        colourspace keys; :func:`engine.output.save_result` takes overrides).
+    adopted_white : (3,) float64 or None
+        With ``white_balance``: XYZ of the white adapted from (its chromaticity is what
+        matters), so that an output in another colourspace adapts it to that space's white.
     """
 
     xyz: np.ndarray
@@ -81,6 +86,7 @@ class RenderResult:
     sampling: Sampling
     notes: list[str] = field(default_factory=list)
     output: OutputSettings = field(default_factory=OutputSettings)
+    adopted_white: np.ndarray | None = None
 
     @property
     def mode(self) -> str:
@@ -105,10 +111,12 @@ class RenderResult:
         kind = f"{s.mode} N={self.sampling.n} {self.sampling.placement}" if s.mode == "spectral" else (
             "exact (1 nm, N=301)" if s.mode == "exact" else "rgb (3 channels)")
         spec = f"spectrum {self.spectrum.shape}" if self.spectrum is not None else "no spectrum"
-        y = self.xyz[..., 1]
+        y = self.xyz[..., 1] if self.xyz is not None else self.rgb[..., 1]
+        what = "xyz, rgb" if self.xyz is not None else f"camera rgb ({s.sensor.name}), no xyz"
         lines = [f"<RenderResult {kind}, {w}×{h}, {int(np.count_nonzero(self.mask))} of {h * w} "
                  f"pixels covered, {spec}",
-                 f"  xyz, rgb ({h}, {w}, 3) float32, Y {float(y.min()) if y.size else 0:.4g} to "
+                 f"  {what} ({h}, {w}, 3) float32, {'Y' if self.xyz is not None else 'G'} "
+                 f"{float(y.min()) if y.size else 0:.4g} to "
                  f"{float(y.max()) if y.size else 0:.4g}; display {self.output.display}, exposure "
                  f"{self.output.exposure:g}",
                  "  timings " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in self.timings.items())]
@@ -120,8 +128,9 @@ class RenderResult:
 
 
 _OVERRIDES = ("mode", "samples", "target_de", "placement", "width", "height", "shading", "specular",
-              "white_balance", "achromatic", "observer")
-OUTPUT_OPTIONS = ("display", "exposure", "gamma", "log_min", "exr_layout", "half")
+              "white_balance", "achromatic", "observer", "sensor")
+OUTPUT_OPTIONS = ("display", "exposure", "gamma", "log_min", "exr_layout", "half", "colourspace",
+                  "cat")
 """Options of how a result is written (:class:`~engine.scene.OutputSettings`): they are
 :func:`engine.output.save_result`'s, not :func:`render`'s."""
 
@@ -281,7 +290,9 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
         Like the command-line flags: ``mode`` ("spectral", "rgb", "exact"), ``samples`` (1–301
         or "auto"), ``target_de`` (for "auto"), ``placement`` ("box", "midpoint",
         "prefiltered"), ``width``, ``height``, ``shading``, ``specular``, ``white_balance``,
-        ``achromatic``, ``observer``. None keeps the scene's value. How the result is written
+        ``achromatic``, ``observer``, ``sensor`` (a colour-science camera name, ``{"csv": ...}``
+        or a :class:`spectra.sensors.Sensor`: camera RGB instead of XYZ). None keeps the
+        scene's value. How the result is written
         (``display``, ``exposure``, ``gamma``, ``log_min``, ``exr_layout``, ``half``) is not
         the render's: the result carries the scene's :class:`~engine.scene.OutputSettings`,
         and :func:`engine.output.save_result` takes overrides of them.
@@ -296,7 +307,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     check_scene(scene)
     settings, scene, notes = _settings_stage(scene, overrides, spectrum)
     sampling = render_sampling(settings, scene)
-    tables, material_names = _tables_stage(scene, sampling, spectrum)
+    tables, material_names = _tables_stage(scene, sampling, spectrum, settings.sensor)
     _check_memory(settings, tables.background.shape[0], scene)
     clock.lap("tables")
     geometry, camera, view = _vertex_stage(scene, settings, material_names)
@@ -308,7 +319,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     frame = _new_frame(settings, sampling, tables, colours, spectrum)
     clamped += shade_pixels(face_id, bary, geometry, colours, view, lights, materials, tables, frame)
     clock.lap("shade")
-    xyz, rgb = _colour_stage(scene, settings, frame)
+    xyz, rgb, white = _colour_stage(scene, settings, frame)
     if clamped:
         notes.append(f"{int(clamped)} values beyond the float32 range (±{FLOAT32_MAX:.3g}) or NaN "
                      "were clamped")
@@ -316,7 +327,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     return RenderResult(xyz=xyz, rgb=rgb, spectrum=frame.spectrum if spectrum else None,
                         wavelengths=np.array(sampling.wavelengths), mask=face_id >= 0,
                         object_id=frame.object_id, timings=clock.timings(), settings=settings,
-                        sampling=sampling, notes=notes, output=scene.output)
+                        sampling=sampling, notes=notes, output=scene.output, adopted_white=white)
 
 
 class _Stopwatch:
@@ -344,10 +355,15 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
         scene = dataclasses.replace(scene, render=dataclasses.replace(scene.render, observer=settings.observer))
     if spectrum and settings.mode == "rgb":
         raise spectral_output_error(scene.name)
+    if settings.sensor is not None:
+        _check_sensor(scene, settings)
     if settings.specular is not None:
         scene = dataclasses.replace(scene, materials={
             k: dataclasses.replace(m, specular=settings.specular) for k, m in scene.materials.items()})
     notes: list[str] = scene_notes(scene)
+    if settings.sensor is not None and settings.sensor.extended:
+        notes.append(f"sensor {settings.sensor.name!r}: sensitivities extended over "
+                     f"{settings.sensor.extended} with their end values (as colour-science extrapolates)")
     if settings.mode == "spectral" and settings.samples == "auto":
         from .tools.autosample import choose_sampling
 
@@ -358,15 +374,34 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
     return settings, scene, notes
 
 
-def _tables_stage(scene: Scene, sampling: Sampling,
-                  spectrum: bool) -> tuple[ChannelTables, tuple[str, ...]]:
-    """The channel tables: the N samples in RGB mode (N = 3), else XYZ, after the N samples
-    when the per-pixel spectrum is kept (:mod:`engine.tables`)."""
+def _check_sensor(scene: Scene, settings: RenderSettings) -> None:
+    """SceneError for what a camera-RGB render cannot do."""
+    name = settings.sensor.name
+    if settings.mode == "rgb":
+        raise SceneError(f"{scene.name}: render.sensor {name!r}: a camera sensor needs --mode "
+                         "spectral or exact; RGB mode has no spectra to integrate against the "
+                         "camera's sensitivities")
+    for key in ("white_balance", "achromatic"):
+        if getattr(settings, key):
+            raise SceneError(f"{scene.name}: render.sensor {name!r}: {key} applies to XYZ; a "
+                             "sensor render writes the camera's raw RGB (balance it in the "
+                             "camera transform under test)")
+
+
+def _tables_stage(scene: Scene, sampling: Sampling, spectrum: bool,
+                  sensor: Any = None) -> tuple[ChannelTables, tuple[str, ...]]:
+    """The channel tables: the N samples in RGB mode (N = 3), else XYZ (camera RGB with a
+    sensor: its weights replace the XYZ weights), after the N samples when the per-pixel
+    spectrum is kept (:mod:`engine.tables`)."""
     if not sampling.is_spectral:
         layout = "samples"
     else:
         layout = "samples+xyz" if spectrum else "xyz"
     try:
+        if sensor is not None:
+            from spectra.sensors import sensor_weights
+
+            return build_tables(scene, sampling, layout, sensor_weights(sampling, sensor))
         return build_tables(scene, sampling, layout)
     except SpectrumError as exc:
         raise SceneError(str(exc)) from None
@@ -438,6 +473,8 @@ def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTabl
     height, width = settings.height, settings.width
     n_spectrum = sampling.n if spectrum else 0
     to_other = XYZ_TO_SRGB_MATRIX if sampling.is_spectral else sampling.xyz_weights.T
+    if settings.sensor is not None:  # camera RGB: no matrix to anything; rgb is the shaded channels
+        to_other = np.eye(3)
     return Frame(shaded=np.empty((height, width, 3), dtype=np.float32),
                  converted=np.empty((height, width, 3), dtype=np.float32),
                  spectrum=np.empty((height, width, n_spectrum) if n_spectrum else (1, 1, 0),
@@ -450,14 +487,19 @@ def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTabl
 
 
 def _colour_stage(scene: Scene, settings: RenderSettings,
-                  frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+                  frame: Frame) -> tuple[np.ndarray | None, np.ndarray, np.ndarray | None]:
     """XYZ and linear sRGB (H, W, 3) float32, with the luminance-only output or white balance
-    applied to the sRGB when asked for."""
+    applied to the sRGB when asked for, and the adopted white of the white balance (or None)."""
     xyz, rgb = ((frame.converted, frame.shaded) if settings.mode == "rgb"
                 else (frame.shaded, frame.converted))
+    if settings.sensor is not None:
+        return None, frame.shaded, None
+    white = None
+    if settings.white_balance and not settings.achromatic:
+        white = _adopted_white(scene, settings)
     if settings.achromatic or settings.white_balance:
-        rgb = _display_rgb(scene, settings, xyz)
-    return xyz, rgb
+        rgb = _display_rgb(scene, settings, xyz, white)
+    return xyz, rgb, white
 
 
 def _camera_space(camera: CameraFrame, positions: np.ndarray) -> np.ndarray:
@@ -509,11 +551,13 @@ def hidden_back_faces(scene: Scene, cam_coords: np.ndarray, face_back: np.ndarra
     return hidden
 
 
-def _display_rgb(scene: Scene, settings: RenderSettings, xyz: np.ndarray) -> np.ndarray:
+def _display_rgb(scene: Scene, settings: RenderSettings, xyz: np.ndarray,
+                 white: np.ndarray | None = None) -> np.ndarray:
     """Linear sRGB with the optional luminance-only output or white balance applied."""
     if settings.achromatic:
         return luminance_rgb(xyz).astype(np.float32)
-    white = _adopted_white(scene, settings)
+    if white is None:
+        white = _adopted_white(scene, settings)
     adapted = white_balance(xyz.astype(np.float64), white, transform=settings.white_balance)
     rgb = xyz_to_linear_srgb(adapted)
     return np.clip(rgb, -FLOAT32_MAX, FLOAT32_MAX).astype(np.float32)

@@ -108,6 +108,42 @@ def _as_white_balance(value: Any, where: str) -> str | None:
     return names[value.lower()]
 
 
+def _as_colourspace(value: Any, where: str) -> str:
+    """A colour-science RGB colourspace name (any case, or an alias) → its canonical name."""
+    from spectra.colourspaces import resolve_colourspace
+
+    try:
+        return resolve_colourspace(value)
+    except SpectrumError as exc:
+        raise _field_error(where, str(exc)) from None
+
+
+def _as_cat(value: Any, where: str) -> str:
+    """A colour-science chromatic adaptation transform name (any case) → its canonical name."""
+    from spectra.colourspaces import resolve_cat
+
+    if not isinstance(value, str):
+        raise _field_error(where, f"expected the name of a chromatic adaptation transform, "
+                                  f"got {_describe(value)}")
+    try:
+        return resolve_cat(value)
+    except SpectrumError as exc:
+        raise _field_error(where, str(exc)) from None
+
+
+def _as_sensor(value: Any, where: str, base_dir: Path | None = None) -> Any:
+    """None, or a camera's sensitivities (:func:`spectra.sensors.resolve_sensor`: a
+    colour-science name, ``{csv = ...}``, a Sensor) → a :class:`spectra.sensors.Sensor`."""
+    if value is None:
+        return None
+    from spectra.sensors import resolve_sensor
+
+    try:
+        return resolve_sensor(value, base_dir=base_dir, where=where)
+    except SpectrumError as exc:
+        raise SceneError(str(exc)) from None
+
+
 def _as_observer(value: Any, where: str) -> str:
     """A CIE XYZ observer's name (any case, or a colour-science alias) → colour-science's name."""
     if not isinstance(value, str):
@@ -164,6 +200,7 @@ class RenderSettings(_Checked):
     white_balance: str | None = None  # colour-science CAT name, e.g. "CAT02"
     white: Spectrum | None = None     # adopted white for white balancing (default: first light)
     achromatic: bool = False
+    sensor: Any = None                # a spectra.sensors.Sensor: camera RGB instead of XYZ
 
     _checks = {
         "width": _as_int, "height": _as_int, "samples": _as_samples,
@@ -176,6 +213,7 @@ class RenderSettings(_Checked):
         "shading": partial(_as_choice, choices=SHADING_MODELS, optional=True),
         "specular": partial(_as_choice, choices=SPECULAR_MODELS, optional=True),
         "white_balance": _as_white_balance,
+        "sensor": _as_sensor,
     }
 
     def _field_name(self, key: str) -> str:
@@ -186,6 +224,7 @@ class RenderSettings(_Checked):
         n = f" N={s.samples} {s.placement}" if s.mode == "spectral" else ""
         extra = "".join(f", {k}={getattr(s, k)!r}" for k in ("shading", "specular", "white_balance")
                         if getattr(s, k) is not None)
+        extra += f", sensor {s.sensor.name!r}" if s.sensor is not None else ""
         return (f"RenderSettings({s.width}×{s.height} {s.mode}{n}, "
                 f"background {s.background.label!r}{extra})")
 
@@ -193,10 +232,12 @@ class RenderSettings(_Checked):
 @dataclass(repr=False)
 class OutputSettings(_Checked):
     """How a render is written (the file keys ``display``, ``exposure``, ``gamma``,
-    ``log_min``, ``exr_layout``, ``half`` of ``[render]``): the PNG display mapping and its
-    parameters, the exposure (a factor on the scene-linear image, PNG and EXR), the EXR layout
-    and half floats. They do not change the render; :func:`engine.output.save_result` takes
-    overrides of them. Every field is checked when it is set."""
+    ``log_min``, ``exr_layout``, ``half``, ``colourspace``, ``cat`` of ``[render]``): the PNG
+    display mapping and its parameters, the exposure (a factor on the scene-linear image, PNG
+    and EXR), the EXR layout and half floats, and the RGB colourspace of the output with the
+    CAT that adapts D65 to its white (docs/colour.md, "Output colourspaces"). They do not
+    change the render; :func:`engine.output.save_result` takes overrides of them. Every field
+    is checked when it is set."""
 
     display: str = "srgb"
     exposure: float = 1.0
@@ -204,6 +245,8 @@ class OutputSettings(_Checked):
     log_min: float = DEFAULT_LOG_MIN
     exr_layout: str = "rgb"
     half: bool = False
+    colourspace: str = "sRGB"  # any colour.RGB_COLOURSPACES name
+    cat: str = "CAT02"         # D65 → the colourspace's white, when they differ
 
     _checks = {
         "display": partial(_as_choice, choices=DISPLAY_MAPPINGS),
@@ -212,6 +255,8 @@ class OutputSettings(_Checked):
         "log_min": partial(_as_number, positive=True, below=1.0),
         "exr_layout": partial(_as_choice, choices=EXR_LAYOUTS),
         "half": _as_bool,
+        "colourspace": _as_colourspace,
+        "cat": _as_cat,
     }
 
     def _field_name(self, key: str) -> str:
@@ -219,8 +264,9 @@ class OutputSettings(_Checked):
 
     def __repr__(self) -> str:
         s = self
+        space = f", {s.colourspace} ({s.cat})" if s.colourspace != "sRGB" else ""
         return (f"OutputSettings(display {s.display}, exposure {s.exposure:g}, EXR {s.exr_layout}"
-                f"{' half' if s.half else ''})")
+                f"{' half' if s.half else ''}{space})")
 
 
 @dataclass
@@ -562,7 +608,7 @@ class _Reader:
 _TOP = ("render", "camera", "ambient", "light", "material", "object")
 _RENDER = ("width", "height", "mode", "samples", "target_de", "placement", "observer", "display", "exposure",
            "gamma", "log_min", "background", "exr_layout", "half", "shading", "specular",
-           "white_balance", "white", "achromatic")
+           "white_balance", "white", "achromatic", "colourspace", "cat", "sensor")
 _CAMERA = ("eye", "target", "up", "fov", "projection", "height", "near")
 _AMBIENT = ("spectrum", "intensity")
 _LIGHT = ("type", "position", "direction", "spectrum", "intensity", "attenuation", "name")
@@ -654,6 +700,7 @@ def _read_render(r: _Reader, base: Path) -> RenderSettings:
         white_balance=white_balance,
         white=r.spectrum("white", None, base) if r.has("white") else None,
         achromatic=r.boolean("achromatic", d.achromatic),
+        sensor=_as_sensor(r.raw("sensor"), r.loc("sensor"), base) if r.has("sensor") else None,
     )
     return s
 
@@ -668,7 +715,17 @@ def _read_output(r: _Reader) -> OutputSettings:
         log_min=r.number("log_min", d.log_min, positive=True, maximum=0.999999),
         exr_layout=r.choice("exr_layout", d.exr_layout, EXR_LAYOUTS),
         half=r.boolean("half", d.half),
+        colourspace=_reader_check(r, "colourspace", d.colourspace, _as_colourspace),
+        cat=_reader_check(r, "cat", d.cat, _as_cat),
     )
+
+
+def _reader_check(r: "_Reader", key: str, default: Any, check: Callable[[Any, str], Any]) -> Any:
+    """``check`` of the file's value of ``key`` (or ``default``), its error naming the file and key."""
+    value = r.raw(key, default)
+    if not isinstance(value, str):
+        raise r.error(f"expected a string, got {_describe(value)}", key)
+    return check(value, r.loc(key))
 
 
 def _read_camera(r: _Reader) -> Camera:

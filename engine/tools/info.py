@@ -15,6 +15,12 @@ _INTERPOLATIONS = {"linear": "linear interpolation: fewer than 6 points",
                    "sprague": "Sprague interpolation", "cubic spline": "cubic spline interpolation"}
 
 
+def _adapts(space: str) -> bool:
+    from spectra.colourspaces import adapts
+
+    return adapts(space)
+
+
 def describe_spectrum(spectrum: Spectrum) -> str:
     """A spectrum's label, with how it was brought onto the 1 nm grid when it was
     interpolated (:attr:`spectra.Spectrum.interpolation`), e.g. ``"table (linear
@@ -56,11 +62,18 @@ def scene_info(scene: Scene) -> str:
              f"  image     {s.width}×{s.height}, mode {s.mode}"
              + (f", N={s.samples} {s.placement}" if s.mode == "spectral" else "")
              + (" (1 nm, N = 301)" if s.mode == "exact" else "")
-             + f", display {scene.output.display}, exposure {scene.output.exposure:g}",
+             + f", display {scene.output.display}, exposure {scene.output.exposure:g}"
+             + (f", colourspace {scene.output.colourspace}"
+                + (f" ({scene.output.cat} from D65)" if _adapts(scene.output.colourspace) else "")
+                if scene.output.colourspace != "sRGB" else ""),
              f"  camera    {scene.camera.projection}, eye {list(scene.camera.eye)}, "
              f"target {list(scene.camera.target)}"
              + (f", fov {scene.camera.fov:g}°" if scene.camera.projection == "perspective"
                 else f", height {scene.camera.height:g}")]
+    if s.sensor is not None:
+        ext = f"; extended over {s.sensor.extended} with its end values" if s.sensor.extended else ""
+        lines.append(f"  sensor    {s.sensor.name}: camera RGB instead of XYZ ({s.sensor.interpolation} "
+                     f"onto the grid{ext}); {s.sensor.normalisation}")
     lines.append(f"  ambient   {describe_spectrum(scene.ambient.spectrum)}, "
                  f"intensity {scene.ambient.intensity:g}")
     for light in scene.lights:
