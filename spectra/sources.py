@@ -16,6 +16,8 @@ reference                                    meaning
 ``{csv = "file.csv"}``                       two columns, nm and value; relative to ``base_dir``
 ``{wavelengths = [...], values = [...]}``    inline table
 ``{rgb = [r, g, b]}``                        linear sRGB, recovered with Mallett & Yuksel 2019
+``{hsv = [h, s, v]}``, ``{hsl = ...}``,       hue (degrees), saturation and value / lightness /
+``{hsi = ...}``                              intensity (0–1) of encoded sRGB, then as ``rgb``
 ``{line = 589.0, width = 1.0}``              narrow emission line: centre and FWHM, nm
 ``colour.SpectralDistribution``              from Python callers
 ``numpy`` array of 301 values                already on the grid (Python callers)
@@ -63,8 +65,14 @@ _TABLE_KEYS = {
     "csv": {"csv"},
     "table": {"wavelengths", "values"},
     "rgb": {"rgb"},
+    "hsv": {"hsv"},
+    "hsl": {"hsl"},
+    "hsi": {"hsi"},
     "line": {"line", "width"},
 }
+HUE_MODELS = ("hsv", "hsl", "hsi")
+"""Colour-picker triples ``{ hsv = [h, s, v] }`` etc.: hue in degrees, the rest in 0–1, on
+*encoded* sRGB (:func:`hsx_to_linear_srgb`)."""
 _ALL_TABLE_KEYS = sorted(set().union(*_TABLE_KEYS.values()))
 
 
@@ -449,6 +457,67 @@ def _from_string(ref: str, *, where: str) -> tuple[np.ndarray, str]:
     return _align(sd, where=where, ref=ref)
 
 
+def hsi_to_rgb(h: float, s: float, i: float) -> np.ndarray:
+    """``(3,)`` RGB of hue ``h`` (degrees), saturation ``s`` and intensity ``i`` by the
+    sector formulas of Gonzalez & Woods (Digital Image Processing, "Converting colors from
+    HSI to RGB"): in the RG sector (0 <= H < 120) B = I(1 − S),
+    R = I[1 + S cos H / cos(60° − H)], G = 3I − (R + B); the GB and BR sectors subtract 120°
+    and 240° from H and rotate the roles of R, G, B. I = (R + G + B)/3, so a result may exceed 1
+    (the HSI solid is larger than the RGB cube); callers check."""
+    h = float(h) % 360.0
+    sector, hh = divmod(h, 120.0)
+    lo = i * (1.0 - s)
+    hi = i * (1.0 + s * math.cos(math.radians(hh)) / math.cos(math.radians(60.0 - hh)))
+    mid = 3.0 * i - (lo + hi)
+    # RG sector: (R, G, B) = (hi, mid, lo); GB: (lo, hi, mid); BR: (mid, lo, hi)
+    if sector == 0:
+        return np.array([hi, mid, lo])
+    if sector == 1:
+        return np.array([lo, hi, mid])
+    return np.array([mid, lo, hi])
+
+
+def hsx_to_linear_srgb(model: str, triple: Any, *, where: str = "", ref: Any = None) -> np.ndarray:
+    """``(3,)`` linear sRGB of a colour-picker triple: ``model`` is ``"hsv"``, ``"hsl"`` or
+    ``"hsi"``, ``triple`` is [hue in degrees, s, v / l / i] with s and v / l / i in [0, 1].
+
+    The triple is defined on *encoded* sRGB, as colour pickers use it: HSx → encoded R'G'B'
+    (``colour.HSV_to_RGB`` / ``colour.HSL_to_RGB``, whose hue is in [0, 1], so h/360 after
+    wrapping to [0, 360); HSI by :func:`hsi_to_rgb`, which colour-science does not have) → the
+    sRGB decoding (``colour.cctf_decoding(..., function="sRGB")``, IEC 61966-2-1) → linear
+    sRGB. SpectrumError naming ``where`` and the key for a bad triple, or an HSI triple
+    outside the RGB cube."""
+    ref = {model: triple} if ref is None else ref
+    names = {"hsv": "[h, s, v]", "hsl": "[h, s, l]", "hsi": "[h, s, i]"}[model]
+    third = names[-2]
+    try:
+        arr = np.asarray(triple, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        arr = None
+    if arr is None or arr.shape != (3,):
+        raise _fail(where, ref, f"{model!r} must be three numbers {names}: hue in degrees, "
+                                f"s and {third} in 0–1")
+    if not np.all(np.isfinite(arr)):
+        raise _fail(where, ref, f"{model!r} must be three finite numbers {names}")
+    h, sat, val = (float(x) for x in arr)
+    for label, x in (("s", sat), (third, val)):
+        if not 0.0 <= x <= 1.0:
+            raise _fail(where, ref, f"{model!r}: {label} = {x:g} must be within 0–1")
+    hue = h % 360.0
+    if model == "hsv":
+        encoded = np.asarray(colour.HSV_to_RGB(np.array([hue / 360.0, sat, val])), dtype=np.float64)
+    elif model == "hsl":
+        encoded = np.asarray(colour.HSL_to_RGB(np.array([hue / 360.0, sat, val])), dtype=np.float64)
+    else:
+        encoded = hsi_to_rgb(hue, sat, val)
+        if encoded.max() > 1.0 + 1e-12:
+            raise _fail(where, ref, f"'hsi': [h, s, i] = [{h:g}, {sat:g}, {val:g}] is outside the "
+                                    f"RGB cube (its largest channel is {encoded.max():.4g} > 1): "
+                                    "lower s or i")
+    encoded = np.clip(encoded, 0.0, 1.0)  # rounding of the conversions only
+    return np.asarray(colour.cctf_decoding(encoded, function="sRGB"), dtype=np.float64)
+
+
 def _from_rgb(rgb: Any, *, where: str, ref: Any) -> tuple[np.ndarray, str]:
     try:
         arr = np.asarray(rgb, dtype=np.float64)
@@ -469,7 +538,7 @@ def _from_dict(ref: dict, *, base_dir: Path | None, where: str) -> tuple[np.ndar
     if unknown:
         k = unknown[0]
         raise _fail(where, ref, f"unknown key {k!r}" + _suggest(k, _ALL_TABLE_KEYS)
-                    + "; a spectrum table has 'csv', 'wavelengths'+'values', 'rgb' or 'line' (+'width')")
+                    + "; a spectrum table has 'csv', 'wavelengths'+'values', 'rgb', 'hsv', 'hsl', 'hsi' or 'line' (+'width')")
     if "csv" in keys:
         if keys != {"csv"}:
             raise _fail(where, ref, "'csv' cannot be combined with other keys")
@@ -489,11 +558,17 @@ def _from_dict(ref: dict, *, base_dir: Path | None, where: str) -> tuple[np.ndar
         if keys != {"rgb"}:
             raise _fail(where, ref, "'rgb' cannot be combined with other keys")
         return _from_rgb(ref["rgb"], where=where, ref=ref)
+    for model in HUE_MODELS:
+        if model in keys:
+            if keys != {model}:
+                raise _fail(where, ref, f"{model!r} cannot be combined with other keys")
+            return _from_rgb(hsx_to_linear_srgb(model, ref[model], where=where, ref=ref),
+                             where=where, ref=ref)
     if "line" in keys:
         if not keys <= {"line", "width"}:
             raise _fail(where, ref, "'line' takes only 'width'")
         return _line(ref["line"], ref.get("width", 1.0), where=where, ref=ref), "none"
-    raise _fail(where, ref, "empty table; expected 'csv', 'wavelengths'+'values', 'rgb' or 'line'")
+    raise _fail(where, ref, "empty table; expected 'csv', 'wavelengths'+'values', 'rgb', 'hsv', 'hsl', 'hsi' or 'line'")
 
 
 def resolve_spectrum(ref: Any, *, base_dir: str | os.PathLike | None = None, where: str = "") -> Spectrum:
@@ -564,6 +639,9 @@ def _dict_label(ref: dict) -> str:
         return str(ref["csv"])
     if "rgb" in ref:
         return "rgb:" + ",".join(f"{float(x):g}" for x in ref["rgb"])
+    for model in HUE_MODELS:
+        if model in ref:
+            return f"{model}:" + ",".join(f"{float(x):g}" for x in ref[model])
     if "line" in ref:
         return f"line:{float(ref['line']):g}nm/{float(ref.get('width', 1.0)):g}nm"
     return "table"

@@ -601,3 +601,150 @@ def test_ambiguous_patch_start_lists_the_candidates():
         resolve_spectrum("babelcolor:neutral")
     assert set(REFLECTANCE_SETS) >= {"colorchecker", "babelcolor", "tcs", "vs", "pmc"}
     assert "babelcolor:dark skin" in close_names("babelcolor:dark skin")
+
+
+# --------------------------------------------------------------------------- hsv, hsl, hsi
+# The triples are defined on encoded sRGB (colour pickers): HSx → R'G'B' → sRGB decoding →
+# linear sRGB → the same uplift as {rgb}. colour-science has HSV and HSL (hue in [0, 1]);
+# HSI follows Gonzalez & Woods, checked against values worked out by hand from their formulas.
+
+
+def _decoded(encoded) -> list[float]:
+    return list(colour.cctf_decoding(np.asarray(encoded, dtype=float), function="sRGB"))
+
+
+@pytest.mark.parametrize("model, convert", [("hsv", colour.HSV_to_RGB), ("hsl", colour.HSL_to_RGB)])
+@pytest.mark.parametrize("triple", [(0, 1, 1), (0, 0.5, 1), (120, 1, 0.5), (200, 0.3, 0.7),
+                                    (359, 0.9, 0.2), (45, 0, 0.6), (300, 1, 0)])
+def test_hsv_hsl_are_colour_science_on_encoded_srgb(model, convert, triple):
+    h, s, x = triple
+    encoded = convert(np.array([h / 360, s, x]))
+    expected = resolve_spectrum({"rgb": _decoded(encoded)}).values
+    np.testing.assert_array_equal(resolve_spectrum({model: list(triple)}).values, expected)
+
+
+@pytest.mark.parametrize("model, triple, encoded", [
+    ("hsv", (0, 1, 1), (1, 0, 0)), ("hsv", (120, 1, 1), (0, 1, 0)), ("hsv", (240, 0.5, 1), (0.5, 0.5, 1)),
+    ("hsl", (0, 1, 0.5), (1, 0, 0)), ("hsl", (60, 1, 0.5), (1, 1, 0)), ("hsl", (0, 0, 0.75), (0.75, 0.75, 0.75)),
+])
+def test_hsv_hsl_textbook_values(model, triple, encoded):
+    expected = resolve_spectrum({"rgb": _decoded(encoded)}).values
+    np.testing.assert_allclose(resolve_spectrum({model: list(triple)}).values, expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("model", ["hsv", "hsl", "hsi"])
+def test_hue_wraps_around_in_degrees(model):
+    same = [resolve_spectrum({model: [h, 0.5, 0.3]}).values for h in (-120, 240, 600)]
+    np.testing.assert_allclose(same[0], same[1], atol=1e-12)
+    np.testing.assert_allclose(same[2], same[1], atol=1e-12)
+    np.testing.assert_allclose(resolve_spectrum({model: [360, 0.5, 0.3]}).values,
+                               resolve_spectrum({model: [0, 0.5, 0.3]}).values, atol=1e-12)
+
+
+# Gonzalez & Woods, RGB from HSI, worked by hand:
+#   H = 0   (RG sector), S = 0.5, I = 0.4: B = I(1−S) = 0.2, R = I(1 + S·cos 0/cos 60°) = 0.8,
+#           G = 3I − (R + B) = 0.2
+#   H = 150 (GB sector, H' = 30), S = 0.5, I = 0.3: R = 0.15, G = 0.3(1 + 0.5·cos30/cos30) = 0.45,
+#           B = 0.9 − 0.6 = 0.3
+#   H = 300 (BR sector, H' = 60), S = 0.4, I = 0.5: G = 0.3, B = 0.5(1 + 0.4·cos60/cos0) = 0.6,
+#           R = 1.5 − 0.9 = 0.6
+#   S = 0: R = G = B = I, whatever H
+HSI_WORKED = [((0, 0.5, 0.4), (0.8, 0.2, 0.2)), ((150, 0.5, 0.3), (0.15, 0.45, 0.3)),
+              ((300, 0.4, 0.5), (0.6, 0.3, 0.6)), ((77, 0.0, 0.35), (0.35, 0.35, 0.35))]
+
+
+@pytest.mark.parametrize("hsi, rgb", HSI_WORKED)
+def test_hsi_worked_example(hsi, rgb):
+    from spectra.sources import hsi_to_rgb
+
+    np.testing.assert_allclose(hsi_to_rgb(*hsi), rgb, atol=1e-12)
+    expected = resolve_spectrum({"rgb": _decoded(rgb)}).values
+    np.testing.assert_allclose(resolve_spectrum({"hsi": list(hsi)}).values, expected, atol=1e-12)
+
+
+def _gw_rgb_to_hsi(rgb: np.ndarray) -> np.ndarray:
+    """Gonzalez & Woods, HSI from RGB: θ = arccos(½[(R−G) + (R−B)] / √((R−G)² + (R−B)(G−B))),
+    H = θ if B <= G else 360° − θ; S = 1 − 3·min(R, G, B)/(R + G + B); I = (R + G + B)/3."""
+    r, g, b = rgb
+    theta = math.degrees(math.acos(np.clip(0.5 * ((r - g) + (r - b))
+                                           / math.sqrt((r - g) ** 2 + (r - b) * (g - b)), -1, 1)))
+    h = theta if b <= g else 360.0 - theta
+    return np.array([h, 1.0 - 3.0 * min(r, g, b) / (r + g + b), (r + g + b) / 3.0])
+
+
+def test_hsi_round_trip_random_colours():
+    from spectra.sources import hsi_to_rgb
+
+    rng = np.random.default_rng(16)
+    done = 0
+    for rgb in rng.uniform(0.0, 1.0, size=(300, 3)):
+        if np.ptp(rgb) < 1e-3:  # hue undefined for greys
+            continue
+        h, s, i = _gw_rgb_to_hsi(rgb)
+        np.testing.assert_allclose(hsi_to_rgb(h, s, i), rgb, atol=1e-9)
+        done += 1
+    assert done > 250
+
+
+def test_hsi_outside_the_cube_is_an_error():
+    # H = 0, S = 1, I = 0.5: R = I(1 + 2S) = 1.5 > 1
+    msg = _error({"hsi": [0, 1, 0.5]}, where="s.toml: material.m.kd")
+    assert msg.startswith("s.toml: material.m.kd: ") and "'hsi'" in msg and "1.5" in msg
+
+
+@pytest.mark.parametrize("model", ["hsv", "hsl", "hsi"])
+@pytest.mark.parametrize("triple", [[0, 0.5], [0, 0.5, 0.5, 0.5], [0, 1.5, 0.5], [0, -0.1, 0.5],
+                                    [0, 0.5, 1.01], [0, 0.5, -0.2], [float("nan"), 0.5, 0.5],
+                                    [0, 0.5, float("inf")], "red", [[0, 1, 1]]])
+def test_bad_hue_triples(model, triple):
+    msg = _error({model: triple}, where="s.toml: light[0].spectrum")
+    assert msg.startswith("s.toml: light[0].spectrum: ")
+    assert f"'{model}'" in msg
+
+
+def test_hue_keys_are_not_combined():
+    assert "cannot be combined" in _error({"hsv": [0, 1, 1], "rgb": [1, 0, 0]})
+    assert "cannot be combined" in _error({"hsl": [0, 1, 0.5], "width": 2})
+
+
+@pytest.mark.parametrize("model, third", [("hsv", 0.9), ("hsi", 0.3)])
+def test_adding_white_to_red_makes_pink(model, third):
+    """The lecture: lowering s at fixed hue and v (or i) adds white. Patches of s = 1 … 0 at
+    h = 0 (red), rendered in exact mode under D65, have xy on the line from the red patch to
+    the white (s = 0) and move monotonically towards it.
+
+    Why collinear to 1e-5: at h = 0 both models give encoded (R', G', B') = (a, b, b)
+    (hsv: a = v, b = v(1 − s); hsi: a = i(1 + 2s), b = i(1 − s)), which decodes to linear
+    (A, B, B) = (A − B)·red + B·white; the uplift is linear in linear RGB and exact mode's XYZ is
+    linear in the reflectance, so each XYZ is a positive mix of the red's and the white's and its
+    xy lies on the segment between them. The only error is float32 storage of XYZ (relative
+    6e-8, i.e. about 1e-7 in xy), far below 1e-5, which is itself 1000 times smaller than the
+    steps between the patches."""
+    from engine import render, scene_from_dict
+
+    sats = [1.0, 0.8, 0.6, 0.4, 0.2, 0.0]
+    data = {"render": {"width": 6 * 20, "height": 20, "mode": "exact"},
+            "camera": {"projection": "orthographic", "eye": [0, 0, 10], "target": [0, 0, 0],
+                       "height": 1.0},
+            "light": [{"type": "directional", "direction": [0, 0, -1], "spectrum": "D65"}],
+            "material": {f"m{k}": {"kd": {model: [0, s, third]}, "ka": 0.0} for k, s in enumerate(sats)},
+            "object": [{"mesh": "plane", "params": {"size": 0.9}, "rotate": [90, 0, 0],
+                        "translate": [-2.5 + k, 0, 0], "material": f"m{k}", "shading": "flat"}
+                       for k in range(len(sats))]}
+    scene = scene_from_dict(data, source="pink")
+    result = render(scene)
+    xyz = np.array([result.xyz[10, 10 + 20 * k] for k in range(len(sats))], dtype=np.float64)
+    assert np.all(result.object_id[10, 10::20] == np.arange(len(sats)))
+    xy = colour.XYZ_to_xy(xyz)
+    d65_white = colour.XYZ_to_xy(colour.sd_to_XYZ(colour.sd_ones(SHAPE), colour.MSDS_CMFS[
+        "CIE 1931 2 Degree Standard Observer"].copy().align(SHAPE),
+        colour.SDS_ILLUMINANTS["D65"].copy().align(SHAPE), method="Integration", shape=SHAPE))
+    # the grey patch is the D65 white (the uplift of a grey is a constant reflectance)
+    np.testing.assert_allclose(xy[-1], d65_white, atol=1e-5)
+    direction = (xy[0] - d65_white) / np.linalg.norm(xy[0] - d65_white)
+    offsets = xy - d65_white
+    across = offsets[:, 0] * direction[1] - offsets[:, 1] * direction[0]
+    np.testing.assert_allclose(across, 0.0, atol=1e-5)
+    along = offsets @ direction
+    assert np.all(np.diff(along) < -1e-3), along  # strictly towards the white as s falls
+    assert along[-1] == pytest.approx(0.0, abs=1e-5)
