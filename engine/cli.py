@@ -125,6 +125,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="integrate against a camera's spectral sensitivities instead of the "
                         "observer and write camera RGB (a colour.MSDS_CAMERA_SENSITIVITIES name, "
                         "e.g. 'Nikon 5100 (NPL)'; overrides [render] sensor); spectral or exact mode")
+    r.add_argument("--terms", metavar="LIST",
+                   help="also write each term of the equation on its own (AOVs): a comma-separated "
+                        "list of ambient, diffuse, specular, background, diffuse:NAME, "
+                        "specular:NAME, light:NAME (NAME a light's name) or lights (diffuse and "
+                        "specular of every light); EXR layers 'diffuse.R', ... or PNGs "
+                        "'OUT.diffuse.png' next to OUT; one extra shading pass each")
     r.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
 
     w = sub.add_parser("sweep", help="colour error against run time for several N and placements",
@@ -214,6 +220,16 @@ def _render(args: argparse.Namespace) -> int:
     check_output(args.output, layout=layout, mode=mode, colourspace=scene.output.colourspace,
                  display=scene.output.display, sensor=sensor)
     suffix = Path(args.output).suffix.lower()
+    terms = None
+    if args.terms is not None:  # checked now, with the term PNGs' destinations
+        from .output import term_path
+        from .terms import parse_terms
+
+        terms = parse_terms(args.terms, scene, where="--terms")
+        if suffix == ".png":
+            for term in terms:
+                check_output(term_path(args.output, term.name), colourspace=scene.output.colourspace,
+                             display=scene.output.display, sensor=sensor)
     if not args.quiet and not kernels_cached():
         print(f"compiling the numba kernels (first run only; {COLD_COMPILE_SECONDS} on 2 cores) ...",
               file=sys.stderr, flush=True)
@@ -222,7 +238,9 @@ def _render(args: argparse.Namespace) -> int:
                     placement=args.placement,
                     width=args.width, height=args.height, shading=args.shading,
                     specular=args.specular, white_balance=args.white_balance,
-                    achromatic=args.achromatic, sensor=sensor if args.sensor is not None else None)
+                    achromatic=args.achromatic, sensor=sensor if args.sensor is not None else None,
+                    terms=[t.name if t.light is None else f"{t.kind}:{scene.lights[t.light].name}"
+                           for t in terms] if terms else None)
     t1 = time.perf_counter()
     counts = save_result(result, args.output)
     t2 = time.perf_counter()
@@ -236,6 +254,11 @@ def _render(args: argparse.Namespace) -> int:
         if counts.get("negative") or counts.get("over"):
             print(f"  display clipping: {counts['negative']} pixels out of gamut (negative "
                   f"channel set to 0), {counts['over']} pixels above 1 (clipped per channel)")
+        if result.terms:
+            where = (", ".join(counts["terms"].values()) if "terms" in counts
+                     else f"layers of {args.output}")
+            print(f"  terms: {', '.join(result.terms)} ({where}; terms "
+                  f"{result.timings.get('terms', 0.0) * 1000:.0f} ms)")
         for note in counts.get("notes", ()):  # EXR values clamped, lost to 0, subnormal, scaled
             print(f"  {note}")
         for note in result.notes:

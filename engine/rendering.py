@@ -73,6 +73,11 @@ class RenderResult:
     adopted_white : (3,) float64 or None
         With ``white_balance``: XYZ of the white adapted from (its chromaticity is what
         matters), so that an output in another colourspace adapts it to that space's white.
+    terms : dict[str, RenderResult]
+        With ``render(..., terms=...)``: one result per layer (``"ambient"``, ``"diffuse"``,
+        ``"diffuse.key"``, ...; :mod:`engine.terms`), sharing this result's mask, object ids,
+        settings and sampling; empty otherwise. :func:`engine.output.save_result` writes them
+        as EXR layers or PNGs next to the output.
     """
 
     xyz: np.ndarray
@@ -87,6 +92,7 @@ class RenderResult:
     notes: list[str] = field(default_factory=list)
     output: OutputSettings = field(default_factory=OutputSettings)
     adopted_white: np.ndarray | None = None
+    terms: dict[str, RenderResult] = field(default_factory=dict)
 
     @property
     def mode(self) -> str:
@@ -276,7 +282,8 @@ def render_sampling(settings: RenderSettings, scene: Scene | None = None) -> Sam
         raise SceneError(str(exc)) from None
 
 
-def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderResult:
+def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
+           **overrides: Any) -> RenderResult:
     """Render ``scene``.
 
     Parameters
@@ -296,6 +303,11 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
         (``display``, ``exposure``, ``gamma``, ``log_min``, ``exr_layout``, ``half``) is not
         the render's: the result carries the scene's :class:`~engine.scene.OutputSettings`,
         and :func:`engine.output.save_result` takes overrides of them.
+    terms
+        Per-term outputs (AOVs): a comma-separated string or a sequence of tokens
+        (``"ambient,diffuse,specular"``, ``"diffuse:key"``, ``"lights"``; :mod:`engine.terms`),
+        returned in ``result.terms``. Each costs one more shading pass over the same
+        G-buffer; None (the default) does no extra work, an empty list is an error.
 
     Raises :class:`SceneError` for bad settings, a light no sample sees, or a render that
     would not fit in memory.
@@ -306,6 +318,11 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     clock = _Stopwatch()
     check_scene(scene)
     settings, scene, notes = _settings_stage(scene, overrides, spectrum)
+    layers = None
+    if terms is not None:
+        from .terms import parse_terms
+
+        layers = parse_terms(terms, scene)
     sampling = render_sampling(settings, scene)
     tables, material_names = _tables_stage(scene, sampling, spectrum, settings.sensor)
     _check_memory(settings, tables.background.shape[0], scene)
@@ -324,10 +341,43 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
         notes.append(f"{int(clamped)} values beyond the float32 range (±{FLOAT32_MAX:.3g}) or NaN "
                      "were clamped")
     clock.lap("colour")
+    mask = face_id >= 0
+    term_results: dict[str, RenderResult] = {}
+    if layers:
+        term_results = _terms_stage(layers, scene, settings, sampling, tables, face_id, bary,
+                                    geometry, view, lights, materials, spectrum, mask, frame.object_id)
+        clock.lap("terms")
     return RenderResult(xyz=xyz, rgb=rgb, spectrum=frame.spectrum if spectrum else None,
-                        wavelengths=np.array(sampling.wavelengths), mask=face_id >= 0,
+                        wavelengths=np.array(sampling.wavelengths), mask=mask,
                         object_id=frame.object_id, timings=clock.timings(), settings=settings,
-                        sampling=sampling, notes=notes, output=scene.output, adopted_white=white)
+                        sampling=sampling, notes=notes, output=scene.output, adopted_white=white,
+                        terms=term_results)
+
+
+def _terms_stage(layers, scene: Scene, settings: RenderSettings, sampling: Sampling,
+                 tables: ChannelTables, face_id: np.ndarray, bary: np.ndarray, geometry: Geometry,
+                 view: View, lights: Lights, materials: Materials, spectrum: bool,
+                 mask: np.ndarray, object_id: np.ndarray) -> dict[str, RenderResult]:
+    """One result per layer: the shading pass again over the same G-buffer, with the tables
+    of the other terms zeroed (:func:`engine.terms.term_tables`; the equation is linear in
+    them, so the layers sum to the image)."""
+    from .terms import term_tables
+
+    out: dict[str, RenderResult] = {}
+    for term in layers:
+        start = time.perf_counter()
+        t = term_tables(tables, term)
+        colours, clamped = _point_stage(geometry, view, lights, materials, t)
+        frame = _new_frame(settings, sampling, t, colours, spectrum)
+        clamped += shade_pixels(face_id, bary, geometry, colours, view, lights, materials, t, frame)
+        xyz, rgb, white = _colour_stage(scene, settings, frame)
+        notes = [f"{int(clamped)} values beyond the float32 range were clamped"] if clamped else []
+        out[term.name] = RenderResult(
+            xyz=xyz, rgb=rgb, spectrum=frame.spectrum if spectrum else None,
+            wavelengths=np.array(sampling.wavelengths), mask=mask, object_id=object_id,
+            timings={"total": time.perf_counter() - start}, settings=settings, sampling=sampling,
+            notes=notes, output=scene.output, adopted_white=white)
+    return out
 
 
 class _Stopwatch:

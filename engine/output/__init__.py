@@ -8,6 +8,6 @@ spectral layouts), written atomically.
 * :mod:`engine.output.atomic` — a temporary file in the target folder, then a rename.
 """
 
-from .save import check_output, display_image, png_bytes, save_result
+from .save import check_output, display_image, png_bytes, save_result, term_path
 
-__all__ = ["check_output", "display_image", "png_bytes", "save_result"]
+__all__ = ["check_output", "display_image", "png_bytes", "save_result", "term_path"]

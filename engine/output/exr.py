@@ -331,8 +331,24 @@ def _write(path, channels: dict[str, np.ndarray], chromaticities, extra: dict, a
     atomic_write(path, lambda tmp: OpenEXR.File(header, channels).write(tmp))
 
 
+def _layer_channels(layers, letters: str, half: bool, shape) -> tuple[dict[str, np.ndarray], WriteStats]:
+    """Channels ``<layer>.<letter>`` of extra 3-channel layers (per-term outputs, AOVs):
+    ``layers`` maps a layer name to an (H, W, 3) float array of the image's size."""
+    channels: dict[str, np.ndarray] = {}
+    stats = []
+    for name, array in (layers or {}).items():
+        if not name or name.startswith(".") or name.endswith("."):
+            raise ValueError(f"layer name {name!r} must be non-empty and not start or end with '.'")
+        planes, st = _to_channels(name, array, 3, half, what=f"layer {name} ({', '.join(letters)})")
+        if planes[0].shape != tuple(shape):
+            raise ValueError(f"layer {name!r} is {planes[0].shape} pixels but the image is {tuple(shape)}")
+        channels.update({f"{name}.{c}": plane for c, plane in zip(letters, planes)})
+        stats.append(st)
+    return channels, _add(*stats) if stats else WriteStats()
+
+
 def write_rgb_exr(path, rgb, *, half: bool = False, attributes=None,
-                  chromaticities=REC709_D65_CHROMATICITIES) -> WriteStats:
+                  chromaticities=REC709_D65_CHROMATICITIES, layers=None) -> WriteStats:
     """Write scene-linear sRGB as an EXR with channels R, G, B.
 
     path       : str or os.PathLike.
@@ -344,16 +360,20 @@ def write_rgb_exr(path, rgb, *, half: bool = False, attributes=None,
     chromaticities : the 8 floats (primaries and white) of the RGB space, default
                  REC709_D65_CHROMATICITIES; None writes no `chromaticities` attribute (camera
                  RGB, which is no colorimetric space).
+    layers     : optional extra layers, name -> (H, W, 3) float in the same RGB, stored as
+                 channels `<name>.R`, `<name>.G`, `<name>.B` (per-term outputs).
 
     Returns a WriteStats (an int: the number of clamped values).
     """
     planes, stats = _to_channels("rgb", rgb, 3, half, what="R, G, B")
     channels = dict(zip("RGB", planes))
+    extra, stats_l = _layer_channels(layers, "RGB", half, planes[0].shape)
+    channels.update(extra)
     _write(path, channels, chromaticities, {}, attributes)
-    return stats
+    return _add(stats, stats_l)
 
 
-def write_xyz_exr(path, xyz, *, half: bool = False, attributes=None) -> WriteStats:
+def write_xyz_exr(path, xyz, *, half: bool = False, attributes=None, layers=None) -> WriteStats:
     """Write CIE XYZ as an EXR with channels X, Y, Z.
 
     path       : str or os.PathLike.
@@ -362,6 +382,7 @@ def write_xyz_exr(path, xyz, *, half: bool = False, attributes=None) -> WriteSta
     half       : store float16 (HALF) instead of float32 (FLOAT); |values| > 65504 are
                  clamped to ±65504, values below 6.1e-5 lose precision (counted, not scaled).
     attributes : extra header attributes, name -> str | int | float.
+    layers     : optional extra layers, name -> (H, W, 3) XYZ, stored as `<name>.X`, ...
 
     Header `chromaticities` = XYZ_CHROMATICITIES (R=(1,0), G=(0,1), B=(0,0), W=(1/3,1/3)), so
     readers that interpret chromaticities recover XYZ. Returns a WriteStats (an int: the
@@ -369,8 +390,10 @@ def write_xyz_exr(path, xyz, *, half: bool = False, attributes=None) -> WriteSta
     """
     planes, stats = _to_channels("xyz", xyz, 3, half, what="X, Y, Z")
     channels = dict(zip("XYZ", planes))
+    extra, stats_l = _layer_channels(layers, "XYZ", half, planes[0].shape)
+    channels.update(extra)
     _write(path, channels, XYZ_CHROMATICITIES, {}, attributes)
-    return stats
+    return _add(stats, stats_l)
 
 
 def spectral_channel_name(wavelength_nm: float) -> str:
@@ -398,6 +421,7 @@ def write_spectral_exr(
     scale: float | str = "auto",
     attributes=None,
     chromaticities=REC709_D65_CHROMATICITIES,
+    layers=None,
 ) -> WriteStats:
     """Write a spectral image in the OpenEXR layout of Fichet, Pacanowski & Wilkie (2021).
 
@@ -419,6 +443,8 @@ def write_spectral_exr(
                      scaled up to it. The R, G, B previews are never scaled.
     attributes     : extra header attributes, name -> str | int | float.
     chromaticities : of the R, G, B previews (default Rec.709/D65; None: no attribute).
+    layers         : optional extra layers, name -> (H, W, 3) float in the previews' RGB,
+                     stored as `<name>.R`, `<name>.G`, `<name>.B` (per-term outputs).
 
     What the layout (JCGT 10(3), 2021; https://github.com/afichet/spectral-exr) prescribes and
     what this writer uses of it:
@@ -485,10 +511,12 @@ def write_spectral_exr(
                      f"{emissive_units}) to keep them in the half-float normal range")
     channels = dict(zip("RGB", preview))
     channels.update(zip(names, spectral))
+    extra, stats_l = _layer_channels(layers, "RGB", half, preview[0].shape)
+    channels.update(extra)
     extra = {"spectralLayoutVersion": SPECTRAL_LAYOUT_VERSION, "emissiveUnits": emissive_units,
              SPECTRAL_SCALE_ATTRIBUTE: factor}
     _write(path, channels, chromaticities, extra, attributes)
-    return _add(WriteStats(notes=notes), stats_s, stats_p, scale=factor)
+    return _add(WriteStats(notes=notes), stats_s, stats_p, stats_l, scale=factor)
 
 
 def read_exr(path) -> tuple[dict[str, np.ndarray], dict]:

@@ -18,6 +18,11 @@ W·m⁻²·sr⁻¹·nm⁻¹ is the engine's value divided by K_m = 683 lm/W, whi
 channels hold, so that ``emissiveUnits = "W.m^-2.sr^-1"`` is true; R, G, B previews stay on
 the engine's scale (Y = intensity).
 
+Per-term outputs (``render(..., terms=...)``, :mod:`engine.terms`): an EXR holds each term as
+a layer of the same layout's channels, ``<term>.R/G/B`` (rgb and spectral layouts) or
+``<term>.X/Y/Z`` (xyz); a PNG output gets one PNG per term next to it, ``out.<term>.png``
+(:func:`term_path`), display-mapped with the same settings.
+
 Every file is written atomically (temporary file in the same folder, then rename): a failed
 write leaves an existing file untouched.
 """
@@ -154,6 +159,11 @@ def save_result(result: RenderResult, path: str | os.PathLike, **output: Any) ->
     ``"spectral_scale"`` (the power of two the spectral channels of a half spectral EXR were
     multiplied by, recorded in the header as ``spectralScale``; 1.0 otherwise) and
     ``"notes"``, a list of sentences saying what was lost or scaled (empty when nothing).
+
+    With ``result.terms`` (``render(..., terms=...)``), an EXR holds each term as a layer
+    (``diffuse.R``, ... or ``diffuse.X``, ...; the header's ``spectrashadeTerms`` lists them)
+    and a PNG output writes ``out.<term>.png`` next to ``out.png`` for each; the PNG counts
+    then have ``"terms"``: layer → the file written.
     """
     o = output_settings(result, **output)
     sensor = result.settings.sensor
@@ -164,10 +174,16 @@ def save_result(result: RenderResult, path: str | os.PathLike, **output: Any) ->
 
         from .png import write_png
 
+        for layer in result.terms:  # every destination checked before any file is written
+            check_output(term_path(path, layer), colourspace=o.colourspace, display=o.display,
+                         sensor=sensor)
         rgb = _output_rgb(result, o)
         write_png(path, _display_image(result, o, rgb), metadata=_png_metadata(result, o),
                   chunks=_png_chunks(o.colourspace, o.display))
-        return clip_counts(rgb, exposure=o.exposure)
+        counts = clip_counts(rgb, exposure=o.exposure)
+        if result.terms:
+            counts["terms"] = _save_term_pngs(result, path, o)
+        return counts
     from spectra.colourspaces import chromaticities
 
     from . import exr
@@ -181,19 +197,44 @@ def save_result(result: RenderResult, path: str | os.PathLike, **output: Any) ->
         chroma = None
         attrs.update({"spectrashadeSensor": sensor.name,
                       "spectrashadeSensorNormalisation": sensor.normalisation})
+    layers = None
+    if result.terms:  # one layer per term, in the layout's own channels (XYZ, or RGB)
+        attrs["spectrashadeTerms"] = ",".join(result.terms)
+        layers = {k: _exposed(t.xyz if o.exr_layout == "xyz" else _output_rgb(t, o), scale)
+                  for k, t in result.terms.items()}
     if o.exr_layout == "rgb":
         stats = exr.write_rgb_exr(path, _exposed(rgb, scale), half=o.half, attributes=attrs,
-                                  chromaticities=chroma)
+                                  chromaticities=chroma, layers=layers)
     elif o.exr_layout == "xyz":
-        stats = exr.write_xyz_exr(path, _exposed(result.xyz, scale), half=o.half, attributes=attrs)
+        stats = exr.write_xyz_exr(path, _exposed(result.xyz, scale), half=o.half, attributes=attrs,
+                                  layers=layers)
     else:
         if result.spectrum is None:
             raise spectral_output_error(f"output: {os.fspath(path)}", missing="spectrum")
         stats = exr.write_spectral_exr(path, _exposed(result.spectrum, scale / LUMINOUS_EFFICACY),
                                        result.wavelengths, _exposed(rgb, scale), half=o.half,
-                                       attributes=attrs, chromaticities=chroma)
+                                       attributes=attrs, chromaticities=chroma, layers=layers)
     return {"clamped": stats.clamped, "underflow": stats.underflow, "subnormal": stats.subnormal,
             "spectral_scale": stats.scale, "notes": list(stats.notes)}
+
+
+def term_path(path: str | os.PathLike, layer: str) -> str:
+    """The PNG of a term layer next to ``path``: ``out.png`` → ``out.diffuse.png``."""
+    root, ext = os.path.splitext(os.fspath(path))
+    return f"{root}.{layer}{ext}"
+
+
+def _save_term_pngs(result: RenderResult, path: str | os.PathLike, o: OutputSettings) -> dict:
+    from .png import write_png
+
+    files = {}
+    for layer, term in result.terms.items():
+        target = term_path(path, layer)
+        write_png(target, _display_image(term, o), metadata={**_png_metadata(term, o),
+                                                             "spectrashade:term": layer},
+                  chunks=_png_chunks(o.colourspace, o.display))
+        files[layer] = target
+    return files
 
 
 def display_image(result: RenderResult, **output: Any) -> np.ndarray:
