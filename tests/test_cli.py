@@ -483,3 +483,67 @@ def test_exact_mode_summary_says_exact(tmp_path, capsys):
     help_text = subprocess.run([sys.executable, "-m", "engine.cli", "render", "--help"],
                                capture_output=True, text=True, check=True).stdout
     assert "exact" in help_text.split("--mode")[1].split("--samples")[0]
+
+
+# --------------------------------------------------------------------------- --terms
+
+
+def test_render_terms_exr_layers_sum_to_the_image(tmp_path, capsys):
+    out = tmp_path / "t.exr"
+    code, stdout, err = run(["render", SPHERES, "-o", out, *SMALL, "--mode", "exact",
+                             "--terms", "ambient,diffuse,specular,background,diffuse:warm key"], capsys)
+    assert code == 0, err
+    assert "terms: ambient, diffuse, specular, background, diffuse.warm_key" in stdout
+    channels, header = read_exr(out)
+    assert header["spectrashadeTerms"] == "ambient,diffuse,specular,background,diffuse.warm_key"
+    for c in "RGB":
+        total = sum(channels[f"{t}.{c}"].astype(np.float64)
+                    for t in ("ambient", "diffuse", "specular", "background"))
+        scale = float(np.abs(channels[c]).max())
+        np.testing.assert_allclose(total, channels[c], rtol=0, atol=5 * 6e-8 * scale)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.exr"]
+
+
+def test_render_terms_png_per_term_and_per_light(tmp_path, capsys):
+    out = tmp_path / "s.png"
+    code, stdout, err = run(["render", SPHERES, "-o", out, *SMALL, "--terms", "lights,ambient"], capsys)
+    assert code == 0, err
+    expected = {"s.png", "s.ambient.png", *(f"s.{t}.{n}.png" for t in ("diffuse", "specular")
+                                             for n in ("warm_key", "cool_rim"))}
+    assert {p.name for p in tmp_path.iterdir()} == expected
+    # a light's diffuse PNG is that light's diffuse term, display-mapped
+    scene = load_scene(SPHERES)
+    result = render(scene, width=66, height=46, terms="diffuse:cool rim")
+    written = np.array(Image.open(tmp_path / "s.diffuse.cool_rim.png"))
+    np.testing.assert_array_equal(written, result.terms["diffuse.cool_rim"].display_image())
+
+
+@pytest.mark.parametrize("terms, needle", [
+    ("ambient,difuse", "unknown term 'difuse' (did you mean 'diffuse'?)"),
+    ("diffuse:warm", "no light is named 'warm' (did you mean 'warm key'?)"),
+    (",", "nothing to split"),
+    ("background:warm key", "have no light"),
+])
+def test_render_bad_terms_exit_2(tmp_path, capsys, terms, needle):
+    out = tmp_path / "t.png"
+    code, _, err = run(["render", SPHERES, "-o", out, *SMALL, "--terms", terms], capsys)
+    assert code == 2
+    assert_clean_error(err, "--terms", needle)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_render_terms_lights_without_lights_exit_2(tmp_path, capsys):
+    scene = tmp_path / "dark.toml"
+    scene.write_text('[ambient]\nintensity = 0.5\n[[object]]\nmesh = "sphere"\n')
+    code, _, err = run(["render", scene, "-o", tmp_path / "d.png", *SMALL, "--terms", "lights"], capsys)
+    assert code == 2
+    assert_clean_error(err, "--terms", "no lights")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dark.toml"]
+
+
+def test_render_terms_png_destination_checked_before_rendering(tmp_path, capsys):
+    (tmp_path / "s.diffuse.png").mkdir()
+    code, _, err = run(["render", SPHERES, "-o", tmp_path / "s.png", *SMALL, "--terms", "diffuse"], capsys)
+    assert code == 2
+    assert_clean_error(err, "s.diffuse.png", "folder")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.diffuse.png"]
