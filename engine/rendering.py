@@ -360,16 +360,17 @@ def _terms_stage(layers, scene: Scene, settings: RenderSettings, sampling: Sampl
                  mask: np.ndarray, object_id: np.ndarray) -> dict[str, RenderResult]:
     """One result per layer: the shading pass again over the same G-buffer, with the tables
     of the other terms zeroed (:func:`engine.terms.term_tables`; the equation is linear in
-    them, so the layers sum to the image)."""
-    from .terms import term_tables
+    them, so the layers sum to the image), each with only the lights it needs."""
+    from .terms import term_inputs
 
     out: dict[str, RenderResult] = {}
     for term in layers:
         start = time.perf_counter()
-        t = term_tables(tables, term)
-        colours, clamped = _point_stage(geometry, view, lights, materials, t)
+        t, t_lights, t_materials = term_inputs(tables, lights, materials, term)
+        colours, clamped = _point_stage(geometry, view, t_lights, t_materials, t)
         frame = _new_frame(settings, sampling, t, colours, spectrum)
-        clamped += shade_pixels(face_id, bary, geometry, colours, view, lights, materials, t, frame)
+        clamped += shade_pixels(face_id, bary, geometry, colours, view, t_lights, t_materials, t,
+                                frame)
         xyz, rgb, white = _colour_stage(scene, settings, frame)
         notes = [f"{int(clamped)} values beyond the float32 range were clamped"] if clamped else []
         out[term.name] = RenderResult(

@@ -4,7 +4,8 @@ The equation is linear in the channel tables (:mod:`engine.tables`), so a term i
 with the other tables zeroed: ``ambient`` keeps A, ``diffuse`` D, ``specular`` S,
 ``background`` the background; a light's terms keep only that light's rows of D and S. The
 G-buffer, the geometry and the full tables are reused; each term costs one more shading pass
-(and, for flat and Gouraud faces, one more per-point pass). docs/shading.md, "Per-term
+(and, for flat and Gouraud faces, one more per-point pass), with only the lights it needs
+(:func:`term_inputs`). docs/shading.md, "Per-term
 outputs".
 
 A term list is a comma-separated string (the ``--terms`` flag) or a sequence of tokens:
@@ -38,6 +39,7 @@ import numpy as np
 from spectra.naming import did_you_mean
 
 from .errors import SceneError
+from .kernels.lighting import Lights, Materials
 from .scene import Scene
 from .tables import ChannelTables
 
@@ -121,6 +123,25 @@ def _light_index(name: str, names: list[str], scene: Scene, where: str, token: s
                              "them distinct names")
     raise SceneError(f"{where}: {token!r}: no light is named {name!r}" + did_you_mean(name, names)
                      + f"; the lights are {', '.join(map(repr, names))}")
+
+
+def term_inputs(tables: ChannelTables, lights: Lights, materials: Materials,
+                term: Term) -> tuple[ChannelTables, Lights, Materials]:
+    """The tables, lights and materials of the shading pass of ``term``: its tables
+    (:func:`term_tables`), and only the lights it needs (none for ambient and background, the
+    one light of a per-light term, with its rows of the tables); a diffuse term also skips the
+    specular work (``has_specular`` false). The values are those of the full tables with the
+    other terms zeroed; the pass is only cheaper."""
+    t = term_tables(tables, term)
+    keep = (slice(0, 0) if term.kind in ("ambient", "background") else
+            slice(None) if term.light is None else slice(term.light, term.light + 1))
+    c = np.ascontiguousarray
+    lights = Lights(*(c(a[keep]) for a in lights))
+    t = ChannelTables(t.ambient, c(t.diffuse[:, keep]), c(t.specular[:, keep]), t.background)
+    if term.kind == "diffuse":
+        materials = Materials(materials.shininess, materials.blinn,
+                              np.zeros_like(materials.has_specular))
+    return t, lights, materials
 
 
 def term_tables(tables: ChannelTables, term: Term) -> ChannelTables:
