@@ -76,12 +76,15 @@ def parse_terms(spec: str | Iterable[str], scene: Scene, *, where: str = "terms"
         raise SceneError(f"{where}: nothing to split: expected a comma-separated list of "
                          f"{', '.join(TOKENS)}")
     names = [light.name for light in scene.lights]
-    layers = {layer_safe(n) for n in names}
-    if len(layers) < len(names):
-        clash = sorted(n for n in names if [layer_safe(m) for m in names].count(layer_safe(n)) > 1)
-        raise SceneError(f"{where}: lights {', '.join(map(repr, clash))} have the same layer name "
-                         f"{layer_safe(clash[0])!r}; give them distinct names (letters, digits, - and _)")
     out: dict[str, Term] = {}
+
+    def add(kind: str, i: int) -> None:
+        layer = f"{kind}.{layer_safe(names[i])}"
+        if layer in out and out[layer].light != i:
+            j = out[layer].light
+            raise SceneError(f"{where}: lights {names[j]!r} and {names[i]!r} have the same layer "
+                             f"name {layer!r}; give them distinct names (letters, digits, - and _)")
+        out.setdefault(layer, Term(layer, kind, i))
     for token in tokens:
         kind, sep, light = token.partition(":")
         kind = kind.strip().lower()
@@ -93,9 +96,9 @@ def parse_terms(spec: str | Iterable[str], scene: Scene, *, where: str = "terms"
                 if not names:
                     raise SceneError(f"{where}: 'lights': the scene {scene.name} has no lights to "
                                      "split the terms by")
-                for i, n in enumerate(names):
-                    for t in ("diffuse", "specular"):
-                        out.setdefault(f"{t}.{layer_safe(n)}", Term(f"{t}.{layer_safe(n)}", t, i))
+                for i in range(len(names)):
+                    add("diffuse", i)
+                    add("specular", i)
                 continue
             raise SceneError(f"{where}: unknown term {token!r}" + did_you_mean(kind, [*TERMS, "lights"])
                              + f"; expected {', '.join(TOKENS)}")
@@ -105,9 +108,7 @@ def parse_terms(spec: str | Iterable[str], scene: Scene, *, where: str = "terms"
                              if kind in TERMS else
                              f"{where}: unknown term {kind!r} in {token!r}"
                              + did_you_mean(kind, LIGHT_TERMS) + f"; expected {', '.join(TOKENS)}")
-        i = _light_index(light.strip(), names, scene, where, token)
-        layer = f"{kind}.{layer_safe(names[i])}"
-        out.setdefault(layer, Term(layer, kind, i))
+        add(kind, _light_index(light.strip(), names, scene, where, token))
     return tuple(out.values())
 
 

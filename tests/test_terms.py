@@ -190,3 +190,13 @@ def test_png_writes_each_term_next_to_the_output(tmp_path):
         np.testing.assert_array_equal(written, display_image(term, display="gamma"))
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         "out.ambient.png", "out.diffuse.png", "out.png", "out.specular.png"]
+
+
+def test_lights_whose_layer_names_clash_are_an_error_only_when_split():
+    scene = scene_from_dict({"light": [
+        {"type": "directional", "direction": [0, 0, -1], "name": "warm key"},
+        {"type": "directional", "direction": [0, -1, 0], "name": "warm_key"}]})
+    assert [t.name for t in parse_terms("ambient,diffuse", scene)] == ["ambient", "diffuse"]
+    with pytest.raises(SceneError, match="'warm key' and 'warm_key' have the same layer name"):
+        parse_terms("lights", scene)
+    assert [t.light for t in parse_terms("diffuse:warm key,specular:warm_key", scene)] == [0, 1]
