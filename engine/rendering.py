@@ -14,7 +14,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -22,7 +22,7 @@ from spectra import (Sampling, SpectrumError, luminance_rgb, make_sampling, rgb_
                      spectrum_xyz, white_balance, xyz_to_linear_srgb)
 from spectra.cmfs import xyz_observer
 from spectra.colorimetry import XYZ_TO_SRGB_MATRIX
-from spectra.sampling import SCENE_ADAPTIVE
+from spectra.sampling import DEFAULT_RGB_SPACE, SCENE_ADAPTIVE
 
 from .camera import CameraFrame, camera_frame
 from .errors import SceneError, spectral_output_error
@@ -128,7 +128,7 @@ class RenderResult:
 
 
 _OVERRIDES = ("mode", "samples", "target_de", "placement", "width", "height", "shading", "specular",
-              "white_balance", "achromatic", "observer", "sensor")
+              "white_balance", "achromatic", "observer", "sensor", "rgb_space", "rgb_prefilter")
 OUTPUT_OPTIONS = ("display", "exposure", "gamma", "log_min", "exr_layout", "half", "colourspace",
                   "cat")
 """Options of how a result is written (:class:`~engine.scene.OutputSettings`): they are
@@ -262,7 +262,14 @@ def render_sampling(settings: RenderSettings, scene: Scene | None = None) -> Sam
     """
     try:
         if settings.mode == "rgb":
-            return rgb_sampling(settings.observer)
+            if settings.rgb_space == DEFAULT_RGB_SPACE and settings.rgb_prefilter == "none":
+                return rgb_sampling(settings.observer)  # today's RGB mode, unchanged
+            prefilter = None
+            if settings.rgb_prefilter != "none":
+                if scene is None:
+                    raise SceneError("rgb_prefilter is built from the scene's lights; pass the scene")
+                prefilter = prefilter_spectrum(scene, settings.rgb_prefilter)
+            return rgb_sampling(settings.observer, settings.rgb_space, prefilter)
         if settings.mode == "exact":
             return make_sampling(301, "box", settings.observer)
         reference = None
@@ -274,6 +281,61 @@ def render_sampling(settings: RenderSettings, scene: Scene | None = None) -> Sam
         return make_sampling(int(settings.samples), settings.placement, settings.observer, reference)
     except SpectrumError as exc:
         raise SceneError(str(exc)) from None
+
+
+def dominant_light(scene: Scene) -> tuple[str, np.ndarray]:
+    """The name and ``(301,)`` spectrum of the light contributing most luminance to the white
+    diffuser lit head-on (intensity × its constant attenuation factor; a point light whose
+    attenuation depends on distance counts with its intensity), the ambient light included
+    (as ``"ambient"``); the first of equals. SceneError for a scene with no light at all."""
+    candidates = []
+    for i, light in enumerate(scene.lights):
+        f = constant_attenuation(light.attenuation) if light.type == "point" else 1.0
+        candidates.append((light.intensity * (1.0 if f is None else f), -i, light.name, light.spectrum))
+    if scene.ambient.intensity > 0:
+        candidates.append((scene.ambient.intensity, -len(candidates), "ambient", scene.ambient.spectrum))
+    candidates = [c for c in candidates if c[0] > 0]
+    if not candidates:
+        raise SceneError(f"{scene.name}: rgb_prefilter 'dominant': the scene has no light of "
+                         "intensity > 0 to prefilter with")
+    best = max(candidates, key=lambda c: (c[0], c[1]))
+    return best[2], best[3].values
+
+
+def prefilter_spectrum(scene: Scene, choice: str) -> np.ndarray | None:
+    """The ``(301,)`` illuminant of ``rgb_prefilter = choice`` (:data:`PREFILTERS`, else the
+    light named ``choice``; "ambient" is the ambient light). None for "none"."""
+    builder = PREFILTERS.get(choice)
+    if builder is not None:
+        return builder(scene)
+    for light in scene.lights:
+        if light.name == choice:
+            return light.spectrum.values
+    if choice == "ambient":
+        return scene.ambient.spectrum.values
+    names = [l.name for l in scene.lights]
+    raise SceneError(f"{scene.name}: rgb_prefilter {choice!r}: no light of that name; expected "
+                     "'none', 'dominant', 'ambient' or one of the scene's lights: "
+                     + (", ".join(repr(n) for n in names) or "(none)"))
+
+
+PREFILTERS: dict[str, Callable[[Scene], np.ndarray | None]] = {
+    "none": lambda scene: None,
+    "dominant": lambda scene: dominant_light(scene)[1],
+}
+"""RGB prefilter choices by name: ``builder(scene) -> (301,) illuminant or None``; any other
+value of ``rgb_prefilter`` is a light's name."""
+
+
+def _check_rgb_strategy(scene: Scene, settings: RenderSettings) -> None:
+    """SceneError naming the option when an RGB strategy is asked for outside RGB mode."""
+    if settings.mode == "rgb":
+        return
+    for key, default in (("rgb_space", DEFAULT_RGB_SPACE), ("rgb_prefilter", "none")):
+        value = getattr(settings, key)
+        if value != default:
+            raise SceneError(f"{scene.name}: --{key.replace('_', '-')} {value!r} (render.{key}) "
+                             f"applies to --mode rgb only; this render is in {settings.mode} mode")
 
 
 def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderResult:
@@ -357,6 +419,7 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
         raise spectral_output_error(scene.name)
     if settings.sensor is not None:
         _check_sensor(scene, settings)
+    _check_rgb_strategy(scene, settings)
     if settings.specular is not None:
         scene = dataclasses.replace(scene, materials={
             k: dataclasses.replace(m, specular=settings.specular) for k, m in scene.materials.items()})
@@ -494,6 +557,10 @@ def _colour_stage(scene: Scene, settings: RenderSettings,
                 else (frame.shaded, frame.converted))
     if settings.sensor is not None:
         return None, frame.shaded, None
+    if settings.mode == "rgb" and (settings.rgb_space != DEFAULT_RGB_SPACE
+                                   or settings.rgb_prefilter != "none"):
+        # the shaded channels are the strategy's own RGB: result.rgb is linear sRGB as always
+        rgb = np.clip(xyz_to_linear_srgb(xyz), -FLOAT32_MAX, FLOAT32_MAX).astype(np.float32)
     white = None
     if settings.white_balance and not settings.achromatic:
         white = _adopted_white(scene, settings)

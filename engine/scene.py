@@ -118,6 +118,26 @@ def _as_colourspace(value: Any, where: str) -> str:
         raise _field_error(where, str(exc)) from None
 
 
+def _as_rgb_space(value: Any, where: str) -> str:
+    """RGB mode's rendering primaries: "XYZ" or a colour-science RGB colourspace name."""
+    from spectra.sampling import resolve_rgb_space
+
+    try:
+        return resolve_rgb_space(value)
+    except SpectrumError as exc:
+        raise _field_error(where, str(exc)) from None
+
+
+def _as_rgb_prefilter(value: Any, where: str) -> str:
+    """RGB mode's prefiltering: "none", "dominant" or a light's name (checked against the
+    scene's lights when rendering)."""
+    if not isinstance(value, str) or not value.strip():
+        raise _field_error(where, f"expected 'none', 'dominant' or the name of a light of the "
+                                  f"scene, got {_describe(value)}")
+    low = value.strip().lower()
+    return low if low in ("none", "dominant") else value.strip()
+
+
 def _as_cat(value: Any, where: str) -> str:
     """A colour-science chromatic adaptation transform name (any case) → its canonical name."""
     from spectra.colourspaces import resolve_cat
@@ -201,6 +221,8 @@ class RenderSettings(_Checked):
     white: Spectrum | None = None     # adopted white for white balancing (default: first light)
     achromatic: bool = False
     sensor: Any = None                # a spectra.sensors.Sensor: camera RGB instead of XYZ
+    rgb_space: str = "sRGB"           # RGB mode: the rendering primaries (docs/rgb-strategies.md)
+    rgb_prefilter: str = "none"       # RGB mode: none, dominant or a light's name
 
     _checks = {
         "width": _as_int, "height": _as_int, "samples": _as_samples,
@@ -214,6 +236,8 @@ class RenderSettings(_Checked):
         "specular": partial(_as_choice, choices=SPECULAR_MODELS, optional=True),
         "white_balance": _as_white_balance,
         "sensor": _as_sensor,
+        "rgb_space": _as_rgb_space,
+        "rgb_prefilter": _as_rgb_prefilter,
     }
 
     def _field_name(self, key: str) -> str:
@@ -608,7 +632,8 @@ class _Reader:
 _TOP = ("render", "camera", "ambient", "light", "material", "object")
 _RENDER = ("width", "height", "mode", "samples", "target_de", "placement", "observer", "display", "exposure",
            "gamma", "log_min", "background", "exr_layout", "half", "shading", "specular",
-           "white_balance", "white", "achromatic", "colourspace", "cat", "sensor")
+           "white_balance", "white", "achromatic", "colourspace", "cat", "sensor",
+           "rgb_space", "rgb_prefilter")
 _CAMERA = ("eye", "target", "up", "fov", "projection", "height", "near")
 _AMBIENT = ("spectrum", "intensity")
 _LIGHT = ("type", "position", "direction", "spectrum", "intensity", "attenuation", "name")
@@ -701,6 +726,8 @@ def _read_render(r: _Reader, base: Path) -> RenderSettings:
         white=r.spectrum("white", None, base) if r.has("white") else None,
         achromatic=r.boolean("achromatic", d.achromatic),
         sensor=_as_sensor(r.raw("sensor"), r.loc("sensor"), base) if r.has("sensor") else None,
+        rgb_space=_reader_check(r, "rgb_space", d.rgb_space, _as_rgb_space),
+        rgb_prefilter=_reader_check(r, "rgb_prefilter", d.rgb_prefilter, _as_rgb_prefilter),
     )
     return s
 

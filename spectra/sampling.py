@@ -260,8 +260,120 @@ def make_sampling(n: int, placement: str = "box", observer: str = DEFAULT_OBSERV
 make_sampling.cache_clear = _CACHE.clear  # type: ignore[attr-defined]
 
 
+DEFAULT_RGB_SPACE = "sRGB"
+"""The rendering primaries of RGB mode unless another space is asked for (today's renderer)."""
+
+XYZ_SPACE = "XYZ"
+"""The rendering "space" whose channels are CIE XYZ itself (matrix = identity, white E)."""
+
+
+def resolve_rgb_space(name: str) -> str:
+    """``"XYZ"`` (any case) or the canonical colour-science name of an RGB colourspace
+    (:func:`spectra.colourspaces.resolve_colourspace`, close matches on unknown names)."""
+    from .colourspaces import resolve_colourspace
+
+    if isinstance(name, str) and name.strip().lower() in ("xyz", "cie xyz"):
+        return XYZ_SPACE
+    return resolve_colourspace(name)
+
+
+def rgb_space_matrices(space: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(M, M⁻¹, k) of a rendering space: M its XYZ → RGB matrix (its own primaries, no chromatic
+    adaptation; sRGB: the engine's matrix and exact inverse, :mod:`spectra.srgb`; XYZ: the
+    identity) and k (3,) the naive strategy's von Kries factors in that space from D65 to the
+    space's white, k = (M·W_space) ⊘ (M·W_D65) with W the whites' XYZ (Y = 1) from their xy:
+    exactly 1 for a space whose white is D65 (sRGB, BT.2020, ...)."""
+    space = resolve_rgb_space(space)
+    d65_xy = np.asarray(SRGB.whitepoint, dtype=np.float64)
+    if space == DEFAULT_RGB_SPACE:
+        m, m_inv, white_xy = XYZ_TO_SRGB_MATRIX, SRGB_TO_XYZ_MATRIX, d65_xy
+    elif space == XYZ_SPACE:
+        m = m_inv = np.eye(3)
+        white_xy = np.array([1.0 / 3.0, 1.0 / 3.0])
+    else:
+        from .colourspaces import colourspace, xyz_to_rgb_matrix
+
+        m = np.asarray(xyz_to_rgb_matrix(space, None))
+        m_inv = np.linalg.inv(m)
+        white_xy = np.asarray(colourspace(space).whitepoint, dtype=np.float64)
+    w_space = np.asarray(colour.xy_to_XYZ(white_xy), dtype=np.float64)
+    w_d65 = np.asarray(colour.xy_to_XYZ(d65_xy), dtype=np.float64)
+    k = (m @ w_space) / (m @ w_d65)
+    if np.allclose(white_xy, d65_xy, rtol=0, atol=1e-12):
+        k = np.ones(3)
+    return m, m_inv, k
+
+
+_RGB_CACHE: dict[tuple, Sampling] = {}
+
+
+def rgb_sampling(observer: str = DEFAULT_OBSERVER, space: str = DEFAULT_RGB_SPACE,
+                 prefilter: np.ndarray | None = None) -> Sampling:
+    """An RGB strategy as a 3-sample :class:`Sampling` (docs/rgb-strategies.md).
+
+    ``space``: the rendering primaries the channel products are taken in ("sRGB", "XYZ" or a
+    colour-science RGB colourspace); ``prefilter``: None (naive) or the ``(301,)`` spectrum
+    S of the dominant illuminant (Ward & Eydelberg-Vileshin 2002), with M the space's XYZ → RGB
+    matrix (:func:`rgb_space_matrices`):
+
+    * naive: reflectance operator diag(k)·M·(cmf·D65/Y_D65)ᵀ, light operator M·cmfᵀ, XYZ
+      weights M⁻¹ᵀ (for sRGB, k = 1: today's RGB mode, bit for bit);
+    * prefiltered, w = M·cmfᵀ·S / Y_S (the RGB of S at Y = 1): reflectance operator
+      diag(1/w)·M·(cmf·S/Y_S)ᵀ (a reflectance's RGB under S, white-balanced so that R ≡ 1 is
+      (1, 1, 1)), light operator diag(1/w)·M·cmfᵀ (a light relative to S: S itself is
+      (1, 1, 1)·Y_S), XYZ weights (M⁻¹·diag(w))ᵀ (the balance undone, so that a render's XYZ
+      is comparable with spectral mode's). A reflectance lit by S alone is then exact.
+    """
+    space = resolve_rgb_space(space)
+    ref = None
+    if prefilter is not None:
+        ref = np.ascontiguousarray(prefilter, dtype=np.float64)
+        if ref.shape != (GRID_SIZE,) or not np.all(np.isfinite(ref)) or np.any(ref < 0):
+            raise SpectrumError(f"the RGB prefilter illuminant must be {GRID_SIZE} finite values >= 0")
+    if space == DEFAULT_RGB_SPACE and ref is None:
+        return _naive_srgb_sampling(observer)
+    key = (observer, space, None if ref is None else ref.tobytes())
+    cached = _RGB_CACHE.get(key)
+    if cached is None:
+        if len(_RGB_CACHE) > 64:
+            _RGB_CACHE.clear()
+        cached = _RGB_CACHE[key] = _strategy_sampling(observer, space, ref)
+    return cached
+
+
+rgb_sampling.cache_clear = lambda: (_RGB_CACHE.clear(), _naive_srgb_sampling.cache_clear())  # type: ignore[attr-defined]
+
+
+def _strategy_sampling(observer: str, space: str, ref: np.ndarray | None) -> Sampling:
+    from .sources import resolve_spectrum
+
+    cmf = cmfs(observer)
+    m, m_inv, k = rgb_space_matrices(space)
+    base = _naive_srgb_sampling(observer)
+    if ref is None:
+        d65 = resolve_spectrum("D65").values
+        reflectance_operator = k[:, None] * (m @ (cmf * (d65 / (d65 @ cmf[:, 1]))[:, None]).T)
+        light_operator = m @ cmf.T
+        weights = m_inv.T
+    else:
+        y = float(ref @ cmf[:, 1])
+        if not y > 0:
+            raise SpectrumError("the RGB prefilter illuminant has no luminance (Y = 0)")
+        s = ref / y
+        w = m @ (cmf.T @ s)
+        if not np.all(np.abs(w) > 1e-12):
+            raise SpectrumError(f"the RGB prefilter illuminant has a zero channel in {space} "
+                                f"(RGB {list(w)}); it cannot be the white of the render")
+        reflectance_operator = (m @ (cmf * s[:, None]).T) / w[:, None]
+        light_operator = (m @ cmf.T) / w[:, None]
+        weights = (m_inv * w[None, :]).T
+    return Sampling("rgb", base.wavelengths.copy(), base.edges.copy(),
+                    np.ascontiguousarray(reflectance_operator), np.ascontiguousarray(light_operator),
+                    np.ascontiguousarray(weights), observer)
+
+
 @lru_cache(maxsize=8)
-def rgb_sampling(observer: str = DEFAULT_OBSERVER) -> Sampling:
+def _naive_srgb_sampling(observer: str = DEFAULT_OBSERVER) -> Sampling:
     """The classic RGB renderer as a 3-sample :class:`Sampling` (see the module docstring).
 
     reflectance_operator = M · (cmf · D65 / Y_D65)ᵀ, light_operator = M · cmfᵀ and
