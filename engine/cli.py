@@ -78,6 +78,17 @@ def _add_size(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=_positive_int, metavar="H", help="image height in pixels")
 
 
+def _add_rgb_strategy(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--rgb-space", metavar="NAME",
+                        help="RGB mode: the primaries the channel products are taken in: sRGB "
+                             "(default), XYZ or any colour.RGB_COLOURSPACES name (ACEScg, 'ITU-R "
+                             "BT.2020', 'Sharp RGB', ...); results go back to XYZ")
+    parser.add_argument("--rgb-prefilter", metavar="none|dominant|LIGHT",
+                        help="RGB mode: spectral prefiltering (Ward & Eydelberg-Vileshin 2002) by "
+                             "the light giving the white diffuser most luminance (dominant) or by "
+                             "a named light; none (default) is the naive renderer")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="spectrashade",
@@ -125,6 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="integrate against a camera's spectral sensitivities instead of the "
                         "observer and write camera RGB (a colour.MSDS_CAMERA_SENSITIVITIES name, "
                         "e.g. 'Nikon 5100 (NPL)'; overrides [render] sensor); spectral or exact mode")
+    _add_rgb_strategy(r)
     r.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
 
     w = sub.add_parser("sweep", help="colour error against run time for several N and placements",
@@ -146,14 +158,21 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("compare", help="spectral vs RGB render of a scene, with CIEDE2000 maps",
                        description="Render SCENE in spectral and in RGB mode (same geometry) and write "
                                    "spectral.png, rgb.png, delta_e.png, side_by_side.png, spectral.exr, "
-                                   "rgb.exr and stats.json into DIR.")
-    c.add_argument("scene", metavar="SCENE.toml")
+                                   "rgb.exr and stats.json into DIR. With --strategies: every RGB "
+                                   "strategy (naive and prefiltered, in several rendering spaces) "
+                                   "against exact spectral, for one or more scenes: "
+                                   "strategies.csv, strategies.md and strategies.png.")
+    c.add_argument("scene", metavar="SCENE.toml", nargs="+")
     c.add_argument("-o", "--output", required=True, metavar="DIR",
                    help="output folder (created if missing; its parent must exist)")
     c.add_argument("--samples", type=_positive_int, metavar="N", help="wavelength samples, 1..301")
     c.add_argument("--placement", choices=tuple(PLACEMENTS), help="wavelength placement (default box)")
     _add_size(c)
     c.add_argument("--observer", metavar="NAME", help=OBSERVER_HELP)
+    _add_rgb_strategy(c)
+    c.add_argument("--strategies", action="store_true",
+                   help="compare every RGB strategy with exact spectral rendering (one table and "
+                        "one figure for all the scenes given)")
     c.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
 
     i = sub.add_parser("info", help="validate a scene and print what it uses and needs")
@@ -222,7 +241,8 @@ def _render(args: argparse.Namespace) -> int:
                     placement=args.placement,
                     width=args.width, height=args.height, shading=args.shading,
                     specular=args.specular, white_balance=args.white_balance,
-                    achromatic=args.achromatic, sensor=sensor if args.sensor is not None else None)
+                    achromatic=args.achromatic, sensor=sensor if args.sensor is not None else None,
+                    rgb_space=args.rgb_space, rgb_prefilter=args.rgb_prefilter)
     t1 = time.perf_counter()
     counts = save_result(result, args.output)
     t2 = time.perf_counter()
@@ -268,8 +288,24 @@ def _sweep(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     from .tools.compare import compare
 
+    if args.strategies:
+        from .tools.strategies import compare_strategies
+
+        for flag in ("samples", "placement", "rgb_space", "rgb_prefilter"):
+            if getattr(args, flag) is not None:
+                raise SceneError(f"--{flag.replace('_', '-')}: not used by compare --strategies "
+                                 "(it renders exact mode and every strategy)")
+        scenes = [_load(argparse.Namespace(scene=path, observer=args.observer)) for path in args.scene]
+        compare_strategies(scenes, args.output, width=args.width, height=args.height,
+                           progress=None if args.quiet else print)
+        return 0
+    if len(args.scene) > 1:
+        raise SceneError(f"compare takes one scene ({len(args.scene)} given); several scenes "
+                         "go with --strategies")
+    args.scene = args.scene[0]
     compare(_load(args), args.output, samples=args.samples, placement=args.placement,
-            width=args.width, height=args.height, progress=None if args.quiet else print)
+            width=args.width, height=args.height, rgb_space=args.rgb_space,
+            rgb_prefilter=args.rgb_prefilter, progress=None if args.quiet else print)
     return 0
 
 

@@ -174,7 +174,8 @@ def _object_stats(scene: Scene, delta_e: np.ndarray, mask: np.ndarray, object_id
 
 def compare(scene: Scene | str | os.PathLike, out_dir: str | os.PathLike | None = None, *,
             samples: int | None = None, placement: str | None = None, width: int | None = None,
-            height: int | None = None, white: Any = None,
+            height: int | None = None, white: Any = None, rgb_space: str | None = None,
+            rgb_prefilter: str | None = None,
             progress: Callable[[str], Any] | None = print) -> ComparisonResult:
     """Render ``scene`` in spectral and in RGB mode and compare them pixel by pixel.
 
@@ -188,6 +189,9 @@ def compare(scene: Scene | str | os.PathLike, out_dir: str | os.PathLike | None 
     samples, placement, width, height
         Overrides of the scene's ``[render]`` settings (None = keep), used by both renders;
         ``samples`` / ``placement`` only affect the spectral one.
+    rgb_space, rgb_prefilter
+        The RGB render's strategy (docs/rgb-strategies.md; None = the scene's, default naive
+        sRGB); ``compare --strategies`` (:mod:`engine.tools.strategies`) compares them all.
     white
         Lab reference white: None (the scene's lights, see the module docstring), an XYZ
         triple (0–1 scale), or a spectrum reference scaled to the scene white's luminance.
@@ -203,14 +207,18 @@ def compare(scene: Scene | str | os.PathLike, out_dir: str | os.PathLike | None 
         raise SceneError(f"{scene.name}: render.sensor: compare measures ΔE2000 between XYZ "
                          "renders and a camera sensor gives camera RGB; remove the sensor for compare")
     overrides = {"samples": samples, "placement": placement, "width": width, "height": height}
-    settings = {mode: effective_settings(scene, mode=mode, **overrides) for mode in ("spectral", "rgb")}
+    strategy = {"rgb_space": rgb_space, "rgb_prefilter": rgb_prefilter}
+    # the scene's strategy keys apply to its RGB render only
+    spectral_overrides = {**overrides, "rgb_space": "sRGB", "rgb_prefilter": "none"}
+    settings = {"spectral": effective_settings(scene, mode="spectral", **spectral_overrides),
+                "rgb": effective_settings(scene, mode="rgb", **overrides, **strategy)}
     white_xyz, white_source = _resolve_white(white, scene, settings["spectral"].observer)
     folder = check_output_folder(out_dir) if out_dir is not None else None
 
     # Steady-state timings: load numba's compiled kernels outside the timed renders.
-    render(scene, **{**overrides, "mode": "rgb", "width": 1, "height": 1})
-    spectral = render(scene, mode="spectral", **overrides)
-    rgb = render(scene, mode="rgb", **overrides)
+    render(scene, **{**overrides, **strategy, "mode": "rgb", "width": 1, "height": 1})
+    spectral = render(scene, mode="spectral", **spectral_overrides)
+    rgb = render(scene, mode="rgb", **overrides, **strategy)
 
     notes = [f"spectral: {n}" for n in spectral.notes] + [f"rgb: {n}" for n in rgb.notes]
     mask = spectral.mask & rgb.mask
@@ -237,6 +245,7 @@ def compare(scene: Scene | str | os.PathLike, out_dir: str | os.PathLike | None 
         "width": int(s.width), "height": int(s.height),
         "samples": int(spectral.sampling.n), "placement": spectral.sampling.placement,
         "observer": s.observer,
+        "rgb_strategy": {"space": rgb.settings.rgb_space, "prefilter": rgb.settings.rgb_prefilter},
         "delta_e_2000": {**_stats(delta_e[mask]), "pixels": int(np.count_nonzero(mask))},
         "covered_pixels": int(np.count_nonzero(mask)),
         "background_pixels": int(mask.size - np.count_nonzero(mask)),
