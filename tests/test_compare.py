@@ -17,7 +17,9 @@ XYZ values are compared.
 
 from __future__ import annotations
 
+import copy
 import json
+import tomllib
 from functools import lru_cache
 from pathlib import Path
 
@@ -377,3 +379,108 @@ def test_outputs_show_the_amplified_panel(tmp_path):
         # the panel's most saturated patch colour appears in the figure (to 8-bit rounding)
         patch = expected[r.mask][np.argmax(np.ptp(expected[r.mask], axis=-1))]
         assert np.any(np.all(np.abs(pixels - patch) < 2.5 / 255, axis=-1)), name
+
+
+# ----------------------------------------------------------------------------- RGB strategies
+
+def test_prefiltered_rgb_render_equals_exact_and_colour_science_under_fl11():
+    """A ColorChecker under FL11 head-on, prefiltered by its (only) light: every patch's XYZ
+    equals exact mode's and colour-science's 1 nm integral to float32 rounding, in each space;
+    naive sRGB is several ΔE away on the same patches."""
+    from conftest import colorchecker_board, colorchecker_reference, patch_centres
+    from engine import render
+
+    scene = colorchecker_board("FL11", width=66, height=46)
+    expected = colorchecker_reference("FL11")
+    exact = render(scene, mode="exact")
+    np.testing.assert_allclose(patch_centres(exact, scene), expected, rtol=2e-6, atol=1e-7)
+    white = white_of("FL11")
+    for space in ("sRGB", "XYZ", "Sharp RGB", "ACEScg"):
+        rgb = render(scene, mode="rgb", rgb_space=space, rgb_prefilter="dominant")
+        got = patch_centres(rgb, scene)
+        np.testing.assert_allclose(got, expected, rtol=2e-6, atol=1e-7, err_msg=space)
+        assert float(np.abs(rgb.xyz - exact.xyz).max()) < 2e-7, space
+        assert de2000(got, expected, white).max() < DE_TOL
+    naive = patch_centres(render(scene, mode="rgb"), scene)
+    assert de2000(naive, expected, white).max() > 5.0
+
+
+def test_naive_srgb_under_d65_with_the_d65_white_is_todays_rgb_mode_bit_for_bit(tmp_path):
+    from conftest import colorchecker_board
+    from engine import render
+
+    scene = colorchecker_board("D65", width=66, height=46)
+    today = render(scene, mode="rgb")
+    naive = render(scene, mode="rgb", rgb_space="sRGB", rgb_prefilter="none")
+    for key in ("xyz", "rgb", "mask", "object_id"):
+        assert np.array_equal(getattr(today, key), getattr(naive, key)), key
+    # and the values are today's formula: rgb(patch under D65) * rgb(D65 at Y = 1), back to XYZ
+    from conftest import patch_centres
+    expected = np.array([rgb_mode_xyz(_patch(p), "D65") for p in colour.SDS_COLOURCHECKERS[OHTA]])
+    np.testing.assert_allclose(patch_centres(naive, scene), expected, rtol=2e-6, atol=1e-7)
+
+
+def _two_light_board(share: float):
+    """The FL11 board with a second light, tungsten A, from the same direction: intensities
+    1 - share (FL11, named "fl11") and share (A)."""
+    data = copy.deepcopy(tomllib.loads((SCENES / "colorchecker.toml").read_text()))
+    data["render"].update(width=66, height=46)
+    first = {**data["light"][0], "spectrum": "FL11", "intensity": 1.0 - share, "name": "fl11"}
+    second = {**data["light"][0], "spectrum": "A", "intensity": share, "name": "tungsten"}
+    data["light"] = [first, second] if share > 0 else [first]
+    return scene_from_dict(data, base_dir=SCENES, source=f"FL11 + {share:g} A")
+
+
+def test_prefiltering_error_grows_with_the_second_lights_share():
+    """Prefiltered by FL11, direct lighting is exact while FL11 is the only light; as a
+    tungsten light's share of the luminance grows, the error grows (the table of
+    docs/rgb-strategies.md), and stays below naive sRGB's while FL11 dominates."""
+    from engine.tools.strategies import Strategy, compare_strategies
+
+    shares = (0.0, 0.1, 0.25, 0.5, 0.75)
+    scenes = [(f"A share {t:g}", _two_light_board(t)) for t in shares]
+    result = compare_strategies(scenes, strategies=(Strategy("sRGB", "fl11"), Strategy("sRGB"),
+                                                    Strategy("Sharp RGB", "fl11")), progress=None)
+    pre, naive, sharp = result.table("mean").T
+    print("\nshare of A | prefiltered sRGB (by FL11) | naive sRGB | prefiltered Sharp (by FL11)")
+    for t, a, b, c in zip(shares, pre, naive, sharp):
+        print(f"{t:9.2f} | {a:26.3f} | {b:10.3f} | {c:.3f}")
+    assert pre[0] < DE_TOL and sharp[0] < DE_TOL
+    assert np.all(np.diff(pre) > 0) and np.all(np.diff(sharp) > 0)
+    assert np.all(pre[:3] < naive[:3])
+    # the error is the light's: recompute the 0.5 row's mean directly from two renders
+    from engine import render
+    from engine.tables import scene_white
+
+    scene = scenes[3][1]
+    exact, rgb = render(scene, mode="exact"), render(scene, mode="rgb", rgb_prefilter="fl11")
+    mask = exact.mask & rgb.mask
+    d = de2000(exact.xyz[mask].astype(float), rgb.xyz[mask].astype(float), scene_white(scene)[0])
+    assert abs(float(d.mean()) - pre[3]) < DE_TOL
+
+
+def test_compare_strategies_writes_the_table_and_figure(tmp_path, capsys):
+    from engine.tools.strategies import FILES as STRATEGY_FILES
+
+    out = tmp_path / "s"
+    code = main(["compare", str(SCENES / "colorchecker_fl11.toml"), str(SCENES / "spheres.toml"),
+                 "--strategies", "-o", str(out), "--width", "66", "--height", "46"])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "prefiltered Sharp RGB" in printed and "| colorchecker_fl11 |" in printed
+    for name in STRATEGY_FILES:
+        assert (out / name).stat().st_size > 0
+    import csv
+
+    rows = list(csv.DictReader((out / "strategies.csv").open(encoding="utf-8")))
+    assert len(rows) == 2 * 10
+    by = {(r["scene"], r["strategy"]): r for r in rows}
+    assert float(by["colorchecker_fl11", "prefiltered Sharp RGB"]["max"]) < DE_TOL
+    assert float(by["colorchecker_fl11", "naive sRGB"]["mean"]) > 2.0
+    # the naive sRGB row is today's compare at N = 301 vs RGB mode (same renders, same white)
+    stats = compare(load_scene(SCENES / "colorchecker_fl11.toml"), samples=301, progress=None,
+                    width=66, height=46).stats["delta_e_2000"]
+    assert abs(float(by["colorchecker_fl11", "naive sRGB"]["mean"]) - stats["mean"]) < DE_TOL
+    assert abs(float(by["colorchecker_fl11", "naive sRGB"]["p95"]) - stats["p95"]) < DE_TOL
+    with Image.open(out / "strategies.png") as im:
+        assert im.size[0] > 600

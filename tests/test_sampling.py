@@ -457,3 +457,79 @@ def test_prefiltered_is_exact_for_bin_constant_reflectances_under_the_reference(
 def test_prefiltered_needs_a_reference():
     with pytest.raises(spectra.SpectrumError, match="light spectrum"):
         spectra.make_sampling(16, "prefiltered")
+
+
+# ------------------------------------------------------- RGB strategies (docs/rgb-strategies.md)
+
+STRATEGY_SPACES = ("sRGB", "XYZ", "ITU-R BT.2020", "ACEScg", "Sharp RGB")
+
+
+def _space_matrix(space: str) -> np.ndarray:
+    """XYZ → RGB of a rendering space, from colour-science directly (XYZ: the identity)."""
+    if space == "XYZ":
+        return np.eye(3)
+    return np.asarray(colour.RGB_COLOURSPACES[space].matrix_XYZ_to_RGB, dtype=float)
+
+
+@pytest.mark.parametrize("space", STRATEGY_SPACES)
+@pytest.mark.parametrize("light", ["FL11", "A", "LED-RGB1"])
+def test_prefiltered_strategy_is_exact_under_its_own_light(space, light):
+    """Ward & Eydelberg-Vileshin's claim: prefiltered by the (only) light, direct lighting is
+    exact: every ColorChecker patch's XYZ equals colour-science's 1 nm integral, in any space."""
+    S = resolve_spectrum(light).values
+    sampling = rgb_sampling(OBSERVER, space, S)
+    R = np.array([resolve_spectrum(f"colorchecker:{p}").values for p in PATCHES])
+    expected = np.array([colour_xyz(patch_aligned(p), illuminant_aligned(light)) for p in PATCHES])
+    got = render_patch(sampling, R, S)
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
+    # the prefilter light itself is white, (1, 1, 1) · Y, and so is the white reflectance
+    s = sampling.sample_light(S)
+    np.testing.assert_allclose(s / s[0], 1.0, rtol=1e-12)
+    np.testing.assert_allclose(sampling.sample_reflectance(np.ones(301)), 1.0, rtol=1e-12)
+
+
+def test_naive_srgb_strategy_is_todays_rgb_mode_bit_for_bit():
+    from spectra.srgb import SRGB_TO_XYZ_MATRIX, XYZ_TO_SRGB_MATRIX
+
+    today = rgb_sampling(OBSERVER)
+    naive = rgb_sampling(OBSERVER, "sRGB", None)
+    assert naive is today
+    assert rgb_sampling(OBSERVER, "srgb") is today  # any case of the name
+    cmf = colour.MSDS_CMFS[OBSERVER].copy().align(SHAPE).values
+    d65 = resolve_spectrum("D65").values
+    assert np.array_equal(today.reflectance_operator,
+                          XYZ_TO_SRGB_MATRIX @ (cmf * (d65 / (d65 @ cmf[:, 1]))[:, None]).T)
+    assert np.array_equal(today.light_operator, XYZ_TO_SRGB_MATRIX @ cmf.T)
+    assert np.array_equal(today.xyz_weights, SRGB_TO_XYZ_MATRIX.T)
+
+
+@pytest.mark.parametrize("space", STRATEGY_SPACES[1:])
+def test_naive_strategy_operators_in_other_spaces(space):
+    """Naive in a space P: reflectance RGB = k ⊙ M·XYZ(R under D65, Y = 1), light RGB = M·XYZ,
+    XYZ = M⁻¹·RGB, with M colour-science's matrix of P and k the von Kries factors in P from D65
+    to P's white (1 for a D65 space), so that the white reflectance is (1, 1, 1) to 0.3 %."""
+    m = _space_matrix(space)
+    white_xy = (np.array([1 / 3, 1 / 3]) if space == "XYZ"
+                else colour.RGB_COLOURSPACES[space].whitepoint)
+    k = (m @ colour.xy_to_XYZ(white_xy)) / (m @ colour.xy_to_XYZ(SRGB.whitepoint))
+    sampling = rgb_sampling(OBSERVER, space)
+    R = resolve_spectrum("colorchecker:dark skin").values
+    S = resolve_spectrum("FL2").values
+    np.testing.assert_allclose(sampling.sample_reflectance(R),
+                               k * (m @ colour_xyz(patch_aligned("dark skin"), "D65")), rtol=1e-9)
+    np.testing.assert_allclose(sampling.sample_light(S),
+                               m @ (colour_xyz(colour.sd_ones(SHAPE), illuminant_aligned("FL2"))
+                                    * (S @ cmfs_aligned().values[:, 1])), rtol=1e-9)
+    np.testing.assert_allclose(sampling.xyz_weights, np.linalg.inv(m).T, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(sampling.sample_reflectance(np.ones(301)), 1.0, atol=3e-3)
+    if space == "XYZ":
+        assert np.array_equal(sampling.xyz_weights, np.eye(3))
+    if space == "ITU-R BT.2020":
+        assert np.array_equal(k, np.ones(3))
+
+
+def test_rgb_strategy_bad_space_lists_close_matches():
+    with pytest.raises(SpectrumError, match=r"unknown RGB colourspace 'ACEScgg'.*ACEScg"):
+        rgb_sampling(OBSERVER, "ACEScgg")
+    with pytest.raises(SpectrumError, match="no luminance"):
+        rgb_sampling(OBSERVER, "sRGB", np.zeros(301))
