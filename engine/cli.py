@@ -89,6 +89,20 @@ def _add_rgb_strategy(parser: argparse.ArgumentParser) -> None:
                              "a named light; none (default) is the naive renderer")
 
 
+def _check_rgb_strategy(args: argparse.Namespace, scene) -> None:
+    """The --rgb-space / --rgb-prefilter values checked before any render, the error naming
+    the flag ("--rgb-space (render.rgb_space): unknown RGB colourspace ...")."""
+    for key in ("rgb_space", "rgb_prefilter"):
+        value = getattr(args, key, None)
+        if value is None:
+            continue
+        try:
+            dataclasses.replace(scene.render, **{key: value})
+        except SceneError as exc:
+            flag = "--" + key.replace("_", "-")
+            raise SceneError(str(exc).replace(f"render.{key}:", f"{flag} (render.{key}):", 1)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="spectrashade",
@@ -220,6 +234,7 @@ def _render(args: argparse.Namespace) -> int:
         for key in output:
             message = message.replace(f"output.{key}:", f"--{key.replace('_', '-')} (output.{key}):")
         raise SceneError(message) from None
+    _check_rgb_strategy(args, scene)
     layout = scene.output.exr_layout
     mode = args.mode or scene.render.mode
     sensor = scene.render.sensor
@@ -303,7 +318,9 @@ def _compare(args: argparse.Namespace) -> int:
         raise SceneError(f"compare takes one scene ({len(args.scene)} given); several scenes "
                          "go with --strategies")
     args.scene = args.scene[0]
-    compare(_load(args), args.output, samples=args.samples, placement=args.placement,
+    scene = _load(args)
+    _check_rgb_strategy(args, scene)
+    compare(scene, args.output, samples=args.samples, placement=args.placement,
             width=args.width, height=args.height, rgb_space=args.rgb_space,
             rgb_prefilter=args.rgb_prefilter, progress=None if args.quiet else print)
     return 0

@@ -483,3 +483,48 @@ def test_exact_mode_summary_says_exact(tmp_path, capsys):
     help_text = subprocess.run([sys.executable, "-m", "engine.cli", "render", "--help"],
                                capture_output=True, text=True, check=True).stdout
     assert "exact" in help_text.split("--mode")[1].split("--samples")[0]
+
+
+# ----------------------------------------------------------------------------- RGB strategies
+
+def test_render_rgb_space_and_prefilter_flags(tmp_path, capsys):
+    """--rgb-space / --rgb-prefilter reach the render: the EXR's linear sRGB is the strategy's
+    XYZ converted to sRGB, equal to render(..., rgb_space=..., rgb_prefilter=...) in Python."""
+    out = tmp_path / "x.exr"
+    code, _, err = run(["render", SPHERES, "-o", out, *SMALL, "--mode", "rgb", "--rgb-space", "acescg",
+                        "--rgb-prefilter", "warm key"], capsys)
+    assert code == 0, err
+    channels, _ = read_exr(out)
+    expected = render(load_scene(SPHERES), mode="rgb", rgb_space="ACEScg", rgb_prefilter="warm key",
+                      width=66, height=46)
+    assert expected.settings.rgb_space == "ACEScg"
+    assert np.array_equal(channels["R"], expected.rgb[..., 0])
+    naive = render(load_scene(SPHERES), mode="rgb", width=66, height=46)
+    assert not np.array_equal(expected.xyz, naive.xyz)
+    from spectra import xyz_to_linear_srgb
+    np.testing.assert_allclose(expected.rgb, xyz_to_linear_srgb(expected.xyz.astype(float)),
+                               rtol=1e-5, atol=1e-7)
+
+
+def test_toml_rgb_strategy_keys(tmp_path):
+    text = CHECKER.read_text().replace('mode = "spectral"', 'mode = "rgb"\nrgb_space = "Sharp RGB"\n'
+                                                          'rgb_prefilter = "dominant"')
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    scene = load_scene(p)
+    assert (scene.render.rgb_space, scene.render.rgb_prefilter) == ("Sharp RGB", "dominant")
+    r = render(scene, width=66, height=46)
+    exact = render(scene, mode="exact", rgb_space="sRGB", rgb_prefilter="none", width=66, height=46)
+    assert float(np.abs(r.xyz - exact.xyz).max()) < 2e-7  # one light: prefiltering is exact
+
+
+def test_compare_one_scene_takes_the_rgb_strategy(tmp_path, capsys):
+    code, out, err = run(["compare", CHECKER, "-o", tmp_path / "c", *SMALL, "--rgb-space", "XYZ",
+                          "--rgb-prefilter", "dominant"], capsys)
+    assert code == 0, err
+    stats = json.loads((tmp_path / "c" / "stats.json").read_text())
+    assert stats["rgb_strategy"] == {"space": "XYZ", "prefilter": "dominant"}
+    assert stats["delta_e_2000"]["max"] < 0.5  # D65 board: exact up to N = 31's own error
+    code, _, err = run(["compare", CHECKER, SPHERES, "-o", tmp_path / "d"], capsys)
+    assert code == 2
+    assert_clean_error(err, "compare takes one scene", "--strategies")
