@@ -265,6 +265,8 @@ def _render(args: argparse.Namespace) -> int:
         s = result.settings
         what = {"rgb": "rgb mode", "exact": "exact (1 nm grid, N=301)"}.get(
             s.mode, f"spectral, N={result.sampling.n} {result.sampling.placement}")
+        if s.mode == "rgb" and (s.rgb_space != "sRGB" or s.rgb_prefilter != "none"):
+            what += f" ({s.rgb_space}, prefilter {s.rgb_prefilter})"
         stages = ", ".join(f"{k} {v * 1000:.0f} ms" for k, v in result.timings.items() if k != "total")
         print(f"{args.output}: {s.width}×{s.height}, {what}; render {t1 - t0:.2f} s ({stages}), "
               f"write {t2 - t1:.2f} s")

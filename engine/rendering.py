@@ -110,6 +110,8 @@ class RenderResult:
         h, w = self.mask.shape
         kind = f"{s.mode} N={self.sampling.n} {self.sampling.placement}" if s.mode == "spectral" else (
             "exact (1 nm, N=301)" if s.mode == "exact" else "rgb (3 channels)")
+        if s.mode == "rgb" and (s.rgb_space != DEFAULT_RGB_SPACE or s.rgb_prefilter != "none"):
+            kind = f"rgb (3 channels, {s.rgb_space}, prefilter {s.rgb_prefilter})"
         spec = f"spectrum {self.spectrum.shape}" if self.spectrum is not None else "no spectrum"
         y = self.xyz[..., 1] if self.xyz is not None else self.rgb[..., 1]
         what = "xyz, rgb" if self.xyz is not None else f"camera rgb ({s.sensor.name}), no xyz"

@@ -122,7 +122,7 @@ def compare_strategies(scenes: list[Any], out_dir: str | os.PathLike | None = No
             label = f"{label} #{len(names) + 1}"
         names.append(label)
         white, _ = scene_white(scene)
-        exact = render(scene, mode="exact", **size)
+        exact = render(scene, mode="exact", rgb_space="sRGB", rgb_prefilter="none", **size)
         xyz_e = exact.xyz.astype(np.float64)
         for strategy in strategies:
             result = render(scene, mode="rgb", rgb_space=strategy.space,
