@@ -23,13 +23,14 @@ from .display import DISPLAY_MAPPINGS, clip_counts, display_map, encode, encode_
 from .errors import SpectrumError
 from .grid import GRID_SIZE, SHAPE, WAVELENGTH_MAX, WAVELENGTH_MIN, wavelength_grid
 from .sampling import PLACEMENTS, Sampling, make_sampling, rgb_sampling
-from .sources import Spectrum, colorchecker_patch_names, illuminant_names, resolve_spectrum
+from .sources import (Spectrum, colorchecker_patch_names, illuminant_names, light_source_names,
+                      resolve_spectrum)
 
 __all__ = [
     "DEFAULT_OBSERVER", "DISPLAY_MAPPINGS", "GRID_SIZE", "PLACEMENTS", "SHAPE", "WAVELENGTH_MAX",
     "WAVELENGTH_MIN", "Sampling", "Spectrum", "SpectrumError", "clip_counts", "cmfs",
     "colorchecker_patch_names", "delta_e_2000", "display_map", "encode", "encode_log", "illuminant_names",
-    "linear_srgb_to_xyz", "log_levels", "luminance_rgb", "make_sampling", "normalise_light",
+    "light_source_names", "linear_srgb_to_xyz", "log_levels", "luminance_rgb", "make_sampling", "normalise_light",
     "observer_names", "reference_xyz", "resolve_spectrum", "rgb_sampling", "sampled_luminance",
     "spectral_to_xyz", "spectrum_xyz", "srgb_white_xyz", "wavelength_grid", "white_balance",
     "xyz_to_lab", "xyz_to_linear_srgb",

@@ -8,6 +8,7 @@ reference                                    meaning
 ===========================================  ==================================================
 ``0.5``                                      constant spectrum (50 % grey reflectance)
 ``"D65"``, ``"A"``, ``"FL11"``, ``"LED-B1"``  colour-science illuminant (``colour.SDS_ILLUMINANTS``)
+``"Philips TL-84"``, ``"LPS"``, ...          colour-science light source (``colour.SDS_LIGHT_SOURCES``)
 ``"colorchecker:dark skin"``                 patch of colour-science's ``"ColorChecker N Ohta"``
 ``"blackbody:3200"``                         Planck radiator at 3200 K (``colour.sd_blackbody``)
 ``{csv = "file.csv"}``                       two columns, nm and value; relative to ``base_dir``
@@ -113,6 +114,31 @@ def _patch_names() -> dict[str, str]:
 def illuminant_names() -> list[str]:
     """Names accepted as illuminant references (colour-science's ``SDS_ILLUMINANTS``)."""
     return list(colour.SDS_ILLUMINANTS)
+
+
+def light_source_names() -> list[str]:
+    """Names accepted as light-source references (colour-science's ``SDS_LIGHT_SOURCES``:
+    measured lamps such as ``"Philips TL-84"``, ``"LPS"``, ``"3-LED-1 (457/540/605)"``)."""
+    return list(colour.SDS_LIGHT_SOURCES)
+
+
+@lru_cache(maxsize=None)
+def _light_source_names() -> dict[str, str]:
+    return {name.lower(): name for name in colour.SDS_LIGHT_SOURCES}
+
+
+def named_light(name: str) -> colour.SpectralDistribution | None:
+    """colour-science's spectrum called ``name`` (case-insensitive, surrounding spaces
+    ignored): an illuminant (``SDS_ILLUMINANTS``) or else a light source
+    (``SDS_LIGHT_SOURCES``; the two sets share no name); None when neither has it.
+
+    The one place where spectrum names are looked up in colour-science's light datasets."""
+    key = name.strip().lower()
+    illuminant = _illuminant_names().get(key)
+    if illuminant is not None:
+        return colour.SDS_ILLUMINANTS[illuminant]
+    source = _light_source_names().get(key)
+    return colour.SDS_LIGHT_SOURCES[source] if source is not None else None
 
 
 def colorchecker_patch_names() -> list[str]:
@@ -242,12 +268,14 @@ def _from_string(ref: str, *, where: str) -> np.ndarray:
             return np.asarray(colour.sd_blackbody(kelvin, SHAPE).values, dtype=np.float64)
         raise _fail(where, ref, f"unknown prefix {prefix!r}" + _suggest(prefix, ["colorchecker", "blackbody"])
                     + "; expected 'colorchecker:<patch>' or 'blackbody:<kelvin>'")
-    name = _illuminant_names().get(text.lower())
-    if name is None:
-        raise _fail(where, ref, "is not a known illuminant" + _suggest(text, illuminant_names())
-                    + "; use a colour-science illuminant name (D65, A, FL11, LED-B1, ...), "
-                      "'colorchecker:<patch>', 'blackbody:<kelvin>', a number or a table")
-    return align_to_grid(colour.SDS_ILLUMINANTS[name], where=where, ref=ref)
+    sd = named_light(text)
+    if sd is None:
+        raise _fail(where, ref, "is not a known illuminant or light source"
+                    + _suggest(text, illuminant_names() + light_source_names())
+                    + "; use a colour-science illuminant name (D65, A, FL11, LED-B1, ...) or "
+                      "light source name (Philips TL-84, LPS, ...), 'colorchecker:<patch>', "
+                      "'blackbody:<kelvin>', a number or a table")
+    return align_to_grid(sd, where=where, ref=ref)
 
 
 def _from_rgb(rgb: Any, *, where: str, ref: Any) -> np.ndarray:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from spectra import SpectrumError, reference_xyz, resolve_spectrum
-from spectra.sources import Spectrum, colorchecker_patch_names, illuminant_names
+from spectra.sources import Spectrum, colorchecker_patch_names, illuminant_names, light_source_names
 
 SHAPE = colour.SpectralShape(400, 700, 1)
 WL = np.arange(400, 701, dtype=float)
@@ -50,6 +50,29 @@ def test_illuminant_names_case_insensitive(written, name):
 
 def test_illuminant_names_lists_colour_science_names():
     assert set(illuminant_names()) == set(colour.SDS_ILLUMINANTS)
+
+
+@pytest.mark.parametrize("written, name", [
+    ("Philips TL-84", "Philips TL-84"), ("philips tl-84", "Philips TL-84"), ("LPS", "LPS"),
+    (" hps ", "HPS"), ("3-LED-1 (457/540/605)", "3-LED-1 (457/540/605)"),
+    ("kinoton 75p", "Kinoton 75P"),  # 2 nm table
+])
+def test_light_source_names_case_insensitive(written, name):
+    expected = np.maximum(aligned(colour.SDS_LIGHT_SOURCES[name]), 0.0)
+    s = resolve_spectrum(written)
+    np.testing.assert_allclose(s.values, expected, rtol=1e-12, atol=0)
+    assert s.label == written
+
+
+def test_light_source_names_lists_colour_science_names():
+    assert set(light_source_names()) == set(colour.SDS_LIGHT_SOURCES)
+    # the two datasets share no name, so a name means one spectrum
+    assert not {n.lower() for n in illuminant_names()} & {n.lower() for n in light_source_names()}
+
+
+def test_unknown_light_source_suggests():
+    msg = _error("Philips TL-83")
+    assert "illuminant or light source" in msg and "'Philips TL-84'" in msg
 
 
 @pytest.mark.parametrize("patch", list(OHTA))
