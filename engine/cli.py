@@ -3,6 +3,7 @@
     spectrashade render SCENE.toml -o OUT.(png|exr) [options]
     spectrashade compare SCENE.toml -o DIR [--samples N]
     spectrashade info   SCENE.toml
+    spectrashade batch  STUDY.toml -o DIR [--scheduler ADDRESS] [--workers N] [--resume] [-q]
 
 Flags override the scene file's ``[render]`` table. Exit status: 0 on success, 2 on bad input
 (one paragraph on stderr, no traceback), 1 on an internal error (with a traceback to report).
@@ -128,6 +129,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     i = sub.add_parser("info", help="validate a scene and print what it uses and needs")
     i.add_argument("scene", metavar="SCENE.toml")
+
+    b = sub.add_parser("batch", help="a study of many cases (scenes × lights × materials × settings) on Dask",
+                       description="Run every case of STUDY (spectral side against RGB and exact mode) "
+                                   "on a Dask cluster; write results.csv (as cases complete), "
+                                   "results.parquet, heatmap.png and ranking.csv into DIR.")
+    b.add_argument("study", metavar="STUDY.toml")
+    b.add_argument("-o", "--output", required=True, metavar="DIR",
+                   help="output folder (created if missing; its parent must exist)")
+    b.add_argument("--scheduler", metavar="ADDRESS",
+                   help="an existing Dask scheduler, e.g. tcp://host:8786 (default: a local cluster)")
+    b.add_argument("--workers", type=_positive_int, metavar="N",
+                   help="worker processes of the local cluster (default: the cores); with "
+                        "--scheduler, the workers to wait for (default 1)")
+    b.add_argument("--resume", action="store_true",
+                   help="run only the cases not yet complete in DIR")
+    b.add_argument("-q", "--quiet", action="store_true", help="no progress line, no summary")
     return parser
 
 
@@ -202,6 +219,30 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _batch(args: argparse.Namespace) -> int:
+    from .tools.study import load_study
+
+    study = load_study(args.study)  # every check before anything starts
+    from .tools.batch import BatchInterrupted, run_batch, summary
+
+    try:
+        result = run_batch(study, args.output, scheduler=args.scheduler, workers=args.workers,
+                           resume=args.resume, stream=None if args.quiet else sys.stderr)
+    except BatchInterrupted as exc:
+        r = exc.result
+        print(f"spectrashade: interrupted: {len(r.table.rows)} of {len(study.cases)} cases are "
+              f"complete in {r.table.path}; run the same command with --resume for the rest",
+              file=sys.stderr)
+        return 130
+    if not args.quiet:
+        print(summary(result))
+    if result.failed:
+        print(f"spectrashade: {result.failed} case(s) failed; see {result.out_dir / 'failures.csv'} "
+              "(--resume runs them again)", file=sys.stderr)
+        return 1
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -212,6 +253,8 @@ def main(argv: list[str] | None = None) -> int:
             return _sweep(args)
         if args.command == "compare":
             return _compare(args)
+        if args.command == "batch":
+            return _batch(args)
         from .tools.info import scene_info
         from .scene import load_scene
 
