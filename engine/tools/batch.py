@@ -356,7 +356,7 @@ class _Cluster:
             if scheduler is None:
                 n = workers or default_workers()
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                            dashboard_address=None, silence_logs=logging.ERROR,
+                                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
                                             host="127.0.0.1")
                 self.client = Client(self.cluster)
             else:
