@@ -330,7 +330,9 @@ def test_a_lost_worker_loses_no_case(tmp_path):
         c.close()
 
 
-def test_interrupted_study_resumes_with_the_missing_cases_only(cluster, tmp_path):
+def test_interrupted_study_resumes_with_the_missing_cases_only(cluster, tmp_path, capsys):
+    from engine.cli import main
+
     study = _write_study(tmp_path / "in")
     out = tmp_path / "out"
     args = [str(study), "-o", str(out), "--scheduler", cluster.address]
@@ -348,8 +350,10 @@ def test_interrupted_study_resumes_with_the_missing_cases_only(cluster, tmp_path
     assert 2 <= done < N_CASES
     assert not (out / "results.parquet").exists()
 
-    again = _batch(args)  # without --resume: the folder is not overwritten
-    assert again.returncode == 2 and "--resume" in again.stderr
+    # without --resume: the folder is not overwritten (checked before any cluster is reached)
+    capsys.readouterr()
+    assert main(["batch", *args]) == 2
+    assert "pass --resume" in capsys.readouterr().err
     assert (out / "results.csv").read_text() == first
 
     resumed = _batch(args + ["--resume"])
@@ -363,8 +367,10 @@ def test_interrupted_study_resumes_with_the_missing_cases_only(cluster, tmp_path
     # every case ran once: a case's row is written by the run that ran it
     assert (out / "results.parquet").exists()
 
-    nothing = _batch(args + ["--resume", "-q"])
-    assert nothing.returncode == 0 and nothing.stdout == "" and nothing.stderr == ""
+    # nothing left to run: no cluster is needed, the table stays as it is
+    assert main(["batch", *args[:3], "--scheduler", "tcp://127.0.0.1:9", "--resume"]) == 0
+    said = capsys.readouterr()
+    assert f"ran 0 on 0 worker(s)" in said.out and f"skipped {N_CASES} already complete" in said.out
     assert (out / "results.csv").read_text() == final
 
 

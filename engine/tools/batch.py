@@ -348,16 +348,20 @@ def default_workers() -> int:
 class _Cluster:
     """A client on a local cluster of worker processes, or on an existing scheduler."""
 
-    def __init__(self, scheduler: str | None, workers: int | None, timeout: float):
+    def __init__(self, scheduler: str | None, workers: int | None, timeout: float,
+                 numba_threads: int = 1):
         from distributed import Client, LocalCluster
 
         self.cluster = None
         try:
             if scheduler is None:
                 n = workers or default_workers()
+                # numba's thread pool no larger than a case uses: idle OpenMP threads of every
+                # worker would otherwise compete with the other workers for the cores
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                             dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
-                                            host="127.0.0.1")
+                                            host="127.0.0.1",
+                                            env={"NUMBA_NUM_THREADS": str(numba_threads)})
                 self.client = Client(self.cluster)
             else:
                 self.client = Client(scheduler, timeout=timeout)
@@ -454,7 +458,7 @@ def _run_on_dask(study: Study, todo: list[Case], result: BatchResult, failures: 
     progress = Progress(len(todo), stream)
     futures: dict[Any, Case] = {}
     try:
-        cluster = _Cluster(scheduler, workers, timeout)
+        cluster = _Cluster(scheduler, workers, timeout, study.numba_threads)
         client = cluster.client
         warm = client.run(warm_up)
         result.warm_up_s = max(warm.values(), default=0.0)
@@ -468,18 +472,19 @@ def _run_on_dask(study: Study, todo: list[Case], result: BatchResult, failures: 
             futures[f] = case
         progress.start = t0
         done = 0
-        for f in as_completed(list(futures)):
+        # with_results: results are gathered in the background as tasks finish, not one
+        # blocking round trip per case
+        for f, res in as_completed(list(futures), with_results=True, raise_errors=False):
             case = futures.pop(f)
             if f.status == "finished":
                 try:
-                    res = f.result()
                     write_case_images(study, case, res, result.out_dir)
                     if result.table.add(case_row(study, case, res)):
                         done += 1
                 except ValueError as exc:  # a statistic that is not finite: never written
                     failures.add(case_axes(study, case), f"{type(exc).__name__}: {exc}")
             else:
-                exc = f.exception()
+                exc = res if isinstance(res, BaseException) else f.exception()
                 failures.add(case_axes(study, case), f"{type(exc).__name__}: {exc}")
             f.release()
             result.ran = done

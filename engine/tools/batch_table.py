@@ -1,10 +1,12 @@
 """The results table of ``spectrashade batch``: its columns, the CSV journal and the Parquet copy.
 
 ``results.csv`` is a journal: its header is written (atomically) when the study starts, and
-one complete row is appended, with a single ``write`` and an ``fsync``, as each case
-completes. A row is therefore either all there or, if the machine went down in the middle of
-that one write, a torn last line without its newline, which :meth:`ResultsTable.open`
-cuts off on ``--resume`` (that case is run again). Floats are written with ``repr``, which
+one complete row is appended, with a single ``write``, as each case completes; it is then in
+the file whatever happens to the process (a Ctrl-C, a kill). The file is ``fsync``-ed at most
+every :data:`SYNC_SECONDS` and when it is closed, so a crash of the machine itself loses at
+most the rows of that last second. A row is either all there or, if the machine went down in
+the middle of that one write, a torn last line without its newline, which
+:meth:`ResultsTable.open` cuts off on ``--resume`` (that case is run again). Floats are written with ``repr``, which
 reads back to the same float64. Missing values (a statistic of an object that is not in the
 picture, the per-object columns of a scene with fewer objects) are empty cells, null in
 Parquet; no value is ever NaN or Inf (:func:`format_row` refuses them).
@@ -19,6 +21,7 @@ import csv
 import io
 import math
 import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +50,10 @@ OBJECT_COLUMNS: list[tuple[str, type]] = [
     ("de2000_exact_mean", float), ("de2000_exact_max", float), ("luminance", float),
 ]
 """Per object ``k`` of the scene (``object{k}_<name>``), when a study's scenes have several."""
+
+SYNC_SECONDS = 1.0
+"""How often, at most, the journal is flushed to disk (``fsync``): one per row costs 3–4 ms
+on this machine's disk, as much as a case's scheduling."""
 
 FAILURE_COLUMNS = ["case", "case_id", "scene", "light", "material", "mode", "samples",
                    "placement", "width", "height", "error"]
@@ -97,6 +104,7 @@ class Journal:
         self.path = path
         self.header = header
         self._fd: int | None = None
+        self._synced = 0.0
 
     def create(self) -> None:
         buf = io.StringIO()
@@ -136,10 +144,14 @@ class Journal:
         written = os.write(self._fd, data)
         if written != len(data):  # a full disk: say so rather than leave a torn row
             raise OSError(f"{self.path}: short write ({written} of {len(data)} bytes)")
-        os.fsync(self._fd)
+        now = time.monotonic()
+        if now - self._synced >= SYNC_SECONDS:
+            os.fsync(self._fd)
+            self._synced = now
 
     def close(self) -> None:
         if self._fd is not None:
+            os.fsync(self._fd)
             os.close(self._fd)
             self._fd = None
 
