@@ -31,11 +31,12 @@ them: ``import engine`` and rendering never load them.
 
 from __future__ import annotations
 
-import dataclasses
+import contextlib
 import json
 import logging
 import os
 import secrets
+import signal
 import sys
 import threading
 import time
@@ -345,6 +346,22 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while worker processes are started: they inherit it (a Python started
+    with SIGINT ignored keeps it so), so a Ctrl-C at the terminal reaches this process only,
+    which cancels the study and closes the cluster, instead of every worker dying with a
+    traceback of its own."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class _Cluster:
     """A client on a local cluster of worker processes, or on an existing scheduler."""
 
@@ -358,10 +375,11 @@ class _Cluster:
                 n = workers or default_workers()
                 # numba's thread pool no larger than a case uses: idle OpenMP threads of every
                 # worker would otherwise compete with the other workers for the cores
-                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
-                                            host="127.0.0.1",
-                                            env={"NUMBA_NUM_THREADS": str(numba_threads)})
+                with _sigint_ignored():  # Ctrl-C is this process's to handle, not the workers'
+                    self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                dashboard_address="127.0.0.1:0",
+                                                silence_logs=logging.ERROR, host="127.0.0.1",
+                                                env={"NUMBA_NUM_THREADS": str(numba_threads)})
                 self.client = Client(self.cluster)
             else:
                 self.client = Client(scheduler, timeout=timeout)
@@ -420,8 +438,8 @@ def run_batch(study: Study, out_dir: str | os.PathLike, *, scheduler: str | None
             failures.close()
             result.failures = failures.messages
             result.failed = failures.count
-        if not failures.count:
-            (out / "failures.csv").unlink(missing_ok=True)
+            if not failures.count:
+                (out / "failures.csv").unlink(missing_ok=True)
         if table.rows:
             from .batch_plot import write_plots
 
@@ -432,6 +450,9 @@ def run_batch(study: Study, out_dir: str | os.PathLike, *, scheduler: str | None
         result.files = {"results.csv": table.path, **result.files}
         if failures.count:
             result.files["failures.csv"] = out / "failures.csv"
+    except KeyboardInterrupt:  # also while the cluster closes or the Parquet is written
+        result.interrupted = True
+        raise BatchInterrupted(result) from None
     finally:
         table.close()
         result.wall_s = time.perf_counter() - t_start
@@ -493,6 +514,7 @@ def _run_on_dask(study: Study, todo: list[Case], result: BatchResult, failures: 
         progress.update(done, failures.count, final=True)
     except KeyboardInterrupt:
         result.interrupted = True
+        logger.setLevel(logging.CRITICAL + 1)  # the teardown of an interrupted cluster is noisy
         if stream is not None:
             stream.write("\n")
         if cluster is not None and futures:
