@@ -6,4 +6,7 @@
   (``spectrashade sweep``).
 * :mod:`engine.tools.autosample` — the smallest N meeting a ΔE target (``--samples auto``).
 * :mod:`engine.tools.info` — what a scene uses and needs (``spectrashade info``).
+* :mod:`engine.tools.batch` — a study's cases on Dask (``spectrashade batch``), with
+  :mod:`engine.tools.study` (study files → cases), :mod:`engine.tools.batch_table` (the
+  results journal and Parquet) and :mod:`engine.tools.batch_plot` (heatmap, ranking).
 """
