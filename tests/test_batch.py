@@ -411,3 +411,41 @@ def test_batch_keeps_dask_out_of_the_engine_import():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=_env(), capture_output=True,
                          text=True, check=True).stdout.strip()
     assert out == "[]"
+
+
+def test_a_failing_case_is_reported_and_run_again_on_resume(cluster, tmp_path):
+    # a 0.1 nm line at 589.3 nm falls between the midpoint samples of N = 3 (450, 550, 650 nm):
+    # that light's case cannot be rendered; the D65 case can
+    study = _write_study(tmp_path / "in", """
+[study]
+scenes = ["pair.toml"]
+[axes]
+samples = [3]
+placement = ["midpoint"]
+[axes.light]
+spectra = [{ line = 589.3, width = 0.1 }, "D65"]
+""")
+    out = tmp_path / "out"
+    args = [str(study), "-o", str(out), "--scheduler", cluster.address]
+    r = _batch(args)
+    assert r.returncode == 1, r.stderr
+    assert "1 case(s) failed" in r.stderr and "failures.csv" in r.stderr
+    rows = _csv_rows(out / "results.csv")
+    assert [row["light"] for row in rows] == ["D65"]
+    failed = _csv_rows(out / "failures.csv")
+    assert len(failed) == 1 and failed[0]["light"].startswith("line:589.3nm")
+    assert "luminance" in failed[0]["error"] and "line:589.3nm" in failed[0]["error"]
+    again = _batch(args + ["--resume"])
+    assert again.returncode == 1 and "skipped 1 already complete" in again.stdout
+    assert len(_csv_rows(out / "failures.csv")) == 1  # a fresh list: the case failed once more
+    assert len(_csv_rows(out / "results.csv")) == 1
+
+
+def test_an_unreachable_scheduler_is_bad_input(tmp_path):
+    from engine import SceneError
+    from engine.tools.batch import run_batch
+    from engine.tools.study import load_study
+
+    study = load_study(_write_study(tmp_path / "in"))
+    with pytest.raises(SceneError, match="cannot reach tcp://127.0.0.1:9"):
+        run_batch(study, tmp_path / "out", scheduler="tcp://127.0.0.1:9", stream=None, timeout=2)
