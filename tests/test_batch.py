@@ -448,4 +448,4 @@ def test_an_unreachable_scheduler_is_bad_input(tmp_path):
 
     study = load_study(_write_study(tmp_path / "in"))
     with pytest.raises(SceneError, match="cannot reach tcp://127.0.0.1:9"):
-        run_batch(study, tmp_path / "out", scheduler="tcp://127.0.0.1:9", stream=None, timeout=2)
+        run_batch(study, tmp_path / "out", scheduler="tcp://127.0.0.1:9", stream=None, timeout=0.5)

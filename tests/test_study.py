@@ -6,7 +6,6 @@ from __future__ import annotations
 import pickle
 import subprocess
 import sys
-import tomllib
 
 import colour
 import numpy as np
@@ -159,7 +158,7 @@ def test_a_missing_or_bad_base_scene_is_named(tmp_path):
         study_from_dict({"study": {"scenes": ["bad.toml"]}}, base_dir=tmp_path)
 
 
-def test_cli_rejects_a_bad_study_with_exit_2_before_anything_runs(tmp_path):
+def test_cli_rejects_a_bad_study_with_exit_2_before_anything_runs(tmp_path, capsys):
     study = tmp_path / "s.toml"
     study.write_text(f'[study]\nscenes = ["{SCENES / "colorchecker.toml"}"]\n[axes]\nmode = ["rgb"]\n')
     out = tmp_path / "out"
@@ -169,10 +168,11 @@ def test_cli_rejects_a_bad_study_with_exit_2_before_anything_runs(tmp_path):
     assert r.stderr.startswith(f"spectrashade: error: {study}: axes.mode:")
     assert "Traceback" not in r.stderr
     assert not out.exists()
+    from engine.cli import main
+
     study.write_text("[study\n")
-    r = subprocess.run([sys.executable, "-m", "engine.cli", "batch", str(study), "-o", str(out)],
-                       cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and "TOML syntax error" in r.stderr and not out.exists()
+    assert main(["batch", str(study), "-o", str(out)]) == 2
+    assert "TOML syntax error" in capsys.readouterr().err and not out.exists()
 
 
 # ----------------------------------------------------------------------------- the journal

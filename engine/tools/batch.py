@@ -42,7 +42,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, TextIO
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -50,7 +50,7 @@ from ..errors import SceneError
 from ..output.atomic import atomic_write
 from ..scene import Scene
 from .batch_table import Failures, ResultsTable, columns
-from .study import AXES, Case, CaseTask, Study, axis_value, case_scene
+from .study import Case, CaseTask, Study, axis_value, case_scene
 
 _RENDER_LOCK = threading.Lock()
 """One render at a time per worker process: numba's workqueue threading layer must not be
