@@ -538,9 +538,10 @@ def _fmt(v: Any, spec: str = ".2f") -> str:
 def summary(result: BatchResult, worst: int = 5) -> str:
     """The text printed at the end: totals, the worst cases, the ranking's ends, the files."""
     study = result.study
-    varied = [a for a in study.varied() if a != "size"] or ["scene"]
-    counts = {a: len({axis_value(study, c, a) for c in study.cases}) for a in varied}
-    shape = " × ".join(f"{n} {a}{'s' if n != 1 else ''}" for a, n in counts.items())
+    factors = [(len(study.scenes), "scene"), (len(study.lights), "light"),
+               (len(study.materials), "material"), (len(study.settings), "setting"),
+               (len(study.sizes), "size")]
+    shape = " × ".join(f"{n} {name}{'s' if n != 1 else ''}" for n, name in factors if n > 1) or "1 case"
     rate = result.ran / result.compute_s if result.compute_s > 0 else 0.0
     lines = [f"{study.name}: {len(study.cases)} cases ({shape}); ran {result.ran} on "
              f"{result.workers} worker(s) in {result.wall_s:.1f} s ({rate:.1f} cases/s while "

@@ -83,8 +83,11 @@ def heatmap_data(study: Study, rows: list[dict[str, Any]]) -> dict[str, Any]:
     cells = np.full((len(row_labels), len(col_labels)), np.nan)
     for (rl, cl), vs in sums.items():
         cells[row_labels.index(rl), col_labels.index(cl)] = float(np.mean(vs))
+    averaged = [a for a in study.varied() if a not in (row_axis, col_axis)
+                and not (a == "scene" and col_axis == "object")
+                and not (a == "size" and len(study.sizes) == 1)]
     return {"row_axis": row_axis, "col_axis": col_axis, "row_labels": row_labels,
-            "col_labels": col_labels, "cells": cells}
+            "col_labels": col_labels, "cells": cells, "averaged": averaged}
 
 
 def ranking(data: dict[str, Any]) -> list[dict[str, Any]]:
@@ -156,7 +159,10 @@ def plot_heatmap(study: Study, data: dict[str, Any], rank: list[dict[str, Any]],
     bar_ax.tick_params(labelsize=fs)
     bar_ax.grid(True, axis="x", alpha=0.3)
     bar_ax.set_title("ranking", fontsize=fs + 1)
-    fig.suptitle(f"{study.name}: ΔE2000 of RGB rendering against spectral", fontsize=fs + 3)
+    title = f"{study.name}: ΔE2000 of RGB rendering against spectral"
+    if data["averaged"]:
+        title += f"\n(each cell: the mean over {', '.join(data['averaged'])})"
+    fig.suptitle(title, fontsize=fs + 3)
     atomic_write(path, lambda tmp: fig.savefig(tmp, format="png",
                                                metadata={"Software": "spectrashade batch"}))
 
