@@ -649,21 +649,27 @@ def load_scene(path: str | os.PathLike) -> Scene:
     number for TOML syntax errors).
     """
     path = Path(path)
+    data = read_toml(path, "scene")
+    return scene_from_dict(data, base_dir=path.parent, source=str(path), path=path)
+
+
+def read_toml(path: Path, kind: str) -> dict:
+    """The parsed TOML of a ``kind`` file ("scene", "study"); SceneError naming the file for a
+    missing, unreadable, non-text or malformed one (TOML errors carry the line number)."""
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
-        raise SceneError(f"{path}: scene file not found") from None
+        raise SceneError(f"{path}: {kind} file not found") from None
     except IsADirectoryError:
-        raise SceneError(f"{path}: is a folder, expected a scene file (.toml)") from None
+        raise SceneError(f"{path}: is a folder, expected a {kind} file (.toml)") from None
     except OSError as exc:
-        raise SceneError(f"{path}: cannot read the scene file ({exc.strerror or exc})") from None
+        raise SceneError(f"{path}: cannot read the {kind} file ({exc.strerror or exc})") from None
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
+        return tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
-        raise SceneError(f"{path}: not a text (UTF-8) file; expected a TOML scene") from None
+        raise SceneError(f"{path}: not a text (UTF-8) file; expected a TOML {kind}") from None
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: TOML syntax error: {exc}") from None
-    return scene_from_dict(data, base_dir=path.parent, source=str(path), path=path)
 
 
 def scene_from_dict(data: dict, *, base_dir: str | os.PathLike = ".", source: str = "<scene>",

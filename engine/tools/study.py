@@ -47,7 +47,6 @@ import dataclasses
 import hashlib
 import json
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,7 +59,7 @@ from spectra.grid import WAVELENGTH_MAX, WAVELENGTH_MIN
 from spectra.sources import named_light
 
 from ..errors import SceneError
-from ..scene import Scene, _Reader, load_scene
+from ..scene import Scene, _Reader, load_scene, read_toml
 from ..values import describe as _describe
 from ..values import suggest as _suggest
 
@@ -246,20 +245,7 @@ def load_study(path: str | os.PathLike) -> Study:
     Raises :class:`SceneError` naming the file, the key and what was expected.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise SceneError(f"{path}: study file not found") from None
-    except IsADirectoryError:
-        raise SceneError(f"{path}: is a folder, expected a study file (.toml)") from None
-    except OSError as exc:
-        raise SceneError(f"{path}: cannot read the study file ({exc.strerror or exc})") from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise SceneError(f"{path}: not a text (UTF-8) file; expected a TOML study") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"{path}: TOML syntax error: {exc}") from None
+    data = read_toml(path, "study")
     return study_from_dict(data, base_dir=path.parent, source=str(path), path=path)
 
 
