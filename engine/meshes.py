@@ -25,6 +25,7 @@ import numbers
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -89,6 +90,14 @@ class Mesh:
             raise ValueError(f"Mesh needs (V, 3) vertices, (F, 3) faces; got {v.shape}, {f.shape}")
         if self.vertex_normals.shape != v.shape or self.face_normals.shape != f.shape:
             raise ValueError("Mesh normals must have the shapes of vertices and faces")
+
+    @cached_property
+    def convex(self) -> bool:
+        """A closed solid (:attr:`closed`) that is convex: at every edge the two faces bend
+        outwards (the far corner of each face is on or behind the other face's plane, to 1e-9
+        of the mesh's size) and its volume is its convex hull's (to 1e-6: one body, no
+        dents). Seen from outside, such a mesh cannot shadow itself where N·L > 0."""
+        return self.closed and is_convex_solid(self.vertices, self.faces, self.face_normals)
 
     def __repr__(self) -> str:
         v = self.vertices
@@ -638,6 +647,35 @@ def is_closed_solid(vertices: np.ndarray, faces: np.ndarray) -> bool:
     tri = vertices[faces]
     volume = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0
     return volume > 0.0
+
+
+def is_convex_solid(vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray) -> bool:
+    """Whether a closed solid (:func:`is_closed_solid`) is convex (:attr:`Mesh.convex`)."""
+    n = np.int64(len(vertices))
+    nf = len(faces)
+    a = faces.ravel()
+    b = faces[:, [1, 2, 0]].ravel()
+    opposite = faces[:, [2, 0, 1]].ravel()
+    owner = np.repeat(np.arange(nf), 3)
+    keys = a * n + b
+    order = np.argsort(keys)
+    rev = np.searchsorted(keys[order], b * n + a)
+    if np.any(rev >= keys.size) or np.any(keys[order][np.minimum(rev, keys.size - 1)] != b * n + a):
+        return False
+    other = order[rev]  # the directed edge b→a of the neighbouring face
+    size = float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0)))
+    far = vertices[opposite[other]] - vertices[a]
+    if np.any(np.einsum("ij,ij->i", far, face_normals[owner]) > 1e-9 * size):
+        return False
+    try:
+        from scipy.spatial import ConvexHull
+
+        hull = float(ConvexHull(vertices).volume)
+    except Exception:  # degenerate (flat) point sets have no hull volume
+        return False
+    tri = vertices[faces]
+    volume = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0
+    return abs(hull - volume) <= 1e-6 * hull
 
 
 def build_mesh(

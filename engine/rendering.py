@@ -26,13 +26,17 @@ from spectra.sampling import SCENE_ADAPTIVE
 
 from .camera import CameraFrame, camera_frame
 from .errors import SceneError
-from .kernels.lighting import DIRECTIONAL, POINT, Lights, Materials, View
+from .kernels.lighting import DIRECTIONAL, POINT, SPOT, Lights, Materials, View
 from .kernels.raster import interleaved_order, rasterize
-from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, back_facing,
-                              frame_bound, shade_pixels, shade_points)
+from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, Points, Surfaces,
+                              back_facing, frame_bound, shade_pixels, shade_points)
+from .kernels.visibility import (BVH, EPSILON_SCALE, Occluders, build_bvh, make_occluders,
+                                 no_occluders)
+from .lights import LightEntries, light_entries
 from .meshes import Mesh
 from .scene import OutputSettings, RenderSettings, Scene, check_scene, scene_notes
-from .tables import ChannelTables, build_tables, constant_attenuation, scene_light_spectrum
+from .tables import (ChannelTables, build_tables, constant_attenuation, scene_light_spectrum,
+                     scene_transmits, table_layout)
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 _SHADING_CODES = {"flat": FLAT, "gouraud": GOURAUD, "phong": PHONG}
@@ -58,7 +62,8 @@ class RenderResult:
     object_id : (H, W) int32
         Index into ``scene.objects`` of the visible object, −1 for background.
     timings : dict[str, float]
-        Seconds per stage: ``tables``, ``vertex``, ``raster``, ``shade``, ``colour``, ``total``.
+        Seconds per stage: ``tables``, ``vertex``, ``raster``, ``shadows`` (building the BVH, once
+        per set of meshes), ``shade``, ``colour``, ``total``.
     settings : RenderSettings
         The settings actually used (scene file values with the overrides applied).
     sampling : Sampling
@@ -189,6 +194,23 @@ class _Meshes:
     face_material: np.ndarray
     face_shading: np.ndarray
     face_object: np.ndarray
+    bvh: BVH | None = None           # built on first use (a render with shadows), then kept
+    bvh_seconds: float = 0.0
+
+    def occluder_bvh(self) -> BVH:
+        """The BVH over every face (:func:`engine.kernels.visibility.build_bvh`), built once."""
+        if self.bvh is None:
+            t = time.perf_counter()
+            self.bvh = build_bvh(self.positions, self.faces)
+            self.bvh_seconds = time.perf_counter() - t
+        return self.bvh
+
+    def epsilon(self) -> float:
+        """The shadow-ray origin offset: EPSILON_SCALE × the bounding-box diagonal."""
+        if self.positions.shape[0] == 0:
+            return 0.0
+        extent = float(np.linalg.norm(self.positions.max(axis=0) - self.positions.min(axis=0)))
+        return EPSILON_SCALE * extent
 
 
 _MESHES_CACHE: dict[tuple, tuple[list[Mesh], _Meshes]] = {}
@@ -296,17 +318,22 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     check_scene(scene)
     settings, scene, notes = _settings_stage(scene, overrides, spectrum)
     sampling = render_sampling(settings, scene)
-    tables, material_names = _tables_stage(scene, sampling, spectrum)
+    entries = light_entries(scene)
+    tables, material_names = _tables_stage(scene, sampling, spectrum, entries)
     _check_memory(settings, tables.background.shape[0], scene)
     clock.lap("tables")
     geometry, camera, view = _vertex_stage(scene, settings, material_names)
     clock.lap("vertex")
-    face_id, bary = _visibility_stage(scene, geometry, camera, settings)
+    surfaces = _visibility_stage(scene, geometry, camera, settings)
     clock.lap("raster")
-    lights, materials = light_bundle(scene), material_bundle(scene, material_names)
-    colours, clamped = _point_stage(geometry, view, lights, materials, tables)
+    plan = shadow_plan(scene, settings)
+    lights, materials = light_bundle(scene, entries, plan), material_bundle(scene, material_names)
+    occluders = _occluders_stage(scene, settings, material_names, tables, lights)
+    clock.lap("shadows")
+    colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders)
     frame = _new_frame(settings, sampling, tables, colours, spectrum)
-    clamped += shade_pixels(face_id, bary, geometry, colours, view, lights, materials, tables, frame)
+    clamped += shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, occluders,
+                            frame)
     clock.lap("shade")
     xyz, rgb = _colour_stage(scene, settings, frame)
     if clamped:
@@ -314,7 +341,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
                      "were clamped")
     clock.lap("colour")
     return RenderResult(xyz=xyz, rgb=rgb, spectrum=frame.spectrum if spectrum else None,
-                        wavelengths=np.array(sampling.wavelengths), mask=face_id >= 0,
+                        wavelengths=np.array(sampling.wavelengths), mask=surfaces.face_id >= 0,
                         object_id=frame.object_id, timings=clock.timings(), settings=settings,
                         sampling=sampling, notes=notes, output=scene.output)
 
@@ -359,16 +386,12 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
     return settings, scene, notes
 
 
-def _tables_stage(scene: Scene, sampling: Sampling,
-                  spectrum: bool) -> tuple[ChannelTables, tuple[str, ...]]:
+def _tables_stage(scene: Scene, sampling: Sampling, spectrum: bool,
+                  entries: LightEntries) -> tuple[ChannelTables, tuple[str, ...]]:
     """The channel tables: the N samples in RGB mode (N = 3), else XYZ, after the N samples
-    when the per-pixel spectrum is kept (:mod:`engine.tables`)."""
-    if not sampling.is_spectral:
-        layout = "samples"
-    else:
-        layout = "samples+xyz" if spectrum else "xyz"
+    when the per-pixel spectrum is kept or a material transmits (:mod:`engine.tables`)."""
     try:
-        return build_tables(scene, sampling, layout)
+        return build_tables(scene, sampling, table_layout(scene, sampling, spectrum), entries)
     except SpectrumError as exc:
         raise SceneError(str(exc)) from None
 
@@ -388,34 +411,58 @@ def _vertex_stage(scene: Scene, settings: RenderSettings,
 
 
 def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame,
-                      settings: RenderSettings) -> tuple[np.ndarray, np.ndarray]:
+                      settings: RenderSettings) -> Surfaces:
     """The G-buffer: face id (H, W) int32 and barycentrics (H, W, 2) of each pixel centre,
-    in this thread's kept arrays (:func:`_gbuffer`)."""
+    in this thread's kept arrays (:func:`_gbuffer`), and no transmitting layers."""
     cam_coords = _camera_space(camera, geometry.positions)
     hidden = hidden_back_faces(scene, cam_coords, geometry.face_back, camera.near)
     face_id, bary, _ = rasterize(cam_coords, geometry.faces, camera.projection(), depth=False,
                                  skip=hidden, out=_gbuffer(settings.height, settings.width))
-    return face_id, bary
+    return Surfaces(face_id, bary, np.zeros((0, 1, 1), np.int32), np.zeros((0, 1, 1, 2)))
+
+
+def _occluders_stage(scene: Scene, settings: RenderSettings, material_names: tuple[str, ...],
+                     tables: ChannelTables, lights: Lights) -> Occluders:
+    """What shadow rays are traced against: the BVH over the scene's faces (kept with the
+    meshes), or nothing when no light casts shadows."""
+    channels = tables.background.shape[0]
+    if not lights.shadows.any():
+        return no_occluders(channels)
+    meshes = _scene_meshes(scene, settings, {name: i for i, name in enumerate(material_names)})
+    face_filter = kt = None
+    if tables.transmit.shape[0]:
+        transmits = np.array([scene.materials[n].transmits for n in material_names])
+        face_filter = np.where(transmits[meshes.face_material], meshes.face_material, -1)
+        kt = tables.transmit
+    return make_occluders(meshes.occluder_bvh(), meshes.faces, face_filter, kt, meshes.epsilon(),
+                          channels)
 
 
 def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Materials,
-                 tables: ChannelTables) -> tuple[PointColours, int]:
+                 tables: ChannelTables, occluders: Occluders) -> tuple[PointColours, int]:
     """Radiance at the centroid of every flat face (with its face normal, turned towards the
     viewer) and at both sides of every Gouraud vertex; empty arrays where no face uses the
-    model. Also returns how many values were clamped to the float32 range."""
+    model. Visibility is that of the shaded point (docs/design.md, "Shadows"): a centroid's
+    shadow rays start ε off its face and skip it, a vertex's start ε along its normal and
+    skip the faces using it. Also returns how many values were clamped to the float32 range."""
     channels = tables.background.shape[0]
     face_colour = np.zeros((0, channels), dtype=np.float32)
     vertex_colour = np.zeros((2, 0, channels), dtype=np.float32)
     clamped = 0
     positions, faces = geometry.positions, geometry.faces
+    eps = occluders.epsilon
     flat = np.nonzero(geometry.face_shading == FLAT)[0]
     if flat.size:
         face_colour = np.zeros((faces.shape[0], channels), dtype=np.float32)
-        centroids = positions[faces[flat]].mean(axis=1)
-        normals = geometry.face_normals[flat] * np.where(geometry.face_back[flat], -1.0, 1.0)[:, None]
+        centroids = np.ascontiguousarray(positions[faces[flat]].mean(axis=1))
+        normals = np.ascontiguousarray(
+            geometry.face_normals[flat] * np.where(geometry.face_back[flat], -1.0, 1.0)[:, None])
+        origins = np.ascontiguousarray(centroids + eps * normals) if eps else centroids
+        none = np.full(flat.size, -1, dtype=np.int64)
         out = np.empty((flat.size, channels), dtype=np.float32)
-        clamped += shade_points(np.ascontiguousarray(centroids), np.ascontiguousarray(normals),
-                                geometry.face_material[flat], view, lights, materials, tables, out)
+        points = Points(centroids, normals, geometry.face_material[flat], origins,
+                        flat.astype(np.int64), none)
+        clamped += shade_points(points, view, lights, materials, tables, occluders, out)
         face_colour[flat] = out
     gouraud = geometry.face_shading == GOURAUD
     if gouraud.any():
@@ -423,11 +470,14 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
         vertex_material = np.zeros(positions.shape[0], dtype=np.int32)
         vertex_material[faces[gouraud].ravel()] = np.repeat(geometry.face_material[gouraud], 3)
         vertex_colour = np.zeros((2, positions.shape[0], channels), dtype=np.float32)
-        points = np.ascontiguousarray(positions[verts])
+        at = np.ascontiguousarray(positions[verts])
+        none = np.full(verts.size, -1, dtype=np.int64)
         for side, sign in ((0, 1.0), (1, -1.0)):
+            normals = np.ascontiguousarray(sign * geometry.vertex_normals[verts])
+            origins = np.ascontiguousarray(at + eps * normals) if eps else at
             out = np.empty((verts.size, channels), dtype=np.float32)
-            clamped += shade_points(points, np.ascontiguousarray(sign * geometry.vertex_normals[verts]),
-                                    vertex_material[verts], view, lights, materials, tables, out)
+            points = Points(at, normals, vertex_material[verts], origins, none, verts.astype(np.int64))
+            clamped += shade_points(points, view, lights, materials, tables, occluders, out)
             vertex_colour[side, verts] = out
     return PointColours(face_colour, vertex_colour), int(clamped)
 
@@ -537,24 +587,83 @@ def _adopted_white(scene: Scene, settings: RenderSettings) -> np.ndarray:
     return xyz
 
 
-def light_bundle(scene: Scene) -> Lights:
-    """The scene's lights for the kernels (:class:`~engine.kernels.lighting.Lights`)."""
-    n = len(scene.lights)
+def shadow_plan(scene: Scene, settings: RenderSettings | None = None) -> list[tuple[bool, str]]:
+    """Per scene light: whether a render traces its shadow rays, and why (not).
+
+    No shadow work for a light with ``shadows = false``, nor where no surface can shadow
+    another: a scene without objects, one whose faces all lie in one plane (a ray leaving the
+    plane never meets it again), or a single opaque closed convex object seen from outside
+    (:attr:`engine.meshes.Mesh.convex`; it can only shadow itself where N·L ≤ 0, already
+    unlit)."""
+    reason = _no_occlusion(scene, settings or effective_settings(scene))
+    plan = []
+    for light in scene.lights:
+        if not light.shadows:
+            plan.append((False, "shadows = false"))
+        elif reason:
+            plan.append((False, reason))
+        else:
+            plan.append((True, "ray-cast shadows"))
+    return plan
+
+
+def _no_occlusion(scene: Scene, settings: RenderSettings) -> str | None:
+    """Why no surface of ``scene`` can shadow another, or None."""
+    if not scene.objects:
+        return "no surfaces"
+    if len(scene.objects) == 1:
+        obj = scene.objects[0]
+        if obj.mesh.convex and not scene.materials[obj.material].transmits:
+            camera = camera_frame(scene.camera, settings.width, settings.height)
+            if _camera_space(camera, obj.mesh.vertices)[:, 2].min() >= camera.near:
+                return "nothing to shadow: a single convex solid seen from outside"
+    points = np.concatenate([o.mesh.vertices for o in scene.objects])
+    normals = np.concatenate([o.mesh.face_normals for o in scene.objects])
+    normals = normals[np.any(normals != 0.0, axis=1)]
+    if normals.shape[0]:
+        n = normals[0]
+        size = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+        if (np.all(np.abs(normals @ n) >= 1.0 - 1e-12)
+                and np.all(np.abs((points - points[0]) @ n) <= 1e-12 * max(size, 1e-300))):
+            return "nothing to shadow: every surface lies in one plane"
+    return None
+
+
+def light_bundle(scene: Scene, entries: LightEntries | None = None,
+                 plan: list[tuple[bool, str]] | None = None) -> Lights:
+    """The kernels' lights (:class:`~engine.kernels.lighting.Lights`): one per light entry
+    (:func:`engine.lights.light_entries`; area lights are K lobed point lights), with the
+    shadow flags of ``plan`` (:func:`shadow_plan`)."""
+    entries = light_entries(scene) if entries is None else entries
+    plan = shadow_plan(scene) if plan is None else plan
+    n = len(entries)
     kind = np.zeros(n, dtype=np.int8)
     position = np.zeros((n, 3))
     direction = np.zeros((n, 3))
     att = np.zeros((n, 3))
     constant = np.ones(n, dtype=np.bool_)
-    for i, light in enumerate(scene.lights):
-        if light.type == "point":
-            kind[i] = POINT
-            position[i] = light.position
-            att[i] = light.attenuation
-            constant[i] = constant_attenuation(light.attenuation) is not None
-        else:
-            kind[i] = DIRECTIONAL
-            direction[i] = -np.asarray(light.direction)  # L points from the surface to the light
-    return Lights(kind, position, direction, att, constant)
+    axis = np.zeros((n, 3))
+    cone = np.zeros(n)
+    falloff = np.zeros(n)
+    lobe = np.zeros(n, dtype=np.bool_)
+    shadows = np.zeros(n, dtype=np.bool_)
+    for e in range(n):
+        i = int(entries.source[e])
+        light = scene.lights[i]
+        shadows[e] = plan[i][0]
+        if light.type == "directional":
+            kind[e] = DIRECTIONAL
+            direction[e] = -np.asarray(light.direction)  # L points from the surface to the light
+            continue
+        kind[e] = SPOT if light.type == "spot" else POINT
+        position[e] = entries.position[e]
+        att[e] = light.attenuation
+        constant[e] = constant_attenuation(light.attenuation) is not None
+        axis[e] = entries.axis[e]
+        if light.type == "spot":
+            cone[e], falloff[e] = light.cone, light.falloff
+        lobe[e] = light.type == "area"
+    return Lights(kind, position, direction, att, constant, axis, cone, falloff, lobe, shadows)
 
 
 def material_bundle(scene: Scene, names: tuple[str, ...]) -> Materials:

@@ -34,7 +34,10 @@ MODES = ("spectral", "rgb", "exact")
 SHADING_MODELS = ("flat", "gouraud", "phong")
 SPECULAR_MODELS = ("phong", "blinn")
 PROJECTIONS = ("perspective", "orthographic")
-LIGHT_TYPES = ("point", "directional")
+LIGHT_TYPES = ("point", "directional", "spot", "area")
+AREA_SHAPES = ("rect", "disk")
+MAX_AREA_SAMPLES = 4096
+"""Largest number of point-light samples of an area light (``samples``)."""
 EXR_LAYOUTS = ("rgb", "xyz", "spectral")
 NORMAL_MODES = ("angle", "average", "file")
 MAX_SAMPLES = 301
@@ -173,6 +176,30 @@ def _as_white_balance(value: Any, where: str) -> str | None:
         raise _field_error(where, f"unknown chromatic adaptation transform {value!r}{hint}; "
                                   f"known: {', '.join(known)}")
     return names[value.lower()]
+
+
+def _as_optional_number(value: Any, where: str, **bounds: Any) -> float | None:
+    return None if value is None else _as_number(value, where, **bounds)
+
+
+def _as_size(value: Any, where: str) -> tuple[float, float] | None:
+    """None, or two finite numbers > 0 (a rectangle's width and height) → a tuple."""
+    if value is None:
+        return None
+    if isinstance(value, str | bytes | dict) or not hasattr(value, "__len__") or len(value) != 2:
+        raise _field_error(where, f"expected a list of 2 numbers [w, h] > 0, got {_describe(value)}")
+    return tuple(_as_number(v, f"{where}[{i}]", positive=True) for i, v in enumerate(value))
+
+
+def _as_transmittance(value: Any, where: str, base_dir: Path | None = None) -> Spectrum:
+    """A spectrum reference whose values are transmittances: between 0 and 1 everywhere."""
+    spectrum = _as_spectrum(value, where, base_dir)
+    i = int(np.argmax(spectrum.values))
+    if spectrum.values[i] > 1.0:
+        raise _field_error(where, f"a transmittance must be between 0 and 1 at every wavelength; "
+                                  f"{spectrum.label!r} reaches {spectrum.values[i]:.6g} at "
+                                  f"{WAVELENGTH_MIN + i:g} nm")
+    return spectrum
 
 
 def _as_observer(value: Any, where: str) -> str:
@@ -338,9 +365,18 @@ class Ambient(_Checked):
 @dataclass(repr=False)
 class Light(_Checked):
     """``[[light]]``. ``spectrum`` a spectrum reference, normalised to luminance ``intensity``
-    (>= 0); ``position`` a world point (point lights); ``direction`` the way a directional
-    light travels (normalised to a unit vector when set); ``attenuation`` the (c1, c2, c3)
-    >= 0 of f = min(1 / (c1 + c2·d + c3·d²), 1), point lights, d in world units."""
+    (>= 0); ``position`` a world point (point, spot and area lights: an area light's centre);
+    ``direction`` the way the light travels, normalised to a unit vector when set (directional
+    lights; a spot light's axis; an area light's emitting normal); ``attenuation`` the (c1,
+    c2, c3) >= 0 of f = min(1 / (c1 + c2·d + c3·d²), 1), point, spot and area lights, d in
+    world units; ``shadows`` whether opaque surfaces between a point and the light block it.
+
+    Spot lights: ``cone`` the half-angle in degrees (0 < cone <= 180) at which the light
+    ends, ``falloff`` the degrees (0 <= falloff <= cone) of a smooth edge inside the cone.
+    Area lights: ``shape`` "rect" (``size`` = (w, h) > 0, ``up`` orienting h; default world
+    +y projected onto the light's plane, +z when the normal is ±y) or "disk" (``radius`` >
+    0), ``samples`` K point-light samples (1 to 4096, default 16). docs/scene-format.md has
+    the full contract."""
 
     type: str
     spectrum: Spectrum
@@ -349,6 +385,14 @@ class Light(_Checked):
     direction: tuple[float, float, float] | None = None
     attenuation: tuple[float, float, float] = (1.0, 0.0, 0.0)
     name: str = ""
+    shadows: bool = True
+    cone: float | None = None
+    falloff: float = 0.0
+    shape: str | None = None
+    size: tuple[float, float] | None = None
+    radius: float | None = None
+    up: tuple[float, float, float] | None = None
+    samples: int = 16
 
     _checks = {
         "type": partial(_as_choice, choices=LIGHT_TYPES),
@@ -358,6 +402,14 @@ class Light(_Checked):
         "direction": partial(_as_vector, optional=True, unit=True),
         "attenuation": partial(_as_vector, non_negative=True),
         "name": _as_string,
+        "shadows": _as_bool,
+        "cone": partial(_as_optional_number, positive=True, maximum=180.0),
+        "falloff": partial(_as_number, minimum=0.0, maximum=180.0),
+        "shape": partial(_as_choice, choices=AREA_SHAPES, optional=True),
+        "size": _as_size,
+        "radius": partial(_as_optional_number, positive=True),
+        "up": partial(_as_vector, optional=True, unit=True),
+        "samples": partial(_as_int, minimum=1, maximum=MAX_AREA_SAMPLES),
     }
 
     def _field_name(self, key: str) -> str:
@@ -365,11 +417,18 @@ class Light(_Checked):
         return f"light {name!r}.{key}" if name else f"light.{key}"
 
     def __repr__(self) -> str:
-        where = (f"at {list(self.position)}" if self.type == "point" and self.position is not None
+        where = (f"at {list(self.position)}" if self.type != "directional" and self.position is not None
                  else f"direction {[round(v, 4) for v in self.direction]}"
                  if self.direction is not None else "unplaced")
+        extra = ""
+        if self.type == "spot":
+            extra = f", cone {self.cone:g}°, falloff {self.falloff:g}°" if self.cone is not None else ""
+        elif self.type == "area":
+            extent = (f"{self.size[0]:g}×{self.size[1]:g}" if self.shape == "rect" and self.size
+                      else f"radius {self.radius:g}" if self.radius is not None else "")
+            extra = f", {self.shape} {extent}, {self.samples} samples"
         return (f"Light({self.name!r}, {self.type} {self.spectrum.label!r}, intensity "
-                f"{self.intensity:g}, {where})")
+                f"{self.intensity:g}, {where}{extra}{'' if self.shadows else ', no shadows'})")
 
 
 @dataclass(repr=False)
@@ -377,7 +436,9 @@ class Material(_Checked):
     """``[material.<name>]``: Phong coefficients as spectra (reflectance factors, any spectrum
     reference; >= 0, values above 1 are accepted with a note: energy-non-conserving Phong
     materials are legal), ``shininess`` the Phong exponent n >= 0, ``specular`` "phong" or
-    "blinn"."""
+    "blinn", ``kt`` a spectral transmittance in [0, 1] (default 0: opaque; a surface with
+    kt > 0 lets kt times the radiance from behind it through, and filters the light that
+    passes it on its way to other surfaces)."""
 
     name: str
     kd: Spectrum
@@ -385,21 +446,29 @@ class Material(_Checked):
     ka: Spectrum
     shininess: float = 32.0
     specular: str = "phong"
+    kt: Spectrum = field(default_factory=lambda: resolve_spectrum(0.0))
 
     _checks = {
         "name": _as_string,
         "kd": _as_spectrum, "ks": _as_spectrum, "ka": _as_spectrum,
         "shininess": partial(_as_number, minimum=0.0),
         "specular": partial(_as_choice, choices=SPECULAR_MODELS),
+        "kt": _as_transmittance,
     }
+
+    @property
+    def transmits(self) -> bool:
+        """Whether the material lets light through (kt > 0 somewhere)."""
+        return bool(np.any(self.kt.values > 0))
 
     def _field_name(self, key: str) -> str:
         name = self.__dict__.get("name")
         return f"material.{name}.{key}" if name else f"material.{key}"
 
     def __repr__(self) -> str:
+        kt = f", kt={self.kt.label!r}" if self.transmits else ""
         return (f"Material({self.name!r}, kd={self.kd.label!r}, ks={self.ks.label!r}, "
-                f"ka={self.ka.label!r}, shininess={self.shininess:g}, specular={self.specular!r})")
+                f"ka={self.ka.label!r}, shininess={self.shininess:g}, specular={self.specular!r}{kt})")
 
 
 @dataclass(repr=False)
@@ -520,10 +589,10 @@ def check_scene(scene: Scene) -> None:
     for i, light in enumerate(scene.lights):
         if not isinstance(light, Light):
             raise SceneError(f"{where}: lights[{i}]: expected a Light, got {_describe(light)}")
-        key = {"point": "position", "directional": "direction"}[light.type]
-        if getattr(light, key) is None:
-            raise SceneError(f"{where}: lights[{i}] ({light.name or 'unnamed'}).{key}: missing; a "
-                             f"{light.type} light needs {key} = [x, y, z]")
+        problem = light_problem(light)
+        if problem is not None:
+            raise SceneError(f"{where}: lights[{i}] ({light.name or 'unnamed'}).{problem[0]}: "
+                             f"{problem[1]}")
     for key, m in scene.materials.items():
         if not isinstance(key, str) or not isinstance(m, Material):
             raise SceneError(f"{where}: materials[{key!r}]: expected a Material named by a string, "
@@ -540,6 +609,34 @@ def check_scene(scene: Scene) -> None:
     problem = camera_problem(scene.camera)
     if problem is not None:
         raise SceneError(f"{where}: camera.{problem[0]}: {problem[1]}")
+
+
+_LIGHT_NEEDS = {"point": ("position",), "directional": ("direction",),
+                "spot": ("position", "direction", "cone"), "area": ("position", "direction", "shape")}
+
+
+def light_problem(light: Light) -> tuple[str, str] | None:
+    """What a light of its type lacks or gets wrong, as (key, message), or None: the keys its
+    type needs (point: position; directional: direction; spot: position, direction, cone;
+    area: position, direction, shape and size or radius), falloff <= cone, and an area
+    light's up vector not along its normal."""
+    for key in _LIGHT_NEEDS[light.type]:
+        if getattr(light, key) is None:
+            what = "[x, y, z]" if key in ("position", "direction") else (
+                "a half-angle in degrees" if key == "cone" else "'rect' or 'disk'")
+            return key, f"missing; a {light.type} light needs {key} = {what}"
+    if light.type == "spot" and light.falloff > light.cone:
+        return "falloff", (f"{light.falloff:g}° is wider than the cone ({light.cone:g}°); expected "
+                           "0 <= falloff <= cone")
+    if light.type == "area":
+        key = "size" if light.shape == "rect" else "radius"
+        if getattr(light, key) is None:
+            what = "[w, h] (two lengths > 0)" if key == "size" else "a length > 0"
+            return key, f"missing; a {light.shape} area light needs {key} = {what}"
+        if light.up is not None and abs(float(np.dot(light.up, light.direction))) > 1.0 - 1e-9:
+            return "up", (f"up {list(light.up)} is along the light's direction "
+                          f"{list(light.direction)}; expected a vector across it")
+    return None
 
 
 def scene_notes(scene: Scene) -> list[str]:
@@ -691,8 +788,14 @@ _RENDER = ("width", "height", "mode", "samples", "target_de", "placement", "obse
            "white_balance", "white", "achromatic")
 _CAMERA = ("eye", "target", "up", "fov", "projection", "height", "near")
 _AMBIENT = ("spectrum", "intensity")
-_LIGHT = ("type", "position", "direction", "spectrum", "intensity", "attenuation", "name")
-_MATERIAL = ("kd", "ks", "ka", "shininess", "specular")
+_LIGHT = ("type", "position", "direction", "spectrum", "intensity", "attenuation", "name", "shadows",
+          "cone", "falloff", "shape", "size", "radius", "up", "samples")
+_MATERIAL = ("kd", "ks", "ka", "shininess", "specular", "kt")
+# keys only some light types take, and the types that take them
+_LIGHT_TYPE_KEYS = {"position": ("point", "spot", "area"), "attenuation": ("point", "spot", "area"),
+                    "direction": ("directional", "spot", "area"), "cone": ("spot",),
+                    "falloff": ("spot",), "shape": ("area",), "size": ("area",),
+                    "radius": ("area",), "up": ("area",), "samples": ("area",)}
 _OBJECT = ("mesh", "material", "shading", "translate", "rotate", "scale", "normals", "params",
            "process", "name")
 
@@ -836,32 +939,87 @@ def camera_problem(cam: Camera) -> tuple[str, str] | None:
 def _read_light(r: _Reader, base: Path) -> Light:
     kind = r.choice("type", None, LIGHT_TYPES)
     if kind is None:
-        raise r.error("missing; expected 'point' or 'directional'", "type")
+        raise r.error("missing; expected one of " + ", ".join(map(repr, LIGHT_TYPES)), "type")
+    for key, kinds in _LIGHT_TYPE_KEYS.items():
+        if r.has(key) and kind not in kinds:
+            why = {"position": " (it is infinitely far away)", "attenuation": " (it is infinitely far away)",
+                   "direction": "; it shines in every direction from its position"}.get(key, "")
+            if kind == "area" and key in ("cone", "falloff"):
+                why = "; an area light emits a cosine lobe about its direction"
+            takes = " and ".join(f"{k} lights" for k in kinds)
+            article = "an" if kind == "area" else "a"
+            raise r.error(f"{article} {kind} light has no {key}{why}; {key} is for {takes}", key)
     light = Light(
         type=kind,
         spectrum=r.spectrum("spectrum", "D65", base),
         intensity=r.number("intensity", 1.0, minimum=0.0),
         name=r.string("name", "") or r.where,
+        shadows=r.boolean("shadows", True),
     )
-    if kind == "point":
-        if r.has("direction"):
-            raise r.error("a point light has a position, not a direction", "direction")
+    if kind != "directional":
         pos = r.vector("position", None)
         if pos is None:
-            raise r.error("missing; a point light needs position = [x, y, z]", "position")
+            raise r.error(f"missing; a {kind} light needs position = [x, y, z]", "position")
         light.position = pos
         light.attenuation = r.vector("attenuation", (1.0, 0.0, 0.0), non_negative=True)
-    else:
-        for key in ("position", "attenuation"):
-            if r.has(key):
-                raise r.error(f"a directional light has no {key} (it is infinitely far away)", key)
+    if kind != "point":
         direction = r.vector("direction", None)
+        what = {"directional": "(the way the light travels)", "spot": "(where it points)",
+                "area": "(the normal of its emitting side)"}[kind]
         if direction is None:
-            raise r.error("missing; a directional light needs direction = [x, y, z] "
-                          "(the way the light travels)", "direction")
+            raise r.error(f"missing; a {kind} light needs direction = [x, y, z] {what}", "direction")
         if not any(direction):
-            raise r.error("must not be the zero vector", "direction")
+            raise r.error(f"must not be the zero vector; expected a direction {what}", "direction")
         light.direction = direction  # normalised by Light
+    if kind == "spot":
+        if not r.has("cone"):
+            raise r.error("missing; a spot light needs cone = the half-angle in degrees at which "
+                          "its light ends (0 < cone <= 180)", "cone")
+        cone = r.number("cone", 0.0, positive=True, maximum=180.0)
+        falloff = r.number("falloff", 0.0, minimum=0.0)
+        if falloff > cone:
+            raise r.error(f"expected 0 <= falloff <= cone ({cone:g}°): the smooth edge lies inside "
+                          f"the cone, got {falloff:g}", "falloff")
+        light.cone, light.falloff = cone, falloff
+    if kind == "area":
+        shape = r.choice("shape", None, AREA_SHAPES)
+        if shape is None:
+            raise r.error("missing; an area light needs shape = 'rect' (with size = [w, h]) or "
+                          "'disk' (with radius)", "shape")
+        light.shape = shape
+        if shape == "rect":
+            if r.has("radius"):
+                raise r.error("a rect area light has a size = [w, h], not a radius", "radius")
+            size = r.vector("size", None, size=2)
+            if size is None:
+                raise r.error("missing; a rect area light needs size = [w, h]", "size")
+            if not all(v > 0 for v in size):
+                raise r.error(f"expected two lengths > 0 (a light of zero area emits nothing), got "
+                              f"{list(size)}", "size")
+            light.size = size
+        else:
+            if r.has("size"):
+                raise r.error("a disk area light has a radius, not a size", "size")
+            if not r.has("radius"):
+                raise r.error("missing; a disk area light needs radius = a length > 0", "radius")
+            radius = r.number("radius", 0.0)
+            if not radius > 0:
+                raise r.error(f"expected a length > 0 (a light of zero area emits nothing), got "
+                              f"{radius!r}", "radius")
+            light.radius = radius
+        up = r.vector("up", None)
+        if up is not None:
+            if not any(up):
+                raise r.error("must not be the zero vector", "up")
+            light.up = up
+        samples = r.integer("samples", 16, minimum=1)
+        if samples > MAX_AREA_SAMPLES:
+            raise r.error(f"expected a whole number from 1 to {MAX_AREA_SAMPLES}, got {samples}",
+                          "samples")
+        light.samples = samples
+        problem = light_problem(light)
+        if problem is not None:
+            raise r.error(problem[1], problem[0])
     return light
 
 
@@ -874,6 +1032,7 @@ def _read_material(name: str, r: _Reader, base: Path) -> Material:
         ka=r.spectrum("ka", r.raw("kd", 0.8), base) if not r.has("ka") else r.spectrum("ka", None, base),
         shininess=r.number("shininess", 32.0, minimum=0.0),
         specular=r.choice("specular", "phong", SPECULAR_MODELS),
+        kt=_as_transmittance(r.raw("kt", 0.0), r.loc("kt"), base),
     )
 
 

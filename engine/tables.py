@@ -12,6 +12,13 @@ that the kernel skips it). Three channel layouts:
                 output is CIE XYZ directly (spectral mode without a spectral output);
 ``"samples"``   the N sample values themselves (C = N; RGB mode: the 3 linear sRGB channels);
 ``"samples+xyz"`` both, concatenated (C = N + 3): the per-pixel spectrum and its XYZ.
+
+The lights are the kernels' light entries (:func:`engine.lights.light_entries`): an area
+light of K samples is K lights of 1/K of its intensity each. A scene with transmitting
+materials (kt > 0) is shaded in N samples per pixel ("samples" in RGB mode, "samples+xyz"
+otherwise): products of several spectra (kt₁·kt₂·k_d·I_L) do not commute with the
+integral, so the XYZ channels are integrated per pixel from the N samples
+(``xyz_weights``) instead of being contracted ahead.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ import numpy as np
 from spectra import Sampling, normalise_light, resolve_spectrum, spectrum_xyz
 from spectra.cmfs import cmfs
 
+from .lights import LightEntries, light_entries
 from .scene import Scene
 
 LAYOUTS = ("xyz", "samples", "samples+xyz")
@@ -30,11 +38,29 @@ TABLE_LIMIT = 1e300
 """Largest magnitude a table entry may have (intensities near float64's limit are clamped)."""
 
 
-ChannelTables = namedtuple("ChannelTables", "ambient diffuse specular background")
+ChannelTables = namedtuple("ChannelTables", "ambient diffuse specular background transmit "
+                                            "xyz_weights")
 ChannelTables.__doc__ = """The kernels' channel tables, float64, C-contiguous: ``ambient``
 A = k_a ⊙ I_a (M, C), ``diffuse`` D = f_L · k_d ⊙ I_L and ``specular`` S = f_L · k_s ⊙ I_L
-(M, L, C), ``background`` (C,). A namedtuple, so that the numba kernels take it as one
-argument."""
+(M, L, C), ``background`` (C,); ``transmit`` kt (M, C) of the materials (1 in the XYZ
+channels of "samples+xyz", which are integrated per pixel), or (0, C) in a scene without
+transmitting materials; ``xyz_weights`` (N, 3), the sampling's XYZ weights when the XYZ
+channels are integrated per pixel (a scene with transmitting materials, spectral and exact
+mode), else (0, 3). A namedtuple, so that the numba kernels take it as one argument."""
+
+
+def channel_tables(ambient, diffuse, specular, background, transmit=None, xyz_weights=None) -> ChannelTables:
+    """A :class:`ChannelTables` with no transmission by default (tests build them by hand)."""
+    c = np.asarray(background).shape[-1]
+    return ChannelTables(ambient, diffuse, specular, background,
+                         np.zeros((0, c)) if transmit is None else transmit,
+                         np.zeros((0, 3)) if xyz_weights is None else xyz_weights)
+
+
+def scene_transmits(scene: Scene) -> bool:
+    """Whether some object of ``scene`` has a material with kt > 0."""
+    used = {o.material for o in scene.objects}
+    return any(m.transmits for name, m in scene.materials.items() if name in used)
 
 
 def constant_attenuation(attenuation: tuple[float, float, float]) -> float | None:
@@ -100,38 +126,66 @@ def background_radiance(scene: Scene, sampling: Sampling) -> np.ndarray:
     return sampling.sample_reflectance(scene.render.background.values) * d65
 
 
-def build_tables(scene: Scene, sampling: Sampling,
-                 layout: str = "xyz") -> tuple[ChannelTables, tuple[str, ...]]:
+def table_layout(scene: Scene, sampling: Sampling, spectrum: bool) -> str:
+    """The channel layout a render of ``scene`` uses: ``samples`` in RGB mode, else ``xyz``,
+    or ``samples+xyz`` when the per-pixel spectrum is kept or a material transmits."""
+    if not sampling.is_spectral:
+        return "samples"
+    return "samples+xyz" if spectrum or scene_transmits(scene) else "xyz"
+
+
+def build_tables(scene: Scene, sampling: Sampling, layout: str = "xyz",
+                 entries: LightEntries | None = None) -> tuple[ChannelTables, tuple[str, ...]]:
     """Sample every material and light of ``scene`` and build the kernels' channel tables;
-    returns them and the material names in the order of their rows (M)."""
+    returns them and the material names in the order of their rows (M). ``entries`` are the
+    kernels' lights (default :func:`engine.lights.light_entries`)."""
+    if entries is None:
+        entries = light_entries(scene)
     names = tuple(scene.materials)
     mats = [scene.materials[n] for n in names]
     ambient = normalise_light(scene.ambient.spectrum, scene.ambient.intensity, sampling,
                               label=scene.ambient.spectrum.label, where=f"{scene.name}: ambient") \
         if scene.ambient.intensity > 0 else np.zeros(sampling.n)
-    lights = np.zeros((len(scene.lights), sampling.n))
+    per_light = {}
     for i, light in enumerate(scene.lights):
-        lights[i] = normalise_light(light.spectrum, light.intensity, sampling, label=light.spectrum.label,
-                                    where=f"{scene.name}: {light.name}")
-        if light.type == "point":
+        values = normalise_light(light.spectrum, light.intensity, sampling, label=light.spectrum.label,
+                                 where=f"{scene.name}: {light.name}")
+        if light.type != "directional":
             f = constant_attenuation(light.attenuation)
             if f is not None:
-                lights[i] *= f
+                values = values * f
+        per_light[i] = values
+    n_entries = len(entries)
+    lights = np.zeros((n_entries, sampling.n))
+    for e in range(n_entries):
+        w = entries.weight[e]
+        lights[e] = per_light[int(entries.source[e])] * w if w != 1.0 else per_light[int(entries.source[e])]
     k_d, k_s, k_a = (np.array([sampling.sample_reflectance(getattr(m, k).values) for m in mats])
                      .reshape(len(mats), sampling.n) for k in ("kd", "ks", "ka"))
     A = k_a * ambient[None, :]
     D = k_d[:, None, :] * lights[None, :, :]
     S = k_s[:, None, :] * lights[None, :, :]
     bg = background_radiance(scene, sampling)
+    transmits = scene_transmits(scene)
+    K = (np.array([sampling.sample_reflectance(m.kt.values) for m in mats]).reshape(len(mats), sampling.n)
+         if transmits else np.zeros((0, sampling.n)))
+    weights = np.zeros((0, 3))
     if layout == "xyz":
+        if transmits:
+            raise ValueError("a scene with transmitting materials needs the samples or "
+                             "samples+xyz layout (products of spectra are integrated per pixel)")
         w = sampling.xyz_weights
         A, D, S, bg = A @ w, D @ w, S @ w, bg @ w
+        K = np.zeros((0, 3))
     elif layout == "samples+xyz":
         w = sampling.xyz_weights
         A = np.concatenate([A, A @ w], axis=-1)
         D = np.concatenate([D, D @ w], axis=-1)
         S = np.concatenate([S, S @ w], axis=-1)
         bg = np.concatenate([bg, bg @ w])
+        K = np.concatenate([K, np.ones((K.shape[0], 3))], axis=-1)
+        if transmits:
+            weights = np.ascontiguousarray(w, dtype=np.float64)
     elif layout != "samples":
         raise ValueError(f"unknown channel layout {layout!r}; known: {LAYOUTS}")
     c = bg.shape[-1]
@@ -140,7 +194,8 @@ def build_tables(scene: Scene, sampling: Sampling,
     A, D, S, bg = (np.clip(np.nan_to_num(a, nan=0.0), -TABLE_LIMIT, TABLE_LIMIT)
                    for a in (A, D, S, bg))
     tables = ChannelTables(np.ascontiguousarray(A.reshape(len(mats), c)),
-                           np.ascontiguousarray(D.reshape(len(mats), len(scene.lights), c)),
-                           np.ascontiguousarray(S.reshape(len(mats), len(scene.lights), c)),
-                           np.ascontiguousarray(bg))
+                           np.ascontiguousarray(D.reshape(len(mats), n_entries, c)),
+                           np.ascontiguousarray(S.reshape(len(mats), n_entries, c)),
+                           np.ascontiguousarray(bg), np.ascontiguousarray(K.reshape(-1, c)),
+                           weights)
     return tables, names

@@ -365,12 +365,15 @@ def test_triangle_through_the_eye_projects_to_nothing(tmp_path):
 def test_camera_inside_an_object():
     """Camera at the centre of a 2×2×2 box looking at its far wall z = −1 (fov 60°: every
     ray hits that wall, |x| ≤ tan 30°·4/3 < 1). The wall is seen from inside (a back face),
-    shaded with its normal flipped to +z; a light travelling −z gives N·L = 1: Y = I·kd."""
-    r = render(make([{"mesh": "box", "material": "m", "shading": "flat"}],
-                    [directional([0, 0, -1], 2.0)], {"m": {"kd": 0.5, "ka": 0.0}},
-                    camera=perspective(fov=60.0)))
-    assert r.mask.all()
-    np.testing.assert_allclose(r.xyz[..., 1], 1.0, rtol=RTOL)
+    shaded with its normal flipped to +z; a light travelling −z gives N·L = 1: Y = I·kd in the
+    unshadowed model (shadows = false). With shadows the box's near wall blocks the light:
+    the inside of a closed box is dark."""
+    for shadows, y in ((False, 1.0), (True, 0.0)):
+        r = render(make([{"mesh": "box", "material": "m", "shading": "flat"}],
+                        [directional([0, 0, -1], 2.0, shadows=shadows)], {"m": {"kd": 0.5, "ka": 0.0}},
+                        camera=perspective(fov=60.0)))
+        assert r.mask.all()
+        np.testing.assert_allclose(r.xyz[..., 1], y, rtol=RTOL)
 
 
 # --------------------------------------------------------------------------- empty scenes
@@ -603,7 +606,7 @@ def test_frame_bound_decides_when_clamping_can_be_skipped():
     """frame_bound: |A| + Σ|D| + |S| (and the background, flat and Gouraud colours, and
     to_other times the lot) below float32's largest, with a 1 % margin."""
     from engine.kernels.shading import frame_bound
-    from engine.tables import ChannelTables
+    from engine.tables import channel_tables
 
     z = np.zeros((0, 3), np.float32)
     zv = np.zeros((2, 0, 3), np.float32)
@@ -614,7 +617,7 @@ def test_frame_bound_decides_when_clamping_can_be_skipped():
     eye = np.eye(3)
 
     def bound(a, d, s, b, flat=z, gouraud=zv, to_other=eye):
-        return frame_bound(ChannelTables(a, d, s, b), (flat, gouraud), to_other)
+        return frame_bound(channel_tables(a, d, s, b), (flat, gouraud), to_other)
 
     assert bound(amb, diff, spec, bg)
     # Σ_L |D| = 1 per channel here: scale it to just inside and just outside the margin

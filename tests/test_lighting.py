@@ -1,19 +1,28 @@
 """``engine.kernels.lighting``: the lighting equation at one point, against the equation
 written out in numpy here, and the per-pixel SIMD passes against that one point function.
 
-    I_c = A[m, c] + Σ_L f_L·max(N·L, 0)·D[m, L, c] + f_L·spec_L·S[m, L, c]
+    I_c = A[m, c] + Σ_L V_L·f_L·s_L·(max(N·L, 0)·D[m, L, c] + spec_L·S[m, L, c])·T_L,c
     spec_L = max(V·R, 0)^n (Phong, R = 2N(N·L) − L) or max(N·H, 0)^n (Blinn), 0 where N·L ≤ 0
     f_L = min(1/(c1 + c2 d + c3 d²), 1), 1 for directional lights
+    s_L = spot_L·lobe_L: the spot cone (smoothstep of the angle in degrees over the falloff)
+          and the cosine lobe max(cos θ_l, 0) of area-light samples
+    V_L = 0 where an opaque triangle lies between P's shadow-ray origin and the light,
+    T_L,c = Π kt_c of the transmitting triangles between them (brute force over all
+    triangles here, the BVH in the engine)
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
-from engine.kernels.lighting import (BLINN, DIRECTIONAL, HAS_SPECULAR, NX, POINT, POINT_FIELDS, PX,
-                                     SHININESS, Lights, Materials, View, phong_radiance, shade_row)
-from engine.tables import ChannelTables
+from engine.kernels.lighting import (BLINN, DIRECTIONAL, FACE, HAS_SPECULAR, NX, OX, POINT,
+                                     POINT_FIELDS, PX, SHININESS, SPOT, Lights, Materials,
+                                     SurfacePoint, View, phong_radiance, shade_row)
+from engine.kernels.visibility import build_bvh, make_occluders, no_occluders
+from engine.tables import channel_tables
 
 
 def unit(v):
@@ -21,11 +30,59 @@ def unit(v):
     return v / np.linalg.norm(v)
 
 
-def equation(P, N, V, m, lights, materials, tables):
+def make_lights(kind, position, direction, attenuation, constant, axis=None, cone=None,
+                falloff=None, lobe=None, shadows=None):
+    n = len(kind)
+    z = np.zeros(n)
+    return Lights(np.asarray(kind, np.int8), np.asarray(position, float).reshape(n, 3),
+                  np.asarray(direction, float).reshape(n, 3), np.asarray(attenuation, float).reshape(n, 3),
+                  np.asarray(constant, bool), np.zeros((n, 3)) if axis is None else np.asarray(axis, float),
+                  z if cone is None else np.asarray(cone, float), z if falloff is None else np.asarray(falloff, float),
+                  np.zeros(n, bool) if lobe is None else np.asarray(lobe, bool),
+                  np.zeros(n, bool) if shadows is None else np.asarray(shadows, bool))
+
+
+def brute_visibility(O, L, t_max, triangles, kt_of_triangle, skip):
+    """(V, T): 0 if an opaque triangle (kt row None) is hit at 0 < t < t_max, else 1 and the
+    product of the transmitting triangles' kt."""
+    T = 1.0
+    for f, (a, b, c) in enumerate(triangles):
+        if f == skip:
+            continue
+        e1, e2 = b - a, c - a
+        p = np.cross(L, e2)
+        det = e1 @ p
+        if det == 0:
+            continue
+        s = O - a
+        u = (s @ p) / det
+        q = np.cross(s, e1)
+        v = (L @ q) / det
+        t = (e2 @ q) / det
+        if u < 0 or u > 1 or v < 0 or u + v > 1 or not 0 < t < t_max:
+            continue
+        if kt_of_triangle[f] is None:
+            return 0.0, 1.0
+        T = T * kt_of_triangle[f]
+    return 1.0, T
+
+
+def spot_factor(cos_angle, cone, falloff):
+    angle = math.degrees(math.acos(min(max(cos_angle, -1.0), 1.0)))
+    if angle >= cone:
+        return 0.0
+    if angle <= cone - falloff:
+        return 1.0
+    t = (cone - angle) / falloff
+    return t * t * (3 - 2 * t)
+
+
+def equation(P, N, V, m, lights, materials, tables, O=None, triangles=(), kt_of_triangle=(), skip=-1):
     """The equation of the module docstring, term by term, in plain numpy."""
     I = tables.ambient[m].copy()
+    O = P if O is None else O
     for li in range(lights.kind.shape[0]):
-        if lights.kind[li] == POINT:
+        if lights.kind[li] != DIRECTIONAL:
             to_light = lights.position[li] - P
             d = np.linalg.norm(to_light)
             L = to_light / d
@@ -33,8 +90,13 @@ def equation(P, N, V, m, lights, materials, tables):
             f = 1.0 if lights.constant[li] else min(1.0 / max(c1 + c2 * d + c3 * d * d, 1e-300), 1.0)
         else:
             L, f = lights.direction[li], 1.0
+        c = -(lights.axis[li] @ L)
+        if lights.kind[li] == SPOT:
+            f *= spot_factor(c, lights.cone[li], lights.falloff[li])
+        if lights.lobe[li]:
+            f *= max(c, 0.0)
         n_dot_l = float(N @ L)
-        if n_dot_l <= 0.0:
+        if n_dot_l <= 0.0 or f == 0.0:
             continue
         spec = 0.0
         if materials.has_specular[m]:
@@ -44,27 +106,62 @@ def equation(P, N, V, m, lights, materials, tables):
             else:
                 x = float(V @ (2.0 * N * n_dot_l - L))
             spec = min(max(x, 0.0), 1.0) ** materials.shininess[m]
-        I = I + f * n_dot_l * tables.diffuse[m, li] + f * spec * tables.specular[m, li]
+        T = 1.0
+        if lights.shadows[li]:
+            if lights.kind[li] == DIRECTIONAL:
+                Ls, t_max = L, np.inf
+            else:
+                to = lights.position[li] - O
+                Ls, t_max = to / np.linalg.norm(to), np.linalg.norm(to)
+            vis, T = brute_visibility(O, Ls, t_max, triangles, kt_of_triangle, skip)
+            if vis == 0.0:
+                continue
+        I = I + (f * n_dot_l * tables.diffuse[m, li] + f * spec * tables.specular[m, li]) * T
     return I
 
 
-def random_setup(rng, n_channels, perspective=True):
-    n_lights, n_materials = 3, 4
-    lights = Lights(kind=np.array([POINT, DIRECTIONAL, POINT], dtype=np.int8),
-                    position=np.array([[2.0, 3.0, 4.0], [0.0, 0.0, 0.0], [-3.0, 1.0, 2.0]]),
-                    direction=np.array([[0.0, 0.0, 0.0], unit([0.3, 1.0, 0.5]), [0.0, 0.0, 0.0]]),
-                    attenuation=np.array([[1.0, 0.1, 0.05], [1.0, 0.0, 0.0], [0.5, 0.0, 0.0]]),
-                    constant=np.array([False, True, True]))
+def random_setup(rng, n_channels, perspective=True, shadows=False):
+    n_materials = 4
+    lights = make_lights(
+        kind=[POINT, DIRECTIONAL, POINT, SPOT, POINT, SPOT],
+        position=[[2.0, 3.0, 4.0], [0, 0, 0], [-3.0, 1.0, 2.0], [0.5, 3.0, 0.5], [1.0, 2.5, -1.0],
+                  [-1.0, -2.0, 3.0]],
+        direction=[[0, 0, 0], unit([0.3, 1.0, 0.5]), [0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0]],
+        attenuation=[[1.0, 0.1, 0.05], [1.0, 0.0, 0.0], [0.5, 0.0, 0.0], [1.0, 0.2, 0.0],
+                     [0.2, 0.0, 0.3], [1.0, 0.0, 0.0]],
+        constant=[False, True, True, False, False, True],
+        axis=[[0, 0, 0], [0, 0, 0], [0, 0, 0], unit([-0.1, -1.0, -0.1]), unit([0.2, -1.0, 0.3]),
+              unit([0.3, 0.6, -1.0])],
+        cone=[0, 0, 0, 35.0, 0, 50.0], falloff=[0, 0, 0, 12.0, 0, 0.0],
+        lobe=[False, False, False, False, True, False],
+        shadows=[shadows, shadows, False, shadows, shadows, shadows])
+    n_lights = lights.kind.shape[0]
     materials = Materials(shininess=np.array([0.0, 1.0, 32.0, 13.7]),
                           blinn=np.array([False, True, False, True]),
                           has_specular=np.array([True, True, True, False]))
-    tables = ChannelTables(rng.uniform(0.0, 0.1, (n_materials, n_channels)),
-                           rng.uniform(0.0, 1.0, (n_materials, n_lights, n_channels)),
-                           rng.uniform(0.0, 1.0, (n_materials, n_lights, n_channels)),
-                           np.zeros(n_channels))
+    tables = channel_tables(rng.uniform(0.0, 0.1, (n_materials, n_channels)),
+                            rng.uniform(0.0, 1.0, (n_materials, n_lights, n_channels)),
+                            rng.uniform(0.0, 1.0, (n_materials, n_lights, n_channels)),
+                            np.zeros(n_channels))
     eye = np.array([0.5, 1.0, 6.0])
     view = View(eye, unit([0.0, 0.2, 1.0]), perspective)
     return lights, materials, tables, view
+
+
+def random_occluders(rng, n_channels, filters=False, n=40):
+    """Small triangles scattered around the points: some shadow rays meet them. With
+    ``filters``, a third of them transmit (kt of one of two materials)."""
+    centres = rng.uniform(-2.0, 2.0, (n, 3)) + np.array([0.0, 1.2, 0.0])
+    corners = centres[:, None, :] + rng.normal(scale=0.5, size=(n, 3, 3))
+    positions = corners.reshape(-1, 3)
+    faces = np.arange(3 * n).reshape(n, 3)
+    bvh = build_bvh(positions, faces)
+    if not filters:
+        return make_occluders(bvh, faces, epsilon=1e-9, channels=n_channels), list(corners), [None] * n
+    kt = rng.uniform(0.2, 0.9, (2, n_channels))
+    face_filter = np.where(np.arange(n) % 3 == 0, np.arange(n) % 2, -1)
+    occ = make_occluders(bvh, faces, face_filter, kt, 1e-9, n_channels)
+    return occ, list(corners), [kt[face_filter[f]] if face_filter[f] >= 0 else None for f in range(n)]
 
 
 def random_points(rng, k):
@@ -72,6 +169,11 @@ def random_points(rng, k):
     N = rng.normal(size=(k, 3))
     N /= np.linalg.norm(N, axis=1)[:, None]
     return P, N
+
+
+def surface(P, N, m, O=None, face=-1, vertex=-1):
+    return SurfacePoint(np.ascontiguousarray(P), np.ascontiguousarray(N), np.int32(m),
+                        np.ascontiguousarray(P if O is None else O), np.int64(face), np.int64(vertex))
 
 
 @pytest.mark.parametrize("n_channels", [3, 7])
@@ -82,58 +184,117 @@ def test_phong_radiance_is_the_equation(n_channels, perspective):
     P, N = random_points(rng, 400)
     out = np.empty(n_channels)
     lit = 0
+    none = no_occluders(n_channels)
     for k in range(P.shape[0]):
         m = k % 4
         V = unit(view.eye - P[k]) if perspective else view.direction
-        phong_radiance(P[k], N[k], m, view, lights, materials, tables, out)
+        phong_radiance(surface(P[k], N[k], m), view, lights, materials, tables, none, out)
         expected = equation(P[k], N[k], V, m, lights, materials, tables)
         np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-15)
         lit += not np.array_equal(out, tables.ambient[m])
     assert lit > 100  # most points are lit by some light: the test is not about ambient only
 
 
+@pytest.mark.parametrize("n_channels, filters", [(3, False), (7, False), (7, True)])
+def test_phong_radiance_with_shadows_is_the_equation(n_channels, filters):
+    """V_L (and T_L with transmitting triangles) from the BVH equals brute force over every
+    triangle; the lights' spot cones and lobe are in the mix."""
+    rng = np.random.default_rng(11)
+    lights, materials, tables, view = random_setup(rng, n_channels, shadows=True)
+    occ, triangles, kts = random_occluders(rng, n_channels, filters)
+    P, N = random_points(rng, 300)
+    out = np.empty(n_channels)
+    free = np.empty(n_channels)
+    shadowed = 0
+    for k in range(P.shape[0]):
+        m = k % 4
+        V = unit(view.eye - P[k])
+        phong_radiance(surface(P[k], N[k], m), view, lights, materials, tables, occ, out)
+        expected = equation(P[k], N[k], V, m, lights, materials, tables, None, triangles, kts)
+        np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-15)
+        phong_radiance(surface(P[k], N[k], m), view, lights, materials, tables,
+                       no_occluders(n_channels), free)
+        shadowed += not np.allclose(out, free)
+    assert shadowed > 30
+
+
 def test_phong_radiance_edge_cases():
     """n = 0 gives spec = 1 wherever N·L > 0 (0^0 = 1), none where N·L ≤ 0; a point light at
     the point itself contributes nothing; an attenuation denominator below 1 gives f = 1."""
     rng = np.random.default_rng(1)
-    lights, materials, tables, view = random_setup(rng, 3)
-    one = Lights(np.array([POINT], np.int8), np.array([[0.0, 0.0, 1.0]]), np.zeros((1, 3)),
-                 np.array([[0.0, 0.0, 0.1]]), np.array([False]))
+    _, materials, tables, view = random_setup(rng, 3)
+    one = make_lights([POINT], [[0.0, 0.0, 1.0]], [[0.0, 0.0, 0.0]], [[0.0, 0.0, 0.1]], [False])
+    tables = channel_tables(tables.ambient, tables.diffuse[:, :1].copy(), tables.specular[:, :1].copy(),
+                            tables.background)
     out = np.empty(3)
     N = np.array([0.0, 0.0, 1.0])
+    none = no_occluders(3)
     # the light 1 unit straight above: N·L = 1, d = 1, denominator 0.1 < 1 → f = 1
-    phong_radiance(np.zeros(3), N, 0, view, one, materials, tables, out)   # material 0: n = 0
+    phong_radiance(surface(np.zeros(3), N, 0), view, one, materials, tables, none, out)   # n = 0
     np.testing.assert_allclose(out, tables.ambient[0] + tables.diffuse[0, 0] + tables.specular[0, 0],
                                rtol=1e-15)
-    phong_radiance(np.zeros(3), -N, 0, view, one, materials, tables, out)  # facing away
+    phong_radiance(surface(np.zeros(3), -N, 0), view, one, materials, tables, none, out)  # away
     np.testing.assert_array_equal(out, tables.ambient[0])
-    phong_radiance(np.array([0.0, 0.0, 1.0]), N, 0, view, one, materials, tables, out)  # d = 0
-    np.testing.assert_array_equal(out, tables.ambient[0])
+    phong_radiance(surface(np.array([0.0, 0.0, 1.0]), N, 0), view, one, materials, tables, none, out)
+    np.testing.assert_array_equal(out, tables.ambient[0])   # d = 0
     assert np.isfinite(out).all()
 
 
-@pytest.mark.parametrize("n_channels", [3, 7])
-def test_simd_row_pass_equals_phong_radiance_bit_for_bit(n_channels):
+def test_spot_edge_and_smoothstep():
+    """s_L of a spot light: 1 inside cone − falloff, 0 from the cone on, smoothstep of the
+    angle (degrees) in between; a hard edge (falloff 0) switches at the cone."""
+    rng = np.random.default_rng(2)
+    _, materials, tables, view = random_setup(rng, 3)
+    mats = Materials(np.array([1.0]), np.array([False]), np.array([False]))
+    tab = channel_tables(np.zeros((1, 3)), np.ones((1, 1, 3)), np.zeros((1, 1, 3)), np.zeros(3))
+    out = np.empty(3)
+    for cone, falloff in [(30.0, 10.0), (30.0, 0.0), (60.0, 60.0)]:
+        spot = make_lights([SPOT], [[0.0, 0.0, 0.0]], [[0, 0, 0]], [[1.0, 0.0, 0.0]], [True],
+                           axis=[[0.0, 0.0, -1.0]], cone=[cone], falloff=[falloff])
+        for angle in np.linspace(0.0, 70.0, 141):
+            a = math.radians(angle)
+            P = np.array([math.sin(a), 0.0, -math.cos(a)])
+            phong_radiance(surface(P, -P, 0), view, spot, mats, tab, no_occluders(3), out)
+            expected = spot_factor(math.cos(a), cone, falloff) if abs(angle - cone) > 1e-9 else 0.0
+            assert out[1] == pytest.approx(expected, abs=1e-12), (cone, falloff, angle)
+
+
+@pytest.mark.parametrize("n_channels, shadows, filters", [(3, False, False), (7, False, False),
+                                                          (3, True, False), (7, True, False),
+                                                          (3, True, True), (7, True, True)])
+def test_simd_row_pass_equals_phong_radiance_bit_for_bit(n_channels, shadows, filters):
     """shade_row (the per-pixel passes) computes the same terms in the same order as
-    phong_radiance: the results are bitwise equal."""
+    phong_radiance, shadow rays and filters included: the results are bitwise equal."""
     rng = np.random.default_rng(3)
-    lights, materials, tables, view = random_setup(rng, n_channels)
+    lights, materials, tables, view = random_setup(rng, n_channels, shadows=shadows)
+    if shadows:
+        occ, _, _ = random_occluders(rng, n_channels, filters)
+        if filters:
+            tables = tables._replace(transmit=occ.kt)
+    else:
+        occ = no_occluders(n_channels)
     k = 300
     P, N = random_points(rng, k)
+    O = P + 1e-3 * N
+    faces = rng.integers(-1, 40, k)
     material = (np.arange(k) % 4).astype(np.int32)
     pt = np.zeros((POINT_FIELDS, k))
     pt[PX:PX + 3] = P.T
     pt[NX:NX + 3] = N.T
+    pt[OX:OX + 3] = O.T
+    pt[FACE] = faces
     pt[HAS_SPECULAR] = materials.has_specular[material]
     pt[BLINN] = materials.blinn[material]
     pt[SHININESS] = materials.shininess[material]
     idx = np.arange(k)[::-1].copy()  # rows written in another order than the points
-    gh = np.empty((3, 3, k))
+    n_lights = lights.kind.shape[0]
+    gh = np.empty((n_lights, 3, k))
     acc = np.empty((k, n_channels))
-    shade_row(pt, material, idx, k, view, lights, gh, tables, acc)
+    shade_row(pt, material, idx, k, view, lights, occ, gh, tables, acc)
     out = np.empty(n_channels)
     for j in range(k):
-        phong_radiance(P[j], N[j], material[j], view, lights, materials, tables, out)
+        phong_radiance(surface(P[j], N[j], material[j], O[j], faces[j]), view, lights, materials,
+                       tables, occ, out)
         assert np.array_equal(acc[idx[j]], out), j
 
 
@@ -142,10 +303,10 @@ def test_no_light_is_ambient_only():
     of garbage) and gives the ambient term."""
     rng = np.random.default_rng(5)
     _, materials, tables, view = random_setup(rng, 3)
-    none = Lights(np.zeros(0, np.int8), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
-                  np.zeros(0, np.bool_))
-    tables = ChannelTables(tables.ambient, tables.diffuse[:, :0].copy(),
-                           tables.specular[:, :0].copy(), tables.background)
+    none = make_lights(np.zeros(0, np.int8), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
+                       np.zeros(0, np.bool_))
+    tables = channel_tables(tables.ambient, tables.diffuse[:, :0].copy(),
+                            tables.specular[:, :0].copy(), tables.background)
     k = 16
     P, N = random_points(rng, k)
     pt = np.zeros((POINT_FIELDS, k))
@@ -154,5 +315,5 @@ def test_no_light_is_ambient_only():
     material = np.zeros(k, np.int32)
     gh = np.full((1, 3, k), np.nan)
     acc = np.empty((k, 3))
-    shade_row(pt, material, np.arange(k), k, view, none, gh, tables, acc)
+    shade_row(pt, material, np.arange(k), k, view, none, no_occluders(3), gh, tables, acc)
     np.testing.assert_array_equal(acc, np.broadcast_to(tables.ambient[0], (k, 3)))

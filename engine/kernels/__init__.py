@@ -6,6 +6,9 @@
   point, and the SIMD passes that compute the same terms over a row of points.
 * :mod:`engine.kernels.shading` — the shading passes: flat faces and Gouraud vertices
   (:func:`shade_points`) and the pass over the G-buffer (:func:`shade_pixels`).
+* :mod:`engine.kernels.visibility` — shadow rays: the BVH over the scene's triangles
+  (:func:`build_bvh`) and its traversal (:func:`shadow_ray`), compiled into the shading
+  kernels.
 
 Every kernel is compiled with ``cache=True`` and takes arguments of fixed types, so each has
 one specialisation, compiled once per installation (:data:`KERNELS`).
@@ -17,11 +20,12 @@ import os
 
 KERNELS = ("raster.project_vertices", "raster.classify_faces", "raster.clip_faces",
            "raster.bin_triangles", "raster._rasterize_tiles", "shading.back_facing",
-           "shading.shade_points", "shading.shade_pixels")
+           "shading.shade_points", "shading.shade_pixels", "visibility._build")
 """The kernels a render may run (each calls helpers compiled into it)."""
 
-CONDITIONAL_KERNELS = ("raster.clip_faces",)
-"""Kernels only some scenes run: ``clip_faces`` only when a face crosses the near plane."""
+CONDITIONAL_KERNELS = ("raster.clip_faces", "visibility._build")
+"""Kernels only some scenes run: ``clip_faces`` only when a face crosses the near plane,
+``_build`` (the BVH) only when some light casts shadows."""
 
 COLD_COMPILE_SECONDS = "40–50 s"
 """What compiling every kernel takes on a cold cache on 2 cores (benchmarks/features.py

@@ -4,25 +4,35 @@ same pieces.
 For a surface point P with unit normal N, unit view vector V (towards the viewer) and
 material m, at every channel c of the render,
 
-    I_c = k_a·I_a  +  Σ_L  f_L · I_L · ( k_d · max(N·L, 0)  +  k_s · spec_L )
+    I_c = k_a·I_a  +  Σ_L  V_L · f_L · s_L · I_L · ( k_d · max(N·L, 0)  +  k_s · spec_L )
     spec_L = max(V·R, 0)^n,  R = 2N(N·L) − L           (Phong)
           or max(N·H, 0)^n,  H = (L + V) / |L + V|     (Blinn-Phong)
     f_L    = min(1 / (c1 + c2·d + c3·d²), 1)           (1 for directional lights)
+    s_L    = spot_L · lobe_L                           (1 for point and directional lights)
+    spot_L = 1 inside cone − falloff, 0 outside cone, smoothstep of the angle (degrees) between
+    lobe_L = max(cos θ_l, 0)                           (area-light samples)
+    V_L    = 1 if no opaque surface lies between P and the light, else 0 (lights with shadows)
 
-with L the unit vector from P to light L at distance d, and spec_L = 0 wherever N·L ≤ 0 (as in
-OpenGL's lighting model). The products of spectra are taken ahead of time, per material m and
-light L, by :mod:`engine.tables` (``A = k_a ⊙ I_a``, ``D = k_d ⊙ I_L``, ``S = k_s ⊙ I_L``, on
-the render's channels), so per point the equation is
+with L the unit vector from P to light L at distance d, θ_l (and the spot angle) the angle
+between the light's axis and the direction from the light to P, and spec_L = 0 wherever
+N·L ≤ 0 (as in OpenGL's lighting model). Transmitting surfaces between P and the light
+multiply the light by their kt(λ) instead of blocking it (V_L = 1, the light's terms times
+T_L,c = Π kt_c; only in renders whose channels are samples, docs/design.md, "Transmission").
+The products of spectra are taken ahead of time, per material m and light L, by
+:mod:`engine.tables` (``A = k_a ⊙ I_a``, ``D = k_d ⊙ I_L``, ``S = k_s ⊙ I_L``, on the render's
+channels), so per point the equation is
 
     I_c = A[m, c] + Σ_L  g_L · D[m, L, c] + h_L · S[m, L, c],
-    g_L = f_L · max(N·L, 0),   h_L = f_L · spec_L.
+    g_L = V_L · f_L · s_L · max(N·L, 0),   h_L = V_L · f_L · s_L · spec_L.
 
 :func:`phong_radiance` is that equation for one point, written term by term; it shades the
 flat faces and Gouraud vertices, and tests check the per-pixel passes against it. The
-per-pixel passes (:func:`view_vectors`, :func:`light_factors`, :func:`combine_terms`) compute
-the same terms for a row of points at once, in loops LLVM turns into SIMD code; they call the
-same pieces (:func:`light_vector`, :func:`attenuation`, :func:`specular_cosine`,
-:func:`specular_power`), so both give bitwise-equal results (docs/design.md, "Kernels").
+per-pixel passes (:func:`view_vectors`, :func:`light_factors`, :func:`shadow_factors`,
+:func:`combine_terms`) compute the same terms for a row of points at once, in loops LLVM turns
+into SIMD code (the shadow rays in a scalar loop); they call the same pieces
+(:func:`light_vector`, :func:`attenuation`, :func:`emission`, :func:`specular_cosine`,
+:func:`specular_power`, :func:`engine.kernels.visibility.shadow_ray`), so both give
+bitwise-equal results (docs/design.md, "Kernels").
 
 Edge conventions (all finite, no NaN; each is a case in tests/test_extreme.py): ``x^0 = 1``
 for x ≥ 0, 0^0 included, so shininess 0 gives spec = 1 wherever N·L > 0 — also where V·R ≤ 0
@@ -33,8 +43,9 @@ point contributes nothing (its direction is undefined); an attenuation denominat
 below 1, gives f = 1 (the clamp), never ∞.
 
 Bundles (namedtuples of arrays, so that a kernel takes a few named arguments):
-:class:`Lights`, :class:`Materials`, :class:`View`, and the channel tables
-:class:`engine.tables.ChannelTables` (``tables`` below: A, D, S and the background).
+:class:`Lights`, :class:`Materials`, :class:`View`, :class:`SurfacePoint`, the channel tables
+:class:`engine.tables.ChannelTables` (``tables`` below: A, D, S and the background) and the
+shadow-ray occluders :class:`engine.kernels.visibility.Occluders`.
 """
 
 from __future__ import annotations
@@ -45,14 +56,27 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-POINT, DIRECTIONAL = 0, 1
+from .visibility import MAX_FILTER_HITS, STACK, filter_transmittance, shadow_ray
 
-Lights = namedtuple("Lights", "kind position direction attenuation constant")
-Lights.__doc__ = """The scene's lights, L of them: ``kind`` (L,) int8 (POINT, DIRECTIONAL);
-``position`` (L, 3) world position of point lights; ``direction`` (L, 3) unit vector *towards*
-a directional light (the opposite of the way its light travels); ``attenuation`` (L, 3) c1, c2,
+POINT, DIRECTIONAL, SPOT = 0, 1, 2
+
+Lights = namedtuple("Lights", "kind position direction attenuation constant axis cone falloff "
+                              "lobe shadows")
+Lights.__doc__ = """The kernels' lights, L of them (an area light is K point-light entries,
+:mod:`engine.lights`): ``kind`` (L,) int8 (POINT, DIRECTIONAL, SPOT); ``position`` (L, 3)
+world position of point and spot lights; ``direction`` (L, 3) unit vector *towards* a
+directional light (the opposite of the way its light travels); ``attenuation`` (L, 3) c1, c2,
 c3; ``constant`` (L,) bool, True where f_L does not depend on distance (it is then folded into
-the tables, and the kernels use f_L = 1)."""
+the tables, and the kernels use f_L = 1); ``axis`` (L, 3) unit vector the light travels
+along (a spot light's axis, an area sample's emitting normal); ``cone``, ``falloff`` (L,)
+degrees (spot lights); ``lobe`` (L,) bool, a cosine lobe max(cos θ_l, 0) about the axis
+(area samples); ``shadows`` (L,) bool, shadow rays are traced for the light."""
+
+SurfacePoint = namedtuple("SurfacePoint", "position normal material origin face vertex")
+SurfacePoint.__doc__ = """A point to shade: ``position`` P and unit ``normal`` N (3,) float64,
+N already turned towards the viewer; ``material`` m; ``origin`` (3,) where its shadow rays
+start (:func:`engine.kernels.visibility.shadow_origin`); ``face`` the face it lies on, or
+``vertex`` the Gouraud vertex it is (−1: none), which its shadow rays skip."""
 
 Materials = namedtuple("Materials", "shininess blinn has_specular")
 Materials.__doc__ = """Per material, M of them: ``shininess`` (M,) float64 Phong exponent n;
@@ -72,9 +96,10 @@ _TINY = 1e-300
 @njit(cache=True, error_model="numpy", inline="always")
 def light_vector(kind, qx, qy, qz, px, py, pz):
     """Unit L from P towards the light, its distance d and whether it reaches P:
-    ``(Lx, Ly, Lz, d, reach)``. For a point light at Q, L = (Q − P)/|Q − P| (reach False at
-    d ≤ 1e-12: no direction); for a directional light (qx, qy, qz) is L itself and d = 0."""
-    if kind == POINT:
+    ``(Lx, Ly, Lz, d, reach)``. For a point (or spot) light at Q, L = (Q − P)/|Q − P| (reach
+    False at d ≤ 1e-12: no direction); for a directional light (qx, qy, qz) is L itself and
+    d = 0."""
+    if kind != DIRECTIONAL:
         lx = qx - px
         ly = qy - py
         lz = qz - pz
@@ -90,6 +115,27 @@ def attenuation(c1, c2, c3, d):
     """f_L = min(1 / (c1 + c2·d + c3·d²), 1): 1 where the denominator is ≤ 1 (0 included)."""
     denom = c1 + c2 * d + c3 * d * d
     return 1.0 if denom <= 1.0 else 1.0 / denom
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def emission(spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner, lx, ly, lz):
+    """s_L = spot_L · lobe_L for the unit L from P to the light; (ax, ay, az) the light's axis.
+
+    With c = cos of the angle between the axis and the way from the light to P (c = −axis·L):
+    spot_L is 0 where c ≤ cos(cone), 1 where c ≥ cos(cone − falloff) and in between the
+    smoothstep t²(3 − 2t) of t = (cone − angle)/falloff, the angle in degrees (1 at
+    cone − falloff, 0 at cone); lobe_L = max(c, 0). A factor not asked for is 1."""
+    c = -(ax * lx + ay * ly + az * lz)
+    s = 1.0
+    if spot:
+        angle = math.degrees(math.acos(min(max(c, -1.0), 1.0)))
+        t = (cone - angle) / falloff if falloff > 0.0 else 1.0
+        t = min(max(t, 0.0), 1.0)
+        smooth = t * t * (3.0 - 2.0 * t)
+        s = 0.0 if c <= cos_outer else (1.0 if c >= cos_inner else smooth)
+    if lobe:
+        s = s * max(c, 0.0)
+    return s
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -150,26 +196,52 @@ def view_vector(view, px, py, pz):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def light_source(lights, li):
-    """``(kind, qx, qy, qz, c1, c2, c3, attenuate)`` of light li: its position (point) or the
-    unit vector towards it (directional), and whether f_L varies with distance."""
+    """``(kind, qx, qy, qz, c1, c2, c3, attenuate)`` of light li: its position (point, spot)
+    or the unit vector towards it (directional), and whether f_L varies with distance."""
     kind = lights.kind[li]
-    if kind == POINT:
+    if kind != DIRECTIONAL:
         q = lights.position[li]
     else:
         q = lights.direction[li]
     a = lights.attenuation[li]
-    attenuate = kind == POINT and not lights.constant[li]
+    attenuate = kind != DIRECTIONAL and not lights.constant[li]
     return kind, q[0], q[1], q[2], a[0], a[1], a[2], attenuate
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def light_emitter(lights, li):
+    """``(directed, spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner)`` of light li:
+    the arguments of :func:`emission`, and whether it has a factor to compute (``directed``)."""
+    spot = lights.kind[li] == SPOT
+    lobe = lights.lobe[li]
+    a = lights.axis[li]
+    cone = lights.cone[li]
+    falloff = lights.falloff[li]
+    cos_outer = math.cos(math.radians(cone))
+    cos_inner = math.cos(math.radians(cone - falloff))
+    return spot or lobe, spot, lobe, a[0], a[1], a[2], cone, falloff, cos_outer, cos_inner
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def shadow_scratch(occluders, n_channels):
+    """Scratch of the shadow rays: the traversal stack, the recorded filter hits and the
+    transmittance T (C,) (empty where the scene has no transmitting surface)."""
+    filters = occluders.face_filter.shape[0] > 0
+    return (np.empty(STACK, dtype=np.int64), np.empty(MAX_FILTER_HITS),
+            np.empty(MAX_FILTER_HITS, dtype=np.int64), np.empty(n_channels if filters else 0))
 
 
 # --- the equation at one point ------------------------------------------------------------
 
 @njit(cache=True, error_model="numpy")
-def phong_radiance(P, N, m, view, lights, materials, tables, out):
-    """I_c of the module docstring at one point, for every channel c: writes ``out`` (C,).
-
-    ``P`` and ``N`` are (3,) arrays: the world position and the unit normal (already turned
-    towards the viewer); ``m`` the material index."""
+def phong_radiance(surface, view, lights, materials, tables, occluders, out):
+    """I_c of the module docstring at one point (a :class:`SurfacePoint`), for every channel c:
+    writes ``out`` (C,). Shadow rays are traced against ``occluders`` for the lights with
+    shadows."""
+    P = surface.position
+    N = surface.normal
+    m = surface.material
+    O = surface.origin
     A = tables.ambient
     D = tables.diffuse
     S = tables.specular
@@ -180,17 +252,39 @@ def phong_radiance(P, N, m, view, lights, materials, tables, out):
     for c in range(n_channels):
         out[c] = A[m, c]                                        # k_a·I_a
     vx, vy, vz = view_vector(view, P[0], P[1], P[2])            # V
+    stack, hit_t, hit_m, T = shadow_scratch(occluders, n_channels)
     for li in range(lights.kind.shape[0]):
         kind, qx, qy, qz, c1, c2, c3, attenuate = light_source(lights, li)
+        directed, spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner = light_emitter(lights, li)
         lx, ly, lz, d, reach = light_vector(kind, qx, qy, qz, P[0], P[1], P[2])   # L, d
         f_L = attenuation(c1, c2, c3, d) if attenuate else 1.0
+        if directed:                                            # f_L·s_L
+            f_L = f_L * emission(spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner,
+                                 lx, ly, lz)
         n_dot_l = N[0] * lx + N[1] * ly + N[2] * lz
         lit = reach and n_dot_l > 0.0
-        g_L = f_L * n_dot_l if lit else 0.0                     # f_L·max(N·L, 0)
+        g_L = f_L * n_dot_l if lit else 0.0                     # f_L·s_L·max(N·L, 0)
         h_L = 0.0
         if lit and specular:
             x = specular_cosine(N[0], N[1], N[2], lx, ly, lz, vx, vy, vz, n_dot_l, blinn)
-            h_L = f_L * specular_power(x, n)                    # f_L·spec_L
+            h_L = f_L * specular_power(x, n)                    # f_L·s_L·spec_L
+        filtered = False
+        if lights.shadows[li] and (g_L > 0.0 or h_L > 0.0):
+            hits = shadow_ray(occluders, kind == DIRECTIONAL, qx, qy, qz, O[0], O[1], O[2],
+                              surface.face, surface.vertex, stack, hit_t, hit_m)
+            V_L = 0.0 if hits < 0 else 1.0                      # V_L
+            g_L = g_L * V_L
+            h_L = h_L * V_L
+            if hits > 0:                                        # T_L = Π kt of the filters
+                filter_transmittance(occluders, hit_m, hits, T)
+                filtered = True
+        if filtered:
+            for c in range(n_channels):
+                out[c] += g_L * D[m, li, c] * T[c]
+            if h_L > 0.0:
+                for c in range(n_channels):
+                    out[c] += h_L * S[m, li, c] * T[c]
+            continue
         if n_channels == 3:
             for c in range(3):
                 out[c] += g_L * D[m, li, c]                     # + f_L·I_L·k_d·max(N·L, 0)
@@ -205,8 +299,10 @@ def phong_radiance(P, N, m, view, lights, materials, tables, out):
 # --- the same terms over a row of points (SIMD passes) ---------------------------------------
 # Points are stored as a structure of arrays: rows of the scratch array `pt` (fields × points).
 (PX, PY, PZ, NX, NY, NZ, VX, VY, VZ, FNX, FNY, FNZ, SIGN, HAS_SPECULAR, BLINN,
- SHININESS) = range(16)
-POINT_FIELDS = 16
+ SHININESS, OX, OY, OZ, FACE) = range(20)
+POINT_FIELDS = 20
+"""Rows of ``pt``: P, N, V, the face normal, the side (±1), the material's fields, the shadow
+rays' origin O and the face (as a float64: exact below 2⁵³)."""
 
 
 @njit(cache=True, error_model="numpy")
@@ -218,17 +314,21 @@ def view_vectors(pt, k_end, view):
 
 @njit(cache=True, error_model="numpy")
 def light_factors(pt, k_end, li, lights, with_specular, gh):
-    """g_L and h_L of light ``li`` at points [0, k_end): ``gh[0, k]`` = g_L, ``gh[1, k]`` = h_L
-    (``gh[2]`` is scratch for the specular cosine).
+    """g_L and h_L of light ``li`` at points [0, k_end), before visibility: ``gh[0, k]`` =
+    g_L, ``gh[1, k]`` = h_L (``gh[2]`` is scratch for the specular cosine).
 
     One loop without point-dependent branches (SIMD) computes g_L, f_L and the cosine; a
     scalar loop then raises the cosine to n where h_L > 0 (exp and log have no SIMD form
     here). ``with_specular`` False: no point has a specular term, h_L = 0 and no specular
     work is done."""
     kind, qx, qy, qz, c1, c2, c3, attenuate = light_source(lights, li)
+    directed, spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner = light_emitter(lights, li)
     for k in range(k_end):
         lx, ly, lz, d, reach = light_vector(kind, qx, qy, qz, pt[PX, k], pt[PY, k], pt[PZ, k])
         f_L = attenuation(c1, c2, c3, d) if attenuate else 1.0
+        if directed:
+            f_L = f_L * emission(spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner,
+                                 lx, ly, lz)
         nx = pt[NX, k]
         ny = pt[NY, k]
         nz = pt[NZ, k]
@@ -248,6 +348,26 @@ def light_factors(pt, k_end, li, lights, with_specular, gh):
         h = gh[1, k]
         if h > 0.0:
             gh[1, k] = h * specular_power(gh[2, k], pt[SHININESS, k])
+
+
+@njit(cache=True, error_model="numpy")
+def shadow_factors(pt, k_end, li, lights, occluders, gh):
+    """V_L at points [0, k_end) where light ``li`` has a term: ``gh[0, k]`` and ``gh[1, k]``
+    (from :func:`light_factors`) multiplied by it. One shadow ray per point whose g_L or h_L
+    is above 0, from ``pt[OX:OZ + 1, k]``, skipping face ``pt[FACE, k]`` (a scalar loop: the
+    traversal branches). For scenes without transmitting surfaces."""
+    kind, qx, qy, qz, _, _, _, _ = light_source(lights, li)
+    directional = kind == DIRECTIONAL
+    stack, hit_t, hit_m, _ = shadow_scratch(occluders, 0)
+    for k in range(k_end):
+        g = gh[0, k]
+        h = gh[1, k]
+        if g > 0.0 or h > 0.0:
+            hits = shadow_ray(occluders, directional, qx, qy, qz, pt[OX, k], pt[OY, k], pt[OZ, k],
+                              np.int64(pt[FACE, k]), -1, stack, hit_t, hit_m)
+            V_L = 0.0 if hits < 0 else 1.0
+            gh[0, k] = g * V_L
+            gh[1, k] = h * V_L
 
 
 @njit(cache=True, error_model="numpy")
@@ -309,12 +429,65 @@ def combine_terms(material, idx, k_end, gh, n_lights, tables, acc):
 
 
 @njit(cache=True, error_model="numpy")
-def shade_row(pt, material, idx, k_end, view, lights, gh, tables, acc):
-    """The equation at the ``k_end`` points of ``pt`` (P, unit N and material fields filled),
-    into rows ``idx`` of ``acc``; ``gh`` (≥ max(L, 1), 3, ≥ k_end) is scratch (never read
-    beyond the scene's L lights: a scene with no light is ambient only). The view vectors and the
-    specular terms are computed only if some point has a specular term (V enters nothing
-    else)."""
+def ambient_terms(material, idx, k_end, tables, acc):
+    """Rows ``idx[k]`` of ``acc`` = A[material[k]] (the start of :func:`filtered_terms`)."""
+    nch = acc.shape[1]
+    for k in range(k_end):
+        m = material[k]
+        j = idx[k]
+        for c in range(nch):
+            acc[j, c] = tables.ambient[m, c]
+
+
+@njit(cache=True, error_model="numpy")
+def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, acc):
+    """Add light ``li``'s terms to rows ``idx[k]`` of ``acc``, with its shadow rays, in a scene
+    with transmitting surfaces: where a ray crosses some, the terms are multiplied channel by
+    channel by T_L (:func:`~engine.kernels.visibility.filter_transmittance`). Lights are
+    added one after another, each diffuse then specular, the order of
+    :func:`phong_radiance`."""
+    nch = acc.shape[1]
+    kind, qx, qy, qz, _, _, _, _ = light_source(lights, li)
+    directional = kind == DIRECTIONAL
+    shadows = lights.shadows[li]
+    stack, hit_t, hit_m, T = shadow_scratch(occluders, nch)
+    D = tables.diffuse
+    S = tables.specular
+    for k in range(k_end):
+        g = gh[0, k]
+        h = gh[1, k]
+        m = material[k]
+        j = idx[k]
+        if shadows and (g > 0.0 or h > 0.0):
+            hits = shadow_ray(occluders, directional, qx, qy, qz, pt[OX, k], pt[OY, k], pt[OZ, k],
+                              np.int64(pt[FACE, k]), -1, stack, hit_t, hit_m)
+            V_L = 0.0 if hits < 0 else 1.0
+            g = g * V_L
+            h = h * V_L
+            if hits > 0:
+                filter_transmittance(occluders, hit_m, hits, T)
+                for c in range(nch):
+                    acc[j, c] += g * D[m, li, c] * T[c]
+                if h > 0.0:
+                    for c in range(nch):
+                        acc[j, c] += h * S[m, li, c] * T[c]
+                continue
+        if nch == 3 or g != 0.0:
+            for c in range(nch):
+                acc[j, c] += g * D[m, li, c]
+        if h > 0.0:
+            for c in range(nch):
+                acc[j, c] += h * S[m, li, c]
+
+
+@njit(cache=True, error_model="numpy")
+def shade_row(pt, material, idx, k_end, view, lights, occluders, gh, tables, acc):
+    """The equation at the ``k_end`` points of ``pt`` (P, unit N, material fields and, for
+    lights with shadows, the shadow-ray origin and face filled), into rows ``idx`` of ``acc``;
+    ``gh`` (≥ max(L, 1), 3, ≥ k_end) is scratch (never read beyond the scene's L lights: a
+    scene with no light is ambient only). The view vectors and the specular terms are
+    computed only if some point has a specular term (V enters nothing else); shadow rays
+    only for lights with shadows."""
     with_specular = False
     for k in range(k_end):
         if pt[HAS_SPECULAR, k] != 0.0:
@@ -323,6 +496,14 @@ def shade_row(pt, material, idx, k_end, view, lights, gh, tables, acc):
     if with_specular:
         view_vectors(pt, k_end, view)
     n_lights = lights.kind.shape[0]
+    if occluders.face_filter.shape[0] > 0:
+        ambient_terms(material, idx, k_end, tables, acc)
+        for li in range(n_lights):
+            light_factors(pt, k_end, li, lights, with_specular, gh[0])
+            filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh[0], tables, acc)
+        return
     for li in range(n_lights):
         light_factors(pt, k_end, li, lights, with_specular, gh[li])
+        if lights.shadows[li]:
+            shadow_factors(pt, k_end, li, lights, occluders, gh[li])
     combine_terms(material, idx, k_end, gh, n_lights, tables, acc)

@@ -26,8 +26,10 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
-from .lighting import (BLINN, FNX, FNY, FNZ, HAS_SPECULAR, NX, NY, NZ, POINT_FIELDS, PX, PY, PZ,
-                       SHININESS, SIGN, phong_radiance, shade_row)
+from .lighting import (BLINN, FACE, FNX, FNY, FNZ, HAS_SPECULAR, NX, NY, NZ, OX, OY, OZ,
+                       POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, SurfacePoint, phong_radiance,
+                       shade_row)
+from .visibility import shadow_origin
 
 FLAT, GOURAUD, PHONG = 0, 1, 2
 FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -39,6 +41,18 @@ Geometry.__doc__ = """The scene's meshes concatenated, world space, C-contiguous
 (F, 3) float64; ``face_material`` (F,) int32; ``face_shading`` (F,) int8 (FLAT, GOURAUD,
 PHONG); ``face_back`` (F,) bool, seen from behind; ``face_object`` (F,) int32, index into
 ``scene.objects``."""
+
+Points = namedtuple("Points", "position normal material origin face vertex")
+Points.__doc__ = """K points for :func:`shade_points`: ``position``, unit ``normal`` (turned to
+the side shaded) and shadow-ray ``origin`` (K, 3) float64; ``material`` (K,) int32; ``face``
+and ``vertex`` (K,) int64, what the point's shadow rays skip (−1: nothing), see
+:class:`~engine.kernels.lighting.SurfacePoint`."""
+
+Surfaces = namedtuple("Surfaces", "face_id bary layer_face layer_bary")
+Surfaces.__doc__ = """What each pixel shows: the G-buffer of the nearest opaque surface,
+``face_id`` (H, W) int32 (−1: background) and ``bary`` (H, W, 2) float64 perspective-correct
+b1, b2 (:mod:`engine.kernels.raster`); and the transmitting layers in front of it, nearest
+first: ``layer_face`` (M, H, W) int32 and ``layer_bary`` (M, H, W, 2) (M = 0: none)."""
 
 PointColours = namedtuple("PointColours", "face vertex")
 PointColours.__doc__ = """Radiance computed ahead of the pixel pass, float32: ``face`` (F, C)
@@ -83,29 +97,54 @@ _CHUNK = 256
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def shade_points(points, normals, material, view, lights, materials, tables, out):
-    """:func:`~engine.kernels.lighting.phong_radiance` at K points: ``points``, unit
-    ``normals`` (K, 3) float64, ``material`` (K,) int32; writes ``out`` (K, C) float32.
+def shade_points(points, view, lights, materials, tables, occluders, out):
+    """:func:`~engine.kernels.lighting.phong_radiance` at the K :class:`Points`; writes ``out``
+    (K, C) float32. In a render with transmitting surfaces (``tables.xyz_weights`` has rows)
+    the last three channels are then the XYZ of the first N (:func:`contract_xyz`).
 
     Values beyond the float32 range (a coefficient or intensity near float64's limit) are
     clamped to it, so that the pixel pass never meets ±inf (and never makes inf − inf = NaN);
     returns how many were."""
-    n_points = points.shape[0]
+    n_points = points.position.shape[0]
     nch = out.shape[1]
     n_chunks = (n_points + _CHUNK - 1) // _CHUNK
     changed = np.zeros(max(n_chunks, 1), dtype=np.int64)
+    contract = tables.xyz_weights.shape[0] > 0
     for ch in prange(n_chunks):
-        radiance = np.empty(nch)  # float64: the sum is rounded to float32 once, at the end
+        radiance = np.empty((1, nch))  # float64: the sum is rounded to float32 once, at the end
         count = 0
         for k in range(ch * _CHUNK, min(n_points, (ch + 1) * _CHUNK)):
-            phong_radiance(points[k], normals[k], material[k], view, lights, materials, tables,
-                           radiance)
+            surface = SurfacePoint(points.position[k], points.normal[k], points.material[k],
+                                   points.origin[k], points.face[k], points.vertex[k])
+            phong_radiance(surface, view, lights, materials, tables, occluders, radiance[0])
+            if contract:
+                contract_xyz(radiance, 1, tables.xyz_weights)
             for c in range(nch):
-                v = radiance[c]
+                v = radiance[0, c]
                 count += abs(v) > FLOAT32_MAX
                 out[k, c] = min(max(v, -FLOAT32_MAX), FLOAT32_MAX)
         changed[ch] = count
     return changed.sum()
+
+
+@njit(cache=True, error_model="numpy")
+def contract_xyz(acc, n_rows, weights):
+    """Rows [0, n_rows) of ``acc`` (W, N + 3): the last three channels = the first N times
+    ``weights`` (N, 3), the sampling's XYZ weights. Renders with transmitting surfaces shade
+    N samples per pixel, because a product of spectra does not commute with the integral."""
+    n = weights.shape[0]
+    for j in range(n_rows):
+        x = 0.0
+        y = 0.0
+        z = 0.0
+        for c in range(n):
+            v = acc[j, c]
+            x += v * weights[c, 0]
+            y += v * weights[c, 1]
+            z += v * weights[c, 2]
+        acc[j, n] = x
+        acc[j, n + 1] = y
+        acc[j, n + 2] = z
 
 
 @njit(cache=True, error_model="numpy")
@@ -123,21 +162,22 @@ def store_row(i, acc, frame):
     to_other = frame.to_other
     acc_f = acc.reshape(acc.size)
     u_nch = np.uint64(nch)  # unsigned indices: see combine_terms
-    u_off = np.uint64(n_spec)
+    u_off = np.uint64(nch - 3)  # the main channels: the last three
     u3 = np.uint64(3)
     changed = 0
     if n_spec > 0:
         spec_row = frame.spectrum[i].reshape(width * n_spec)
+        u_spec = np.uint64(n_spec)
         for j in range(width):
             a = np.uint64(j) * u_nch
-            b = np.uint64(j) * u_off
+            b = np.uint64(j) * u_spec
             if clamp:
-                for c in range(u_off):
+                for c in range(u_spec):
                     v = acc_f[a + c]
                     changed += v > FLOAT32_MAX
                     spec_row[b + c] = min(v, FLOAT32_MAX)
             else:
-                for c in range(u_off):
+                for c in range(u_spec):
                     spec_row[b + c] = acc_f[a + c]
     main_row = frame.main[i].reshape(width * 3)
     other_row = frame.other[i].reshape(width * 3)
@@ -239,10 +279,101 @@ def _blend_channels(dst, d0, src, s0, s1, s2, b0, b1, b2, n):
         dst[d + c] = b0 * src[u0 + c] + b1 * src[u1 + c] + b2 * src[u2 + c]
 
 
+@njit(cache=True, error_model="numpy")
+def gather_row(fid_row, bary_row, geometry, colours, shadows, eps, background, acc, pt, pt_material,
+               idx, materials):
+    """Fill one image row for the shading pass: background pixels (``background`` (C,); an
+    empty array leaves them alone: a layer pass) and flat and Gouraud pixels go straight into
+    ``acc`` (W, C); Phong pixels become points of ``pt`` (position and normal interpolated,
+    material fields, and with ``shadows`` the shadow-ray origin and face), their pixel
+    indices in ``idx``. Returns the number of Phong points."""
+    width, nch = acc.shape
+    acc_f = acc.reshape(acc.size)
+    pos_f = geometry.positions.reshape(geometry.positions.size)
+    vn_f = geometry.vertex_normals.reshape(geometry.vertex_normals.size)
+    faces_f = geometry.faces.reshape(geometry.faces.size)
+    fn_f = geometry.face_normals.reshape(geometry.face_normals.size)
+    face_material = geometry.face_material
+    face_shading = geometry.face_shading
+    face_back = geometry.face_back
+    fc_f = colours.face.reshape(colours.face.size)
+    vc_f = colours.vertex.reshape(colours.vertex.size)
+    side_stride = colours.vertex.shape[1] * nch
+    shininess = materials.shininess
+    blinn = materials.blinn
+    has_specular = materials.has_specular
+    fill_background = background.shape[0] > 0
+    k = 0
+    for j in range(width):
+        f = fid_row[j]
+        a = j * nch
+        if f < 0:
+            if not fill_background:
+                continue
+            if nch == 3:
+                acc_f[a] = background[0]
+                acc_f[a + 1] = background[1]
+                acc_f[a + 2] = background[2]
+            else:
+                _copy_channels(acc_f, a, background, 0, nch)
+            continue
+        b1 = bary_row[2 * j]
+        b2 = bary_row[2 * j + 1]
+        b0 = 1.0 - b1 - b2
+        v0 = faces_f[3 * f]
+        v1 = faces_f[3 * f + 1]
+        v2 = faces_f[3 * f + 2]
+        mode = face_shading[f]
+        if mode == FLAT:
+            _copy_channels(acc_f, a, fc_f, f * nch, nch)
+        elif mode == GOURAUD:
+            o = side_stride if face_back[f] else 0
+            _blend_channels(acc_f, a, vc_f, o + v0 * nch, o + v1 * nch, o + v2 * nch,
+                            b0, b1, b2, nch)
+        else:
+            p0, p1, p2 = 3 * v0, 3 * v1, 3 * v2
+            px = b0 * pos_f[p0] + b1 * pos_f[p1] + b2 * pos_f[p2]
+            py = b0 * pos_f[p0 + 1] + b1 * pos_f[p1 + 1] + b2 * pos_f[p2 + 1]
+            pz = b0 * pos_f[p0 + 2] + b1 * pos_f[p1 + 2] + b2 * pos_f[p2 + 2]
+            pt[PX, k] = px
+            pt[PY, k] = py
+            pt[PZ, k] = pz
+            pt[NX, k] = b0 * vn_f[p0] + b1 * vn_f[p1] + b2 * vn_f[p2]
+            pt[NY, k] = b0 * vn_f[p0 + 1] + b1 * vn_f[p1 + 1] + b2 * vn_f[p2 + 1]
+            pt[NZ, k] = b0 * vn_f[p0 + 2] + b1 * vn_f[p1 + 2] + b2 * vn_f[p2 + 2]
+            fnx = fn_f[3 * f]
+            fny = fn_f[3 * f + 1]
+            fnz = fn_f[3 * f + 2]
+            pt[FNX, k] = fnx
+            pt[FNY, k] = fny
+            pt[FNZ, k] = fnz
+            side = -1.0 if face_back[f] else 1.0
+            pt[SIGN, k] = side
+            m = face_material[f]
+            pt_material[k] = m
+            pt[HAS_SPECULAR, k] = 1.0 if has_specular[m] else 0.0
+            pt[BLINN, k] = 1.0 if blinn[m] else 0.0
+            pt[SHININESS, k] = shininess[m]
+            if shadows:
+                ox, oy, oz = shadow_origin(
+                    px, py, pz, b0, b1, b2,
+                    (pos_f[p0], pos_f[p0 + 1], pos_f[p0 + 2]), (pos_f[p1], pos_f[p1 + 1], pos_f[p1 + 2]),
+                    (pos_f[p2], pos_f[p2 + 1], pos_f[p2 + 2]), (vn_f[p0], vn_f[p0 + 1], vn_f[p0 + 2]),
+                    (vn_f[p1], vn_f[p1 + 1], vn_f[p1 + 2]), (vn_f[p2], vn_f[p2 + 1], vn_f[p2 + 2]),
+                    fnx, fny, fnz, side, eps)
+                pt[OX, k] = ox
+                pt[OY, k] = oy
+                pt[OZ, k] = oz
+                pt[FACE, k] = f
+            idx[k] = j
+            k += 1
+    return k
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
-def shade_pixels(face_id, bary, geometry, colours, view, lights, materials, tables, frame):
-    """Shading pass over the G-buffer (``face_id`` (H, W) int32, −1 for background, and
-    ``bary`` (H, W, 2) float64 perspective-correct b1, b2; :mod:`engine.kernels.raster`).
+def shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, occluders, frame):
+    """Shading pass over the pixels' :class:`Surfaces` (the G-buffer of
+    :mod:`engine.kernels.raster`, and transmitting layers in front of it).
 
     The C table channels are the per-pixel spectrum (``frame.n_spectrum`` samples, 0 when no
     spectral output is asked for) followed by the three main channels: XYZ in spectral and
@@ -252,10 +383,16 @@ def shade_pixels(face_id, bary, geometry, colours, view, lights, materials, tabl
     Flat faces copy ``colours.face[f]``; Gouraud faces interpolate ``colours.vertex[side, v]``
     (side 1 for faces seen from behind); Phong faces interpolate position and normal
     (renormalised; the face normal where the interpolated one vanishes) and evaluate the
-    equation per pixel, a row at a time (:func:`~engine.kernels.lighting.shade_row`).
-    Uncovered pixels get the background. Rows are shaded in ``frame.row_order``, in a fixed
-    number of work items so that each allocates its scratch once.
+    equation per pixel, a row at a time (:func:`~engine.kernels.lighting.shade_row`), with the
+    shadow rays of the lights that cast shadows from the point's offset origin
+    (:func:`~engine.kernels.visibility.shadow_origin`). Uncovered pixels get the background.
+    Transmitting layers are shaded the same way, farthest first, each on top of what lies
+    behind it: I = I_layer + kt ⊙ I_behind (``tables.transmit``); the XYZ channels of such a
+    render are then integrated from the N samples (:func:`contract_xyz`). Rows are shaded in
+    ``frame.row_order``, in a fixed number of work items so that each allocates its scratch
+    once.
     """
+    face_id, bary = surfaces.face_id, surfaces.bary
     height, width = face_id.shape
     background = tables.background
     nch = background.shape[0]
@@ -264,81 +401,57 @@ def shade_pixels(face_id, bary, geometry, colours, view, lights, materials, tabl
     # the interleaved row order keeps even 16 items balanced
     n_items = min(height, 16)
     changed = np.zeros(n_items, dtype=np.int64)
-    pos_f = geometry.positions.reshape(geometry.positions.size)
-    vn_f = geometry.vertex_normals.reshape(geometry.vertex_normals.size)
-    faces_f = geometry.faces.reshape(geometry.faces.size)
-    fn_f = geometry.face_normals.reshape(geometry.face_normals.size)
-    face_material = geometry.face_material
-    face_shading = geometry.face_shading
-    face_back = geometry.face_back
     face_object = geometry.face_object
-    fc_f = colours.face.reshape(colours.face.size)
-    vc_f = colours.vertex.reshape(colours.vertex.size)
-    side_stride = colours.vertex.shape[1] * nch
-    shininess = materials.shininess
-    blinn = materials.blinn
-    has_specular = materials.has_specular
+    face_material = geometry.face_material
+    n_layers = surfaces.layer_face.shape[0]
+    kt = tables.transmit
+    contract = tables.xyz_weights.shape[0] > 0
+    shadows = False
+    for li in range(lights.kind.shape[0]):
+        shadows = shadows or lights.shadows[li]
+    eps = occluders.epsilon
+    no_background = background[:0]
     for item in prange(n_items):
         pt = np.empty((POINT_FIELDS, width))
         pt_material = np.empty(width, dtype=np.int32)
         idx = np.empty(width, dtype=np.int64)
         gh = np.empty((max(lights.kind.shape[0], 1), 3, width))
         acc = np.empty((width, nch))
-        acc_f = acc.reshape(acc.size)
+        lacc = np.empty((width if n_layers else 0, nch))
         count = 0
         for rr in range(item * height // n_items, (item + 1) * height // n_items):
             i = row_order[rr]
             fid_row = face_id[i]
             obj_row = frame.object_id[i]
-            bary_row = bary[i].reshape(2 * width)
-            k = 0
             for j in range(width):
                 f = fid_row[j]
-                a = j * nch
-                if f < 0:
-                    obj_row[j] = -1
-                    if nch == 3:
-                        acc_f[a] = background[0]
-                        acc_f[a + 1] = background[1]
-                        acc_f[a + 2] = background[2]
-                    else:
-                        _copy_channels(acc_f, a, background, 0, nch)
-                    continue
-                obj_row[j] = face_object[f]
-                b1 = bary_row[2 * j]
-                b2 = bary_row[2 * j + 1]
-                b0 = 1.0 - b1 - b2
-                v0 = faces_f[3 * f]
-                v1 = faces_f[3 * f + 1]
-                v2 = faces_f[3 * f + 2]
-                mode = face_shading[f]
-                if mode == FLAT:
-                    _copy_channels(acc_f, a, fc_f, f * nch, nch)
-                elif mode == GOURAUD:
-                    o = side_stride if face_back[f] else 0
-                    _blend_channels(acc_f, a, vc_f, o + v0 * nch, o + v1 * nch, o + v2 * nch,
-                                    b0, b1, b2, nch)
-                else:
-                    p0, p1, p2 = 3 * v0, 3 * v1, 3 * v2
-                    pt[PX, k] = b0 * pos_f[p0] + b1 * pos_f[p1] + b2 * pos_f[p2]
-                    pt[PY, k] = b0 * pos_f[p0 + 1] + b1 * pos_f[p1 + 1] + b2 * pos_f[p2 + 1]
-                    pt[PZ, k] = b0 * pos_f[p0 + 2] + b1 * pos_f[p1 + 2] + b2 * pos_f[p2 + 2]
-                    pt[NX, k] = b0 * vn_f[p0] + b1 * vn_f[p1] + b2 * vn_f[p2]
-                    pt[NY, k] = b0 * vn_f[p0 + 1] + b1 * vn_f[p1 + 1] + b2 * vn_f[p2 + 1]
-                    pt[NZ, k] = b0 * vn_f[p0 + 2] + b1 * vn_f[p1 + 2] + b2 * vn_f[p2 + 2]
-                    pt[FNX, k] = fn_f[3 * f]
-                    pt[FNY, k] = fn_f[3 * f + 1]
-                    pt[FNZ, k] = fn_f[3 * f + 2]
-                    pt[SIGN, k] = -1.0 if face_back[f] else 1.0
-                    m = face_material[f]
-                    pt_material[k] = m
-                    pt[HAS_SPECULAR, k] = 1.0 if has_specular[m] else 0.0
-                    pt[BLINN, k] = 1.0 if blinn[m] else 0.0
-                    pt[SHININESS, k] = shininess[m]
-                    idx[k] = j
-                    k += 1
+                obj_row[j] = face_object[f] if f >= 0 else -1
+            k = gather_row(fid_row, bary[i].reshape(2 * width), geometry, colours, shadows, eps,
+                           background, acc, pt, pt_material, idx, materials)
             unit_normals(pt, k)
-            shade_row(pt, pt_material, idx, k, view, lights, gh, tables, acc)
+            shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, acc)
+            for layer in range(n_layers - 1, -1, -1):  # farthest first
+                lf_row = surfaces.layer_face[layer, i]
+                any_layer = False
+                for j in range(width):
+                    if lf_row[j] >= 0:
+                        any_layer = True
+                        obj_row[j] = face_object[lf_row[j]]
+                if not any_layer:
+                    continue
+                k = gather_row(lf_row, surfaces.layer_bary[layer, i].reshape(2 * width), geometry,
+                               colours, shadows, eps, no_background, lacc, pt, pt_material, idx,
+                               materials)
+                unit_normals(pt, k)
+                shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, lacc)
+                for j in range(width):  # I = I_layer + kt ⊙ I_behind
+                    f = lf_row[j]
+                    if f >= 0:
+                        m = face_material[f]
+                        for c in range(nch):
+                            acc[j, c] = lacc[j, c] + kt[m, c] * acc[j, c]
+            if contract:
+                contract_xyz(acc, width, tables.xyz_weights)
             count += store_row(i, acc, frame)
         changed[item] = count
     return changed.sum()

@@ -7,9 +7,11 @@ import numpy as np
 from spectra import Spectrum, SpectrumError, normalise_light
 
 from ..kernels import COLD_COMPILE_SECONDS, KERNELS
-from ..rendering import effective_settings, estimate_bytes, hidden_face_count, render_sampling
+from ..lights import light_area
+from ..rendering import (effective_settings, estimate_bytes, hidden_face_count, render_sampling,
+                         shadow_plan)
 from ..scene import Scene, check_scene, scene_notes
-from ..tables import constant_attenuation
+from ..tables import constant_attenuation, scene_transmits
 
 _INTERPOLATIONS = {"linear": "linear interpolation: fewer than 6 points",
                    "sprague": "Sprague interpolation", "cubic spline": "cubic spline interpolation"}
@@ -40,7 +42,7 @@ def scene_features(scene: Scene) -> dict[str, object]:
         "diffuse": bool(scene.lights) and any(np.any(m.kd.values > 0) for m in mats),
         "specular": {scene.render.specular or m.specular for m in mats
                      if np.any(m.ks.values > 0)} if scene.lights else set(),
-        "attenuation": any(l.type == "point" and constant_attenuation(l.attenuation) is None
+        "attenuation": any(l.type != "directional" and constant_attenuation(l.attenuation) is None
                            for l in scene.lights),
         "lights": lights,
         "shading": {scene.render.shading or o.shading for o in scene.objects},
@@ -63,9 +65,18 @@ def scene_info(scene: Scene) -> str:
                 else f", height {scene.camera.height:g}")]
     lines.append(f"  ambient   {describe_spectrum(scene.ambient.spectrum)}, "
                  f"intensity {scene.ambient.intensity:g}")
+    plan = shadow_plan(scene, s)
     for light in scene.lights:
         where = (f"at {list(light.position)}, attenuation {list(light.attenuation)}"
-                 if light.type == "point" else f"direction {[round(v, 4) for v in light.direction]}")
+                 if light.type != "directional" else f"direction {[round(v, 4) for v in light.direction]}")
+        if light.type == "spot":
+            where += (f", pointing {[round(v, 4) for v in light.direction]}, cone {light.cone:g}°, "
+                      f"falloff {light.falloff:g}°")
+        elif light.type == "area":
+            extent = (f"{light.size[0]:g} × {light.size[1]:g}" if light.shape == "rect"
+                      else f"radius {light.radius:g}")
+            where += (f", normal {[round(v, 4) for v in light.direction]}, {light.shape} {extent} "
+                      f"(area {light_area(light):.4g}), {light.samples} point-light samples")
         try:
             normalise_light(light.spectrum, max(light.intensity, 1.0), sampling)
             seen = ""
@@ -85,6 +96,27 @@ def scene_info(scene: Scene) -> str:
                      f"{scene.render.shading or o.shading} shading, material {o.material}")
     if not scene.objects:
         lines.append("  object    none (the image is the background)")
+    pixels = s.width * s.height
+    casting = [(light, why) for light, (casts, why) in zip(scene.lights, plan) if casts]
+    if scene.lights:
+        parts = []
+        for light, (casts, why) in zip(scene.lights, plan):
+            k = light.samples if light.type == "area" else 1
+            parts.append(f"{light.name}: " + (f"ray-cast, {k} shadow ray{'s' if k > 1 else ''} per lit "
+                                              "pixel" if casts else f"none ({why})"))
+        lines.append("  shadows   " + "; ".join(parts))
+        if casting:
+            rays = sum(l.samples if l.type == "area" else 1 for l, _ in casting)
+            faces_all = sum(o.mesh.faces.shape[0] for o in scene.objects)
+            lines.append(f"  rays      up to {rays} × {pixels} = {rays * pixels:,} shadow rays a "
+                         f"frame (one per light sample and lit pixel, flat centroid or Gouraud "
+                         f"vertex), against a BVH over {faces_all} triangles built once for these "
+                         "meshes; about 0.1–0.4 µs a ray on 2 cores (benchmarks/shadows.py)")
+    if scene_transmits(scene):
+        lines.append(f"  transmits {', '.join(n for n, m in scene.materials.items() if m.transmits)}: "
+                     f"shaded in {sampling.n} samples per pixel (products of spectra are integrated "
+                     "per pixel, not contracted ahead), up to 4 transmitting layers per pixel "
+                     "(docs/design.md, \"Transmission\")")
     f = scene_features(scene)
     terms = [t for t in ("ambient", "diffuse") if f[t]]
     terms += [f"{m} specular" for m in sorted(f["specular"])]
@@ -100,6 +132,9 @@ def scene_info(scene: Scene) -> str:
         skipped.append("distance attenuation (constant, folded into the tables)")
     if not f["ambient"]:
         skipped.append("ambient")
+    if scene.lights and not casting:
+        skipped.append("shadow rays (" + plan[0][1] + ")" if len({w for _, w in plan}) == 1
+                       else "shadow rays (no light casts shadows)")
     missing = {"flat": "per-face pass", "gouraud": "per-vertex pass"}
     skipped += [f"{v} ({k} unused)" for k, v in missing.items() if k not in f["shading"]]
     hidden = hidden_face_count(scene)

@@ -1,0 +1,425 @@
+"""Shadow rays: a bounding volume hierarchy over the scene's world-space triangles and the
+traversal that tells whether (and through which transmitting surfaces) a point sees a light.
+
+* :func:`build_bvh` — binned-SAH BVH (16 bins on each axis, leaves of at most 4 triangles
+  where the surface area heuristic does not ask for fewer, depth at most 60), flattened into
+  arrays (:class:`BVH`): built once per set of meshes and kept with them
+  (:func:`engine.rendering._scene_meshes`).
+* :func:`shadow_ray` — the ray from a shaded point's offset origin towards a light, traversed
+  front to back with Möller–Trumbore ray–triangle tests in float64. Opaque faces end it
+  (any-hit); the faces of transmitting materials are recorded, up to
+  :data:`MAX_FILTER_HITS`, so that the caller can multiply their transmittances
+  (:func:`filter_transmittance`).
+
+Self-shadowing (docs/design.md, "Shadows"): a ray skips the shaded point's own face (or, from a
+Gouraud vertex, every face using the vertex), and starts from an origin moved off the surface
+(:func:`shadow_origin`): Hanika's shadow-terminator offset (Ray Tracing Gems II, ch. 4:
+the interpolation of the point's projections onto the tangent planes of the face's vertices)
+and then :data:`EPSILON_SCALE` × the scene's size along the face's geometric normal, on the
+side being shaded.
+
+Bundles: :class:`BVH` and :class:`Occluders` (the BVH with the face data the traversal needs).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+from numba import njit, prange
+
+LEAF_SIZE = 4
+"""Triangles per leaf below which a node is never split."""
+MAX_LEAF = 16
+"""A node of more triangles than this is always split (when its centroids differ)."""
+BINS = 16
+"""SAH bins per axis."""
+MAX_DEPTH = 60
+"""Deepest node of a BVH; the traversal stack holds STACK entries."""
+STACK = 64
+MAX_FILTER_HITS = 16
+"""Transmitting surfaces a shadow ray records; a ray crossing more is treated as blocked."""
+EPSILON_SCALE = 1e-7
+"""Shadow-ray origin offset along the geometric normal, times the scene's bounding-box diagonal."""
+
+BVH = namedtuple("BVH", "lo hi child count tris face")
+BVH.__doc__ = """A flattened BVH over T triangles in N nodes: ``lo``, ``hi`` (N, 3) float64
+node bounds; ``child`` (N,) int32, an inner node's left child (the right one follows it) or a
+leaf's first triangle; ``count`` (N,) int32, a leaf's number of triangles (0: an inner node);
+``tris`` (T, 9) float64, each triangle's v0, e1 = v1 − v0, e2 = v2 − v0 in leaf order;
+``face`` (T,) int32, its face index. No nodes (N = 0): nothing can occlude."""
+
+Occluders = namedtuple("Occluders", "lo hi child count tris face faces face_filter kt epsilon")
+Occluders.__doc__ = """What shadow rays are traced against: the fields of a :class:`BVH` (flat:
+numba's parallel loops take no nested tuples); ``faces``
+(F, 3) int64 the meshes' vertex indices (to skip a Gouraud vertex's faces); ``face_filter``
+(F,) int32, the row of ``kt`` of a transmitting face, −1 for an opaque one (or (0,): every
+face is opaque); ``kt`` (M, C) float64 the transmittance of each material in the render's
+channels (or (0, C)); ``epsilon`` the origin offset in world units."""
+
+
+def empty_bvh() -> BVH:
+    return BVH(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int32), np.zeros(0, np.int32),
+               np.zeros((0, 9)), np.zeros(0, np.int32))
+
+
+def make_occluders(bvh: BVH, faces: np.ndarray, face_filter: np.ndarray | None = None,
+                   kt: np.ndarray | None = None, epsilon: float = 0.0, channels: int = 3) -> Occluders:
+    """An :class:`Occluders` bundle: ``face_filter`` None for an all-opaque scene."""
+    if face_filter is None:
+        face_filter = np.zeros(0, np.int32)
+        kt = np.zeros((0, channels))
+    return Occluders(*bvh, np.ascontiguousarray(faces, dtype=np.int64),
+                     np.ascontiguousarray(face_filter, dtype=np.int32),
+                     np.ascontiguousarray(kt, dtype=np.float64), float(epsilon))
+
+
+def no_occluders(channels: int) -> Occluders:
+    """Occluders of a render that traces no shadow ray."""
+    return make_occluders(empty_bvh(), np.zeros((0, 3), np.int64), channels=channels)
+
+
+def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None = None) -> BVH:
+    """BVH over the faces of a mesh (``positions`` (V, 3), ``faces`` (F, 3)); ``use`` (F,)
+    bool selects faces (default all). Zero-area faces are left out (no ray can hit them)."""
+    faces = np.asarray(faces, dtype=np.int64)
+    ids = np.arange(faces.shape[0], dtype=np.int64) if use is None else np.flatnonzero(use)
+    tri = np.asarray(positions, dtype=np.float64)[faces[ids]]
+    e1 = tri[:, 1] - tri[:, 0]
+    e2 = tri[:, 2] - tri[:, 0]
+    keep = np.any(np.cross(e1, e2) != 0.0, axis=1)
+    ids, tri, e1, e2 = ids[keep], tri[keep], e1[keep], e2[keep]
+    if ids.size == 0:
+        return empty_bvh()
+    lo, hi, child, count, order = _build(np.ascontiguousarray(tri.min(axis=1)),
+                                         np.ascontiguousarray(tri.max(axis=1)),
+                                         np.ascontiguousarray(tri.mean(axis=1)))
+    tris = np.ascontiguousarray(np.concatenate([tri[order, 0], e1[order], e2[order]], axis=1))
+    return BVH(lo, hi, child, count, tris, ids[order].astype(np.int32))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _half_area(lx, ly, lz, hx, hy, hz):
+    dx = hx - lx
+    dy = hy - ly
+    dz = hz - lz
+    return dx * dy + dy * dz + dz * dx
+
+
+@njit(cache=True, error_model="numpy")
+def _build(tri_lo, tri_hi, centroid):
+    """Binned-SAH build; returns (lo, hi, child, count, order): the node arrays and the
+    triangles' order in the leaves."""
+    n = centroid.shape[0]
+    order = np.arange(n)
+    max_nodes = 2 * n - 1
+    lo = np.empty((max_nodes, 3))
+    hi = np.empty((max_nodes, 3))
+    child = np.zeros(max_nodes, dtype=np.int32)
+    count = np.zeros(max_nodes, dtype=np.int32)
+    st_node = np.empty(2 * MAX_DEPTH + 4, dtype=np.int64)
+    st_s = np.empty(2 * MAX_DEPTH + 4, dtype=np.int64)
+    st_e = np.empty(2 * MAX_DEPTH + 4, dtype=np.int64)
+    st_d = np.empty(2 * MAX_DEPTH + 4, dtype=np.int64)
+    bin_lo = np.empty((BINS, 3))
+    bin_hi = np.empty((BINS, 3))
+    bin_n = np.empty(BINS, dtype=np.int64)
+    left_cost = np.empty(BINS)
+    cl = np.empty(3)
+    ch = np.empty(3)
+    sp = 1
+    st_node[0], st_s[0], st_e[0], st_d[0] = 0, 0, n, 0
+    n_nodes = 1
+    while sp > 0:
+        sp -= 1
+        node, s, e, depth = st_node[sp], st_s[sp], st_e[sp], st_d[sp]
+        blx, bly, blz = np.inf, np.inf, np.inf
+        bhx, bhy, bhz = -np.inf, -np.inf, -np.inf
+        for i in range(s, e):
+            t = order[i]
+            blx = min(blx, tri_lo[t, 0])
+            bly = min(bly, tri_lo[t, 1])
+            blz = min(blz, tri_lo[t, 2])
+            bhx = max(bhx, tri_hi[t, 0])
+            bhy = max(bhy, tri_hi[t, 1])
+            bhz = max(bhz, tri_hi[t, 2])
+            for a in range(3):
+                cl[a] = min(cl[a], centroid[t, a]) if i > s else centroid[t, a]
+                ch[a] = max(ch[a], centroid[t, a]) if i > s else centroid[t, a]
+        lo[node, 0], lo[node, 1], lo[node, 2] = blx, bly, blz
+        hi[node, 0], hi[node, 1], hi[node, 2] = bhx, bhy, bhz
+        cnt = e - s
+        if cnt <= LEAF_SIZE or depth >= MAX_DEPTH:
+            child[node] = s
+            count[node] = cnt
+            continue
+        best_cost = np.inf
+        best_axis = -1
+        best_split = -1
+        for a in range(3):
+            ext = ch[a] - cl[a]
+            if not ext > 0.0:
+                continue
+            scale = BINS / ext
+            for b in range(BINS):
+                bin_n[b] = 0
+                for q in range(3):
+                    bin_lo[b, q] = np.inf
+                    bin_hi[b, q] = -np.inf
+            for i in range(s, e):
+                t = order[i]
+                b = min(int((centroid[t, a] - cl[a]) * scale), BINS - 1)
+                bin_n[b] += 1
+                for q in range(3):
+                    bin_lo[b, q] = min(bin_lo[b, q], tri_lo[t, q])
+                    bin_hi[b, q] = max(bin_hi[b, q], tri_hi[t, q])
+            # left sweep: cost of bins [0, b] for a split after bin b
+            nl = 0
+            x0, y0, z0 = np.inf, np.inf, np.inf
+            x1, y1, z1 = -np.inf, -np.inf, -np.inf
+            for b in range(BINS - 1):
+                nl += bin_n[b]
+                if bin_n[b] > 0:
+                    x0 = min(x0, bin_lo[b, 0])
+                    y0 = min(y0, bin_lo[b, 1])
+                    z0 = min(z0, bin_lo[b, 2])
+                    x1 = max(x1, bin_hi[b, 0])
+                    y1 = max(y1, bin_hi[b, 1])
+                    z1 = max(z1, bin_hi[b, 2])
+                left_cost[b] = nl * _half_area(x0, y0, z0, x1, y1, z1) if nl > 0 else -1.0
+            nr = 0
+            x0, y0, z0 = np.inf, np.inf, np.inf
+            x1, y1, z1 = -np.inf, -np.inf, -np.inf
+            for b in range(BINS - 1, 0, -1):
+                nr += bin_n[b]
+                if bin_n[b] > 0:
+                    x0 = min(x0, bin_lo[b, 0])
+                    y0 = min(y0, bin_lo[b, 1])
+                    z0 = min(z0, bin_lo[b, 2])
+                    x1 = max(x1, bin_hi[b, 0])
+                    y1 = max(y1, bin_hi[b, 1])
+                    z1 = max(z1, bin_hi[b, 2])
+                if nr == 0 or nr == cnt or left_cost[b - 1] < 0.0:
+                    continue
+                cost = left_cost[b - 1] + nr * _half_area(x0, y0, z0, x1, y1, z1)
+                if cost < best_cost:
+                    best_cost = cost
+                    best_axis = a
+                    best_split = b - 1
+        node_area = _half_area(blx, bly, blz, bhx, bhy, bhz)
+        mid = (s + e) // 2
+        if best_axis >= 0:
+            # SAH with a traversal step costing one triangle test: leaf cost cnt
+            if cnt <= MAX_LEAF and node_area > 0.0 and 1.0 + best_cost / node_area >= cnt:
+                child[node] = s
+                count[node] = cnt
+                continue
+            a = best_axis
+            scale = BINS / (ch[a] - cl[a])
+            i = s
+            j = e - 1
+            while i <= j:  # partition order[s:e]: the bins up to best_split first
+                if min(int((centroid[order[i], a] - cl[a]) * scale), BINS - 1) <= best_split:
+                    i += 1
+                else:
+                    t = order[i]
+                    order[i] = order[j]
+                    order[j] = t
+                    j -= 1
+            mid = i
+            if mid == s or mid == e:
+                mid = (s + e) // 2
+        # else: every centroid in one point: split by position in the list
+        left = n_nodes
+        n_nodes += 2
+        child[node] = left
+        count[node] = 0
+        st_node[sp], st_s[sp], st_e[sp], st_d[sp] = left + 1, mid, e, depth + 1
+        sp += 1
+        st_node[sp], st_s[sp], st_e[sp], st_d[sp] = left, s, mid, depth + 1
+        sp += 1
+    return lo[:n_nodes].copy(), hi[:n_nodes].copy(), child[:n_nodes].copy(), count[:n_nodes].copy(), order
+
+
+# --- the traversal ---------------------------------------------------------------------------
+
+@njit(cache=True, error_model="numpy", inline="always")
+def ray_triangle(tris, i, ox, oy, oz, dx, dy, dz):
+    """Möller–Trumbore: ``(t, u, v)`` of the ray O + t·D and triangle i of ``tris`` (both
+    sides; edges included), t = inf when they miss (or the ray is parallel to it)."""
+    v0x, v0y, v0z = tris[i, 0], tris[i, 1], tris[i, 2]
+    e1x, e1y, e1z = tris[i, 3], tris[i, 4], tris[i, 5]
+    e2x, e2y, e2z = tris[i, 6], tris[i, 7], tris[i, 8]
+    px = dy * e2z - dz * e2y
+    py = dz * e2x - dx * e2z
+    pz = dx * e2y - dy * e2x
+    det = e1x * px + e1y * py + e1z * pz
+    if det == 0.0:
+        return np.inf, 0.0, 0.0
+    inv = 1.0 / det
+    sx = ox - v0x
+    sy = oy - v0y
+    sz = oz - v0z
+    u = (sx * px + sy * py + sz * pz) * inv
+    if u < 0.0 or u > 1.0:
+        return np.inf, 0.0, 0.0
+    qx = sy * e1z - sz * e1y
+    qy = sz * e1x - sx * e1z
+    qz = sx * e1y - sy * e1x
+    v = (dx * qx + dy * qy + dz * qz) * inv
+    if v < 0.0 or u + v > 1.0:
+        return np.inf, 0.0, 0.0
+    return (e2x * qx + e2y * qy + e2z * qz) * inv, u, v
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _inverse(d):
+    """1/d, finite: ±1e300 where |d| is below 1e-300 (a slab test then never makes NaN)."""
+    if abs(d) < 1e-300:
+        return 1e300 if d >= 0.0 else -1e300
+    return 1.0 / d
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
+    """Whether the ray enters node's box at a t in [0, t_max]."""
+    tx0 = (lo[node, 0] - ox) * ix
+    tx1 = (hi[node, 0] - ox) * ix
+    ty0 = (lo[node, 1] - oy) * iy
+    ty1 = (hi[node, 1] - oy) * iy
+    tz0 = (lo[node, 2] - oz) * iz
+    tz1 = (hi[node, 2] - oz) * iz
+    t_near = max(max(min(tx0, tx1), min(ty0, ty1)), max(min(tz0, tz1), 0.0))
+    t_far = min(min(max(tx0, tx1), max(ty0, ty1)), min(max(tz0, tz1), t_max))
+    return t_near <= t_far
+
+
+@njit(cache=True, error_model="numpy")
+def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stack, hit_t, hit_m):
+    """Faces met by the ray O + t·D (D a unit vector), 0 < t < t_max, other than
+    ``skip_face`` and the faces using ``skip_vertex`` (−1: none).
+
+    Returns −1 as soon as an opaque face is met (any-hit), else the number of transmitting
+    faces met, recorded in ``hit_m`` (their rows of ``occluders.kt``) and ``hit_t``; two
+    hits of one material at the same t (a ray through the edge two triangles of a surface
+    share) count once. More than :data:`MAX_FILTER_HITS` returns −1."""
+    o = occluders
+    if o.count.shape[0] == 0:
+        return 0
+    lo, hi, child, count, tris, face = o.lo, o.hi, o.child, o.count, o.tris, o.face
+    faces = occluders.faces
+    face_filter = occluders.face_filter
+    filters = face_filter.shape[0] > 0
+    ix = _inverse(dx)
+    iy = _inverse(dy)
+    iz = _inverse(dz)
+    n_hits = 0
+    sp = 1
+    stack[0] = 0
+    while sp > 0:
+        sp -= 1
+        node = stack[sp]
+        if not _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
+            continue
+        cnt = count[node]
+        if cnt == 0:
+            left = child[node]
+            stack[sp] = left + 1
+            stack[sp + 1] = left
+            sp += 2
+            continue
+        first = child[node]
+        for i in range(first, first + cnt):
+            f = face[i]
+            if f == skip_face:
+                continue
+            if skip_vertex >= 0 and (faces[f, 0] == skip_vertex or faces[f, 1] == skip_vertex
+                                     or faces[f, 2] == skip_vertex):
+                continue
+            t, _, _ = ray_triangle(tris, i, ox, oy, oz, dx, dy, dz)
+            if not (t > 0.0 and t < t_max):
+                continue
+            m = face_filter[f] if filters else -1
+            if m < 0:
+                return -1
+            seen = False
+            for j in range(n_hits):
+                if hit_m[j] == m and abs(hit_t[j] - t) <= 1e-9 * max(t, 1e-300):
+                    seen = True
+            if seen:
+                continue
+            if n_hits == MAX_FILTER_HITS:
+                return -1
+            hit_t[n_hits] = t
+            hit_m[n_hits] = m
+            n_hits += 1
+    return n_hits
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def shadow_ray(occluders, kind_directional, qx, qy, qz, ox, oy, oz, skip_face, skip_vertex,
+               stack, hit_t, hit_m):
+    """:func:`trace` from origin O towards a light: the unit vector (qx, qy, qz) towards a
+    directional light (``kind_directional``, no end), else to the light's position Q (up to
+    |Q − O|, less a relative 1e-9 so that a surface through the light does not hide it)."""
+    if kind_directional:
+        return trace(occluders, ox, oy, oz, qx, qy, qz, np.inf, skip_face, skip_vertex, stack,
+                     hit_t, hit_m)
+    dx = qx - ox
+    dy = qy - oy
+    dz = qz - oz
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if not d > 1e-300:
+        return 0
+    inv = 1.0 / d
+    return trace(occluders, ox, oy, oz, dx * inv, dy * inv, dz * inv, d * (1.0 - 1e-9),
+                 skip_face, skip_vertex, stack, hit_t, hit_m)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def filter_transmittance(occluders, hit_m, n_hits, out):
+    """``out[c]`` = the product over the recorded hits of kt[material, c]."""
+    kt = occluders.kt
+    for c in range(out.shape[0]):
+        out[c] = 1.0
+    for j in range(n_hits):
+        m = hit_m[j]
+        for c in range(out.shape[0]):
+            out[c] *= kt[m, c]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def shadow_origin(px, py, pz, b0, b1, b2, p0, p1, p2, n0, n1, n2, fnx, fny, fnz, s, eps):
+    """Where a shadow ray from point P of a face starts: Hanika's offset (P moved onto the
+    interpolation of the vertices' tangent planes, for the sides of the planes P is below),
+    then ``eps`` along the face normal (fnx, fny, fnz) turned by ``s`` (±1) to the shaded
+    side. ``p*``, ``n*`` are tuples of the three vertices' positions and (unit or zero)
+    normals, turned by ``s`` too; b the barycentrics of P."""
+    d0 = min(0.0, ((px - p0[0]) * n0[0] + (py - p0[1]) * n0[1] + (pz - p0[2]) * n0[2]) * s)
+    d1 = min(0.0, ((px - p1[0]) * n1[0] + (py - p1[1]) * n1[1] + (pz - p1[2]) * n1[2]) * s)
+    d2 = min(0.0, ((px - p2[0]) * n2[0] + (py - p2[1]) * n2[1] + (pz - p2[2]) * n2[2]) * s)
+    w0 = -b0 * d0 * s
+    w1 = -b1 * d1 * s
+    w2 = -b2 * d2 * s
+    e = eps * s
+    ox = px + w0 * n0[0] + w1 * n1[0] + w2 * n2[0] + e * fnx
+    oy = py + w0 * n0[1] + w1 * n1[1] + w2 * n2[1] + e * fny
+    oz = pz + w0 * n0[2] + w1 * n1[2] + w2 * n2[2] + e * fnz
+    return ox, oy, oz
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def occluded_rays(occluders, origins, directions, t_max, skip_face):
+    """(R,) int64: :func:`trace` for R rays (unit ``directions``), −1 where blocked. For tests
+    and measurements."""
+    n = origins.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    for r in prange(n):
+        stack = np.empty(STACK, dtype=np.int64)
+        hit_t = np.empty(MAX_FILTER_HITS)
+        hit_m = np.empty(MAX_FILTER_HITS, dtype=np.int64)
+        out[r] = trace(occluders, origins[r, 0], origins[r, 1], origins[r, 2], directions[r, 0],
+                       directions[r, 1], directions[r, 2], t_max[r], skip_face[r], -1, stack,
+                       hit_t, hit_m)
+    return out

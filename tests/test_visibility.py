@@ -1,0 +1,162 @@
+"""``engine.kernels.visibility``: the BVH's any-hit traversal against brute force over every
+triangle on random rays, the BVH's structure, filter hits, and the shadow-ray origin."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from engine.kernels.visibility import (MAX_DEPTH, build_bvh, make_occluders, occluded_rays,
+                                       shadow_origin)
+
+
+def brute_force(positions, faces, origins, directions, t_max, skip):
+    """(R,) bool: a ray meets a triangle (Möller–Trumbore written out in numpy, both sides,
+    edges included) at 0 < t < t_max, other than its skipped face."""
+    tri = positions[faces]
+    v0, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    out = np.zeros(origins.shape[0], dtype=bool)
+    for r in range(origins.shape[0]):
+        d = directions[r]
+        p = np.cross(d, e2)
+        det = np.einsum("ij,ij->i", e1, p)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / det
+            s = origins[r] - v0
+            u = np.einsum("ij,ij->i", s, p) * inv
+            q = np.cross(s, e1)
+            v = (q @ d) * inv
+            t = np.einsum("ij,ij->i", e2, q) * inv
+        hit = (det != 0) & (u >= 0) & (u <= 1) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < t_max[r])
+        if skip[r] >= 0:
+            hit[skip[r]] = False
+        out[r] = hit.any()
+    return out
+
+
+def scene_soup(rng):
+    """An icosphere, a ground quad and a cloud of random triangles: large and small, some
+    overlapping."""
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    ground = np.array([[-5.0, -1.0, -5.0], [5.0, -1.0, -5.0], [5.0, -1.0, 5.0], [-5.0, -1.0, 5.0]])
+    cloud = rng.uniform(-3.0, 3.0, (150, 3))
+    positions = np.concatenate([sphere.vertices, ground, cloud + rng.normal(scale=0.3, size=cloud.shape),
+                                cloud, cloud + rng.normal(scale=0.3, size=cloud.shape)])
+    nv = sphere.vertices.shape[0]
+    faces = [sphere.faces, nv + np.array([[0, 2, 1], [0, 3, 2]])]
+    base = nv + 4
+    k = np.arange(150)
+    faces.append(np.stack([base + k, base + 150 + k, base + 300 + k], axis=1))
+    return positions, np.concatenate(faces).astype(np.int64)
+
+
+def random_rays(rng, positions, faces, n):
+    """Rays from random points in space and from points on the triangles, in random
+    directions, with finite and infinite ends."""
+    origins = rng.uniform(-3.5, 3.5, (n, 3))
+    skip = np.full(n, -1, dtype=np.int64)
+    on = rng.random(n) < 0.5   # half start on a triangle (skipping it)
+    f = rng.integers(0, faces.shape[0], n)
+    b = rng.dirichlet(np.ones(3), n)
+    origins[on] = np.einsum("ij,ijk->ik", b[on], positions[faces[f[on]]])
+    skip[on] = f[on]
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    t_max = rng.uniform(0.05, 8.0, n)
+    t_max[rng.random(n) < 0.3] = np.inf
+    return origins, d, t_max, skip
+
+
+def test_any_hit_equals_brute_force_on_random_rays():
+    rng = np.random.default_rng(42)
+    positions, faces = scene_soup(rng)
+    occ = make_occluders(build_bvh(positions, faces), faces)
+    origins, d, t_max, skip = random_rays(rng, positions, faces, 4000)
+    got = occluded_rays(occ, origins, d, t_max, skip) < 0
+    expected = brute_force(positions, faces, origins, d, t_max, skip)
+    assert 0.2 < expected.mean() < 0.8   # both outcomes are well represented
+    np.testing.assert_array_equal(got, expected)
+
+
+def test_bvh_structure():
+    """Every triangle is in exactly one leaf; each node's box holds its triangles; the depth
+    stays within MAX_DEPTH; degenerate inputs (identical triangles, zero-area ones) build."""
+    rng = np.random.default_rng(1)
+    positions, faces = scene_soup(rng)
+    # 200 copies of one triangle (one centroid: no split plane) and a zero-area face
+    extra = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [2.0, 2.0, 2.0]])
+    nv = positions.shape[0]
+    positions = np.concatenate([positions, extra])
+    faces = np.concatenate([faces, np.tile([[nv, nv + 1, nv + 2]], (200, 1)), [[nv + 3] * 3]])
+    bvh = build_bvh(positions, faces)
+    assert sorted(bvh.face.tolist()) == list(range(faces.shape[0] - 1))  # zero-area left out
+    tri = bvh.tris[:, :3, None] + np.stack([np.zeros((bvh.tris.shape[0], 3)), bvh.tris[:, 3:6],
+                                            bvh.tris[:, 6:9]], axis=2)
+    depth = {0: 0}
+    seen = np.zeros(bvh.tris.shape[0], dtype=int)
+    for node in range(bvh.count.shape[0]):
+        if bvh.count[node] == 0:
+            left = bvh.child[node]
+            for c in (left, left + 1):
+                depth[c] = depth[node] + 1
+                assert np.all(bvh.lo[c] >= bvh.lo[node]) and np.all(bvh.hi[c] <= bvh.hi[node])
+        else:
+            first, n = bvh.child[node], bvh.count[node]
+            seen[first:first + n] += 1
+            corners = tri[first:first + n]
+            assert np.all(corners.min(axis=(0, 2)) >= bvh.lo[node] - 1e-12)  # v0 + e1 rounds
+            assert np.all(corners.max(axis=(0, 2)) <= bvh.hi[node] + 1e-12)
+    assert np.all(seen == 1)
+    assert max(depth.values()) <= MAX_DEPTH
+    # the copies are still found
+    occ = make_occluders(bvh, faces)
+    o = np.array([[0.2, 0.2, 1.0]])
+    assert occluded_rays(occ, o, np.array([[0.0, 0.0, -1.0]]), np.array([np.inf]), np.array([-1]))[0] < 0
+
+
+def test_empty_bvh_blocks_nothing():
+    positions = np.zeros((3, 3))
+    faces = np.array([[0, 1, 2]])   # zero area: left out, no nodes
+    occ = make_occluders(build_bvh(positions, faces), faces)
+    assert occ.count.shape[0] == 0
+    assert occluded_rays(occ, np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]), np.array([np.inf]),
+                         np.array([-1]))[0] == 0
+
+
+def test_filter_hits_count_a_surface_once_at_a_shared_edge():
+    """A transmitting quad (two triangles): a ray through its diagonal meets both triangles
+    at the same t and counts one crossing; an opaque face behind it blocks."""
+    positions = np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0],
+                          [-1.0, -1.0, -1.0], [1.0, -1.0, -1.0], [0.0, 1.0, -1.0]])
+    faces = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6]])
+    kt = np.array([[0.5, 0.5, 0.5]])
+    occ = make_occluders(build_bvh(positions, faces), faces, np.array([0, 0, -1]), kt)
+    o = np.array([[0.3, 0.3, 1.0], [0.0, 0.3, 1.0]])
+    d = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, -1.0]])
+    n = occluded_rays(occ, o, d, np.array([1.5, 1.5]), np.array([-1, -1]))
+    np.testing.assert_array_equal(n, [1, 1])   # the diagonal x = y, and inside one triangle
+    n = occluded_rays(occ, o, d, np.array([np.inf, np.inf]), np.array([-1, -1]))
+    np.testing.assert_array_equal(n, [-1, -1])  # the opaque face at z = −1
+
+
+def test_shadow_origin_hanika_offset():
+    """On a flat face whose vertex normals are the face normal the origin is P + ε n; on a
+    curved patch (vertex normals tilted outwards) it moves off the face to the side of the
+    normals, onto the interpolated tangent planes; turned sides (s = −1) move the other way."""
+    p = [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)]
+    n = [(0.0, 0.0, 1.0)] * 3
+    b = (0.2, 0.3, 0.5)
+    P = sum(bi * np.array(pi) for bi, pi in zip(b, p))
+    o = shadow_origin(*P, *b, *p, *n, 0.0, 0.0, 1.0, 1.0, 1e-6)
+    np.testing.assert_allclose(o, P + [0, 0, 1e-6], atol=1e-15)
+    tilt = [tuple(v / np.linalg.norm(v)) for v in (np.array([-0.3, -0.3, 1.0]), np.array([0.4, -0.2, 1.0]),
+                                                   np.array([-0.2, 0.4, 1.0]))]
+    o = np.array(shadow_origin(*P, *b, *p, *tilt, 0.0, 0.0, 1.0, 1.0, 0.0))
+    assert o[2] > 1e-3                  # lifted above the face
+    # Hanika's P' = Σ b_i · (P projected onto vertex i's tangent plane where P is below it)
+    expected = sum(bi * (P - min(0.0, (P - np.array(pi)) @ np.array(ni)) * np.array(ni))
+                   for bi, pi, ni in zip(b, p, tilt))
+    np.testing.assert_allclose(o, expected, atol=1e-15)
+    o_back = np.array(shadow_origin(*P, *b, *p, *tilt, 0.0, 0.0, 1.0, -1.0, 0.0))
+    np.testing.assert_allclose(o_back, P, atol=1e-15)   # seen from behind, P is above the planes
