@@ -30,14 +30,18 @@ from engine import render, scene_from_dict  # noqa: E402
 
 
 def benchmark_scene(subdivisions: int, width: int, height: int) -> dict:
+    """The speed benchmark's scene. Its lights cast no shadows (``shadows = false``): the peer
+    (llvmpipe) draws the unshadowed local model, and the figures stay comparable with those
+    measured before shadows existed; benchmarks/shadows.py measures what shadows cost."""
     return {
         "render": {"width": width, "height": height, "background": 0.02},
         "camera": {"eye": [0.0, 1.2, 4.5], "target": [0.0, 0.2, 0.0], "fov": 40.0},
         "ambient": {"spectrum": "D65", "intensity": 0.03},
         "light": [
             {"type": "point", "position": [-3.0, 4.0, 3.0], "spectrum": "A", "intensity": 0.8,
-             "attenuation": [1.0, 0.0, 0.01]},
-            {"type": "point", "position": [3.0, 2.0, 2.0], "spectrum": "FL11", "intensity": 0.4},
+             "attenuation": [1.0, 0.0, 0.01], "shadows": False},
+            {"type": "point", "position": [3.0, 2.0, 2.0], "spectrum": "FL11", "intensity": 0.4,
+             "shadows": False},
         ],
         "material": {
             "ball": {"kd": "colorchecker:orange", "ks": 0.5, "shininess": 40.0, "specular": "blinn"},
