@@ -1,7 +1,7 @@
 """Shadows, spot and area lights: accuracy against exact visibility, acne, contact gaps, the
 area light's error against K, and the cost of shadows at 1920×1080.
 
-    python benchmarks/shadows.py [--repeats 3] [--only accuracy,acne,contact,cost,area]
+    python benchmarks/shadows.py [--repeats 3] [--only accuracy,acne,contact,cost,area,transmission]
 
 Prints Markdown tables:
 
@@ -15,7 +15,10 @@ Prints Markdown tables:
   shadow rays a frame traces;
 * area: a disk light over a sphere and the plane, error of the ground's Y against a K = 1024
   render (640×480: RMS and largest, relative to the lit Y) and ms per frame at 1920×1080
-  against K, with the same scene without shadows.
+  against K, with the same scene without shadows;
+* transmission (1920×1080, data/scenes/filters.toml): ms per frame against N with the gels
+  transmitting (N samples shaded and integrated per pixel, layers, filtered shadow rays) and
+  with the gels made opaque (kt = 0: the XYZ-only contraction, 3 channels a pixel), paired.
 """
 
 from __future__ import annotations
@@ -234,12 +237,39 @@ def area_table(repeats: int, width: int, height: int) -> None:
               f"{np.abs(err).max():.3f} | {t_off * 1e3:.0f} | {t_on * 1e3:.0f} | {t_on / t_off:.1f} |")
 
 
+def transmission_table(repeats: int, width: int, height: int) -> None:
+    import copy
+
+    from engine import load_scene
+    from spectra import resolve_spectrum
+
+    print(f"\n### Transmission: cost against N ({width}×{height}, data/scenes/filters.toml; ms per "
+          "frame, medians of back-to-back pairs)\n")
+    print("| mode | channels a pixel (gels transmitting) | gels opaque (kt = 0) | gels transmitting | ratio |")
+    print("|---|---:|---:|---:|---:|")
+    scene = load_scene(ROOT / "data" / "scenes" / "filters.toml")
+    opaque = copy.deepcopy(scene)
+    for name in ("yellow_gel", "cyan_gel"):
+        opaque.materials[name].kt = resolve_spectrum(0.0)
+    for label, kw, channels in [("rgb", {"mode": "rgb"}, "3"), ("spectral N = 8", {"samples": 8}, "8 + 3"),
+                                ("spectral N = 16", {"samples": 16}, "16 + 3"),
+                                ("spectral N = 31", {"samples": 31}, "31 + 3"),
+                                ("spectral N = 61", {"samples": 61}, "61 + 3"),
+                                ("spectral N = 121", {"samples": 121}, "121 + 3"),
+                                ("exact (N = 301)", {"mode": "exact"}, "301 + 3")]:
+        kw = dict(kw, width=width, height=height)
+        times, ratios = paired(lambda: render(opaque, **kw), lambda: render(scene, **kw), repeats)
+        t_on = statistics.median(times)
+        t_off = statistics.median(t / r for t, r in zip(times, ratios))
+        print(f"| {label} | {channels} | {t_off * 1e3:.0f} | {t_on * 1e3:.0f} | {statistics.median(ratios):.1f} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--width", type=int, default=1920)
     parser.add_argument("--height", type=int, default=1080)
-    parser.add_argument("--only", default="accuracy,acne,contact,cost,area")
+    parser.add_argument("--only", default="accuracy,acne,contact,cost,area,transmission")
     args = parser.parse_args()
     only = set(args.only.split(","))
     t0 = time.perf_counter()
@@ -253,6 +283,8 @@ def main() -> None:
         cost_table(args.repeats, args.width, args.height)
     if "area" in only:
         area_table(args.repeats, args.width, args.height)
+    if "transmission" in only:
+        transmission_table(args.repeats, args.width, args.height)
     print(f"\n({time.perf_counter() - t0:.0f} s)")
 
 

@@ -30,8 +30,8 @@ from .kernels.lighting import DIRECTIONAL, POINT, SPOT, Lights, Materials, View
 from .kernels.raster import interleaved_order, rasterize
 from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, Points, Surfaces,
                               back_facing, frame_bound, shade_pixels, shade_points)
-from .kernels.visibility import (BVH, EPSILON_SCALE, Occluders, build_bvh, make_occluders,
-                                 no_occluders)
+from .kernels.visibility import (BVH, EPSILON_SCALE, CameraRays, Occluders, build_bvh,
+                                 make_occluders, no_occluders, view_layers)
 from .lights import LightEntries, light_entries
 from .meshes import Mesh
 from .scene import OutputSettings, RenderSettings, Scene, check_scene, scene_notes
@@ -39,6 +39,9 @@ from .tables import (ChannelTables, build_tables, constant_attenuation, scene_li
                      scene_transmits, table_layout)
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
+MAX_LAYERS = 4
+"""Transmitting surfaces a pixel sees in front of its nearest opaque surface (docs/design.md,
+"Transmission"); farther ones are dropped, and counted in a note."""
 _SHADING_CODES = {"flat": FLAT, "gouraud": GOURAUD, "phong": PHONG}
 
 
@@ -145,10 +148,13 @@ def effective_settings(scene: Scene, **overrides: Any) -> RenderSettings:
     return dataclasses.replace(scene.render, **{k: v for k, v in overrides.items() if v is not None})
 
 
-def estimate_bytes(width: int, height: int, channels: int, n_faces: int = 0, n_vertices: int = 0) -> int:
-    """Peak memory estimate of a render, bytes: framebuffers, G-buffer and per-face arrays."""
+def estimate_bytes(width: int, height: int, channels: int, n_faces: int = 0, n_vertices: int = 0,
+                   layers: int = 0) -> int:
+    """Peak memory estimate of a render, bytes: framebuffers, G-buffer (and ``layers``
+    transmitting layers of it) and per-face arrays."""
     pixels = width * height
     per_pixel = 4 * channels + 4 + 16 + 8 + 12 + 12 + 4  # out, ids, bary, zbuf, xyz, rgb, object id
+    per_pixel += 20 * layers
     per_face = 2 * (9 * 8 + 9 * 8 + 9 * 8 + 8 * 3 + 8) + 4 * channels
     per_vertex = 3 * 8 * 4 + 2 * 4 * channels
     return pixels * per_pixel + n_faces * per_face + n_vertices * per_vertex
@@ -169,7 +175,8 @@ def available_bytes() -> int | None:
 def _check_memory(settings: RenderSettings, channels: int, scene: Scene) -> None:
     n_faces = sum(o.mesh.faces.shape[0] for o in scene.objects)
     n_vertices = sum(o.mesh.vertices.shape[0] for o in scene.objects)
-    need = estimate_bytes(settings.width, settings.height, channels, n_faces, n_vertices)
+    layers = MAX_LAYERS if scene_transmits(scene) else 0
+    need = estimate_bytes(settings.width, settings.height, channels, n_faces, n_vertices, layers)
     have = available_bytes()
     limit = int(0.8 * have) if have else 2**46
     if need > limit:
@@ -196,6 +203,16 @@ class _Meshes:
     face_object: np.ndarray
     bvh: BVH | None = None           # built on first use (a render with shadows), then kept
     bvh_seconds: float = 0.0
+    transmit_key: bytes | None = None  # which faces the kept transmit_bvh holds
+    transmit_bvh_kept: BVH | None = None
+
+    def transmit_bvh(self, transmit: np.ndarray) -> BVH:
+        """The BVH over the transmitting faces ``transmit`` (F,) bool, kept for the same set."""
+        key = np.packbits(transmit).tobytes()
+        if self.transmit_key != key:
+            self.transmit_bvh_kept = build_bvh(self.positions, self.faces, use=transmit)
+            self.transmit_key = key
+        return self.transmit_bvh_kept
 
     def occluder_bvh(self) -> BVH:
         """The BVH over every face (:func:`engine.kernels.visibility.build_bvh`), built once."""
@@ -324,14 +341,17 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
     clock.lap("tables")
     geometry, camera, view = _vertex_stage(scene, settings, material_names)
     clock.lap("vertex")
-    surfaces = _visibility_stage(scene, geometry, camera, settings)
+    surfaces, layered = _visibility_stage(scene, geometry, camera, settings, material_names, tables)
+    if layered:
+        notes.append(f"{layered} pixels see more than {MAX_LAYERS} transmitting surfaces in front "
+                     f"of the nearest opaque one; the farther ones were left out (dropped)")
     clock.lap("raster")
     plan = shadow_plan(scene, settings)
     lights, materials = light_bundle(scene, entries, plan), material_bundle(scene, material_names)
     occluders = _occluders_stage(scene, settings, material_names, tables, lights)
     clock.lap("shadows")
     colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders)
-    frame = _new_frame(settings, sampling, tables, colours, spectrum)
+    frame = _new_frame(settings, sampling, tables, colours, spectrum, surfaces.layer_face.shape[0])
     clamped += shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, occluders,
                             frame)
     clock.lap("shade")
@@ -341,7 +361,7 @@ def render(scene: Scene, *, spectrum: bool = False, **overrides: Any) -> RenderR
                      "were clamped")
     clock.lap("colour")
     return RenderResult(xyz=xyz, rgb=rgb, spectrum=frame.spectrum if spectrum else None,
-                        wavelengths=np.array(sampling.wavelengths), mask=surfaces.face_id >= 0,
+                        wavelengths=np.array(sampling.wavelengths), mask=_covered(surfaces),
                         object_id=frame.object_id, timings=clock.timings(), settings=settings,
                         sampling=sampling, notes=notes, output=scene.output)
 
@@ -410,15 +430,45 @@ def _vertex_stage(scene: Scene, settings: RenderSettings,
     return geometry, camera, view
 
 
-def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame,
-                      settings: RenderSettings) -> Surfaces:
-    """The G-buffer: face id (H, W) int32 and barycentrics (H, W, 2) of each pixel centre,
-    in this thread's kept arrays (:func:`_gbuffer`), and no transmitting layers."""
+def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, settings: RenderSettings,
+                      material_names: tuple[str, ...], tables: ChannelTables) -> tuple[Surfaces, int]:
+    """What each pixel shows: the G-buffer of the nearest opaque surface (face id (H, W) int32
+    and barycentrics (H, W, 2) of each pixel centre, in this thread's kept arrays,
+    :func:`_gbuffer`) and, in a scene with transmitting materials, the transmitting layers in
+    front of it, nearest first (up to :data:`MAX_LAYERS`, found by casting the pixels' view
+    rays against a BVH of the transmitting faces). Also returns how many pixels had more."""
     cam_coords = _camera_space(camera, geometry.positions)
     hidden = hidden_back_faces(scene, cam_coords, geometry.face_back, camera.near)
+    transmit = None
+    if tables.transmit.shape[0]:
+        transmits = np.array([scene.materials[n].transmits for n in material_names])
+        transmit = transmits[geometry.face_material]
+        hidden = transmit if hidden is None else hidden | transmit
     face_id, bary, _ = rasterize(cam_coords, geometry.faces, camera.projection(), depth=False,
                                  skip=hidden, out=_gbuffer(settings.height, settings.width))
-    return Surfaces(face_id, bary, np.zeros((0, 1, 1), np.int32), np.zeros((0, 1, 1, 2)))
+    if transmit is None or not transmit.any():
+        return Surfaces(face_id, bary, np.zeros((0, 1, 1), np.int32), np.zeros((0, 1, 1, 2))), 0
+    meshes = _scene_meshes(scene, settings, {name: i for i, name in enumerate(material_names)})
+    bvh = meshes.transmit_bvh(transmit)
+    transmitters = make_occluders(bvh, geometry.faces, geometry.face_material, tables.transmit,
+                                  0.0, tables.background.shape[0])
+    rays = CameraRays(np.ascontiguousarray(camera.eye), np.ascontiguousarray(camera.right),
+                      np.ascontiguousarray(camera.up), np.ascontiguousarray(camera.forward),
+                      bool(camera.perspective), float(camera.scale_x), float(camera.scale_y),
+                      float(camera.near))
+    layer_face, layer_bary = _layer_buffers(settings.height, settings.width)
+    over = view_layers(transmitters, rays, face_id, bary, geometry.positions, geometry.faces,
+                       layer_face, layer_bary)
+    used = int(np.count_nonzero((layer_face >= 0).any(axis=(1, 2))))
+    return Surfaces(face_id, bary, layer_face[:used], layer_bary[:used]), int(over)
+
+
+def _covered(surfaces: Surfaces) -> np.ndarray:
+    """(H, W) bool: pixels that show a surface, opaque or transmitting."""
+    mask = surfaces.face_id >= 0
+    if surfaces.layer_face.shape[0]:
+        mask = mask | (surfaces.layer_face[0] >= 0)
+    return mask
 
 
 def _occluders_stage(scene: Scene, settings: RenderSettings, material_names: tuple[str, ...],
@@ -461,7 +511,7 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
         none = np.full(flat.size, -1, dtype=np.int64)
         out = np.empty((flat.size, channels), dtype=np.float32)
         points = Points(centroids, normals, geometry.face_material[flat], origins,
-                        flat.astype(np.int64), none)
+                        np.zeros_like(normals), flat.astype(np.int64), none)
         clamped += shade_points(points, view, lights, materials, tables, occluders, out)
         face_colour[flat] = out
     gouraud = geometry.face_shading == GOURAUD
@@ -476,14 +526,15 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
             normals = np.ascontiguousarray(sign * geometry.vertex_normals[verts])
             origins = np.ascontiguousarray(at + eps * normals) if eps else at
             out = np.empty((verts.size, channels), dtype=np.float32)
-            points = Points(at, normals, vertex_material[verts], origins, none, verts.astype(np.int64))
+            points = Points(at, normals, vertex_material[verts], origins, np.zeros_like(normals),
+                            none, verts.astype(np.int64))
             clamped += shade_points(points, view, lights, materials, tables, occluders, out)
             vertex_colour[side, verts] = out
     return PointColours(face_colour, vertex_colour), int(clamped)
 
 
 def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
-               colours: PointColours, spectrum: bool) -> Frame:
+               colours: PointColours, spectrum: bool, layers: int = 0) -> Frame:
     """New output arrays for the shading pass. The main channels are XYZ (spectral, exact)
     or linear sRGB (RGB mode); ``other`` is the other of the two."""
     height, width = settings.height, settings.width
@@ -496,7 +547,7 @@ def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTabl
                  object_id=np.empty((height, width), dtype=np.int32),
                  n_spectrum=n_spectrum,
                  to_other=np.ascontiguousarray(to_other),
-                 clamp=not frame_bound(tables, colours, to_other),
+                 clamp=not frame_bound(tables, colours, to_other, layers),
                  row_order=np.ascontiguousarray(interleaved_order(height)))
 
 
@@ -525,6 +576,17 @@ def _gbuffer(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
     if buf is None or buf[0].shape != (height, width):
         buf = (np.empty((height, width), dtype=np.int32), np.zeros((height, width, 2)))
         _GBUFFERS.arrays = buf
+    return buf
+
+
+def _layer_buffers(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """This thread's layered G-buffer (:data:`MAX_LAYERS` face ids and barycentrics a pixel,
+    36 bytes; 75 MB at 1080p), kept like :func:`_gbuffer` for the last image size."""
+    buf = getattr(_GBUFFERS, "layers", None)
+    if buf is None or buf[0].shape != (MAX_LAYERS, height, width):
+        buf = (np.empty((MAX_LAYERS, height, width), dtype=np.int32),
+               np.zeros((MAX_LAYERS, height, width, 2)))
+        _GBUFFERS.layers = buf
     return buf
 
 

@@ -18,8 +18,8 @@ import math
 import numpy as np
 import pytest
 
-from engine.kernels.lighting import (BLINN, DIRECTIONAL, FACE, HAS_SPECULAR, NX, OX, POINT,
-                                     POINT_FIELDS, PX, SHININESS, SPOT, Lights, Materials,
+from engine.kernels.lighting import (BLINN, DIRECTIONAL, FACE, FNX, HAS_SPECULAR, NX, OX, POINT,
+                                     POINT_FIELDS, PX, SHININESS, SIGN, SPOT, Lights, Materials,
                                      SurfacePoint, View, phong_radiance, shade_row)
 from engine.kernels.visibility import build_bvh, make_occluders, no_occluders
 from engine.tables import channel_tables
@@ -171,9 +171,11 @@ def random_points(rng, k):
     return P, N
 
 
-def surface(P, N, m, O=None, face=-1, vertex=-1):
+def surface(P, N, m, O=None, face=-1, vertex=-1, facet=None):
     return SurfacePoint(np.ascontiguousarray(P), np.ascontiguousarray(N), np.int32(m),
-                        np.ascontiguousarray(P if O is None else O), np.int64(face), np.int64(vertex))
+                        np.ascontiguousarray(P if O is None else O),
+                        np.zeros(3) if facet is None else np.ascontiguousarray(facet),
+                        np.int64(face), np.int64(vertex))
 
 
 @pytest.mark.parametrize("n_channels", [3, 7])
@@ -276,12 +278,17 @@ def test_simd_row_pass_equals_phong_radiance_bit_for_bit(n_channels, shadows, fi
     k = 300
     P, N = random_points(rng, k)
     O = P + 1e-3 * N
+    F = N + rng.normal(scale=0.3, size=(k, 3))    # a facet near the shading normal
+    F /= np.linalg.norm(F, axis=1)[:, None]
+    side = np.where(rng.random(k) < 0.3, -1.0, 1.0)
     faces = rng.integers(-1, 40, k)
     material = (np.arange(k) % 4).astype(np.int32)
     pt = np.zeros((POINT_FIELDS, k))
     pt[PX:PX + 3] = P.T
     pt[NX:NX + 3] = N.T
     pt[OX:OX + 3] = O.T
+    pt[FNX:FNX + 3] = (side[:, None] * F).T   # the face normal, turned back by the side
+    pt[SIGN] = side
     pt[FACE] = faces
     pt[HAS_SPECULAR] = materials.has_specular[material]
     pt[BLINN] = materials.blinn[material]
@@ -293,8 +300,8 @@ def test_simd_row_pass_equals_phong_radiance_bit_for_bit(n_channels, shadows, fi
     shade_row(pt, material, idx, k, view, lights, occ, gh, tables, acc)
     out = np.empty(n_channels)
     for j in range(k):
-        phong_radiance(surface(P[j], N[j], material[j], O[j], faces[j]), view, lights, materials,
-                       tables, occ, out)
+        phong_radiance(surface(P[j], N[j], material[j], O[j], faces[j], facet=F[j]), view, lights,
+                       materials, tables, occ, out)
         assert np.array_equal(acc[idx[j]], out), j
 
 

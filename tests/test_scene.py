@@ -80,11 +80,11 @@ def test_shipped_scene_loads(path):
         assert np.all(np.isfinite(m.vertices)) and np.all(np.isfinite(m.vertex_normals))
         assert obj.material in scene.materials
     for light in scene.lights:
-        assert light.type in ("point", "directional")
+        assert light.type in ("point", "directional", "spot", "area")
         assert light.intensity >= 0
-        if light.type == "point":
+        if light.type != "directional":
             assert light.position is not None
-        else:
+        if light.type != "point":
             assert np.linalg.norm(light.direction) == pytest.approx(1.0)
 
 

@@ -57,7 +57,8 @@ WRONG_TYPES: list[Any] = ["", "x", "nan", "NaN", "-inf", "1e308", True, False, [
                           "colorchecker:", "blackbody:1e308", "blackbody:nan", "colorchecker:red",
                           "D65", "FL11", "CAT02", "Bradford", "log", "gamma", "linear", "blinn",
                           "auto", "exact", "rgb", "prefiltered", "midpoint", "flat", "gouraud",
-                          "directional", "point", "orthographic", "spectral", "xyz", "sphere",
+                          "directional", "point", "spot", "area", "rect", "disk", "orthographic",
+                          "spectral", "xyz", "sphere",
                           "box", "torus", "plane", "cylinder", "knot.obj"]
 POOL = EXTREMES + WRONG_TYPES
 # Extreme numbers most fields accept: they get past the reader to the renderer.
@@ -70,8 +71,9 @@ KNOWN = {
                "specular", "white_balance", "white", "achromatic"),
     "camera": ("eye", "target", "up", "fov", "projection", "height", "near"),
     "ambient": ("spectrum", "intensity"),
-    "light": ("type", "position", "direction", "spectrum", "intensity", "attenuation", "name"),
-    "material": ("kd", "ks", "ka", "shininess", "specular"),
+    "light": ("type", "position", "direction", "spectrum", "intensity", "attenuation", "name",
+              "shadows", "cone", "falloff", "shape", "size", "radius", "up", "samples"),
+    "material": ("kd", "ks", "ka", "shininess", "specular", "kt"),
     "object": ("mesh", "material", "shading", "translate", "rotate", "scale", "normals", "params",
                "process", "name"),
 }
@@ -240,5 +242,5 @@ def test_the_cases_are_seeded():
     a = [(n, d, m) for n, d, m, _ in make_cases(20)]
     b = [(n, d, m) for n, d, m, _ in make_cases(20)]
     assert repr(a) == repr(b)
-    assert any(_no_lights(d) for _, d, _, _ in make_cases(200))   # ambient-only scenes too
+    assert any(_no_lights(d) for _, d, _, _ in make_cases(CASES))   # ambient-only scenes too
     assert {n for n, _, _, _ in make_cases(100)} == set(BASES)   # every shipped scene is used

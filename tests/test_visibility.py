@@ -73,7 +73,7 @@ def test_any_hit_equals_brute_force_on_random_rays():
     positions, faces = scene_soup(rng)
     occ = make_occluders(build_bvh(positions, faces), faces)
     origins, d, t_max, skip = random_rays(rng, positions, faces, 4000)
-    got = occluded_rays(occ, origins, d, t_max, skip) < 0
+    got = occluded_rays(occ, origins, d, t_max, skip, np.full(skip.size, -1)) < 0
     expected = brute_force(positions, faces, origins, d, t_max, skip)
     assert 0.2 < expected.mean() < 0.8   # both outcomes are well represented
     np.testing.assert_array_equal(got, expected)
@@ -112,7 +112,8 @@ def test_bvh_structure():
     # the copies are still found
     occ = make_occluders(bvh, faces)
     o = np.array([[0.2, 0.2, 1.0]])
-    assert occluded_rays(occ, o, np.array([[0.0, 0.0, -1.0]]), np.array([np.inf]), np.array([-1]))[0] < 0
+    assert occluded_rays(occ, o, np.array([[0.0, 0.0, -1.0]]), np.array([np.inf]), np.array([-1]),
+                         np.array([-1]))[0] < 0
 
 
 def test_empty_bvh_blocks_nothing():
@@ -121,7 +122,7 @@ def test_empty_bvh_blocks_nothing():
     occ = make_occluders(build_bvh(positions, faces), faces)
     assert occ.count.shape[0] == 0
     assert occluded_rays(occ, np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]), np.array([np.inf]),
-                         np.array([-1]))[0] == 0
+                         np.array([-1]), np.array([-1]))[0] == 0
 
 
 def test_filter_hits_count_a_surface_once_at_a_shared_edge():
@@ -134,9 +135,10 @@ def test_filter_hits_count_a_surface_once_at_a_shared_edge():
     occ = make_occluders(build_bvh(positions, faces), faces, np.array([0, 0, -1]), kt)
     o = np.array([[0.3, 0.3, 1.0], [0.0, 0.3, 1.0]])
     d = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, -1.0]])
-    n = occluded_rays(occ, o, d, np.array([1.5, 1.5]), np.array([-1, -1]))
+    none = np.array([-1, -1])
+    n = occluded_rays(occ, o, d, np.array([1.5, 1.5]), none, none)
     np.testing.assert_array_equal(n, [1, 1])   # the diagonal x = y, and inside one triangle
-    n = occluded_rays(occ, o, d, np.array([np.inf, np.inf]), np.array([-1, -1]))
+    n = occluded_rays(occ, o, d, np.array([np.inf, np.inf]), none, none)
     np.testing.assert_array_equal(n, [-1, -1])  # the opaque face at z = −1
 
 
@@ -160,3 +162,20 @@ def test_shadow_origin_hanika_offset():
     np.testing.assert_allclose(o, expected, atol=1e-15)
     o_back = np.array(shadow_origin(*P, *b, *p, *tilt, 0.0, 0.0, 1.0, -1.0, 0.0))
     np.testing.assert_allclose(o_back, P, atol=1e-15)   # seen from behind, P is above the planes
+
+
+def test_a_vertex_skips_every_face_using_it():
+    """From a Gouraud vertex the rays skip the faces of its fan: a ray from just above a
+    pyramid's apex, down through its side, meets a fan face unless the vertex's faces are all
+    skipped (skipping one face does not do); upwards it meets the triangle above."""
+    positions = np.array([[0.0, 0.0, 1.0], [-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0],
+                          [-1.0, 1.0, 0.0], [0.0, 0.0, 3.0], [2.0, 0.0, 3.0], [0.0, 2.0, 3.0]])
+    faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1], [5, 6, 7]])
+    occ = make_occluders(build_bvh(positions, faces), faces)
+    o = np.array([[0.0, 0.0, 1.0 + 1e-7], [0.0, 0.0, 1.0 + 1e-7]])
+    d = np.array([[0.5, 0.0, -1.0], [0.3, 0.3, 1.0]])
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    t = np.array([np.inf, np.inf])
+    np.testing.assert_array_equal(occluded_rays(occ, o, d, t, np.array([-1, -1]), np.array([0, 0])),
+                                  [0, -1])
+    assert occluded_rays(occ, o[:1], d[:1], t[:1], np.array([0]), np.array([-1]))[0] == -1

@@ -20,12 +20,14 @@ import os
 
 KERNELS = ("raster.project_vertices", "raster.classify_faces", "raster.clip_faces",
            "raster.bin_triangles", "raster._rasterize_tiles", "shading.back_facing",
-           "shading.shade_points", "shading.shade_pixels", "visibility._build")
+           "shading.shade_points", "shading.shade_pixels", "visibility._build",
+           "visibility.view_layers")
 """The kernels a render may run (each calls helpers compiled into it)."""
 
-CONDITIONAL_KERNELS = ("raster.clip_faces", "visibility._build")
+CONDITIONAL_KERNELS = ("raster.clip_faces", "visibility._build", "visibility.view_layers")
 """Kernels only some scenes run: ``clip_faces`` only when a face crosses the near plane,
-``_build`` (the BVH) only when some light casts shadows."""
+``_build`` (the BVH) only when some light casts shadows or a material transmits,
+``view_layers`` only when a material transmits."""
 
 COLD_COMPILE_SECONDS = "40–50 s"
 """What compiling every kernel takes on a cold cache on 2 cores (benchmarks/features.py

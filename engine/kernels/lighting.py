@@ -56,7 +56,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .visibility import MAX_FILTER_HITS, STACK, filter_transmittance, shadow_ray
+from .visibility import MAX_FILTER_HITS, STACK, filter_transmittance, ray_origin, shadow_ray
 
 POINT, DIRECTIONAL, SPOT = 0, 1, 2
 
@@ -72,10 +72,12 @@ along (a spot light's axis, an area sample's emitting normal); ``cone``, ``fallo
 degrees (spot lights); ``lobe`` (L,) bool, a cosine lobe max(cos θ_l, 0) about the axis
 (area samples); ``shadows`` (L,) bool, shadow rays are traced for the light."""
 
-SurfacePoint = namedtuple("SurfacePoint", "position normal material origin face vertex")
+SurfacePoint = namedtuple("SurfacePoint", "position normal material origin facet face vertex")
 SurfacePoint.__doc__ = """A point to shade: ``position`` P and unit ``normal`` N (3,) float64,
 N already turned towards the viewer; ``material`` m; ``origin`` (3,) where its shadow rays
-start (:func:`engine.kernels.visibility.shadow_origin`); ``face`` the face it lies on, or
+start at the shadow terminator (:func:`engine.kernels.visibility.shadow_origin`) and
+``facet`` (3,) its face's normal turned to the side shaded, or 0 (always start from
+``origin``; :func:`engine.kernels.visibility.ray_origin`); ``face`` the face it lies on, or
 ``vertex`` the Gouraud vertex it is (−1: none), which its shadow rays skip."""
 
 Materials = namedtuple("Materials", "shininess blinn has_specular")
@@ -242,6 +244,8 @@ def phong_radiance(surface, view, lights, materials, tables, occluders, out):
     N = surface.normal
     m = surface.material
     O = surface.origin
+    F = surface.facet
+    eps = occluders.epsilon
     A = tables.ambient
     D = tables.diffuse
     S = tables.specular
@@ -270,7 +274,9 @@ def phong_radiance(surface, view, lights, materials, tables, occluders, out):
             h_L = f_L * specular_power(x, n)                    # f_L·s_L·spec_L
         filtered = False
         if lights.shadows[li] and (g_L > 0.0 or h_L > 0.0):
-            hits = shadow_ray(occluders, kind == DIRECTIONAL, qx, qy, qz, O[0], O[1], O[2],
+            ox, oy, oz = ray_origin(P[0], P[1], P[2], O[0], O[1], O[2], F[0], F[1], F[2], eps,
+                                    lx, ly, lz)
+            hits = shadow_ray(occluders, kind == DIRECTIONAL, qx, qy, qz, ox, oy, oz,
                               surface.face, surface.vertex, stack, hit_t, hit_m)
             V_L = 0.0 if hits < 0 else 1.0                      # V_L
             g_L = g_L * V_L
@@ -350,20 +356,36 @@ def light_factors(pt, k_end, li, lights, with_specular, gh):
             gh[1, k] = h * specular_power(gh[2, k], pt[SHININESS, k])
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _ray_origin(pt, k, kind, qx, qy, qz, eps):
+    """:func:`~engine.kernels.visibility.ray_origin` of point k of ``pt``: L from P, the facet
+    the face normal times the side."""
+    px = pt[PX, k]
+    py = pt[PY, k]
+    pz = pt[PZ, k]
+    lx, ly, lz, _, _ = light_vector(kind, qx, qy, qz, px, py, pz)
+    s = pt[SIGN, k]
+    return ray_origin(px, py, pz, pt[OX, k], pt[OY, k], pt[OZ, k], s * pt[FNX, k], s * pt[FNY, k],
+                      s * pt[FNZ, k], eps, lx, ly, lz)
+
+
 @njit(cache=True, error_model="numpy")
 def shadow_factors(pt, k_end, li, lights, occluders, gh):
     """V_L at points [0, k_end) where light ``li`` has a term: ``gh[0, k]`` and ``gh[1, k]``
     (from :func:`light_factors`) multiplied by it. One shadow ray per point whose g_L or h_L
-    is above 0, from ``pt[OX:OZ + 1, k]``, skipping face ``pt[FACE, k]`` (a scalar loop: the
+    is above 0, from P or ``pt[OX:OZ + 1, k]`` (:func:`~engine.kernels.visibility.ray_origin`),
+    skipping face ``pt[FACE, k]`` (a scalar loop: the
     traversal branches). For scenes without transmitting surfaces."""
     kind, qx, qy, qz, _, _, _, _ = light_source(lights, li)
     directional = kind == DIRECTIONAL
+    eps = occluders.epsilon
     stack, hit_t, hit_m, _ = shadow_scratch(occluders, 0)
     for k in range(k_end):
         g = gh[0, k]
         h = gh[1, k]
         if g > 0.0 or h > 0.0:
-            hits = shadow_ray(occluders, directional, qx, qy, qz, pt[OX, k], pt[OY, k], pt[OZ, k],
+            ox, oy, oz = _ray_origin(pt, k, kind, qx, qy, qz, eps)
+            hits = shadow_ray(occluders, directional, qx, qy, qz, ox, oy, oz,
                               np.int64(pt[FACE, k]), -1, stack, hit_t, hit_m)
             V_L = 0.0 if hits < 0 else 1.0
             gh[0, k] = g * V_L
@@ -450,6 +472,7 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
     kind, qx, qy, qz, _, _, _, _ = light_source(lights, li)
     directional = kind == DIRECTIONAL
     shadows = lights.shadows[li]
+    eps = occluders.epsilon
     stack, hit_t, hit_m, T = shadow_scratch(occluders, nch)
     D = tables.diffuse
     S = tables.specular
@@ -459,7 +482,8 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
         m = material[k]
         j = idx[k]
         if shadows and (g > 0.0 or h > 0.0):
-            hits = shadow_ray(occluders, directional, qx, qy, qz, pt[OX, k], pt[OY, k], pt[OZ, k],
+            ox, oy, oz = _ray_origin(pt, k, kind, qx, qy, qz, eps)
+            hits = shadow_ray(occluders, directional, qx, qy, qz, ox, oy, oz,
                               np.int64(pt[FACE, k]), -1, stack, hit_t, hit_m)
             V_L = 0.0 if hits < 0 else 1.0
             g = g * V_L

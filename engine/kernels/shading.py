@@ -42,9 +42,9 @@ Geometry.__doc__ = """The scene's meshes concatenated, world space, C-contiguous
 PHONG); ``face_back`` (F,) bool, seen from behind; ``face_object`` (F,) int32, index into
 ``scene.objects``."""
 
-Points = namedtuple("Points", "position normal material origin face vertex")
+Points = namedtuple("Points", "position normal material origin facet face vertex")
 Points.__doc__ = """K points for :func:`shade_points`: ``position``, unit ``normal`` (turned to
-the side shaded) and shadow-ray ``origin`` (K, 3) float64; ``material`` (K,) int32; ``face``
+the side shaded), shadow-ray ``origin`` and ``facet`` (K, 3) float64; ``material`` (K,) int32; ``face``
 and ``vertex`` (K,) int64, what the point's shadow rays skip (−1: nothing), see
 :class:`~engine.kernels.lighting.SurfacePoint`."""
 
@@ -115,7 +115,8 @@ def shade_points(points, view, lights, materials, tables, occluders, out):
         count = 0
         for k in range(ch * _CHUNK, min(n_points, (ch + 1) * _CHUNK)):
             surface = SurfacePoint(points.position[k], points.normal[k], points.material[k],
-                                   points.origin[k], points.face[k], points.vertex[k])
+                                   points.origin[k], points.facet[k], points.face[k],
+                                   points.vertex[k])
             phong_radiance(surface, view, lights, materials, tables, occluders, radiance[0])
             if contract:
                 contract_xyz(radiance, 1, tables.xyz_weights)
@@ -219,7 +220,7 @@ def store_row(i, acc, frame):
     return changed
 
 
-def frame_bound(tables, colours, to_other) -> bool:
+def frame_bound(tables, colours, to_other, layers: int = 0) -> bool:
     """Whether every value a frame can produce is provably below float32's largest, so the
     store pass may skip clamping (:func:`store_row`).
 
@@ -227,7 +228,9 @@ def frame_bound(tables, colours, to_other) -> bool:
     rounding: f ≤ 1, N·L ≤ 1, x^n ≤ 1), so its magnitude is at most ``|A| + Σ_L |D_L| + |S_L|``;
     flat and Gouraud pixels are (convex combinations of) such values, computed ahead (the
     :class:`PointColours`); the background is itself. The other output is ``to_other`` times
-    the main channels. A 1 % margin covers the rounding."""
+    the main channels. A pixel behind ``layers`` transmitting surfaces sums up to
+    ``layers + 1`` such values (kt ≤ 1); with transmission its XYZ is integrated from the N
+    samples (the weights' absolute row sums bound it). A 1 % margin covers the rounding."""
     bound = float(np.abs(tables.background).max(initial=0.0))
     if tables.ambient.size:
         per_channel = (np.abs(tables.ambient) + np.abs(tables.diffuse).sum(axis=1)
@@ -236,7 +239,9 @@ def frame_bound(tables, colours, to_other) -> bool:
     for values in colours:
         if values.size:
             bound = max(bound, float(np.abs(values).max()))
-    bound *= 1.01
+    bound *= 1.01 * (layers + 1)
+    if tables.xyz_weights.shape[0]:
+        bound *= max(1.0, float(np.abs(tables.xyz_weights).sum(axis=0).max()))
     other = bound * float(np.abs(to_other).sum(axis=1).max())
     return bool(np.isfinite(bound) and bound < FLOAT32_MAX and other < FLOAT32_MAX)
 

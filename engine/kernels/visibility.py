@@ -409,8 +409,22 @@ def shadow_origin(px, py, pz, b0, b1, b2, p0, p1, p2, n0, n1, n2, fnx, fny, fnz,
     return ox, oy, oz
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def ray_origin(px, py, pz, ox, oy, oz, fx, fy, fz, eps, lx, ly, lz):
+    """Where a shadow ray towards L (unit, from P) starts: where the light is above the point's
+    facet (f·L > 0, f the face normal turned to the side shaded) the ray cannot meet the
+    neighbouring faces of a convex surface, and starts ε off P along f; else (the shadow
+    terminator, where the shading normal sees the light but the facet does not) from O,
+    Hanika's offset point (:func:`shadow_origin`). Keeping Hanika's lift to those rays keeps
+    it from moving the shadows other objects cast on faces whose vertex normals are far
+    from their face normal (a box's shared corners). f = 0: always O."""
+    if fx * lx + fy * ly + fz * lz > 0.0:
+        return px + eps * fx, py + eps * fy, pz + eps * fz
+    return ox, oy, oz
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
-def occluded_rays(occluders, origins, directions, t_max, skip_face):
+def occluded_rays(occluders, origins, directions, t_max, skip_face, skip_vertex):
     """(R,) int64: :func:`trace` for R rays (unit ``directions``), −1 where blocked. For tests
     and measurements."""
     n = origins.shape[0]
@@ -420,6 +434,139 @@ def occluded_rays(occluders, origins, directions, t_max, skip_face):
         hit_t = np.empty(MAX_FILTER_HITS)
         hit_m = np.empty(MAX_FILTER_HITS, dtype=np.int64)
         out[r] = trace(occluders, origins[r, 0], origins[r, 1], origins[r, 2], directions[r, 0],
-                       directions[r, 1], directions[r, 2], t_max[r], skip_face[r], -1, stack,
-                       hit_t, hit_m)
+                       directions[r, 1], directions[r, 2], t_max[r], skip_face[r], skip_vertex[r],
+                       stack, hit_t, hit_m)
     return out
+
+
+# --- transmitting layers along the view rays ---------------------------------------------------
+
+CameraRays = namedtuple("CameraRays", "eye right up forward perspective scale_x scale_y near")
+CameraRays.__doc__ = """The camera's pixel rays (:class:`engine.camera.CameraFrame`): ``eye``,
+``right``, ``up``, ``forward`` (3,) world vectors; ``perspective`` bool; ``scale_x``,
+``scale_y`` camera space → NDC; ``near`` the near clipping depth. The ray of pixel (i, j) goes
+through its centre (j + 0.5, i + 0.5), as the rasterizer samples it."""
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _insert_layer(t, f, u, v, m, n, ht, hf, hu, hv, hm, capacity):
+    """Insert a hit into the sorted lists (nearest first), keeping ``capacity``; returns the
+    new length. A hit of the same material at the same t as a kept one (the edge two
+    triangles of a surface share) is not inserted: returns −1 − n."""
+    for q in range(n):
+        if hm[q] == m and abs(ht[q] - t) <= 1e-9 * max(t, 1e-300):
+            return -1 - n
+    pos = n
+    while pos > 0 and ht[pos - 1] > t:
+        pos -= 1
+    if pos >= capacity:
+        return n
+    last = min(n, capacity - 1)
+    for q in range(last, pos, -1):
+        ht[q] = ht[q - 1]
+        hf[q] = hf[q - 1]
+        hu[q] = hu[q - 1]
+        hv[q] = hv[q - 1]
+        hm[q] = hm[q - 1]
+    ht[pos] = t
+    hf[pos] = f
+    hu[pos] = u
+    hv[pos] = v
+    hm[pos] = m
+    return min(n + 1, capacity)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def view_layers(transmitters, rays, face_id, bary, positions, faces, layer_face, layer_bary):
+    """The transmitting layers in front of each pixel's opaque surface, nearest first.
+
+    Casts every pixel's view ray against ``transmitters`` (an :class:`Occluders` whose BVH
+    holds only the transmitting faces, ``face_filter`` their materials) up to the opaque
+    surface of the G-buffer (``face_id``, ``bary``; no end over the background), beyond the
+    near plane. Writes ``layer_face`` (M, H, W) int32 (−1: no layer) and ``layer_bary``
+    (M, H, W, 2), the hits' barycentrics b1, b2 in their faces (Möller–Trumbore's u, v).
+    Returns the number of pixels with more than M layers: their farther layers are dropped."""
+    n_layers = layer_face.shape[0]
+    height, width = face_id.shape
+    over = np.zeros(height, dtype=np.int64)
+    eye, right, up, fwd = rays.eye, rays.right, rays.up, rays.forward
+    o = transmitters
+    lo, hi, child, count, tris, face = o.lo, o.hi, o.child, o.count, o.tris, o.face
+    face_filter = o.face_filter
+    cap = n_layers + 1
+    for i in prange(height):
+        stack = np.empty(STACK, dtype=np.int64)
+        ht = np.empty(cap)
+        hf = np.empty(cap, dtype=np.int64)
+        hu = np.empty(cap)
+        hv = np.empty(cap)
+        hm = np.empty(cap, dtype=np.int64)
+        yn = 1.0 - 2.0 * (i + 0.5) / height
+        for j in range(width):
+            xn = 2.0 * (j + 0.5) / width - 1.0
+            xc = xn / rays.scale_x
+            yc = yn / rays.scale_y
+            if rays.perspective:
+                ox, oy, oz = eye[0], eye[1], eye[2]
+                dx = xc * right[0] + yc * up[0] + fwd[0]
+                dy = xc * right[1] + yc * up[1] + fwd[1]
+                dz = xc * right[2] + yc * up[2] + fwd[2]
+                dn = math.sqrt(dx * dx + dy * dy + dz * dz)
+                dx, dy, dz = dx / dn, dy / dn, dz / dn
+            else:
+                ox = eye[0] + xc * right[0] + yc * up[0]
+                oy = eye[1] + xc * right[1] + yc * up[1]
+                oz = eye[2] + xc * right[2] + yc * up[2]
+                dx, dy, dz = fwd[0], fwd[1], fwd[2]
+            depth_per_t = dx * fwd[0] + dy * fwd[1] + dz * fwd[2]
+            t_min = rays.near / depth_per_t
+            t_end = np.inf
+            f0 = face_id[i, j]
+            if f0 >= 0:
+                b1 = bary[i, j, 0]
+                b2 = bary[i, j, 1]
+                b0 = 1.0 - b1 - b2
+                v0, v1, v2 = faces[f0, 0], faces[f0, 1], faces[f0, 2]
+                px = b0 * positions[v0, 0] + b1 * positions[v1, 0] + b2 * positions[v2, 0]
+                py = b0 * positions[v0, 1] + b1 * positions[v1, 1] + b2 * positions[v2, 1]
+                pz = b0 * positions[v0, 2] + b1 * positions[v1, 2] + b2 * positions[v2, 2]
+                t_end = ((px - ox) * dx + (py - oy) * dy + (pz - oz) * dz) * (1.0 - 1e-9)
+            n = 0
+            total = 0
+            if count.shape[0] > 0:
+                ix = _inverse(dx)
+                iy = _inverse(dy)
+                iz = _inverse(dz)
+                sp = 1
+                stack[0] = 0
+                while sp > 0:
+                    sp -= 1
+                    node = stack[sp]
+                    if not _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_end):
+                        continue
+                    cnt = count[node]
+                    if cnt == 0:
+                        left = child[node]
+                        stack[sp] = left + 1
+                        stack[sp + 1] = left
+                        sp += 2
+                        continue
+                    first = child[node]
+                    for q in range(first, first + cnt):
+                        t, u, v = ray_triangle(tris, q, ox, oy, oz, dx, dy, dz)
+                        if not (t >= t_min and t < t_end):
+                            continue
+                        f = face[q]
+                        r = _insert_layer(t, f, u, v, face_filter[f], n, ht, hf, hu, hv, hm, cap)
+                        if r >= 0:
+                            n = r
+                            total += 1
+            for layer in range(n_layers):
+                if layer < n:
+                    layer_face[layer, i, j] = hf[layer]
+                    layer_bary[layer, i, j, 0] = hu[layer]
+                    layer_bary[layer, i, j, 1] = hv[layer]
+                else:
+                    layer_face[layer, i, j] = -1
+            over[i] += total > n_layers
+    return over.sum()

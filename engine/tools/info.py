@@ -8,8 +8,8 @@ from spectra import Spectrum, SpectrumError, normalise_light
 
 from ..kernels import COLD_COMPILE_SECONDS, KERNELS
 from ..lights import light_area
-from ..rendering import (effective_settings, estimate_bytes, hidden_face_count, render_sampling,
-                         shadow_plan)
+from ..rendering import (MAX_LAYERS, effective_settings, estimate_bytes, hidden_face_count,
+                         render_sampling, shadow_plan)
 from ..scene import Scene, check_scene, scene_notes
 from ..tables import constant_attenuation, scene_transmits
 
@@ -111,7 +111,7 @@ def scene_info(scene: Scene) -> str:
             lines.append(f"  rays      up to {rays} × {pixels} = {rays * pixels:,} shadow rays a "
                          f"frame (one per light sample and lit pixel, flat centroid or Gouraud "
                          f"vertex), against a BVH over {faces_all} triangles built once for these "
-                         "meshes; about 0.1–0.4 µs a ray on 2 cores (benchmarks/shadows.py)")
+                         "meshes; about 0.15–0.2 µs a ray on 2 cores (benchmarks/shadows.py)")
     if scene_transmits(scene):
         lines.append(f"  transmits {', '.join(n for n, m in scene.materials.items() if m.transmits)}: "
                      f"shaded in {sampling.n} samples per pixel (products of spectra are integrated "
@@ -143,14 +143,19 @@ def scene_info(scene: Scene) -> str:
     lines.append("  skips     " + (", ".join(skipped) or "nothing"))
     lines += [f"  note      {note}" for note in scene_notes(scene)]
     per_pixel = "3 channels (XYZ)" if s.mode != "rgb" else "3 channels (linear sRGB)"
-    lines.append(f"  outputs   PNG / RGB or XYZ EXR: {per_pixel} per pixel, N = {sampling.n} only in "
-                 f"the per-frame tables; spectral EXR: {sampling.n} + 3 channels per pixel")
+    if scene_transmits(scene) and s.mode != "rgb":
+        lines.append(f"  outputs   PNG / RGB or XYZ EXR and spectral EXR: {sampling.n} + 3 channels per "
+                     "pixel (transmitting materials: the N samples are shaded and integrated per pixel)")
+    else:
+        lines.append(f"  outputs   PNG / RGB or XYZ EXR: {per_pixel} per pixel, N = {sampling.n} only in "
+                     f"the per-frame tables; spectral EXR: {sampling.n} + 3 channels per pixel")
     lines.append(f"  kernels   {len(KERNELS)} numba kernels, one compiled specialisation each, "
                  f"cached next to the package (a cold cache compiles them in {COLD_COMPILE_SECONDS})")
-    channels = 3
+    channels = sampling.n + 3 if scene_transmits(scene) and s.mode != "rgb" else 3
+    layers = MAX_LAYERS if scene_transmits(scene) else 0
     vertices = sum(o.mesh.vertices.shape[0] for o in scene.objects)
-    mem = estimate_bytes(s.width, s.height, channels, faces, vertices)
-    mem_spec = estimate_bytes(s.width, s.height, sampling.n + 3, faces, vertices)
+    mem = estimate_bytes(s.width, s.height, channels, faces, vertices, layers)
+    mem_spec = estimate_bytes(s.width, s.height, sampling.n + 3, faces, vertices, layers)
     lines.append(f"  memory    about {mem / 2**20:.0f} MiB (XYZ/PNG/RGB/XYZ EXR), "
                  f"{mem_spec / 2**20:.0f} MiB with the spectral EXR output")
     return "\n".join(lines)
