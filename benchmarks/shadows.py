@@ -228,13 +228,16 @@ def area_table(repeats: int, width: int, height: int) -> None:
     for k in (1, 4, 16, 64, 256):
         y = render(disk_scene(k, 640, 480)).xyz[..., 1][ground].astype(float)
         err = (y - y_ref) / lit
-        big_on, big_off = disk_scene(k, width, height), disk_scene(k, width, height, False)
-        n = repeats if k <= 16 else 1
-        times, ratios = paired(lambda: render(big_off), lambda: render(big_on), n)
-        t_on = statistics.median(times)
-        t_off = statistics.median(t / r for t, r in zip(times, ratios))
+        timing = "| | |"
+        if k <= 64:   # K = 256 at 1080p takes minutes a frame
+            big_on, big_off = disk_scene(k, width, height), disk_scene(k, width, height, False)
+            n = repeats if k <= 16 else 1
+            times, ratios = paired(lambda: render(big_off), lambda: render(big_on), n)
+            t_on = statistics.median(times)
+            t_off = statistics.median(t / r for t, r in zip(times, ratios))
+            timing = f"{t_off * 1e3:.0f} | {t_on * 1e3:.0f} | {statistics.median(ratios):.1f} |"
         print(f"| {k} | {np.sqrt(np.mean(err ** 2)):.4f} | {np.sqrt(np.mean(err[penumbra] ** 2)):.4f} | "
-              f"{np.abs(err).max():.3f} | {t_off * 1e3:.0f} | {t_on * 1e3:.0f} | {t_on / t_off:.1f} |")
+              f"{np.abs(err).max():.3f} | {timing}")
 
 
 def transmission_table(repeats: int, width: int, height: int) -> None:

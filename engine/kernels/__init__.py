@@ -29,7 +29,7 @@ CONDITIONAL_KERNELS = ("raster.clip_faces", "visibility._build", "visibility.vie
 ``_build`` (the BVH) only when some light casts shadows or a material transmits,
 ``view_layers`` only when a material transmits."""
 
-COLD_COMPILE_SECONDS = "40–50 s"
+COLD_COMPILE_SECONDS = "50–60 s"
 """What compiling every kernel takes on a cold cache on 2 cores (benchmarks/features.py
 --jit measures it)."""
 
