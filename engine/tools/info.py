@@ -111,7 +111,7 @@ def scene_info(scene: Scene) -> str:
             lines.append(f"  rays      up to {rays} × {pixels} = {rays * pixels:,} shadow rays a "
                          f"frame (one per light sample and lit pixel, flat centroid or Gouraud "
                          f"vertex), against a BVH over {faces_all} triangles built once for these "
-                         "meshes; about 0.15–0.2 µs a ray on 2 cores (benchmarks/shadows.py)")
+                         "meshes; about 0.06–0.2 µs a ray on 2 cores (benchmarks/shadows.py)")
     if scene_transmits(scene):
         lines.append(f"  transmits {', '.join(n for n, m in scene.materials.items() if m.transmits)}: "
                      f"shaded in {sampling.n} samples per pixel (products of spectra are integrated "
