@@ -126,34 +126,41 @@ def _light_index(name: str, names: list[str], scene: Scene, where: str, token: s
                      + f"; the lights are {', '.join(map(repr, names))}")
 
 
-def term_inputs(tables: ChannelTables, lights: Lights, materials: Materials,
-                term: Term) -> tuple[ChannelTables, Lights, Materials]:
+def term_inputs(tables: ChannelTables, lights: Lights, materials: Materials, term: Term,
+                source: np.ndarray) -> tuple[ChannelTables, Lights, Materials]:
     """The tables, lights and materials of the shading pass of ``term``: its tables
-    (:func:`term_tables`), and only the lights it needs (none for ambient and background, the
-    one light of a per-light term, with its rows of the tables); a diffuse term also skips the
-    specular work (``has_specular`` false). The values are those of the full tables with the
+    (:func:`term_tables`), and only the light entries it needs (none for ambient and
+    background; the entries of the one scene light of a per-light term — an area light's K
+    samples — with their rows of the tables); a diffuse term also skips the specular work
+    (``has_specular`` false). ``source`` (E,) maps each light entry to its scene light
+    (:class:`engine.lights.LightEntries`). The values are those of the full tables with the
     other terms zeroed; the pass is only cheaper."""
-    t = term_tables(tables, term)
-    keep = (slice(0, 0) if term.kind in ("ambient", "background") else
-            slice(None) if term.light is None else slice(term.light, term.light + 1))
+    t = term_tables(tables, term, source)
+    if term.kind in ("ambient", "background"):
+        keep = np.zeros(source.shape[0], dtype=bool)
+    elif term.light is None:
+        keep = np.ones(source.shape[0], dtype=bool)
+    else:
+        keep = source == term.light
     c = np.ascontiguousarray
     lights = Lights(*(c(a[keep]) for a in lights))
-    t = ChannelTables(t.ambient, c(t.diffuse[:, keep]), c(t.specular[:, keep]), t.background)
+    t = t._replace(diffuse=c(t.diffuse[:, keep]), specular=c(t.specular[:, keep]))
     if term.kind == "diffuse":
         materials = Materials(materials.shininess, materials.blinn,
                               np.zeros_like(materials.has_specular))
     return t, lights, materials
 
 
-def term_tables(tables: ChannelTables, term: Term) -> ChannelTables:
-    """``tables`` with everything but ``term`` zeroed (new arrays; ``tables`` is unchanged)."""
+def term_tables(tables: ChannelTables, term: Term, source: np.ndarray) -> ChannelTables:
+    """``tables`` with everything but ``term`` zeroed (new arrays; ``tables`` is unchanged);
+    ``source`` (E,) maps light entries to scene lights."""
     zero = np.zeros_like
     a = tables.ambient if term.kind == "ambient" else zero(tables.ambient)
     bg = tables.background if term.kind == "background" else zero(tables.background)
     d, s = zero(tables.diffuse), zero(tables.specular)
-    lights = slice(None) if term.light is None else slice(term.light, term.light + 1)
+    lights = slice(None) if term.light is None else (source == term.light)
     if term.kind in ("diffuse", "light"):
         d[:, lights] = tables.diffuse[:, lights]
     if term.kind in ("specular", "light"):
         s[:, lights] = tables.specular[:, lights]
-    return ChannelTables(a, d, s, bg)
+    return tables._replace(ambient=a, diffuse=d, specular=s, background=bg)

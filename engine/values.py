@@ -94,12 +94,12 @@ def as_string(value: Any, where: str) -> str:
 
 
 def as_vector(value: Any, where: str, *, optional: bool = False, non_negative: bool = False,
-               unit: bool = False) -> tuple[float, float, float] | None:
-    """Three finite numbers → a tuple of floats; ``unit``: not zero, normalised to length 1."""
+              unit: bool = False, size: int = 3) -> tuple[float, ...] | None:
+    """``size`` finite numbers → a tuple of floats; ``unit``: not zero, normalised to length 1."""
     if value is None and optional:
         return None
-    if isinstance(value, str | bytes | dict) or not hasattr(value, "__len__") or len(value) != 3:
-        raise field_error(where, f"expected a list of 3 numbers, got {describe(value)}")
+    if isinstance(value, str | bytes | dict) or not hasattr(value, "__len__") or len(value) != size:
+        raise field_error(where, f"expected a list of {size} numbers, got {describe(value)}")
     out = tuple(as_number(v, f"{where}[{i}]", minimum=0.0 if non_negative else None)
                 for i, v in enumerate(value))
     if unit:

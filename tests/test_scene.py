@@ -80,11 +80,11 @@ def test_shipped_scene_loads(path):
         assert np.all(np.isfinite(m.vertices)) and np.all(np.isfinite(m.vertex_normals))
         assert obj.material in scene.materials
     for light in scene.lights:
-        assert light.type in ("point", "directional")
+        assert light.type in ("point", "directional", "spot", "area")
         assert light.intensity >= 0
-        if light.type == "point":
+        if light.type != "directional":
             assert light.position is not None
-        else:
+        if light.type != "point":
             assert np.linalg.norm(light.direction) == pytest.approx(1.0)
 
 
@@ -204,7 +204,7 @@ def test_unknown_keys_elsewhere(tmp_path):
      "light[0].direction", "zero"),
     ('type = "point"\nposition = [1.0, 2.0, 3.0]', 'type = "directional"', "light[0].direction",
      "missing"),
-    ('type = "point"', 'type = "spot"', "light[0].type", "point"),
+    ('type = "point"', 'type = "laser"', "light[0].type", "point"),
     ('type = "point"', "", "light[0].type", "missing"),
     ('position = [1.0, 2.0, 3.0]', 'position = [1.0, 2.0, 3.0]\nattenuation = [1.0, -0.1, 0.0]',
      "light[0].attenuation", ">= 0"),
@@ -430,7 +430,7 @@ def test_a_bad_spectrum_reference_is_refused_by_the_constructor():
     ("light", "position", (0.0, 1.0), "3 numbers"),
     ("light", "position", (0.0, float("inf"), 1.0), "finite"),
     ("light", "attenuation", (1.0, -0.5, 0.0), ">= 0"),
-    ("light", "type", "spot", "'point'"),
+    ("light", "type", "laser", "'point'"),
     ("camera", "fov", 0.0, "> 0"),
     ("camera", "fov", 200.0, "<= 179"),
     ("camera", "near", -1.0, "> 0"),
