@@ -90,3 +90,20 @@ def colorchecker_reference(light: str) -> np.ndarray:
     """(24, 3) colour-science XYZ of the ColorChecker N Ohta patches under unit-Y ``light``."""
     return np.array([colour_xyz(patch_aligned(name), light)
                      for name in colour.SDS_COLOURCHECKERS[OHTA]])
+
+
+def top_camera(view_height: float) -> dict:
+    """An orthographic camera looking straight down (−y) at the ground y = 0, image up = −z."""
+    return {"projection": "orthographic", "eye": [0.0, 10.0, 0.0], "target": [0.0, 0.0, 0.0],
+            "up": [0.0, 0.0, -1.0], "height": view_height}
+
+
+def top_ground_points(view_height: float, width: int, height: int) -> np.ndarray:
+    """World points (H, W, 3) on y = 0 under the pixel centres (j + 0.5, i + 0.5) of
+    :func:`top_camera`."""
+    half_h = view_height / 2
+    half_w = half_h * width / height
+    x = (2.0 * (np.arange(width) + 0.5) / width - 1.0) * half_w
+    u = (1.0 - 2.0 * (np.arange(height) + 0.5) / height) * half_h
+    xx, uu = np.meshgrid(x, u, indexing="xy")
+    return np.stack([xx, np.zeros_like(xx), -uu], axis=-1)   # image up is world −z

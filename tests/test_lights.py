@@ -15,31 +15,17 @@ import math
 import numpy as np
 import pytest
 
+from conftest import top_camera, top_ground_points
 from engine import render, scene_from_dict
 
 KD = 0.5
-
-
-def top_view(view_height):
-    return {"projection": "orthographic", "eye": [0.0, 10.0, 0.0], "target": [0.0, 0.0, 0.0],
-            "up": [0.0, 0.0, -1.0], "height": view_height}
-
-
-def ground_xyz(view_height, width, height):
-    """World points (H, W, 3) of the pixel centres of :func:`top_view` on y = 0."""
-    half_h = view_height / 2
-    half_w = half_h * width / height
-    x = (2.0 * (np.arange(width) + 0.5) / width - 1.0) * half_w
-    u = (1.0 - 2.0 * (np.arange(height) + 0.5) / height) * half_h
-    xx, uu = np.meshgrid(x, u, indexing="xy")
-    return np.stack([xx, np.zeros_like(xx), -uu], axis=-1)
 
 
 def make(lights, objects=(), view=4.0, width=64, height=64, ambient=0.0, samples=8):
     ground = {"mesh": "plane", "params": {"size": 30.0, "subdivisions": 3}, "material": "g"}
     return scene_from_dict({
         "render": {"width": width, "height": height, "samples": samples},
-        "camera": top_view(view), "ambient": {"intensity": ambient}, "light": lights,
+        "camera": top_camera(view), "ambient": {"intensity": ambient}, "light": lights,
         "material": {"g": {"kd": KD, "ka": KD}, "b": {"kd": 0.7, "ka": 0.7}},
         "object": [ground, *objects]})
 
@@ -65,7 +51,7 @@ def test_spot_cone_edge_and_smoothstep_profile(cone, falloff):
     scene = make([{"type": "spot", "position": Q.tolist(), "direction": axis.tolist(),
                    "cone": cone, "falloff": falloff, "intensity": 1.5}], view=view, width=W, height=H)
     r = render(scene)
-    P = ground_xyz(view, W, H)
+    P = top_ground_points(view, W, H)
     to_p = P - Q
     dist = np.linalg.norm(to_p, axis=-1)
     angle = np.degrees(np.arccos(np.clip(np.einsum("...k,k", to_p / dist[..., None], axis), -1, 1)))
@@ -146,7 +132,7 @@ def test_area_light_is_the_sum_of_its_samples():
               "translate": ball_c.tolist(), "material": "b"}
     r = render(make([light], [sphere], view=view, width=W, height=H))
     ground = r.object_id == 0
-    P = ground_xyz(view, W, H)[ground]
+    P = top_ground_points(view, W, H)[ground]
     S = disk_samples(centre, normal, radius, k)
     n = normal / np.linalg.norm(normal)
     d = S[None] - P[:, None]                                   # P → sample
@@ -173,7 +159,7 @@ def test_area_light_far_away_is_a_point_light_times_cos():
     light = {"type": "area", "shape": "rect", "position": Q.tolist(), "direction": n.tolist(),
              "size": [0.02, 0.01], "samples": 6, "intensity": 100.0, "attenuation": [0.0, 0.0, 1.0]}
     r = render(make([light], view=view, width=W, height=H))
-    P = ground_xyz(view, W, H)
+    P = top_ground_points(view, W, H)
     d = Q - P
     dist = np.linalg.norm(d, axis=-1)
     L = d / dist[..., None]
@@ -215,7 +201,7 @@ def test_penumbra_width_grows_with_the_disk_radius():
         ground = on.object_id[row] == 0
         y_on, y_off = on.xyz[row, :, 1].astype(float), off.xyz[row, :, 1].astype(float)
         partial = ground & (y_on < y_off * (1 - 1e-6)) & (y_on > 1e-9)
-        x = ground_xyz(view, W, Hpx)[row, :, 0]
+        x = top_ground_points(view, W, Hpx)[row, :, 0]
         right = partial & (x > 0)
         widths.append(x[right].max() - x[right].min() + view / Hpx)   # the pixels' extent
         predicted = 2 * R * c / (H - c)

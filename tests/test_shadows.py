@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import top_camera, top_ground_points
 from engine import render, scene_from_dict
 from engine.rendering import shadow_plan
 from shadow_reference import boundary_band, camera_rays, ground_points, occluded, shadow_errors
@@ -36,21 +37,6 @@ def shadow_mask(objects, lights, camera, **kw):
     off = render(scene(objects, lights, camera, shadows=False, **kw))
     y_on, y_off = on.xyz[..., 1].astype(float), off.xyz[..., 1].astype(float)
     return on, y_on < y_off * (1.0 - 1e-6)
-
-
-def top_camera(view_height):
-    return {"projection": "orthographic", "eye": [0.0, 10.0, 0.0], "target": [0.0, 0.0, 0.0],
-            "up": [0.0, 0.0, -1.0], "height": view_height}
-
-
-def top_ground_points(view_height, width, height):
-    """World points (H, W, 3) on y = 0 under the pixel centres of :func:`top_camera`."""
-    half_h = view_height / 2
-    half_w = half_h * width / height
-    x = (2.0 * (np.arange(width) + 0.5) / width - 1.0) * half_w
-    u = (1.0 - 2.0 * (np.arange(height) + 0.5) / height) * half_h
-    xx, uu = np.meshgrid(x, u, indexing="xy")
-    return np.stack([xx, np.zeros_like(xx), -uu], axis=-1)   # image up is world −z
 
 
 def sphere_blocks(points, centre, radius, light):
