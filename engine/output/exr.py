@@ -365,12 +365,7 @@ def write_rgb_exr(path, rgb, *, half: bool = False, attributes=None,
 
     Returns a WriteStats (an int: the number of clamped values).
     """
-    planes, stats = _to_channels("rgb", rgb, 3, half, what="R, G, B")
-    channels = dict(zip("RGB", planes))
-    extra, stats_l = _layer_channels(layers, "RGB", half, planes[0].shape)
-    channels.update(extra)
-    _write(path, channels, chromaticities, {}, attributes)
-    return _add(stats, stats_l)
+    return _write_three(path, "rgb", rgb, "RGB", half, chromaticities, attributes, layers)
 
 
 def write_xyz_exr(path, xyz, *, half: bool = False, attributes=None, layers=None) -> WriteStats:
@@ -388,11 +383,16 @@ def write_xyz_exr(path, xyz, *, half: bool = False, attributes=None, layers=None
     readers that interpret chromaticities recover XYZ. Returns a WriteStats (an int: the
     number of clamped values).
     """
-    planes, stats = _to_channels("xyz", xyz, 3, half, what="X, Y, Z")
-    channels = dict(zip("XYZ", planes))
-    extra, stats_l = _layer_channels(layers, "XYZ", half, planes[0].shape)
+    return _write_three(path, "xyz", xyz, "XYZ", half, XYZ_CHROMATICITIES, attributes, layers)
+
+
+def _write_three(path, key, image, names, half, chromaticities, attributes, layers) -> WriteStats:
+    """An (H, W, 3) image as the channels ``names`` (and its per-term layers), counted."""
+    planes, stats = _to_channels(key, image, 3, half, what=", ".join(names))
+    channels = dict(zip(names, planes))
+    extra, stats_l = _layer_channels(layers, names, half, planes[0].shape)
     channels.update(extra)
-    _write(path, channels, XYZ_CHROMATICITIES, {}, attributes)
+    _write(path, channels, chromaticities, {}, attributes)
     return _add(stats, stats_l)
 
 
