@@ -78,6 +78,10 @@ class Mesh:
             faces.
         closed: the faces bound a solid (see :func:`is_closed_solid`): seen from outside,
             only front faces can be visible, so the renderer may skip the back faces.
+        uvs: (V, 2) float64 texture coordinates per vertex (u right, v = 0 at the image's
+            bottom row, as OBJ and trimesh), or None when the mesh has none.
+        polygons: (F,) int64 index of the file polygon (or primitive quad) each triangle
+            was cut from, numbered 0..P-1, or None when every triangle is its own polygon.
     """
 
     vertices: np.ndarray
@@ -85,6 +89,8 @@ class Mesh:
     vertex_normals: np.ndarray
     face_normals: np.ndarray
     closed: bool = False
+    uvs: np.ndarray | None = None
+    polygons: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         v, f = self.vertices, self.faces
@@ -92,6 +98,10 @@ class Mesh:
             raise ValueError(f"Mesh needs (V, 3) vertices, (F, 3) faces; got {v.shape}, {f.shape}")
         if self.vertex_normals.shape != v.shape or self.face_normals.shape != f.shape:
             raise ValueError("Mesh normals must have the shapes of vertices and faces")
+        if self.uvs is not None and self.uvs.shape != (v.shape[0], 2):
+            raise ValueError(f"Mesh uvs must have shape ({v.shape[0]}, 2), got {self.uvs.shape}")
+        if self.polygons is not None and self.polygons.shape != (f.shape[0],):
+            raise ValueError(f"Mesh polygons must have shape ({f.shape[0]},), got {self.polygons.shape}")
 
     @cached_property
     def convex(self) -> bool:
