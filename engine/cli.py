@@ -25,7 +25,7 @@ from spectra.display import DISPLAY_MAPPINGS
 from spectra.sampling import PLACEMENTS
 
 from .errors import SceneError
-from .scene import EXR_LAYOUTS, MODES, SHADING_MODELS, SPECULAR_MODELS
+from .scene import EXR_LAYOUTS, GOURAUD_RULES, INTERPOLATIONS, MODES, SHADING_MODELS, SPECULAR_MODELS
 
 
 def _positive_int(text: str) -> int:
@@ -124,6 +124,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_size(r)
     r.add_argument("--shading", choices=SHADING_MODELS, help="override every object's shading model")
     r.add_argument("--specular", choices=SPECULAR_MODELS, help="override every material's specular model")
+    r.add_argument("--interpolation", choices=INTERPOLATIONS,
+                   help="how attributes are interpolated across a triangle: perspective (default, "
+                        "perspective-correct) or affine (screen-space linear, as early hardware did)")
+    r.add_argument("--gouraud", choices=GOURAUD_RULES,
+                   help="how Gouraud faces interpolate vertex colours: barycentric (default, per "
+                        "triangle) or scanline (along each polygon's edges, then across the scanline)")
     r.add_argument("--display", choices=DISPLAY_MAPPINGS, help="PNG display mapping (default srgb)")
     r.add_argument("--exposure", type=_number, metavar="X", help="multiply the image by X before output")
     r.add_argument("--gamma", type=_number, metavar="G", help="exponent of --display gamma (default 2.2)")
@@ -292,7 +298,8 @@ def _render(args: argparse.Namespace) -> int:
                     achromatic=args.achromatic, sensor=sensor if args.sensor is not None else None,
                     terms=[t.name if t.light is None else f"{t.kind}:{scene.lights[t.light].name}"
                            for t in terms] if terms else None,
-                    rgb_space=args.rgb_space, rgb_prefilter=args.rgb_prefilter)
+                    rgb_space=args.rgb_space, rgb_prefilter=args.rgb_prefilter,
+                    interpolation=args.interpolation, gouraud=args.gouraud)
     t1 = time.perf_counter()
     counts = save_result(result, args.output)
     t2 = time.perf_counter()

@@ -41,9 +41,12 @@ __all__ = [
     "Mesh",
     "NORMAL_MODES",
     "PRIMITIVES",
+    "SURFACE_NORMALS",
+    "SURFACES",
     "build_mesh",
     "load_mesh_file",
     "make_primitive",
+    "surface_mesh",
     "transform_matrix",
 ]
 
@@ -53,8 +56,12 @@ __all__ = [
 #: in by trimesh's own computed normals.
 FILE_NORMALS = "file_normals"
 
+#: Key in ``Trimesh.vertex_attributes`` under which :func:`surface_mesh` keeps a primitive's
+#: exact normals from its surface definition, shape (V, 3); ``normals = "surface"``.
+SURFACE_NORMALS = "surface_normals"
+
 MESH_FILE_EXTENSIONS = (".glb", ".gltf", ".obj", ".ply", ".stl")
-NORMAL_MODES = ("angle", "average", "file")
+NORMAL_MODES = ("angle", "average", "file", "surface")
 
 # A corner whose edge vectors have |a x b| below this fraction of |a| |b| is collinear up to
 # rounding; normalising such a cross product would give an arbitrary direction.
@@ -180,7 +187,9 @@ def _plane(*, size=2.0, subdivisions=1, where: str = "") -> trimesh.Trimesh:
     c = d + 1
     # (x0,z0) -> (x0,z1) -> (x1,z0) turns counter-clockwise seen from +y
     faces = np.concatenate([np.column_stack([a, d, b]), np.column_stack([b, d, c])])
-    return trimesh.Trimesh(vertices, faces, process=False)
+    tm = trimesh.Trimesh(vertices, faces, process=False)
+    tm.vertex_attributes[SURFACE_NORMALS] = np.tile([0.0, 1.0, 0.0], (len(vertices), 1))
+    return tm
 
 
 def _sphere(*, radius=1.0, subdivisions=3, where: str = "") -> trimesh.Trimesh:
@@ -192,7 +201,10 @@ def _sphere(*, radius=1.0, subdivisions=3, where: str = "") -> trimesh.Trimesh:
     """
     radius = _positive(radius, "sphere parameter 'radius'", where)
     s = _integer(subdivisions, "sphere parameter 'subdivisions'", 0, 8, where)
-    return trimesh.creation.icosphere(subdivisions=s, radius=radius)
+    tm = trimesh.creation.icosphere(subdivisions=s, radius=radius)
+    v = np.asarray(tm.vertices, dtype=np.float64)
+    tm.vertex_attributes[SURFACE_NORMALS] = v / np.linalg.norm(v, axis=1, keepdims=True)
+    return tm
 
 
 def _box(*, extents=(2.0, 2.0, 2.0), where: str = "") -> trimesh.Trimesh:
@@ -253,6 +265,63 @@ def _torus(
     nv = _integer(minor_sections, "torus parameter 'minor_sections'", 3, 4096, where)
     tm = trimesh.creation.torus(big, small, major_sections=nu, minor_sections=nv)
     tm.apply_transform(_Z_TO_Y)  # trimesh lays it in the x-y plane
+    # the surface normal points away from the nearest point of the tube's centre circle
+    v = np.asarray(tm.vertices, dtype=np.float64)
+    ring = np.column_stack([v[:, 0], np.zeros(len(v)), v[:, 2]])
+    d = v - ring / np.linalg.norm(ring, axis=1, keepdims=True) * big
+    tm.vertex_attributes[SURFACE_NORMALS] = d / np.linalg.norm(d, axis=1, keepdims=True)
+    return tm
+
+
+def _corrugated(*, amplitude=0.1, period=0.5, periods=4, segments=2, width=2.0,
+                where: str = "") -> trimesh.Trimesh:
+    """Corrugated sheet y = amplitude · cos(2π x / period), running along x over ``periods``
+    periods centred at the origin, ``width`` deep along z, front side towards +y (the
+    lecture's "unrepresentative vertex normals": docs/shading.md, "Interpolation problems").
+
+    Args:
+        amplitude: half the ridge-to-valley height, world units (default 0.1; 0 is flat).
+        period: ridge-to-ridge distance, world units (default 0.5).
+        periods: whole periods, 1..1024 (default 4); the sheet is ``periods · period`` long.
+        segments: quads per period along x, 1..256 (default 2: every vertex on a ridge or in
+            a valley, so the mesh is a zigzag whose averaged vertex normals all point up,
+            angle-weighted or not: the quads' diagonals alternate, so each inner vertex has
+            as many faces on either side);
+            ``(periods · segments + 1) · 2`` vertices and twice as many faces as quads.
+        width: extent along z, world units (default 2.0), one quad deep.
+    """
+    amplitude = as_number(amplitude, _at(where, "corrugated parameter 'amplitude'"), minimum=0.0)
+    period = _positive(period, "corrugated parameter 'period'", where)
+    periods = _integer(periods, "corrugated parameter 'periods'", 1, 1024, where)
+    segments = _integer(segments, "corrugated parameter 'segments'", 1, 256, where)
+    width = _positive(width, "corrugated parameter 'width'", where)
+    n = periods * segments
+    k = np.arange(n + 1)
+    # the phase 2πk/segments is exact at the quarter turns (ridges and valleys of cos)
+    phase = 2.0 * np.pi * k / segments
+    x = (k / segments - periods / 2.0) * period
+    y = amplitude * np.cos(phase + np.pi * periods)
+    slope = -amplitude * 2.0 * np.pi / period * np.sin(phase + np.pi * periods)
+    if segments % 2 == 0:  # every vertex on a ridge or in a valley: cos is ±1, sin exactly 0
+        on_extremum = (k % (segments // 2)) == 0
+        y[on_extremum] = amplitude * np.where((k[on_extremum] // (segments // 2) + periods) % 2 == 0,
+                                              1.0, -1.0)
+        slope[on_extremum] = 0.0
+    vertices = np.concatenate([np.column_stack([x, y, np.full(n + 1, -width / 2)]),
+                               np.column_stack([x, y, np.full(n + 1, width / 2)])])
+    a = np.arange(n)  # back row (z < 0) at a, front row at a + n + 1
+    b, d = a + 1, a + n + 1
+    c = d + 1
+    # diagonals alternate (b-d, then a-c), so that every inner vertex has as many faces on
+    # its left as on its right: even the plain average of face normals is symmetric there
+    even = (a % 2 == 0)[:, None]
+    first = np.where(even, np.column_stack([a, d, b]), np.column_stack([a, d, c]))
+    second = np.where(even, np.column_stack([b, d, c]), np.column_stack([a, c, b]))
+    faces = np.concatenate([first, second])
+    tm = trimesh.Trimesh(vertices, faces, process=False)
+    normal = np.column_stack([-slope, np.ones(n + 1), np.zeros(n + 1)])
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    tm.vertex_attributes[SURFACE_NORMALS] = np.concatenate([normal, normal])
     return tm
 
 
@@ -266,7 +335,60 @@ PRIMITIVES: dict[str, Callable[..., trimesh.Trimesh]] = {
     "box": _box,
     "cylinder": _cylinder,
     "torus": _torus,
+    "corrugated": _corrugated,
 }
+
+
+def _cylinder_surface(tm: trimesh.Trimesh) -> trimesh.Trimesh:
+    # the rims are edges of the surface: side and caps get vertices of their own, the side's
+    # normals radial, the caps' along the axis
+    v = np.asarray(tm.vertices, dtype=np.float64)
+    f = np.asarray(tm.faces, dtype=np.int64)
+    fn = np.asarray(tm.face_normals, dtype=np.float64)
+    cap = np.abs(fn[:, 1]) > 0.5
+    side_faces, cap_faces = f[~cap], f[cap]
+    used_side = np.unique(side_faces)
+    side_index = np.full(len(v), -1, dtype=np.int64)
+    side_index[used_side] = np.arange(len(used_side))
+    used_cap = np.unique(cap_faces)
+    cap_index = np.full(len(v), -1, dtype=np.int64)
+    cap_index[used_cap] = len(used_side) + np.arange(len(used_cap))
+    vertices = np.concatenate([v[used_side], v[used_cap]])
+    faces = np.concatenate([side_index[side_faces], cap_index[cap_faces]])
+    radial = np.column_stack([v[used_side, 0], np.zeros(len(used_side)), v[used_side, 2]])
+    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+    axial = np.column_stack([np.zeros(len(used_cap)), np.sign(v[used_cap, 1]),
+                             np.zeros(len(used_cap))])
+    out = trimesh.Trimesh(vertices, faces, process=False)
+    out.vertex_attributes[SURFACE_NORMALS] = np.concatenate([radial, axial])
+    return out
+
+
+#: Primitives with a smooth surface definition -> a function that returns the primitive's mesh
+#: with its exact normals (:data:`SURFACE_NORMALS`): most builders keep them already; the
+#: cylinder's vertices are split along its rims, which are edges of the surface. The box has
+#: an edge at every vertex and is not here.
+SURFACES: dict[str, Callable[[trimesh.Trimesh], trimesh.Trimesh]] = {
+    "plane": lambda tm: tm,  # these builders keep them
+    "sphere": lambda tm: tm,
+    "icosphere": lambda tm: tm,
+    "torus": lambda tm: tm,
+    "corrugated": lambda tm: tm,
+    "cylinder": _cylinder_surface,
+}
+
+
+def surface_mesh(name: str, tm: trimesh.Trimesh, *, where: str = "") -> trimesh.Trimesh:
+    """The primitive ``name``'s mesh ``tm`` (from :func:`make_primitive`) with the exact
+    normals of its surface definition in ``vertex_attributes[SURFACE_NORMALS]``, for
+    ``normals = "surface"``; SceneError for a mesh without one (the box, mesh files)."""
+    add = SURFACES.get(name)
+    if add is None:
+        raise _fail(where, f"normals = 'surface' needs a primitive with a smooth surface "
+                           f"definition ({_names(SURFACES)}); '{name}' has none (the box has an "
+                           "edge at every vertex, mesh files keep their own normals: use 'file'); "
+                           "expected normals = 'angle', 'average' or 'file'")
+    return add(tm)
 
 
 def make_primitive(name: str, params: Mapping | None = None, *, where: str = "") -> trimesh.Trimesh:
@@ -704,6 +826,8 @@ def build_mesh(
               of the faces using the vertex.
             * ``"file"``: the normals stored in the mesh file (see :func:`load_mesh_file`);
               SceneError if there are none (primitives have none).
+            * ``"surface"``: the exact normals of a primitive's surface definition (put there
+              by :func:`surface_mesh`); SceneError if there are none.
 
             "angle" and "average" are computed from the faces, in object space, and carried
             to the world like file normals (as a vertex shader would), ignoring any normals
@@ -746,6 +870,13 @@ def build_mesh(
                 f"{vertices.shape} finite values (was the mesh changed after loading?)",
             )
         vn = _unit_rows(vn)
+    elif normals == "surface":
+        vn = tm.vertex_attributes.get(SURFACE_NORMALS)
+        if vn is None or np.shape(vn) != vertices.shape:
+            raise _fail(where, "normals = 'surface' but the mesh has no normals from a surface "
+                               "definition (engine.meshes.surface_mesh adds them to primitives); "
+                               "expected normals = 'angle' or 'average'")
+        vn = _unit_rows(np.asarray(vn, dtype=np.float64))
     else:
         fn, angles = _face_geometry(vertices, faces)
         weights = angles if normals == "angle" else np.ones_like(angles)

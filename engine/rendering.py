@@ -27,9 +27,9 @@ from spectra.sampling import DEFAULT_RGB_SPACE, SCENE_ADAPTIVE
 from .camera import CameraFrame, camera_frame
 from .errors import SceneError, spectral_output_error
 from .kernels.lighting import DIRECTIONAL, POINT, SPOT, Lights, Materials, View
-from .kernels.raster import interleaved_order, rasterize
-from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, Points, Surfaces,
-                              back_facing, frame_bound, shade_pixels, shade_points)
+from .kernels.raster import interleaved_order, raster_positions, rasterize
+from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, Points, Polygons,
+                              Surfaces, back_facing, frame_bound, shade_pixels, shade_points)
 from .kernels.visibility import (BVH, EPSILON_SCALE, CameraRays, Occluders, build_bvh,
                                  make_occluders, no_occluders, view_layers)
 from .lights import LightEntries, light_entries
@@ -144,7 +144,8 @@ class RenderResult:
 
 
 _OVERRIDES = ("mode", "samples", "target_de", "placement", "width", "height", "shading", "specular",
-              "white_balance", "achromatic", "observer", "sensor", "rgb_space", "rgb_prefilter")
+              "white_balance", "achromatic", "observer", "sensor", "rgb_space", "rgb_prefilter",
+              "interpolation", "gouraud")
 OUTPUT_OPTIONS = ("display", "exposure", "gamma", "log_min", "exr_layout", "half", "colourspace",
                   "cat")
 """Options of how a result is written (:class:`~engine.scene.OutputSettings`): they are
@@ -218,6 +219,8 @@ class _Meshes:
     face_material: np.ndarray
     face_shading: np.ndarray
     face_object: np.ndarray
+    face_polygon: np.ndarray | None = None  # (F,) int64 polygon of each face, scene-wide numbering
+    boundaries: tuple[np.ndarray, np.ndarray] | None = None  # polygon boundary edges, on first use
     bvh: BVH | None = None           # built on first use (a render with shadows), then kept
     bvh_seconds: float = 0.0
     transmit_key: bytes | None = None  # which faces the kept transmit_bvh holds
@@ -230,6 +233,14 @@ class _Meshes:
             self.transmit_bvh_kept = build_bvh(self.positions, self.faces, use=transmit)
             self.transmit_key = key
         return self.transmit_bvh_kept
+
+    def polygon_boundaries(self) -> tuple[np.ndarray, np.ndarray]:
+        """(offsets (P + 1,), edges (E, 2)) int64: the boundary edges of every polygon (edges of
+        its triangles that no other triangle of it shares), polygon p's in
+        ``edges[offsets[p]:offsets[p + 1]]``; computed once."""
+        if self.boundaries is None:
+            self.boundaries = polygon_boundaries(self.faces, self.face_polygon)
+        return self.boundaries
 
     def occluder_bvh(self) -> BVH:
         """The BVH over every face (:func:`engine.kernels.visibility.build_bvh`), built once."""
@@ -274,10 +285,25 @@ def _scene_meshes(scene: Scene, settings: RenderSettings, material_index: dict[s
     return meshes
 
 
+def polygon_boundaries(faces: np.ndarray, face_polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(offsets (P + 1,), edges (E, 2)) int64 for faces (F, 3) and their polygons (F,) numbered
+    0..P-1: an edge (a vertex pair, either order) belongs to the boundary of polygon p when
+    exactly one triangle of p uses it (the diagonals a quad or a polygon is cut along are used
+    twice)."""
+    n_poly = int(face_polygon.max()) + 1 if face_polygon.size else 0
+    pairs = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1).reshape(-1, 2)
+    rows = np.column_stack([np.repeat(face_polygon, 3), pairs.min(axis=1), pairs.max(axis=1)])
+    unique, counts = np.unique(rows, axis=0, return_counts=True)
+    boundary = unique[counts == 1]  # sorted by polygon
+    offsets = np.searchsorted(boundary[:, 0], np.arange(n_poly + 1)).astype(np.int64)
+    return offsets, np.ascontiguousarray(boundary[:, 1:], dtype=np.int64)
+
+
 def _concatenate_meshes(scene: Scene, settings: RenderSettings,
                         material_index: dict[str, int]) -> _Meshes:
-    pos, vn, faces, fn, fm, fs, fo = [], [], [], [], [], [], []
+    pos, vn, faces, fn, fm, fs, fo, fp = [], [], [], [], [], [], [], []
     base = 0
+    poly_base = 0
     for k, obj in enumerate(scene.objects):
         m = obj.mesh
         pos.append(m.vertices)
@@ -288,16 +314,21 @@ def _concatenate_meshes(scene: Scene, settings: RenderSettings,
         fm.append(np.full(nf, material_index[obj.material], dtype=np.int32))
         fs.append(np.full(nf, _SHADING_CODES[settings.shading or obj.shading], dtype=np.int8))
         fo.append(np.full(nf, k, dtype=np.int32))
+        # a mesh without polygons: each triangle is its own
+        poly = np.arange(nf, dtype=np.int64) if m.polygons is None else np.asarray(m.polygons, np.int64)
+        fp.append(poly + poly_base)
+        poly_base += int(poly.max()) + 1 if nf else 0
         base += m.vertices.shape[0]
     if not pos:
         z3 = np.zeros((0, 3))
         return _Meshes(z3, z3, np.zeros((0, 3), np.int64), z3, np.zeros(0, np.int32),
-                       np.zeros(0, np.int8), np.zeros(0, np.int32))
+                       np.zeros(0, np.int8), np.zeros(0, np.int32), np.zeros(0, np.int64))
     return _Meshes(np.ascontiguousarray(np.concatenate(pos), dtype=np.float64),
                    np.ascontiguousarray(np.concatenate(vn), dtype=np.float64),
                    np.ascontiguousarray(np.concatenate(faces), dtype=np.int64),
                    np.ascontiguousarray(np.concatenate(fn), dtype=np.float64),
-                   np.concatenate(fm), np.concatenate(fs), np.concatenate(fo))
+                   np.concatenate(fm), np.concatenate(fs), np.concatenate(fo),
+                   np.concatenate(fp))
 
 
 def render_sampling(settings: RenderSettings, scene: Scene | None = None) -> Sampling:
@@ -434,6 +465,7 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     geometry, camera, view = _vertex_stage(scene, settings, material_names)
     clock.lap("vertex")
     surfaces, layered = _visibility_stage(scene, geometry, camera, settings, material_names, tables)
+    polygons = _polygon_stage(scene, settings, material_names, geometry, camera)
     if layered:
         notes.append(f"{layered} pixels see more than {MAX_LAYERS} transmitting surfaces in front "
                      f"of the nearest opaque one; the farther ones were left out (dropped)")
@@ -444,8 +476,8 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     clock.lap("shadows")
     colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders)
     frame = _new_frame(settings, sampling, tables, colours, spectrum, surfaces.layer_face.shape[0])
-    clamped += shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, occluders,
-                            frame)
+    clamped += shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials, tables,
+                            occluders, frame)
     clock.lap("shade")
     xyz, rgb, white = _colour_stage(scene, settings, frame)
     if clamped:
@@ -456,7 +488,7 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     term_results: dict[str, RenderResult] = {}
     if layers:
         term_results = _terms_stage(layers, scene, settings, sampling, tables, entries.source,
-                                    (surfaces, geometry, view, occluders), lights, materials,
+                                    (surfaces, geometry, polygons, view, occluders), lights, materials,
                                     spectrum, mask, frame.object_id)
         clock.lap("terms")
     return RenderResult(xyz=xyz, rgb=rgb, spectrum=frame.spectrum if spectrum else None,
@@ -476,15 +508,15 @@ def _terms_stage(layers, scene: Scene, settings: RenderSettings, sampling: Sampl
     the image), each with only the light entries it needs (``source``: entry → scene light)."""
     from .terms import term_inputs
 
-    surfaces, geometry, view, occluders = scene_state
+    surfaces, geometry, polygons, view, occluders = scene_state
     out: dict[str, RenderResult] = {}
     for term in layers:
         start = time.perf_counter()
         t, t_lights, t_materials = term_inputs(tables, lights, materials, term, source)
         colours, clamped = _point_stage(geometry, view, t_lights, t_materials, t, occluders)
         frame = _new_frame(settings, sampling, t, colours, spectrum, surfaces.layer_face.shape[0])
-        clamped += shade_pixels(surfaces, geometry, colours, view, t_lights, t_materials, t,
-                                occluders, frame)
+        clamped += shade_pixels(surfaces, geometry, colours, polygons, view, t_lights, t_materials,
+                                t, occluders, frame)
         xyz, rgb, white = _colour_stage(scene, settings, frame)
         notes = [f"{int(clamped)} values beyond the float32 range were clamped"] if clamped else []
         out[term.name] = RenderResult(
@@ -599,8 +631,10 @@ def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, set
         transmits = np.array([scene.materials[n].transmits for n in material_names])
         transmit = transmits[geometry.face_material]
         hidden = transmit if hidden is None else hidden | transmit
+    affine = settings.interpolation == "affine"
     face_id, bary, _ = rasterize(cam_coords, geometry.faces, camera.projection(), depth=False,
-                                 skip=hidden, out=_gbuffer(settings.height, settings.width))
+                                 skip=hidden, out=_gbuffer(settings.height, settings.width),
+                                 affine=affine)
     if transmit is None or not transmit.any():
         return Surfaces(face_id, bary, np.zeros((0, 1, 1), np.int32), np.zeros((0, 1, 1, 2))), 0
     meshes = _scene_meshes(scene, settings, {name: i for i, name in enumerate(material_names)})
@@ -615,7 +649,50 @@ def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, set
     over = view_layers(transmitters, rays, face_id, bary, geometry.positions, geometry.faces,
                        layer_face, layer_bary)
     used = int(np.count_nonzero((layer_face >= 0).any(axis=(1, 2))))
+    if affine and camera.perspective:
+        _affine_layers(layer_face[:used], layer_bary[:used], cam_coords, geometry.faces, camera.near)
     return Surfaces(face_id, bary, layer_face[:used], layer_bary[:used]), int(over)
+
+
+def _affine_layers(layer_face: np.ndarray, layer_bary: np.ndarray, cam_coords: np.ndarray,
+                   faces: np.ndarray, near: float) -> None:
+    """Turn the transmitting layers' perspective-correct barycentrics (they are found by ray
+    casting) into the screen-space ones the rasterizer's affine mode gives: λ_i = b_i·d_i /
+    Σ_j b_j·d_j with d_i the vertices' depths (b_i ∝ λ_i/d_i). In place; faces with a vertex
+    in front of the near plane keep theirs (the rasterizer interpolates their clipped pieces
+    instead)."""
+    covered = layer_face >= 0
+    f = layer_face[covered]
+    depth = cam_coords[:, 2][faces[f]]  # (K, 3)
+    keep = depth.min(axis=1) < near
+    b = layer_bary[covered]
+    lam = np.column_stack([1.0 - b[:, 0] - b[:, 1], b[:, 0], b[:, 1]]) * depth
+    lam /= lam.sum(axis=1, keepdims=True)
+    b[~keep] = lam[~keep, 1:]
+    layer_bary[covered] = b
+
+
+def _polygon_stage(scene: Scene, settings: RenderSettings, material_names: tuple[str, ...],
+                   geometry: Geometry, camera: CameraFrame) -> Polygons:
+    """What scanline Gouraud needs (:class:`~engine.kernels.shading.Polygons`): empty unless
+    ``gouraud = "scanline"`` and some face is Gouraud-shaded."""
+    if settings.gouraud != "scanline" or not np.any(geometry.face_shading == GOURAUD):
+        return Polygons(np.zeros(0, np.int64), np.zeros(1, np.int64), np.zeros((0, 2), np.int64),
+                        np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.bool_))
+    meshes = _scene_meshes(scene, settings, {name: i for i, name in enumerate(material_names)})
+    offsets, edges = meshes.polygon_boundaries()
+    cam_coords = _camera_space(camera, geometry.positions)
+    vxy, vkey = raster_positions(cam_coords, camera.projection())
+    perspective_correct = camera.perspective and settings.interpolation == "perspective"
+    viw = vkey if perspective_correct else np.ones(vkey.shape[0])
+    in_front = (cam_coords[:, 2] >= camera.near) & np.isfinite(vxy).all(axis=1)
+    # a polygon is usable when every vertex of its boundary is in front of the near plane
+    bad_edge = ~(in_front[edges[:, 0]] & in_front[edges[:, 1]])
+    poly_of_edge = np.repeat(np.arange(offsets.shape[0] - 1), np.diff(offsets))
+    usable = np.ones(offsets.shape[0] - 1, dtype=np.bool_)
+    usable[poly_of_edge[bad_edge]] = False
+    return Polygons(meshes.face_polygon, offsets, edges, np.ascontiguousarray(vxy),
+                    np.ascontiguousarray(viw), usable)
 
 
 def _covered(surfaces: Surfaces) -> np.ndarray:

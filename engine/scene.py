@@ -38,7 +38,8 @@ from .values import describe as _describe
 from .values import field_error as _field_error
 from .values import finite_float as _finite_float
 from .values import suggest as _suggest
-from .meshes import PRIMITIVES, Mesh, build_mesh, load_mesh_file, make_primitive, transform_matrix
+from .meshes import (PRIMITIVES, Mesh, build_mesh, load_mesh_file, make_primitive, surface_mesh,
+                     transform_matrix)
 
 MODES = ("spectral", "rgb", "exact")
 SHADING_MODELS = ("flat", "gouraud", "phong")
@@ -49,7 +50,13 @@ AREA_SHAPES = ("rect", "disk")
 MAX_AREA_SAMPLES = 4096
 """Largest number of point-light samples of an area light (``samples``)."""
 EXR_LAYOUTS = ("rgb", "xyz", "spectral")
-NORMAL_MODES = ("angle", "average", "file")
+NORMAL_MODES = ("angle", "average", "file", "surface")
+INTERPOLATIONS = ("perspective", "affine")
+"""How attributes are interpolated across a triangle on screen (docs/shading.md, "Interpolation
+problems"): perspective-correct (1/w-weighted) or affine (screen-space linear)."""
+GOURAUD_RULES = ("barycentric", "scanline")
+"""How Gouraud faces interpolate their vertex colours: over each triangle, or along a polygon's
+edges and then across each scanline (docs/shading.md, "Interpolation problems")."""
 MAX_SAMPLES = 301
 """Largest number of wavelength samples (the 1 nm grid)."""
 
@@ -250,6 +257,8 @@ class RenderSettings(_Checked):
     sensor: Any = None                # a spectra.sensors.Sensor: camera RGB instead of XYZ
     rgb_space: str = "sRGB"           # RGB mode: the rendering primaries (docs/rgb-strategies.md)
     rgb_prefilter: str = "none"       # RGB mode: none, dominant or a light's name
+    interpolation: str = "perspective"  # or "affine": screen-space linear (docs/shading.md)
+    gouraud: str = "barycentric"      # or "scanline": along polygon edges, then across spans
 
     _checks = {
         "width": _as_int, "height": _as_int, "samples": _as_samples,
@@ -265,6 +274,8 @@ class RenderSettings(_Checked):
         "sensor": _as_sensor,
         "rgb_space": _as_rgb_space,
         "rgb_prefilter": _as_rgb_prefilter,
+        "interpolation": partial(_as_choice, choices=INTERPOLATIONS),
+        "gouraud": partial(_as_choice, choices=GOURAUD_RULES),
     }
 
     def _field_name(self, key: str) -> str:
@@ -275,6 +286,9 @@ class RenderSettings(_Checked):
         n = f" N={s.samples} {s.placement}" if s.mode == "spectral" else ""
         extra = "".join(f", {k}={getattr(s, k)!r}" for k in ("shading", "specular", "white_balance")
                         if getattr(s, k) is not None)
+        extra += "".join(f", {k}={getattr(s, k)!r}" for k, d in (("interpolation", "perspective"),
+                                                                 ("gouraud", "barycentric"))
+                         if getattr(s, k) != d)
         extra += f", sensor {s.sensor.name!r}" if s.sensor is not None else ""
         return (f"RenderSettings({s.width}×{s.height} {s.mode}{n}, "
                 f"background {s.background.label!r}{extra})")
@@ -730,7 +744,7 @@ _TOP = ("render", "camera", "ambient", "light", "material", "object")
 _RENDER = ("width", "height", "mode", "samples", "target_de", "placement", "observer", "display", "exposure",
            "gamma", "log_min", "background", "exr_layout", "half", "shading", "specular",
            "white_balance", "white", "achromatic", "colourspace", "cat", "sensor",
-           "rgb_space", "rgb_prefilter")
+           "rgb_space", "rgb_prefilter", "interpolation", "gouraud")
 _CAMERA = ("eye", "target", "up", "fov", "projection", "height", "near")
 _AMBIENT = ("spectrum", "intensity")
 _LIGHT = ("type", "position", "direction", "spectrum", "intensity", "attenuation", "name", "shadows",
@@ -742,7 +756,7 @@ _LIGHT_TYPE_KEYS = {"position": ("point", "spot", "area"), "attenuation": ("poin
                     "falloff": ("spot",), "shape": ("area",), "size": ("area",),
                     "radius": ("area",), "up": ("area",), "samples": ("area",)}
 _OBJECT = ("mesh", "material", "shading", "translate", "rotate", "scale", "normals", "params",
-           "process", "name")
+           "process", "name", "fix_t_junctions")
 
 
 def load_scene(path: str | os.PathLike) -> Scene:
@@ -837,6 +851,8 @@ def _read_render(r: _Reader, base: Path) -> RenderSettings:
         sensor=_as_sensor(r.raw("sensor"), r.loc("sensor"), base) if r.has("sensor") else None,
         rgb_space=_reader_check(r, "rgb_space", d.rgb_space, _as_rgb_space),
         rgb_prefilter=_reader_check(r, "rgb_prefilter", d.rgb_prefilter, _as_rgb_prefilter),
+        interpolation=r.choice("interpolation", d.interpolation, INTERPOLATIONS),
+        gouraud=r.choice("gouraud", d.gouraud, GOURAUD_RULES),
     )
     return s
 
@@ -1039,6 +1055,15 @@ def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> Scen
         if r.has("process"):
             raise r.error("'process' applies to mesh files, not primitives", "process")
         tm = make_primitive(mesh_ref.lower(), params, where=r.loc("params"))
+    if normals == "surface":
+        if is_file:
+            raise r.error("'surface' normals come from a primitive's surface definition; a mesh "
+                          "file has none (expected 'angle', 'average' or 'file')", "normals")
+        tm = surface_mesh(mesh_ref.lower(), tm, where=r.loc("normals"))
+    if r.boolean("fix_t_junctions", False):
+        from .tjunctions import fix_t_junctions
+
+        tm = fix_t_junctions(tm)
     mesh = build_mesh(tm, matrix=matrix, normals=normals, where=r.loc("normals"))
     return SceneObject(mesh=mesh, material=material,
                        shading=r.choice("shading", "phong", SHADING_MODELS),

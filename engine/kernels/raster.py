@@ -23,7 +23,9 @@ Conventions:
   are evaluated with a canonical vertex order, so two triangles sharing an edge never both
   draw, or both miss, a pixel on it.
 * Perspective-correct interpolation: screen-space barycentrics λ_i are weighted by 1/w_i and
-  renormalised (interpolating a/w and 1/w, then dividing).
+  renormalised (interpolating a/w and 1/w, then dividing). ``affine=True`` keeps the λ_i
+  themselves (screen-space linear, as early hardware did: docs/shading.md, "Interpolation
+  problems"); the depth test is the same either way.
 * Parallelism: the image is cut into square tiles; triangles are binned (in parallel) to the
   tiles their bounding box touches, and each tile is rasterized by one thread (``prange``)
   into tile-sized buffers, so z-buffer updates never race.
@@ -316,15 +318,17 @@ def _span(lo, hi, s, dy, ox, r):
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def _rasterize_tiles(tris, bins, projection, tile, gbuffer):
+def _rasterize_tiles(tris, bins, projection, tile, affine, gbuffer):
     """Rasterize every tile into ``gbuffer``: ``face_id``, ``bary`` (written at covered pixels
-    only: it must come zeroed) and, unless it has no rows, ``zbuf``.
+    only: it must come zeroed) and, unless it has no rows, ``zbuf``; ``affine``: screen-space
+    barycentrics instead of perspective-correct ones.
 
     Each tile keeps its depth, face and barycentrics in tile-sized scratch arrays (in the
     L1 cache) while its triangles are drawn, and writes the G-buffer once at the end."""
     offsets, items, order = bins.offsets, bins.items, bins.order
     face_id, bary, zbuf = gbuffer.face_id, gbuffer.bary, gbuffer.zbuf
     perspective, width, height = projection.perspective, projection.width, projection.height
+    hyperbolic = perspective and not affine  # weight by 1/w
     faces, cbeta, cface = tris.faces, tris.cbeta, tris.cface
     tiles_x = (width + tile - 1) // tile
     n_tiles = order.shape[0]
@@ -355,7 +359,7 @@ def _rasterize_tiles(tris, bins, projection, tile, gbuffer):
                     p01, p11, p21 = cbeta[s, 0, 1], cbeta[s, 1, 1], cbeta[s, 2, 1]
                     p02, p12, p22 = cbeta[s, 0, 2], cbeta[s, 1, 2], cbeta[s, 2, 2]
                 _draw_triangle(f, (x0, y0, x1, y1, x2, y2, z0, z1, z2),
-                               (p01, p11, p21, p02, p12, p22), perspective,
+                               (p01, p11, p21, p02, p12, p22), hyperbolic,
                                (tx0, ty0, tx1, ty1, width, height, tile), (tz, tf, tb1, tb2))
             for py in range(ty0, ty1 + 1):
                 row = (py - ty0) * tile - tx0
@@ -373,13 +377,14 @@ def _rasterize_tiles(tris, bins, projection, tile, gbuffer):
 
 
 @njit(cache=True, error_model="numpy")
-def _draw_triangle(f, corners, weights, perspective, window, scratch):
+def _draw_triangle(f, corners, weights, hyperbolic, window, scratch):
     """Draw one triangle of face f into a tile's scratch buffers.
 
     ``corners`` = (x0, y0, x1, y1, x2, y2, z0, z1, z2): raster positions and depth keys;
     ``weights`` = (p01, p11, p21, p02, p12, p22): barycentric coordinate j (1 or 2) of vertex
-    i in the face; ``window`` = (tx0, ty0, tx1, ty1, width, height, tile): the tile's pixel
-    range and the image size; ``scratch`` = (tz, tf, tb1, tb2): the tile's depth, face and
+    i in the face; ``hyperbolic``: weight by 1/w (the perspective depth keys z_i);
+    ``window`` = (tx0, ty0, tx1, ty1, width, height, tile): the tile's pixel range and the
+    image size; ``scratch`` = (tz, tf, tb1, tb2): the tile's depth, face and
     barycentric buffers, index (py − ty0)·tile + px − tx0."""
     x0, y0, x1, y1, x2, y2, z0, z1, z2 = corners
     p01, p11, p21, p02, p12, p22 = weights
@@ -400,9 +405,9 @@ def _draw_triangle(f, corners, weights, perspective, window, scratch):
     by0 = max(by0, ty0)
     by1 = min(by1, ty1)
     inv_area = 1.0 / area
-    w0 = z0 if perspective else 1.0  # 1/w: the perspective depth key is 1/depth
-    w1 = z1 if perspective else 1.0
-    w2 = z2 if perspective else 1.0
+    w0 = z0 if hyperbolic else 1.0  # 1/w: the perspective depth key is 1/depth
+    w1 = z1 if hyperbolic else 1.0
+    w2 = z2 if hyperbolic else 1.0
     # Edge k is opposite vertex k, each in its canonical vertex order (origin o, direction d,
     # sign s) with the row term hoisted.
     s0, o0x, o0y, d0x, d0y, t0 = _edge_setup(x1, y1, x2, y2)
@@ -454,7 +459,19 @@ def _draw_triangle(f, corners, weights, perspective, window, scratch):
             tb2[q] = b2 if take else b2_old
 
 
-def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=None):
+def raster_positions(cam, projection):
+    """Raster position ``(V, 2)`` and depth key ``(V,)`` (1/depth or −depth) of each
+    camera-space vertex ``cam`` (V, 3), as :func:`rasterize` projects them (meaningless for
+    vertices behind the near plane)."""
+    cam = np.ascontiguousarray(cam, dtype=np.float64)
+    projection = Projection(float(projection.near), bool(projection.perspective),
+                            float(projection.scale_x), float(projection.scale_y),
+                            int(projection.width), int(projection.height))
+    return project_vertices(cam, projection)
+
+
+def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=None,
+              affine=False):
     """G-buffer of a mesh given in camera space.
 
     Parameters
@@ -473,13 +490,17 @@ def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=N
         Arrays of the right shapes and types to write into instead of new ones (a renderer
         reusing its G-buffer: fresh pages cost a page fault each). ``bary`` is then only
         written at covered pixels; elsewhere it keeps finite values from before.
+    affine : bool
+        Screen-space linear barycentrics (no 1/w weighting) instead of perspective-correct
+        ones; the same for an orthographic camera. Coverage and depth do not change.
 
     Returns
     -------
     face_id : (H, W) int32
         Nearest face per pixel, −1 where no face covers the pixel centre.
     bary : (H, W, 2) float64
-        Perspective-correct barycentrics (b1, b2) of the pixel centre in that face.
+        Perspective-correct (or, with ``affine``, screen-space) barycentrics (b1, b2) of the
+        pixel centre in that face.
     depth_key : (H, W) float64 or None
         The depth key of the nearest surface (1/depth or −depth), −inf where uncovered; None
         with ``depth=False`` (a render does not need it, and writing it costs 8 bytes a pixel).
@@ -519,5 +540,5 @@ def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=N
     tris = Triangles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface)
     offsets, items = bin_triangles(tris, width, height, int(tile))
     bins = Bins(offsets, items, interleaved_order(offsets.shape[0] - 1))
-    _rasterize_tiles(tris, bins, projection, int(tile), GBuffer(face_id, bary, zbuf))
+    _rasterize_tiles(tris, bins, projection, int(tile), bool(affine), GBuffer(face_id, bary, zbuf))
     return face_id, bary, zbuf if depth else None

@@ -54,6 +54,16 @@ Surfaces.__doc__ = """What each pixel shows: the G-buffer of the nearest opaque 
 b1, b2 (:mod:`engine.kernels.raster`); and the transmitting layers in front of it, nearest
 first: ``layer_face`` (M, H, W) int32 and ``layer_bary`` (M, H, W, 2) (M = 0: none)."""
 
+Polygons = namedtuple("Polygons", "face_polygon offsets edges vxy viw usable")
+Polygons.__doc__ = """What scanline Gouraud (``[render] gouraud = "scanline"``) needs, or empty
+arrays (``face_polygon`` of length 0: barycentric Gouraud): ``face_polygon`` (F,) int64, the
+polygon of each face; ``offsets`` (P + 1,) int64 and ``edges`` (E, 2) int64, polygon p's
+boundary edges (vertex pairs) ``edges[offsets[p]:offsets[p + 1]]``; ``vxy`` (V, 2) float64
+raster positions of the vertices and ``viw`` (V,) float64 their interpolation weights (1/depth
+for perspective-correct interpolation, 1 for affine or orthographic); ``usable`` (P,) bool,
+every vertex of the polygon in front of the near plane (else its faces fall back to
+barycentric interpolation). See :func:`scanline_weights`."""
+
 PointColours = namedtuple("PointColours", "face vertex")
 PointColours.__doc__ = """Radiance computed ahead of the pixel pass, float32: ``face`` (F, C)
 at flat faces (or (0, C)), ``vertex`` (2, V, C) at Gouraud vertices, side 0 for faces seen
@@ -285,14 +295,80 @@ def _blend_channels(dst, d0, src, s0, s1, s2, b0, b1, b2, n):
         dst[d + c] = b0 * src[u0 + c] + b1 * src[u1 + c] + b2 * src[u2 + c]
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _blend4(dst, d0, src, s0, s1, s2, s3, a0, a1, a2, a3, n):
+    """``dst[d0 + c] = a0·src[s0 + c] + a1·src[s1 + c] + a2·src[s2 + c] + a3·src[s3 + c]``."""
+    d = np.uint64(d0)
+    u0 = np.uint64(s0)
+    u1 = np.uint64(s1)
+    u2 = np.uint64(s2)
+    u3 = np.uint64(s3)
+    for c in range(np.uint64(n)):
+        dst[d + c] = a0 * src[u0 + c] + a1 * src[u1 + c] + a2 * src[u2 + c] + a3 * src[u3 + c]
+
+
 @njit(cache=True, error_model="numpy")
-def gather_row(fid_row, bary_row, geometry, colours, shadows, eps, background, acc, pt, pt_material,
-               idx, materials):
-    """Fill one image row for the shading pass: background pixels (``background`` (C,); an
+def scanline_weights(p, x, y, polygons):
+    """The classical Gouraud rule on polygon p at the raster point (x, y) (a pixel centre):
+    the scanline y crosses the polygon's boundary edges; the nearest crossing at or left of x
+    and the nearest right of it bound the span through the point; each crossing's value is
+    interpolated along its edge, and the point's value across the span (Gouraud 1971; the
+    lecture's Gouraud slide). With the weights ``viw`` = 1/w both interpolations are
+    perspective-correct (values/w and 1/w interpolated, then divided); with 1 they are
+    screen-space linear. Edges are half-open in y (min y ≤ y < max y), so a scanline through
+    a vertex counts it once.
+
+    Returns ``(ok, v0, v1, v2, v3, a0, a1, a2, a3)``: the four vertices (edge ends) and
+    their weights, summing to 1; ok False where no crossing was found (the caller falls back
+    to the triangle's barycentrics)."""
+    vxy, viw, edges = polygons.vxy, polygons.viw, polygons.edges
+    left = -np.inf
+    right = np.inf
+    la = lb = ra = rb = -1
+    lt = rt = 0.0
+    for e in range(polygons.offsets[p], polygons.offsets[p + 1]):
+        a = edges[e, 0]
+        b = edges[e, 1]
+        ya = vxy[a, 1]
+        yb = vxy[b, 1]
+        if not ((ya <= y < yb) or (yb <= y < ya)):
+            continue
+        t = (y - ya) / (yb - ya)
+        xe = vxy[a, 0] + t * (vxy[b, 0] - vxy[a, 0])
+        if xe <= x:
+            if xe > left:
+                left, la, lb, lt = xe, a, b, t
+        elif xe < right:
+            right, ra, rb, rt = xe, a, b, t
+    if la < 0 and ra < 0:
+        return False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0
+    if la < 0:  # the centre is on the span's end (rounding): one crossing gives the value
+        left, la, lb, lt = right, ra, rb, rt
+    elif ra < 0:
+        right, ra, rb, rt = left, la, lb, lt
+    span = right - left
+    s = (x - left) / span if span > 0.0 else 0.0
+    s = min(max(s, 0.0), 1.0)
+    a0 = (1.0 - s) * (1.0 - lt) * viw[la]
+    a1 = (1.0 - s) * lt * viw[lb]
+    a2 = s * (1.0 - rt) * viw[ra]
+    a3 = s * rt * viw[rb]
+    total = a0 + a1 + a2 + a3
+    if not total > 0.0:
+        return False, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0
+    inv = 1.0 / total
+    return True, la, lb, ra, rb, a0 * inv, a1 * inv, a2 * inv, a3 * inv
+
+
+@njit(cache=True, error_model="numpy")
+def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, background, acc, pt,
+               pt_material, idx, materials):
+    """Fill image row ``i`` for the shading pass: background pixels (``background`` (C,); an
     empty array leaves them alone: a layer pass) and flat and Gouraud pixels go straight into
     ``acc`` (W, C); Phong pixels become points of ``pt`` (position and normal interpolated,
     material fields, and with ``shadows`` the shadow-ray origin and face), their pixel
-    indices in ``idx``. Returns the number of Phong points."""
+    indices in ``idx``. Gouraud pixels follow :func:`scanline_weights` when ``polygons``
+    (:class:`Polygons`) has faces. Returns the number of Phong points."""
     width, nch = acc.shape
     acc_f = acc.reshape(acc.size)
     pos_f = geometry.positions.reshape(geometry.positions.size)
@@ -309,6 +385,7 @@ def gather_row(fid_row, bary_row, geometry, colours, shadows, eps, background, a
     blinn = materials.blinn
     has_specular = materials.has_specular
     fill_background = background.shape[0] > 0
+    scanline = polygons.face_polygon.shape[0] > 0
     k = 0
     for j in range(width):
         f = fid_row[j]
@@ -334,8 +411,18 @@ def gather_row(fid_row, bary_row, geometry, colours, shadows, eps, background, a
             _copy_channels(acc_f, a, fc_f, f * nch, nch)
         elif mode == GOURAUD:
             o = side_stride if face_back[f] else 0
-            _blend_channels(acc_f, a, vc_f, o + v0 * nch, o + v1 * nch, o + v2 * nch,
-                            b0, b1, b2, nch)
+            done = False
+            if scanline:
+                p = polygons.face_polygon[f]
+                if polygons.usable[p]:
+                    done, u0, u1, u2, u3, a0, a1, a2, a3 = scanline_weights(p, j + 0.5, i + 0.5,
+                                                                            polygons)
+                    if done:
+                        _blend4(acc_f, a, vc_f, o + u0 * nch, o + u1 * nch, o + u2 * nch,
+                                o + u3 * nch, a0, a1, a2, a3, nch)
+            if not done:
+                _blend_channels(acc_f, a, vc_f, o + v0 * nch, o + v1 * nch, o + v2 * nch,
+                                b0, b1, b2, nch)
         else:
             p0, p1, p2 = 3 * v0, 3 * v1, 3 * v2
             px = b0 * pos_f[p0] + b1 * pos_f[p1] + b2 * pos_f[p2]
@@ -377,7 +464,8 @@ def gather_row(fid_row, bary_row, geometry, colours, shadows, eps, background, a
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, occluders, frame):
+def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials, tables, occluders,
+                 frame):
     """Shading pass over the pixels' :class:`Surfaces` (the G-buffer of
     :mod:`engine.kernels.raster`, and transmitting layers in front of it).
 
@@ -387,7 +475,8 @@ def shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, o
     returns the number of values clamped to the float32 range.
 
     Flat faces copy ``colours.face[f]``; Gouraud faces interpolate ``colours.vertex[side, v]``
-    (side 1 for faces seen from behind); Phong faces interpolate position and normal
+    (side 1 for faces seen from behind) with the pixel's barycentrics, or along their
+    polygon's edges and scanlines (``polygons``, :func:`scanline_weights`); Phong faces interpolate position and normal
     (renormalised; the face normal where the interpolated one vanishes) and evaluate the
     equation per pixel, a row at a time (:func:`~engine.kernels.lighting.shade_row`), with the
     shadow rays of the lights that cast shadows from the point's offset origin
@@ -432,8 +521,8 @@ def shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, o
             for j in range(width):
                 f = fid_row[j]
                 obj_row[j] = face_object[f] if f >= 0 else -1
-            k = gather_row(fid_row, bary[i].reshape(2 * width), geometry, colours, shadows, eps,
-                           background, acc, pt, pt_material, idx, materials)
+            k = gather_row(i, fid_row, bary[i].reshape(2 * width), geometry, colours, polygons,
+                           shadows, eps, background, acc, pt, pt_material, idx, materials)
             unit_normals(pt, k)
             shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, acc)
             for layer in range(n_layers - 1, -1, -1):  # farthest first
@@ -445,9 +534,9 @@ def shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, o
                         obj_row[j] = face_object[lf_row[j]]
                 if not any_layer:
                     continue
-                k = gather_row(lf_row, surfaces.layer_bary[layer, i].reshape(2 * width), geometry,
-                               colours, shadows, eps, no_background, lacc, pt, pt_material, idx,
-                               materials)
+                k = gather_row(i, lf_row, surfaces.layer_bary[layer, i].reshape(2 * width),
+                               geometry, colours, polygons, shadows, eps, no_background, lacc, pt,
+                               pt_material, idx, materials)
                 unit_normals(pt, k)
                 shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, lacc)
                 for j in range(width):  # I = I_layer + kt ⊙ I_behind
