@@ -73,7 +73,7 @@ def silhouette(subdivisions=(0, 1, 3), size: int = 96) -> Problem:
     pixels that differ from the true disc, and the outline's largest inward gap in pixels
     (the sagitta of the silhouette's edges); the remedy is more triangles."""
     camera = {"projection": "orthographic", "eye": [0, 0, 5], "target": [0, 0, 0], "height": 2.4}
-    light = [{"type": "directional", "direction": [-0.5, -0.6, -1.0], "intensity": 1.0}]
+    light = [{"type": "directional", "direction": [-0.5, -0.6, -1.0], "intensity": 0.9}]
     images, rows = {}, []
     for s in subdivisions:
         masks = {}
