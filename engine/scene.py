@@ -495,8 +495,8 @@ class SceneObject(_Checked):
     The fields are named like the scene file's keys: ``material`` is the name of a material
     of the scene, ``name`` the object's ``name`` (for messages, ``info`` and ``compare``;
     from a file without one, ``"object[<i>] (<mesh>)"``). The file's ``mesh``, ``params``,
-    ``translate``, ``rotate``, ``scale``, ``normals`` and ``process`` are baked into
-    ``mesh``."""
+    ``translate``, ``rotate``, ``scale``, ``normals``, ``process`` and ``fix_t_junctions``
+    are baked into ``mesh``."""
 
     mesh: Mesh
     material: str

@@ -139,7 +139,9 @@ def perspective(size: int = 128) -> Problem:
         images[mode] = result.display_image()
         ys[mode] = result.xyz[..., 1].astype(np.float64)
         mask = result.mask
-    diff = np.abs(ys["affine"] - ys["perspective"])[mask]
+    delta = np.abs(ys["affine"] - ys["perspective"])
+    images["|ΔY| × 5"] = (np.clip(5 * delta, 0, 1)[..., None] * 255).round().astype(np.uint8).repeat(3, -1)
+    diff = delta[mask]
     return Problem("perspective", "Interpolating in screen space (affine) instead of "
                    "perspective-correctly bends the pattern of a plane seen at a slant; the "
                    "engine interpolates perspective-correctly by default.", images,
