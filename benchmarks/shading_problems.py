@@ -74,8 +74,8 @@ def scanline_cost(repeats: int) -> str:
     rows = []
     scenes = {}
     for rule in ("barycentric", "scanline"):
-        scene = sp._scene(1920, 1080, sp.PERSPECTIVE_CAMERA, sp.SUN, gouraud=rule)
-        scenes[rule] = sp._with(scene, sp.checker_plane(64), "gouraud")
+        scene = sp.white_scene(1920, 1080, sp.PERSPECTIVE_CAMERA, sp.SUN, gouraud=rule)
+        scenes[rule] = sp.with_mesh(scene, sp.checker_plane(64), "gouraud")
         render(scenes[rule])  # warm-up: kernels loaded
     times = {rule: [] for rule in scenes}
     for _ in range(repeats):

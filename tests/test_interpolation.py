@@ -430,3 +430,41 @@ def test_lecture_scenes_render():
     for name in ("silhouette", "affine", "scanline", "corrugated", "t_junction"):
         result = render(load_scene(LECTURE / f"{name}.toml"), width=32, height=24)
         assert np.isfinite(result.xyz).all() and result.mask.any()
+
+
+def test_the_flags_override_the_scene_file(tmp_path):
+    from PIL import Image
+
+    from engine.cli import main
+
+    def read_png(path):
+        return np.asarray(Image.open(path))
+
+    scene = str(LECTURE / "affine.toml")
+    paths = {}
+    for name, flags in (("file", []), ("flag", ["--interpolation", "perspective"])):
+        paths[name] = tmp_path / f"{name}.png"
+        assert main(["render", scene, "-o", str(paths[name]), "-q", "--width", "48", "--height", "36"]
+                    + flags) == 0
+    assert not np.array_equal(read_png(paths["file"]), read_png(paths["flag"]))
+    again = tmp_path / "again.png"
+    assert main(["render", scene, "-o", str(again), "-q", "--width", "48", "--height", "36",
+                 "--interpolation", "affine", "--gouraud", "barycentric"]) == 0
+    np.testing.assert_array_equal(read_png(again), read_png(paths["file"]))
+
+
+def test_affine_transmitting_layers_match_the_opaque_surface():
+    """Transmitting layers are found by ray casting (perspective-correct barycentrics) and
+    converted for affine; with nothing behind the filter (background 0) a pixel is the
+    layer's own radiance, which must be what the rasterizer gives the same quad opaque."""
+    out = {}
+    for kt in (0.0, 0.5):
+        for mode in ("perspective", "affine"):
+            scene = scene_from_dict({
+                "render": {"width": 64, "height": 48, "samples": 16, "interpolation": mode},
+                "camera": sp.PERSPECTIVE_CAMERA, "light": sp.SUN,
+                "material": {"white": {"kd": 1.0, "ka": 0.0, "kt": kt}}})
+            out[kt, mode] = render(_add(scene, sp.checker_plane(2))).xyz[..., 1]
+    for mode in ("perspective", "affine"):
+        np.testing.assert_allclose(out[0.5, mode], out[0.0, mode], atol=2e-6)
+    assert np.abs(out[0.5, "affine"] - out[0.5, "perspective"]).max() > 0.05

@@ -67,7 +67,9 @@ def scene_info(scene: Scene) -> str:
              + f", display {scene.output.display}, exposure {scene.output.exposure:g}"
              + (f", colourspace {scene.output.colourspace}"
                 + (f" ({scene.output.cat} from D65)" if _adapts(scene.output.colourspace) else "")
-                if scene.output.colourspace != "sRGB" else ""),
+                if scene.output.colourspace != "sRGB" else "")
+             + (f", interpolation {s.interpolation}" if s.interpolation != "perspective" else "")
+             + (f", gouraud {s.gouraud}" if s.gouraud != "barycentric" else ""),
              f"  camera    {scene.camera.projection}, eye {list(scene.camera.eye)}, "
              f"target {list(scene.camera.target)}"
              + (f", fov {scene.camera.fov:g}°" if scene.camera.projection == "perspective"

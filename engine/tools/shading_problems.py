@@ -40,7 +40,9 @@ class Problem:
     numbers: dict = field(default_factory=dict)
 
 
-def _scene(width: int, height: int, camera: dict, lights: list[dict], **render_keys) -> Scene:
+def white_scene(width: int, height: int, camera: dict, lights: list[dict], **render_keys) -> Scene:
+    """A scene without objects: spectral N = 16, the camera and lights given (scene-file
+    tables), one material "white" (kd = 1, no ambient), ``[render]`` keys added."""
     return scene_from_dict({
         "render": {"width": width, "height": height, "samples": 16, **render_keys},
         "camera": camera, "light": lights,
@@ -48,7 +50,8 @@ def _scene(width: int, height: int, camera: dict, lights: list[dict], **render_k
     })
 
 
-def _with(scene: Scene, mesh: Mesh, shading: str) -> Scene:
+def with_mesh(scene: Scene, mesh: Mesh, shading: str) -> Scene:
+    """``scene`` with ``mesh`` added as an object of material "white" and ``shading``."""
     scene.objects.append(SceneObject(mesh=mesh, material="white", shading=shading))
     return scene
 
@@ -78,9 +81,9 @@ def silhouette(subdivisions=(0, 1, 3), size: int = 96) -> Problem:
     for s in subdivisions:
         masks = {}
         for shading in ("flat", "gouraud", "phong"):
-            scene = _scene(size, size, camera, light)
+            scene = white_scene(size, size, camera, light)
             mesh = build_mesh(make_primitive("sphere", {"subdivisions": s}))
-            result = render(_with(scene, mesh, shading))
+            result = render(with_mesh(scene, mesh, shading))
             masks[shading] = result.mask
             images[f"subdivisions {s}, {shading}"] = result.display_image()
         x, y = _pixel_world(scene, size, size)
@@ -134,8 +137,8 @@ def perspective(size: int = 128) -> Problem:
     and the mean |ΔY| between the two over the plane."""
     images, ys = {}, {}
     for mode in ("perspective", "affine"):
-        scene = _scene(size, size, PERSPECTIVE_CAMERA, SUN, interpolation=mode)
-        result = render(_with(scene, checker_plane(2), "gouraud"))
+        scene = white_scene(size, size, PERSPECTIVE_CAMERA, SUN, interpolation=mode)
+        result = render(with_mesh(scene, checker_plane(2), "gouraud"))
         images[mode] = result.display_image()
         ys[mode] = result.xyz[..., 1].astype(np.float64)
         mask = result.mask
@@ -196,7 +199,7 @@ def orientation(angles=ANGLES, size: int = 96) -> Problem:
     for theta in angles:
         row = {"angle": theta}
         for rule in ("barycentric", "scanline"):
-            scene = _with(_scene(size, size, camera, light, gouraud=rule), rotated_quad(theta),
+            scene = with_mesh(white_scene(size, size, camera, light, gouraud=rule), rotated_quad(theta),
                           "gouraud")
             result = render(scene)
             x, y = _pixel_world(scene, size, size)
@@ -264,7 +267,7 @@ def t_junction(size: int = 64, offsets=(0.0, -1e-9, 1e-9)) -> Problem:
         tag = "fixed" if fix else "T-junction"
         for offset in offsets:
             mesh = build_mesh(t_junction_mesh(offset, fix))
-            scene = _with(_scene(size, size, T_CAMERA, T_LIGHT), mesh, "gouraud")
+            scene = with_mesh(white_scene(size, size, T_CAMERA, T_LIGHT), mesh, "gouraud")
             result = render(scene)
             hole = _crack_pixels(result.mask, scene, size)
             numbers[f"{tag} crack pixels (offset {offset:g})"] = int(hole)
@@ -329,7 +332,7 @@ def corrugated(size: int = 128) -> Problem:
         if normals == "surface":
             tm = surface_mesh("corrugated", tm)
         mesh = build_mesh(tm, normals=normals)
-        scene = _with(_scene(size, size, CORRUGATED_CAMERA, GRAZING), mesh, shading)
+        scene = with_mesh(white_scene(size, size, CORRUGATED_CAMERA, GRAZING), mesh, shading)
         result = render(scene)
         images[label] = result.display_image()
         inner = np.abs(mesh.vertices[:, 0]) < 0.99  # the two end rows have one neighbour face
