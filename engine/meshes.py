@@ -33,6 +33,7 @@ import trimesh
 from spectra.naming import did_you_mean
 
 from .errors import SceneError
+from .mesh_files import file_polygons, match_polygons
 from .values import as_int, as_number, as_vector
 
 __all__ = [
@@ -40,7 +41,9 @@ __all__ = [
     "MESH_FILE_EXTENSIONS",
     "Mesh",
     "NORMAL_MODES",
+    "POLYGONS",
     "PRIMITIVES",
+    "UVS",
     "build_mesh",
     "load_mesh_file",
     "make_primitive",
@@ -52,6 +55,14 @@ __all__ = [
 #: cache, survives ``copy()`` and follows vertex merges and removals, and it is never filled
 #: in by trimesh's own computed normals.
 FILE_NORMALS = "file_normals"
+
+#: Key in ``Trimesh.face_attributes`` of the (F,) int64 polygon each triangle was cut from
+#: (:attr:`Mesh.polygons`): the primitives' quads, the polygons of an OBJ or PLY file.
+POLYGONS = "polygons"
+
+#: Key in ``Trimesh.vertex_attributes`` of the (V, 2) texture coordinates (:attr:`Mesh.uvs`):
+#: the primitives' default UVs, a mesh file's (OBJ ``vt``, PLY, glTF ``TEXCOORD_0``).
+UVS = "uvs"
 
 MESH_FILE_EXTENSIONS = (".glb", ".gltf", ".obj", ".ply", ".stl")
 NORMAL_MODES = ("angle", "average", "file")
@@ -180,7 +191,13 @@ def _plane(*, size=2.0, subdivisions=1, where: str = "") -> trimesh.Trimesh:
     c = d + 1
     # (x0,z0) -> (x0,z1) -> (x1,z0) turns counter-clockwise seen from +y
     faces = np.concatenate([np.column_stack([a, d, b]), np.column_stack([b, d, c])])
-    return trimesh.Trimesh(vertices, faces, process=False)
+    tm = trimesh.Trimesh(vertices, faces, process=False)
+    tm.face_attributes[POLYGONS] = np.tile(np.arange(n * n, dtype=np.int64), 2)  # quad (i, k)
+    # u along +x, v along -z: seen from above with -z up (Blender's plane, y up), the image
+    # is upright; exact 0 and 1 at the edges
+    tm.vertex_attributes[UVS] = np.column_stack([np.tile(np.arange(n + 1) / n, n + 1),
+                                                 np.repeat(1.0 - np.arange(n + 1) / n, n + 1)])
+    return tm
 
 
 def _sphere(*, radius=1.0, subdivisions=3, where: str = "") -> trimesh.Trimesh:
@@ -207,7 +224,11 @@ def _box(*, extents=(2.0, 2.0, 2.0), where: str = "") -> trimesh.Trimesh:
         extents = (extents,) * 3
     _triple(extents, what, where)
     sides = [_positive(e, f"{what}[{i}]", where) for i, e in enumerate(extents)]
-    return trimesh.creation.box(extents=sides)
+    tm = trimesh.creation.box(extents=sides)
+    # each side is a quad: the two triangles sharing its outward axis
+    axis = np.rint(tm.face_normals).astype(np.int64) @ np.array([1, 2, 3])  # ±1, ±2, ±3
+    tm.face_attributes[POLYGONS] = np.unique(axis, return_inverse=True)[1].astype(np.int64)
+    return tm
 
 
 def _cylinder(*, radius=1.0, height=2.0, sections=32, where: str = "") -> trimesh.Trimesh:
@@ -224,6 +245,12 @@ def _cylinder(*, radius=1.0, height=2.0, sections=32, where: str = "") -> trimes
     n = _integer(sections, "cylinder parameter 'sections'", 3, 4096, where)
     tm = trimesh.creation.cylinder(radius=radius, height=height, sections=n)
     tm.apply_transform(_Z_TO_Y)  # trimesh builds it along z
+    # trimesh's layout, 4 faces a section: a bottom-cap triangle, the side quad's two, a
+    # top-cap triangle; each cap is one (planar) polygon, each side quad another
+    k = np.arange(n, dtype=np.int64)
+    polygons = np.empty(4 * n, dtype=np.int64)
+    polygons[0::4], polygons[1::4], polygons[2::4], polygons[3::4] = 0, 2 + k, 2 + k, 1
+    tm.face_attributes[POLYGONS] = polygons
     return tm
 
 
@@ -253,6 +280,8 @@ def _torus(
     nv = _integer(minor_sections, "torus parameter 'minor_sections'", 3, 4096, where)
     tm = trimesh.creation.torus(big, small, major_sections=nu, minor_sections=nv)
     tm.apply_transform(_Z_TO_Y)  # trimesh lays it in the x-y plane
+    # trimesh's layout: faces 2k and 2k + 1 are one quad (a planar isosceles trapezoid)
+    tm.face_attributes[POLYGONS] = np.arange(len(tm.faces), dtype=np.int64) // 2
     return tm
 
 
@@ -345,8 +374,15 @@ def load_mesh_file(
 
     A GLB/glTF scene with several geometries is flattened into one Trimesh with the
     scene-graph transforms applied (an instanced geometry appears once per node; a node
-    that mirrors reverses its faces' winding, as glTF renderers do). Materials, colours and
-    UVs of a flattened scene are dropped: the engine assigns spectral materials per object.
+    that mirrors reverses its faces' winding, as glTF renderers do). Materials are not read
+    here (:mod:`engine.assets` reads them per part).
+
+    Texture coordinates (OBJ ``vt``, PLY, glTF ``TEXCOORD_0``; v = 0 at the image's bottom
+    row) are kept in ``tm.vertex_attributes[UVS]`` when every geometry has them. The
+    polygons of an OBJ or PLY file with faces of more than three vertices are kept in
+    ``tm.face_attributes[POLYGONS]``: trimesh cuts each into a fan of triangles, which are
+    matched back to their file polygon by their corner positions
+    (:func:`engine.mesh_files.match_polygons`).
 
     Vertex normals present in the file are kept in ``tm.vertex_attributes[FILE_NORMALS]``
     (and in ``tm.vertex_normals``); :func:`build_mesh` uses them with ``normals="file"``.
@@ -434,7 +470,32 @@ def load_mesh_file(
         raise _fail(where, f"mesh file '{name}' has non-finite (NaN or Inf) vertex coordinates")
     if normals is not None:
         tm.vertex_attributes[FILE_NORMALS] = normals
+    uvs = _file_uvs([g for _, g in parts])
+    if uvs is not None:
+        tm.vertex_attributes[UVS] = uvs
+    found = file_polygons(name, ext)
+    if found is not None:
+        tm.face_attributes[POLYGONS] = match_polygons(tm.vertices, tm.faces, *found)
     return tm
+
+
+def _uvs_read_from_file(tm: trimesh.Trimesh) -> np.ndarray | None:
+    """The (V, 2) texture coordinates a loader found (trimesh keeps them in a
+    TextureVisuals, with v = 0 at the image's bottom row for every format), or None."""
+    uv = getattr(tm.visual, "uv", None) if tm.visual.kind == "texture" else None
+    if uv is None:
+        return None
+    uv = np.asarray(uv, dtype=np.float64)
+    return uv if uv.shape == (len(tm.vertices), 2) else None
+
+
+def _file_uvs(geometries: list[trimesh.Trimesh]) -> np.ndarray | None:
+    """The UVs of the geometries concatenated (in :func:`_flatten`'s order), or None unless
+    every geometry has them."""
+    uvs = [_uvs_read_from_file(g) for g in geometries]
+    if not uvs or any(u is None for u in uvs):
+        return None
+    return np.concatenate(uvs)
 
 
 def _geometries(loaded) -> list[tuple[str | None, trimesh.Trimesh]]:
@@ -710,6 +771,10 @@ def build_mesh(
             from the file. Zero-area faces contribute nothing.
         where: prefix for error messages.
 
+    ``tm.vertex_attributes[UVS]`` and ``tm.face_attributes[POLYGONS]``, where present, become
+    :attr:`Mesh.uvs` and :attr:`Mesh.polygons` (unchanged by the matrix; a mirror keeps each
+    face in its polygon).
+
     Returns:
         a :class:`Mesh` of fresh, writable, C-contiguous arrays.
     """
@@ -771,6 +836,7 @@ def build_mesh(
             faces = faces[:, [0, 2, 1]]
 
     face_normals, _ = _face_geometry(vertices, faces)
+    uvs, polygons = _uvs(tm, where), _polygons(tm, where)
     if not all(np.isfinite(a).all() for a in (vertices, vn, face_normals)):
         raise _fail(where, "transformed vertex coordinates overflow; expected finite values")
     return Mesh(
@@ -779,4 +845,36 @@ def build_mesh(
         vertex_normals=np.ascontiguousarray(vn),
         face_normals=np.ascontiguousarray(face_normals),
         closed=is_closed_solid(vertices, faces),
+        uvs=uvs,
+        polygons=polygons,
     )
+
+
+def _uvs(tm: trimesh.Trimesh, where: str) -> np.ndarray | None:
+    """The (V, 2) float64 UVs kept in ``tm.vertex_attributes[UVS]``, or None."""
+    uv = tm.vertex_attributes.get(UVS)
+    if uv is None:
+        return None
+    uv = np.array(uv, dtype=np.float64)
+    if uv.shape != (len(tm.vertices), 2) or not np.isfinite(uv).all():
+        raise _fail(where, f"mesh texture coordinates have shape {uv.shape} or non-finite values; "
+                           f"expected ({len(tm.vertices)}, 2) finite values")
+    return np.ascontiguousarray(uv)
+
+
+def _polygons(tm: trimesh.Trimesh, where: str) -> np.ndarray | None:
+    """The (F,) int64 polygon ids kept in ``tm.face_attributes[POLYGONS]``, renumbered
+    0..P-1 in order of first use, or None (also when every triangle is its own polygon)."""
+    ids = tm.face_attributes.get(POLYGONS)
+    if ids is None:
+        return None
+    ids = np.asarray(ids)
+    if ids.shape != (len(tm.faces),) or not np.issubdtype(ids.dtype, np.integer):
+        raise _fail(where, f"mesh polygon ids have shape {ids.shape} and type {ids.dtype}; "
+                           f"expected ({len(tm.faces)},) integers")
+    _, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
+    if first.size == ids.size:
+        return None
+    rank = np.empty(first.size, dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(first.size)
+    return np.ascontiguousarray(rank[inverse.ravel()])

@@ -207,9 +207,11 @@ def _check_memory(settings: RenderSettings, channels: int, scene: Scene) -> None
 
 @dataclass
 class _Meshes:
-    """The scene's meshes concatenated (world space), with per-face material, shading model
-    and object indices; :class:`~engine.kernels.shading.Geometry` less the camera-dependent
-    facing."""
+    """The scene's meshes concatenated (world space), with per-face material, shading model,
+    object and polygon indices (``face_polygon`` (F,) int64: :attr:`Mesh.polygons` offset to
+    number the scene's polygons 0..P-1, a triangle of a mesh without polygons its own);
+    :class:`~engine.kernels.shading.Geometry` less the camera-dependent facing and the
+    polygons."""
 
     positions: np.ndarray
     vertex_normals: np.ndarray
@@ -218,6 +220,7 @@ class _Meshes:
     face_material: np.ndarray
     face_shading: np.ndarray
     face_object: np.ndarray
+    face_polygon: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     bvh: BVH | None = None           # built on first use (a render with shadows), then kept
     bvh_seconds: float = 0.0
     transmit_key: bytes | None = None  # which faces the kept transmit_bvh holds
@@ -276,8 +279,8 @@ def _scene_meshes(scene: Scene, settings: RenderSettings, material_index: dict[s
 
 def _concatenate_meshes(scene: Scene, settings: RenderSettings,
                         material_index: dict[str, int]) -> _Meshes:
-    pos, vn, faces, fn, fm, fs, fo = [], [], [], [], [], [], []
-    base = 0
+    pos, vn, faces, fn, fm, fs, fo, fp = [], [], [], [], [], [], [], []
+    base = polygon_base = 0
     for k, obj in enumerate(scene.objects):
         m = obj.mesh
         pos.append(m.vertices)
@@ -288,6 +291,9 @@ def _concatenate_meshes(scene: Scene, settings: RenderSettings,
         fm.append(np.full(nf, material_index[obj.material], dtype=np.int32))
         fs.append(np.full(nf, _SHADING_CODES[settings.shading or obj.shading], dtype=np.int8))
         fo.append(np.full(nf, k, dtype=np.int32))
+        polygons = np.arange(nf, dtype=np.int64) if m.polygons is None else m.polygons
+        fp.append(polygons + polygon_base)
+        polygon_base += int(polygons.max()) + 1 if nf else 0
         base += m.vertices.shape[0]
     if not pos:
         z3 = np.zeros((0, 3))
@@ -297,7 +303,7 @@ def _concatenate_meshes(scene: Scene, settings: RenderSettings,
                    np.ascontiguousarray(np.concatenate(vn), dtype=np.float64),
                    np.ascontiguousarray(np.concatenate(faces), dtype=np.int64),
                    np.ascontiguousarray(np.concatenate(fn), dtype=np.float64),
-                   np.concatenate(fm), np.concatenate(fs), np.concatenate(fo))
+                   np.concatenate(fm), np.concatenate(fs), np.concatenate(fo), np.concatenate(fp))
 
 
 def render_sampling(settings: RenderSettings, scene: Scene | None = None) -> Sampling:
@@ -442,7 +448,9 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     lights, materials = light_bundle(scene, entries, plan), material_bundle(scene, material_names)
     occluders = _occluders_stage(scene, settings, material_names, tables, lights)
     clock.lap("shadows")
-    colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders)
+    face_polygon = _scene_meshes(scene, settings,
+                                 {n: i for i, n in enumerate(material_names)}).face_polygon
+    colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders, face_polygon)
     frame = _new_frame(settings, sampling, tables, colours, spectrum, surfaces.layer_face.shape[0])
     clamped += shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, occluders,
                             frame)
@@ -456,7 +464,8 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     term_results: dict[str, RenderResult] = {}
     if layers:
         term_results = _terms_stage(layers, scene, settings, sampling, tables, entries.source,
-                                    (surfaces, geometry, view, occluders), lights, materials,
+                                    (surfaces, geometry, view, occluders, face_polygon), lights,
+                                    materials,
                                     spectrum, mask, frame.object_id)
         clock.lap("terms")
     return RenderResult(xyz=xyz, rgb=rgb, spectrum=frame.spectrum if spectrum else None,
@@ -476,12 +485,13 @@ def _terms_stage(layers, scene: Scene, settings: RenderSettings, sampling: Sampl
     the image), each with only the light entries it needs (``source``: entry → scene light)."""
     from .terms import term_inputs
 
-    surfaces, geometry, view, occluders = scene_state
+    surfaces, geometry, view, occluders, face_polygon = scene_state
     out: dict[str, RenderResult] = {}
     for term in layers:
         start = time.perf_counter()
         t, t_lights, t_materials = term_inputs(tables, lights, materials, term, source)
-        colours, clamped = _point_stage(geometry, view, t_lights, t_materials, t, occluders)
+        colours, clamped = _point_stage(geometry, view, t_lights, t_materials, t, occluders,
+                                        face_polygon)
         frame = _new_frame(settings, sampling, t, colours, spectrum, surfaces.layer_face.shape[0])
         clamped += shade_pixels(surfaces, geometry, colours, view, t_lights, t_materials, t,
                                 occluders, frame)
@@ -644,12 +654,16 @@ def _occluders_stage(scene: Scene, settings: RenderSettings, material_names: tup
 
 
 def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Materials,
-                 tables: ChannelTables, occluders: Occluders) -> tuple[PointColours, int]:
-    """Radiance at the centroid of every flat face (with its face normal, turned towards the
-    viewer) and at both sides of every Gouraud vertex; empty arrays where no face uses the
-    model. Visibility is that of the shaded point (docs/design.md, "Shadows"): a centroid's
-    shadow rays start ε off its face and skip it, a vertex's start ε along its normal and
-    skip the faces using it. Also returns how many values were clamped to the float32 range."""
+                 tables: ChannelTables, occluders: Occluders,
+                 face_polygon: np.ndarray) -> tuple[PointColours, int]:
+    """Radiance of every flat polygon (:func:`flat_polygon_points`: once per polygon, at its
+    area centroid with its Newell normal, turned towards the viewer; a triangle of a mesh
+    without polygons is its own polygon, shaded at its centroid with its face normal), given
+    to each of its faces, and at both sides of every Gouraud vertex; empty arrays where no
+    face uses the model. Visibility is that of the shaded point (docs/design.md, "Shadows"):
+    a polygon's shadow rays start ε off its plane and skip its faces, a vertex's start ε
+    along its normal and skip the faces using it. Also returns how many values were clamped
+    to the float32 range."""
     channels = tables.background.shape[0]
     face_colour = np.zeros((0, channels), dtype=np.float32)
     vertex_colour = np.zeros((2, 0, channels), dtype=np.float32)
@@ -659,16 +673,15 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
     flat = np.nonzero(geometry.face_shading == FLAT)[0]
     if flat.size:
         face_colour = np.zeros((faces.shape[0], channels), dtype=np.float32)
-        centroids = np.ascontiguousarray(positions[faces[flat]].mean(axis=1))
-        normals = np.ascontiguousarray(
-            geometry.face_normals[flat] * np.where(geometry.face_back[flat], -1.0, 1.0)[:, None])
+        centroids, normals, face, of_face = flat_polygon_points(geometry, view, face_polygon, flat)
         origins = np.ascontiguousarray(centroids + eps * normals) if eps else centroids
-        none = np.full(flat.size, -1, dtype=np.int64)
-        out = np.empty((flat.size, channels), dtype=np.float32)
-        points = Points(centroids, normals, geometry.face_material[flat], origins,
-                        np.zeros_like(normals), flat.astype(np.int64), none)
-        clamped += shade_points(points, view, lights, materials, tables, occluders, out)
-        face_colour[flat] = out
+        none = np.full(face.size, -1, dtype=np.int64)
+        out = np.empty((face.size, channels), dtype=np.float32)
+        points = Points(centroids, normals, geometry.face_material[face], origins,
+                        np.zeros_like(normals), face, none)
+        polygon_occluders = occluders._replace(polygon=np.ascontiguousarray(face_polygon))
+        clamped += shade_points(points, view, lights, materials, tables, polygon_occluders, out)
+        face_colour[flat] = out[of_face]
     gouraud = geometry.face_shading == GOURAUD
     if gouraud.any():
         verts = np.unique(faces[gouraud])
@@ -686,6 +699,60 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
             clamped += shade_points(points, view, lights, materials, tables, occluders, out)
             vertex_colour[side, verts] = out
     return PointColours(face_colour, vertex_colour), int(clamped)
+
+
+def flat_polygon_points(geometry: Geometry, view: View, face_polygon: np.ndarray,
+                        flat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where and with which normal the flat faces ``flat`` (indices) are shaded: once per
+    polygon (``face_polygon`` (F,), :class:`_Meshes`), as the lecture's flat shading does.
+
+    A polygon of several triangles is shaded at its area centroid with its Newell normal
+    n = normalise(Σ_t (v1 − v0) × (v2 − v0)) over its triangles, which equals Newell's sum
+    Σ_i v_i × v_i+1 over its boundary (Newell 1972; the exact plane normal of a planar
+    polygon, Newell's approximating plane for a non-planar one). The area
+    centroid is Σ_t w_t c_t / Σ_t w_t over its triangles' centroids c_t, weighted by their
+    areas projected on that plane, w_t = n · (v1 − v0) × (v2 − v0) (for a non-planar
+    polygon: the centroid of the fan the file's polygon was cut into, which need not lie on
+    its triangles); it is seen from behind when n · (eye − centroid) < 0 (n · view direction
+    for an orthographic camera). A polygon of one triangle keeps its face normal, centroid
+    (the mean of its corners) and facing, exactly as without polygons.
+
+    Returns (K, 3) points and unit normals (turned towards the viewer, 0 where undefined),
+    (K,) int64 one face of each polygon (the one its shadow rays skip with its polygon), and
+    (len(flat),) int64 the row of each flat face's polygon."""
+    positions, faces = geometry.positions, geometry.faces
+    _, first, of_face, counts = np.unique(face_polygon[flat], return_index=True,
+                                          return_inverse=True, return_counts=True)
+    of_face = of_face.ravel()
+    face = flat[first].astype(np.int64)
+    centroids = positions[faces[face]].mean(axis=1)
+    normals = geometry.face_normals[face] * np.where(geometry.face_back[face], -1.0, 1.0)[:, None]
+    multi = counts > 1
+    if multi.any():
+        member = multi[of_face]
+        rows = of_face[member]
+        tri = positions[faces[flat[member]]]
+        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        total = np.zeros((counts.size, 3))
+        np.add.at(total, rows, cross)
+        length = np.linalg.norm(total, axis=1)
+        n = np.divide(total, length[:, None], out=np.zeros_like(total), where=length[:, None] > 0)
+        w = np.einsum("ij,ij->i", cross, n[rows])
+        weight = np.bincount(rows, weights=w, minlength=counts.size)
+        mean = np.bincount(rows, minlength=counts.size)
+        c = np.column_stack([np.bincount(rows, weights=w * tri[:, :, k].mean(axis=1),
+                                         minlength=counts.size) for k in range(3)])
+        plain = np.column_stack([np.bincount(rows, weights=tri[:, :, k].mean(axis=1),
+                                             minlength=counts.size) for k in range(3)])
+        ok = weight > 0
+        c = np.where(ok[:, None], c / np.where(ok, weight, 1.0)[:, None],
+                     plain / np.maximum(mean, 1)[:, None])
+        toward = view.eye[None, :] - c if view.perspective else view.direction[None, :]
+        back = np.einsum("ij,ij->i", n, toward) < 0.0
+        centroids[multi] = c[multi]
+        normals[multi] = (n * np.where(back, -1.0, 1.0)[:, None])[multi]
+    return (np.ascontiguousarray(centroids), np.ascontiguousarray(normals), face,
+            of_face.astype(np.int64))
 
 
 def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,

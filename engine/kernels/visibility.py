@@ -50,7 +50,8 @@ leaf's first triangle; ``count`` (N,) int32, a leaf's number of triangles (0: an
 ``tris`` (T, 9) float64, each triangle's v0, e1 = v1 − v0, e2 = v2 − v0 in leaf order;
 ``face`` (T,) int32, its face index. No nodes (N = 0): nothing can occlude."""
 
-Occluders = namedtuple("Occluders", "lo hi child count tris face faces face_filter kt epsilon")
+Occluders = namedtuple("Occluders", "lo hi child count tris face faces face_filter kt epsilon "
+                                    "polygon")
 Occluders.__doc__ = """What shadow rays are traced against: the fields of a :class:`BVH` (flat:
 numba's parallel loops take no nested tuples); ``faces``
 (F, 3) int64 the meshes' vertex indices (to skip a Gouraud vertex's faces); ``face_filter``
@@ -65,14 +66,18 @@ def empty_bvh() -> BVH:
 
 
 def make_occluders(bvh: BVH, faces: np.ndarray, face_filter: np.ndarray | None = None,
-                   kt: np.ndarray | None = None, epsilon: float = 0.0, channels: int = 3) -> Occluders:
-    """An :class:`Occluders` bundle: ``face_filter`` None for an all-opaque scene."""
+                   kt: np.ndarray | None = None, epsilon: float = 0.0, channels: int = 3,
+                   polygon: np.ndarray | None = None) -> Occluders:
+    """An :class:`Occluders` bundle: ``face_filter`` None for an all-opaque scene, ``polygon``
+    None where a skipped face is skipped alone."""
     if face_filter is None:
         face_filter = np.zeros(0, np.int32)
         kt = np.zeros((0, channels))
     return Occluders(*bvh, np.ascontiguousarray(faces, dtype=np.int64),
                      np.ascontiguousarray(face_filter, dtype=np.int32),
-                     np.ascontiguousarray(kt, dtype=np.float64), float(epsilon))
+                     np.ascontiguousarray(kt, dtype=np.float64), float(epsilon),
+                     np.ascontiguousarray(np.zeros(0) if polygon is None else polygon,
+                                          dtype=np.int64))
 
 
 def no_occluders(channels: int) -> Occluders:
@@ -298,7 +303,8 @@ def _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
 @njit(cache=True, error_model="numpy")
 def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stack, hit_t, hit_m):
     """Faces met by the ray O + t·D (D a unit vector), 0 < t < t_max, other than
-    ``skip_face`` and the faces using ``skip_vertex`` (−1: none).
+    ``skip_face`` (and the other faces of its polygon, when ``occluders.polygon`` has them)
+    and the faces using ``skip_vertex`` (−1: none).
 
     Returns −1 as soon as an opaque face is met (any-hit), else the number of transmitting
     faces met, recorded in ``hit_m`` (their rows of ``occluders.kt``) and ``hit_t``; two
@@ -311,6 +317,8 @@ def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stac
     faces = occluders.faces
     face_filter = occluders.face_filter
     filters = face_filter.shape[0] > 0
+    polygon = occluders.polygon
+    skip_polygon = polygon[skip_face] if polygon.shape[0] > 0 and skip_face >= 0 else -1
     ix = _inverse(dx)
     iy = _inverse(dy)
     iz = _inverse(dz)
@@ -332,7 +340,7 @@ def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stac
         first = child[node]
         for i in range(first, first + cnt):
             f = face[i]
-            if f == skip_face:
+            if f == skip_face or (skip_polygon >= 0 and polygon[f] == skip_polygon):
                 continue
             if skip_vertex >= 0 and (faces[f, 0] == skip_vertex or faces[f, 1] == skip_vertex
                                      or faces[f, 2] == skip_vertex):
