@@ -393,6 +393,18 @@ def load_mesh_file(
     them, before trimesh's processing, which would drop them and their faces silently) and
     for a file without triangles.
     """
+    parts, name, ext = load_mesh_parts(path, process=process, where=where, relative_to=relative_to)
+    return assemble_parts(parts, name, file_polygons(name, ext), where)
+
+
+def load_mesh_parts(
+    path: str | os.PathLike, *, process: bool = True, where: str = "",
+    relative_to: str | os.PathLike | None = None,
+) -> tuple[list[tuple[np.ndarray | None, trimesh.Trimesh]], str, str]:
+    """The geometries of a mesh file as trimesh reads them: ``(matrix, Trimesh)`` per
+    geometry with faces (matrix: a glTF node's object-to-file (4, 4) transform, None for
+    formats without a scene graph), the file name and its lower-case extension. Checks and
+    errors as :func:`load_mesh_file`, which joins the parts (:func:`assemble_parts`)."""
     try:
         name = os.fsdecode(os.fspath(path))
     except TypeError:
@@ -460,7 +472,16 @@ def load_mesh_file(
     parts = [(m, g) for m, g in parts if isinstance(g, trimesh.Trimesh) and len(g.faces) > 0]
     if not parts:
         raise _fail(where, f"mesh file '{name}' contains no triangles (found {_describe(loaded)})")
+    return parts, name, ext
 
+
+def assemble_parts(parts: list[tuple[np.ndarray | None, trimesh.Trimesh]], name: str,
+                   polygons: tuple[np.ndarray, list[list[int]]] | None = None,
+                   where: str = "") -> trimesh.Trimesh:
+    """One Trimesh of ``parts`` (:func:`load_mesh_parts`), transforms applied, with the file
+    normals and UVs kept as :func:`load_mesh_file` describes, and the file's ``polygons``
+    (:func:`engine.mesh_files.file_polygons`: positions and vertex lists, or None) matched
+    to its triangles."""
     if len(parts) == 1 and parts[0][0] is None:
         tm = parts[0][1]
         normals = _normals_read_from_file(tm)
@@ -473,9 +494,8 @@ def load_mesh_file(
     uvs = _file_uvs([g for _, g in parts])
     if uvs is not None:
         tm.vertex_attributes[UVS] = uvs
-    found = file_polygons(name, ext)
-    if found is not None:
-        tm.face_attributes[POLYGONS] = match_polygons(tm.vertices, tm.faces, *found)
+    if polygons is not None:
+        tm.face_attributes[POLYGONS] = match_polygons(tm.vertices, tm.faces, *polygons)
     return tm
 
 

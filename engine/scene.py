@@ -800,8 +800,8 @@ def scene_from_dict(data: dict, *, base_dir: str | os.PathLike = ".", source: st
     objects_raw = top.raw("object", [])
     if not isinstance(objects_raw, list):
         raise top.error("expected [[object]] entries (an array of tables)", "object")
-    objects = [_read_object(_Reader(t, f"object[{i}]", _OBJECT, source), base, materials)
-               for i, t in enumerate(objects_raw)]
+    objects = [obj for i, t in enumerate(objects_raw)
+               for obj in _read_object(_Reader(t, f"object[{i}]", _OBJECT, source), base, materials)]
     if any(o.material == DEFAULT_MATERIAL for o in objects) and DEFAULT_MATERIAL not in materials:
         materials[DEFAULT_MATERIAL] = default_material()
     return Scene(render, camera, ambient, lights, materials, objects, path, output)
@@ -1000,7 +1000,10 @@ def _read_material(name: str, r: _Reader, base: Path) -> Material:
     )
 
 
-def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> SceneObject:
+def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> list[SceneObject]:
+    """The object of an ``[[object]]`` table; a mesh file with materials and no ``material``
+    key gives one object per file material (:func:`_file_objects`), whose materials are added
+    to ``materials``."""
     mesh_ref = r.raw("mesh")
     if not isinstance(mesh_ref, str) or not mesh_ref:
         raise r.error("missing or not a string; expected a primitive ("
@@ -1033,13 +1036,44 @@ def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> Scen
         relative_to = None if file.is_absolute() else base
         if relative_to is not None:
             file = base / file
-        tm = load_mesh_file(file, process=r.boolean("process", True), where=r.loc("mesh"),
-                            relative_to=relative_to)
+        process = r.boolean("process", True)
+        if not r.has("material"):
+            return _file_objects(r, file, process, relative_to, matrix, normals, materials, base)
+        tm = load_mesh_file(file, process=process, where=r.loc("mesh"), relative_to=relative_to)
     else:
         if r.has("process"):
             raise r.error("'process' applies to mesh files, not primitives", "process")
         tm = make_primitive(mesh_ref.lower(), params, where=r.loc("params"))
     mesh = build_mesh(tm, matrix=matrix, normals=normals, where=r.loc("normals"))
-    return SceneObject(mesh=mesh, material=material,
-                       shading=r.choice("shading", "phong", SHADING_MODELS),
-                       name=r.string("name", None) or f"{r.where} ({mesh_ref})")
+    return [SceneObject(mesh=mesh, material=material,
+                        shading=r.choice("shading", "phong", SHADING_MODELS),
+                        name=r.string("name", None) or f"{r.where} ({mesh_ref})")]
+
+
+def _file_objects(r: _Reader, file: Path, process: bool, relative_to: Path | None,
+                  matrix: np.ndarray, normals: str, materials: dict[str, Material],
+                  base: Path) -> list[SceneObject]:
+    """The objects of a mesh file that keeps its materials (:func:`engine.assets.load_asset`):
+    one per file material, named ``"<object name> [<material>]"``, each material added as
+    ``"<mesh>:<material>"`` and checked like a ``[material.<name>]`` table; the parts without
+    a material get the default material. A file without materials is one object, as
+    before."""
+    from .assets import load_asset
+
+    mesh_ref = r.raw("mesh")
+    asset = load_asset(file, process=process, where=r.loc("mesh"), relative_to=relative_to)
+    shading = r.choice("shading", "phong", SHADING_MODELS)
+    name = r.string("name", None) or f"{r.where} ({mesh_ref})"
+    objects = []
+    for part in asset.parts:
+        material = DEFAULT_MATERIAL
+        if part.material is not None:
+            material = f"{mesh_ref}:{part.material}"
+            if material not in materials:
+                reader = _Reader(asset.materials[part.material],
+                                 f"{r.where}.mesh: material {part.material!r}", _MATERIAL, r.source)
+                materials[material] = _read_material(material, reader, base)
+        mesh = build_mesh(part.mesh, matrix=matrix, normals=normals, where=r.loc("normals"))
+        label = name if len(asset.parts) == 1 else f"{name} [{part.material or DEFAULT_MATERIAL}]"
+        objects.append(SceneObject(mesh=mesh, material=material, shading=shading, name=label))
+    return objects
