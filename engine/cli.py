@@ -112,7 +112,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("render", help="render a scene to PNG (display-mapped) or EXR (scene-linear)",
                        description="Render SCENE to OUT; flags override the scene's [render] table.")
-    r.add_argument("scene", metavar="SCENE.toml")
+    r.add_argument("scene", metavar="SCENE.toml|MESH",
+                   help="a scene file, or a mesh file (.obj, .ply, .stl, .glb, .gltf) to render "
+                        "directly with a framing camera and the default light rig "
+                        "(docs/scene-format.md, 'Rendering a mesh file')")
+    r.add_argument("--light", metavar="SPECTRUM",
+                   help="with a mesh file: the spectrum of every light (default D65), any "
+                        "spectrum name of the scene format (A, FL11, ...)")
     r.add_argument("-o", "--output", required=True, metavar="OUT",
                    help="output file: .png (8-bit, display-mapped) or .exr (scene-linear HDR)")
     r.add_argument("--mode", choices=MODES, help="spectral (N wavelength samples), rgb (3 channels) or exact (the 1 nm integral)")
@@ -197,7 +203,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
 
     i = sub.add_parser("info", help="validate a scene and print what it uses and needs")
-    i.add_argument("scene", metavar="SCENE.toml")
+    i.add_argument("scene", metavar="SCENE.toml|MESH",
+                   help="a scene file, or a mesh file: what it holds and the scene a direct "
+                        "render of it uses")
 
     b = sub.add_parser("batch", help="a study of many cases (scenes × lights × materials × settings) on Dask",
                        description="Run every case of STUDY (spectral side against RGB and exact mode) "
@@ -225,7 +233,6 @@ def _load(args: argparse.Namespace):
 
     from spectra.cmfs import xyz_observer
 
-    from .scene import load_scene
 
     observer = None
     if args.observer is not None:  # checked before the scene is read: a typo fails at once
@@ -233,10 +240,24 @@ def _load(args: argparse.Namespace):
             observer = xyz_observer(args.observer)
         except SpectrumError as exc:
             raise SceneError(f"--observer: {exc}") from None
-    scene = load_scene(args.scene)
+    scene = _load_scene(args.scene, getattr(args, "light", None))
     if observer is None:
         return scene
     return dataclasses.replace(scene, render=dataclasses.replace(scene.render, observer=observer))
+
+
+def _load_scene(path: str, light: str | None = None):
+    """The scene file ``path``, or the scene around a mesh file (:mod:`engine.file_scene`)
+    with ``--light``'s spectrum; SceneError for --light with a scene file."""
+    from .file_scene import is_mesh_file, mesh_file_scene
+    from .scene import load_scene
+
+    if is_mesh_file(path):
+        return mesh_file_scene(path, light)
+    if light is not None:
+        raise SceneError(f"--light {light!r}: applies to rendering a mesh file directly; "
+                         f"{path} is a scene file, whose [[light]] tables name their spectra")
+    return load_scene(path)
 
 
 def _render(args: argparse.Namespace) -> int:
@@ -404,10 +425,12 @@ def main(argv: list[str] | None = None) -> int:
             return _compare(args)
         if args.command == "batch":
             return _batch(args)
-        from .tools.info import scene_info
-        from .scene import load_scene
+        from .file_scene import is_mesh_file
+        from .tools.info import asset_info, scene_info
 
-        print(scene_info(load_scene(args.scene)))
+        scene = _load_scene(args.scene)
+        print((asset_info(args.scene) + "\n" if is_mesh_file(args.scene) else "")
+              + scene_info(scene))
         return 0
     except (SceneError, SpectrumError) as exc:
         print(f"spectrashade: error: {exc}", file=sys.stderr)

@@ -105,7 +105,10 @@ def scene_info(scene: Scene) -> str:
     for o in scene.objects:
         nf = o.mesh.faces.shape[0]
         faces += nf
-        lines.append(f"  object    {o.name}: {nf} triangles, {o.mesh.vertices.shape[0]} vertices, "
+        polygons = nf if o.mesh.polygons is None else int(o.mesh.polygons.max()) + 1
+        uvs = ", UVs" if o.mesh.uvs is not None else ""
+        lines.append(f"  object    {o.name}: {polygons} polygons, {nf} triangles, "
+                     f"{o.mesh.vertices.shape[0]} vertices{uvs}, "
                      f"{scene.render.shading or o.shading} shading, material {o.material}")
     if not scene.objects:
         lines.append("  object    none (the image is the background)")
@@ -172,3 +175,41 @@ def scene_info(scene: Scene) -> str:
     lines.append(f"  memory    about {mem / 2**20:.0f} MiB (XYZ/PNG/RGB/XYZ EXR), "
                  f"{mem_spec / 2**20:.0f} MiB with the spectral EXR output")
     return "\n".join(lines)
+
+
+def asset_info(path: str) -> str:
+    """What a mesh file holds (:func:`engine.assets.load_asset`): its parts with their
+    polygons, triangles, UVs and materials, the materials' values as the scene reads them,
+    and its glTF cameras and lights."""
+    from ..assets import load_asset
+    from ..meshes import POLYGONS, UVS
+
+    asset = load_asset(path, where=path)
+    lines = [f"mesh file {path}: {len(asset.parts)} part{'s' * (len(asset.parts) != 1)}"]
+    for part in asset.parts:
+        tm = part.mesh
+        polygons = tm.face_attributes.get(POLYGONS)
+        count = len(tm.faces) if polygons is None else int(np.unique(polygons).size)
+        lines.append(f"  part      {count} polygons, {len(tm.faces)} triangles, "
+                     f"{len(tm.vertices)} vertices, {'UVs' if UVS in tm.vertex_attributes else 'no UVs'}"
+                     f", material {part.material or '(none: the default grey)'}")
+    for name, table in asset.materials.items():
+        values = ", ".join(f"{k} {_table_value(v)}" for k, v in table.items())
+        lines.append(f"  material  {name}: {values}")
+    for camera in asset.cameras:
+        lens = (f"fov {camera['fov']:.4g}°" if camera["projection"] == "perspective"
+                else f"height {camera['height']:.4g}")
+        lines.append(f"  camera    {camera['projection']}, eye "
+                     f"{np.round(camera['eye'], 4).tolist()}, {lens}")
+    for light in asset.lights:
+        lines.append(f"  light     {light['name']}: {light['type']}, intensity "
+                     f"{light['intensity']:g}, spectrum {_table_value(light['spectrum'])}")
+    return "\n".join(lines)
+
+
+def _table_value(value) -> str:
+    if isinstance(value, dict) and "rgb" in value:
+        return "rgb " + "/".join(f"{c:.4g}" for c in value["rgb"])
+    if isinstance(value, dict) and "texture" in value:
+        return f"texture {value['texture']}" + (f" × {value['tint']}" if "tint" in value else "")
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
