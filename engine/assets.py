@@ -154,7 +154,8 @@ def _numbers(words: list[str], count: int, what: str, where: str) -> list[float]
     if len(values) == 1 and count == 3:
         values *= 3  # "Kd 0.5" is grey
     if len(values) != count or not all(math.isfinite(v) and v >= 0 for v in values):
-        raise _fail(where, f"{what} {' '.join(words)!r}: expected {count} non-negative numbers")
+        expected = "a non-negative number" if count == 1 else f"{count} non-negative numbers"
+        raise _fail(where, f"{what} {' '.join(words)!r}: expected {expected}")
     return values
 
 

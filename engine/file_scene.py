@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from spectra import SpectrumError, resolve_spectrum
+
 from .errors import SceneError
 from .mesh_files import read_gltf_json
 from .meshes import MESH_FILE_EXTENSIONS
@@ -77,6 +79,11 @@ def mesh_file_scene(path: str, light: str | None = None) -> Scene:
     source = str(path)
     folder = Path(path).parent
     spectrum = light or "D65"
+    if light is not None:  # checked first: the message names the flag, not a table key
+        try:
+            resolve_spectrum(light, where=f"--light {light!r}")
+        except SpectrumError as exc:
+            raise SceneError(str(exc)) from None
     objects = scene_from_dict({"object": [{"mesh": Path(path).name}]}, base_dir=folder,
                               source=source)
     vertices = np.concatenate([o.mesh.vertices for o in objects.objects])
@@ -97,11 +104,9 @@ def mesh_file_scene(path: str, light: str | None = None) -> Scene:
             lights = [{**l, "spectrum": spectrum} for l in lights]
     if lights is None:
         lights = light_rig(camera, spectrum)
-    try:
-        setting = scene_from_dict({"render": render, "camera": camera, "light": lights,
-                                   "ambient": {"spectrum": spectrum, "intensity": AMBIENT}},
-                                  base_dir=folder, source=source)
-    except SceneError as exc:
-        raise SceneError(f"{exc} (from the file's glTF camera or lights)") from None
+    setting = scene_from_dict({"render": render, "camera": camera, "light": lights,
+                               "ambient": {"spectrum": spectrum, "intensity": AMBIENT}},
+                              base_dir=folder, source=f"{source} (its glTF camera and lights, "
+                                                      f"or the framing camera and light rig)")
     return dataclasses.replace(setting, objects=objects.objects, materials=objects.materials,
                                path=Path(path))
