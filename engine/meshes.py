@@ -44,6 +44,7 @@ __all__ = [
     "POLYGONS",
     "PRIMITIVES",
     "UVS",
+    "WELD",
     "build_mesh",
     "load_mesh_file",
     "make_primitive",
@@ -63,6 +64,11 @@ POLYGONS = "polygons"
 #: Key in ``Trimesh.vertex_attributes`` of the (V, 2) texture coordinates (:attr:`Mesh.uvs`):
 #: the primitives' default UVs, a mesh file's (OBJ ``vt``, PLY, glTF ``TEXCOORD_0``).
 UVS = "uvs"
+
+#: Key in ``Trimesh.vertex_attributes`` of the (V,) int64 vertex each vertex is a copy of,
+#: where a primitive's vertices were split along its UV seams (:func:`primitive_uvs`): normals
+#: and closedness are computed on the welded mesh, so splitting changes neither.
+WELD = "weld"
 
 MESH_FILE_EXTENSIONS = (".glb", ".gltf", ".obj", ".ply", ".stl")
 NORMAL_MODES = ("angle", "average", "file")
@@ -298,10 +304,14 @@ PRIMITIVES: dict[str, Callable[..., trimesh.Trimesh]] = {
 }
 
 
-def make_primitive(name: str, params: Mapping | None = None, *, where: str = "") -> trimesh.Trimesh:
+def make_primitive(name: str, params: Mapping | None = None, *, where: str = "",
+                   uvs: bool = False) -> trimesh.Trimesh:
     """Build the primitive ``name`` with ``params`` (a mapping of its optional parameters).
 
     See the builders in :data:`PRIMITIVES` for the parameters, their defaults and units.
+    The plane always has UVs; ``uvs=True`` gives the others theirs too (:func:`primitive_uvs`),
+    splitting vertices along the UV seams (so the vertex counts in the builders' docstrings
+    grow; the surface, its normals and its faces do not change).
     Raises SceneError for an unknown name or parameter (with the closest known one
     suggested), a wrong type, or a non-positive size.
     """
@@ -326,7 +336,107 @@ def make_primitive(name: str, params: Mapping | None = None, *, where: str = "")
                 f"unknown {name} parameter '{key}'; expected one of {_names(known)}"
                 + _suggestion(str(key), known),
             )
-    return builder(**params, where=where)
+    tm = builder(**params, where=where)
+    return primitive_uvs(tm, name) if uvs and UVS not in tm.vertex_attributes else tm
+
+
+def _around(points: np.ndarray) -> np.ndarray:
+    """u = 0.5 + atan2(x, z) / 2π of (..., 3) points: 0.5 at +z, growing towards +x; the seam
+    (u = 0 | 1) is the half-plane x = 0, z < 0."""
+    return 0.5 + np.arctan2(points[..., 0], points[..., 2]) / (2.0 * np.pi)
+
+
+def _unwrap(u: np.ndarray, undefined: np.ndarray | None = None) -> np.ndarray:
+    """Per-face corner coordinates (F, 3) of a periodic coordinate of period 1 made
+    continuous within each face (corners below the face's largest by more than 0.5 move up
+    by 1); ``undefined`` (F, 3) bool corners (a pole) take the mean of the face's others."""
+    u = u.copy()
+    if undefined is not None:
+        u[undefined] = np.nan
+    top = np.nanmax(u, axis=1, keepdims=True)
+    u = np.where(top - u > 0.5, u + 1.0, u)
+    u = np.where(np.nanmin(u, axis=1, keepdims=True) >= 1.0, u - 1.0, u)  # a corner on u = 1
+    if undefined is not None and undefined.any():
+        fill = np.nanmean(np.where(undefined, np.nan, u), axis=1, keepdims=True)
+        u = np.where(undefined, np.broadcast_to(fill, u.shape), u)
+    return u
+
+
+def _box_uvs(corners: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Each side of a box shows the whole image upright, seen from outside: u to the right,
+    v up (+y for the four walls; the top's up is −z, the bottom's +z)."""
+    lo, hi = corners.reshape(-1, 3).min(axis=0), corners.reshape(-1, 3).max(axis=0)
+    unit = (corners - lo) / np.where(hi > lo, hi - lo, 1.0)
+    n = np.rint(normals).astype(int)
+    uv = np.zeros(corners.shape[:2] + (2,))
+    for axis in range(3):
+        for sign in (1, -1):
+            side = n[:, axis] == sign
+            if axis == 1:  # top and bottom: right is +x, up is -z (top) or +z (bottom)
+                right, up = unit[side][..., 0], (1 - unit[side][..., 2]) if sign > 0 else unit[side][..., 2]
+            else:  # walls: up +y, right = up × n
+                right_axis = 2 if axis == 0 else 0
+                flip = (sign > 0) == (axis == 0)
+                r = unit[side][..., right_axis]
+                right, up = (1 - r) if flip else r, unit[side][..., 1]
+            uv[side, :, 0], uv[side, :, 1] = right, up
+    return uv
+
+
+def primitive_uvs(tm: trimesh.Trimesh, name: str) -> trimesh.Trimesh:
+    """``tm`` (a primitive from :func:`make_primitive`) with its default UVs, vertices split
+    where a vertex needs several (:data:`WELD` records whose copy each is).
+
+    * sphere: u = 0.5 + atan2(x, z) / 2π (longitude; 0.5 at +z, the seam at −z), v = 0.5 +
+      asin(y / r) / π (latitude, 0 at the bottom pole); a pole's corners take the mean u of
+      their face.
+    * box: every side shows the whole image, upright seen from outside (:func:`_box_uvs`).
+    * cylinder: the side as the sphere's u, v = (y − y_min) / height; each cap the disc
+      inscribed in the image, seen from outside (top: u = (x / r + 1) / 2, v = (1 − z / r) / 2,
+      like the plane; bottom: v = (1 + z / r) / 2).
+    * torus: u as the sphere's (around the axis), v = 0.5 + ψ / 2π around the tube, ψ the
+      angle from the outer equator towards +y.
+    """
+    faces = np.asarray(tm.faces, dtype=np.int64)
+    corners = np.asarray(tm.vertices, dtype=np.float64)[faces]
+    if name == "box":
+        uv = _box_uvs(corners, np.asarray(tm.face_normals))
+    else:
+        ring = np.hypot(corners[..., 0], corners[..., 2])
+        pole = ring <= 1e-12 * max(float(np.abs(corners).max()), 1e-300)
+        u = _unwrap(_around(corners), pole)
+        if name in ("sphere", "icosphere"):
+            radius = np.linalg.norm(corners, axis=-1)
+            v = 0.5 + np.arcsin(np.clip(corners[..., 1] / radius, -1.0, 1.0)) / np.pi
+        elif name == "cylinder":
+            y = corners[..., 1]
+            v = (y - y.min()) / (y.max() - y.min())
+            cap = np.abs(np.asarray(tm.face_normals)[:, 1]) > 0.5
+            r = ring.max()
+            top = cap & (np.asarray(tm.face_normals)[:, 1] > 0)
+            u = np.where(cap[:, None], (corners[..., 0] / r + 1) / 2, u)
+            v = np.where(cap[:, None], np.where(top[:, None], 1 - corners[..., 2] / r,
+                                                1 + corners[..., 2] / r) / 2, v)
+        else:  # torus
+            major = np.mean(ring)
+            v = _unwrap(0.5 + np.arctan2(corners[..., 1], ring - major) / (2.0 * np.pi))
+        uv = np.stack([u, v], axis=-1)
+    return _split_corners(tm, faces, uv)
+
+
+def _split_corners(tm: trimesh.Trimesh, faces: np.ndarray, corner_uv: np.ndarray) -> trimesh.Trimesh:
+    """A copy of ``tm`` with one vertex per distinct (vertex, UV) pair of the corners
+    ``corner_uv`` (F, 3, 2): faces in the same order, vertices in the old order with the
+    copies next to their originals, :data:`WELD` the old index of each."""
+    keys = np.column_stack([faces.ravel().astype(np.float64), corner_uv.reshape(-1, 2)])
+    unique, inverse = np.unique(keys, axis=0, return_inverse=True)
+    weld = unique[:, 0].astype(np.int64)
+    out = trimesh.Trimesh(np.asarray(tm.vertices)[weld], inverse.reshape(-1, 3), process=False)
+    out.vertex_attributes[UVS] = np.ascontiguousarray(unique[:, 1:])
+    out.vertex_attributes[WELD] = weld
+    for key, value in tm.face_attributes.items():
+        out.face_attributes[key] = value
+    return out
 
 
 # ------------------------------------------------------------------------------ mesh files
@@ -832,9 +942,16 @@ def build_mesh(
             )
         vn = _unit_rows(vn)
     else:
+        # split copies (WELD) get their original's normal: the seams of a primitive's UVs
+        # leave the shading smooth
+        weld = tm.vertex_attributes.get(WELD)
+        shared = faces if weld is None else np.asarray(weld, dtype=np.int64)[faces]
+        n_shared = len(vertices) if weld is None else int(np.max(weld)) + 1
         fn, angles = _face_geometry(vertices, faces)
         weights = angles if normals == "angle" else np.ones_like(angles)
-        vn = _vertex_normals(len(vertices), faces, fn, weights)
+        vn = _vertex_normals(n_shared, shared, fn, weights)
+        if weld is not None:
+            vn = vn[np.asarray(weld, dtype=np.int64)]
 
     if matrix is not None:
         try:
@@ -864,10 +981,21 @@ def build_mesh(
         faces=np.ascontiguousarray(faces),
         vertex_normals=np.ascontiguousarray(vn),
         face_normals=np.ascontiguousarray(face_normals),
-        closed=is_closed_solid(vertices, faces),
+        closed=_is_closed(tm, vertices, faces),
         uvs=uvs,
         polygons=polygons,
     )
+
+
+def _is_closed(tm: trimesh.Trimesh, vertices: np.ndarray, faces: np.ndarray) -> bool:
+    """:func:`is_closed_solid` of the mesh with split copies (:data:`WELD`) joined again."""
+    weld = tm.vertex_attributes.get(WELD)
+    if weld is None:
+        return is_closed_solid(vertices, faces)
+    weld = np.asarray(weld, dtype=np.int64)
+    joined = np.zeros((int(weld.max()) + 1, 3))
+    joined[weld] = vertices
+    return is_closed_solid(joined, weld[faces])
 
 
 def _uvs(tm: trimesh.Trimesh, where: str) -> np.ndarray | None:

@@ -1043,11 +1043,19 @@ def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> list
     else:
         if r.has("process"):
             raise r.error("'process' applies to mesh files, not primitives", "process")
-        tm = make_primitive(mesh_ref.lower(), params, where=r.loc("params"))
+        tm = make_primitive(mesh_ref.lower(), params, where=r.loc("params"),
+                            uvs=_textured(materials.get(material)))
     mesh = build_mesh(tm, matrix=matrix, normals=normals, where=r.loc("normals"))
     return [SceneObject(mesh=mesh, material=material,
                         shading=r.choice("shading", "phong", SHADING_MODELS),
                         name=r.string("name", None) or f"{r.where} ({mesh_ref})")]
+
+
+def _textured(material: Material | None) -> bool:
+    """Whether a material's colours vary over the surface (an image texture, not a
+    spectrum): a primitive with it needs UVs (:func:`engine.meshes.primitive_uvs`)."""
+    return material is not None and any(not isinstance(getattr(material, k), Spectrum)
+                                        for k in ("kd", "ks", "ka"))
 
 
 def _file_objects(r: _Reader, file: Path, process: bool, relative_to: Path | None,

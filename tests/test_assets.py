@@ -373,3 +373,61 @@ def test_gltf_embedded_texture_is_refused_clearly(tmp_path):
     quad.export(tmp_path / "tex.glb")
     with pytest.raises(SceneError, match="stored inside the file"):
         load_asset(tmp_path / "tex.glb")
+
+
+@pytest.mark.parametrize("name, params", [
+    ("sphere", {"subdivisions": 2}), ("box", {"extents": [2.0, 1.0, 0.5]}),
+    ("cylinder", {"sections": 12, "height": 3.0}),
+    ("torus", {"major_sections": 12, "minor_sections": 8})])
+def test_primitive_uvs_split_seams_without_changing_the_surface(name, params):
+    from engine.meshes import UVS, WELD, build_mesh, make_primitive
+
+    plain, split = make_primitive(name, params), make_primitive(name, params, uvs=True)
+    assert UVS not in plain.vertex_attributes
+    a, b = build_mesh(plain), build_mesh(split)
+    weld = split.vertex_attributes[WELD]
+    np.testing.assert_array_equal(b.vertices, a.vertices[weld])
+    np.testing.assert_array_equal(b.vertices[b.faces], a.vertices[a.faces])
+    np.testing.assert_array_equal(b.vertex_normals, a.vertex_normals[weld])  # no shading seam
+    assert a.closed and b.closed
+    np.testing.assert_array_equal(a.polygons if a.polygons is not None else [],
+                                  b.polygons if b.polygons is not None else [])
+    uv, v3 = b.uvs[b.faces], b.vertices[b.faces]
+    # within a face the image is continuous: no face spans the seam backwards
+    assert np.ptp(uv, axis=1).max() <= 1.0
+    x, y, z = v3[..., 0], v3[..., 1], v3[..., 2]
+    around = 0.5 + np.arctan2(x, z) / (2 * np.pi)
+    ring = np.hypot(x, z)
+    if name == "sphere":
+        np.testing.assert_allclose(uv[..., 1], 0.5 + np.arcsin(y / np.linalg.norm(v3, axis=-1)) / np.pi)
+        off = ring > 1e-9
+        assert np.allclose(np.mod(uv[..., 0][off] - around[off] + 0.5, 1.0), 0.5)
+    elif name == "box":
+        front = b.face_normals[:, 2] > 0.5  # +z side: u = (x + 1) / 2, v = (y + 0.5) / 1
+        np.testing.assert_allclose(uv[front, :, 0], (x[front] + 1) / 2)
+        np.testing.assert_allclose(uv[front, :, 1], y[front] + 0.5)
+        assert set(np.unique(uv)) == {0.0, 1.0}
+    elif name == "cylinder":
+        side = np.abs(b.face_normals[:, 1]) < 0.5
+        np.testing.assert_allclose(uv[side, :, 1], (y[side] + 1.5) / 3.0)
+        assert np.allclose(np.mod(uv[side, :, 0] - around[side] + 0.5, 1.0), 0.5)
+        top = b.face_normals[:, 1] > 0.5
+        np.testing.assert_allclose(uv[top, :, 1], (1 - z[top]) / 2)
+    else:
+        assert np.allclose(np.mod(uv[..., 0] - around + 0.5, 1.0), 0.5)
+        psi = np.arctan2(y, ring - 1.0)
+        assert np.allclose(np.mod(uv[..., 1] - (0.5 + psi / (2 * np.pi)) + 0.5, 1.0), 0.5)
+
+
+def test_split_primitive_renders_the_same_image():
+    from engine.meshes import build_mesh, make_primitive
+
+    data = head_on("sphere", params={"subdivisions": 2})
+    data["render"].update(width=24, height=24, mode="spectral")
+    data["camera"]["height"] = 2.5
+    data["light"][0]["direction"] = [0.3, -0.4, -1.0]
+    scene = scene_from_dict(data)
+    plain = render(scene)
+    scene.objects[0].mesh = build_mesh(make_primitive("sphere", {"subdivisions": 2}, uvs=True))
+    assert scene.objects[0].mesh.uvs is not None
+    np.testing.assert_array_equal(plain.xyz, render(scene).xyz)
