@@ -206,7 +206,7 @@ def texture_path(path: str | os.PathLike, where: str) -> str:
                            f"{', '.join(TEXTURE_EXTENSIONS)}")
     if not path.is_file():
         raise _fail(where, f"texture file not found: '{path.resolve()}'")
-    return str(path)
+    return str(path.resolve())  # absolute: the scene reader resolves relative paths elsewhere
 
 
 # ---------------------------------------------------------------------------------- glTF
