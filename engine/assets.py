@@ -166,7 +166,7 @@ def mtl_material(record: dict[str, list[str]], mtl_path: str | os.PathLike, wher
     scene format's rule); Ns → shininess; the opacity d (or 1 − Tr) scales kd, ka and ks and
     lets 1 − d through as a grey kt (dissolve: d × the surface + (1 − d) × what is behind it);
     map_Kd, an sRGB image relative to the MTL file, replaces Kd (as Blender's OBJ importer
-    reads it) as ``{texture = path}``. Other keywords (illum, Ke, Ni, bump maps) are
+    reads it) as ``{texture = path}`` (absolute), and Ka too unless the MTL gives one. Other keywords (illum, Ke, Ni, bump maps) are
     ignored."""
     colours = {}
     for key in ("kd", "ka", "ks"):
@@ -193,6 +193,8 @@ def mtl_material(record: dict[str, list[str]], mtl_path: str | os.PathLike, wher
         image = texture_path(Path(mtl_path).parent / record["map_kd"][-1], where)
         table["kd"] = {"texture": image} if opacity == 1.0 else {"texture": image,
                                                                  "tint": [opacity] * 3}
+        if "ka" not in colours:
+            table["ka"] = table["kd"]  # ka defaults to kd, the texture included
     return table
 
 
@@ -257,7 +259,7 @@ def gltf_material(material: dict, document: dict, path: Path, where: str) -> dic
     * shininess = 2 / α² − 2 with α = r² (the Blinn-Phong exponent whose lobe matches a
       microfacet distribution of roughness α, Walter et al. 2007), at most
       :data:`MAX_SHININESS`, and specular = "blinn";
-    * ka = kd; alphaMode "BLEND" lets 1 − alpha through as a grey kt and scales the rest by
+    * ka = kd (the texture included); alphaMode "BLEND" lets 1 − alpha through as a grey kt and scales the rest by
       alpha, as MTL's d.
     """
     pbr = material.get("pbrMetallicRoughness", {})
@@ -280,8 +282,8 @@ def gltf_material(material: dict, document: dict, path: Path, where: str) -> dic
         table["kt"] = 1.0 - alpha
     texture = pbr.get("baseColorTexture")
     if texture is not None:
-        table["kd"] = {"texture": _gltf_image(texture, document, path, where),
-                       "tint": kd.tolist()}
+        table["kd"] = table["ka"] = {"texture": _gltf_image(texture, document, path, where),
+                                     "tint": kd.tolist()}
     return table
 
 

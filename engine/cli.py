@@ -428,9 +428,9 @@ def main(argv: list[str] | None = None) -> int:
         from .file_scene import is_mesh_file
         from .tools.info import asset_info, scene_info
 
-        scene = _load_scene(args.scene)
-        print((asset_info(args.scene) + "\n" if is_mesh_file(args.scene) else "")
-              + scene_info(scene))
+        if is_mesh_file(args.scene):  # what the file holds, even if a render of it cannot run
+            print(asset_info(args.scene), flush=True)
+        print(scene_info(_load_scene(args.scene)))
         return 0
     except (SceneError, SpectrumError) as exc:
         print(f"spectrashade: error: {exc}", file=sys.stderr)

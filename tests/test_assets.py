@@ -431,3 +431,21 @@ def test_split_primitive_renders_the_same_image():
     scene.objects[0].mesh = build_mesh(make_primitive("sphere", {"subdivisions": 2}, uvs=True))
     assert scene.objects[0].mesh.uvs is not None
     np.testing.assert_array_equal(plain.xyz, render(scene).xyz)
+
+
+def test_demo_easel_asset():
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "data" / "meshes"
+    asset = load_asset(folder / "easel.obj")
+    assert sorted(p.material for p in asset.parts) == ["canvas", "wood"]
+    assert asset.materials["canvas"]["kd"] == {"texture": str(folder / "easel_painting.png")}
+    assert asset.materials["wood"]["kd"] == {"rgb": [0.3, 0.15, 0.06]}
+    from engine.meshes import build_mesh
+
+    parts = {p.material: build_mesh(p.mesh) for p in asset.parts}
+    np.testing.assert_array_equal(parts["canvas"].uvs[:, 0] > 0.5, parts["canvas"].vertices[:, 0] > 0)
+    assert parts["wood"].polygons.max() + 1 == 30  # five boxes of six quads
+    from PIL import Image
+
+    assert Image.open(folder / "easel_painting.png").size == (160, 120)
