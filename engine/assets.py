@@ -99,7 +99,9 @@ def load_asset(path: str | os.PathLike, *, process: bool = True, where: str = ""
     grouped: dict[str | None, list] = {}
     for key, part in zip(keys, parts):
         grouped.setdefault(key, []).append(part)
-    for key, group in grouped.items():
+    order = list(tables)  # the file's order of its materials (trimesh reverses OBJ groups)
+    for key, group in sorted(grouped.items(),
+                             key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order)):
         asset.parts.append(AssetPart(assemble_parts(group, name, polygons, where), key))
     asset.textured = {k for k, t in tables.items() if isinstance(t.get("kd"), dict)
                       and "texture" in t["kd"]}
@@ -115,9 +117,9 @@ def load_asset(path: str | os.PathLike, *, process: bool = True, where: str = ""
     return asset
 
 
-def _material_name(tm: trimesh.Trimesh):
-    material = getattr(tm.visual, "material", None) if tm.visual.kind == "texture" else None
-    return material
+def _part_material(tm: trimesh.Trimesh):
+    """The material trimesh gave a geometry (a SimpleMaterial or PBRMaterial), or None."""
+    return getattr(tm.visual, "material", None) if tm.visual.kind == "texture" else None
 
 
 # ---------------------------------------------------------------------------------- OBJ, MTL
@@ -137,12 +139,12 @@ def _obj_materials(name: str, parts, where: str) -> tuple[list[str | None], dict
     records = read_mtl(mtl_path, where)
     keys: list[str | None] = []
     for _, tm in parts:
-        material = _material_name(tm)
+        material = _part_material(tm)
         key = getattr(material, "name", None)
         keys.append(key if key in records else None)
     tables = {k: mtl_material(records[k], mtl_path, f"{where}: {Path(mtl_path).name}: "
                                                      f"material '{k}'")
-              for k in dict.fromkeys(k for k in keys if k is not None)}
+              for k in used if k in keys}  # in order of first use
     return keys, tables
 
 
@@ -225,7 +227,7 @@ def _gltf_materials(name: str, parts, where: str) -> tuple[list[str | None], dic
     labels = [m.get("name") or f"material {i}" for i, m in enumerate(file_materials)]
     keys: list[str | None] = []
     for _, tm in parts:
-        found = _material_name(tm)
+        found = _part_material(tm)
         index = _gltf_material_index(found, file_materials) if found is not None else None
         keys.append(None if index is None else labels[index])
     tables = {}

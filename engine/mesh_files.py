@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import struct
 from pathlib import Path
 
@@ -44,6 +45,10 @@ def fan(polygons: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:
             tris.append((poly[0], poly[i], poly[i + 1]))
             owner.append(k)
     return np.array(tris, dtype=np.int64).reshape(-1, 3), np.array(owner, dtype=np.int64)
+
+
+_WIDE_FACE = re.compile(r"^[ \t]*f(?:[ \t]+[^\s]+){4,}", re.MULTILINE)
+"""An OBJ face record of four or more vertices."""
 
 
 def _obj_polygons(text: str) -> tuple[np.ndarray, list[list[int]]] | None:
@@ -101,7 +106,10 @@ def file_polygons(path: str, ext: str) -> tuple[np.ndarray, list[list[int]]] | N
     polygon."""
     try:
         if ext == ".obj":
-            return _obj_polygons(Path(path).read_bytes().decode("latin-1"))
+            text = Path(path).read_bytes().decode("latin-1")
+            if not _WIDE_FACE.search(text):  # a C-speed scan; most OBJ files are triangles
+                return None
+            return _obj_polygons(text)
         if ext == ".ply":
             return _ply_polygons(path)
     except Exception:  # trimesh accepted the file; keep its triangles as they are

@@ -721,8 +721,13 @@ def flat_polygon_points(geometry: Geometry, view: View, face_polygon: np.ndarray
     (K,) int64 one face of each polygon (the one its shadow rays skip with its polygon), and
     (len(flat),) int64 the row of each flat face's polygon."""
     positions, faces = geometry.positions, geometry.faces
-    _, first, of_face, counts = np.unique(face_polygon[flat], return_index=True,
-                                          return_inverse=True, return_counts=True)
+    polygon = face_polygon[flat]
+    if polygon.size < 2 or np.all(polygon[1:] > polygon[:-1]):  # every face its own polygon
+        first = of_face = np.arange(flat.size)
+        counts = np.ones(flat.size, dtype=np.int64)
+    else:
+        _, first, of_face, counts = np.unique(polygon, return_index=True, return_inverse=True,
+                                              return_counts=True)
     of_face = of_face.ravel()
     face = flat[first].astype(np.int64)
     centroids = positions[faces[face]].mean(axis=1)
