@@ -5,6 +5,7 @@
     spectrashade compare SCENE.toml -o DIR [--samples N] [--placement P] [options]
     spectrashade info    SCENE.toml
     spectrashade batch   STUDY.toml -o DIR [--scheduler ADDRESS] [--workers N] [--resume] [-q]
+    spectrashade lecture -o DIR [--only SLUG,SLUG] [--size PX] [--list] [-q]
 
 Flags override the scene file's ``[render]`` table (docs/design.md, "Command line"). Exit
 status: 0 on success, 2 on bad input (one paragraph on stderr, no traceback), 1 on an internal
@@ -214,6 +215,20 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--resume", action="store_true",
                    help="run only the cases not yet complete in DIR")
     b.add_argument("-q", "--quiet", action="store_true", help="no progress line, no summary")
+
+    g = sub.add_parser("lecture", help="the shading lecture as a gallery of figures (PNGs and index.html)",
+                       description="Render one figure per idea of the shading lecture, each with a "
+                                   "caption stating its claim and the numbers measured on it, into "
+                                   "DIR: one PNG per figure, index.html (plain HTML) and "
+                                   "contact_sheet.png.")
+    g.add_argument("-o", "--output", metavar="DIR",
+                   help="output folder (created if missing; its parent must exist)")
+    g.add_argument("--only", metavar="SLUG,SLUG",
+                   help="render only these figures (their slugs: see --list)")
+    g.add_argument("--size", type=_positive_int, default=192, metavar="PX",
+                   help="panel size in pixels (default 192; made odd)")
+    g.add_argument("--list", action="store_true", help="list the figures (slug and title) and exit")
+    g.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     return parser
 
 
@@ -392,6 +407,21 @@ def _batch(args: argparse.Namespace) -> int:
     return 0
 
 
+def _lecture(args: argparse.Namespace) -> int:
+    from .tools.lecture import FIGURES, run_lecture
+
+    if args.list:
+        for spec in FIGURES:
+            print(f"{spec.slug:<18} {spec.title}")
+        return 0
+    if args.output is None:
+        raise SceneError("lecture: -o DIR is required (the folder to write the gallery into)")
+    if args.size < 16:
+        raise SceneError(f"--size: expected at least 16 pixels a panel, got {args.size}")
+    run_lecture(args.output, size=args.size, only=args.only, progress=None if args.quiet else print)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -404,6 +434,8 @@ def main(argv: list[str] | None = None) -> int:
             return _compare(args)
         if args.command == "batch":
             return _batch(args)
+        if args.command == "lecture":
+            return _lecture(args)
         from .tools.info import scene_info
         from .scene import load_scene
 
