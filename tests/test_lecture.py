@@ -185,3 +185,152 @@ def test_shininess_peak_constant_highlight_narrows(gallery):
         rho = math.sin(theta) / m["pixel"]
         expected = math.pi * rho * rho
         assert abs(area - expected) <= 2 * math.pi * rho + 6, (n, area, expected)
+
+
+def _hsi_encoded(h, s, i):
+    """Gonzalez & Woods' HSI → R'G'B' (written here again, independently of spectra.sources)."""
+    h = h % 360.0
+    k, hh = divmod(h, 120.0)
+    lo = i * (1 - s)
+    hi = i * (1 + s * math.cos(math.radians(hh)) / math.cos(math.radians(60 - hh)))
+    mid = 3 * i - lo - hi
+    return np.roll([hi, mid, lo], int(k))
+
+
+@pytest.mark.gallery
+def test_hue_patches_reproduce_the_asked_colours(gallery):
+    import colour
+
+    from engine.tools.lecture import HUE_ROWS, patch_means
+
+    f = fig(gallery, "hue")
+    result = f.data["result"]
+    triples = [(model, t) for model, _, row in HUE_ROWS for t in row]
+    want = []
+    for model, (h, s, v) in triples:
+        if model == "hsv":
+            want.append(colour.HSV_to_RGB([h / 360, s, v]))
+        elif model == "hsl":
+            want.append(colour.HSL_to_RGB([h / 360, s, v]))
+        else:
+            want.append(_hsi_encoded(h, s, v))
+    rgb = np.clip(patch_means(result, len(triples)), 0, 1)
+    got = colour.cctf_encoding(rgb, function="sRGB")
+    np.testing.assert_allclose(got, np.array(want), atol=0.012)
+    e = f.measured["errors"]
+    assert e["hue"] < 2.0 and max(e["saturation"], e["lightness"], e["intensity"]) < 0.012
+
+
+def _sphere_normals(n_px, view):
+    """Analytic unit-sphere normals under the pixel centres of the front orthographic camera;
+    NaN outside the disc."""
+    c = (2.0 * (np.arange(n_px) + 0.5) / n_px - 1.0) * view / 2
+    x, y = np.meshgrid(c, -c, indexing="xy")
+    with np.errstate(invalid="ignore"):
+        z = np.sqrt(1.0 - x * x - y * y)
+    return np.stack([x, y, z], axis=-1)
+
+
+@pytest.mark.gallery
+def test_phong_and_blinn_lobes_against_numpy(gallery):
+    f = fig(gallery, "phong-blinn")
+    m = f.measured
+    L = -np.asarray(m["light_direction"], dtype=float)
+    L /= np.linalg.norm(L)
+    V = np.array([0.0, 0.0, 1.0])
+    H = (L + V) / np.linalg.norm(L + V)
+    N = _sphere_normals(SIZE | 1, m["view"])
+    nl = N @ L
+    R = 2 * N * nl[..., None] - L
+    inner = np.hypot(N[..., 0], N[..., 1]) < 0.9  # away from the silhouette's partial pixels
+    for (model, n), res, area in zip(m["cases"], f.data["results"], m["half_areas"]):
+        lobe = np.maximum(R @ V if model == "phong" else N @ H, 0.0) ** n
+        want = m["ks"] * m["intensity"] * np.where(nl > 0, lobe, 0.0)
+        got = res.terms["specular"].xyz[..., 1]
+        err = np.abs(got - want)[inner]
+        assert err.max() < 0.05 * m["ks"] * m["intensity"], (model, n, err.max())
+        assert abs(area - np.count_nonzero(want >= 0.5 * np.nanmax(want))) <= 0.35 * area + 4
+    phong, blinn, blinn4 = m["half_areas"]
+    assert blinn > 2 * phong  # equal n: Blinn's highlight is wider
+    assert abs(blinn4 - phong) <= 0.3 * phong  # n_Blinn = 4 n_Phong: about the same
+
+
+@pytest.mark.gallery
+def test_lights_add_and_each_follows_the_equation(gallery):
+    f = fig(gallery, "lights")
+    result, s = f.data["result"], f.data["scene"]
+    t = result.terms
+    total = sum(np.asarray(v.xyz, dtype=np.float64) for v in t.values())
+    np.testing.assert_allclose(total, result.xyz, rtol=0,
+                               atol=(len(t) + 1) * 6e-8 * float(np.abs(result.xyz).max()))
+    c = (SIZE | 1) // 2
+    for light in s.lights:  # centre pixel: N = V = (0, 0, 1)
+        L = -np.asarray(light.direction) / np.linalg.norm(light.direction)
+        nl = L[2]
+        rv = 2 * nl * nl - 1
+        want = light.intensity * (0.8 * max(nl, 0) + 0.3 * max(rv, 0) ** 40)
+        assert t[f"light.{light.name}"].xyz[c, c, 1] == pytest.approx(want, rel=1e-5), light.name
+
+
+@pytest.mark.gallery
+def test_attenuation_against_numpy(gallery):
+    from conftest import top_ground_points
+
+    f = fig(gallery, "attenuation")
+    m = f.measured
+    n = SIZE | 1
+    p = top_ground_points(m["view"], n, n)
+    light = np.array([0.0, m["height"], 0.0])
+    d = np.linalg.norm(p - light, axis=-1)
+    for (c1, c2, c3), res, fd in zip(m["coefficients"], f.data["results"], m["f"]):
+        att = np.minimum(1.0 / (c1 + c2 * d + c3 * d * d), 1.0)
+        want = m["kd"] * att * m["height"] / d
+        np.testing.assert_allclose(res.xyz[..., 1], want, rtol=2e-5, atol=1e-7)
+        assert fd == pytest.approx(min(1.0 / (c1 + c2 * m["d"] + c3 * m["d"] ** 2), 1.0), rel=1e-5)
+    assert m["f_centre"][3] == pytest.approx(1.0, rel=1e-5)  # 1/(0.2 + 0.3 + 0.1) > 1: clamped
+
+
+@pytest.mark.gallery
+def test_three_samples_against_n_under_fl11(gallery):
+    import colour
+
+    from conftest import colorchecker_reference, white_xyz
+    from engine.tools.lecture import SAMPLES, patch_means
+
+    f = fig(gallery, "samples")
+    ref = colorchecker_reference("FL11")  # colour-science, 1 nm
+    runs = f.data["results"]
+    k = len(f.measured["patches"])
+    np.testing.assert_allclose(patch_means(runs["exact"], k, "xyz"), ref, atol=2e-6)
+    white = white_xyz("FL11")
+    lab = lambda xyz: colour.XYZ_to_Lab(xyz / white[1], colour.XYZ_to_xy(white))
+    for key in ("3", str(SAMPLES)):
+        de = colour.delta_E(lab(patch_means(runs[key], k, "xyz")), lab(ref), method="CIE 2000")
+        np.testing.assert_allclose(f.measured["delta_e"][key], de, atol=1e-3)
+    assert f.measured["delta_e"]["3"].mean() > 5 * f.measured["delta_e"][str(SAMPLES)].mean()
+
+
+@pytest.mark.gallery
+def test_flat_gouraud_phong(gallery):
+    import trimesh
+
+    f = fig(gallery, "shading")
+    m = f.measured
+    ico = trimesh.creation.icosphere(subdivisions=2)
+    front = int(np.count_nonzero(ico.face_normals[:, 2] > 0))
+    # flat: one colour per face, so no more colours than faces turned to the viewer
+    assert 0.5 * front <= m["flat_colours"] <= front
+    peak = m["ks"] * m["intensity"]
+    # flat: the highlight's face is evaluated at its centroid with its normal, where R = V
+    assert m["peaks"]["flat"] == pytest.approx(peak, rel=1e-6)
+    assert 0.9 * peak <= m["peaks"]["phong"] <= peak * (1 + 1e-6)
+    # Gouraud: interpolated vertex values, none of which sees the highlight: at most the
+    # largest vertex value (numpy, at the icosphere's vertex normals)
+    c = np.asarray(m["highlight_normal"])
+    V = np.array([0.0, 0.0, 1.0])
+    L = 2 * c * (c @ V) - V
+    N = ico.vertex_normals
+    R = 2 * N * (N @ L)[:, None] - L
+    vertex = peak * np.maximum(R @ V, 0) ** 40 * (N @ L > 0)
+    assert m["peaks"]["gouraud"] <= 1.02 * vertex.max()
+    assert m["peaks"]["gouraud"] < 0.5 * peak

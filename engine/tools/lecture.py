@@ -268,6 +268,265 @@ def fig_shininess(ctx: Context) -> Figure:
          "pixel": 2.3 / panel_size(ctx)})
 
 
+HUE_ROWS = (
+    ("hsv", "hue", [[h, 0.8, 0.9] for h in range(0, 360, 45)]),
+    ("hsv", "saturation", [[210, s / 7, 0.9] for s in range(8)]),
+    ("hsl", "lightness", [[30, 0.8, 0.1 + 0.8 * k / 7] for k in range(8)]),
+    ("hsi", "intensity", [[120, 0.5, 0.06 * (k + 1)] for k in range(8)]),
+)
+"""The rows of the colour-picker figure: the model, the coordinate that varies, the triples."""
+
+
+def _patch_grid(columns: int, rows: int, materials: list[str], *, pitch: float = 1.0,
+                side: float = 0.86) -> list[dict]:
+    """Square patches facing +z (the plane primitive turned by 90° about x), ``columns`` ×
+    ``rows`` on a ``pitch`` grid centred at the origin, row 0 at the top."""
+    objects = []
+    for k, m in enumerate(materials):
+        r, c = divmod(k, columns)
+        objects.append({"mesh": "plane", "params": {"size": side}, "material": m,
+                        "rotate": [90.0, 0.0, 0.0], "shading": "flat",
+                        "translate": [(c - (columns - 1) / 2) * pitch,
+                                      ((rows - 1) / 2 - r) * pitch, 0.0]})
+    return objects
+
+
+def patch_means(result: RenderResult, count: int, what: str = "rgb") -> np.ndarray:
+    """(count, 3) mean of ``result.<what>`` over each object's pixels."""
+    a = np.asarray(getattr(result, what), dtype=np.float64)
+    return np.array([a[result.object_id == k].mean(axis=0) for k in range(count)])
+
+
+def fig_hue(ctx: Context) -> Figure:
+    """Hue, saturation and value / lightness / intensity: the colour pickers' coordinates."""
+    import colour
+
+    triples = [(model, t) for model, _, row in HUE_ROWS for t in row]
+    materials = {f"p{k}": {"ka": {model: t}, "kd": 0.0, "ks": 0.0}
+                 for k, (model, t) in enumerate(triples)}
+    n = panel_size(ctx)
+    data = {"camera": {**front_camera(4.0)}, "ambient": {"spectrum": "D65", "intensity": 1.0},
+            "material": materials, "object": _patch_grid(8, 4, list(materials))}
+    result = _render(scene(ctx, data, width=2 * n, height=n, background=0.0))
+    rgb = np.clip(patch_means(result, len(triples)), 0.0, 1.0)
+    encoded = np.asarray(colour.cctf_encoding(rgb, function="sRGB"), dtype=np.float64)
+    hsv, hsl = colour.RGB_to_HSV(encoded), colour.RGB_to_HSL(encoded)
+    intensity = encoded.mean(axis=1)
+    got = {"hue": hsv[0:8, 0] * 360.0, "saturation": hsv[8:16, 1], "lightness": hsl[16:24, 2],
+           "intensity": intensity[24:32]}
+    asked = {name: np.array([t[0] if name == "hue" else t[1] if name == "saturation" else t[2]
+                             for t in row]) for _, name, row in HUE_ROWS}
+    hue_error = (got["hue"] - asked["hue"] + 180.0) % 360.0 - 180.0
+    errors = {"hue": float(np.abs(hue_error).max()),
+              **{k: float(np.abs(got[k] - asked[k]).max()) for k in ("saturation", "lightness",
+                                                                      "intensity")}}
+    name = ctx.save("hue.png", [image(result)])
+    return Figure(
+        "hue", "Hue, saturation, value, lightness, intensity",
+        "Colour pickers address encoded sRGB by hue (degrees around the hexagon), saturation "
+        "and a brightness: value V = max(R′, G′, B′) ({ hsv }), lightness L = (max + min)/2 "
+        "({ hsl }) or intensity I = (R′ + G′ + B′)/3 ({ hsi }).",
+        "Patches given as reflectances { hsv = [h, s, v] } etc., lit by D65 ambient light of "
+        "intensity 1 and read back from the render. Rows: hue 0–315° (s 0.8, v 0.9); saturation "
+        "0–1 (h 210°, v 0.9); HSL lightness 0.1–0.9 (h 30°, s 0.8); HSI intensity 0.06–0.48 "
+        f"(h 120°, s 0.5). Largest departure of the rendered colour from what was asked: hue "
+        f"{errors['hue']:.2f}°, saturation {errors['saturation']:.3f}, lightness "
+        f"{errors['lightness']:.3f}, intensity {errors['intensity']:.3f} (the reflectances are "
+        f"Mallett & Yuksel's spectra of the colours, integrated over 400–700 nm).",
+        (name,), {"asked": asked, "got": got, "errors": errors}, data={"result": result})
+
+
+def fig_phong_blinn(ctx: Context) -> Figure:
+    """R = 2N(N·L) − L against Blinn's H."""
+    n_exp = 32.0
+    light_dir = [0.55, -0.45, -0.7]  # travelling down-right-back: lit from the upper left
+    cases = (("phong", n_exp), ("blinn", n_exp), ("blinn", 4 * n_exp))
+    panels, peaks, areas, results = [], [], [], []
+    for model, n in cases:
+        data = highlight_scene(ctx, n, specular=model, kd=0.15)
+        data["light"][0]["direction"] = light_dir
+        res = _render(scene(ctx, data), terms="specular")
+        p, _, a = highlight(res)
+        peaks.append(p), areas.append(a), results.append(res)
+        panels.append(image(res))
+    name = ctx.save("phong-blinn.png", panels)
+    return Figure(
+        "phong-blinn", "Phong's R against Blinn's H",
+        "Phong: spec = (R·V)^n with R = 2N(N·L) − L. Blinn: spec = (N·H)^n with H = (L + V)/|L + V|. "
+        "The angle between N and H is half that between R and V (in the plane of L and V), so at "
+        "equal n Blinn's highlight is wider; n_Blinn ≈ 4·n_Phong matches it.",
+        f"Left to right: Phong n = {n_exp:g}, Blinn n = {n_exp:g}, Blinn n = {4 * n_exp:g}, lit from "
+        f"the upper left. Pixels at or above half the specular peak: {areas[0]}, {areas[1]}, "
+        f"{areas[2]}; peaks (Y) {peaks[0]:.4f}, {peaks[1]:.4f}, {peaks[2]:.4f} (k_s·I_L = 0.48).",
+        (name,),
+        {"cases": cases, "peaks": peaks, "half_areas": areas, "light_direction": light_dir,
+         "ks": 0.6, "intensity": 0.8, "view": 2.3},
+        data={"results": results})
+
+
+def fig_lights(ctx: Context) -> Figure:
+    """Several lights: the terms of each light add."""
+    lights = [
+        {"name": "red", "type": "directional", "direction": [0.8, -0.2, -0.55],
+         "spectrum": {"rgb": [1.0, 0.08, 0.05]}, "intensity": 0.35},
+        {"name": "green", "type": "directional", "direction": [0.0, -0.85, -0.5],
+         "spectrum": {"rgb": [0.08, 1.0, 0.1]}, "intensity": 0.5},
+        {"name": "blue", "type": "directional", "direction": [-0.8, -0.2, -0.55],
+         "spectrum": {"rgb": [0.05, 0.15, 1.0]}, "intensity": 0.3},
+    ]
+    data = {"camera": front_camera(), "ambient": {"spectrum": "D65", "intensity": 0.03},
+            "light": lights, "material": {"m": {"kd": 0.8, "ka": 0.8, "ks": 0.3, "shininess": 40}},
+            "object": [sphere("m")]}
+    s = scene(ctx, data)
+    result = _render(s, terms="ambient,background," + ",".join(f"light:{l['name']}" for l in lights))
+    t = result.terms
+    total = sum(np.asarray(v.xyz, dtype=np.float64) for v in t.values())
+    residual = float(np.abs(total - result.xyz).max() / np.abs(result.xyz).max())
+    peaks = {l["name"]: float(luminance(t[f"light.{l['name']}"]).max()) for l in lights}
+    name = ctx.save("lights.png", [image(t[f"light.{l['name']}"]) for l in lights] + [image(result)])
+    return Figure(
+        "lights", "Several lights",
+        "I = k_a·I_a + Σ_L f_L·I_L·[k_d·(N·L) + k_s·spec_L]: every light adds its own diffuse "
+        "and specular terms, computed with its own L.",
+        "Left to right: a red light from the left, a green one from above, a blue one from the "
+        "right, each alone, and the render with all three (and a faint ambient light). Peak Y "
+        f"of each light's terms: red {peaks['red']:.3f}, green {peaks['green']:.3f}, blue "
+        f"{peaks['blue']:.3f}; the three lights, the ambient term and the background sum to the "
+        f"render to {residual:.2g} of its peak.",
+        (name,), {"residual": residual, "peaks": peaks},
+        data={"scene": s, "result": result})
+
+
+ATTENUATION = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (0.2, 0.3, 0.1))
+"""(c1, c2, c3) of the attenuation figure's panels."""
+ATTENUATION_HEIGHT = 1.0
+ATTENUATION_VIEW = 8.0
+
+
+def fig_attenuation(ctx: Context) -> Figure:
+    """Distance attenuation f = min(1/(c1 + c2·d + c3·d²), 1)."""
+    n = panel_size(ctx)
+    h, view = ATTENUATION_HEIGHT, ATTENUATION_VIEW
+    # the pixel whose centre lies nearest x = 2 on the centre row, and its distance to the light
+    col = min(range(n), key=lambda j: abs((2.0 * (j + 0.5) / n - 1.0) * view / 2 - 2.0))
+    x = (2.0 * (col + 0.5) / n - 1.0) * view / 2
+    d = math.hypot(x, h)
+    panels, values, at_centre = [], [], []
+    results = []
+    for c in ATTENUATION:
+        data = {"camera": {"projection": "orthographic", "eye": [0.0, 10.0, 0.0],
+                           "target": [0.0, 0.0, 0.0], "up": [0.0, 0.0, -1.0], "height": view},
+                "ambient": {"spectrum": "D65", "intensity": 0.0},
+                "light": [{"type": "point", "position": [0.0, h, 0.0], "spectrum": "D65",
+                           "intensity": 1.0, "attenuation": list(c), "shadows": False}],
+                "material": {"floor": {"kd": 0.8, "ks": 0.0}},
+                "object": [{"mesh": "plane", "params": {"size": 1.5 * view}, "material": "floor"}]}
+        res = _render(scene(ctx, data))
+        y = luminance(res)
+        # f measured: Y / (k_d · I · N·L), N·L = h / d
+        values.append(float(y[n // 2, col] / (0.8 * 1.0 * h / d)))
+        at_centre.append(float(centre(y) / 0.8))
+        panels.append(image(res))
+        results.append(res)
+    name = ctx.save("attenuation.png", panels)
+    parts = [f"(c1, c2, c3) = ({c[0]:g}, {c[1]:g}, {c[2]:g}): f = {v:.4f}"
+             for c, v in zip(ATTENUATION, values)]
+    return Figure(
+        "attenuation", "Distance attenuation",
+        "f_L = min(1/(c1 + c2·d + c3·d²), 1), d the distance from the light to the point: constant, "
+        "linear, quadratic (the inverse-square law) or a mix; clamped at 1.",
+        f"A grey floor (k_d = 0.8) under a point light {h:g} above its centre, seen from above; "
+        f"left to right {', '.join(str(c) for c in ATTENUATION)}. Measured f at the pixel "
+        f"d = {d:.4f} from the light (Y / (k_d·I·N·L)): {'; '.join(parts)}. At the centre (d = "
+        f"{h:g}) f = {', '.join(f'{v:.4f}' for v in at_centre)}.",
+        (name,),
+        {"coefficients": ATTENUATION, "d": d, "f": values, "f_centre": at_centre, "kd": 0.8,
+         "height": h, "view": view},
+        data={"results": results})
+
+
+def fig_samples(ctx: Context) -> Figure:
+    """3 wavelength samples against N under a spiky light (FL11)."""
+    import colour
+
+    from spectra import delta_e_2000, reference_xyz, resolve_spectrum
+
+    names = list(colour.SDS_COLOURCHECKERS["ColorChecker N Ohta"])
+    materials = {f"p{k}": {"kd": f"colorchecker:{nm}", "ka": 0.0, "ks": 0.0}
+                 for k, nm in enumerate(names)}
+    n = panel_size(ctx)
+    data = {"camera": front_camera(4.0 * 1.05),
+            "light": [{"type": "directional", "direction": [0.0, 0.0, -1.0], "spectrum": "FL11",
+                       "intensity": 1.0}],
+            "material": materials, "object": _patch_grid(6, 4, list(materials))}
+    s = scene(ctx, data, width=(3 * n) // 2, height=n)
+    white = reference_xyz(np.ones(301), resolve_spectrum("FL11").values)
+    runs = {"exact": _render(s, mode="exact"), "3": _render(s, samples=3),
+            str(SAMPLES): _render(s, samples=SAMPLES)}
+    xyz = {k: patch_means(r, len(names), "xyz") for k, r in runs.items()}
+    de = {k: delta_e_2000(xyz[k], xyz["exact"], white) for k in ("3", str(SAMPLES))}
+    name = ctx.save("samples.png", [image(runs["exact"]), image(runs["3"]),
+                                    image(runs[str(SAMPLES)])])
+    return Figure(
+        "samples", "3 samples against N under a spiky light",
+        "Colour is ∫ k_d(λ)·I(λ)·x̄ȳz̄(λ) dλ. Three samples (box bins of 100 nm) average the "
+        "reflectance over each bin before multiplying by the light; under a light whose power sits "
+        "in narrow lines (FL11: 435, 545, 610 nm) that average is not what the lines see. N "
+        "samples converge to the 1 nm integral.",
+        f"The ColorChecker under FL11: the 1 nm reference (exact mode), N = 3, N = {SAMPLES} "
+        f"(box). CIEDE2000 against the reference over the 24 patches: N = 3 mean "
+        f"{de['3'].mean():.2f}, max {de['3'].max():.2f}; N = {SAMPLES} mean "
+        f"{de[str(SAMPLES)].mean():.2f}, max {de[str(SAMPLES)].max():.2f}.",
+        (name,),
+        {"delta_e": de, "white": white, "xyz": xyz, "patches": names},
+        data={"results": runs, "scene": s})
+
+
+def fig_shading(ctx: Context) -> Figure:
+    """Flat, Gouraud and Phong shading of one coarse sphere."""
+    from ..meshes import make_primitive
+
+    subdivisions = 2
+    mesh = make_primitive("sphere", {"subdivisions": subdivisions})
+    normals = mesh.face_normals
+    # the highlight in the middle of a front face: L is V reflected about that face's normal
+    c = normals[int(np.argmax(normals @ (np.array([-0.35, 0.35, 0.87]) / 1.0)))]
+    v = np.array([0.0, 0.0, 1.0])
+    to_light = 2.0 * c * (c @ v) - v
+    panels, results, peaks = [], {}, {}
+    for model in ("flat", "gouraud", "phong"):
+        data = {"camera": front_camera(),
+                "ambient": {"spectrum": "D65", "intensity": 0.05},
+                "light": [{"type": "directional", "direction": list(-to_light), "spectrum": "D65",
+                           "intensity": 0.8}],
+                "material": {"m": {"kd": {"rgb": [0.55, 0.35, 0.15]}, "ks": 0.5, "shininess": 40}},
+                "object": [sphere("m", shading=model, subdivisions=subdivisions)]}
+        res = _render(scene(ctx, data), terms="specular")
+        results[model] = res
+        peaks[model] = float(luminance(res.terms["specular"]).max())
+        panels.append(image(res))
+    on = results["phong"].mask
+    flat_colours = len(np.unique(results["flat"].xyz[on].round(7), axis=0))
+    y = {k: luminance(r) for k, r in results.items()}
+    diff = {k: float(np.abs(y[k] - y["phong"])[on].mean()) for k in ("flat", "gouraud")}
+    name = ctx.save("shading.png", panels)
+    return Figure(
+        "shading", "Flat, Gouraud and Phong shading",
+        "Flat: the equation once per face, with the face normal. Gouraud: at the vertices, the "
+        "colours interpolated across the face. Phong: the normal interpolated and the equation "
+        "evaluated at every pixel.",
+        f"A {len(mesh.faces)}-triangle icosphere, the light placed so that the highlight falls "
+        f"in the middle of a face. Flat: {flat_colours} distinct colours on the sphere (one per "
+        f"visible face). Peak of the specular term: flat {peaks['flat']:.3f}, Gouraud "
+        f"{peaks['gouraud']:.3f}, Phong {peaks['phong']:.3f} (k_s·I_L = 0.4): Gouraud "
+        f"interpolates the vertices' values and misses a highlight inside a face. Mean |ΔY| "
+        f"from Phong: flat {diff['flat']:.4f}, Gouraud {diff['gouraud']:.4f}.",
+        (name,),
+        {"flat_colours": flat_colours, "peaks": peaks, "mean_difference": diff,
+         "faces": len(mesh.faces), "highlight_normal": c, "ks": 0.5, "intensity": 0.8},
+        data={"results": results})
+
+
 def _render(s, **kw) -> RenderResult:
     from ..rendering import render
 
@@ -279,8 +538,14 @@ def _render(s, **kw) -> RenderResult:
 FIGURES: tuple[FigureSpec, ...] = (
     FigureSpec("log-ramp", "Linear and logarithmic intensity mapping", fig_log_ramp),
     FigureSpec("gamma", "Gamma correction for two devices", fig_gamma),
+    FigureSpec("hue", "Hue, saturation, value, lightness, intensity", fig_hue),
     FigureSpec("terms", "Ambient, diffuse and specular terms", fig_terms),
     FigureSpec("shininess", "The shininess exponent n", fig_shininess),
+    FigureSpec("phong-blinn", "Phong's R against Blinn's H", fig_phong_blinn),
+    FigureSpec("lights", "Several lights", fig_lights),
+    FigureSpec("attenuation", "Distance attenuation", fig_attenuation),
+    FigureSpec("samples", "3 samples against N under a spiky light", fig_samples),
+    FigureSpec("shading", "Flat, Gouraud and Phong shading", fig_shading),
 )
 """The lecture's figures, in its order."""
 
