@@ -156,7 +156,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write each term of the equation on its own (AOVs): a comma-separated "
                         "list of ambient, diffuse, specular, background, diffuse:NAME, "
                         "specular:NAME, light:NAME (NAME a light's name) or lights (diffuse and "
-                        "specular of every light); EXR layers 'diffuse.R', ... or PNGs "
+                        "specular of every light); EXR layers 'diffuse.R', ... (spectral EXRs "
+                        "also 'diffuse.S0.555,000000nm', ...) or PNGs "
                         "'OUT.diffuse.png' next to OUT; one extra shading pass each")
     _add_rgb_strategy(r)
     r.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")

@@ -177,6 +177,37 @@ def test_exr_holds_each_term_as_a_layer(tmp_path, layout, letters):
     np.testing.assert_array_equal(channels[letters[0]], main[..., 0] * np.float32(2.0))
 
 
+@pytest.mark.parametrize("mode, half", [("spectral", False), ("exact", False), ("spectral", True)])
+def test_spectral_exr_holds_each_terms_spectrum_and_they_sum(tmp_path, mode, half):
+    from engine.output.exr import read_spectral_exr, spectral_channel_name
+
+    result = render(lit_scene(), mode=mode, spectrum=True,
+                    terms="ambient,diffuse,specular,background")
+    path = tmp_path / "out.exr"
+    save_result(result, path, exr_layout="spectral", half=half)
+    channels, header = read_exr(path)
+    full, wl, _, _ = read_spectral_exr(path)
+    assert full.shape == result.spectrum.shape
+    wanted = {f"{name}.{spectral_channel_name(w)}" for name in result.terms for w in wl}
+    assert wanted <= set(channels)
+    parts = {}
+    for name, term in result.terms.items():
+        spectrum, wl_t, rgb, _ = read_spectral_exr(path, layer=name)
+        np.testing.assert_array_equal(wl_t, wl)
+        np.testing.assert_array_equal(rgb, term.rgb.astype(np.float16 if half else np.float32))
+        if not half:  # float32: exactly the term's spectrum in W·m⁻²·sr⁻¹ (engine scale / 683)
+            np.testing.assert_array_equal(spectrum, term.spectrum * np.float32(1 / 683.0))
+        assert np.abs(spectrum).max() > 0, name
+        parts[name] = spectrum
+    # the four terms sum to the full spectrum, to the stored type's rounding
+    eps = 2.0 ** -10 if half else 2.0 ** -23
+    scale = float(np.abs(full).max())
+    np.testing.assert_allclose(sum(p.astype(np.float64) for p in parts.values()), full,
+                               rtol=0, atol=(len(parts) + 1) * eps * scale)
+    with pytest.raises(ValueError, match="no spectral channels \\(nope.S0"):
+        read_spectral_exr(path, layer="nope")
+
+
 def test_png_writes_each_term_next_to_the_output(tmp_path):
     result = render(lit_scene(), terms="ambient,diffuse,specular")
     path = tmp_path / "out.png"
@@ -200,3 +231,23 @@ def test_lights_whose_layer_names_clash_are_an_error_only_when_split():
     with pytest.raises(SceneError, match="'warm key' and 'warm_key' have the same layer name"):
         parse_terms("lights", scene)
     assert [t.light for t in parse_terms("diffuse:warm key,specular:warm_key", scene)] == [0, 1]
+
+
+def test_spectral_layers_of_the_wrong_shape_or_name_are_refused(tmp_path):
+    from engine.output.exr import write_spectral_exr
+
+    spectrum = np.ones((2, 3, 4), np.float32)
+    rgb = np.ones((2, 3, 3), np.float32)
+    wl = [450.0, 500.0, 550.0, 600.0]
+    with pytest.raises(ValueError, match="spectral layer diffuse must have shape \\(H, W, 4\\)"):
+        write_spectral_exr(tmp_path / "a.exr", spectrum, wl, rgb,
+                           spectral_layers={"diffuse": np.ones((2, 3, 3), np.float32)})
+    with pytest.raises(ValueError, match="spectral layer 'diffuse' has shape \\(3, 3, 4\\)"):
+        write_spectral_exr(tmp_path / "a.exr", spectrum, wl, rgb,
+                           spectral_layers={"diffuse": np.ones((3, 3, 4), np.float32)})
+    with pytest.raises(ValueError, match="layer name '.x'"):
+        write_spectral_exr(tmp_path / "a.exr", spectrum, wl, rgb, spectral_layers={".x": spectrum})
+    with pytest.raises(ValueError, match="NaN"):
+        write_spectral_exr(tmp_path / "a.exr", spectrum, wl, rgb,
+                           spectral_layers={"d": np.full((2, 3, 4), np.nan, np.float32)})
+    assert not list(tmp_path.iterdir())

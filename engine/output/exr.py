@@ -422,6 +422,7 @@ def write_spectral_exr(
     attributes=None,
     chromaticities=REC709_D65_CHROMATICITIES,
     layers=None,
+    spectral_layers=None,
 ) -> WriteStats:
     """Write a spectral image in the OpenEXR layout of Fichet, Pacanowski & Wilkie (2021).
 
@@ -445,6 +446,10 @@ def write_spectral_exr(
     chromaticities : of the R, G, B previews (default Rec.709/D65; None: no attribute).
     layers         : optional extra layers, name -> (H, W, 3) float in the previews' RGB,
                      stored as `<name>.R`, `<name>.G`, `<name>.B` (per-term outputs).
+    spectral_layers : optional extra spectral layers, name -> (H, W, N) float on the same
+                     wavelengths and scale as `spectrum`, stored as `<name>.S0.<wl>nm`
+                     (`diffuse.S0.555,000000nm`), multiplied by the same `spectralScale`
+                     (per-term spectra: they sum to the main channels as the terms do).
 
     What the layout (JCGT 10(3), 2021; https://github.com/afichet/spectral-exr) prescribes and
     what this writer uses of it:
@@ -513,10 +518,21 @@ def write_spectral_exr(
     channels.update(zip(names, spectral))
     extra, stats_l = _layer_channels(layers, "RGB", half, preview[0].shape)
     channels.update(extra)
+    stats_t = []
+    for layer, array in (spectral_layers or {}).items():
+        if not layer or layer.startswith(".") or layer.endswith("."):
+            raise ValueError(f"layer name {layer!r} must be non-empty and not start or end with '.'")
+        a = _validate(f"spectral layer {layer}", array, wl.size)
+        if a.shape != spectrum.shape:
+            raise ValueError(f"spectral layer {layer!r} has shape {a.shape}, the spectrum {spectrum.shape}")
+        planes, st = _to_channels(layer, a, 0, half, scale=factor,
+                                  what=f"layer {layer} (spectral channels)")
+        channels.update({f"{layer}.{nm}": plane for nm, plane in zip(names, planes)})
+        stats_t.append(st)
     extra = {"spectralLayoutVersion": SPECTRAL_LAYOUT_VERSION, "emissiveUnits": emissive_units,
              SPECTRAL_SCALE_ATTRIBUTE: factor}
     _write(path, channels, chromaticities, extra, attributes)
-    return _add(WriteStats(notes=notes), stats_s, stats_p, stats_l, scale=factor)
+    return _add(WriteStats(notes=notes), stats_s, stats_p, stats_l, *stats_t, scale=factor)
 
 
 def read_exr(path) -> tuple[dict[str, np.ndarray], dict]:
@@ -542,8 +558,11 @@ def read_exr(path) -> tuple[dict[str, np.ndarray], dict]:
 _SPECTRAL_CHANNEL = re.compile(r"^S0\.(\d*,?\d*(?:[Ee][+-]?\d+)?)nm$")
 
 
-def read_spectral_exr(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, dict]:
+def read_spectral_exr(path, layer: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, dict]:
     """Read an emissive spectral EXR (the S0 channels of the Fichet et al. layout, in nm).
+
+    ``layer`` (e.g. ``"diffuse"``) reads that per-term layer's channels instead,
+    ``<layer>.S0.<wl>nm``, and its ``<layer>.R/G/B``.
 
     Returns (spectrum, wavelengths, rgb, header):
 
@@ -556,13 +575,14 @@ def read_spectral_exr(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, 
     Raises ValueError for a file without S0.<wavelength>nm channels.
     """
     channels, header = read_exr(path)
+    prefix = "" if layer is None else f"{layer}."
     found = []
     for name in channels:
-        m = _SPECTRAL_CHANNEL.match(name)
+        m = _SPECTRAL_CHANNEL.match(name[len(prefix):]) if name.startswith(prefix) else None
         if m:
             found.append((float(m.group(1).replace(",", ".")), name))
     if not found:
-        raise ValueError(f"{os.fspath(path)}: no spectral channels (S0.<wavelength>nm)")
+        raise ValueError(f"{os.fspath(path)}: no spectral channels ({prefix}S0.<wavelength>nm)")
     found.sort()
     scale = float(header.get(SPECTRAL_SCALE_ATTRIBUTE, 1.0))
     if not (math.isfinite(scale) and scale > 0):
@@ -574,6 +594,6 @@ def read_spectral_exr(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, 
     for i, (_, name) in enumerate(found):
         spectrum[:, :, i] = channels[name].astype(np.float32) * inverse
     rgb = None
-    if all(c in channels for c in "RGB"):
-        rgb = np.stack([channels[c].astype(np.float32) for c in "RGB"], axis=-1)
+    if all(prefix + c in channels for c in "RGB"):
+        rgb = np.stack([channels[prefix + c].astype(np.float32) for c in "RGB"], axis=-1)
     return spectrum, np.array([wl for wl, _ in found]), rgb, header

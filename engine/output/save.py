@@ -20,7 +20,8 @@ the engine's scale (Y = intensity).
 
 Per-term outputs (``render(..., terms=...)``, :mod:`engine.terms`): an EXR holds each term as
 a layer of the same layout's channels, ``<term>.R/G/B`` (rgb and spectral layouts) or
-``<term>.X/Y/Z`` (xyz); a PNG output gets one PNG per term next to it, ``out.<term>.png``
+``<term>.X/Y/Z`` (xyz), and in the spectral layout its spectrum as well,
+``<term>.S0.<wl>nm`` (same wavelengths and ``spectralScale`` as the main channels); a PNG output gets one PNG per term next to it, ``out.<term>.png``
 (:func:`term_path`), display-mapped with the same settings.
 
 Every file is written atomically (temporary file in the same folder, then rename): a failed
@@ -161,7 +162,8 @@ def save_result(result: RenderResult, path: str | os.PathLike, **output: Any) ->
     ``"notes"``, a list of sentences saying what was lost or scaled (empty when nothing).
 
     With ``result.terms`` (``render(..., terms=...)``), an EXR holds each term as a layer
-    (``diffuse.R``, ... or ``diffuse.X``, ...; the header's ``spectrashadeTerms`` lists them)
+    (``diffuse.R``, ... or ``diffuse.X``, ...; in the spectral layout also
+    ``diffuse.S0.555,000000nm``, ...; the header's ``spectrashadeTerms`` lists them)
     and a PNG output writes ``out.<term>.png`` next to ``out.png`` for each; the PNG counts
     then have ``"terms"``: layer → the file written.
     """
@@ -211,9 +213,14 @@ def save_result(result: RenderResult, path: str | os.PathLike, **output: Any) ->
     else:
         if result.spectrum is None:
             raise spectral_output_error(f"output: {os.fspath(path)}", missing="spectrum")
+        spectral_layers = None
+        if result.terms:  # each term's spectrum too: diffuse.S0.555,000000nm, ...
+            spectral_layers = {k: _exposed(t.spectrum, scale / LUMINOUS_EFFICACY)
+                               for k, t in result.terms.items()}
         stats = exr.write_spectral_exr(path, _exposed(result.spectrum, scale / LUMINOUS_EFFICACY),
                                        result.wavelengths, _exposed(rgb, scale), half=o.half,
-                                       attributes=attrs, chromaticities=chroma, layers=layers)
+                                       attributes=attrs, chromaticities=chroma, layers=layers,
+                                       spectral_layers=spectral_layers)
     return {"clamped": stats.clamped, "underflow": stats.underflow, "subnormal": stats.subnormal,
             "spectral_scale": stats.scale, "notes": list(stats.notes)}
 
