@@ -105,7 +105,7 @@ def test_gallery_writes_every_figure_and_the_page(gallery):
             with Image.open(out / name) as im:
                 assert im.mode == "RGB" and im.width >= SIZE
     with Image.open(out / "contact_sheet.png") as im:
-        assert im.width <= 900 + 12
+        assert im.width <= 3 * 300 + 4 * 6
 
 
 def test_context_save_writes_a_png(tmp_path):

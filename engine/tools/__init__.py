@@ -9,4 +9,6 @@
 * :mod:`engine.tools.batch` — a study's cases on Dask (``spectrashade batch``), with
   :mod:`engine.tools.study` (study files → cases), :mod:`engine.tools.batch_table` (the
   results journal and Parquet) and :mod:`engine.tools.batch_plot` (heatmap, ranking).
+* :mod:`engine.tools.lecture` — the shading lecture's figures (``spectrashade lecture``), on
+  :mod:`engine.tools.gallery` (figures, panels, the HTML page, the contact sheet).
 """

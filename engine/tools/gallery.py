@@ -155,21 +155,23 @@ def build_gallery(specs: Sequence[FigureSpec], out: str | Path, *, size: int = 1
     return figures
 
 
-def write_contact_sheet(folder: Path, figures: Sequence[Figure], *, width: int = 900) -> str:
-    """Every figure's first image, scaled to ``width`` pixels wide (Pillow's box filter),
-    one under the other: ``<folder>/contact_sheet.png``; returns its name."""
+def write_contact_sheet(folder: Path, figures: Sequence[Figure], *, columns: int = 3,
+                        box: tuple[int, int] = (300, 150)) -> str:
+    """Every figure's first image scaled down (Pillow's box filter, aspect kept) to fit a
+    ``box`` (width, height) of pixels, ``columns`` to a row in the gallery's order:
+    ``<folder>/contact_sheet.png``; returns its name."""
     from PIL import Image
 
     from ..output.png import write_png
 
-    rows = []
+    thumbs = []
     for fig in figures:
         with Image.open(folder / fig.images[0]) as im:
             im = im.convert("RGB")
-            scale = min(1.0, width / im.width)
+            scale = min(1.0, box[0] / im.width, box[1] / im.height)
             size = (max(1, round(im.width * scale)), max(1, round(im.height * scale)))
-            rows.append(np.asarray(im.resize(size, Image.Resampling.BOX)))
-    sheet = compose(rows, columns=1) if rows else np.zeros((1, 1, 3), np.uint8)
+            thumbs.append(np.asarray(im.resize(size, Image.Resampling.BOX)))
+    sheet = compose(thumbs, columns=columns) if thumbs else np.zeros((1, 1, 3), np.uint8)
     write_png(folder / CONTACT_SHEET, sheet, metadata={"Software": "spectrashade lecture"})
     return CONTACT_SHEET
 
