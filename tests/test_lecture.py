@@ -67,22 +67,40 @@ def test_figure_slugs_are_unique_file_safe():
     assert all(re.fullmatch(r"[a-z0-9-]+", s) for s in slugs)
 
 
-def test_cli_list_only_and_bad_folder(tmp_path, capsys):
+BAD_CLI = [  # (arguments after "lecture", with {d} the test folder; what stderr must say)
+    ([], ["lecture: -o DIR is required"]),
+    (["-o", "{d}/missing/g"], ["-o: output folder '{d}/missing/g'", "its parent folder '{d}/missing' does not exist"]),
+    (["-o", "{d}/file"], ["-o: output folder '{d}/file' exists and is not a folder"]),
+    (["-o", "{d}/g", "--only", "nope"], ["--only: unknown figure 'nope'", "the figures are log-ramp"]),
+    (["-o", "{d}/g", "--only", ","], ["--only: no figure named"]),
+    (["-o", "{d}/g", "--size", "8"], ["--size: expected at least 16 pixels a panel, got 8"]),
+    (["-o", "{d}/g", "--size", "0"], ["--size", "expected a whole number >= 1, got 0"]),
+]
+
+
+@pytest.mark.parametrize("args, expect", BAD_CLI, ids=[" ".join(a) or "no -o" for a, _ in BAD_CLI])
+def test_cli_bad_input_exit_2_one_message(tmp_path, capsys, args, expect):
+    (tmp_path / "file").write_text("x")
+    try:
+        code = main(["lecture", *(a.format(d=tmp_path) for a in args)])
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "Traceback" not in err
+    assert len(re.findall(r"^spectrashade( \w+)?: error: ", err, flags=re.M)) == 1, err
+    for want in expect:
+        assert want.format(d=tmp_path) in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]  # nothing created
+
+
+def test_cli_list_and_only(tmp_path, capsys):
     assert main(["lecture", "--list"]) == 0
     listed = capsys.readouterr().out.split()
     assert all(s.slug in listed for s in FIGURES)
-    assert main(["lecture"]) == 2
-    assert "-o DIR is required" in capsys.readouterr().err
-    assert main(["lecture", "-o", str(tmp_path / "missing" / "g")]) == 2
-    assert "its parent folder" in capsys.readouterr().err
-    (tmp_path / "file").write_text("x")
-    assert main(["lecture", "-o", str(tmp_path / "file")]) == 2
-    assert "is not a folder" in capsys.readouterr().err
-    assert main(["lecture", "-o", str(tmp_path / "g"), "--only", "nope"]) == 2
-    assert "unknown figure 'nope'" in capsys.readouterr().err
-    assert main(["lecture", "-o", str(tmp_path / "g"), "--size", "8"]) == 2
-    assert "--size" in capsys.readouterr().err
-    assert not (tmp_path / "g").exists()  # nothing created on bad input
+    assert main(["lecture", "-o", str(tmp_path / "g"), "--only", "terms", "--size", "24"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("terms ") and " s " in lines[0] and len(lines) == 2
     assert main(["lecture", "-o", str(tmp_path / "g"), "--only", "terms", "--size", "24", "-q"]) == 0
     assert capsys.readouterr().out == ""
     assert sorted(p.name for p in (tmp_path / "g").iterdir()) == ["contact_sheet.png", "index.html",

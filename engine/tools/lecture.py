@@ -16,14 +16,16 @@ reflectances where a test evaluates the equation in numpy. docs/lecture.md lists
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from spectra.display import DEFAULT_LOG_MIN, display_map, encode_log
 
-from ..rendering import RenderResult
 from .gallery import Context, Figure, FigureSpec
+
+if TYPE_CHECKING:
+    from ..rendering import RenderResult
 
 SAMPLES = 31
 """Wavelength samples of the figures' spectral renders (box)."""
@@ -79,18 +81,27 @@ def centre(a: np.ndarray):
 
 
 def fmt(x: float, digits: int = 4) -> str:
+    """A measured number for a caption: ``digits`` significant digits."""
     return f"{x:.{digits}g}"
+
+
+def render_scene(s, **overrides: Any) -> RenderResult:
+    """:func:`engine.render` (imported when the first figure renders)."""
+    from ..rendering import render
+
+    return render(s, **overrides)
 
 
 # ----------------------------------------------------------------------------- figures
 
-def lambert_sphere(ctx: Context, kd: Any = 0.8, *, light_intensity: float = 1.0) -> dict:
-    """A grey Lambertian sphere lit from the upper left, no ambient: a dark end to map."""
+def lambert_sphere() -> dict:
+    """A grey Lambertian sphere (k_d = 0.8) lit from the upper left, no ambient light: a dark
+    end for the display mappings."""
     return {"camera": front_camera(),
             "ambient": {"spectrum": "D65", "intensity": 0.0},
             "light": [{"type": "directional", "direction": [0.6, -0.5, -0.62], "spectrum": "D65",
-                       "intensity": light_intensity}],
-            "material": {"m": {"kd": kd, "ks": 0.0}},
+                       "intensity": 1.0}],
+            "material": {"m": {"kd": 0.8, "ks": 0.0}},
             "object": [sphere("m")]}
 
 
@@ -114,7 +125,7 @@ def fig_log_ramp(ctx: Context) -> Figure:
     thresholds = hi
     ratios = thresholds[1:] / thresholds[:-1]
     # linear levels: code value k shows k/255, so successive levels are in ratio (k+1)/k
-    result = _render(scene(ctx, lambert_sphere(ctx)))
+    result = render_scene(scene(ctx, lambert_sphere()))
     lin, log = image(result, display="linear"), image(result, display="log", log_min=i1)
     # the dark end: pixels of the sphere below a tenth of the peak intensity
     y = np.asarray(result.rgb[:, :, 1], dtype=np.float64)
@@ -146,7 +157,7 @@ GAMMA_DEVICES = (("a Macintosh-style display", 1.8), ("a CRT", 2.5))
 def fig_gamma(ctx: Context) -> Figure:
     """Gamma correction for two devices."""
     n = panel_size(ctx)
-    result = _render(scene(ctx, lambert_sphere(ctx)))
+    result = render_scene(scene(ctx, lambert_sphere()))
     ramp = np.linspace(0.0, 1.0, n)
     strip = np.repeat(np.repeat(ramp[None, :, None], n // 3, axis=0), 3, axis=2)
     half = int(np.argmin(np.abs(ramp - 0.5)))
@@ -183,7 +194,7 @@ def fig_gamma(ctx: Context) -> Figure:
         (name,), measured)
 
 
-def terms_scene(ctx: Context) -> dict:
+def terms_scene() -> dict:
     """A grey sphere (k_a = k_d = 0.6, k_s = 0.5, n = 30) under a bluish ambient light and a
     warm directional light: the three terms look different."""
     return {"camera": front_camera(),
@@ -196,8 +207,8 @@ def terms_scene(ctx: Context) -> dict:
 
 def fig_terms(ctx: Context) -> Figure:
     """Ambient, diffuse and specular terms apart and summed."""
-    s = scene(ctx, terms_scene(ctx))
-    result = _render(s, terms="ambient,diffuse,specular,background")
+    s = scene(ctx, terms_scene())
+    result = render_scene(s, terms="ambient,diffuse,specular,background")
     t = result.terms
     parts = [t[k] for k in ("ambient", "diffuse", "specular")]
     total = sum(np.asarray(t[k].xyz, dtype=np.float64) for k in t)
@@ -222,7 +233,7 @@ def fig_terms(ctx: Context) -> Figure:
 SHININESS = (1, 2, 4, 8, 16, 32, 64, 128, 256)
 
 
-def highlight_scene(ctx: Context, n: float, *, specular: str = "phong", kd: float = 0.15) -> dict:
+def highlight_scene(n: float, *, specular: str = "phong", kd: float = 0.15) -> dict:
     """A sphere lit by a directional light from the viewer (L = V = (0, 0, 1)): R·V = cos 2θ
     and N·H = cos θ at a point whose normal is θ from the view, and the peak (θ = 0) is the
     centre pixel, a vertex of the icosphere with normal (0, 0, 1)."""
@@ -247,7 +258,7 @@ def fig_shininess(ctx: Context) -> Figure:
     """The shininess series: the highlight narrows, its peak stays."""
     panels, peaks, centres, areas = [], [], [], []
     for n in SHININESS:
-        result = _render(scene(ctx, highlight_scene(ctx, n)), terms="specular")
+        result = render_scene(scene(ctx, highlight_scene(n)), terms="specular")
         p, c, a = highlight(result)
         peaks.append(p), centres.append(c), areas.append(a)
         panels.append(image(result))
@@ -307,7 +318,7 @@ def fig_hue(ctx: Context) -> Figure:
     n = panel_size(ctx)
     data = {"camera": {**front_camera(4.0)}, "ambient": {"spectrum": "D65", "intensity": 1.0},
             "material": materials, "object": _patch_grid(8, 4, list(materials))}
-    result = _render(scene(ctx, data, width=2 * n, height=n, background=0.0))
+    result = render_scene(scene(ctx, data, width=2 * n, height=n, background=0.0))
     rgb = np.clip(patch_means(result, len(triples)), 0.0, 1.0)
     encoded = np.asarray(colour.cctf_encoding(rgb, function="sRGB"), dtype=np.float64)
     hsv, hsl = colour.RGB_to_HSV(encoded), colour.RGB_to_HSL(encoded)
@@ -343,9 +354,9 @@ def fig_phong_blinn(ctx: Context) -> Figure:
     cases = (("phong", n_exp), ("blinn", n_exp), ("blinn", 4 * n_exp))
     panels, peaks, areas, results = [], [], [], []
     for model, n in cases:
-        data = highlight_scene(ctx, n, specular=model, kd=0.15)
+        data = highlight_scene(n, specular=model, kd=0.15)
         data["light"][0]["direction"] = light_dir
-        res = _render(scene(ctx, data), terms="specular")
+        res = render_scene(scene(ctx, data), terms="specular")
         p, _, a = highlight(res)
         peaks.append(p), areas.append(a), results.append(res)
         panels.append(image(res))
@@ -378,7 +389,7 @@ def fig_lights(ctx: Context) -> Figure:
             "light": lights, "material": {"m": {"kd": 0.8, "ka": 0.8, "ks": 0.3, "shininess": 40}},
             "object": [sphere("m")]}
     s = scene(ctx, data)
-    result = _render(s, terms="ambient,background," + ",".join(f"light:{l['name']}" for l in lights))
+    result = render_scene(s, terms="ambient,background," + ",".join(f"light:{l['name']}" for l in lights))
     t = result.terms
     total = sum(np.asarray(v.xyz, dtype=np.float64) for v in t.values())
     residual = float(np.abs(total - result.xyz).max() / np.abs(result.xyz).max())
@@ -421,7 +432,7 @@ def fig_attenuation(ctx: Context) -> Figure:
                            "intensity": 1.0, "attenuation": list(c), "shadows": False}],
                 "material": {"floor": {"kd": 0.8, "ks": 0.0}},
                 "object": [{"mesh": "plane", "params": {"size": 1.5 * view}, "material": "floor"}]}
-        res = _render(scene(ctx, data))
+        res = render_scene(scene(ctx, data))
         y = luminance(res)
         # f measured: Y / (k_d · I · N·L), N·L = h / d
         values.append(float(y[n // 2, col] / (0.8 * 1.0 * h / d)))
@@ -461,8 +472,8 @@ def fig_samples(ctx: Context) -> Figure:
             "material": materials, "object": _patch_grid(6, 4, list(materials))}
     s = scene(ctx, data, width=(3 * n) // 2, height=n)
     white = reference_xyz(np.ones(301), resolve_spectrum("FL11").values)
-    runs = {"exact": _render(s, mode="exact"), "3": _render(s, samples=3),
-            str(SAMPLES): _render(s, samples=SAMPLES)}
+    runs = {"exact": render_scene(s, mode="exact"), "3": render_scene(s, samples=3),
+            str(SAMPLES): render_scene(s, samples=SAMPLES)}
     xyz = {k: patch_means(r, len(names), "xyz") for k, r in runs.items()}
     de = {k: delta_e_2000(xyz[k], xyz["exact"], white) for k in ("3", str(SAMPLES))}
     name = ctx.save("samples.png", [image(runs["exact"]), image(runs["3"]),
@@ -501,7 +512,7 @@ def fig_shading(ctx: Context) -> Figure:
                            "intensity": 0.8}],
                 "material": {"m": {"kd": {"rgb": [0.55, 0.35, 0.15]}, "ks": 0.5, "shininess": 40}},
                 "object": [sphere("m", shading=model, subdivisions=subdivisions)]}
-        res = _render(scene(ctx, data), terms="specular")
+        res = render_scene(scene(ctx, data), terms="specular")
         results[model] = res
         peaks[model] = float(luminance(res.terms["specular"]).max())
         panels.append(image(res))
@@ -525,12 +536,6 @@ def fig_shading(ctx: Context) -> Figure:
         {"flat_colours": flat_colours, "peaks": peaks, "mean_difference": diff,
          "faces": len(mesh.faces), "highlight_normal": c, "ks": 0.5, "intensity": 0.8},
         data={"results": results})
-
-
-def _render(s, **kw) -> RenderResult:
-    from ..rendering import render
-
-    return render(s, **kw)
 
 
 # ----------------------------------------------------------------------------- the gallery
