@@ -21,13 +21,15 @@ from .colorimetry import (
 from .difference import delta_e_2000, delta_e_statistics, xyz_to_lab
 from .display import DISPLAY_MAPPINGS, clip_counts, display_map, encode, encode_log, log_levels
 from .errors import SpectrumError
-from .grid import GRID_SIZE, SHAPE, WAVELENGTH_MAX, WAVELENGTH_MIN, wavelength_grid
+from .grid import (DEFAULT_RANGE, FULL_RANGE, GRID_SIZE, SHAPE, WAVELENGTH_MAX, WAVELENGTH_MIN,
+                   WavelengthRange, wavelength_grid, wavelength_range)
 from .sampling import PLACEMENTS, Sampling, make_sampling, rgb_sampling
 from .sources import (REFLECTANCE_SETS, Spectrum, colorchecker_patch_names, illuminant_names,
                       light_source_names, named_light, reflectance_set_names, resolve_spectrum)
 
 __all__ = [
-    "DEFAULT_OBSERVER", "DISPLAY_MAPPINGS", "REFLECTANCE_SETS", "light_source_names", "named_light",
+    "DEFAULT_OBSERVER", "DEFAULT_RANGE", "DISPLAY_MAPPINGS", "FULL_RANGE", "WavelengthRange",
+    "wavelength_range", "REFLECTANCE_SETS", "light_source_names", "named_light",
     "reflectance_set_names", "GRID_SIZE", "PLACEMENTS", "SHAPE", "WAVELENGTH_MAX",
     "WAVELENGTH_MIN", "Sampling", "Spectrum", "SpectrumError", "clip_counts", "cmfs",
     "colorchecker_patch_names", "delta_e_2000", "delta_e_statistics", "display_map", "encode", "encode_log", "illuminant_names",

@@ -1,4 +1,4 @@
-"""Colour matching functions on the 1 nm grid."""
+"""Colour matching functions on the 1 nm grid (over a render's wavelength range)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import colour
 import numpy as np
 
 from .errors import SpectrumError
-from .grid import SHAPE
+from .grid import DEFAULT_RANGE, SHAPE, WavelengthRange
 from .naming import did_you_mean
 
 DEFAULT_OBSERVER = "CIE 1931 2 Degree Standard Observer"
@@ -83,14 +83,28 @@ def xyz_observer(observer: str) -> str:
 
 
 @lru_cache(maxsize=None)
-def cmfs(observer: str = DEFAULT_OBSERVER) -> np.ndarray:
-    """x̄, ȳ, z̄ of ``observer`` at 400, 401, ..., 700 nm: ``(301, 3)`` float64, read-only.
+def cmfs(observer: str = DEFAULT_OBSERVER, wavelengths: WavelengthRange = DEFAULT_RANGE) -> np.ndarray:
+    """x̄, ȳ, z̄ of ``observer`` at 400, 401, ..., 700 nm: ``(301, 3)`` float64, read-only; over
+    another :class:`~spectra.grid.WavelengthRange`, ``(wavelengths.size, 3)``.
 
     ``observer`` is a CIE XYZ observer (see :func:`xyz_observer`; SpectrumError otherwise).
-    colour-science tabulates the CIE observers at 1 nm over 360–830 nm, so restricting them to
-    400–700 nm is a trim, not an interpolation. Values beyond 700 nm never enter an integral.
+    colour-science tabulates the CIE observers at 1 nm (1931 and 1964 over 360–830 nm, the
+    2015 observers over 390–830 nm), so restricting them to a range is a trim, not an
+    interpolation. Where a range reaches beyond an observer's table (360–389 nm of the 2015
+    observers) the functions are 0: the integral covers the observer's own domain, as
+    colour-science's ``sd_to_XYZ`` does (it aligns the spectrum to the CMFs' shape). Values
+    beyond the range never enter an integral.
     """
-    table = colour.MSDS_CMFS[xyz_observer(observer)].copy().align(SHAPE)
-    values = np.ascontiguousarray(table.values, dtype=np.float64)
+    table = colour.MSDS_CMFS[xyz_observer(observer)]
+    if wavelengths.is_default:
+        values = np.asarray(table.copy().align(SHAPE).values, dtype=np.float64)
+    else:
+        wl = wavelengths.wavelengths()
+        known = np.asarray(table.wavelengths, dtype=np.float64)
+        values = np.zeros((wl.size, 3))
+        inside = (wl >= known[0]) & (wl <= known[-1])
+        lo, hi = wl[inside][0], wl[inside][-1]
+        values[inside] = table.copy().align(colour.SpectralShape(lo, hi, 1)).values
+    values = np.ascontiguousarray(values, dtype=np.float64)
     values.setflags(write=False)
     return values

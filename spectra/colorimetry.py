@@ -6,7 +6,8 @@ Conventions (docs/design.md, "Numerical conventions"):
   not colour-science's 0–100 scale of ``sd_to_XYZ``.
 * The 1 nm reference for a diffuse reflectance R lit by a light S is
   ``colour.sd_to_XYZ(R, cmfs, illuminant=S, method='Integration')/100`` over 400–700 nm, i.e.
-  ``sum(R·S·cmf) / sum(S·ȳ)`` on the grid (:func:`reference_xyz`).
+  ``sum(R·S·cmf) / sum(S·ȳ)`` on the grid (:func:`reference_xyz`); over another wavelength
+  range (``wavelengths=``, a :class:`~spectra.grid.WavelengthRange`) the same sums over it.
 * A light is scaled so that *its* luminance, computed in the representation that is rendered
   (the N samples and their weights), equals its ``intensity`` (:func:`normalise_light`).
 * XYZ ↔ linear sRGB uses colour-science's sRGB colourspace with no chromatic adaptation; white
@@ -23,6 +24,7 @@ import numpy as np
 
 from .cmfs import DEFAULT_OBSERVER, cmfs
 from .errors import SpectrumError
+from .grid import DEFAULT_RANGE, WavelengthRange
 from .sampling import Sampling
 from .sources import Spectrum
 from .srgb import SRGB, SRGB_TO_XYZ_MATRIX, XYZ_TO_SRGB_MATRIX  # noqa: F401  (re-exported)
@@ -32,29 +34,40 @@ LUMINANCE_FLOOR = 1e-300
 """A sampled light luminance at or below this is zero: no sample sees the light."""
 
 
-def _values(spectrum: Spectrum | np.ndarray) -> np.ndarray:
-    return spectrum.values if isinstance(spectrum, Spectrum) else np.asarray(spectrum, dtype=np.float64)
+def _values(spectrum: Spectrum | np.ndarray,
+            wavelengths: WavelengthRange = DEFAULT_RANGE) -> np.ndarray:
+    """A Spectrum's values over ``wavelengths``, or an array already on it (its last axis)."""
+    if isinstance(spectrum, Spectrum):
+        return spectrum.on(wavelengths)
+    values = np.asarray(spectrum, dtype=np.float64)
+    if values.shape[-1:] != (wavelengths.size,):
+        raise SpectrumError(f"a spectrum over {wavelengths} has {wavelengths.size} values, got "
+                            f"shape {values.shape}")
+    return values
 
 
-def spectrum_xyz(spectrum: Spectrum | np.ndarray, observer: str = DEFAULT_OBSERVER) -> np.ndarray:
-    """Unnormalised tristimulus ``sum(S·cmf)·1 nm`` of ``(..., 301)`` values → ``(..., 3)``."""
-    return _values(spectrum) @ cmfs(observer)
+def spectrum_xyz(spectrum: Spectrum | np.ndarray, observer: str = DEFAULT_OBSERVER,
+                 wavelengths: WavelengthRange = DEFAULT_RANGE) -> np.ndarray:
+    """Unnormalised tristimulus ``sum(S·cmf)·1 nm`` of ``(..., 301)`` values (``(..., M)``
+    over another range) → ``(..., 3)``."""
+    return _values(spectrum, wavelengths) @ cmfs(observer, wavelengths)
 
 
 def reference_xyz(reflectance: Spectrum | np.ndarray, light: Spectrum | np.ndarray,
-                  observer: str = DEFAULT_OBSERVER) -> np.ndarray:
+                  observer: str = DEFAULT_OBSERVER,
+                  wavelengths: WavelengthRange = DEFAULT_RANGE) -> np.ndarray:
     """1 nm XYZ of a diffuse reflectance lit head-on by a light of unit luminance.
 
     ``sum(R·S·cmf) / sum(S·ȳ)``, which is ``colour.sd_to_XYZ(R, cmfs, S,
-    method='Integration')/100`` restricted to 400–700 nm. ``reflectance`` may have leading
-    axes ``(..., 301)``; returns ``(..., 3)``.
+    method='Integration')/100`` restricted to 400–700 nm (to ``wavelengths``).
+    ``reflectance`` may have leading axes ``(..., 301)``; returns ``(..., 3)``.
     """
-    s = _values(light)
-    cmf = cmfs(observer)
+    s = _values(light, wavelengths)
+    cmf = cmfs(observer, wavelengths)
     y = float(s @ cmf[:, 1])
     if not y > LUMINANCE_FLOOR:
-        raise SpectrumError("light has zero luminance over 400–700 nm")
-    return (_values(reflectance) * s) @ cmf / y
+        raise SpectrumError(f"light has zero luminance over {wavelengths}")
+    return (_values(reflectance, wavelengths) * s) @ cmf / y
 
 
 def sampled_luminance(sampled_light: np.ndarray, sampling: Sampling) -> float:
@@ -82,8 +95,14 @@ def normalise_light(spectrum: Spectrum | np.ndarray, intensity: float, sampling:
     if not math.isfinite(intensity) or intensity < 0:
         raise SpectrumError(f"{prefix}intensity of light {name!r} must be a finite number >= 0, "
                             f"got {intensity!r}")
-    sampled = sampling.sample_light(_values(spectrum))
+    sampled = sampling.sample_light(spectrum)
     y = sampled_luminance(sampled, sampling)
+    if (not y > LUMINANCE_FLOOR and isinstance(spectrum, Spectrum) and np.any(spectrum.full > 0)
+            and not np.any(spectrum.on(sampling.wavelength_range) > 0)):
+        raise SpectrumError(
+            f"{prefix}light {name!r} has zero luminance: it has no power within "
+            f"{sampling.wavelength_range}, the render's wavelengths (its spectrum lies outside "
+            "them); widen render.wavelengths")
     if not y > LUMINANCE_FLOOR:
         raise SpectrumError(
             f"{prefix}light {name!r} has zero luminance in the {sampling.placement} sampling "

@@ -1,7 +1,8 @@
 """Wavelength sampling: how a 1 nm spectrum becomes N values, and how N values become XYZ.
 
 A :class:`Sampling` holds three matrices. For a reflectance ``R`` and a light ``S`` on the
-1 nm grid (``(301,)`` each), a sampled spectrum is ``r = reflectance_operator @ R`` and
+1 nm grid of the sampling's wavelength range (``(301,)`` each over the default 400–700 nm;
+``(M,)`` over a range of M values, :class:`~spectra.grid.WavelengthRange`), a sampled spectrum is ``r = reflectance_operator @ R`` and
 ``s = light_operator @ S`` (``(N,)`` each), and the XYZ of a per-sample radiance ``L`` is
 ``L @ xyz_weights`` (``(N, 3)``). The lighting equation is evaluated on the sampled values, so
 the XYZ of a diffuse patch lit head-on is ``(r * s) @ xyz_weights``.
@@ -9,8 +10,8 @@ the XYZ of a diffuse patch lit head-on is ``(r * s) @ xyz_weights``.
 Placements (the registry :data:`PLACEMENTS`; a new one is added there):
 
 ``box`` (default)
-    The 301 nm span [399.5, 700.5] nm covered by the 1 nm grid cells (see :mod:`spectra.grid`)
-    is cut into N equal bins of width 301/N nm. A spectrum's value for a bin is its average
+    The 301 nm span [399.5, 700.5] nm covered by the 1 nm grid cells (see :mod:`spectra.grid`;
+    the M nm span of another range) is cut into N equal bins of width 301/N nm (M/N nm). A spectrum's value for a bin is its average
     over the bin (the 1 nm data read as piecewise constant), and the XYZ weight of a bin is the
     CMFs' integral over it. Energy is conserved: ``sum(values * bin width)`` is the spectrum's
     integral for any N, so a narrow emission line is never missed. At N = 301 the bins are the
@@ -40,7 +41,8 @@ import numpy as np
 
 from .cmfs import DEFAULT_OBSERVER, cmfs
 from .errors import SpectrumError
-from .grid import GRID_SIZE, cell_edges, wavelength_grid
+from .grid import DEFAULT_RANGE, WavelengthRange
+from .sources import Spectrum
 from .srgb import SRGB, SRGB_TO_XYZ_MATRIX, XYZ_TO_SRGB_MATRIX
 
 
@@ -69,6 +71,9 @@ class Sampling:
         ``xyz_weights`` is ``weight_operator @ cmfs`` (to rounding) and a camera's weights are
         ``weight_operator @ sensitivities`` (:func:`spectra.sensors.sensor_weights`). None for
         the RGB pseudo-sampling.
+    wavelength_range
+        The :class:`~spectra.grid.WavelengthRange` the operators act on (their second axis has
+        its ``size``, 301 by default).
     """
 
     placement: str
@@ -79,6 +84,7 @@ class Sampling:
     xyz_weights: np.ndarray
     observer: str = DEFAULT_OBSERVER
     weight_operator: np.ndarray | None = None
+    wavelength_range: WavelengthRange = DEFAULT_RANGE
 
     def __post_init__(self) -> None:
         for a in (self.wavelengths, self.edges, self.reflectance_operator, self.light_operator,
@@ -96,13 +102,25 @@ class Sampling:
         """False for the RGB pseudo-sampling, whose samples are colour channels."""
         return self.placement != "rgb"
 
-    def sample_reflectance(self, values: np.ndarray) -> np.ndarray:
-        """``(..., 301)`` 1 nm reflectance → ``(..., N)`` sample values."""
-        return np.asarray(values, dtype=np.float64) @ self.reflectance_operator.T
+    def grid_values(self, values: Spectrum | np.ndarray) -> np.ndarray:
+        """A :class:`~spectra.sources.Spectrum`'s values over this sampling's range, or an
+        array already on it (``(..., M)``, checked), as float64."""
+        if isinstance(values, Spectrum):
+            return values.on(self.wavelength_range)
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape[-1:] != (self.wavelength_range.size,):
+            raise SpectrumError(f"a spectrum over {self.wavelength_range} has "
+                                f"{self.wavelength_range.size} values, got shape {values.shape}")
+        return values
 
-    def sample_light(self, values: np.ndarray) -> np.ndarray:
-        """``(..., 301)`` 1 nm light spectrum → ``(..., N)`` sample values (not normalised)."""
-        return np.asarray(values, dtype=np.float64) @ self.light_operator.T
+    def sample_reflectance(self, values: Spectrum | np.ndarray) -> np.ndarray:
+        """``(..., 301)`` 1 nm reflectance (or a Spectrum) → ``(..., N)`` sample values."""
+        return self.grid_values(values) @ self.reflectance_operator.T
+
+    def sample_light(self, values: Spectrum | np.ndarray) -> np.ndarray:
+        """``(..., 301)`` 1 nm light spectrum (or a Spectrum) → ``(..., N)`` sample values
+        (not normalised)."""
+        return self.grid_values(values) @ self.light_operator.T
 
     def to_xyz(self, radiance: np.ndarray) -> np.ndarray:
         """``(..., N)`` per-sample radiance → ``(..., 3)`` CIE XYZ (same leading shape)."""
@@ -113,30 +131,32 @@ class Sampling:
         return radiance @ self.xyz_weights
 
 
-def _bin_overlaps(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(N, 301)`` overlap (nm) of each of N equal bins with each 1 nm cell, and the edges."""
-    cells = cell_edges()
+def _bin_overlaps(n: int, wavelengths: WavelengthRange = DEFAULT_RANGE) -> tuple[np.ndarray, np.ndarray]:
+    """``(N, M)`` overlap (nm) of each of N equal bins with each 1 nm cell, and the edges."""
+    cells = wavelengths.cell_edges()
     edges = np.linspace(cells[0], cells[-1], n + 1)
     lo = np.maximum(edges[:-1, None], cells[None, :-1])
     hi = np.minimum(edges[1:, None], cells[None, 1:])
     return np.clip(hi - lo, 0.0, None), edges
 
 
-def box_sampling(n: int, observer: str = DEFAULT_OBSERVER) -> Sampling:
+def box_sampling(n: int, observer: str = DEFAULT_OBSERVER,
+                 wavelengths: WavelengthRange = DEFAULT_RANGE) -> Sampling:
     """N equal bins, bin-averaged spectra, CMFs integrated per bin (the default placement)."""
-    overlap, edges = _bin_overlaps(n)
+    overlap, edges = _bin_overlaps(n, wavelengths)
     width = edges[1] - edges[0]
     operator = overlap / width
     return Sampling("box", 0.5 * (edges[:-1] + edges[1:]), edges, operator, operator.copy(),
-                    overlap @ cmfs(observer), observer, overlap)
+                    overlap @ cmfs(observer, wavelengths), observer, overlap, wavelengths)
 
 
-def _interpolation_matrix(x: np.ndarray) -> np.ndarray:
-    """``(len(x), 301)`` matrix of linear interpolation of grid data at wavelengths ``x``."""
-    grid = wavelength_grid()
-    m = np.zeros((x.size, GRID_SIZE))
-    pos = np.clip(x - grid[0], 0.0, GRID_SIZE - 1.0)
-    i0 = np.minimum(np.floor(pos).astype(int), GRID_SIZE - 2)
+def _interpolation_matrix(x: np.ndarray, wavelengths: WavelengthRange = DEFAULT_RANGE) -> np.ndarray:
+    """``(len(x), M)`` matrix of linear interpolation of grid data at wavelengths ``x``."""
+    grid = wavelengths.wavelengths()
+    size = wavelengths.size
+    m = np.zeros((x.size, size))
+    pos = np.clip(x - grid[0], 0.0, size - 1.0)
+    i0 = np.minimum(np.floor(pos).astype(int), size - 2)
     t = pos - i0
     rows = np.arange(x.size)
     m[rows, i0] = 1.0 - t
@@ -144,18 +164,21 @@ def _interpolation_matrix(x: np.ndarray) -> np.ndarray:
     return m
 
 
-def midpoint_sampling(n: int, observer: str = DEFAULT_OBSERVER) -> Sampling:
+def midpoint_sampling(n: int, observer: str = DEFAULT_OBSERVER,
+                      wavelengths: WavelengthRange = DEFAULT_RANGE) -> Sampling:
     """Point samples at the centres of N equal bins; weights = CMF at the centre × bin width."""
-    edges = np.linspace(cell_edges()[0], cell_edges()[-1], n + 1)
+    cells = wavelengths.cell_edges()
+    edges = np.linspace(cells[0], cells[-1], n + 1)
     centres = 0.5 * (edges[:-1] + edges[1:])
-    operator = _interpolation_matrix(centres)
-    weights = (operator @ cmfs(observer)) * (edges[1] - edges[0])
+    operator = _interpolation_matrix(centres, wavelengths)
+    weights = (operator @ cmfs(observer, wavelengths)) * (edges[1] - edges[0])
     return Sampling("midpoint", centres, edges, operator, operator.copy(), weights, observer,
-                    operator * (edges[1] - edges[0]))
+                    operator * (edges[1] - edges[0]), wavelengths)
 
 
 def prefiltered_sampling(n: int, observer: str = DEFAULT_OBSERVER,
-                         reference: np.ndarray | None = None) -> Sampling:
+                         reference: np.ndarray | None = None,
+                         wavelengths: WavelengthRange = DEFAULT_RANGE) -> Sampling:
     """N equal bins with spectral prefiltering by the scene's light (Ward & Eydelberg-Vileshin 2002).
 
     Box sampling averages a reflectance uniformly over a bin, although what reaches the eye
@@ -183,11 +206,13 @@ def prefiltered_sampling(n: int, observer: str = DEFAULT_OBSERVER,
         raise SpectrumError("the 'prefiltered' placement needs the scene's light spectrum "
                             "(render() supplies it; from Python pass reference=...)")
     ref = np.asarray(reference, dtype=np.float64)
-    if ref.shape != (GRID_SIZE,) or not np.all(np.isfinite(ref)) or np.any(ref < 0):
-        raise SpectrumError(f"the prefiltering reference must be {GRID_SIZE} finite values >= 0")
-    overlap, edges = _bin_overlaps(n)
+    size = wavelengths.size
+    if ref.shape != (size,) or not np.all(np.isfinite(ref)) or np.any(ref < 0):
+        raise SpectrumError(f"the prefiltering reference must be {size} finite values >= 0 "
+                            f"(over {wavelengths})")
+    overlap, edges = _bin_overlaps(n, wavelengths)
     width = edges[1] - edges[0]
-    cmf = cmfs(observer)
+    cmf = cmfs(observer, wavelengths)
     c_hat = cmf.sum(axis=1)
     weight = overlap * (ref * c_hat)[None, :]
     norm = weight.sum(axis=1)
@@ -199,16 +224,18 @@ def prefiltered_sampling(n: int, observer: str = DEFAULT_OBSERVER,
                      box_op)
     weights = np.where(ok[:, None], (weight / c_hat[None, :].clip(1e-300)) @ cmf
                        / np.where(ok, s_bin, 1.0)[:, None], overlap @ cmf)
-    # (weight / ĉ) is O·S; written this way to reuse the product. ĉ > 0 over 400–700 nm.
+    # (weight / ĉ) is O·S; written this way to reuse the product. ĉ can be 0 outside an
+    # observer's table (360–389 nm of the 2015 observers): the clip keeps those cells at 0.
     weight_operator = np.where(ok[:, None], (weight / c_hat[None, :].clip(1e-300))
                                / np.where(ok, s_bin, 1.0)[:, None], overlap)
     return Sampling("prefiltered", 0.5 * (edges[:-1] + edges[1:]), edges, refl, light, weights,
-                    observer, weight_operator)
+                    observer, weight_operator, wavelengths)
 
 
-def _plain(builder: Callable[[int, str], Sampling]) -> Callable[..., Sampling]:
-    def build(n: int, observer: str = DEFAULT_OBSERVER, reference: np.ndarray | None = None) -> Sampling:
-        return builder(n, observer)
+def _plain(builder: Callable[..., Sampling]) -> Callable[..., Sampling]:
+    def build(n: int, observer: str = DEFAULT_OBSERVER, reference: np.ndarray | None = None,
+              wavelengths: WavelengthRange = DEFAULT_RANGE) -> Sampling:
+        return builder(n, observer, wavelengths)
 
     build.__doc__ = builder.__doc__
     return build
@@ -219,8 +246,9 @@ PLACEMENTS: dict[str, Callable[..., Sampling]] = {
     "midpoint": _plain(midpoint_sampling),
     "prefiltered": prefiltered_sampling,
 }
-"""Wavelength placements by name: ``builder(n, observer, reference) -> Sampling``; ``reference``
-is the scene's light spectrum on the 1 nm grid (used by scene-adaptive placements only)."""
+"""Wavelength placements by name: ``builder(n, observer, reference, wavelengths) -> Sampling``;
+``reference`` is the scene's light spectrum on the 1 nm grid of the range ``wavelengths``
+(used by scene-adaptive placements only)."""
 
 SCENE_ADAPTIVE = frozenset({"prefiltered"})
 """Placements built from the scene's own spectra (they need ``reference``)."""
@@ -229,18 +257,21 @@ _CACHE: dict[tuple, Sampling] = {}
 
 
 def make_sampling(n: int, placement: str = "box", observer: str = DEFAULT_OBSERVER,
-                  reference: np.ndarray | None = None) -> Sampling:
-    """The :class:`Sampling` for N samples (1 ≤ N ≤ 301) with a named placement.
+                  reference: np.ndarray | None = None,
+                  wavelengths: WavelengthRange = DEFAULT_RANGE) -> Sampling:
+    """The :class:`Sampling` for N samples (1 ≤ N ≤ 301, or the size of ``wavelengths``) with
+    a named placement, over ``wavelengths`` (default 400–700 nm).
 
-    ``reference`` (``(301,)``, the scene's light) is needed by the placements in
+    ``reference`` (``(301,)``, the scene's light over the range) is needed by the placements in
     :data:`SCENE_ADAPTIVE` and ignored by the others. Results are cached.
     Raises :class:`SpectrumError` for N out of range or an unknown placement.
     """
+    size = wavelengths.size
     if isinstance(n, bool) or not isinstance(n, int | np.integer):
-        raise SpectrumError(f"samples must be a whole number from 1 to {GRID_SIZE}, got {n!r}")
-    if not 1 <= int(n) <= GRID_SIZE:
-        raise SpectrumError(f"samples must be from 1 to {GRID_SIZE} (the 1 nm grid over "
-                            f"400–700 nm), got {n}")
+        raise SpectrumError(f"samples must be a whole number from 1 to {size}, got {n!r}")
+    if not 1 <= int(n) <= size:
+        raise SpectrumError(f"samples must be from 1 to {size} (the 1 nm grid over "
+                            f"{wavelengths}), got {n}")
     builder = PLACEMENTS.get(placement)
     if builder is None:
         raise SpectrumError(f"unknown wavelength placement {placement!r}; known: "
@@ -248,12 +279,12 @@ def make_sampling(n: int, placement: str = "box", observer: str = DEFAULT_OBSERV
     ref = None
     if placement in SCENE_ADAPTIVE and reference is not None:
         ref = np.ascontiguousarray(reference, dtype=np.float64)
-    key = (int(n), placement, observer, None if ref is None else ref.tobytes())
+    key = (int(n), placement, observer, None if ref is None else ref.tobytes(), wavelengths)
     cached = _CACHE.get(key)
     if cached is None:
         if len(_CACHE) > 256:
             _CACHE.clear()
-        cached = _CACHE[key] = builder(int(n), observer, ref)
+        cached = _CACHE[key] = builder(int(n), observer, ref, wavelengths)
     return cached
 
 
@@ -308,7 +339,8 @@ _RGB_CACHE: dict[tuple, Sampling] = {}
 
 
 def rgb_sampling(observer: str = DEFAULT_OBSERVER, space: str = DEFAULT_RGB_SPACE,
-                 prefilter: np.ndarray | None = None) -> Sampling:
+                 prefilter: np.ndarray | None = None,
+                 wavelengths: WavelengthRange = DEFAULT_RANGE) -> Sampling:
     """An RGB strategy as a 3-sample :class:`Sampling` (docs/rgb-strategies.md).
 
     ``space``: the rendering primaries the channel products are taken in ("sRGB", "XYZ" or a
@@ -323,35 +355,40 @@ def rgb_sampling(observer: str = DEFAULT_OBSERVER, space: str = DEFAULT_RGB_SPAC
       (1, 1, 1)), light operator diag(1/w)·M·cmfᵀ (a light relative to S: S itself is
       (1, 1, 1)·Y_S), XYZ weights (M⁻¹·diag(w))ᵀ (the balance undone, so that a render's XYZ
       is comparable with spectral mode's). A reflectance lit by S alone is then exact.
+
+    Every integral (cmf, D65, S) is taken over ``wavelengths`` (default 400–700 nm).
     """
     space = resolve_rgb_space(space)
     ref = None
     if prefilter is not None:
         ref = np.ascontiguousarray(prefilter, dtype=np.float64)
-        if ref.shape != (GRID_SIZE,) or not np.all(np.isfinite(ref)) or np.any(ref < 0):
-            raise SpectrumError(f"the RGB prefilter illuminant must be {GRID_SIZE} finite values >= 0")
+        size = wavelengths.size
+        if ref.shape != (size,) or not np.all(np.isfinite(ref)) or np.any(ref < 0):
+            raise SpectrumError(f"the RGB prefilter illuminant must be {size} finite values >= 0 "
+                                f"(over {wavelengths})")
     if space == DEFAULT_RGB_SPACE and ref is None:
-        return _naive_srgb_sampling(observer)
-    key = (observer, space, None if ref is None else ref.tobytes())
+        return _naive_srgb_sampling(observer, wavelengths)
+    key = (observer, space, None if ref is None else ref.tobytes(), wavelengths)
     cached = _RGB_CACHE.get(key)
     if cached is None:
         if len(_RGB_CACHE) > 64:
             _RGB_CACHE.clear()
-        cached = _RGB_CACHE[key] = _strategy_sampling(observer, space, ref)
+        cached = _RGB_CACHE[key] = _strategy_sampling(observer, space, ref, wavelengths)
     return cached
 
 
 rgb_sampling.cache_clear = lambda: (_RGB_CACHE.clear(), _naive_srgb_sampling.cache_clear())  # type: ignore[attr-defined]
 
 
-def _strategy_sampling(observer: str, space: str, ref: np.ndarray | None) -> Sampling:
+def _strategy_sampling(observer: str, space: str, ref: np.ndarray | None,
+                       wavelengths: WavelengthRange = DEFAULT_RANGE) -> Sampling:
     from .sources import resolve_spectrum
 
-    cmf = cmfs(observer)
+    cmf = cmfs(observer, wavelengths)
     m, m_inv, k = rgb_space_matrices(space)
-    base = _naive_srgb_sampling(observer)
+    base = _naive_srgb_sampling(observer, wavelengths)
     if ref is None:
-        d65 = resolve_spectrum("D65").values
+        d65 = resolve_spectrum("D65").on(wavelengths)
         reflectance_operator = k[:, None] * (m @ (cmf * (d65 / (d65 @ cmf[:, 1]))[:, None]).T)
         light_operator = m @ cmf.T
         weights = m_inv.T
@@ -369,11 +406,12 @@ def _strategy_sampling(observer: str, space: str, ref: np.ndarray | None) -> Sam
         weights = (m_inv * w[None, :]).T
     return Sampling("rgb", base.wavelengths.copy(), base.edges.copy(),
                     np.ascontiguousarray(reflectance_operator), np.ascontiguousarray(light_operator),
-                    np.ascontiguousarray(weights), observer)
+                    np.ascontiguousarray(weights), observer, None, wavelengths)
 
 
 @lru_cache(maxsize=8)
-def _naive_srgb_sampling(observer: str = DEFAULT_OBSERVER) -> Sampling:
+def _naive_srgb_sampling(observer: str = DEFAULT_OBSERVER,
+                         wavelengths: WavelengthRange = DEFAULT_RANGE) -> Sampling:
     """The classic RGB renderer as a 3-sample :class:`Sampling` (see the module docstring).
 
     reflectance_operator = M · (cmf · D65 / Y_D65)ᵀ, light_operator = M · cmfᵀ and
@@ -384,18 +422,19 @@ def _naive_srgb_sampling(observer: str = DEFAULT_OBSERVER) -> Sampling:
     """
     from .sources import resolve_spectrum
 
-    cmf = cmfs(observer)
-    d65 = resolve_spectrum("D65").values
+    cmf = cmfs(observer, wavelengths)
+    d65 = resolve_spectrum("D65").on(wavelengths)
     m = XYZ_TO_SRGB_MATRIX
     m_inv = SRGB_TO_XYZ_MATRIX
     reflectance_operator = m @ (cmf * (d65 / (d65 @ cmf[:, 1]))[:, None]).T
     light_operator = m @ cmf.T
     dominant = _primary_wavelengths()
     # For labelling only: the channels are R, G, B (decreasing wavelength), the edges increase.
-    edges = np.array([cell_edges()[0], 0.5 * (dominant[2] + dominant[1]),
-                      0.5 * (dominant[1] + dominant[0]), cell_edges()[-1]])
+    cells = wavelengths.cell_edges()
+    edges = np.array([cells[0], 0.5 * (dominant[2] + dominant[1]),
+                      0.5 * (dominant[1] + dominant[0]), cells[-1]])
     return Sampling("rgb", dominant, edges, reflectance_operator, light_operator,
-                    np.ascontiguousarray(m_inv.T), observer)
+                    np.ascontiguousarray(m_inv.T), observer, None, wavelengths)
 
 
 def _primary_wavelengths() -> np.ndarray:

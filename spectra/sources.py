@@ -1,4 +1,4 @@
-"""Spectrum references → values on the 1 nm grid (400–700 nm).
+"""Spectrum references → values on the 1 nm grid (400–700 nm, and 360–830 nm for other ranges).
 
 A *spectrum reference* is what a scene file (or a Python caller) writes for a light, a
 material coefficient or the background:
@@ -20,7 +20,7 @@ reference                                    meaning
 ``{hsi = ...}``                              intensity (0–1) of encoded sRGB, then as ``rgb``
 ``{line = 589.0, width = 1.0}``              narrow emission line: centre and FWHM, nm
 ``colour.SpectralDistribution``              from Python callers
-``numpy`` array of 301 values                already on the grid (Python callers)
+``numpy`` array of 301 (or 471) values       already on the grid, 400–700 (360–830) nm
 ===========================================  ==================================================
 
 Tabulated spectra are brought onto the grid with colour-science's own
@@ -29,7 +29,11 @@ otherwise). Both need at least 6 points, so a table of 2 to 5 points is interpol
 linearly (``colour.LinearInterpolator``, i.e. ``numpy.interp``); :attr:`Spectrum.interpolation`
 records which was used. A table must cover 400–700 nm: colour-science would otherwise extrapolate it by
 holding its end values, silently inventing data inside the integral, so a short table is an
-error. Interpolation can overshoot below zero next to sharp features; such values are set to
+error. Every spectrum is resolved onto the whole 360–830 nm grid (:attr:`Spectrum.full`), from
+which a render over another :class:`~spectra.grid.WavelengthRange` takes its values
+(:meth:`Spectrum.on`); beyond 400–700 nm a table that stops short of 360 or 830 nm is extended
+with its end values, as colour-science's default extrapolator does, and
+:meth:`Spectrum.extension` says where. Interpolation can overshoot below zero next to sharp features; such values are set to
 0 (a spectrum cannot be negative). Negative values in the input itself are an error.
 
 ``{rgb = ...}`` uses :func:`colour.recovery.RGB_to_sd_Mallett2019`: a fixed basis of three
@@ -55,7 +59,8 @@ import colour
 import numpy as np
 
 from .errors import SpectrumError
-from .grid import GRID_SIZE, SHAPE, WAVELENGTH_MAX, WAVELENGTH_MIN, cell_edges
+from .grid import (DEFAULT_RANGE, FULL_RANGE, GRID_SIZE, WAVELENGTH_MAX, WAVELENGTH_MIN,
+                   WavelengthRange)
 from .naming import did_you_mean
 
 COLORCHECKER = "ColorChecker N Ohta"
@@ -94,14 +99,49 @@ class Spectrum:
         (uniform table of >= 6 points), ``"cubic spline"`` (non-uniform table of >= 6
         points) or ``"linear"`` (a table of 2 to 5 points: colour-science's interpolators
         need 6).
+    full
+        ``(471,)`` float64 at 360, 361, ..., 830 nm; ``values`` is its 400–700 nm part.
+        Default: ``values`` extended with its end values.
+    domain
+        ``(lo, hi)`` nm that the source's data cover (a table's first and last wavelength;
+        400–700 for an array of 301 values), or None for a spectrum defined at every
+        wavelength (constants, blackbodies, lines). Beyond it, ``full`` holds the end values.
     """
 
     values: np.ndarray
     label: str
     interpolation: str = "none"
+    full: np.ndarray | None = None
+    domain: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         self.values.setflags(write=False)
+        if self.full is None:
+            v = np.asarray(self.values, dtype=np.float64)
+            below = DEFAULT_RANGE.start - FULL_RANGE.start
+            above = FULL_RANGE.end - DEFAULT_RANGE.end
+            full = np.concatenate([np.full(below, v[0]), v, np.full(above, v[-1])]) if v.size else v
+            object.__setattr__(self, "full", full)
+            if self.domain is None and v.size:
+                object.__setattr__(self, "domain", (WAVELENGTH_MIN, WAVELENGTH_MAX))
+        self.full.setflags(write=False)
+
+    def on(self, wavelengths: WavelengthRange = DEFAULT_RANGE) -> np.ndarray:
+        """``(wavelengths.size,)`` values over a range: ``values`` itself for 400–700 nm."""
+        return self.values if wavelengths.is_default else self.full[wavelengths.full_slice]
+
+    def extension(self, wavelengths: WavelengthRange = DEFAULT_RANGE) -> str | None:
+        """Where, within ``wavelengths``, the values are the source's end values held beyond
+        its data (``"780–830 nm held at the 780 nm value"``), or None (no extension)."""
+        if self.domain is None:
+            return None
+        lo, hi = self.domain
+        parts = []
+        if lo > wavelengths.start:
+            parts.append(f"{wavelengths.start}–{lo:g} nm held at the {lo:g} nm value")
+        if hi < wavelengths.end:
+            parts.append(f"{hi:g}–{wavelengths.end} nm held at the {hi:g} nm value")
+        return ", ".join(parts) or None
 
     def __repr__(self) -> str:
         v = np.asarray(self.values)
@@ -312,11 +352,20 @@ def align_to_grid(sd: colour.SpectralDistribution, *, where: str = "", ref: Any 
     fewer than 6 points, see :func:`interpolation_of`) and negative interpolation overshoot
     is set to 0.
     """
-    return _align(sd, where=where, ref=ref)[0]
+    return _align(sd, where=where, ref=ref)[0][DEFAULT_RANGE.full_slice]
 
 
-def _align(sd: colour.SpectralDistribution, *, where: str, ref: Any) -> tuple[np.ndarray, str]:
-    """:func:`align_to_grid` and :func:`interpolation_of` of ``sd``."""
+_Resolved = tuple[np.ndarray, str, "tuple[float, float] | None"]
+"""What the resolvers return: ``(471,)`` values on 360–830 nm, the interpolation, the domain."""
+
+
+def _align(sd: colour.SpectralDistribution, *, where: str, ref: Any) -> _Resolved:
+    """``sd`` on the whole 360–830 nm grid, with :func:`interpolation_of` and its domain.
+
+    Aligned once onto 360–830 nm with colour-science's ``align`` (interpolation inside the
+    table, its default extrapolator, which holds the end values, outside): the 400–700 nm part
+    is the same, bit for bit, as an alignment onto 400–700 nm alone (checked for every
+    colour-science illuminant, light source and reflectance set that covers 400–700 nm)."""
     ref = sd.name if ref is None else ref
     lo, hi = float(sd.wavelengths[0]), float(sd.wavelengths[-1])
     if lo > WAVELENGTH_MIN or hi < WAVELENGTH_MAX:
@@ -339,12 +388,12 @@ def _align(sd: colour.SpectralDistribution, *, where: str, ref: Any) -> tuple[np
         # "not uniform, using minimum interval": only the default interval of the table's own
         # shape, which the explicit 1 nm SHAPE replaces; nothing for the user to act on
         warnings.filterwarnings("ignore", message=".*is not uniform", category=Warning)
-        values = np.asarray(sd.copy().align(SHAPE, interpolator=interpolator).values,
+        values = np.asarray(sd.copy().align(FULL_RANGE.shape, interpolator=interpolator).values,
                             dtype=np.float64)
-    return np.maximum(values, 0.0), interpolation
+    return np.maximum(values, 0.0), interpolation, (lo, hi)
 
 
-def _from_table(wavelengths: Any, values: Any, *, where: str, ref: Any) -> tuple[np.ndarray, str]:
+def _from_table(wavelengths: Any, values: Any, *, where: str, ref: Any) -> _Resolved:
     try:
         wl = np.asarray(wavelengths, dtype=np.float64)
         v = np.asarray(values, dtype=np.float64)
@@ -413,19 +462,20 @@ def _line(centre: Any, width: Any, *, where: str, ref: Any) -> np.ndarray:
         c, w = float(centre), float(width)
     except (TypeError, ValueError, OverflowError):
         raise _fail(where, ref, "line and width must be numbers (nm)") from None
-    if not (math.isfinite(c) and WAVELENGTH_MIN <= c <= WAVELENGTH_MAX):
-        raise _fail(where, ref, f"line centre {c:g} nm must lie within 400–700 nm")
+    if not (math.isfinite(c) and FULL_RANGE.start <= c <= FULL_RANGE.end):
+        raise _fail(where, ref, f"line centre {c:g} nm must lie within {FULL_RANGE}")
     if not (math.isfinite(w) and w > 0):
         raise _fail(where, ref, f"line width {w:g} nm must be > 0")
     # Gaussian of the given FWHM, integrated exactly over each 1 nm cell, so that the grid holds
     # the line's energy whatever its width (a 0.1 nm line is not lost between grid points).
     sigma = w / (2.0 * math.sqrt(2.0 * math.log(2.0)))
-    cdf = np.array([0.5 * (1.0 + math.erf((e - c) / (sigma * math.sqrt(2.0)))) for e in cell_edges()])
+    cdf = np.array([0.5 * (1.0 + math.erf((e - c) / (sigma * math.sqrt(2.0))))
+                    for e in FULL_RANGE.cell_edges()])
     values = np.diff(cdf)  # energy per 1 nm cell, total 1 for a line well inside the domain
     return np.maximum(values, 0.0)
 
 
-def _from_string(ref: str, *, where: str) -> tuple[np.ndarray, str]:
+def _from_string(ref: str, *, where: str) -> _Resolved:
     text = ref.strip()
     prefix, sep, rest = text.partition(":")
     if sep:
@@ -441,7 +491,8 @@ def _from_string(ref: str, *, where: str) -> tuple[np.ndarray, str]:
                 raise _fail(where, ref, "expected 'blackbody:<temperature in kelvin>', e.g. 'blackbody:3200'") from None
             if not (math.isfinite(kelvin) and 1.0 <= kelvin <= 1e6):
                 raise _fail(where, ref, f"blackbody temperature {kelvin:g} K must be within 1–1e6 K")
-            return np.asarray(colour.sd_blackbody(kelvin, SHAPE).values, dtype=np.float64), "none"
+            return (np.asarray(colour.sd_blackbody(kelvin, FULL_RANGE.shape).values, dtype=np.float64),
+                    "none", None)
         if named_light(text) is not None:  # a lamp whose name has a colon
             return _align(named_light(text), where=where, ref=ref)
         prefixes = [*REFLECTANCE_SETS, "blackbody"]
@@ -518,7 +569,7 @@ def hsx_to_linear_srgb(model: str, triple: Any, *, where: str = "", ref: Any = N
     return np.asarray(colour.cctf_decoding(encoded, function="sRGB"), dtype=np.float64)
 
 
-def _from_rgb(rgb: Any, *, where: str, ref: Any) -> tuple[np.ndarray, str]:
+def _from_rgb(rgb: Any, *, where: str, ref: Any) -> _Resolved:
     try:
         arr = np.asarray(rgb, dtype=np.float64)
     except (TypeError, ValueError, OverflowError):
@@ -528,11 +579,11 @@ def _from_rgb(rgb: Any, *, where: str, ref: Any) -> tuple[np.ndarray, str]:
     if np.any(arr < 0):
         raise _fail(where, ref, "rgb components must be >= 0")
     sd = colour.recovery.RGB_to_sd_Mallett2019(arr)
-    values, interpolation = _align(sd, where=where, ref=ref)
-    return np.clip(values, 0.0, 1.0), interpolation
+    values, interpolation, domain = _align(sd, where=where, ref=ref)
+    return np.clip(values, 0.0, 1.0), interpolation, domain
 
 
-def _from_dict(ref: dict, *, base_dir: Path | None, where: str) -> tuple[np.ndarray, str]:
+def _from_dict(ref: dict, *, base_dir: Path | None, where: str) -> _Resolved:
     keys = set(ref)
     unknown = sorted(keys - set(_ALL_TABLE_KEYS))
     if unknown:
@@ -567,7 +618,7 @@ def _from_dict(ref: dict, *, base_dir: Path | None, where: str) -> tuple[np.ndar
     if "line" in keys:
         if not keys <= {"line", "width"}:
             raise _fail(where, ref, "'line' takes only 'width'")
-        return _line(ref["line"], ref.get("width", 1.0), where=where, ref=ref), "none"
+        return _line(ref["line"], ref.get("width", 1.0), where=where, ref=ref), "none", None
     raise _fail(where, ref, "empty table; expected 'csv', 'wavelengths'+'values', 'rgb', 'hsv', 'hsl', 'hsi' or 'line'")
 
 
@@ -590,7 +641,7 @@ def resolve_spectrum(ref: Any, *, base_dir: str | os.PathLike | None = None, whe
         come with the closest known names.
     """
     base = Path(base_dir) if base_dir is not None else None
-    interpolation = "none"
+    interpolation, domain = "none", None
     if isinstance(ref, Spectrum):
         return ref
     if isinstance(ref, bool):
@@ -604,34 +655,39 @@ def resolve_spectrum(ref: Any, *, base_dir: str | os.PathLike | None = None, whe
             raise _fail(where, ref, "a constant spectrum must be a finite number")
         if x < 0:
             raise _fail(where, ref, "a constant spectrum must be >= 0")
-        values = np.full(GRID_SIZE, x)
+        full = np.full(FULL_RANGE.size, x)
         label = f"{x:g}"
     elif isinstance(ref, str):
-        values, interpolation = _from_string(ref, where=where)
+        full, interpolation, domain = _from_string(ref, where=where)
         label = ref
     elif isinstance(ref, colour.SpectralDistribution):
-        values, interpolation = _align(ref, where=where, ref=ref.name)
+        full, interpolation, domain = _align(ref, where=where, ref=ref.name)
         label = ref.name
     elif isinstance(ref, dict):
-        values, interpolation = _from_dict(ref, base_dir=base, where=where)
+        full, interpolation, domain = _from_dict(ref, base_dir=base, where=where)
         label = _dict_label(ref)
     elif isinstance(ref, np.ndarray | list | tuple):
+        sizes = (f"{GRID_SIZE} values (400–700 nm at 1 nm) or {FULL_RANGE.size} "
+                 f"({FULL_RANGE} at 1 nm)")
         try:
             arr = np.asarray(ref, dtype=np.float64) if np.size(ref) else np.zeros(0)
         except (TypeError, ValueError, OverflowError):
-            raise _fail(where, ref, f"an array spectrum must be {GRID_SIZE} numbers (400–700 nm at "
-                                    "1 nm); for a named spectrum write the name without brackets") from None
-        if arr.shape != (GRID_SIZE,):
-            raise _fail(where, "<array>", f"an array spectrum must have {GRID_SIZE} values "
-                                          f"(400–700 nm at 1 nm), got shape {arr.shape}")
+            raise _fail(where, ref, f"an array spectrum must be {sizes}; for a named spectrum "
+                                    "write the name without brackets") from None
+        if arr.shape not in ((GRID_SIZE,), (FULL_RANGE.size,)):
+            raise _fail(where, "<array>", f"an array spectrum must have {sizes}, got shape {arr.shape}")
         if not np.all(np.isfinite(arr)) or np.any(arr < 0):
             raise _fail(where, "<array>", "an array spectrum must be finite and >= 0")
-        values = arr.copy()
         label = "<array>"
+        if arr.shape == (GRID_SIZE,):  # 400–700 nm: extended with its end values beyond
+            return Spectrum(np.ascontiguousarray(arr.copy()), label)
+        full = arr.copy()
     else:
         raise _fail(where, ref, f"expected a number, a name, a table or a SpectralDistribution, "
                                 f"not {type(ref).__name__}")
-    return Spectrum(np.ascontiguousarray(values, dtype=np.float64), label, interpolation)
+    full = np.ascontiguousarray(full, dtype=np.float64)
+    values = np.ascontiguousarray(full[DEFAULT_RANGE.full_slice])
+    return Spectrum(values, label, interpolation, full, domain)
 
 
 def _dict_label(ref: dict) -> str:

@@ -499,7 +499,7 @@ def test_unknown_table_key_suggests(ref, suggestion):
 @pytest.mark.parametrize("ref", [
     {"line": 550, "width": 0}, {"line": 550, "width": -1.0}, {"line": 550, "width": "wide"},
     {"line": 550, "width": float("nan")}, {"line": 550, "width": float("inf")},
-    {"line": 399.0}, {"line": 701.0}, {"line": "yellow"},
+    {"line": 359.0}, {"line": 831.0}, {"line": "yellow"},
 ])
 def test_bad_line(ref):
     assert repr(ref) in _error(ref)
