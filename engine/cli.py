@@ -25,7 +25,10 @@ from spectra.display import DISPLAY_MAPPINGS
 from spectra.sampling import PLACEMENTS
 
 from .errors import SceneError
-from .scene import EXR_LAYOUTS, MODES, SHADING_MODELS, SPECULAR_MODELS
+from .scene import EXR_LAYOUTS, MAX_SAMPLES, MODES, SHADING_MODELS, SPECULAR_MODELS
+
+MAX_ANY_SAMPLES = 471
+"""Most samples any range allows (360–830 nm at 1 nm); each range checks its own limit."""
 
 
 def _positive_int(text: str) -> int:
@@ -47,8 +50,9 @@ def _int_list(text: str) -> tuple[int, ...]:
         values = tuple(int(v) for v in text.split(",") if v.strip())
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected whole numbers separated by commas, got {text!r}") from None
-    if not values or any(not 1 <= v <= 301 for v in values):
-        raise argparse.ArgumentTypeError(f"expected values from 1 to 301, got {text!r}")
+    if not values or any(not 1 <= v <= MAX_ANY_SAMPLES for v in values):
+        raise argparse.ArgumentTypeError(f"expected values from 1 to {MAX_SAMPLES} (1 to "
+                                         f"{MAX_ANY_SAMPLES} with --wavelengths 360,830), got {text!r}")
     return values
 
 
@@ -72,6 +76,15 @@ OBSERVER_HELP = ("CIE XYZ observer (colour-science's name, overrides [render] ob
                  "'CIE 1931 2 Degree Standard Observer' (default), 'CIE 1964 10 Degree Standard "
                  "Observer', 'CIE 2015 2 Degree Standard Observer', 'CIE 2015 10 Degree Standard "
                  "Observer'")
+
+
+WAVELENGTHS_HELP = ("the wavelength range START,END in nm integrated over (overrides [render] "
+                    "wavelengths): whole numbers with 360 <= START < END <= 830, default 400,700; "
+                    "360,830 matches colour-science's sd_to_XYZ")
+
+
+def _add_wavelengths(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--wavelengths", metavar="START,END", help=WAVELENGTHS_HELP)
 
 
 def _add_size(parser: argparse.ArgumentParser) -> None:
@@ -117,7 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output file: .png (8-bit, display-mapped) or .exr (scene-linear HDR)")
     r.add_argument("--mode", choices=MODES, help="spectral (N wavelength samples), rgb (3 channels) or exact (the 1 nm integral)")
     r.add_argument("--samples", type=_samples, metavar="N|auto",
-                   help="wavelength samples, 1..301, or 'auto' to choose N and placement for --target-de")
+                   help="wavelength samples, 1..301 (the size of --wavelengths), or 'auto' to "
+                        "choose N and placement for --target-de")
     r.add_argument("--target-de", type=_number, metavar="X",
                    help="ΔE2000 target of --samples auto (default 1.0)")
     r.add_argument("--placement", choices=tuple(PLACEMENTS), help="wavelength placement (default box)")
@@ -147,6 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "with a colour-science CAT (CAT02, Bradford, ...)")
     r.add_argument("--achromatic", action="store_true", default=None, help="luminance-only output")
     r.add_argument("--observer", metavar="NAME", help=OBSERVER_HELP)
+    _add_wavelengths(r)
     r.add_argument("--sensor", metavar="NAME",
                    help="integrate against a camera's spectral sensitivities instead of the "
                         "observer and write camera RGB (a colour.MSDS_CAMERA_SENSITIVITIES name, "
@@ -174,6 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_size(w)
     w.add_argument("--no-rgb", action="store_true", help="leave out the RGB-mode row")
     w.add_argument("--observer", metavar="NAME", help=OBSERVER_HELP)
+    _add_wavelengths(w)
     w.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
 
     c = sub.add_parser("compare", help="spectral vs RGB render of a scene, with CIEDE2000 maps",
@@ -186,10 +202,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scene", metavar="SCENE.toml", nargs="+")
     c.add_argument("-o", "--output", required=True, metavar="DIR",
                    help="output folder (created if missing; its parent must exist)")
-    c.add_argument("--samples", type=_positive_int, metavar="N", help="wavelength samples, 1..301")
+    c.add_argument("--samples", type=_positive_int, metavar="N",
+                   help="wavelength samples, 1..301 (the size of --wavelengths)")
     c.add_argument("--placement", choices=tuple(PLACEMENTS), help="wavelength placement (default box)")
     _add_size(c)
     c.add_argument("--observer", metavar="NAME", help=OBSERVER_HELP)
+    _add_wavelengths(c)
     _add_rgb_strategy(c)
     c.add_argument("--strategies", action="store_true",
                    help="compare every RGB strategy with exact spectral rendering (one table and "
@@ -218,25 +236,33 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _load(args: argparse.Namespace):
-    """The scene of ``args.scene`` with ``--observer`` (if given) as its ``[render] observer``,
-    so that everything reading the scene's observer (tables, the white, --samples auto) uses
-    it. Raises SceneError naming --observer for a name that is not a CIE XYZ observer."""
+    """The scene of ``args.scene`` with ``--observer`` and ``--wavelengths`` (if given) as its
+    ``[render] observer`` and ``wavelengths``, so that everything reading the scene's
+    settings (tables, the white, --samples auto) uses them. Raises SceneError naming the flag
+    for a name that is not a CIE XYZ observer or a range that is not one."""
     import dataclasses
 
+    from spectra import wavelength_range
     from spectra.cmfs import xyz_observer
 
     from .scene import load_scene
 
-    observer = None
+    changes = {}
     if args.observer is not None:  # checked before the scene is read: a typo fails at once
         try:
-            observer = xyz_observer(args.observer)
+            changes["observer"] = xyz_observer(args.observer)
         except SpectrumError as exc:
             raise SceneError(f"--observer: {exc}") from None
+    if getattr(args, "wavelengths", None) is not None:
+        try:
+            changes["wavelengths"] = wavelength_range(args.wavelengths,
+                                                      "--wavelengths (render.wavelengths)")
+        except SpectrumError as exc:
+            raise SceneError(str(exc)) from None
     scene = load_scene(args.scene)
-    if observer is None:
+    if not changes:
         return scene
-    return dataclasses.replace(scene, render=dataclasses.replace(scene.render, observer=observer))
+    return dataclasses.replace(scene, render=dataclasses.replace(scene.render, **changes))
 
 
 def _render(args: argparse.Namespace) -> int:
@@ -298,8 +324,10 @@ def _render(args: argparse.Namespace) -> int:
     t2 = time.perf_counter()
     if not args.quiet:
         s = result.settings
-        what = {"rgb": "rgb mode", "exact": "exact (1 nm grid, N=301)"}.get(
+        what = {"rgb": "rgb mode", "exact": f"exact (1 nm grid, N={result.sampling.n})"}.get(
             s.mode, f"spectral, N={result.sampling.n} {result.sampling.placement}")
+        if not s.wavelengths.is_default:
+            what += f", {s.wavelengths}"
         if s.mode == "rgb" and (s.rgb_space != "sRGB" or s.rgb_prefilter != "none"):
             what += f" ({s.rgb_space}, prefilter {s.rgb_prefilter})"
         stages = ", ".join(f"{k} {v * 1000:.0f} ms" for k, v in result.timings.items() if k != "total")
@@ -352,7 +380,8 @@ def _compare(args: argparse.Namespace) -> int:
             if getattr(args, flag) is not None:
                 raise SceneError(f"--{flag.replace('_', '-')}: not used by compare --strategies "
                                  "(it renders exact mode and every strategy)")
-        scenes = [_load(argparse.Namespace(scene=path, observer=args.observer)) for path in args.scene]
+        scenes = [_load(argparse.Namespace(scene=path, observer=args.observer,
+                                           wavelengths=args.wavelengths)) for path in args.scene]
         compare_strategies(scenes, args.output, width=args.width, height=args.height,
                            progress=None if args.quiet else print)
         return 0

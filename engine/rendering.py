@@ -18,8 +18,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from spectra import (Sampling, SpectrumError, luminance_rgb, make_sampling, rgb_sampling,
-                     spectrum_xyz, white_balance, xyz_to_linear_srgb)
+from spectra import (Sampling, SpectrumError, WavelengthRange, luminance_rgb, make_sampling,
+                     rgb_sampling, spectrum_xyz, white_balance, xyz_to_linear_srgb)
 from spectra.cmfs import xyz_observer
 from spectra.colorimetry import XYZ_TO_SRGB_MATRIX
 from spectra.sampling import DEFAULT_RGB_SPACE, SCENE_ADAPTIVE
@@ -123,7 +123,9 @@ class RenderResult:
         s = self.settings
         h, w = self.mask.shape
         kind = f"{s.mode} N={self.sampling.n} {self.sampling.placement}" if s.mode == "spectral" else (
-            "exact (1 nm, N=301)" if s.mode == "exact" else "rgb (3 channels)")
+            f"exact (1 nm, N={self.sampling.n})" if s.mode == "exact" else "rgb (3 channels)")
+        if not s.wavelengths.is_default:
+            kind += f", {s.wavelengths}"
         if s.mode == "rgb" and (s.rgb_space != DEFAULT_RGB_SPACE or s.rgb_prefilter != "none"):
             kind = f"rgb (3 channels, {s.rgb_space}, prefilter {s.rgb_prefilter})"
         spec = f"spectrum {self.spectrum.shape}" if self.spectrum is not None else "no spectrum"
@@ -144,7 +146,8 @@ class RenderResult:
 
 
 _OVERRIDES = ("mode", "samples", "target_de", "placement", "width", "height", "shading", "specular",
-              "white_balance", "achromatic", "observer", "sensor", "rgb_space", "rgb_prefilter")
+              "white_balance", "achromatic", "observer", "sensor", "rgb_space", "rgb_prefilter",
+              "wavelengths")
 OUTPUT_OPTIONS = ("display", "exposure", "gamma", "log_min", "exr_layout", "half", "colourspace",
                   "cat")
 """Options of how a result is written (:class:`~engine.scene.OutputSettings`): they are
@@ -303,35 +306,38 @@ def _concatenate_meshes(scene: Scene, settings: RenderSettings,
 def render_sampling(settings: RenderSettings, scene: Scene | None = None) -> Sampling:
     """The :class:`Sampling` a render with these settings uses.
 
-    RGB mode: the 3 channels; exact mode: the 1 nm grid itself (box, N = 301); spectral mode:
-    N samples with the chosen placement (scene-adaptive placements are built from ``scene``'s
-    light spectrum, :func:`engine.tables.scene_light_spectrum`).
+    RGB mode: the 3 channels; exact mode: the 1 nm grid itself (box, N = 301, or the size of
+    ``settings.wavelengths``); spectral mode: N samples with the chosen placement
+    (scene-adaptive placements are built from ``scene``'s light spectrum,
+    :func:`engine.tables.scene_light_spectrum`). Every one over ``settings.wavelengths``.
     """
+    wavelengths = settings.wavelengths
     try:
         if settings.mode == "rgb":
             if settings.rgb_space == DEFAULT_RGB_SPACE and settings.rgb_prefilter == "none":
-                return rgb_sampling(settings.observer)  # today's RGB mode, unchanged
+                return rgb_sampling(settings.observer, wavelengths=wavelengths)  # today's RGB mode
             prefilter = None
             if settings.rgb_prefilter != "none":
                 if scene is None:
                     raise SceneError("rgb_prefilter is built from the scene's lights; pass the scene")
-                prefilter = prefilter_spectrum(scene, settings.rgb_prefilter)
-            return rgb_sampling(settings.observer, settings.rgb_space, prefilter)
+                prefilter = prefilter_spectrum(scene, settings.rgb_prefilter, wavelengths)
+            return rgb_sampling(settings.observer, settings.rgb_space, prefilter, wavelengths)
         if settings.mode == "exact":
-            return make_sampling(301, "box", settings.observer)
+            return make_sampling(wavelengths.size, "box", settings.observer, wavelengths=wavelengths)
         reference = None
         if settings.placement in SCENE_ADAPTIVE:
             if scene is None:
                 raise SceneError(f"placement {settings.placement!r} is built from the scene's "
                                  "lights; pass the scene")
-            reference = scene_light_spectrum(scene)
-        return make_sampling(int(settings.samples), settings.placement, settings.observer, reference)
+            reference = scene_light_spectrum(scene, wavelengths)
+        return make_sampling(int(settings.samples), settings.placement, settings.observer, reference,
+                             wavelengths)
     except SpectrumError as exc:
         raise SceneError(str(exc)) from None
 
 
-def dominant_light(scene: Scene) -> tuple[str, np.ndarray]:
-    """The name and ``(301,)`` spectrum of the light contributing most luminance to the white
+def dominant_light(scene: Scene, wavelengths: WavelengthRange | None = None) -> tuple[str, np.ndarray]:
+    """The name and ``(301,)`` spectrum (over ``wavelengths``, default the scene's) of the light contributing most luminance to the white
     diffuser lit head-on (intensity × its constant attenuation factor; a point light whose
     attenuation depends on distance counts with its intensity), the ambient light included
     (as ``"ambient"``); the first of equals. SceneError for a scene with no light at all."""
@@ -346,32 +352,35 @@ def dominant_light(scene: Scene) -> tuple[str, np.ndarray]:
         raise SceneError(f"{scene.name}: rgb_prefilter 'dominant': the scene has no light of "
                          "intensity > 0 to prefilter with")
     best = max(candidates, key=lambda c: (c[0], c[1]))
-    return best[2], best[3].values
+    return best[2], best[3].on(scene.render.wavelengths if wavelengths is None else wavelengths)
 
 
-def prefilter_spectrum(scene: Scene, choice: str) -> np.ndarray | None:
-    """The ``(301,)`` illuminant of ``rgb_prefilter = choice`` (:data:`PREFILTERS`, else the
-    light named ``choice``; "ambient" is the ambient light). None for "none"."""
+def prefilter_spectrum(scene: Scene, choice: str,
+                       wavelengths: WavelengthRange | None = None) -> np.ndarray | None:
+    """The ``(301,)`` illuminant (over ``wavelengths``, default the scene's) of
+    ``rgb_prefilter = choice`` (:data:`PREFILTERS`, else the light named ``choice``;
+    "ambient" is the ambient light). None for "none"."""
+    wavelengths = scene.render.wavelengths if wavelengths is None else wavelengths
     builder = PREFILTERS.get(choice)
     if builder is not None:
-        return builder(scene)
+        return builder(scene, wavelengths)
     for light in scene.lights:
         if light.name == choice:
-            return light.spectrum.values
+            return light.spectrum.on(wavelengths)
     if choice == "ambient":
-        return scene.ambient.spectrum.values
+        return scene.ambient.spectrum.on(wavelengths)
     names = [l.name for l in scene.lights]
     raise SceneError(f"{scene.name}: rgb_prefilter {choice!r}: no light of that name; expected "
                      "'none', 'dominant', 'ambient' or one of the scene's lights: "
                      + (", ".join(repr(n) for n in names) or "(none)"))
 
 
-PREFILTERS: dict[str, Callable[[Scene], np.ndarray | None]] = {
-    "none": lambda scene: None,
-    "dominant": lambda scene: dominant_light(scene)[1],
+PREFILTERS: dict[str, Callable[[Scene, WavelengthRange], np.ndarray | None]] = {
+    "none": lambda scene, wavelengths: None,
+    "dominant": lambda scene, wavelengths: dominant_light(scene, wavelengths)[1],
 }
-"""RGB prefilter choices by name: ``builder(scene) -> (301,) illuminant or None``; any other
-value of ``rgb_prefilter`` is a light's name."""
+"""RGB prefilter choices by name: ``builder(scene, wavelengths) -> (301,) illuminant or None``
+(over the range); any other value of ``rgb_prefilter`` is a light's name."""
 
 
 def _check_rgb_strategy(scene: Scene, settings: RenderSettings) -> None:
@@ -516,8 +525,10 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
     """The settings in force, the scene with the specular override applied, and notes (the
     N chosen by ``samples = "auto"``)."""
     settings = effective_settings(scene, **overrides)
-    if settings.observer != scene.render.observer:  # tables, white and samples=auto read it there
-        scene = dataclasses.replace(scene, render=dataclasses.replace(scene.render, observer=settings.observer))
+    if (settings.observer != scene.render.observer
+            or settings.wavelengths != scene.render.wavelengths):  # tables, white, auto read them there
+        scene = dataclasses.replace(scene, render=dataclasses.replace(
+            scene.render, observer=settings.observer, wavelengths=settings.wavelengths))
     if spectrum and settings.mode == "rgb":
         raise spectral_output_error(scene.name)
     if settings.sensor is not None:
@@ -530,6 +541,12 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
     if settings.sensor is not None and settings.sensor.extended:
         notes.append(f"sensor {settings.sensor.name!r}: sensitivities extended over "
                      f"{settings.sensor.extended} with their end values (as colour-science extrapolates)")
+    extended: dict[str, list[str]] = {}
+    for where, how in extended_spectra(scene):
+        extended.setdefault(how, []).append(where)
+    for how, where in extended.items():
+        notes.append(f"{len(where)} spectra extended with their end values (as colour-science "
+                     f"extrapolates), {how}: " + ", ".join(where))
     if settings.mode == "spectral" and settings.samples == "auto":
         from .tools.autosample import choose_sampling
 
@@ -540,9 +557,37 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
     return settings, scene, notes
 
 
+def extended_spectra(scene: Scene) -> list[tuple[str, str]]:
+    """(where, how) of every spectrum of ``scene`` whose data stop short of the scene's
+    ``render.wavelengths`` and is extended there with its end values
+    (:meth:`spectra.Spectrum.extension`): lights, the ambient light (when it is on), the
+    materials objects use, the background and the white, in that order."""
+    wavelengths = scene.render.wavelengths
+    items = [(f"light {l.name!r}.spectrum", l.spectrum) for l in scene.lights]
+    if scene.ambient.intensity > 0:
+        items.append(("ambient.spectrum", scene.ambient.spectrum))
+    used = {o.material for o in scene.objects}
+    for name, m in scene.materials.items():
+        if name in used:
+            items += [(f"material.{name}.{k}", getattr(m, k)) for k in ("kd", "ks", "ka", "kt")]
+    items.append(("render.background", scene.render.background))
+    if scene.render.white is not None:
+        items.append(("render.white", scene.render.white))
+    out = []
+    for where, spectrum in items:
+        how = spectrum.extension(wavelengths)
+        if how:
+            out.append((f"{where} ({spectrum.label})", how))
+    return out
+
+
 def _check_sensor(scene: Scene, settings: RenderSettings) -> None:
     """SceneError for what a camera-RGB render cannot do."""
     name = settings.sensor.name
+    if not settings.wavelengths.is_default:
+        raise SceneError(f"{scene.name}: render.sensor {name!r}: a camera sensor renders over "
+                         f"400–700 nm only (its sensitivities and normalisation are defined "
+                         f"there); render.wavelengths is {settings.wavelengths}")
     if settings.mode == "rgb":
         raise SceneError(f"{scene.name}: render.sensor {name!r}: a camera sensor needs --mode "
                          "spectral or exact; RGB mode has no spectra to integrate against the "
@@ -808,9 +853,10 @@ def _adopted_white(scene: Scene, settings: RenderSettings) -> np.ndarray:
     key = "render.white" if settings.white else "light[0].spectrum"
     if ref is None:
         ref, key = scene.ambient.spectrum, "ambient.spectrum"
-    peak = float(ref.values.max())
+    values = ref.on(settings.wavelengths)
+    peak = float(values.max())
     # only the white's chromaticity matters: scale by the peak so that huge values cannot overflow
-    xyz = spectrum_xyz(ref.values / peak if peak > 0 else ref.values, settings.observer)
+    xyz = spectrum_xyz(values / peak if peak > 0 else values, settings.observer, settings.wavelengths)
     if not (np.all(np.isfinite(xyz)) and xyz[1] > 0):
         raise SceneError(f"{scene.name}: {key}: the adopted white of white_balance, spectrum "
                          f"{ref.label!r}, has XYZ {list(xyz)}; expected a finite white with "
@@ -903,5 +949,6 @@ def material_bundle(scene: Scene, names: tuple[str, ...]) -> Materials:
     mats = [scene.materials[n] for n in names]
     shininess = np.array([m.shininess for m in mats], dtype=np.float64)
     blinn = np.array([m.specular == "blinn" for m in mats], dtype=np.bool_)
-    has_specular = np.array([bool(np.any(m.ks.values > 0)) for m in mats], dtype=np.bool_)
+    has_specular = np.array([bool(np.any(m.ks.on(scene.render.wavelengths) > 0)) for m in mats],
+                            dtype=np.bool_)
     return Materials(shininess, blinn, has_specular)

@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from spectra import GRID_SIZE, WAVELENGTH_MIN, Spectrum, SpectrumError, resolve_spectrum
+from spectra import (DEFAULT_RANGE, FULL_RANGE, GRID_SIZE, Spectrum, SpectrumError, WavelengthRange,
+                     resolve_spectrum, wavelength_range)
 from spectra.cmfs import DEFAULT_OBSERVER, xyz_observer
 from spectra.display import DEFAULT_GAMMA, DEFAULT_LOG_MIN, DISPLAY_MAPPINGS
 from spectra.naming import did_you_mean
@@ -51,7 +52,8 @@ MAX_AREA_SAMPLES = 4096
 EXR_LAYOUTS = ("rgb", "xyz", "spectral")
 NORMAL_MODES = ("angle", "average", "file")
 MAX_SAMPLES = 301
-"""Largest number of wavelength samples (the 1 nm grid)."""
+"""Largest number of wavelength samples over the default 400–700 nm (the 1 nm grid); over
+another ``wavelengths`` range, its number of 1 nm values (at most 471, 360–830 nm)."""
 
 
 # ----------------------------------------------------------------------------- field checks
@@ -68,9 +70,10 @@ def _as_spectrum(value: Any, where: str, base_dir: Path | None = None) -> Spectr
     ``"colorchecker:<patch>"``, ``{csv = ...}``, ``{rgb = [...]}``, a Spectrum, ...) → a
     :class:`Spectrum` whose ``values`` are (301,) finite and >= 0 (400–700 nm, 1 nm)."""
     if isinstance(value, Spectrum):
-        v = value.values
+        v, full = value.values, value.full
         if not (isinstance(v, np.ndarray) and v.shape == (GRID_SIZE,) and np.all(np.isfinite(v))
-                and np.all(v >= 0)):
+                and np.all(v >= 0) and isinstance(full, np.ndarray)
+                and full.shape == (FULL_RANGE.size,) and np.all(np.isfinite(full)) and np.all(full >= 0)):
             raise _field_error(where, f"Spectrum {value.label!r}: expected {GRID_SIZE} finite "
                                       "values >= 0 (400–700 nm at 1 nm)")
         return value
@@ -93,7 +96,16 @@ def _as_samples(value: Any, where: str) -> int | str:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise _field_error(where, f"expected 'auto' or a whole number from 1 to {MAX_SAMPLES}, "
                                   f"got {_describe(value)}")
-    return _as_int(value, where, minimum=1, maximum=MAX_SAMPLES)
+    return _as_int(value, where, minimum=1, maximum=FULL_RANGE.size)
+
+
+def _as_wavelengths(value: Any, where: str) -> WavelengthRange:
+    """``[start, end]`` nm (whole numbers, 360 <= start < end <= 830) or a WavelengthRange →
+    a :class:`spectra.WavelengthRange`."""
+    try:
+        return wavelength_range(value, where)
+    except SpectrumError as exc:
+        raise SceneError(str(exc)) from None
 
 
 def _as_white_balance(value: Any, where: str) -> str | None:
@@ -183,11 +195,11 @@ def _as_size(value: Any, where: str) -> tuple[float, float] | None:
 def _as_transmittance(value: Any, where: str, base_dir: Path | None = None) -> Spectrum:
     """A spectrum reference whose values are transmittances: between 0 and 1 everywhere."""
     spectrum = _as_spectrum(value, where, base_dir)
-    i = int(np.argmax(spectrum.values))
-    if spectrum.values[i] > 1.0:
+    i = int(np.argmax(spectrum.full))  # every wavelength a render may use, 360–830 nm
+    if spectrum.full[i] > 1.0:
         raise _field_error(where, f"a transmittance must be between 0 and 1 at every wavelength; "
-                                  f"{spectrum.label!r} reaches {spectrum.values[i]:.6g} at "
-                                  f"{WAVELENGTH_MIN + i:g} nm")
+                                  f"{spectrum.label!r} reaches {spectrum.full[i]:.6g} at "
+                                  f"{FULL_RANGE.start + i:g} nm")
     return spectrum
 
 
@@ -250,6 +262,7 @@ class RenderSettings(_Checked):
     sensor: Any = None                # a spectra.sensors.Sensor: camera RGB instead of XYZ
     rgb_space: str = "sRGB"           # RGB mode: the rendering primaries (docs/rgb-strategies.md)
     rgb_prefilter: str = "none"       # RGB mode: none, dominant or a light's name
+    wavelengths: WavelengthRange = DEFAULT_RANGE  # the integral's range, 1 nm grid in 360–830 nm
 
     _checks = {
         "width": _as_int, "height": _as_int, "samples": _as_samples,
@@ -265,6 +278,7 @@ class RenderSettings(_Checked):
         "sensor": _as_sensor,
         "rgb_space": _as_rgb_space,
         "rgb_prefilter": _as_rgb_prefilter,
+        "wavelengths": _as_wavelengths,
     }
 
     def _field_name(self, key: str) -> str:
@@ -276,6 +290,7 @@ class RenderSettings(_Checked):
         extra = "".join(f", {k}={getattr(s, k)!r}" for k in ("shading", "specular", "white_balance")
                         if getattr(s, k) is not None)
         extra += f", sensor {s.sensor.name!r}" if s.sensor is not None else ""
+        extra += f", {s.wavelengths}" if not s.wavelengths.is_default else ""
         return (f"RenderSettings({s.width}×{s.height} {s.mode}{n}, "
                 f"background {s.background.label!r}{extra})")
 
@@ -461,8 +476,8 @@ class Material(_Checked):
 
     @property
     def transmits(self) -> bool:
-        """Whether the material lets light through (kt > 0 somewhere)."""
-        return bool(np.any(self.kt.values > 0))
+        """Whether the material lets light through (kt > 0 somewhere in 360–830 nm)."""
+        return bool(np.any(self.kt.full > 0))
 
     def _field_name(self, key: str) -> str:
         name = self.__dict__.get("name")
@@ -648,17 +663,19 @@ def scene_notes(scene: Scene) -> list[str]:
     they receive; Phong allows them, so they are rendered as given, never refused."""
     notes = []
     used = {o.material for o in scene.objects}
+    wavelengths = scene.render.wavelengths
     for name, m in scene.materials.items():
         if name not in used:
             continue
         over = []
         for key in ("kd", "ks", "ka"):
             spectrum = getattr(m, key)
-            i = int(np.argmax(spectrum.values))
-            peak = spectrum.values[i]
+            values = spectrum.on(wavelengths)
+            i = int(np.argmax(values))
+            peak = values[i]
             if peak > 1.0:
                 over.append(f"{key} = {peak:.4g}" if spectrum.is_constant
-                            else f"{key} up to {peak:.4g} (at {WAVELENGTH_MIN + i:g} nm)")
+                            else f"{key} up to {peak:.4g} (at {wavelengths.start + i:g} nm)")
         if over:
             notes.append(f"material {name}: {', '.join(over)} exceeds 1: not energy-conserving "
                          "(legal in Phong, rendered as given)")
@@ -730,7 +747,7 @@ _TOP = ("render", "camera", "ambient", "light", "material", "object")
 _RENDER = ("width", "height", "mode", "samples", "target_de", "placement", "observer", "display", "exposure",
            "gamma", "log_min", "background", "exr_layout", "half", "shading", "specular",
            "white_balance", "white", "achromatic", "colourspace", "cat", "sensor",
-           "rgb_space", "rgb_prefilter")
+           "rgb_space", "rgb_prefilter", "wavelengths")
 _CAMERA = ("eye", "target", "up", "fov", "projection", "height", "near")
 _AMBIENT = ("spectrum", "intensity")
 _LIGHT = ("type", "position", "direction", "spectrum", "intensity", "attenuation", "name", "shadows",
@@ -809,9 +826,11 @@ def scene_from_dict(data: dict, *, base_dir: str | os.PathLike = ".", source: st
 
 def _read_render(r: _Reader, base: Path) -> RenderSettings:
     d = RenderSettings()
+    wavelengths = _as_wavelengths(r.raw("wavelengths"), r.loc("wavelengths"))
     samples = "auto" if r.raw("samples") == "auto" else r.integer("samples", d.samples)
-    if samples != "auto" and samples > MAX_SAMPLES:
-        raise r.error(f"expected a whole number from 1 to {MAX_SAMPLES} (the 1 nm grid), got {samples}",
+    if samples != "auto" and samples > wavelengths.size:
+        grid = "the 1 nm grid" if wavelengths.is_default else f"the 1 nm grid over {wavelengths}"
+        raise r.error(f"expected a whole number from 1 to {wavelengths.size} ({grid}), got {samples}",
                       "samples")
     white_balance = r.string("white_balance", None)
     if white_balance is not None:
@@ -837,6 +856,7 @@ def _read_render(r: _Reader, base: Path) -> RenderSettings:
         sensor=_as_sensor(r.raw("sensor"), r.loc("sensor"), base) if r.has("sensor") else None,
         rgb_space=_reader_check(r, "rgb_space", d.rgb_space, _as_rgb_space),
         rgb_prefilter=_reader_check(r, "rgb_prefilter", d.rgb_prefilter, _as_rgb_prefilter),
+        wavelengths=wavelengths,
     )
     return s
 

@@ -27,7 +27,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from spectra import Sampling, normalise_light, resolve_spectrum, spectrum_xyz
+from spectra import Sampling, WavelengthRange, normalise_light, resolve_spectrum, spectrum_xyz
 from spectra.cmfs import cmfs
 
 from .lights import LightEntries, light_entries
@@ -71,18 +71,20 @@ def constant_attenuation(attenuation: tuple[float, float, float]) -> float | Non
     return None
 
 
-def scene_light_spectrum(scene: Scene) -> np.ndarray:
+def scene_light_spectrum(scene: Scene, wavelengths: WavelengthRange | None = None) -> np.ndarray:
     """``(301,)`` the light a white diffuser facing every light head-on would receive.
 
-    The sum, on the 1 nm grid, of every light's spectrum and the ambient spectrum, each
-    normalised to its own luminance ``intensity`` (distance attenuation ignored). It is the
+    The sum, on the 1 nm grid of ``wavelengths`` (default the scene's ``render.wavelengths``;
+    ``(M,)`` over a range of M values), of every light's spectrum and the ambient spectrum,
+    each normalised to its own luminance ``intensity`` (distance attenuation ignored). It is the
     reference of the ``prefiltered`` placement and, integrated, the white of colour
     differences (:func:`scene_white_xyz`).
     """
-    cmf_y = cmfs(scene.render.observer)[:, 1]
+    wavelengths = scene.render.wavelengths if wavelengths is None else wavelengths
+    cmf_y = cmfs(scene.render.observer, wavelengths)[:, 1]
     total = np.zeros(cmf_y.shape[0])
-    sources = [(l.spectrum.values, l.intensity) for l in scene.lights]
-    sources.append((scene.ambient.spectrum.values, scene.ambient.intensity))
+    sources = [(l.spectrum.on(wavelengths), l.intensity) for l in scene.lights]
+    sources.append((scene.ambient.spectrum.on(wavelengths), scene.ambient.intensity))
     for values, intensity in sources:
         y = float(values @ cmf_y)
         if intensity > 0 and y > 0:
@@ -98,16 +100,16 @@ def scene_white(scene: Scene) -> tuple[np.ndarray, str]:
     :func:`scene_light_spectrum`, so Y = the sum of the intensities. A scene with no light at
     all falls back to D65 with Y = 1 (the light the background is seen under).
     """
-    observer = scene.render.observer
-    xyz = spectrum_xyz(scene_light_spectrum(scene), observer)
+    observer, wavelengths = scene.render.observer, scene.render.wavelengths
+    xyz = spectrum_xyz(scene_light_spectrum(scene), observer, wavelengths)
     parts = [f"{l.spectrum.label} (Y={l.intensity:g})" for l in scene.lights if l.intensity > 0]
     if scene.ambient.intensity > 0:
         parts.append(f"ambient {scene.ambient.spectrum.label} (Y={scene.ambient.intensity:g})")
     if xyz[1] > 0:
         what = "the light" if len(parts) == 1 else "the sum of the lights"
         return xyz, f"white diffuser lit head-on by {what}: " + " + ".join(parts) + ", 1 nm reference"
-    d65 = resolve_spectrum("D65").values
-    xyz = spectrum_xyz(d65, observer) / float(d65 @ cmfs(observer)[:, 1])
+    d65 = resolve_spectrum("D65").on(wavelengths)
+    xyz = spectrum_xyz(d65, observer, wavelengths) / float(d65 @ cmfs(observer, wavelengths)[:, 1])
     return xyz, "no lights: D65 with Y=1 (the background's light)"
 
 
@@ -123,7 +125,7 @@ def background_radiance(scene: Scene, sampling: Sampling) -> np.ndarray:
     ``background = 0.5`` is a neutral grey of Y = 0.5 and ``background = 1`` is the sRGB white.
     """
     d65 = normalise_light(resolve_spectrum("D65"), 1.0, sampling, label="D65 (background)")
-    return sampling.sample_reflectance(scene.render.background.values) * d65
+    return sampling.sample_reflectance(scene.render.background) * d65
 
 
 def table_layout(scene: Scene, sampling: Sampling, spectrum: bool) -> str:
@@ -163,14 +165,14 @@ def build_tables(scene: Scene, sampling: Sampling, layout: str = "xyz",
     for e in range(n_entries):
         w = entries.weight[e]
         lights[e] = per_light[int(entries.source[e])] * w if w != 1.0 else per_light[int(entries.source[e])]
-    k_d, k_s, k_a = (np.array([sampling.sample_reflectance(getattr(m, k).values) for m in mats])
+    k_d, k_s, k_a = (np.array([sampling.sample_reflectance(getattr(m, k)) for m in mats])
                      .reshape(len(mats), sampling.n) for k in ("kd", "ks", "ka"))
     A = k_a * ambient[None, :]
     D = k_d[:, None, :] * lights[None, :, :]
     S = k_s[:, None, :] * lights[None, :, :]
     bg = background_radiance(scene, sampling)
     transmits = scene_transmits(scene)
-    K = (np.array([sampling.sample_reflectance(m.kt.values) for m in mats]).reshape(len(mats), sampling.n)
+    K = (np.array([sampling.sample_reflectance(m.kt) for m in mats]).reshape(len(mats), sampling.n)
          if transmits else np.zeros((0, sampling.n)))
     contraction = sampling.xyz_weights if weights is None else weights
     weights = np.zeros((0, 3))

@@ -49,21 +49,22 @@ def _terms(scene: Scene) -> tuple[list, list, tuple]:
     """(kd, ks, ka) of every material in use, (spectrum, intensity) of every light that is on,
     and the ambient's (spectrum, intensity)."""
     used = {o.material for o in scene.objects}
+    wl = scene.render.wavelengths
     reflectances = []
     for name, m in scene.materials.items():
         if name in used:
-            reflectances.append((m.kd.values, m.ks.values, m.ka.values))
-    lights = [(l.spectrum.values, l.intensity) for l in scene.lights if l.intensity > 0]
-    ambient = (scene.ambient.spectrum.values, scene.ambient.intensity)
+            reflectances.append((m.kd.on(wl), m.ks.on(wl), m.ka.on(wl)))
+    lights = [(l.spectrum.on(wl), l.intensity) for l in scene.lights if l.intensity > 0]
+    ambient = (scene.ambient.spectrum.on(wl), scene.ambient.intensity)
     return reflectances, lights, ambient
 
 
 def estimate_error(scene: Scene, samples: int, placement: str) -> float:
     """Worst per-term CIEDE2000 of ``scene``'s spectral products in one sampling."""
-    observer = scene.render.observer
-    cmf = cmfs(observer)
+    observer, wavelengths = scene.render.observer, scene.render.wavelengths
+    cmf = cmfs(observer, wavelengths)
     reference = scene_light_spectrum(scene)
-    sampling = make_sampling(int(samples), placement, observer, reference)
+    sampling = make_sampling(int(samples), placement, observer, reference, wavelengths)
     white = scene_white_xyz(scene)
     reflectances, lights, ambient = _terms(scene)
     exact_l, sampled_l = [], []
@@ -99,14 +100,18 @@ def estimate_error(scene: Scene, samples: int, placement: str) -> float:
 def choose_sampling(scene: Scene, target_de: float, *, placements: tuple[str, ...] = AUTO_PLACEMENTS,
                     candidates: tuple[int, ...] = CANDIDATE_SAMPLES) -> SamplingChoice:
     """The smallest N (and best placement at that N) whose estimated worst term ΔE2000 is at
-    most ``target_de``; N = 301 box (exact) if nothing smaller qualifies.
+    most ``target_de``; N = 301 box (exact; the size of ``render.wavelengths``) if nothing
+    smaller qualifies. Candidates beyond the range's size are skipped.
 
     Raises :class:`SceneError` for a target that is not a positive number.
     """
     if isinstance(target_de, bool) or not isinstance(target_de, int | float) or not target_de > 0:
         raise SceneError(f"target_de: expected a ΔE2000 > 0, got {target_de!r}")
     table = []
+    size = scene.render.wavelengths.size
     for n in candidates:
+        if n > size:
+            continue
         best = None
         for placement in placements:
             try:
@@ -118,4 +123,4 @@ def choose_sampling(scene: Scene, target_de: float, *, placements: tuple[str, ..
                 best = (placement, err)
         if best is not None and best[1] <= target_de:
             return SamplingChoice(n, best[0], best[1], tuple(table))
-    return SamplingChoice(301, "box", 0.0, tuple(table))
+    return SamplingChoice(size, "box", 0.0, tuple(table))

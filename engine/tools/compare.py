@@ -141,9 +141,10 @@ def _resolve_white(white: Any, scene: Scene, observer: str) -> tuple[np.ndarray,
         spectrum = white if isinstance(white, Spectrum) else resolve_spectrum(white, where="white")
     except SpectrumError as exc:
         raise SceneError(str(exc)) from None
-    xyz = spectrum_xyz(spectrum.values, observer)
+    wavelengths = scene.render.wavelengths
+    xyz = spectrum_xyz(spectrum.on(wavelengths), observer, wavelengths)
     if not xyz[1] > 0:
-        raise SceneError(f"white: spectrum {spectrum.label!r} has zero luminance over 400–700 nm")
+        raise SceneError(f"white: spectrum {spectrum.label!r} has zero luminance over {wavelengths}")
     return xyz * (default[1] / xyz[1]), f"given: {spectrum.label} (scaled to Y={default[1]:g})"
 
 

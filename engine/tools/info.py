@@ -8,8 +8,8 @@ from spectra import Spectrum, SpectrumError, normalise_light
 
 from ..kernels import COLD_COMPILE_SECONDS, KERNELS
 from ..lights import light_area
-from ..rendering import (MAX_LAYERS, effective_settings, estimate_bytes, hidden_face_count,
-                         render_sampling, shadow_plan)
+from ..rendering import (MAX_LAYERS, effective_settings, estimate_bytes, extended_spectra,
+                         hidden_face_count, render_sampling, shadow_plan)
 from ..scene import Scene, check_scene, scene_notes
 from ..tables import constant_attenuation, scene_transmits
 
@@ -40,14 +40,15 @@ def scene_features(scene: Scene) -> dict[str, object]:
     """
     used = {o.material for o in scene.objects}
     mats = [m for name, m in scene.materials.items() if name in used]
+    wl = scene.render.wavelengths
     lights: dict[str, int] = {}
     for light in scene.lights:
         lights[light.type] = lights.get(light.type, 0) + 1
     return {
-        "ambient": scene.ambient.intensity > 0 and any(np.any(m.ka.values > 0) for m in mats),
-        "diffuse": bool(scene.lights) and any(np.any(m.kd.values > 0) for m in mats),
+        "ambient": scene.ambient.intensity > 0 and any(np.any(m.ka.on(wl) > 0) for m in mats),
+        "diffuse": bool(scene.lights) and any(np.any(m.kd.on(wl) > 0) for m in mats),
         "specular": {scene.render.specular or m.specular for m in mats
-                     if np.any(m.ks.values > 0)} if scene.lights else set(),
+                     if np.any(m.ks.on(wl) > 0)} if scene.lights else set(),
         "attenuation": any(l.type != "directional" and constant_attenuation(l.attenuation) is None
                            for l in scene.lights),
         "lights": lights,
@@ -63,7 +64,7 @@ def scene_info(scene: Scene) -> str:
     lines = [f"scene {scene.name}",
              f"  image     {s.width}×{s.height}, mode {s.mode}"
              + (f", N={s.samples} {s.placement}" if s.mode == "spectral" else "")
-             + (" (1 nm, N = 301)" if s.mode == "exact" else "")
+             + (f" (1 nm, N = {sampling.n})" if s.mode == "exact" else "")
              + f", display {scene.output.display}, exposure {scene.output.exposure:g}"
              + (f", colourspace {scene.output.colourspace}"
                 + (f" ({scene.output.cat} from D65)" if _adapts(scene.output.colourspace) else "")
@@ -72,6 +73,11 @@ def scene_info(scene: Scene) -> str:
              f"target {list(scene.camera.target)}"
              + (f", fov {scene.camera.fov:g}°" if scene.camera.projection == "perspective"
                 else f", height {scene.camera.height:g}")]
+    if not s.wavelengths.is_default:
+        lines.append(f"  wavelengths {s.wavelengths} at 1 nm ({s.wavelengths.size} values; the "
+                     "default is 400–700 nm)")
+    for where, how in extended_spectra(scene):
+        lines.append(f"  extended  {where}: {how} (as colour-science extrapolates)")
     if s.sensor is not None:
         ext = f"; extended over {s.sensor.extended} with its end values" if s.sensor.extended else ""
         lines.append(f"  sensor    {s.sensor.name}: camera RGB instead of XYZ ({s.sensor.interpolation} "

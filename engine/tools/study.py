@@ -55,7 +55,7 @@ import numpy as np
 
 from spectra import (PLACEMENTS, Spectrum, SpectrumError, colorchecker_patch_names,
                      illuminant_names, light_source_names, resolve_spectrum)
-from spectra.grid import WAVELENGTH_MAX, WAVELENGTH_MIN
+from spectra.grid import DEFAULT_RANGE, WAVELENGTH_MAX, WAVELENGTH_MIN
 from spectra.sources import named_light
 
 from ..errors import SceneError
@@ -189,10 +189,10 @@ class Study:
         return CaseTask(
             case_id=case.case_id, mode=s.mode, samples=s.samples, placement=s.placement,
             width=case.width, height=case.height,
-            light=None if light is None else np.array(light.spectrum.values),
+            light=None if light is None else np.array(light.spectrum.full),
             light_label=light.label if light else "",
             light_targets=self.light_targets[case.scene] if light else (),
-            material=None if material is None else np.array(material.spectrum.values),
+            material=None if material is None else np.array(material.spectrum.full),
             material_label=material.label if material else "",
             material_targets=self.material_targets[case.scene] if material else (),
             material_terms=self.material_terms, numba_threads=self.numba_threads,
@@ -220,16 +220,22 @@ def axis_value(study: Study, case: Case, axis: str) -> Any:
     raise KeyError(axis)
 
 
+def _full_spectrum(full: np.ndarray, label: str) -> Spectrum:
+    """A Spectrum from its values on 360–830 nm (a task carries those, for any range)."""
+    full = np.array(full, dtype=np.float64)
+    return Spectrum(np.ascontiguousarray(full[DEFAULT_RANGE.full_slice]), label, full=full)
+
+
 def case_scene(scene: Scene, task: CaseTask) -> Scene:
     """The base ``scene`` with the case's light and material spectra put in (pure: the base
     scene is not changed)."""
     if task.light is not None:
-        light = Spectrum(np.array(task.light, dtype=np.float64), task.light_label)
+        light = _full_spectrum(task.light, task.light_label)
         lights = [dataclasses.replace(l, spectrum=light) if i in task.light_targets else l
                   for i, l in enumerate(scene.lights)]
         scene = dataclasses.replace(scene, lights=lights)
     if task.material is not None:
-        spec = Spectrum(np.array(task.material, dtype=np.float64), task.material_label)
+        spec = _full_spectrum(task.material, task.material_label)
         terms = {t: spec for t in task.material_terms}
         materials = {k: dataclasses.replace(m, **terms) if k in task.material_targets else m
                      for k, m in scene.materials.items()}

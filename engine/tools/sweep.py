@@ -16,6 +16,7 @@ by N, the Pareto front marked).
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import os
 import statistics
@@ -106,9 +107,14 @@ def sweep(scene: Scene, out_dir: str | os.PathLike | None = None, *,
     """Run the sweep (see the module docstring); write the files when ``out_dir`` is given."""
     if repeats < 1:
         raise SceneError(f"repeats: expected a whole number >= 1, got {repeats}")
+    if overrides.get("wavelengths") is not None:  # the white and the exact reference read the scene's
+        scene = dataclasses.replace(scene, render=dataclasses.replace(
+            scene.render, wavelengths=overrides.pop("wavelengths")))
+    size = scene.render.wavelengths.size
     for n in samples:
-        if not 1 <= int(n) <= 301:
-            raise SceneError(f"samples: every N must be from 1 to 301, got {n}")
+        if not 1 <= int(n) <= size:
+            raise SceneError(f"samples: every N must be from 1 to {size} (the 1 nm grid over "
+                             f"{scene.render.wavelengths}), got {n}")
     if scene.render.sensor is not None:
         raise SceneError(f"{scene.name}: render.sensor: sweep measures ΔE2000 between XYZ "
                          "renders and a camera sensor gives camera RGB; remove the sensor for sweep")
