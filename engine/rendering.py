@@ -336,9 +336,10 @@ def render_sampling(settings: RenderSettings, scene: Scene | None = None) -> Sam
         raise SceneError(str(exc)) from None
 
 
-def dominant_light(scene: Scene, wavelengths: WavelengthRange | None = None) -> tuple[str, np.ndarray]:
-    """The name and ``(301,)`` spectrum (over ``wavelengths``, default the scene's) of the light contributing most luminance to the white
-    diffuser lit head-on (intensity × its constant attenuation factor; a point light whose
+def dominant_light(scene: Scene,
+                   wavelengths: WavelengthRange | None = None) -> tuple[str, np.ndarray]:
+    """The name and ``(301,)`` spectrum (over ``wavelengths``, default the scene's) of the
+    light contributing most luminance to the white diffuser lit head-on (intensity × its constant attenuation factor; a point light whose
     attenuation depends on distance counts with its intensity), the ambient light included
     (as ``"ambient"``); the first of equals. SceneError for a scene with no light at all."""
     candidates = []

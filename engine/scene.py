@@ -284,6 +284,17 @@ class RenderSettings(_Checked):
     def _field_name(self, key: str) -> str:
         return f"render.{key}"
 
+    def __setattr__(self, name: str, value: Any) -> None:
+        # samples beyond the range's size: checked when set on a built settings object (in
+        # __init__ samples is set before wavelengths; a render checks them together)
+        if name == "samples" and "wavelengths" in self.__dict__:
+            size = self.wavelengths.size
+            if isinstance(value, numbers.Integral) and not isinstance(value, bool) and value > size:
+                raise _field_error("render.samples", f"expected 'auto' or a whole number from 1 to "
+                                                     f"{size} (the 1 nm grid over {self.wavelengths}), "
+                                                     f"got {value}")
+        super().__setattr__(name, value)
+
     def __repr__(self) -> str:
         s = self
         n = f" N={s.samples} {s.placement}" if s.mode == "spectral" else ""

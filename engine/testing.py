@@ -31,8 +31,10 @@ makes pytest register the module twice and stop.
 
 Conventions (docs/design.md, "Numerical conventions"): XYZ on the 0–1 scale; the reference XYZ of a reflectance R under a
 light S is the 1 nm integral ``sum(R·S·cmf) / sum(S·ȳ)`` over 400–700 nm
-(:func:`spectra.reference_xyz`); colour differences are CIEDE2000 on CIE Lab relative to a
-stated white (:func:`spectra.delta_e_2000`).
+(:func:`spectra.reference_xyz`), or over another range with ``wavelengths=(start, end)``
+(``(360, 830)`` matches colour-science's ``sd_to_XYZ``; spectra that stop short of the range are
+extended with their end values, as colour-science extrapolates); colour differences are
+CIEDE2000 on CIE Lab relative to a stated white (:func:`spectra.delta_e_2000`).
 """
 
 from __future__ import annotations
@@ -106,6 +108,12 @@ def _observer(observer: str | None) -> str:
     return _spectra().DEFAULT_OBSERVER if observer is None else observer
 
 
+def _range(wavelengths: Any, where: str = "wavelengths"):
+    """A :class:`spectra.WavelengthRange` from ``(start, end)`` or None (400–700 nm);
+    ValueError (a SpectrumError) naming ``where`` for a bad one."""
+    return _spectra().wavelength_range(wavelengths, where)
+
+
 def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.ascontiguousarray(a, dtype=np.float64)
     a.setflags(write=False)
@@ -123,7 +131,7 @@ class References:
     names : tuple of str, (N,)
         Patch names (the ColorChecker's, or the spectrum references as written).
     reflectances : (N, 301) float64
-        Reflectances on the 1 nm grid, 400–700 nm.
+        Reflectances on the 1 nm grid, 400–700 nm ((N, M) over another ``wavelength_range``).
     xyz : (N, 3) float64
         1 nm reference XYZ of each patch lit head-on by the light at unit luminance
         (:func:`spectra.reference_xyz`): a perfect white diffuser has Y = 1.
@@ -138,6 +146,8 @@ class References:
         The light's spectrum on the grid (relative; ``xyz`` normalises it to Y = 1).
     cmfs : (301, 3) float64
         The observer's x̄, ȳ, z̄ on the grid.
+    wavelength_range : (start, end) nm
+        The range every integral is over: (400, 700) unless ``wavelengths=`` asked for another.
 
     All arrays are read-only (references are cached and shared); copy before editing.
     """
@@ -150,14 +160,16 @@ class References:
     observer: str
     illuminant_spectrum: np.ndarray | None = None
     cmfs: np.ndarray | None = None
+    wavelength_range: tuple[int, int] = (400, 700)
 
     def __len__(self) -> int:
         return len(self.names)
 
     @property
     def wavelengths(self) -> np.ndarray:
-        """(301,) nm, the grid of :attr:`reflectances`, :attr:`illuminant_spectrum` and :attr:`cmfs`."""
-        return _spectra().wavelength_grid()
+        """(301,) nm, the grid of :attr:`reflectances`, :attr:`illuminant_spectrum` and :attr:`cmfs`
+        ((M,) over another :attr:`wavelength_range`)."""
+        return _range(self.wavelength_range).wavelengths()
 
     def rgb(self, space: str) -> np.ndarray:
         """(N, 3) of :attr:`xyz` in ``space``: a colour-science RGB colourspace's linear RGB
@@ -182,6 +194,9 @@ class References:
         what an exact-mode render with ``sensor=`` gives for these patches lit head-on."""
         from spectra.sensors import resolve_sensor, sensor_rgb
 
+        if tuple(self.wavelength_range) != (400, 700):
+            raise ValueError("References.sensor_rgb: camera sensors are defined over 400–700 nm "
+                             f"only; these references are over {self.wavelength_range}")
         return sensor_rgb(self.reflectances, self.illuminant_spectrum, resolve_sensor(sensor),
                           self.observer)
 
@@ -215,7 +230,7 @@ class References:
 
 def spectral_references(spectra_list: Sequence[Any], illuminant: Any = "D65",
                         observer: str | None = None, *, names: Sequence[str] | None = None,
-                        base_dir: str | Path | None = None) -> References:
+                        base_dir: str | Path | None = None, wavelengths: Any = None) -> References:
     """Reference XYZ of any list of reflectances under ``illuminant``.
 
     Parameters
@@ -232,9 +247,12 @@ def spectral_references(spectra_list: Sequence[Any], illuminant: Any = "D65",
         Patch names (default: the references as written).
     base_dir
         Folder that relative CSV paths are relative to.
+    wavelengths
+        ``(start, end)`` nm of the integrals (whole numbers in 360–830; default (400, 700)).
     """
     sp = _spectra()
     obs = _observer(observer)
+    wr = _range(wavelengths, "spectral_references: wavelengths")
     items = list(spectra_list)
     if not items:
         raise ValueError("spectral_references: the list of spectra is empty")
@@ -247,43 +265,56 @@ def spectral_references(spectra_list: Sequence[Any], illuminant: Any = "D65",
         labels = tuple(str(n) for n in names)
         if len(labels) != len(resolved):
             raise ValueError(f"spectral_references: {len(labels)} names for {len(resolved)} spectra")
-    reflectances = np.stack([r.values for r in resolved])
-    xyz = sp.reference_xyz(reflectances, light, obs)
-    white = sp.reference_xyz(np.ones(sp.GRID_SIZE), light, obs)
+    return _references(labels, np.stack([r.on(wr) for r in resolved]), light, obs, wr)
+
+
+def _references(labels: tuple[str, ...], reflectances: np.ndarray, light: Any, observer: str,
+                wr: Any) -> References:
+    """:class:`References` of ``(N, M)`` reflectances on the range ``wr`` under ``light`` (a
+    Spectrum)."""
+    sp = _spectra()
+    xyz = sp.reference_xyz(reflectances, light, observer, wr)
+    white = sp.reference_xyz(np.ones(wr.size), light, observer, wr)
     return References(labels, _readonly(reflectances), _readonly(xyz), _readonly(white),
-                      light.label, obs, _readonly(light.values), _readonly(sp.cmfs(obs)))
+                      light.label, observer, _readonly(light.on(wr)),
+                      _readonly(sp.cmfs(observer, wr)), (wr.start, wr.end))
 
 
 @lru_cache(maxsize=64)
-def _colorchecker_cached(illuminant: str, observer: str) -> References:
+def _colorchecker_cached(illuminant: str, observer: str, wr: Any) -> References:
     sp = _spectra()
     patches = sp.colorchecker_patch_names()
     return spectral_references([f"colorchecker:{p}" for p in patches], illuminant, observer,
-                               names=patches)
+                               names=patches, wavelengths=wr)
 
 
-def colorchecker_references(illuminant: Any = "D65", observer: str | None = None) -> References:
+def colorchecker_references(illuminant: Any = "D65", observer: str | None = None, *,
+                            wavelengths: Any = None) -> References:
     """The 24 patches of colour-science's ``"ColorChecker N Ohta"`` under ``illuminant``.
 
     ``names`` are the patch names in chart order (``"dark skin"``, ..., ``"black 2 (1.5 D)"``),
     4 rows of 6; ``xyz`` the 1 nm reference XYZ; ``white_xyz`` the light's white (Y = 1).
+    ``wavelengths=(start, end)`` integrates over another range (default (400, 700); the
+    patches' data, 380–780 nm, are extended with their end values beyond).
     Named illuminants are cached (the result is read-only).
     """
     obs = _observer(observer)
+    wr = _range(wavelengths, "colorchecker_references: wavelengths")
     if isinstance(illuminant, str):
-        return _colorchecker_cached(illuminant, obs)
+        return _colorchecker_cached(illuminant, obs, wr)
     sp = _spectra()
     patches = sp.colorchecker_patch_names()
     return spectral_references([f"colorchecker:{p}" for p in patches], illuminant, obs,
-                               names=patches)
+                               names=patches, wavelengths=wr)
 
 
-def narrowband_reflectances() -> tuple[tuple[str, ...], np.ndarray]:
+def narrowband_reflectances(wavelengths: Any = None) -> tuple[tuple[str, ...], np.ndarray]:
     """A generated chart of highly saturated reflectances: 29 band-pass patches (Gaussian,
     FWHM 20 nm, centres 410–690 nm every 10 nm, from 0.02 to 0.9) and 8 band-stop patches
     (the complement, 0.9 down to 0.02, centres 480–620 nm every 20 nm: purples and magentas
-    beyond any real chart). Returns (names, (37, 301) reflectances)."""
-    wl = _spectra().wavelength_grid()
+    beyond any real chart). Returns (names, (37, 301) reflectances), or (37, M) over the range
+    ``wavelengths=(start, end)``."""
+    wl = _range(wavelengths).wavelengths()
     sigma = 20.0 / (2.0 * math.sqrt(2.0 * math.log(2.0)))
     names, rows = [], []
     for c in range(410, 691, 10):
@@ -295,18 +326,21 @@ def narrowband_reflectances() -> tuple[tuple[str, ...], np.ndarray]:
     return tuple(names), np.array(rows)
 
 
-def metameric_reflectances(observer: str | None = None) -> tuple[tuple[str, ...], np.ndarray]:
+def metameric_reflectances(observer: str | None = None,
+                           wavelengths: Any = None) -> tuple[tuple[str, ...], np.ndarray]:
     """The 24 ColorChecker N Ohta patches and, for each, a metamer under D65: the patch plus a
     metameric black (a spectrum with zero XYZ under D65, the projection of a 3-cycle sine onto
     the null space of the D65-weighted CMFs), scaled to stay within [0.01, 0.99]. The pairs
     have the same XYZ under D65 and differ under other lights, so a transform is checked where
-    three numbers no longer tell the surfaces apart. Returns (names, (48, 301))."""
+    three numbers no longer tell the surfaces apart. Returns (names, (48, 301)), or (48, M)
+    over the range ``wavelengths=(start, end)`` (metameric over that range)."""
     sp = _spectra()
     obs = _observer(observer)
-    wl = sp.wavelength_grid()
-    a = (sp.cmfs(obs) * sp.resolve_spectrum("D65").values[:, None]).T  # (3, 301)
+    wr = _range(wavelengths)
+    wl = wr.wavelengths()
+    a = (sp.cmfs(obs, wr) * sp.resolve_spectrum("D65").on(wr)[:, None]).T  # (3, 301)
     patches = sp.colorchecker_patch_names()
-    base = np.stack([sp.resolve_spectrum(f"colorchecker:{p}").values for p in patches])
+    base = np.stack([sp.resolve_spectrum(f"colorchecker:{p}").on(wr) for p in patches])
     wave = np.sin(2 * np.pi * 3 * (wl - wl[0]) / (wl[-1] - wl[0]))
     black = wave - a.T @ np.linalg.solve(a @ a.T, a @ wave)
     black /= np.abs(black).max()
@@ -319,19 +353,18 @@ def metameric_reflectances(observer: str | None = None) -> tuple[tuple[str, ...]
 
 
 @lru_cache(maxsize=64)
-def _chart_cached(chart: str, illuminant: str, observer: str) -> References:
-    return _chart(chart, illuminant, observer)
+def _chart_cached(chart: str, illuminant: str, observer: str, wr: Any) -> References:
+    return _chart(chart, illuminant, observer, wr)
 
 
-def _chart(chart: str, illuminant: Any, observer: str) -> References:
+def _chart(chart: str, illuminant: Any, observer: str, wr: Any) -> References:
     sp = _spectra()
     key = str(chart).strip().lower()
-    if key == "narrowband":
-        names, values = narrowband_reflectances()
-        return spectral_references(list(values), illuminant, observer, names=names)
-    if key == "metamers":
-        names, values = metameric_reflectances(observer)
-        return spectral_references(list(values), illuminant, observer, names=names)
+    if key in ("narrowband", "metamers"):
+        names, values = (narrowband_reflectances(wr) if key == "narrowband"
+                         else metameric_reflectances(observer, wr))
+        light = sp.resolve_spectrum(illuminant, where="illuminant")
+        return _references(tuple(names), values, light, observer, wr)
     if key not in CHARTS:
         import difflib
 
@@ -339,21 +372,24 @@ def _chart(chart: str, illuminant: Any, observer: str) -> References:
         hint = f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
         raise ValueError(f"unknown chart {chart!r}{hint}; charts: {', '.join(CHARTS)}")
     patches = sp.reflectance_set_names(key)
-    return spectral_references([f"{key}:{p}" for p in patches], illuminant, observer, names=patches)
+    return spectral_references([f"{key}:{p}" for p in patches], illuminant, observer, names=patches,
+                               wavelengths=wr)
 
 
 def chart_references(chart: str = "colorchecker", illuminant: Any = "D65",
-                     observer: str | None = None) -> References:
+                     observer: str | None = None, *, wavelengths: Any = None) -> References:
     """:class:`References` of a whole chart (:data:`CHARTS`) under ``illuminant``: one of
     colour-science's reflectance datasets (``"colorchecker"`` = ColorChecker N Ohta,
     ``"babelcolor"`` = BabelColor Average, ``"tcs"``, ``"vs"``, ``"pmc"``, ``"rawtoaces"``,
     ...) or a generated set, ``"narrowband"`` (saturated band-pass and band-stop patches) or
-    ``"metamers"`` (ColorChecker patches and their metamers under D65). Named illuminants
-    are cached."""
+    ``"metamers"`` (ColorChecker patches and their metamers under D65).
+    ``wavelengths=(start, end)`` integrates over another range (default (400, 700)). Named
+    illuminants are cached."""
     obs = _observer(observer)
+    wr = _range(wavelengths, "chart_references: wavelengths")
     if isinstance(illuminant, str):
-        return _chart_cached(str(chart).strip().lower(), illuminant, obs)
-    return _chart(chart, illuminant, obs)
+        return _chart_cached(str(chart).strip().lower(), illuminant, obs, wr)
+    return _chart(chart, illuminant, obs, wr)
 
 
 def render_reference(scene_or_path: Any, mode: str = "exact", samples: int | None = None,
@@ -371,7 +407,7 @@ def render_reference(scene_or_path: Any, mode: str = "exact", samples: int | Non
         N for ``mode="spectral"`` (1–301, or whatever the engine accepts).
     **overrides
         Anything :func:`engine.render` accepts (``width``, ``height``, ``placement``,
-        ``spectrum=True``, ...).
+        ``wavelengths=(360, 830)``, ``spectrum=True``, ...).
 
     ``result.xyz`` is the reference XYZ image, ``result.mask`` the covered pixels.
     """
@@ -856,7 +892,8 @@ def check_transform(fn: Callable[..., Any], *, illuminants: Sequence[Any] = DEFA
                     name: str | None = None, sensor: Any = None,
                     mean: float | None = None, p95: float | None = None,
                     max: float | None = None,  # noqa: A002
-                    heatmap_dir: str | Path | None = None) -> TransformTable:
+                    heatmap_dir: str | Path | None = None,
+                    wavelengths: Any = None) -> TransformTable:
     """Run a colour transform over spectral references and tabulate ΔE2000 per patch and
     illuminant.
 
@@ -916,6 +953,10 @@ def check_transform(fn: Callable[..., Any], *, illuminants: Sequence[Any] = DEFA
         Colour matching functions (default CIE 1931 2°).
     name
         Name for the table (default ``fn.__name__``).
+    wavelengths
+        ``(start, end)`` nm of the references' integrals (default (400, 700); ``(360, 830)``
+        is colour-science's ``sd_to_XYZ`` range). Camera references (``"camera->xyz"``) are
+        over 400–700 nm only.
     """
     if direction not in DIRECTIONS:
         raise ValueError(f"check_transform: direction must be one of {', '.join(DIRECTIONS)}, "
@@ -934,6 +975,7 @@ def check_transform(fn: Callable[..., Any], *, illuminants: Sequence[Any] = DEFA
 
         sensor = resolve_sensor(sensor, where="check_transform: sensor")
     obs = _observer(observer)
+    wr = _range(wavelengths, "check_transform: wavelengths")
     sources = list(illuminants) if not isinstance(illuminants, str) else [illuminants]
     if not sources:
         raise ValueError("check_transform: no illuminants")
@@ -943,8 +985,8 @@ def check_transform(fn: Callable[..., Any], *, illuminants: Sequence[Any] = DEFA
             if reference.strip().lower() not in CHARTS:
                 raise ValueError("check_transform: reference must be a chart (" + ", ".join(CHARTS)
                                  + f") or a list of spectrum references, got {reference!r}")
-            return chart_references(reference, light, obs)
-        return spectral_references(reference, light, obs, names=names)
+            return chart_references(reference, light, obs, wavelengths=wr)
+        return spectral_references(reference, light, obs, names=names, wavelengths=wr)
 
     label = name or getattr(fn, "__name__", None) or repr(fn)
     dst = refs_under(target) if direction == "adaptation" else None

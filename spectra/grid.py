@@ -102,14 +102,15 @@ def wavelength_range(value: Any, where: str = "wavelengths") -> WavelengthRange:
         return value
     expected = (f"expected [start, end]: two whole numbers of nm with {FULL_MIN} <= start < end "
                 f"<= {FULL_MAX} (the 1 nm grid colour-science's observers cover)")
+    given = value
     if isinstance(value, str):
         parts = [p.strip() for p in value.replace("–", ",").split(",")]
         try:
             value = [float(p) for p in parts]
         except ValueError:
-            raise SpectrumError(f"{where}: {value!r} is not two numbers; {expected}") from None
+            raise SpectrumError(f"{where}: {given!r} is not two numbers; {expected}") from None
     if isinstance(value, bytes | dict) or not hasattr(value, "__len__") or len(value) != 2:
-        raise SpectrumError(f"{where}: got {value!r}; {expected}")
+        raise SpectrumError(f"{where}: got {given!r}; {expected}")
     ends = []
     for v in value:
         if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):

@@ -2,8 +2,8 @@
 
 A :class:`Sampling` holds three matrices. For a reflectance ``R`` and a light ``S`` on the
 1 nm grid of the sampling's wavelength range (``(301,)`` each over the default 400–700 nm;
-``(M,)`` over a range of M values, :class:`~spectra.grid.WavelengthRange`), a sampled spectrum is ``r = reflectance_operator @ R`` and
-``s = light_operator @ S`` (``(N,)`` each), and the XYZ of a per-sample radiance ``L`` is
+``(M,)`` over a range of M values, :class:`~spectra.grid.WavelengthRange`), a sampled
+spectrum is ``r = reflectance_operator @ R`` and ``s = light_operator @ S`` (``(N,)`` each), and the XYZ of a per-sample radiance ``L`` is
 ``L @ xyz_weights`` (``(N, 3)``). The lighting equation is evaluated on the sampled values, so
 the XYZ of a diffuse patch lit head-on is ``(r * s) @ xyz_weights``.
 
@@ -11,8 +11,8 @@ Placements (the registry :data:`PLACEMENTS`; a new one is added there):
 
 ``box`` (default)
     The 301 nm span [399.5, 700.5] nm covered by the 1 nm grid cells (see :mod:`spectra.grid`;
-    the M nm span of another range) is cut into N equal bins of width 301/N nm (M/N nm). A spectrum's value for a bin is its average
-    over the bin (the 1 nm data read as piecewise constant), and the XYZ weight of a bin is the
+    the M nm span of another range) is cut into N equal bins of width 301/N nm (M/N nm). A
+    spectrum's value for a bin is its average over the bin (the 1 nm data read as piecewise constant), and the XYZ weight of a bin is the
     CMFs' integral over it. Energy is conserved: ``sum(values * bin width)`` is the spectrum's
     integral for any N, so a narrow emission line is never missed. At N = 301 the bins are the
     1 nm cells and the result is exactly the 1 nm reference.

@@ -33,14 +33,16 @@ error. Every spectrum is resolved onto the whole 360–830 nm grid (:attr:`Spect
 which a render over another :class:`~spectra.grid.WavelengthRange` takes its values
 (:meth:`Spectrum.on`); beyond 400–700 nm a table that stops short of 360 or 830 nm is extended
 with its end values, as colour-science's default extrapolator does, and
-:meth:`Spectrum.extension` says where. Interpolation can overshoot below zero next to sharp features; such values are set to
-0 (a spectrum cannot be negative). Negative values in the input itself are an error.
+:meth:`Spectrum.extension` says where. Interpolation can overshoot below zero next to sharp
+features; such values are set to 0 (a spectrum cannot be negative). Negative values in the
+input itself are an error.
 
 ``{rgb = ...}`` uses :func:`colour.recovery.RGB_to_sd_Mallett2019`: a fixed basis of three
 smooth spectra whose combination stays within [0, 1] for any in-gamut colour in [0, 1], costs
 nothing per colour, and reproduces the colour under D65. (Jakob & Hanika 2019 gives smoother
 spectra but costs about 0.4 s per colour; Smits 1999 is not in colour-science.) The recovered
-reflectance is clipped to [0, 1] so that it stays physical for out-of-range inputs too.
+reflectance is clipped to [0, 1] so that it stays physical for out-of-range inputs too. Its
+basis covers 380–780 nm: beyond, it is extended with its end values.
 """
 
 from __future__ import annotations
