@@ -69,7 +69,8 @@ def test_figure_slugs_are_unique_file_safe():
 
 BAD_CLI = [  # (arguments after "lecture", with {d} the test folder; what stderr must say)
     ([], ["lecture: -o DIR is required"]),
-    (["-o", "{d}/missing/g"], ["-o: output folder '{d}/missing/g'", "its parent folder '{d}/missing' does not exist"]),
+    (["-o", "{d}/missing/g"], ["-o: output folder '{d}/missing/g'",
+                               "its parent folder '{d}/missing' does not exist"]),
     (["-o", "{d}/file"], ["-o: output folder '{d}/file' exists and is not a folder"]),
     (["-o", "{d}/g", "--only", "nope"], ["--only: unknown figure 'nope'", "the figures are log-ramp"]),
     (["-o", "{d}/g", "--only", ","], ["--only: no figure named"]),

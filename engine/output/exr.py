@@ -524,7 +524,8 @@ def write_spectral_exr(
             raise ValueError(f"layer name {layer!r} must be non-empty and not start or end with '.'")
         a = _validate(f"spectral layer {layer}", array, wl.size)
         if a.shape != spectrum.shape:
-            raise ValueError(f"spectral layer {layer!r} has shape {a.shape}, the spectrum {spectrum.shape}")
+            raise ValueError(f"spectral layer {layer!r} has shape {a.shape}, the spectrum "
+                             f"{spectrum.shape}")
         planes, st = _to_channels(layer, a, 0, half, scale=factor,
                                   what=f"layer {layer} (spectral channels)")
         channels.update({f"{layer}.{nm}": plane for nm, plane in zip(names, planes)})
@@ -558,7 +559,8 @@ def read_exr(path) -> tuple[dict[str, np.ndarray], dict]:
 _SPECTRAL_CHANNEL = re.compile(r"^S0\.(\d*,?\d*(?:[Ee][+-]?\d+)?)nm$")
 
 
-def read_spectral_exr(path, layer: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, dict]:
+def read_spectral_exr(path, layer: str | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, dict]:
     """Read an emissive spectral EXR (the S0 channels of the Fichet et al. layout, in nm).
 
     ``layer`` (e.g. ``"diffuse"``) reads that per-term layer's channels instead,

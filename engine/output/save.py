@@ -21,8 +21,9 @@ the engine's scale (Y = intensity).
 Per-term outputs (``render(..., terms=...)``, :mod:`engine.terms`): an EXR holds each term as
 a layer of the same layout's channels, ``<term>.R/G/B`` (rgb and spectral layouts) or
 ``<term>.X/Y/Z`` (xyz), and in the spectral layout its spectrum as well,
-``<term>.S0.<wl>nm`` (same wavelengths and ``spectralScale`` as the main channels); a PNG output gets one PNG per term next to it, ``out.<term>.png``
-(:func:`term_path`), display-mapped with the same settings.
+``<term>.S0.<wl>nm`` (same wavelengths and ``spectralScale`` as the main channels); a PNG
+output gets one PNG per term next to it, ``out.<term>.png`` (:func:`term_path`),
+display-mapped with the same settings.
 
 Every file is written atomically (temporary file in the same folder, then rename): a failed
 write leaves an existing file untouched.

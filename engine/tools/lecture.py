@@ -124,6 +124,7 @@ def fig_log_ramp(ctx: Context) -> Figure:
         hi, lo = np.where(above, mid, hi), np.where(above, lo, mid)
     thresholds = hi
     ratios = thresholds[1:] / thresholds[:-1]
+    deviation = float(np.abs(ratios / r - 1.0).max())
     # linear levels: code value k shows k/255, so successive levels are in ratio (k+1)/k
     result = render_scene(scene(ctx, lambert_sphere()))
     lin, log = image(result, display="linear"), image(result, display="log", log_min=i1)
@@ -142,9 +143,9 @@ def fig_log_ramp(ctx: Context) -> Figure:
         f"Top: a ramp from I_1/2 to 1 (geometric across the panel) mapped linearly (left) and "
         f"logarithmically (right); bottom: a Lambertian sphere mapped both ways. "
         f"I_1 = {fmt(i1)}, r = I_1^(−1/254) = {r:.6f}. Measured on the log mapping: the 255 "
-        f"level thresholds run from {fmt(thresholds[0])} to {fmt(thresholds[-1])}, successive "
-        f"ratios {ratios.min():.6f} to {ratios.max():.6f}. On the sphere's {dark_pixels} pixels "
-        f"below a tenth of its peak the linear mapping uses {lin_levels} levels, the log mapping "
+        f"level thresholds run from {fmt(thresholds[0])} to {fmt(thresholds[-1])}, and the 254 "
+        f"successive ratios all equal r to within {deviation:.1e}. On the sphere's "
+        f"{dark_pixels} pixels below a tenth of its peak the linear mapping uses {lin_levels} levels, the log mapping "
         f"{log_levels}.",
         (name,),
         {"log_min": i1, "r": r, "thresholds": thresholds, "ratios": ratios,
@@ -363,7 +364,8 @@ def fig_phong_blinn(ctx: Context) -> Figure:
     name = ctx.save("phong-blinn.png", panels)
     return Figure(
         "phong-blinn", "Phong's R against Blinn's H",
-        "Phong: spec = (R·V)^n with R = 2N(N·L) − L. Blinn: spec = (N·H)^n with H = (L + V)/|L + V|. "
+        "Phong: spec = (R·V)^n with R = 2N(N·L) − L. Blinn: spec = (N·H)^n with "
+        "H = (L + V)/|L + V|. "
         "The angle between N and H is half that between R and V (in the plane of L and V), so at "
         "equal n Blinn's highlight is wider; n_Blinn ≈ 4·n_Phong matches it.",
         f"Left to right: Phong n = {n_exp:g}, Blinn n = {n_exp:g}, Blinn n = {4 * n_exp:g}, lit from "
@@ -389,12 +391,14 @@ def fig_lights(ctx: Context) -> Figure:
             "light": lights, "material": {"m": {"kd": 0.8, "ka": 0.8, "ks": 0.3, "shininess": 40}},
             "object": [sphere("m")]}
     s = scene(ctx, data)
-    result = render_scene(s, terms="ambient,background," + ",".join(f"light:{l['name']}" for l in lights))
+    groups = ",".join(f"light:{light['name']}" for light in lights)
+    result = render_scene(s, terms="ambient,background," + groups)
     t = result.terms
     total = sum(np.asarray(v.xyz, dtype=np.float64) for v in t.values())
     residual = float(np.abs(total - result.xyz).max() / np.abs(result.xyz).max())
-    peaks = {l["name"]: float(luminance(t[f"light.{l['name']}"]).max()) for l in lights}
-    name = ctx.save("lights.png", [image(t[f"light.{l['name']}"]) for l in lights] + [image(result)])
+    alone = {light["name"]: t[f"light.{light['name']}"] for light in lights}
+    peaks = {k: float(luminance(v).max()) for k, v in alone.items()}
+    name = ctx.save("lights.png", [image(v) for v in alone.values()] + [image(result)])
     return Figure(
         "lights", "Several lights",
         "I = k_a·I_a + Σ_L f_L·I_L·[k_d·(N·L) + k_s·spec_L]: every light adds its own diffuse "
