@@ -33,6 +33,7 @@ import trimesh
 from spectra.naming import did_you_mean
 
 from .errors import SceneError
+from .mesh_files import file_polygons, match_polygons
 from .values import as_int, as_number, as_vector
 
 __all__ = [
@@ -40,9 +41,12 @@ __all__ = [
     "MESH_FILE_EXTENSIONS",
     "Mesh",
     "NORMAL_MODES",
+    "POLYGONS",
     "PRIMITIVES",
     "SURFACE_NORMALS",
     "SURFACES",
+    "UVS",
+    "WELD",
     "build_mesh",
     "load_mesh_file",
     "make_primitive",
@@ -55,6 +59,19 @@ __all__ = [
 #: cache, survives ``copy()`` and follows vertex merges and removals, and it is never filled
 #: in by trimesh's own computed normals.
 FILE_NORMALS = "file_normals"
+
+#: Key in ``Trimesh.face_attributes`` of the (F,) int64 polygon each triangle was cut from
+#: (:attr:`Mesh.polygons`): the primitives' quads, the polygons of an OBJ or PLY file.
+POLYGONS = "polygons"
+
+#: Key in ``Trimesh.vertex_attributes`` of the (V, 2) texture coordinates (:attr:`Mesh.uvs`):
+#: the primitives' default UVs, a mesh file's (OBJ ``vt``, PLY, glTF ``TEXCOORD_0``).
+UVS = "uvs"
+
+#: Key in ``Trimesh.vertex_attributes`` of the (V,) int64 vertex each vertex is a copy of,
+#: where a primitive's vertices were split along its UV seams (:func:`primitive_uvs`): normals
+#: and closedness are computed on the welded mesh, so splitting changes neither.
+WELD = "weld"
 
 #: Key in ``Trimesh.vertex_attributes`` under which :func:`surface_mesh` keeps a primitive's
 #: exact normals from its surface definition, shape (V, 3); ``normals = "surface"``.
@@ -188,6 +205,11 @@ def _plane(*, size=2.0, subdivisions=1, where: str = "") -> trimesh.Trimesh:
     # (x0,z0) -> (x0,z1) -> (x1,z0) turns counter-clockwise seen from +y
     faces = np.concatenate([np.column_stack([a, d, b]), np.column_stack([b, d, c])])
     tm = trimesh.Trimesh(vertices, faces, process=False)
+    tm.face_attributes[POLYGONS] = np.tile(np.arange(n * n, dtype=np.int64), 2)  # quad (i, k)
+    # u along +x, v along -z: seen from above with -z up (Blender's plane, y up), the image
+    # is upright; exact 0 and 1 at the edges
+    tm.vertex_attributes[UVS] = np.column_stack([np.tile(np.arange(n + 1) / n, n + 1),
+                                                 np.repeat(1.0 - np.arange(n + 1) / n, n + 1)])
     tm.vertex_attributes[SURFACE_NORMALS] = np.tile([0.0, 1.0, 0.0], (len(vertices), 1))
     return tm
 
@@ -219,7 +241,11 @@ def _box(*, extents=(2.0, 2.0, 2.0), where: str = "") -> trimesh.Trimesh:
         extents = (extents,) * 3
     _triple(extents, what, where)
     sides = [_positive(e, f"{what}[{i}]", where) for i, e in enumerate(extents)]
-    return trimesh.creation.box(extents=sides)
+    tm = trimesh.creation.box(extents=sides)
+    # each side is a quad: the two triangles sharing its outward axis
+    axis = np.rint(tm.face_normals).astype(np.int64) @ np.array([1, 2, 3])  # ±1, ±2, ±3
+    tm.face_attributes[POLYGONS] = np.unique(axis, return_inverse=True)[1].astype(np.int64)
+    return tm
 
 
 def _cylinder(*, radius=1.0, height=2.0, sections=32, where: str = "") -> trimesh.Trimesh:
@@ -236,6 +262,12 @@ def _cylinder(*, radius=1.0, height=2.0, sections=32, where: str = "") -> trimes
     n = _integer(sections, "cylinder parameter 'sections'", 3, 4096, where)
     tm = trimesh.creation.cylinder(radius=radius, height=height, sections=n)
     tm.apply_transform(_Z_TO_Y)  # trimesh builds it along z
+    # trimesh's layout, 4 faces a section: a bottom-cap triangle, the side quad's two, a
+    # top-cap triangle; each cap is one (planar) polygon, each side quad another
+    k = np.arange(n, dtype=np.int64)
+    polygons = np.empty(4 * n, dtype=np.int64)
+    polygons[0::4], polygons[1::4], polygons[2::4], polygons[3::4] = 0, 2 + k, 2 + k, 1
+    tm.face_attributes[POLYGONS] = polygons
     return tm
 
 
@@ -270,6 +302,8 @@ def _torus(
     ring = np.column_stack([v[:, 0], np.zeros(len(v)), v[:, 2]])
     d = v - ring / np.linalg.norm(ring, axis=1, keepdims=True) * big
     tm.vertex_attributes[SURFACE_NORMALS] = d / np.linalg.norm(d, axis=1, keepdims=True)
+    # trimesh's layout: faces 2k and 2k + 1 are one quad (a planar isosceles trapezoid)
+    tm.face_attributes[POLYGONS] = np.arange(len(tm.faces), dtype=np.int64) // 2
     return tm
 
 
@@ -319,6 +353,7 @@ def _corrugated(*, amplitude=0.1, period=0.5, periods=4, segments=2, width=2.0,
     second = np.where(even, np.column_stack([b, d, c]), np.column_stack([a, c, b]))
     faces = np.concatenate([first, second])
     tm = trimesh.Trimesh(vertices, faces, process=False)
+    tm.face_attributes[POLYGONS] = np.tile(np.arange(n, dtype=np.int64), 2)  # quad i
     normal = np.column_stack([-slope, np.ones(n + 1), np.zeros(n + 1)])
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     tm.vertex_attributes[SURFACE_NORMALS] = np.concatenate([normal, normal])
@@ -340,26 +375,31 @@ PRIMITIVES: dict[str, Callable[..., trimesh.Trimesh]] = {
 
 
 def _cylinder_surface(tm: trimesh.Trimesh) -> trimesh.Trimesh:
-    # the rims are edges of the surface: side and caps get vertices of their own, the side's
-    # normals radial, the caps' along the axis
+    """The cylinder with its rims split (side and caps get vertices of their own, joined again
+    by :data:`WELD` for closedness), the side's normals radial, the caps' along the axis;
+    faces, face attributes and UVs follow."""
     v = np.asarray(tm.vertices, dtype=np.float64)
     f = np.asarray(tm.faces, dtype=np.int64)
-    fn = np.asarray(tm.face_normals, dtype=np.float64)
-    cap = np.abs(fn[:, 1]) > 0.5
-    side_faces, cap_faces = f[~cap], f[cap]
-    used_side = np.unique(side_faces)
+    cap = np.abs(np.asarray(tm.face_normals, dtype=np.float64)[:, 1]) > 0.5
+    used_side, used_cap = np.unique(f[~cap]), np.unique(f[cap])
     side_index = np.full(len(v), -1, dtype=np.int64)
     side_index[used_side] = np.arange(len(used_side))
-    used_cap = np.unique(cap_faces)
     cap_index = np.full(len(v), -1, dtype=np.int64)
     cap_index[used_cap] = len(used_side) + np.arange(len(used_cap))
-    vertices = np.concatenate([v[used_side], v[used_cap]])
-    faces = np.concatenate([side_index[side_faces], cap_index[cap_faces]])
+    source = np.concatenate([used_side, used_cap])  # new vertex -> old vertex
+    faces = np.where(cap[:, None], cap_index[f], side_index[f])
+    out = trimesh.Trimesh(v[source], faces, process=False)
+    for key, value in tm.face_attributes.items():
+        out.face_attributes[key] = value
+    for key, value in tm.vertex_attributes.items():
+        if key != WELD:
+            out.vertex_attributes[key] = np.asarray(value)[source]
+    weld = tm.vertex_attributes.get(WELD)
+    out.vertex_attributes[WELD] = (source if weld is None else np.asarray(weld, np.int64)[source])
     radial = np.column_stack([v[used_side, 0], np.zeros(len(used_side)), v[used_side, 2]])
     radial /= np.linalg.norm(radial, axis=1, keepdims=True)
     axial = np.column_stack([np.zeros(len(used_cap)), np.sign(v[used_cap, 1]),
                              np.zeros(len(used_cap))])
-    out = trimesh.Trimesh(vertices, faces, process=False)
     out.vertex_attributes[SURFACE_NORMALS] = np.concatenate([radial, axial])
     return out
 
@@ -391,10 +431,14 @@ def surface_mesh(name: str, tm: trimesh.Trimesh, *, where: str = "") -> trimesh.
     return add(tm)
 
 
-def make_primitive(name: str, params: Mapping | None = None, *, where: str = "") -> trimesh.Trimesh:
+def make_primitive(name: str, params: Mapping | None = None, *, where: str = "",
+                   uvs: bool = False) -> trimesh.Trimesh:
     """Build the primitive ``name`` with ``params`` (a mapping of its optional parameters).
 
     See the builders in :data:`PRIMITIVES` for the parameters, their defaults and units.
+    The plane always has UVs; ``uvs=True`` gives the others theirs too (:func:`primitive_uvs`),
+    splitting vertices along the UV seams (so the vertex counts in the builders' docstrings
+    grow; the surface, its normals and its faces do not change).
     Raises SceneError for an unknown name or parameter (with the closest known one
     suggested), a wrong type, or a non-positive size.
     """
@@ -419,7 +463,110 @@ def make_primitive(name: str, params: Mapping | None = None, *, where: str = "")
                 f"unknown {name} parameter '{key}'; expected one of {_names(known)}"
                 + _suggestion(str(key), known),
             )
-    return builder(**params, where=where)
+    tm = builder(**params, where=where)
+    return primitive_uvs(tm, name) if uvs and UVS not in tm.vertex_attributes else tm
+
+
+def _around(points: np.ndarray) -> np.ndarray:
+    """u = 0.5 + atan2(x, z) / 2π of (..., 3) points: 0.5 at +z, growing towards +x; the seam
+    (u = 0 | 1) is the half-plane x = 0, z < 0."""
+    return 0.5 + np.arctan2(points[..., 0], points[..., 2]) / (2.0 * np.pi)
+
+
+def _unwrap(u: np.ndarray, undefined: np.ndarray | None = None) -> np.ndarray:
+    """Per-face corner coordinates (F, 3) of a periodic coordinate of period 1 made
+    continuous within each face (corners below the face's largest by more than 0.5 move up
+    by 1); ``undefined`` (F, 3) bool corners (a pole) take the mean of the face's others."""
+    u = u.copy()
+    if undefined is not None:
+        u[undefined] = np.nan
+    top = np.nanmax(u, axis=1, keepdims=True)
+    u = np.where(top - u > 0.5, u + 1.0, u)
+    u = np.where(np.nanmin(u, axis=1, keepdims=True) >= 1.0, u - 1.0, u)  # a corner on u = 1
+    if undefined is not None and undefined.any():
+        fill = np.nanmean(np.where(undefined, np.nan, u), axis=1, keepdims=True)
+        u = np.where(undefined, np.broadcast_to(fill, u.shape), u)
+    return u
+
+
+def _box_uvs(corners: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Each side of a box shows the whole image upright, seen from outside: u to the right,
+    v up (+y for the four walls; the top's up is −z, the bottom's +z)."""
+    lo, hi = corners.reshape(-1, 3).min(axis=0), corners.reshape(-1, 3).max(axis=0)
+    unit = (corners - lo) / np.where(hi > lo, hi - lo, 1.0)
+    n = np.rint(normals).astype(int)
+    uv = np.zeros(corners.shape[:2] + (2,))
+    for axis in range(3):
+        for sign in (1, -1):
+            side = n[:, axis] == sign
+            if axis == 1:  # top and bottom: right is +x, up is -z (top) or +z (bottom)
+                right, up = unit[side][..., 0], (1 - unit[side][..., 2]) if sign > 0 else unit[side][..., 2]
+            else:  # walls: up +y, right = up × n
+                right_axis = 2 if axis == 0 else 0
+                flip = (sign > 0) == (axis == 0)
+                r = unit[side][..., right_axis]
+                right, up = (1 - r) if flip else r, unit[side][..., 1]
+            uv[side, :, 0], uv[side, :, 1] = right, up
+    return uv
+
+
+def primitive_uvs(tm: trimesh.Trimesh, name: str) -> trimesh.Trimesh:
+    """``tm`` (a primitive from :func:`make_primitive`) with its default UVs, vertices split
+    where a vertex needs several (:data:`WELD` records whose copy each is).
+
+    * sphere: u = 0.5 + atan2(x, z) / 2π (longitude; 0.5 at +z, the seam at −z), v = 0.5 +
+      asin(y / r) / π (latitude, 0 at the bottom pole); a pole's corners take the mean u of
+      their face.
+    * box: every side shows the whole image, upright seen from outside (:func:`_box_uvs`).
+    * cylinder: the side as the sphere's u, v = (y − y_min) / height; each cap the disc
+      inscribed in the image, seen from outside (top: u = (x / r + 1) / 2, v = (1 − z / r) / 2,
+      like the plane; bottom: v = (1 + z / r) / 2).
+    * torus: u as the sphere's (around the axis), v = 0.5 + ψ / 2π around the tube, ψ the
+      angle from the outer equator towards +y.
+    """
+    faces = np.asarray(tm.faces, dtype=np.int64)
+    corners = np.asarray(tm.vertices, dtype=np.float64)[faces]
+    if name == "box":
+        uv = _box_uvs(corners, np.asarray(tm.face_normals))
+    else:
+        ring = np.hypot(corners[..., 0], corners[..., 2])
+        pole = ring <= 1e-12 * max(float(np.abs(corners).max()), 1e-300)
+        u = _unwrap(_around(corners), pole)
+        if name in ("sphere", "icosphere"):
+            radius = np.linalg.norm(corners, axis=-1)
+            v = 0.5 + np.arcsin(np.clip(corners[..., 1] / radius, -1.0, 1.0)) / np.pi
+        elif name == "cylinder":
+            y = corners[..., 1]
+            v = (y - y.min()) / (y.max() - y.min())
+            cap = np.abs(np.asarray(tm.face_normals)[:, 1]) > 0.5
+            r = ring.max()
+            top = cap & (np.asarray(tm.face_normals)[:, 1] > 0)
+            u = np.where(cap[:, None], (corners[..., 0] / r + 1) / 2, u)
+            v = np.where(cap[:, None], np.where(top[:, None], 1 - corners[..., 2] / r,
+                                                1 + corners[..., 2] / r) / 2, v)
+        else:  # torus
+            major = np.mean(ring)
+            v = _unwrap(0.5 + np.arctan2(corners[..., 1], ring - major) / (2.0 * np.pi))
+        uv = np.stack([u, v], axis=-1)
+    return _split_corners(tm, faces, uv)
+
+
+def _split_corners(tm: trimesh.Trimesh, faces: np.ndarray, corner_uv: np.ndarray) -> trimesh.Trimesh:
+    """A copy of ``tm`` with one vertex per distinct (vertex, UV) pair of the corners
+    ``corner_uv`` (F, 3, 2): faces in the same order, vertices in the old order with the
+    copies next to their originals, :data:`WELD` the old index of each."""
+    keys = np.column_stack([faces.ravel().astype(np.float64), corner_uv.reshape(-1, 2)])
+    unique, inverse = np.unique(keys, axis=0, return_inverse=True)
+    weld = unique[:, 0].astype(np.int64)
+    out = trimesh.Trimesh(np.asarray(tm.vertices)[weld], inverse.reshape(-1, 3), process=False)
+    out.vertex_attributes[UVS] = np.ascontiguousarray(unique[:, 1:])
+    out.vertex_attributes[WELD] = weld
+    for key, value in tm.face_attributes.items():
+        out.face_attributes[key] = value
+    for key, value in tm.vertex_attributes.items():  # surface normals: each copy its original's
+        if key not in (UVS, WELD):
+            out.vertex_attributes[key] = np.asarray(value)[weld]
+    return out
 
 
 # ------------------------------------------------------------------------------ mesh files
@@ -467,8 +614,15 @@ def load_mesh_file(
 
     A GLB/glTF scene with several geometries is flattened into one Trimesh with the
     scene-graph transforms applied (an instanced geometry appears once per node; a node
-    that mirrors reverses its faces' winding, as glTF renderers do). Materials, colours and
-    UVs of a flattened scene are dropped: the engine assigns spectral materials per object.
+    that mirrors reverses its faces' winding, as glTF renderers do). Materials are not read
+    here (:mod:`engine.assets` reads them per part).
+
+    Texture coordinates (OBJ ``vt``, PLY, glTF ``TEXCOORD_0``; v = 0 at the image's bottom
+    row) are kept in ``tm.vertex_attributes[UVS]`` when every geometry has them. The
+    polygons of an OBJ or PLY file with faces of more than three vertices are kept in
+    ``tm.face_attributes[POLYGONS]``: trimesh cuts each into a fan of triangles, which are
+    matched back to their file polygon by their corner positions
+    (:func:`engine.mesh_files.match_polygons`).
 
     Vertex normals present in the file are kept in ``tm.vertex_attributes[FILE_NORMALS]``
     (and in ``tm.vertex_normals``); :func:`build_mesh` uses them with ``normals="file"``.
@@ -479,6 +633,18 @@ def load_mesh_file(
     them, before trimesh's processing, which would drop them and their faces silently) and
     for a file without triangles.
     """
+    parts, name, ext = load_mesh_parts(path, process=process, where=where, relative_to=relative_to)
+    return assemble_parts(parts, name, file_polygons(name, ext), where)
+
+
+def load_mesh_parts(
+    path: str | os.PathLike, *, process: bool = True, where: str = "",
+    relative_to: str | os.PathLike | None = None,
+) -> tuple[list[tuple[np.ndarray | None, trimesh.Trimesh]], str, str]:
+    """The geometries of a mesh file as trimesh reads them: ``(matrix, Trimesh)`` per
+    geometry with faces (matrix: a glTF node's object-to-file (4, 4) transform, None for
+    formats without a scene graph), the file name and its lower-case extension. Checks and
+    errors as :func:`load_mesh_file`, which joins the parts (:func:`assemble_parts`)."""
     try:
         name = os.fsdecode(os.fspath(path))
     except TypeError:
@@ -546,7 +712,16 @@ def load_mesh_file(
     parts = [(m, g) for m, g in parts if isinstance(g, trimesh.Trimesh) and len(g.faces) > 0]
     if not parts:
         raise _fail(where, f"mesh file '{name}' contains no triangles (found {_describe(loaded)})")
+    return parts, name, ext
 
+
+def assemble_parts(parts: list[tuple[np.ndarray | None, trimesh.Trimesh]], name: str,
+                   polygons: tuple[np.ndarray, list[list[int]]] | None = None,
+                   where: str = "") -> trimesh.Trimesh:
+    """One Trimesh of ``parts`` (:func:`load_mesh_parts`), transforms applied, with the file
+    normals and UVs kept as :func:`load_mesh_file` describes, and the file's ``polygons``
+    (:func:`engine.mesh_files.file_polygons`: positions and vertex lists, or None) matched
+    to its triangles."""
     if len(parts) == 1 and parts[0][0] is None:
         tm = parts[0][1]
         normals = _normals_read_from_file(tm)
@@ -556,7 +731,31 @@ def load_mesh_file(
         raise _fail(where, f"mesh file '{name}' has non-finite (NaN or Inf) vertex coordinates")
     if normals is not None:
         tm.vertex_attributes[FILE_NORMALS] = normals
+    uvs = _file_uvs([g for _, g in parts])
+    if uvs is not None:
+        tm.vertex_attributes[UVS] = uvs
+    if polygons is not None:
+        tm.face_attributes[POLYGONS] = match_polygons(tm.vertices, tm.faces, *polygons)
     return tm
+
+
+def _uvs_read_from_file(tm: trimesh.Trimesh) -> np.ndarray | None:
+    """The (V, 2) texture coordinates a loader found (trimesh keeps them in a
+    TextureVisuals, with v = 0 at the image's bottom row for every format), or None."""
+    uv = getattr(tm.visual, "uv", None) if tm.visual.kind == "texture" else None
+    if uv is None:
+        return None
+    uv = np.asarray(uv, dtype=np.float64)
+    return uv if uv.shape == (len(tm.vertices), 2) else None
+
+
+def _file_uvs(geometries: list[trimesh.Trimesh]) -> np.ndarray | None:
+    """The UVs of the geometries concatenated (in :func:`_flatten`'s order), or None unless
+    every geometry has them."""
+    uvs = [_uvs_read_from_file(g) for g in geometries]
+    if not uvs or any(u is None for u in uvs):
+        return None
+    return np.concatenate(uvs)
 
 
 def _geometries(loaded) -> list[tuple[str | None, trimesh.Trimesh]]:
@@ -834,6 +1033,10 @@ def build_mesh(
             from the file. Zero-area faces contribute nothing.
         where: prefix for error messages.
 
+    ``tm.vertex_attributes[UVS]`` and ``tm.face_attributes[POLYGONS]``, where present, become
+    :attr:`Mesh.uvs` and :attr:`Mesh.polygons` (unchanged by the matrix; a mirror keeps each
+    face in its polygon).
+
     Returns:
         a :class:`Mesh` of fresh, writable, C-contiguous arrays.
     """
@@ -878,9 +1081,16 @@ def build_mesh(
                                "expected normals = 'angle' or 'average'")
         vn = _unit_rows(np.asarray(vn, dtype=np.float64))
     else:
+        # split copies (WELD) get their original's normal: the seams of a primitive's UVs
+        # leave the shading smooth
+        weld = tm.vertex_attributes.get(WELD)
+        shared = faces if weld is None else np.asarray(weld, dtype=np.int64)[faces]
+        n_shared = len(vertices) if weld is None else int(np.max(weld)) + 1
         fn, angles = _face_geometry(vertices, faces)
         weights = angles if normals == "angle" else np.ones_like(angles)
-        vn = _vertex_normals(len(vertices), faces, fn, weights)
+        vn = _vertex_normals(n_shared, shared, fn, weights)
+        if weld is not None:
+            vn = vn[np.asarray(weld, dtype=np.int64)]
 
     if matrix is not None:
         try:
@@ -902,6 +1112,7 @@ def build_mesh(
             faces = faces[:, [0, 2, 1]]
 
     face_normals, _ = _face_geometry(vertices, faces)
+    uvs, polygons = _uvs(tm, where), _polygons(tm, where)
     if not all(np.isfinite(a).all() for a in (vertices, vn, face_normals)):
         raise _fail(where, "transformed vertex coordinates overflow; expected finite values")
     return Mesh(
@@ -909,5 +1120,48 @@ def build_mesh(
         faces=np.ascontiguousarray(faces),
         vertex_normals=np.ascontiguousarray(vn),
         face_normals=np.ascontiguousarray(face_normals),
-        closed=is_closed_solid(vertices, faces),
+        closed=_is_closed(tm, vertices, faces),
+        uvs=uvs,
+        polygons=polygons,
     )
+
+
+def _is_closed(tm: trimesh.Trimesh, vertices: np.ndarray, faces: np.ndarray) -> bool:
+    """:func:`is_closed_solid` of the mesh with split copies (:data:`WELD`) joined again."""
+    weld = tm.vertex_attributes.get(WELD)
+    if weld is None:
+        return is_closed_solid(vertices, faces)
+    weld = np.asarray(weld, dtype=np.int64)
+    joined = np.zeros((int(weld.max()) + 1, 3))
+    joined[weld] = vertices
+    return is_closed_solid(joined, weld[faces])
+
+
+def _uvs(tm: trimesh.Trimesh, where: str) -> np.ndarray | None:
+    """The (V, 2) float64 UVs kept in ``tm.vertex_attributes[UVS]``, or None."""
+    uv = tm.vertex_attributes.get(UVS)
+    if uv is None:
+        return None
+    uv = np.array(uv, dtype=np.float64)
+    if uv.shape != (len(tm.vertices), 2) or not np.isfinite(uv).all():
+        raise _fail(where, f"mesh texture coordinates have shape {uv.shape} or non-finite values; "
+                           f"expected ({len(tm.vertices)}, 2) finite values")
+    return np.ascontiguousarray(uv)
+
+
+def _polygons(tm: trimesh.Trimesh, where: str) -> np.ndarray | None:
+    """The (F,) int64 polygon ids kept in ``tm.face_attributes[POLYGONS]``, renumbered
+    0..P-1 in order of first use, or None (also when every triangle is its own polygon)."""
+    ids = tm.face_attributes.get(POLYGONS)
+    if ids is None:
+        return None
+    ids = np.asarray(ids)
+    if ids.shape != (len(tm.faces),) or not np.issubdtype(ids.dtype, np.integer):
+        raise _fail(where, f"mesh polygon ids have shape {ids.shape} and type {ids.dtype}; "
+                           f"expected ({len(tm.faces)},) integers")
+    _, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
+    if first.size == ids.size:
+        return None
+    rank = np.empty(first.size, dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(first.size)
+    return np.ascontiguousarray(rank[inverse.ravel()])

@@ -18,8 +18,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from spectra import (Sampling, SpectrumError, luminance_rgb, make_sampling, rgb_sampling,
-                     spectrum_xyz, white_balance, xyz_to_linear_srgb)
+from spectra import (Sampling, SpectrumError, WavelengthRange, luminance_rgb, make_sampling,
+                     rgb_sampling, spectrum_xyz, white_balance, xyz_to_linear_srgb)
 from spectra.cmfs import xyz_observer
 from spectra.colorimetry import XYZ_TO_SRGB_MATRIX
 from spectra.sampling import DEFAULT_RGB_SPACE, SCENE_ADAPTIVE
@@ -123,7 +123,9 @@ class RenderResult:
         s = self.settings
         h, w = self.mask.shape
         kind = f"{s.mode} N={self.sampling.n} {self.sampling.placement}" if s.mode == "spectral" else (
-            "exact (1 nm, N=301)" if s.mode == "exact" else "rgb (3 channels)")
+            f"exact (1 nm, N={self.sampling.n})" if s.mode == "exact" else "rgb (3 channels)")
+        if not s.wavelengths.is_default:
+            kind += f", {s.wavelengths}"
         if s.mode == "rgb" and (s.rgb_space != DEFAULT_RGB_SPACE or s.rgb_prefilter != "none"):
             kind = f"rgb (3 channels, {s.rgb_space}, prefilter {s.rgb_prefilter})"
         spec = f"spectrum {self.spectrum.shape}" if self.spectrum is not None else "no spectrum"
@@ -145,7 +147,7 @@ class RenderResult:
 
 _OVERRIDES = ("mode", "samples", "target_de", "placement", "width", "height", "shading", "specular",
               "white_balance", "achromatic", "observer", "sensor", "rgb_space", "rgb_prefilter",
-              "interpolation", "gouraud")
+              "wavelengths", "interpolation", "gouraud")
 OUTPUT_OPTIONS = ("display", "exposure", "gamma", "log_min", "exr_layout", "half", "colourspace",
                   "cat")
 """Options of how a result is written (:class:`~engine.scene.OutputSettings`): they are
@@ -208,9 +210,11 @@ def _check_memory(settings: RenderSettings, channels: int, scene: Scene) -> None
 
 @dataclass
 class _Meshes:
-    """The scene's meshes concatenated (world space), with per-face material, shading model
-    and object indices; :class:`~engine.kernels.shading.Geometry` less the camera-dependent
-    facing."""
+    """The scene's meshes concatenated (world space), with per-face material, shading model,
+    object and polygon indices (``face_polygon`` (F,) int64: :attr:`Mesh.polygons` offset to
+    number the scene's polygons 0..P-1, a triangle of a mesh without polygons its own);
+    :class:`~engine.kernels.shading.Geometry` less the camera-dependent facing and the
+    polygons."""
 
     positions: np.ndarray
     vertex_normals: np.ndarray
@@ -219,7 +223,7 @@ class _Meshes:
     face_material: np.ndarray
     face_shading: np.ndarray
     face_object: np.ndarray
-    face_polygon: np.ndarray | None = None  # (F,) int64 polygon of each face, scene-wide numbering
+    face_polygon: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     boundaries: tuple[np.ndarray, np.ndarray] | None = None  # polygon boundary edges, on first use
     bvh: BVH | None = None           # built on first use (a render with shadows), then kept
     bvh_seconds: float = 0.0
@@ -302,8 +306,7 @@ def polygon_boundaries(faces: np.ndarray, face_polygon: np.ndarray) -> tuple[np.
 def _concatenate_meshes(scene: Scene, settings: RenderSettings,
                         material_index: dict[str, int]) -> _Meshes:
     pos, vn, faces, fn, fm, fs, fo, fp = [], [], [], [], [], [], [], []
-    base = 0
-    poly_base = 0
+    base = polygon_base = 0
     for k, obj in enumerate(scene.objects):
         m = obj.mesh
         pos.append(m.vertices)
@@ -314,10 +317,9 @@ def _concatenate_meshes(scene: Scene, settings: RenderSettings,
         fm.append(np.full(nf, material_index[obj.material], dtype=np.int32))
         fs.append(np.full(nf, _SHADING_CODES[settings.shading or obj.shading], dtype=np.int8))
         fo.append(np.full(nf, k, dtype=np.int32))
-        # a mesh without polygons: each triangle is its own
-        poly = np.arange(nf, dtype=np.int64) if m.polygons is None else np.asarray(m.polygons, np.int64)
-        fp.append(poly + poly_base)
-        poly_base += int(poly.max()) + 1 if nf else 0
+        polygons = np.arange(nf, dtype=np.int64) if m.polygons is None else m.polygons
+        fp.append(polygons + polygon_base)
+        polygon_base += int(polygons.max()) + 1 if nf else 0
         base += m.vertices.shape[0]
     if not pos:
         z3 = np.zeros((0, 3))
@@ -327,43 +329,46 @@ def _concatenate_meshes(scene: Scene, settings: RenderSettings,
                    np.ascontiguousarray(np.concatenate(vn), dtype=np.float64),
                    np.ascontiguousarray(np.concatenate(faces), dtype=np.int64),
                    np.ascontiguousarray(np.concatenate(fn), dtype=np.float64),
-                   np.concatenate(fm), np.concatenate(fs), np.concatenate(fo),
-                   np.concatenate(fp))
+                   np.concatenate(fm), np.concatenate(fs), np.concatenate(fo), np.concatenate(fp))
 
 
 def render_sampling(settings: RenderSettings, scene: Scene | None = None) -> Sampling:
     """The :class:`Sampling` a render with these settings uses.
 
-    RGB mode: the 3 channels; exact mode: the 1 nm grid itself (box, N = 301); spectral mode:
-    N samples with the chosen placement (scene-adaptive placements are built from ``scene``'s
-    light spectrum, :func:`engine.tables.scene_light_spectrum`).
+    RGB mode: the 3 channels; exact mode: the 1 nm grid itself (box, N = 301, or the size of
+    ``settings.wavelengths``); spectral mode: N samples with the chosen placement
+    (scene-adaptive placements are built from ``scene``'s light spectrum,
+    :func:`engine.tables.scene_light_spectrum`). Every one over ``settings.wavelengths``.
     """
+    wavelengths = settings.wavelengths
     try:
         if settings.mode == "rgb":
             if settings.rgb_space == DEFAULT_RGB_SPACE and settings.rgb_prefilter == "none":
-                return rgb_sampling(settings.observer)  # today's RGB mode, unchanged
+                return rgb_sampling(settings.observer, wavelengths=wavelengths)  # today's RGB mode
             prefilter = None
             if settings.rgb_prefilter != "none":
                 if scene is None:
                     raise SceneError("rgb_prefilter is built from the scene's lights; pass the scene")
-                prefilter = prefilter_spectrum(scene, settings.rgb_prefilter)
-            return rgb_sampling(settings.observer, settings.rgb_space, prefilter)
+                prefilter = prefilter_spectrum(scene, settings.rgb_prefilter, wavelengths)
+            return rgb_sampling(settings.observer, settings.rgb_space, prefilter, wavelengths)
         if settings.mode == "exact":
-            return make_sampling(301, "box", settings.observer)
+            return make_sampling(wavelengths.size, "box", settings.observer, wavelengths=wavelengths)
         reference = None
         if settings.placement in SCENE_ADAPTIVE:
             if scene is None:
                 raise SceneError(f"placement {settings.placement!r} is built from the scene's "
                                  "lights; pass the scene")
-            reference = scene_light_spectrum(scene)
-        return make_sampling(int(settings.samples), settings.placement, settings.observer, reference)
+            reference = scene_light_spectrum(scene, wavelengths)
+        return make_sampling(int(settings.samples), settings.placement, settings.observer, reference,
+                             wavelengths)
     except SpectrumError as exc:
         raise SceneError(str(exc)) from None
 
 
-def dominant_light(scene: Scene) -> tuple[str, np.ndarray]:
-    """The name and ``(301,)`` spectrum of the light contributing most luminance to the white
-    diffuser lit head-on (intensity × its constant attenuation factor; a point light whose
+def dominant_light(scene: Scene,
+                   wavelengths: WavelengthRange | None = None) -> tuple[str, np.ndarray]:
+    """The name and ``(301,)`` spectrum (over ``wavelengths``, default the scene's) of the
+    light contributing most luminance to the white diffuser lit head-on (intensity × its constant attenuation factor; a point light whose
     attenuation depends on distance counts with its intensity), the ambient light included
     (as ``"ambient"``); the first of equals. SceneError for a scene with no light at all."""
     candidates = []
@@ -377,32 +382,35 @@ def dominant_light(scene: Scene) -> tuple[str, np.ndarray]:
         raise SceneError(f"{scene.name}: rgb_prefilter 'dominant': the scene has no light of "
                          "intensity > 0 to prefilter with")
     best = max(candidates, key=lambda c: (c[0], c[1]))
-    return best[2], best[3].values
+    return best[2], best[3].on(scene.render.wavelengths if wavelengths is None else wavelengths)
 
 
-def prefilter_spectrum(scene: Scene, choice: str) -> np.ndarray | None:
-    """The ``(301,)`` illuminant of ``rgb_prefilter = choice`` (:data:`PREFILTERS`, else the
-    light named ``choice``; "ambient" is the ambient light). None for "none"."""
+def prefilter_spectrum(scene: Scene, choice: str,
+                       wavelengths: WavelengthRange | None = None) -> np.ndarray | None:
+    """The ``(301,)`` illuminant (over ``wavelengths``, default the scene's) of
+    ``rgb_prefilter = choice`` (:data:`PREFILTERS`, else the light named ``choice``;
+    "ambient" is the ambient light). None for "none"."""
+    wavelengths = scene.render.wavelengths if wavelengths is None else wavelengths
     builder = PREFILTERS.get(choice)
     if builder is not None:
-        return builder(scene)
+        return builder(scene, wavelengths)
     for light in scene.lights:
         if light.name == choice:
-            return light.spectrum.values
+            return light.spectrum.on(wavelengths)
     if choice == "ambient":
-        return scene.ambient.spectrum.values
+        return scene.ambient.spectrum.on(wavelengths)
     names = [l.name for l in scene.lights]
     raise SceneError(f"{scene.name}: rgb_prefilter {choice!r}: no light of that name; expected "
                      "'none', 'dominant', 'ambient' or one of the scene's lights: "
                      + (", ".join(repr(n) for n in names) or "(none)"))
 
 
-PREFILTERS: dict[str, Callable[[Scene], np.ndarray | None]] = {
-    "none": lambda scene: None,
-    "dominant": lambda scene: dominant_light(scene)[1],
+PREFILTERS: dict[str, Callable[[Scene, WavelengthRange], np.ndarray | None]] = {
+    "none": lambda scene, wavelengths: None,
+    "dominant": lambda scene, wavelengths: dominant_light(scene, wavelengths)[1],
 }
-"""RGB prefilter choices by name: ``builder(scene) -> (301,) illuminant or None``; any other
-value of ``rgb_prefilter`` is a light's name."""
+"""RGB prefilter choices by name: ``builder(scene, wavelengths) -> (301,) illuminant or None``
+(over the range); any other value of ``rgb_prefilter`` is a light's name."""
 
 
 def _check_rgb_strategy(scene: Scene, settings: RenderSettings) -> None:
@@ -474,7 +482,10 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     lights, materials = light_bundle(scene, entries, plan), material_bundle(scene, material_names)
     occluders = _occluders_stage(scene, settings, material_names, tables, lights)
     clock.lap("shadows")
-    colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders)
+    face_polygon = _scene_meshes(scene, settings,
+                                 {n: i for i, n in enumerate(material_names)}).face_polygon
+    colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders,
+                                    face_polygon)
     frame = _new_frame(settings, sampling, tables, colours, spectrum, surfaces.layer_face.shape[0])
     clamped += shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials, tables,
                             occluders, frame)
@@ -488,8 +499,8 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     term_results: dict[str, RenderResult] = {}
     if layers:
         term_results = _terms_stage(layers, scene, settings, sampling, tables, entries.source,
-                                    (surfaces, geometry, polygons, view, occluders), lights, materials,
-                                    spectrum, mask, frame.object_id)
+                                    (surfaces, geometry, view, occluders, face_polygon, polygons),
+                                    lights, materials, spectrum, mask, frame.object_id)
         clock.lap("terms")
     return RenderResult(xyz=xyz, rgb=rgb, spectrum=frame.spectrum if spectrum else None,
                         wavelengths=np.array(sampling.wavelengths), mask=mask,
@@ -508,12 +519,13 @@ def _terms_stage(layers, scene: Scene, settings: RenderSettings, sampling: Sampl
     the image), each with only the light entries it needs (``source``: entry → scene light)."""
     from .terms import term_inputs
 
-    surfaces, geometry, polygons, view, occluders = scene_state
+    surfaces, geometry, view, occluders, face_polygon, polygons = scene_state
     out: dict[str, RenderResult] = {}
     for term in layers:
         start = time.perf_counter()
         t, t_lights, t_materials = term_inputs(tables, lights, materials, term, source)
-        colours, clamped = _point_stage(geometry, view, t_lights, t_materials, t, occluders)
+        colours, clamped = _point_stage(geometry, view, t_lights, t_materials, t, occluders,
+                                        face_polygon)
         frame = _new_frame(settings, sampling, t, colours, spectrum, surfaces.layer_face.shape[0])
         clamped += shade_pixels(surfaces, geometry, colours, polygons, view, t_lights, t_materials,
                                 t, occluders, frame)
@@ -548,8 +560,10 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
     """The settings in force, the scene with the specular override applied, and notes (the
     N chosen by ``samples = "auto"``)."""
     settings = effective_settings(scene, **overrides)
-    if settings.observer != scene.render.observer:  # tables, white and samples=auto read it there
-        scene = dataclasses.replace(scene, render=dataclasses.replace(scene.render, observer=settings.observer))
+    if (settings.observer != scene.render.observer
+            or settings.wavelengths != scene.render.wavelengths):  # tables, white, auto read them there
+        scene = dataclasses.replace(scene, render=dataclasses.replace(
+            scene.render, observer=settings.observer, wavelengths=settings.wavelengths))
     if spectrum and settings.mode == "rgb":
         raise spectral_output_error(scene.name)
     if settings.sensor is not None:
@@ -562,6 +576,12 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
     if settings.sensor is not None and settings.sensor.extended:
         notes.append(f"sensor {settings.sensor.name!r}: sensitivities extended over "
                      f"{settings.sensor.extended} with their end values (as colour-science extrapolates)")
+    extended: dict[str, list[str]] = {}
+    for where, how in extended_spectra(scene):
+        extended.setdefault(how, []).append(where)
+    for how, where in extended.items():
+        notes.append(f"{len(where)} spectra extended with their end values (as colour-science "
+                     f"extrapolates), {how}: " + ", ".join(where))
     if settings.mode == "spectral" and settings.samples == "auto":
         from .tools.autosample import choose_sampling
 
@@ -572,9 +592,37 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
     return settings, scene, notes
 
 
+def extended_spectra(scene: Scene) -> list[tuple[str, str]]:
+    """(where, how) of every spectrum of ``scene`` whose data stop short of the scene's
+    ``render.wavelengths`` and is extended there with its end values
+    (:meth:`spectra.Spectrum.extension`): lights, the ambient light (when it is on), the
+    materials objects use, the background and the white, in that order."""
+    wavelengths = scene.render.wavelengths
+    items = [(f"light {l.name!r}.spectrum", l.spectrum) for l in scene.lights]
+    if scene.ambient.intensity > 0:
+        items.append(("ambient.spectrum", scene.ambient.spectrum))
+    used = {o.material for o in scene.objects}
+    for name, m in scene.materials.items():
+        if name in used:
+            items += [(f"material.{name}.{k}", getattr(m, k)) for k in ("kd", "ks", "ka", "kt")]
+    items.append(("render.background", scene.render.background))
+    if scene.render.white is not None:
+        items.append(("render.white", scene.render.white))
+    out = []
+    for where, spectrum in items:
+        how = spectrum.extension(wavelengths)
+        if how:
+            out.append((f"{where} ({spectrum.label})", how))
+    return out
+
+
 def _check_sensor(scene: Scene, settings: RenderSettings) -> None:
     """SceneError for what a camera-RGB render cannot do."""
     name = settings.sensor.name
+    if not settings.wavelengths.is_default:
+        raise SceneError(f"{scene.name}: render.sensor {name!r}: a camera sensor renders over "
+                         f"400–700 nm only (its sensitivities and normalisation are defined "
+                         f"there); render.wavelengths is {settings.wavelengths}")
     if settings.mode == "rgb":
         raise SceneError(f"{scene.name}: render.sensor {name!r}: a camera sensor needs --mode "
                          "spectral or exact; RGB mode has no spectra to integrate against the "
@@ -721,12 +769,16 @@ def _occluders_stage(scene: Scene, settings: RenderSettings, material_names: tup
 
 
 def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Materials,
-                 tables: ChannelTables, occluders: Occluders) -> tuple[PointColours, int]:
-    """Radiance at the centroid of every flat face (with its face normal, turned towards the
-    viewer) and at both sides of every Gouraud vertex; empty arrays where no face uses the
-    model. Visibility is that of the shaded point (docs/design.md, "Shadows"): a centroid's
-    shadow rays start ε off its face and skip it, a vertex's start ε along its normal and
-    skip the faces using it. Also returns how many values were clamped to the float32 range."""
+                 tables: ChannelTables, occluders: Occluders,
+                 face_polygon: np.ndarray) -> tuple[PointColours, int]:
+    """Radiance of every flat polygon (:func:`flat_polygon_points`: once per polygon, at its
+    area centroid with its Newell normal, turned towards the viewer; a triangle of a mesh
+    without polygons is its own polygon, shaded at its centroid with its face normal), given
+    to each of its faces, and at both sides of every Gouraud vertex; empty arrays where no
+    face uses the model. Visibility is that of the shaded point (docs/design.md, "Shadows"):
+    a polygon's shadow rays start ε off its plane and skip its faces, a vertex's start ε
+    along its normal and skip the faces using it. Also returns how many values were clamped
+    to the float32 range."""
     channels = tables.background.shape[0]
     face_colour = np.zeros((0, channels), dtype=np.float32)
     vertex_colour = np.zeros((2, 0, channels), dtype=np.float32)
@@ -736,16 +788,15 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
     flat = np.nonzero(geometry.face_shading == FLAT)[0]
     if flat.size:
         face_colour = np.zeros((faces.shape[0], channels), dtype=np.float32)
-        centroids = np.ascontiguousarray(positions[faces[flat]].mean(axis=1))
-        normals = np.ascontiguousarray(
-            geometry.face_normals[flat] * np.where(geometry.face_back[flat], -1.0, 1.0)[:, None])
+        centroids, normals, face, of_face = flat_polygon_points(geometry, view, face_polygon, flat)
         origins = np.ascontiguousarray(centroids + eps * normals) if eps else centroids
-        none = np.full(flat.size, -1, dtype=np.int64)
-        out = np.empty((flat.size, channels), dtype=np.float32)
-        points = Points(centroids, normals, geometry.face_material[flat], origins,
-                        np.zeros_like(normals), flat.astype(np.int64), none)
-        clamped += shade_points(points, view, lights, materials, tables, occluders, out)
-        face_colour[flat] = out
+        none = np.full(face.size, -1, dtype=np.int64)
+        out = np.empty((face.size, channels), dtype=np.float32)
+        points = Points(centroids, normals, geometry.face_material[face], origins,
+                        np.zeros_like(normals), face, none)
+        polygon_occluders = occluders._replace(polygon=np.ascontiguousarray(face_polygon))
+        clamped += shade_points(points, view, lights, materials, tables, polygon_occluders, out)
+        face_colour[flat] = out[of_face]
     gouraud = geometry.face_shading == GOURAUD
     if gouraud.any():
         verts = np.unique(faces[gouraud])
@@ -763,6 +814,65 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
             clamped += shade_points(points, view, lights, materials, tables, occluders, out)
             vertex_colour[side, verts] = out
     return PointColours(face_colour, vertex_colour), int(clamped)
+
+
+def flat_polygon_points(geometry: Geometry, view: View, face_polygon: np.ndarray,
+                        flat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where and with which normal the flat faces ``flat`` (indices) are shaded: once per
+    polygon (``face_polygon`` (F,), :class:`_Meshes`), as the lecture's flat shading does.
+
+    A polygon of several triangles is shaded at its area centroid with its Newell normal
+    n = normalise(Σ_t (v1 − v0) × (v2 − v0)) over its triangles, which equals Newell's sum
+    Σ_i v_i × v_i+1 over its boundary (Newell 1972; the exact plane normal of a planar
+    polygon, Newell's approximating plane for a non-planar one). The area
+    centroid is Σ_t w_t c_t / Σ_t w_t over its triangles' centroids c_t, weighted by their
+    areas projected on that plane, w_t = n · (v1 − v0) × (v2 − v0) (for a non-planar
+    polygon: the centroid of the fan the file's polygon was cut into, which need not lie on
+    its triangles); it is seen from behind when n · (eye − centroid) < 0 (n · view direction
+    for an orthographic camera). A polygon of one triangle keeps its face normal, centroid
+    (the mean of its corners) and facing, exactly as without polygons.
+
+    Returns (K, 3) points and unit normals (turned towards the viewer, 0 where undefined),
+    (K,) int64 one face of each polygon (the one its shadow rays skip with its polygon), and
+    (len(flat),) int64 the row of each flat face's polygon."""
+    positions, faces = geometry.positions, geometry.faces
+    polygon = face_polygon[flat]
+    if polygon.size < 2 or np.all(polygon[1:] > polygon[:-1]):  # every face its own polygon
+        first = of_face = np.arange(flat.size)
+        counts = np.ones(flat.size, dtype=np.int64)
+    else:
+        _, first, of_face, counts = np.unique(polygon, return_index=True, return_inverse=True,
+                                              return_counts=True)
+    of_face = of_face.ravel()
+    face = flat[first].astype(np.int64)
+    centroids = positions[faces[face]].mean(axis=1)
+    normals = geometry.face_normals[face] * np.where(geometry.face_back[face], -1.0, 1.0)[:, None]
+    multi = counts > 1
+    if multi.any():
+        member = multi[of_face]
+        rows = of_face[member]
+        tri = positions[faces[flat[member]]]
+        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        total = np.zeros((counts.size, 3))
+        np.add.at(total, rows, cross)
+        length = np.linalg.norm(total, axis=1)
+        n = np.divide(total, length[:, None], out=np.zeros_like(total), where=length[:, None] > 0)
+        w = np.einsum("ij,ij->i", cross, n[rows])
+        weight = np.bincount(rows, weights=w, minlength=counts.size)
+        mean = np.bincount(rows, minlength=counts.size)
+        c = np.column_stack([np.bincount(rows, weights=w * tri[:, :, k].mean(axis=1),
+                                         minlength=counts.size) for k in range(3)])
+        plain = np.column_stack([np.bincount(rows, weights=tri[:, :, k].mean(axis=1),
+                                             minlength=counts.size) for k in range(3)])
+        ok = weight > 0
+        c = np.where(ok[:, None], c / np.where(ok, weight, 1.0)[:, None],
+                     plain / np.maximum(mean, 1)[:, None])
+        toward = view.eye[None, :] - c if view.perspective else view.direction[None, :]
+        back = np.einsum("ij,ij->i", n, toward) < 0.0
+        centroids[multi] = c[multi]
+        normals[multi] = (n * np.where(back, -1.0, 1.0)[:, None])[multi]
+    return (np.ascontiguousarray(centroids), np.ascontiguousarray(normals), face,
+            of_face.astype(np.int64))
 
 
 def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
@@ -885,9 +995,10 @@ def _adopted_white(scene: Scene, settings: RenderSettings) -> np.ndarray:
     key = "render.white" if settings.white else "light[0].spectrum"
     if ref is None:
         ref, key = scene.ambient.spectrum, "ambient.spectrum"
-    peak = float(ref.values.max())
+    values = ref.on(settings.wavelengths)
+    peak = float(values.max())
     # only the white's chromaticity matters: scale by the peak so that huge values cannot overflow
-    xyz = spectrum_xyz(ref.values / peak if peak > 0 else ref.values, settings.observer)
+    xyz = spectrum_xyz(values / peak if peak > 0 else values, settings.observer, settings.wavelengths)
     if not (np.all(np.isfinite(xyz)) and xyz[1] > 0):
         raise SceneError(f"{scene.name}: {key}: the adopted white of white_balance, spectrum "
                          f"{ref.label!r}, has XYZ {list(xyz)}; expected a finite white with "
@@ -980,5 +1091,6 @@ def material_bundle(scene: Scene, names: tuple[str, ...]) -> Materials:
     mats = [scene.materials[n] for n in names]
     shininess = np.array([m.shininess for m in mats], dtype=np.float64)
     blinn = np.array([m.specular == "blinn" for m in mats], dtype=np.bool_)
-    has_specular = np.array([bool(np.any(m.ks.values > 0)) for m in mats], dtype=np.bool_)
+    has_specular = np.array([bool(np.any(m.ks.on(scene.render.wavelengths) > 0)) for m in mats],
+                            dtype=np.bool_)
     return Materials(shininess, blinn, has_specular)

@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from spectra import GRID_SIZE, WAVELENGTH_MIN, Spectrum, SpectrumError, resolve_spectrum
+from spectra import (DEFAULT_RANGE, FULL_RANGE, GRID_SIZE, Spectrum, SpectrumError, WavelengthRange,
+                     resolve_spectrum, wavelength_range)
 from spectra.cmfs import DEFAULT_OBSERVER, xyz_observer
 from spectra.display import DEFAULT_GAMMA, DEFAULT_LOG_MIN, DISPLAY_MAPPINGS
 from spectra.naming import did_you_mean
@@ -40,6 +41,7 @@ from .values import finite_float as _finite_float
 from .values import suggest as _suggest
 from .meshes import (PRIMITIVES, Mesh, build_mesh, load_mesh_file, make_primitive, surface_mesh,
                      transform_matrix)
+from .tjunctions import fix_t_junctions
 
 MODES = ("spectral", "rgb", "exact")
 SHADING_MODELS = ("flat", "gouraud", "phong")
@@ -58,7 +60,8 @@ GOURAUD_RULES = ("barycentric", "scanline")
 """How Gouraud faces interpolate their vertex colours: over each triangle, or along a polygon's
 edges and then across each scanline (docs/shading.md, "Interpolation problems")."""
 MAX_SAMPLES = 301
-"""Largest number of wavelength samples (the 1 nm grid)."""
+"""Largest number of wavelength samples over the default 400–700 nm (the 1 nm grid); over
+another ``wavelengths`` range, its number of 1 nm values (at most 471, 360–830 nm)."""
 
 
 # ----------------------------------------------------------------------------- field checks
@@ -75,9 +78,10 @@ def _as_spectrum(value: Any, where: str, base_dir: Path | None = None) -> Spectr
     ``"colorchecker:<patch>"``, ``{csv = ...}``, ``{rgb = [...]}``, a Spectrum, ...) → a
     :class:`Spectrum` whose ``values`` are (301,) finite and >= 0 (400–700 nm, 1 nm)."""
     if isinstance(value, Spectrum):
-        v = value.values
+        v, full = value.values, value.full
         if not (isinstance(v, np.ndarray) and v.shape == (GRID_SIZE,) and np.all(np.isfinite(v))
-                and np.all(v >= 0)):
+                and np.all(v >= 0) and isinstance(full, np.ndarray)
+                and full.shape == (FULL_RANGE.size,) and np.all(np.isfinite(full)) and np.all(full >= 0)):
             raise _field_error(where, f"Spectrum {value.label!r}: expected {GRID_SIZE} finite "
                                       "values >= 0 (400–700 nm at 1 nm)")
         return value
@@ -100,7 +104,16 @@ def _as_samples(value: Any, where: str) -> int | str:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise _field_error(where, f"expected 'auto' or a whole number from 1 to {MAX_SAMPLES}, "
                                   f"got {_describe(value)}")
-    return _as_int(value, where, minimum=1, maximum=MAX_SAMPLES)
+    return _as_int(value, where, minimum=1, maximum=FULL_RANGE.size)
+
+
+def _as_wavelengths(value: Any, where: str) -> WavelengthRange:
+    """``[start, end]`` nm (whole numbers, 360 <= start < end <= 830) or a WavelengthRange →
+    a :class:`spectra.WavelengthRange`."""
+    try:
+        return wavelength_range(value, where)
+    except SpectrumError as exc:
+        raise SceneError(str(exc)) from None
 
 
 def _as_white_balance(value: Any, where: str) -> str | None:
@@ -190,11 +203,11 @@ def _as_size(value: Any, where: str) -> tuple[float, float] | None:
 def _as_transmittance(value: Any, where: str, base_dir: Path | None = None) -> Spectrum:
     """A spectrum reference whose values are transmittances: between 0 and 1 everywhere."""
     spectrum = _as_spectrum(value, where, base_dir)
-    i = int(np.argmax(spectrum.values))
-    if spectrum.values[i] > 1.0:
+    i = int(np.argmax(spectrum.full))  # every wavelength a render may use, 360–830 nm
+    if spectrum.full[i] > 1.0:
         raise _field_error(where, f"a transmittance must be between 0 and 1 at every wavelength; "
-                                  f"{spectrum.label!r} reaches {spectrum.values[i]:.6g} at "
-                                  f"{WAVELENGTH_MIN + i:g} nm")
+                                  f"{spectrum.label!r} reaches {spectrum.full[i]:.6g} at "
+                                  f"{FULL_RANGE.start + i:g} nm")
     return spectrum
 
 
@@ -259,6 +272,7 @@ class RenderSettings(_Checked):
     rgb_prefilter: str = "none"       # RGB mode: none, dominant or a light's name
     interpolation: str = "perspective"  # or "affine": screen-space linear (docs/shading.md)
     gouraud: str = "barycentric"      # or "scanline": along polygon edges, then across spans
+    wavelengths: WavelengthRange = DEFAULT_RANGE  # the integral's range, 1 nm grid in 360–830 nm
 
     _checks = {
         "width": _as_int, "height": _as_int, "samples": _as_samples,
@@ -276,10 +290,22 @@ class RenderSettings(_Checked):
         "rgb_prefilter": _as_rgb_prefilter,
         "interpolation": partial(_as_choice, choices=INTERPOLATIONS),
         "gouraud": partial(_as_choice, choices=GOURAUD_RULES),
+        "wavelengths": _as_wavelengths,
     }
 
     def _field_name(self, key: str) -> str:
         return f"render.{key}"
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        # samples beyond the range's size: checked when set on a built settings object (in
+        # __init__ samples is set before wavelengths; a render checks them together)
+        if name == "samples" and "wavelengths" in self.__dict__:
+            size = self.wavelengths.size
+            if isinstance(value, numbers.Integral) and not isinstance(value, bool) and value > size:
+                raise _field_error("render.samples", f"expected 'auto' or a whole number from 1 to "
+                                                     f"{size} (the 1 nm grid over {self.wavelengths}), "
+                                                     f"got {value}")
+        super().__setattr__(name, value)
 
     def __repr__(self) -> str:
         s = self
@@ -290,6 +316,7 @@ class RenderSettings(_Checked):
                                                                  ("gouraud", "barycentric"))
                          if getattr(s, k) != d)
         extra += f", sensor {s.sensor.name!r}" if s.sensor is not None else ""
+        extra += f", {s.wavelengths}" if not s.wavelengths.is_default else ""
         return (f"RenderSettings({s.width}×{s.height} {s.mode}{n}, "
                 f"background {s.background.label!r}{extra})")
 
@@ -475,8 +502,8 @@ class Material(_Checked):
 
     @property
     def transmits(self) -> bool:
-        """Whether the material lets light through (kt > 0 somewhere)."""
-        return bool(np.any(self.kt.values > 0))
+        """Whether the material lets light through (kt > 0 somewhere in 360–830 nm)."""
+        return bool(np.any(self.kt.full > 0))
 
     def _field_name(self, key: str) -> str:
         name = self.__dict__.get("name")
@@ -662,17 +689,19 @@ def scene_notes(scene: Scene) -> list[str]:
     they receive; Phong allows them, so they are rendered as given, never refused."""
     notes = []
     used = {o.material for o in scene.objects}
+    wavelengths = scene.render.wavelengths
     for name, m in scene.materials.items():
         if name not in used:
             continue
         over = []
         for key in ("kd", "ks", "ka"):
             spectrum = getattr(m, key)
-            i = int(np.argmax(spectrum.values))
-            peak = spectrum.values[i]
+            values = spectrum.on(wavelengths)
+            i = int(np.argmax(values))
+            peak = values[i]
             if peak > 1.0:
                 over.append(f"{key} = {peak:.4g}" if spectrum.is_constant
-                            else f"{key} up to {peak:.4g} (at {WAVELENGTH_MIN + i:g} nm)")
+                            else f"{key} up to {peak:.4g} (at {wavelengths.start + i:g} nm)")
         if over:
             notes.append(f"material {name}: {', '.join(over)} exceeds 1: not energy-conserving "
                          "(legal in Phong, rendered as given)")
@@ -744,7 +773,7 @@ _TOP = ("render", "camera", "ambient", "light", "material", "object")
 _RENDER = ("width", "height", "mode", "samples", "target_de", "placement", "observer", "display", "exposure",
            "gamma", "log_min", "background", "exr_layout", "half", "shading", "specular",
            "white_balance", "white", "achromatic", "colourspace", "cat", "sensor",
-           "rgb_space", "rgb_prefilter", "interpolation", "gouraud")
+           "rgb_space", "rgb_prefilter", "wavelengths", "interpolation", "gouraud")
 _CAMERA = ("eye", "target", "up", "fov", "projection", "height", "near")
 _AMBIENT = ("spectrum", "intensity")
 _LIGHT = ("type", "position", "direction", "spectrum", "intensity", "attenuation", "name", "shadows",
@@ -814,8 +843,8 @@ def scene_from_dict(data: dict, *, base_dir: str | os.PathLike = ".", source: st
     objects_raw = top.raw("object", [])
     if not isinstance(objects_raw, list):
         raise top.error("expected [[object]] entries (an array of tables)", "object")
-    objects = [_read_object(_Reader(t, f"object[{i}]", _OBJECT, source), base, materials)
-               for i, t in enumerate(objects_raw)]
+    objects = [obj for i, t in enumerate(objects_raw)
+               for obj in _read_object(_Reader(t, f"object[{i}]", _OBJECT, source), base, materials)]
     if any(o.material == DEFAULT_MATERIAL for o in objects) and DEFAULT_MATERIAL not in materials:
         materials[DEFAULT_MATERIAL] = default_material()
     return Scene(render, camera, ambient, lights, materials, objects, path, output)
@@ -823,9 +852,11 @@ def scene_from_dict(data: dict, *, base_dir: str | os.PathLike = ".", source: st
 
 def _read_render(r: _Reader, base: Path) -> RenderSettings:
     d = RenderSettings()
+    wavelengths = _as_wavelengths(r.raw("wavelengths"), r.loc("wavelengths"))
     samples = "auto" if r.raw("samples") == "auto" else r.integer("samples", d.samples)
-    if samples != "auto" and samples > MAX_SAMPLES:
-        raise r.error(f"expected a whole number from 1 to {MAX_SAMPLES} (the 1 nm grid), got {samples}",
+    if samples != "auto" and samples > wavelengths.size:
+        grid = "the 1 nm grid" if wavelengths.is_default else f"the 1 nm grid over {wavelengths}"
+        raise r.error(f"expected a whole number from 1 to {wavelengths.size} ({grid}), got {samples}",
                       "samples")
     white_balance = r.string("white_balance", None)
     if white_balance is not None:
@@ -853,6 +884,7 @@ def _read_render(r: _Reader, base: Path) -> RenderSettings:
         rgb_prefilter=_reader_check(r, "rgb_prefilter", d.rgb_prefilter, _as_rgb_prefilter),
         interpolation=r.choice("interpolation", d.interpolation, INTERPOLATIONS),
         gouraud=r.choice("gouraud", d.gouraud, GOURAUD_RULES),
+        wavelengths=wavelengths,
     )
     return s
 
@@ -1016,7 +1048,10 @@ def _read_material(name: str, r: _Reader, base: Path) -> Material:
     )
 
 
-def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> SceneObject:
+def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> list[SceneObject]:
+    """The object of an ``[[object]]`` table; a mesh file with materials and no ``material``
+    key gives one object per file material (:func:`_file_objects`), whose materials are added
+    to ``materials``."""
     mesh_ref = r.raw("mesh")
     if not isinstance(mesh_ref, str) or not mesh_ref:
         raise r.error("missing or not a string; expected a primitive ("
@@ -1042,6 +1077,10 @@ def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> Scen
         raise r.error(f"{mesh_ref!r} is neither a primitive nor a mesh file"
                       + _suggest(mesh_ref.lower(), PRIMITIVES) + "; primitives: "
                       + ", ".join(PRIMITIVES) + "; files: .obj, .ply, .stl, .glb, .gltf", "mesh")
+    fix = r.boolean("fix_t_junctions", False)
+    if is_file and normals == "surface":
+        raise r.error("'surface' normals come from a primitive's surface definition; a mesh "
+                      "file has none (expected 'angle', 'average' or 'file')", "normals")
     if is_file:
         if params:
             raise r.error("params are for primitives; a mesh file takes none", "params")
@@ -1049,22 +1088,58 @@ def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> Scen
         relative_to = None if file.is_absolute() else base
         if relative_to is not None:
             file = base / file
-        tm = load_mesh_file(file, process=r.boolean("process", True), where=r.loc("mesh"),
-                            relative_to=relative_to)
+        process = r.boolean("process", True)
+        if not r.has("material"):
+            return _file_objects(r, file, process, relative_to, matrix, normals, materials, base,
+                                 fix)
+        tm = load_mesh_file(file, process=process, where=r.loc("mesh"), relative_to=relative_to)
     else:
         if r.has("process"):
             raise r.error("'process' applies to mesh files, not primitives", "process")
-        tm = make_primitive(mesh_ref.lower(), params, where=r.loc("params"))
+        tm = make_primitive(mesh_ref.lower(), params, where=r.loc("params"),
+                            uvs=_textured(materials.get(material)))
     if normals == "surface":
-        if is_file:
-            raise r.error("'surface' normals come from a primitive's surface definition; a mesh "
-                          "file has none (expected 'angle', 'average' or 'file')", "normals")
         tm = surface_mesh(mesh_ref.lower(), tm, where=r.loc("normals"))
-    if r.boolean("fix_t_junctions", False):
-        from .tjunctions import fix_t_junctions
-
+    if fix:
         tm = fix_t_junctions(tm)
     mesh = build_mesh(tm, matrix=matrix, normals=normals, where=r.loc("normals"))
-    return SceneObject(mesh=mesh, material=material,
-                       shading=r.choice("shading", "phong", SHADING_MODELS),
-                       name=r.string("name", None) or f"{r.where} ({mesh_ref})")
+    return [SceneObject(mesh=mesh, material=material,
+                        shading=r.choice("shading", "phong", SHADING_MODELS),
+                        name=r.string("name", None) or f"{r.where} ({mesh_ref})")]
+
+
+def _textured(material: Material | None) -> bool:
+    """Whether a material's colours vary over the surface (an image texture, not a
+    spectrum): a primitive with it needs UVs (:func:`engine.meshes.primitive_uvs`)."""
+    return material is not None and any(not isinstance(getattr(material, k), Spectrum)
+                                        for k in ("kd", "ks", "ka"))
+
+
+def _file_objects(r: _Reader, file: Path, process: bool, relative_to: Path | None,
+                  matrix: np.ndarray, normals: str, materials: dict[str, Material],
+                  base: Path, fix: bool = False) -> list[SceneObject]:
+    """The objects of a mesh file that keeps its materials (:func:`engine.assets.load_asset`):
+    one per file material, named ``"<object name> [<material>]"``, each material added as
+    ``"<mesh>:<material>"`` and checked like a ``[material.<name>]`` table; the parts without
+    a material get the default material. A file without materials is one object, as
+    before. ``fix`` splits each part's T-junctions (:func:`engine.tjunctions.fix_t_junctions`)."""
+    from .assets import load_asset
+
+    mesh_ref = r.raw("mesh")
+    asset = load_asset(file, process=process, where=r.loc("mesh"), relative_to=relative_to)
+    shading = r.choice("shading", "phong", SHADING_MODELS)
+    name = r.string("name", None) or f"{r.where} ({mesh_ref})"
+    objects = []
+    for part in asset.parts:
+        material = DEFAULT_MATERIAL
+        if part.material is not None:
+            material = f"{mesh_ref}:{part.material}"
+            if material not in materials:
+                reader = _Reader(asset.materials[part.material],
+                                 f"{r.where}.mesh: material {part.material!r}", _MATERIAL, r.source)
+                materials[material] = _read_material(material, reader, base)
+        tm = fix_t_junctions(part.mesh) if fix else part.mesh
+        mesh = build_mesh(tm, matrix=matrix, normals=normals, where=r.loc("normals"))
+        label = name if len(asset.parts) == 1 else f"{name} [{part.material or DEFAULT_MATERIAL}]"
+        objects.append(SceneObject(mesh=mesh, material=material, shading=shading, name=label))
+    return objects
