@@ -430,6 +430,11 @@ def test_lecture_scenes_render():
     for name in ("silhouette", "affine", "scanline", "corrugated", "t_junction"):
         result = render(load_scene(LECTURE / f"{name}.toml"), width=32, height=24)
         assert np.isfinite(result.xyz).all() and result.mask.any()
+    # the scanline scene's plane is one quad (the primitive's polygons): the rules differ
+    scene = load_scene(LECTURE / "scanline.toml")
+    assert scene.objects[0].mesh.polygons.tolist() == [0, 0]
+    a, b = render(scene, width=48, height=48), render(scene, width=48, height=48, gouraud="barycentric")
+    assert np.abs(a.xyz - b.xyz).max() > 0.02
 
 
 def test_the_flags_override_the_scene_file(tmp_path):

@@ -353,3 +353,52 @@ def test_flat_gouraud_phong(gallery):
     vertex = peak * np.maximum(R @ V, 0) ** 40 * (N @ L > 0)
     assert m["peaks"]["gouraud"] <= 1.02 * vertex.max()
     assert m["peaks"]["gouraud"] < 0.5 * peak
+
+
+# ------------------------------------------------ the generic problems of interpolated shading
+# (the engine-level claims are checked independently in tests/test_interpolation.py)
+
+def test_silhouette_figure(gallery):
+    rows = fig(gallery, "silhouette").measured["rows"]
+    assert all(r["same_mask"] for r in rows)
+    coarse, fine = rows
+    assert coarse["faces"] == 80 and fine["faces"] == 1280
+    assert coarse["pixels_off_disc"] > 4 * fine["pixels_off_disc"]
+    # the 80-triangle silhouette's edges subtend at most ~32°: a sagitta of 1 − cos(16°) = 0.04
+    # of the radius, 0.8 px at 49 px for a 2.4-unit view; pixel steps add one
+    assert coarse["max_gap_px"] < 0.04 * 49 / 2.4 * 1.0 + 1.5
+
+
+def test_affine_figure(gallery):
+    m = fig(gallery, "affine").measured
+    assert m["max_dY"] > 0.05 and 0 < m["mean_dY"] < m["max_dY"]
+
+
+def test_scanline_figure(gallery):
+    rows = {r["angle"]: r for r in fig(gallery, "scanline").measured["rows"]}
+    assert max(r["barycentric_max_dY"] for r in rows.values()) < 1e-6
+    assert rows[0]["scanline_max_dY"] < 1e-6 and rows[90]["scanline_max_dY"] < 1e-6
+    assert rows[45]["scanline_max_dY"] == max(r["scanline_max_dY"] for r in rows.values())
+    for a in (15, 30):
+        assert rows[a]["scanline_max_dY"] == pytest.approx(rows[90 - a]["scanline_max_dY"], rel=1e-6)
+
+
+def test_t_junction_figure(gallery):
+    m = fig(gallery, "t-junction").measured
+    # Gouraud values by hand: M right under the light (d = 1): 1; P and Q: N·L = 1/√2, f = 1/2
+    assert m["vertex jump |Y_M - (Y_P+Y_Q)/2|"] == pytest.approx(1 - 1 / (2 * math.sqrt(2)))
+    assert abs(m["T-junction dY at M"] - (1 - 1 / (2 * math.sqrt(2)))) < 0.1
+    assert m["fixed dY at M"] < 0.05
+    assert m["T-junction crack pixels (offset -1e-09)"] == m["row pixels"] == 49
+    assert m["T-junction crack pixels (offset 0)"] == 0 == m["fixed crack pixels (offset -1e-09)"]
+
+
+def test_corrugated_figure(gallery):
+    m = fig(gallery, "corrugated").measured
+    for normals in ("average", "angle", "surface"):
+        assert m[f"{normals}: max normal angle from +y (deg)"] < 1e-6
+        assert m[f"{normals}: Y spread"] < 1e-6
+    assert m["flat: Y spread"] > 0.5 and m["surface, segments 8: Y spread"] > 0.5
+    # with 8 segments the steepest surface normal is atan(2πA/P) = atan(0.4π) = 51.5°
+    assert m["surface, segments 8: max normal angle from +y (deg)"] == pytest.approx(
+        math.degrees(math.atan(0.4 * math.pi)), abs=1e-6)

@@ -23,6 +23,7 @@ import numpy as np
 from spectra.display import DEFAULT_LOG_MIN, display_map, encode_log
 
 from .gallery import Context, Figure, FigureSpec
+from .lecture_problems import FIGURES as PROBLEM_FIGURES
 
 if TYPE_CHECKING:
     from ..rendering import RenderResult
@@ -555,6 +556,7 @@ FIGURES: tuple[FigureSpec, ...] = (
     FigureSpec("attenuation", "Distance attenuation", fig_attenuation),
     FigureSpec("samples", "3 samples against N under a spiky light", fig_samples),
     FigureSpec("shading", "Flat, Gouraud and Phong shading", fig_shading),
+    *PROBLEM_FIGURES,  # the generic problems of interpolated shading (lecture_problems.py)
 )
 """The lecture's figures, in its order."""
 

@@ -222,18 +222,27 @@ def orientation(angles=ANGLES, size: int = 96) -> Problem:
 # ------------------------------------------------------------------------- 4. T-junctions
 
 
-T_MESH_VERTICES = np.array([
-    [-1.0, -1.0 / 64, 0.0],   # 0 P: the long edge P–Q lies on the centre line of pixel row 32
-    [1.0, -1.0 / 64, 0.0],    # 1 Q
-    [0.0, 0.9, 0.0],          # 2 C: apex of the triangle above
-    [0.0, -1.0 / 64, 0.0],    # 3 M: the T vertex, on P–Q (moved by `offset` in y)
-    [0.0, -0.9, 0.0],         # 4 D: apex of the two triangles below
-])
+def t_mesh_vertices(edge_y: float = -1.0 / 64) -> np.ndarray:
+    """The T-junction's vertices (5, 3), the long edge P–Q at height ``edge_y``: P, Q, the apex
+    C above, the T vertex M on P–Q (its midpoint), the apex D below."""
+    return np.array([[-1.0, edge_y, 0.0], [1.0, edge_y, 0.0], [0.0, 0.9, 0.0],
+                     [0.0, edge_y, 0.0], [0.0, -0.9, 0.0]])
+
+
+def edge_height(size: int) -> float:
+    """The world height of the centre line of pixel row size // 2 under :data:`T_CAMERA`
+    (2 world units tall): y = 1 − 2·(size // 2 + 0.5) / size (−1/64 at 64 pixels, 0 at odd
+    sizes), so that the edge P–Q runs through a row of pixel centres."""
+    return 1.0 - 2.0 * (size // 2 + 0.5) / size
+
+
+T_MESH_VERTICES = t_mesh_vertices()
+"""At 64 pixels the edge lies on row 32's centres (data/meshes/t_junction.obj)."""
 T_MESH_FACES = np.array([[0, 1, 2], [0, 4, 3], [3, 4, 1]], dtype=np.int64)
 """Triangle P-Q-C above the edge; P-M-D and M-Q-D below it, sharing M, which P-Q-C lacks."""
 
 
-def t_junction_mesh(offset: float = 0.0, fix: bool = False):
+def t_junction_mesh(offset: float = 0.0, fix: bool = False, vertices: np.ndarray = T_MESH_VERTICES):
     """The T-junction as a trimesh (object space, z = 0, fronts towards +z), the T vertex M
     moved by ``offset`` world units along y (negative: below the edge, away from the triangle
     that lacks it); with ``fix`` its edge split (:func:`engine.tjunctions.fix_t_junctions`)."""
@@ -241,7 +250,7 @@ def t_junction_mesh(offset: float = 0.0, fix: bool = False):
 
     from ..tjunctions import fix_t_junctions
 
-    v = T_MESH_VERTICES.copy()
+    v = np.array(vertices, dtype=np.float64)
     v[3, 1] += offset
     tm = trimesh.Trimesh(v, T_MESH_FACES, process=False)
     return fix_t_junctions(tm, tolerance=1e-6) if fix else tm
@@ -261,15 +270,15 @@ def t_junction(size: int = 64, offsets=(0.0, -1e-9, 1e-9)) -> Problem:
     exactly on the edge and 1e-9 below or above it (the top-left rule leaves the row on the
     edge to the triangles below, whose edge then misses it); and both after the fix."""
     images, numbers = {}, {}
-    row = size // 2  # the edge's pixel row (y = −1/64 is row 32's centre at size 64)
-    col = size // 2
+    row = col = size // 2  # the edge's pixel row, and M's column
+    vertices = t_mesh_vertices(edge_height(size))
     for fix in (False, True):
         tag = "fixed" if fix else "T-junction"
         for offset in offsets:
-            mesh = build_mesh(t_junction_mesh(offset, fix))
+            mesh = build_mesh(t_junction_mesh(offset, fix, vertices))
             scene = with_mesh(white_scene(size, size, T_CAMERA, T_LIGHT), mesh, "gouraud")
             result = render(scene)
-            hole = _crack_pixels(result.mask, scene, size)
+            hole = _crack_pixels(result.mask, scene, size, vertices)
             numbers[f"{tag} crack pixels (offset {offset:g})"] = int(hole)
             if offset == 0.0:
                 y = result.xyz[..., 1].astype(np.float64)
@@ -277,9 +286,9 @@ def t_junction(size: int = 64, offsets=(0.0, -1e-9, 1e-9)) -> Problem:
                 images[tag] = result.display_image()
             elif offset < 0:
                 images[f"{tag}, M {offset:g} below"] = result.display_image()
-    numbers["vertex jump |Y_M - (Y_P+Y_Q)/2|"] = float(abs(_point_y(T_MESH_VERTICES[3])
-                                                    - 0.5 * (_point_y(T_MESH_VERTICES[0])
-                                                             + _point_y(T_MESH_VERTICES[1]))))
+    numbers["vertex jump |Y_M - (Y_P+Y_Q)/2|"] = float(abs(_point_y(vertices[3]) - 0.5 * (
+        _point_y(vertices[0]) + _point_y(vertices[1]))))
+    numbers["row pixels"] = size
     return Problem("t_junction", "A vertex on a neighbour's edge that the neighbour does not "
                    "share: the shading jumps across the edge, and a vertex a rounding error "
                    "off the edge leaves a crack; splitting the edge at the vertex "
@@ -294,10 +303,10 @@ def _point_y(p: np.ndarray) -> float:
     return T_LIGHT[0]["intensity"] * max(d[2] / dist, 0.0) * min(1.0 / dist**2, 1.0)
 
 
-def _crack_pixels(mask: np.ndarray, scene: Scene, size: int) -> int:
+def _crack_pixels(mask: np.ndarray, scene: Scene, size: int, vertices: np.ndarray) -> int:
     """Uncovered pixels whose centre lies strictly inside the outline P-C-Q-D of the mesh."""
     x, y = _pixel_world(scene, size, size)
-    outline = T_MESH_VERTICES[[0, 2, 1, 4], :2]
+    outline = vertices[[0, 2, 1, 4], :2]
     inside = np.ones_like(mask)
     for k in range(4):
         a, b = outline[k], outline[(k + 1) % 4]
