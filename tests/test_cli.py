@@ -326,8 +326,8 @@ def test_three_point_tables_render_and_info_names_their_interpolation(tmp_path, 
     np.testing.assert_allclose(xyz.reshape(-1, 3), np.broadcast_to(expected, (48, 3)), rtol=2e-6)
     code, info, err = run(["info", scene], capsys)
     assert code == 0, err
-    assert "kd three.csv (linear interpolation: fewer than 6 points)" in info
-    assert "directional table (linear interpolation: fewer than 6 points)" in info
+    assert "kd three.csv (linear interpolation)" in info
+    assert "directional table (linear interpolation)" in info
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -13,7 +13,9 @@ from ..rendering import (MAX_LAYERS, effective_settings, estimate_bytes, extende
 from ..scene import Scene, check_scene, scene_notes
 from ..tables import constant_attenuation, scene_transmits
 
-_INTERPOLATIONS = {"linear": "linear interpolation: fewer than 6 points",
+# "linear" is either a table of fewer than 6 points or colour-science's own choice (its
+# illuminants and light sources carry LinearInterpolator), so the text names no reason.
+_INTERPOLATIONS = {"linear": "linear interpolation",
                    "sprague": "Sprague interpolation", "cubic spline": "cubic spline interpolation"}
 
 
@@ -26,7 +28,7 @@ def _adapts(space: str) -> bool:
 def describe_spectrum(spectrum: Spectrum) -> str:
     """A spectrum's label, with how it was brought onto the 1 nm grid when it was
     interpolated (:attr:`spectra.Spectrum.interpolation`), e.g. ``"table (linear
-    interpolation: fewer than 6 points)"``."""
+    interpolation)"``."""
     how = _INTERPOLATIONS.get(spectrum.interpolation, spectrum.interpolation)
     return spectrum.label if spectrum.interpolation == "none" else f"{spectrum.label} ({how})"
 
