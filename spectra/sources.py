@@ -128,6 +128,14 @@ class Spectrum:
                 object.__setattr__(self, "domain", (WAVELENGTH_MIN, WAVELENGTH_MAX))
         self.full.setflags(write=False)
 
+    def __reduce__(self):
+        # ``values`` is a view of ``full``; pickling both would copy the 400–700 nm part twice
+        # (a study sends spectra to its workers: half the bytes).
+        part = self.full[DEFAULT_RANGE.full_slice]
+        if np.shares_memory(self.values, self.full) and np.array_equal(self.values, part):
+            return (_spectrum_from_full, (self.full, self.label, self.interpolation, self.domain))
+        return (Spectrum, (self.values, self.label, self.interpolation, self.full, self.domain))
+
     def on(self, wavelengths: WavelengthRange = DEFAULT_RANGE) -> np.ndarray:
         """``(wavelengths.size,)`` values over a range: ``values`` itself for 400–700 nm."""
         return self.values if wavelengths.is_default else self.full[wavelengths.full_slice]
@@ -159,6 +167,12 @@ class Spectrum:
         """True when every grid value is the same (a grey)."""
         return bool(np.all(self.values == self.values[0]))
 
+
+
+def _spectrum_from_full(full, label, interpolation, domain) -> Spectrum:
+    """A :class:`Spectrum` whose ``values`` is the 400–700 nm view of ``full`` (unpickling)."""
+    full = np.array(full, dtype=np.float64)
+    return Spectrum(full[DEFAULT_RANGE.full_slice], label, interpolation, full, domain)
 
 def _fail(where: str, ref: Any, problem: str) -> SpectrumError:
     prefix = f"{where}: " if where else ""

@@ -771,3 +771,17 @@ def test_adding_white_to_red_makes_pink(model, third):
     along = offsets @ direction
     assert np.all(np.diff(along) < -1e-3), along  # strictly towards the white as s falls
     assert along[-1] == pytest.approx(0.0, abs=1e-5)
+
+
+def test_a_pickled_spectrum_keeps_its_values_a_view_of_its_full_range():
+    import pickle
+
+    for ref in ("D65", "colorchecker:red", 0.5):
+        spectrum = resolve_spectrum(ref)
+        data = pickle.dumps(spectrum)
+        back = pickle.loads(data)
+        assert back.values.tolist() == spectrum.values.tolist()
+        assert back.full.tolist() == spectrum.full.tolist()
+        assert (back.label, back.interpolation, back.domain) == (spectrum.label, spectrum.interpolation, spectrum.domain)
+        assert np.shares_memory(back.values, back.full) and not back.values.flags.writeable
+        assert len(data) < 471 * 8 + 600  # the 400-700 nm part is not stored twice
