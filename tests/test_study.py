@@ -98,7 +98,7 @@ def test_a_case_scene_changes_only_the_targeted_lights_and_materials(tmp_path):
                              "axes": {"light": {"spectra": ["FL11"], "lights": ["lamp"]}}},
                             base_dir=tmp_path, source="s.toml")
     assert named.light_targets == [(1,)]
-    assert len(pickle.dumps(task)) < 8000  # two spectra and settings, never the scene
+    assert len(pickle.dumps(task)) < 10000  # two spectra (471 values, 360–830 nm) and settings, never the scene
 
 
 def test_a_light_index_out_of_range_is_named():

@@ -311,3 +311,18 @@ def test_sensors_stay_on_the_default_range():
     scene = colorchecker_board("D65", width=8, height=6)
     with pytest.raises(Exception, match="render.sensor.*400–700 nm only.*360–830 nm"):
         render(scene, mode="exact", sensor="Nikon 5100 (NPL)", wavelengths=(360, 830))
+
+
+def test_sweep_follows_the_range():
+    """sweep over 360–830 nm: its exact reference and white are over the range, so box at
+    N = 471 (one bin per cell) is the reference itself; N beyond the range is refused."""
+    from engine.errors import SceneError
+    from engine.tools.sweep import sweep
+
+    scene = colorchecker_board("FL11", width=12, height=8)
+    result = sweep(scene, samples=(471,), placements=("box",), repeats=1, include_rgb=False,
+                   spectral_buffer=False, progress=None, wavelengths=(360, 830))
+    assert result.rows[0].samples == 471 and result.rows[0].max < 1e-4
+    with pytest.raises(SceneError, match="samples: every N must be from 1 to 301.*got 471"):
+        sweep(scene, samples=(471,), placements=("box",), repeats=1, include_rgb=False,
+              progress=None)
