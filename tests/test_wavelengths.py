@@ -326,3 +326,16 @@ def test_sweep_follows_the_range():
     with pytest.raises(SceneError, match="samples: every N must be from 1 to 301.*got 471"):
         sweep(scene, samples=(471,), placements=("box",), repeats=1, include_rgb=False,
               progress=None)
+
+
+def test_compare_follows_the_scenes_range():
+    """compare renders both sides over the scene's range; its white is the range's integral."""
+    from engine.tools.compare import compare
+
+    scene = colorchecker_board("A", width=12, height=8, wavelengths=[360, 830])
+    result = compare(scene, progress=None)
+    assert result.stats["wavelengths"] == [360, 830]
+    white = colour.sd_to_XYZ(colour.sd_ones(FULL), colour.MSDS_CMFS[OBSERVER],
+                             _aligned(colour.SDS_ILLUMINANTS["A"], FULL), method="Integration",
+                             shape=FULL) / 100
+    assert np.allclose(result.stats["white"]["XYZ"], white, rtol=1e-9)

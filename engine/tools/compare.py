@@ -245,7 +245,7 @@ def compare(scene: Scene | str | os.PathLike, out_dir: str | os.PathLike | None 
         "scene": scene.name,
         "width": int(s.width), "height": int(s.height),
         "samples": int(spectral.sampling.n), "placement": spectral.sampling.placement,
-        "observer": s.observer,
+        "observer": s.observer, "wavelengths": [s.wavelengths.start, s.wavelengths.end],
         "rgb_strategy": {"space": rgb.settings.rgb_space, "prefilter": rgb.settings.rgb_prefilter},
         "delta_e_2000": {**_stats(delta_e[mask]), "pixels": int(np.count_nonzero(mask))},
         "covered_pixels": int(np.count_nonzero(mask)),
@@ -479,7 +479,9 @@ def summary_table(result: ComparisonResult, worst: int = 5) -> str:
     xy = st["white"]["xy"]
     lines = [
         f"{st['scene']}: {st['width']}×{st['height']}, spectral N={st['samples']} "
-        f"{st['placement']} vs RGB mode, {st['covered_pixels']} covered pixels",
+        f"{st['placement']} vs RGB mode, {st['covered_pixels']} covered pixels"
+        + (f", {st['wavelengths'][0]}–{st['wavelengths'][1]} nm"
+           if st.get("wavelengths", [400, 700]) != [400, 700] else ""),
         f"  white     XYZ ({', '.join(f'{v:.4f}' for v in st['white']['XYZ'])}), "
         f"xy ({xy[0]:.4f}, {xy[1]:.4f}): {st['white']['source']}",
         f"  {'ΔE2000':<9} {'mean':>7} {'median':>7} {'p95':>7} {'max':>7}",
