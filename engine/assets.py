@@ -24,13 +24,14 @@ import trimesh
 
 from .errors import SceneError
 from .mesh_files import file_polygons, obj_material_library, read_gltf_json, read_mtl
-from .meshes import assemble_parts, load_mesh_parts
+from .meshes import UVS, assemble_parts, load_mesh_parts
 
 __all__ = ["AssetPart", "MeshAsset", "TEXTURE_EXTENSIONS", "gltf_material", "load_asset",
            "mtl_material"]
 
-TEXTURE_EXTENSIONS = (".png", ".jpg", ".jpeg")
-"""Image formats a texture of a mesh file may have (sRGB-encoded 8-bit images)."""
+TEXTURE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".exr")
+"""Image formats a texture of a mesh file may have: sRGB-encoded PNG and JPEG, linear EXR
+(the formats of the scene format's ``{ texture = ... }``)."""
 
 GLTF_DIELECTRIC_F0 = 0.04
 """Specular reflectance at normal incidence of glTF's non-metals (glTF 2.0, Appendix B)."""
@@ -106,7 +107,7 @@ def load_asset(path: str | os.PathLike, *, process: bool = True, where: str = ""
     asset.textured = {k for k, t in tables.items() if isinstance(t.get("kd"), dict)
                       and "texture" in t["kd"]}
     for part in asset.parts:
-        if part.material in asset.textured and "uvs" not in part.mesh.vertex_attributes:
+        if part.material in asset.textured and UVS not in part.mesh.vertex_attributes:
             raise _fail(where, f"mesh file '{name}': material '{part.material}' has an image "
                                f"texture but its geometry has no texture coordinates (OBJ 'vt', "
                                f"glTF TEXCOORD_0); expected UVs on every vertex, or a material "

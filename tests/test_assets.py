@@ -449,3 +449,14 @@ def test_demo_easel_asset():
     from PIL import Image
 
     assert Image.open(folder / "easel_painting.png").size == (160, 120)
+
+
+def test_ply_uvs(tmp_path):
+    quad = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [[0, 1, 2], [0, 2, 3]],
+                           process=False)
+    quad.visual = trimesh.visual.TextureVisuals(uv=quad.vertices[:, :2].copy())
+    quad.export(tmp_path / "uv.ply", encoding="ascii")  # vertex properties s, t
+    from engine.meshes import build_mesh, load_mesh_file
+
+    mesh = build_mesh(load_mesh_file(tmp_path / "uv.ply", process=False))
+    np.testing.assert_array_equal(mesh.uvs, mesh.vertices[:, :2])
