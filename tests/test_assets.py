@@ -460,3 +460,41 @@ def test_ply_uvs(tmp_path):
 
     mesh = build_mesh(load_mesh_file(tmp_path / "uv.ply", process=False))
     np.testing.assert_array_equal(mesh.uvs, mesh.vertices[:, :2])
+
+
+def test_gltf_parts_keep_their_node_transforms_and_materials(tmp_path):
+    from trimesh.visual.material import PBRMaterial
+
+    scene = trimesh.Scene()
+    for k, shift in enumerate(([3.0, 0.0, 0.0], [0.0, -2.0, 1.0])):
+        box = trimesh.creation.box()
+        box.visual = trimesh.visual.TextureVisuals(material=PBRMaterial(
+            name=f"m{k}", baseColorFactor=[0.2 * (k + 1), 0.5, 0.5, 1.0], metallicFactor=0.0))
+        turn = trimesh.transformations.rotation_matrix(np.pi / 2, [0, 0, 1])
+        turn[:3, 3] = shift
+        scene.add_geometry(box, node_name=f"n{k}", transform=turn)
+    scene.export(tmp_path / "two.glb")
+    asset = load_asset(tmp_path / "two.glb")
+    by_material = {p.material: p.mesh for p in asset.parts}
+    assert sorted(by_material) == ["m0", "m1"]
+    np.testing.assert_allclose(by_material["m0"].bounds.mean(axis=0), [3.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(by_material["m1"].bounds.mean(axis=0), [0.0, -2.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(asset.materials["m1"]["kd"]["rgb"][0], 0.4, atol=0.5 / 255)
+
+
+def test_gltf_texture_reference_and_bad_factors(tmp_path):
+    (tmp_path / "wood.png").write_bytes(b"\x89PNG")  # only its name and presence are checked here
+    document = {"textures": [{"source": 0}], "images": [{"uri": "wood.png"}]}
+    table = gltf_material({"pbrMetallicRoughness": {"baseColorTexture": {"index": 0},
+                                                    "baseColorFactor": [0.5, 1, 1, 1],
+                                                    "metallicFactor": 0.0}},
+                          document, tmp_path / "m.gltf", "x")
+    assert table["kd"] == {"texture": str(tmp_path / "wood.png"), "tint": [0.5, 1.0, 1.0]}
+    assert table["ka"] == table["kd"]
+    with pytest.raises(SceneError, match=r"x: baseColorFactor \[1, 1\]: expected 4 non-negative"):
+        gltf_material({"pbrMetallicRoughness": {"baseColorFactor": [1, 1]}}, {}, None, "x")
+    with pytest.raises(SceneError, match="must lie in"):
+        gltf_material({"pbrMetallicRoughness": {"metallicFactor": 2.0}}, {}, None, "x")
+    with pytest.raises(SceneError, match="names no image"):
+        gltf_material({"pbrMetallicRoughness": {"baseColorTexture": {"index": 3}}}, document,
+                      tmp_path / "m.gltf", "x")
