@@ -85,13 +85,19 @@ def _ply_polygons(path: str) -> tuple[np.ndarray, list[list[int]]] | None:
     with open(path, "rb") as fh:
         elements, is_ascii, _ = ply._parse_header(fh)
         (ply._ply_ascii if is_ascii else ply._ply_binary)(elements, fh)
-    face = elements.get("face", {}).get("data", {})
-    lists = face.get("vertex_indices", face.get("vertex_index"))
-    vertex = elements.get("vertex", {}).get("data", {})
-    if lists is None or not all(k in vertex for k in "xyz"):
+    face = elements.get("face", {}).get("data")
+    vertex = elements.get("vertex", {}).get("data")
+    if face is None or vertex is None:
         return None
-    if isinstance(lists, dict):  # binary lists come as {"f1": counts, "f2": indices}
-        lists = lists.get("f2", lists)
+    # ASCII: dicts of arrays; binary: structured arrays whose list field is (count, indices)
+    names = face.keys() if isinstance(face, dict) else face.dtype.names
+    key = next((k for k in ("vertex_indices", "vertex_index") if k in names), None)
+    if key is None or not all(k in (vertex.keys() if isinstance(vertex, dict)
+                                    else vertex.dtype.names) for k in "xyz"):
+        return None
+    lists = face[key]
+    if not isinstance(face, dict) and lists.dtype.names:  # binary: ('f0' count, 'f1' indices)
+        lists = lists[lists.dtype.names[1]]
     polygons = [list(map(int, np.ravel(p))) for p in lists]
     if not any(len(p) > 3 for p in polygons):
         return None

@@ -59,8 +59,6 @@ def test_obj_polygons_survive_triangulation(tmp_path):
 
 
 def test_ply_polygon_face_lists(tmp_path):
-    import trimesh
-
     path = tmp_path / "quads.ply"
     # ASCII PLY with one quad and one triangle
     path.write_text("ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\n"
@@ -71,11 +69,20 @@ def test_ply_polygon_face_lists(tmp_path):
     in_quad = (mesh.faces == 0).any(axis=1) | (mesh.faces == 3).any(axis=1)  # trimesh reorders
     assert in_quad.sum() == 2 and np.unique(mesh.polygons[in_quad]).size == 1
     assert np.unique(mesh.polygons).size == 2
-    # and binary PLY, written by trimesh from the same faces (it keeps quads as triangles:
-    # no polygons then)
-    tm = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], process=False)
-    tm.export(tmp_path / "tri.ply")
-    assert build_mesh(load_mesh_file(tmp_path / "tri.ply")).polygons is None
+    # binary PLY of two quads (trimesh's binary reader needs one list length throughout)
+    import struct
+
+    header = ("ply\nformat binary_little_endian 1.0\nelement vertex 6\nproperty float x\n"
+              "property float y\nproperty float z\nelement face 2\n"
+              "property list uchar int vertex_indices\nend_header\n").encode()
+    corners = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0]],
+                       dtype=np.float32)
+    quads = struct.pack("<B4i", 4, 0, 1, 2, 3) + struct.pack("<B4i", 4, 1, 4, 5, 2)
+    (tmp_path / "bin.ply").write_bytes(header + corners.tobytes() + quads)
+    mesh = build_mesh(load_mesh_file(tmp_path / "bin.ply"))
+    left = mesh.vertices[mesh.faces].mean(axis=1)[:, 0] < 1.0
+    assert np.unique(mesh.polygons[left]).size == 1 and np.unique(mesh.polygons[~left]).size == 1
+    assert mesh.polygons[left][0] != mesh.polygons[~left][0]
 
 
 def test_triangle_only_files_have_no_polygons(tmp_path):
