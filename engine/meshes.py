@@ -180,7 +180,12 @@ def _plane(*, size=2.0, subdivisions=1, where: str = "") -> trimesh.Trimesh:
     c = d + 1
     # (x0,z0) -> (x0,z1) -> (x1,z0) turns counter-clockwise seen from +y
     faces = np.concatenate([np.column_stack([a, d, b]), np.column_stack([b, d, c])])
-    return trimesh.Trimesh(vertices, faces, process=False)
+    tm = trimesh.Trimesh(vertices, faces, process=False)
+    # texture coordinates over [0, 1]²: u along +x, v along −z (the image upright seen from
+    # above with −z up, as the default camera's ground plane is seen)
+    uv = np.column_stack([(x.ravel() + size / 2) / size, (size / 2 - z.ravel()) / size])
+    tm.visual = trimesh.visual.TextureVisuals(uv=uv)
+    return tm
 
 
 def _sphere(*, radius=1.0, subdivisions=3, where: str = "") -> trimesh.Trimesh:
@@ -773,10 +778,15 @@ def build_mesh(
     face_normals, _ = _face_geometry(vertices, faces)
     if not all(np.isfinite(a).all() for a in (vertices, vn, face_normals)):
         raise _fail(where, "transformed vertex coordinates overflow; expected finite values")
+    uv = getattr(tm.visual, "uv", None) if getattr(tm.visual, "kind", None) == "texture" else None
+    uvs = None
+    if uv is not None and np.shape(uv) == (len(vertices), 2) and np.isfinite(uv).all():
+        uvs = np.ascontiguousarray(uv, dtype=np.float64)
     return Mesh(
         vertices=np.ascontiguousarray(vertices),
         faces=np.ascontiguousarray(faces),
         vertex_normals=np.ascontiguousarray(vn),
         face_normals=np.ascontiguousarray(face_normals),
         closed=is_closed_solid(vertices, faces),
+        uvs=uvs,
     )

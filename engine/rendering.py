@@ -13,6 +13,7 @@ import dataclasses
 import math
 import threading
 import time
+from functools import partial
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -35,8 +36,11 @@ from .kernels.visibility import (BVH, EPSILON_SCALE, CameraRays, Occluders, buil
 from .lights import LightEntries, light_entries
 from .meshes import Mesh
 from .scene import OutputSettings, RenderSettings, Scene, check_scene, scene_notes
-from .tables import (ChannelTables, build_tables, constant_attenuation, scene_light_spectrum,
-                     scene_transmits, table_layout)
+from .kernels.texturing import SLOTS, Texturing
+from .tables import (ChannelTables, TextureTables, build_tables, build_texture_tables,
+                     constant_attenuation, scene_light_spectrum, scene_textures, scene_transmits,
+                     table_layout)
+from .textures import FILTERS, WRAPS
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 MAX_LAYERS = 4
@@ -429,6 +433,13 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     sampling = render_sampling(settings, scene)
     entries = light_entries(scene)
     tables, material_names = _tables_stage(scene, sampling, spectrum, entries, settings.sensor)
+    textured = bool(scene_textures(scene))
+    if textured:
+        if layers:
+            raise SceneError(f"{scene.name}: --terms: per-term outputs of scenes with textured "
+                             "materials are not supported yet")
+        texture_tables = _texture_tables_stage(scene, sampling, spectrum, entries, settings.sensor,
+                                               material_names)
     _check_memory(settings, tables.background.shape[0], scene)
     clock.lap("tables")
     geometry, camera, view = _vertex_stage(scene, settings, material_names)
@@ -443,9 +454,15 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     occluders = _occluders_stage(scene, settings, material_names, tables, lights)
     clock.lap("shadows")
     colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders)
-    frame = _new_frame(settings, sampling, tables, colours, spectrum, surfaces.layer_face.shape[0])
+    texturing = no_texturing()
+    if textured:
+        texturing, more = _texturing_stage(scene, geometry, camera, view, lights, materials,
+                                           tables, occluders, texture_tables, sampling.n)
+        clamped += more
+    frame = _new_frame(settings, sampling, tables, colours, spectrum, surfaces.layer_face.shape[0],
+                       textured)
     clamped += shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, occluders,
-                            frame)
+                            frame, texturing)
     clock.lap("shade")
     xyz, rgb, white = _colour_stage(scene, settings, frame)
     if clamped:
@@ -484,7 +501,7 @@ def _terms_stage(layers, scene: Scene, settings: RenderSettings, sampling: Sampl
         colours, clamped = _point_stage(geometry, view, t_lights, t_materials, t, occluders)
         frame = _new_frame(settings, sampling, t, colours, spectrum, surfaces.layer_face.shape[0])
         clamped += shade_pixels(surfaces, geometry, colours, view, t_lights, t_materials, t,
-                                occluders, frame)
+                                occluders, frame, no_texturing())
         xyz, rgb, white = _colour_stage(scene, settings, frame)
         notes = [f"{int(clamped)} values beyond the float32 range were clamped"] if clamped else []
         out[term.name] = RenderResult(
@@ -569,6 +586,151 @@ def _tables_stage(scene: Scene, sampling: Sampling, spectrum: bool, entries: Lig
                             weights)
     except SpectrumError as exc:
         raise SceneError(str(exc)) from None
+
+
+def _texture_tables_stage(scene: Scene, sampling: Sampling, spectrum: bool, entries: LightEntries,
+                          sensor: Any, names: tuple[str, ...]) -> TextureTables:
+    """The textured coefficients' tables (:func:`engine.tables.build_texture_tables`) in the
+    layout and contraction of :func:`_tables_stage`."""
+    try:
+        weights = None
+        if sensor is not None:
+            from spectra.sensors import sensor_weights
+
+            weights = sensor_weights(sampling, sensor)
+        return build_texture_tables(scene, sampling, table_layout(scene, sampling, spectrum), names,
+                                    entries, weights)
+    except SpectrumError as exc:
+        raise SceneError(str(exc)) from None
+
+
+def no_texturing() -> Texturing:
+    """The :class:`~engine.kernels.texturing.Texturing` of a scene without textures (inactive,
+    empty arrays of the kernel's types)."""
+    i, f = np.zeros(0, np.int64), np.zeros(0)
+    return Texturing(False, np.zeros(0, np.float32), i, i, i, i, i, i, i, i, np.zeros(0, np.bool_),
+                     np.zeros((0, 4)), np.zeros((0, 3), np.int64), i, np.zeros((0, 3, 0)),
+                     np.zeros((0, 2, 0, 3, 0)), f, np.zeros((0, 0)), 0, np.zeros((0, 2)),
+                     np.zeros((0, 9)), i, np.zeros((0, SLOTS, 0)), i, np.zeros((2, 0, SLOTS, 0)))
+
+
+def _scene_uvs(scene: Scene) -> np.ndarray:
+    """(V, 2) the objects' texture coordinates, concatenated like their vertices (0 where a
+    mesh has none: no textured material uses it, :func:`~engine.scene.check_scene`)."""
+    parts = [o.mesh.uvs if o.mesh.uvs is not None else np.zeros((o.mesh.vertices.shape[0], 2))
+             for o in scene.objects]
+    return np.ascontiguousarray(np.concatenate(parts) if parts else np.zeros((0, 2)), dtype=np.float64)
+
+
+def uv_maps(positions: np.ndarray, faces: np.ndarray, uvs: np.ndarray, camera: CameraFrame,
+            use: np.ndarray) -> np.ndarray:
+    """``(F, 9)`` per face the 3×3 matrix G (row-major) with (u·q, v·q, q) = G · (x, y, 1) at
+    raster point (x, y) of the face's plane: G = [u; v; 1] · adj(H), H's columns the vertices'
+    homogeneous raster coordinates (x·w, y·w, w), w the depth (1 for an orthographic camera).
+    adj(H) ∝ H⁻¹ takes (x, y, 1) to the barycentrics up to a factor, which the ratio u = u·q/q
+    cancels; no division, so vertices behind the camera are fine. Scaled per face to a largest
+    entry of 1. Zero for faces not in ``use`` (F,) bool."""
+    out = np.zeros((faces.shape[0], 9))
+    idx = np.nonzero(use)[0]
+    if idx.size == 0:
+        return out
+    cam = camera.to_camera(positions[faces[idx]].reshape(-1, 3)).reshape(-1, 3, 3)
+    x, y, z = cam[..., 0], cam[..., 1], cam[..., 2]
+    half_w, half_h = 0.5 * camera.width, 0.5 * camera.height
+    if camera.perspective:
+        h = np.stack([half_w * (camera.scale_x * x + z), half_h * (z - camera.scale_y * y), z], axis=1)
+    else:
+        one = np.ones_like(x)
+        h = np.stack([half_w * (camera.scale_x * x + one), half_h * (one - camera.scale_y * y), one],
+                     axis=1)
+    c0, c1, c2 = h[:, :, 0], h[:, :, 1], h[:, :, 2]  # columns: the three vertices
+    adj = np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=1)
+    uv = uvs[faces[idx]]  # (n, 3 vertices, 2)
+    rows = np.stack([uv[:, :, 0], uv[:, :, 1], np.ones(uv.shape[:2])], axis=1)
+    g = (rows @ adj).reshape(-1, 9)
+    big = np.abs(g).max(axis=1, keepdims=True)
+    out[idx] = np.divide(g, big, out=np.zeros_like(g), where=big > 0)
+    return out
+
+
+def _slot_tables(tables: ChannelTables, tt: TextureTables, term: int, k: int) -> ChannelTables | None:
+    """``tables`` with every product zero but term ``term``'s basis channel ``k`` of the
+    textured materials (the coefficient-1 products for spectral textures, k = 0), or None
+    when no material has that slot."""
+    a, d, s = (np.zeros_like(t) for t in (tables.ambient, tables.diffuse, tables.specular))
+    used = False
+    for m in range(tt.material_texture.shape[0]):
+        ti = tt.material_texture[m, term]
+        if ti < 0:
+            continue
+        spectral = tt.textures[ti].kind == "spectral"
+        if spectral and k > 0:
+            continue
+        used = True
+        b = tt.material_basis[m]
+        if term == 0:
+            a[m] = tt.unit_ambient if spectral else tt.basis_ambient[b, k]
+        else:
+            (d if term == 1 else s)[m] = tt.unit_lights if spectral else tt.basis_lights[b, term - 1, :, k]
+    return tables._replace(ambient=a, diffuse=d, specular=s) if used else None
+
+
+def _texturing_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, view: View,
+                     lights: Lights, materials: Materials, tables: ChannelTables,
+                     occluders: Occluders, tt: TextureTables, n_samples: int) -> tuple[Texturing, int]:
+    """The :class:`~engine.kernels.texturing.Texturing` of the render: texels of every mip
+    level, the lookup options, the per-face UV maps, and the coefficients Q of flat faces and
+    Gouraud vertices of textured materials (each slot the equation with only that slot's
+    products: lighting evaluated once per face or vertex, :func:`_point_stage`). Also returns
+    how many values were clamped."""
+    channels = tables.background.shape[0]
+    textured_material = (tt.material_texture >= 0).any(axis=1)
+    textured_face = textured_material[geometry.face_material]
+    flat = textured_face & (geometry.face_shading == FLAT)
+    gouraud = textured_face & (geometry.face_shading == GOURAUD)
+    n_faces, n_vertices = geometry.faces.shape[0], geometry.positions.shape[0]
+    face_row = np.full(n_faces, -1, dtype=np.int64)
+    face_row[flat] = np.arange(int(flat.sum()))
+    verts = np.unique(geometry.faces[gouraud])
+    vertex_row = np.full(n_vertices, -1, dtype=np.int64)
+    vertex_row[verts] = np.arange(verts.size)
+    face_colours = np.zeros((int(flat.sum()), SLOTS, channels))
+    vertex_colours = np.zeros((2, verts.size, SLOTS, channels))
+    clamped = 0
+    if flat.any() or gouraud.any():
+        shading = np.where(flat, FLAT, np.where(gouraud, GOURAUD, PHONG)).astype(np.int8)
+        points_only = geometry._replace(face_shading=shading)
+        for term in range(3):
+            for k in range(3):
+                slot = _slot_tables(tables, tt, term, k)
+                if slot is None:
+                    continue
+                cols, more = _point_stage(points_only, view, lights, materials, slot, occluders)
+                clamped += more
+                if flat.any():
+                    face_colours[:, 3 * term + k] = cols.face[flat]
+                if verts.size:
+                    vertex_colours[:, :, 3 * term + k] = cols.vertex[:, verts]
+    levels = [level for texels in tt.texels for level in texels]
+    sizes = np.array([level.size for level in levels], dtype=np.int64)
+    n_levels = np.array([len(t) for t in tt.texels], dtype=np.int64)
+    i64 = partial(np.array, dtype=np.int64)
+    texturing = Texturing(
+        True, np.ascontiguousarray(np.concatenate([level.ravel() for level in levels]), dtype=np.float32),
+        np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64),
+        i64([level.shape[1] for level in levels]), i64([level.shape[0] for level in levels]),
+        np.concatenate([[0], np.cumsum(n_levels)[:-1]]).astype(np.int64), n_levels,
+        i64([t[0].shape[2] for t in tt.texels]),
+        i64([WRAPS.index(t.wrap) for t in tt.textures]),
+        i64([FILTERS.index(t.filter) for t in tt.textures]),
+        np.array([t.kind == "spectral" for t in tt.textures], dtype=np.bool_),
+        np.array([[*t.scale, *t.offset] for t in tt.textures], dtype=np.float64).reshape(-1, 4),
+        np.ascontiguousarray(tt.material_texture), np.ascontiguousarray(tt.material_basis),
+        tt.basis_ambient, tt.basis_lights, tt.unit_ambient, tt.unit_lights, int(n_samples),
+        _scene_uvs(scene), uv_maps(geometry.positions, geometry.faces, _scene_uvs(scene), camera,
+                                   textured_face),
+        face_row, face_colours, vertex_row, vertex_colours)
+    return texturing, int(clamped)
 
 
 def _vertex_stage(scene: Scene, settings: RenderSettings,
@@ -689,9 +851,11 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
 
 
 def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
-               colours: PointColours, spectrum: bool, layers: int = 0) -> Frame:
+               colours: PointColours, spectrum: bool, layers: int = 0,
+               textured: bool = False) -> Frame:
     """New output arrays for the shading pass. The shaded channels are XYZ (spectral, exact)
-    or linear sRGB (RGB mode); ``converted`` is the other of the two."""
+    or linear sRGB (RGB mode); ``converted`` is the other of the two. A textured frame is
+    always clamped (texels of an EXR are not bounded)."""
     height, width = settings.height, settings.width
     n_spectrum = sampling.n if spectrum else 0
     to_other = XYZ_TO_SRGB_MATRIX if sampling.is_spectral else sampling.xyz_weights.T
@@ -704,7 +868,7 @@ def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTabl
                  object_id=np.empty((height, width), dtype=np.int32),
                  n_spectrum=n_spectrum,
                  conversion=np.ascontiguousarray(to_other),
-                 clamp=not frame_bound(tables, colours, to_other, layers),
+                 clamp=textured or not frame_bound(tables, colours, to_other, layers),
                  row_order=np.ascontiguousarray(interleaved_order(height)))
 
 

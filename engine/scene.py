@@ -83,6 +83,19 @@ def _as_spectrum(value: Any, where: str, base_dir: Path | None = None) -> Spectr
                                   "expected finite numbers") from None
 
 
+def _as_textures(value: Any, where: str) -> dict:
+    """A dict of coefficient name ("ka", "kd", "ks") → :class:`~engine.textures.Texture`."""
+    from .textures import TEXTURED_COEFFICIENTS, Texture
+
+    if not isinstance(value, dict):
+        raise _field_error(where, f"expected a dict of coefficient → Texture, got {_describe(value)}")
+    for key, tex in value.items():
+        if key not in TEXTURED_COEFFICIENTS or not isinstance(tex, Texture):
+            raise _field_error(where, f"expected keys {', '.join(TEXTURED_COEFFICIENTS)} with "
+                                      f"engine.textures.Texture values, got {key!r}: {_describe(tex)}")
+    return dict(value)
+
+
 def _as_optional_spectrum(value: Any, where: str) -> Spectrum | None:
     return None if value is None else _as_spectrum(value, where)
 
@@ -441,7 +454,10 @@ class Material(_Checked):
     materials are legal), ``shininess`` the Phong exponent n >= 0, ``specular`` "phong" or
     "blinn", ``kt`` a spectral transmittance in [0, 1] (default 0: opaque; a surface with
     kt > 0 lets kt times the radiance from behind it through, and filters the light that
-    passes it on its way to other surfaces)."""
+    passes it on its way to other surfaces). ``textures`` maps "ka", "kd", "ks" to a
+    :class:`~engine.textures.Texture` that replaces that coefficient per pixel (the
+    coefficient's Spectrum then holds the texture's mean, for notes and ``info`` only;
+    :func:`engine.textures.representative_spectrum`)."""
 
     name: str
     kd: Spectrum
@@ -450,6 +466,7 @@ class Material(_Checked):
     shininess: float = 32.0
     specular: str = "phong"
     kt: Spectrum = field(default_factory=lambda: resolve_spectrum(0.0))
+    textures: dict = field(default_factory=dict)
 
     _checks = {
         "name": _as_string,
@@ -457,6 +474,7 @@ class Material(_Checked):
         "shininess": partial(_as_number, minimum=0.0),
         "specular": partial(_as_choice, choices=SPECULAR_MODELS),
         "kt": _as_transmittance,
+        "textures": _as_textures,
     }
 
     @property
@@ -609,6 +627,16 @@ def check_scene(scene: Scene) -> None:
             raise SceneError(f"{where}: objects[{i}] ({obj.name or 'unnamed'}).material: no material "
                              f"named {obj.material!r}{hint}; materials: "
                              f"{', '.join(scene.materials) or 'none'}")
+    textured = False
+    for i, obj in enumerate(scene.objects):
+        m = scene.materials[obj.material]
+        if m.textures:
+            textured = True
+            if obj.mesh.uvs is None:
+                raise SceneError(f"{where}: objects[{i}].material: {_no_uvs_message(obj, m)}")
+    if textured and any(scene.materials[o.material].transmits for o in scene.objects):
+        raise SceneError(f"{where}: a scene with textured materials cannot have transmitting "
+                         "ones (kt > 0) yet; render them separately")
     problem = camera_problem(scene.camera)
     if problem is not None:
         raise SceneError(f"{where}: camera.{problem[0]}: {problem[1]}")
@@ -988,15 +1016,31 @@ def _read_light(r: _Reader, base: Path) -> Light:
 
 
 def _read_material(name: str, r: _Reader, base: Path) -> Material:
-    kd = r.spectrum("kd", 0.8, base)
+    from .textures import is_texture_reference, read_texture_reference, representative_spectrum
+
+    textures = {}
+    coefficients = {}
+    for key, default in (("kd", 0.8), ("ks", 0.0), ("ka", r.raw("kd", 0.8))):
+        value = r.raw(key, default)
+        if is_texture_reference(value):
+            if key == "ka" and not r.has("ka") and "kd" in textures:
+                textures["ka"] = textures["kd"]  # ka defaults to kd: the same texture
+            else:
+                textures[key] = read_texture_reference(value, where=r.loc(key), base_dir=base)
+            coefficients[key] = representative_spectrum(textures[key])
+        else:
+            coefficients[key] = _as_spectrum(value, r.loc(key), base)
+    if is_texture_reference(r.raw("kt")):
+        raise r.error("a transmittance cannot be a texture (textures are for ka, kd and ks)", "kt")
     return Material(
         name=name,
-        kd=kd,
-        ks=r.spectrum("ks", 0.0, base),
-        ka=r.spectrum("ka", r.raw("kd", 0.8), base) if not r.has("ka") else r.spectrum("ka", None, base),
+        kd=coefficients["kd"],
+        ks=coefficients["ks"],
+        ka=coefficients["ka"],
         shininess=r.number("shininess", 32.0, minimum=0.0),
         specular=r.choice("specular", "phong", SPECULAR_MODELS),
         kt=_as_transmittance(r.raw("kt", 0.0), r.loc("kt"), base),
+        textures=textures,
     )
 
 
@@ -1040,6 +1084,17 @@ def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> Scen
             raise r.error("'process' applies to mesh files, not primitives", "process")
         tm = make_primitive(mesh_ref.lower(), params, where=r.loc("params"))
     mesh = build_mesh(tm, matrix=matrix, normals=normals, where=r.loc("normals"))
-    return SceneObject(mesh=mesh, material=material,
-                       shading=r.choice("shading", "phong", SHADING_MODELS),
-                       name=r.string("name", None) or f"{r.where} ({mesh_ref})")
+    obj = SceneObject(mesh=mesh, material=material,
+                      shading=r.choice("shading", "phong", SHADING_MODELS),
+                      name=r.string("name", None) or f"{r.where} ({mesh_ref})")
+    m = materials.get(material)
+    if m is not None and m.textures and mesh.uvs is None:
+        raise r.error(_no_uvs_message(obj, m), "material")
+    return obj
+
+
+def _no_uvs_message(obj: SceneObject, material: Material) -> str:
+    keys = ", ".join(sorted(material.textures))
+    return (f"object {obj.name!r} uses material {material.name!r}, whose {keys} is a texture, "
+            "but its mesh has no texture coordinates (UVs); give the mesh UVs (OBJ vt, glTF "
+            "TEXCOORD_0, the plane primitive) or use an untextured material")

@@ -32,6 +32,7 @@ from spectra.cmfs import cmfs
 
 from .lights import LightEntries, light_entries
 from .scene import Scene
+from .textures import TEXTURED_COEFFICIENTS
 
 LAYOUTS = ("xyz", "samples", "samples+xyz")
 TABLE_LIMIT = 1e300
@@ -126,26 +127,32 @@ def background_radiance(scene: Scene, sampling: Sampling) -> np.ndarray:
     return sampling.sample_reflectance(scene.render.background.values) * d65
 
 
+def scene_textures(scene: Scene) -> list[tuple[str, str]]:
+    """``(material, coefficient)`` of every textured coefficient of a material an object uses."""
+    used = {o.material for o in scene.objects}
+    return [(name, k) for name, m in scene.materials.items() if name in used
+            for k in TEXTURED_COEFFICIENTS if k in m.textures]
+
+
+def scene_spectral_textures(scene: Scene) -> bool:
+    """Whether some material an object uses has a spectral texture (per-pixel N samples)."""
+    return any(scene.materials[n].textures[k].kind == "spectral" for n, k in scene_textures(scene))
+
+
 def table_layout(scene: Scene, sampling: Sampling, spectrum: bool) -> str:
     """The channel layout a render of ``scene`` uses: ``samples`` in RGB mode, else ``xyz``,
-    or ``samples+xyz`` when the per-pixel spectrum is kept or a material transmits."""
+    or ``samples+xyz`` when the per-pixel spectrum is kept, a material transmits or has a
+    spectral texture."""
     if not sampling.is_spectral:
         return "samples"
-    return "samples+xyz" if spectrum or scene_transmits(scene) else "xyz"
+    return ("samples+xyz" if spectrum or scene_transmits(scene) or scene_spectral_textures(scene)
+            else "xyz")
 
 
-def build_tables(scene: Scene, sampling: Sampling, layout: str = "xyz",
-                 entries: LightEntries | None = None,
-                 weights: np.ndarray | None = None) -> tuple[ChannelTables, tuple[str, ...]]:
-    """Sample every material and light of ``scene`` and build the kernels' channel tables;
-    returns them and the material names in the order of their rows (M). ``entries`` are the
-    kernels' lights (default :func:`engine.lights.light_entries`). ``weights`` (N, 3) replace
-    the sampling's XYZ weights in the contraction (a camera's sensor weights,
-    :func:`spectra.sensors.sensor_weights`); lights are normalised to luminance either way."""
-    if entries is None:
-        entries = light_entries(scene)
-    names = tuple(scene.materials)
-    mats = [scene.materials[n] for n in names]
+def sampled_lights(scene: Scene, sampling: Sampling,
+                   entries: LightEntries) -> tuple[np.ndarray, np.ndarray]:
+    """The ambient light (N,) and every light entry (E, N) in ``sampling``, normalised to
+    Y = intensity, constant attenuation and area-sample weights folded in."""
     ambient = normalise_light(scene.ambient.spectrum, scene.ambient.intensity, sampling,
                               label=scene.ambient.spectrum.label, where=f"{scene.name}: ambient") \
         if scene.ambient.intensity > 0 else np.zeros(sampling.n)
@@ -163,21 +170,41 @@ def build_tables(scene: Scene, sampling: Sampling, layout: str = "xyz",
     for e in range(n_entries):
         w = entries.weight[e]
         lights[e] = per_light[int(entries.source[e])] * w if w != 1.0 else per_light[int(entries.source[e])]
-    k_d, k_s, k_a = (np.array([sampling.sample_reflectance(getattr(m, k).values) for m in mats])
+    return ambient, lights
+
+
+def build_tables(scene: Scene, sampling: Sampling, layout: str = "xyz",
+                 entries: LightEntries | None = None,
+                 weights: np.ndarray | None = None) -> tuple[ChannelTables, tuple[str, ...]]:
+    """Sample every material and light of ``scene`` and build the kernels' channel tables;
+    returns them and the material names in the order of their rows (M). ``entries`` are the
+    kernels' lights (default :func:`engine.lights.light_entries`). ``weights`` (N, 3) replace
+    the sampling's XYZ weights in the contraction (a camera's sensor weights,
+    :func:`spectra.sensors.sensor_weights`); lights are normalised to luminance either way."""
+    if entries is None:
+        entries = light_entries(scene)
+    names = tuple(scene.materials)
+    mats = [scene.materials[n] for n in names]
+    ambient, lights = sampled_lights(scene, sampling, entries)
+    n_entries = len(entries)
+    k_d, k_s, k_a = (np.array([sampling.sample_reflectance(getattr(m, k).values)
+                               * (0.0 if k in m.textures else 1.0) for m in mats])
                      .reshape(len(mats), sampling.n) for k in ("kd", "ks", "ka"))
     A = k_a * ambient[None, :]
     D = k_d[:, None, :] * lights[None, :, :]
     S = k_s[:, None, :] * lights[None, :, :]
     bg = background_radiance(scene, sampling)
     transmits = scene_transmits(scene)
+    per_pixel = transmits or scene_spectral_textures(scene)  # XYZ integrated from N samples
     K = (np.array([sampling.sample_reflectance(m.kt.values) for m in mats]).reshape(len(mats), sampling.n)
          if transmits else np.zeros((0, sampling.n)))
     contraction = sampling.xyz_weights if weights is None else weights
     weights = np.zeros((0, 3))
     if layout == "xyz":
-        if transmits:
-            raise ValueError("a scene with transmitting materials needs the samples or "
-                             "samples+xyz layout (products of spectra are integrated per pixel)")
+        if per_pixel:
+            raise ValueError("a scene with transmitting materials or spectral textures needs the "
+                             "samples or samples+xyz layout (products of spectra are integrated "
+                             "per pixel)")
         w = contraction
         A, D, S, bg = A @ w, D @ w, S @ w, bg @ w
         K = np.zeros((0, 3))
@@ -188,7 +215,7 @@ def build_tables(scene: Scene, sampling: Sampling, layout: str = "xyz",
         S = np.concatenate([S, S @ w], axis=-1)
         bg = np.concatenate([bg, bg @ w])
         K = np.concatenate([K, np.ones((K.shape[0], 3))], axis=-1)
-        if transmits:
+        if per_pixel:
             weights = np.ascontiguousarray(w, dtype=np.float64)
     elif layout != "samples":
         raise ValueError(f"unknown channel layout {layout!r}; known: {LAYOUTS}")
@@ -203,3 +230,91 @@ def build_tables(scene: Scene, sampling: Sampling, layout: str = "xyz",
                            np.ascontiguousarray(bg), np.ascontiguousarray(K.reshape(-1, c)),
                            weights)
     return tables, names
+
+
+TextureTables = namedtuple("TextureTables", "textures texels material_texture material_basis "
+                                            "basis_ambient basis_lights unit_ambient unit_lights")
+TextureTables.__doc__ = """The tables of textured coefficients (engine/kernels/texturing.py):
+``textures`` the distinct :class:`~engine.textures.Texture` objects (T); ``texels`` per texture
+its mip levels in the render's channels, float32 (h, w, K): K = 3 linear RGB for RGB
+textures, K = N sample values for spectral ones; ``material_texture`` (M, 3) int64 texture of
+ka, kd, ks (−1: none); ``material_basis`` (M,) int64 row of the basis tables (−1: none);
+``basis_ambient`` (B, 3, C) = tint_k · B_k ⊙ I_a and ``basis_lights`` (B, 2, L, 3, C) =
+tint_k · B_k ⊙ I_L (diffuse, specular; each with its own texture's tint), B_k the uplift
+basis (:func:`spectra.sources.rgb_basis`) in the sampling, in the table layout's channels;
+``unit_ambient`` (C,) and ``unit_lights`` (L, C): I_a and I_L themselves (the products of a
+coefficient 1, which spectral texels scale sample by sample)."""
+
+
+def _to_layout(products: np.ndarray, layout: str, contraction: np.ndarray) -> np.ndarray:
+    """``(..., N)`` sampled products → the layout's C channels, bounded like the tables."""
+    if layout == "xyz":
+        out = products @ contraction
+    elif layout == "samples+xyz":
+        out = np.concatenate([products, products @ contraction], axis=-1)
+    else:
+        out = products
+    return np.ascontiguousarray(np.clip(np.nan_to_num(out, nan=0.0), -TABLE_LIMIT, TABLE_LIMIT))
+
+
+def build_texture_tables(scene: Scene, sampling: Sampling, layout: str, names: tuple[str, ...],
+                         entries: LightEntries | None = None,
+                         weights: np.ndarray | None = None) -> TextureTables:
+    """The :class:`TextureTables` of ``scene``'s textured coefficients, materials in the order
+    ``names`` (the tables' rows), in the channels of ``layout`` (:func:`build_tables`).
+
+    The uplift of an RGB texel t is t @ B (B the (3, 301) Mallett–Yuksel basis), linear in
+    t, so D[m, L] = kd ⊙ I_L becomes Σ_k t_k·tint_k·(B_k ⊙ I_L): the three products are
+    sampled and contracted here, once, and a pixel combines them with its texel (3 × C per
+    light instead of C). A spectral texel is resampled to the sampling (its texels here)
+    and multiplies I_L sample by sample."""
+    from spectra.sources import rgb_basis
+
+    from .textures import spectral_operator
+
+    if entries is None:
+        entries = light_entries(scene)
+    ambient, lights = sampled_lights(scene, sampling, entries)
+    contraction = sampling.xyz_weights if weights is None else weights
+    basis = sampling.sample_reflectance(rgb_basis())  # (3, N)
+    n_m, n_l = len(names), len(entries)
+    textures: list = []
+    index: dict[int, int] = {}
+    material_texture = np.full((n_m, 3), -1, dtype=np.int64)
+    material_basis = np.full(n_m, -1, dtype=np.int64)
+    basis_a, basis_l = [], []
+    for row, name in enumerate(names):
+        m = scene.materials[name]
+        if not m.textures:
+            continue
+        tints = np.zeros((3, 3))
+        for e, key in enumerate(TEXTURED_COEFFICIENTS):
+            tex = m.textures.get(key)
+            if tex is None:
+                continue
+            if id(tex) not in index:
+                index[id(tex)] = len(textures)
+                textures.append(tex)
+            material_texture[row, e] = index[id(tex)]
+            if tex.kind == "rgb":
+                tints[e] = tex.tint
+        if tints.any():
+            material_basis[row] = len(basis_a)
+            tinted = tints[:, :, None] * basis[None, :, :]  # (term, k, N)
+            basis_a.append(_to_layout(tinted[0] * ambient[None, :], layout, contraction))
+            basis_l.append(np.stack([_to_layout(tinted[e][None, :, :] * lights[:, None, :], layout,
+                                                contraction) for e in (1, 2)]))
+    c = _to_layout(np.zeros((1, sampling.n)), layout, contraction).shape[-1]
+    texels = []
+    for tex in textures:
+        if tex.kind == "rgb":
+            texels.append(tex.levels)
+        else:
+            op = spectral_operator(tex.wavelengths, sampling.reflectance_operator)
+            texels.append(tuple(np.ascontiguousarray(level @ op, dtype=np.float32)
+                                for level in tex.levels))
+    return TextureTables(
+        textures, texels, material_texture, material_basis,
+        np.ascontiguousarray(np.array(basis_a).reshape(len(basis_a), 3, c)),
+        np.ascontiguousarray(np.array(basis_l).reshape(len(basis_l), 2, n_l, 3, c)),
+        _to_layout(ambient, layout, contraction), _to_layout(lights, layout, contraction).reshape(n_l, c))

@@ -532,6 +532,23 @@ def _from_rgb(rgb: Any, *, where: str, ref: Any) -> tuple[np.ndarray, str]:
     return np.clip(values, 0.0, 1.0), interpolation
 
 
+@lru_cache(maxsize=1)
+def rgb_basis() -> np.ndarray:
+    """``(3, 301)`` the Mallett & Yuksel 2019 sRGB basis spectra (red, green, blue) on the grid.
+
+    :func:`colour.recovery.RGB_to_sd_Mallett2019` is ``Σ_c rgb_c · B_c`` on the basis' own
+    380–780 nm, 5 nm table; aligning is linear, so ``rgb @ rgb_basis()`` is the ``{rgb = ...}``
+    reflectance of ``rgb`` up to rounding and the final clip to [0, 1] (the aligned basis sums
+    to 1 within 6.3e-9, every value is in [0.005, 0.98]). Textures uplift their texels with it
+    (engine/textures.py), which keeps the uplift linear in the texel. Read-only."""
+    basis = colour.recovery.MSDS_BASIS_FUNCTIONS_sRGB_MALLETT2019
+    rows = [_align(colour.SpectralDistribution(basis.values[:, i], basis.wavelengths),
+                   where="", ref=f"Mallett 2019 basis {i}")[0] for i in range(3)]
+    out = np.ascontiguousarray(np.array(rows))
+    out.setflags(write=False)
+    return out
+
+
 def _from_dict(ref: dict, *, base_dir: Path | None, where: str) -> tuple[np.ndarray, str]:
     keys = set(ref)
     unknown = sorted(keys - set(_ALL_TABLE_KEYS))

@@ -29,6 +29,7 @@ from numba import njit, prange
 from .lighting import (BLINN, FACE, FNX, FNY, FNZ, HAS_SPECULAR, NX, NY, NZ, OX, OY, OZ,
                        POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, SurfacePoint, phong_radiance,
                        shade_row)
+from .texturing import texture_row
 from .visibility import shadow_origin
 
 FLAT, GOURAUD, PHONG = 0, 1, 2
@@ -377,7 +378,8 @@ def gather_row(fid_row, bary_row, geometry, colours, shadows, eps, background, a
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, occluders, frame):
+def shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, occluders, frame,
+                 texturing):
     """Shading pass over the pixels' :class:`Surfaces` (the G-buffer of
     :mod:`engine.kernels.raster`, and transmitting layers in front of it).
 
@@ -396,7 +398,9 @@ def shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, o
     behind it: I = I_layer + kt ⊙ I_behind (``tables.transmit``); the XYZ channels of such a
     render are then integrated from the N samples (:func:`contract_xyz`). Rows are shaded in
     ``frame.row_order``, in a fixed number of work items so that each allocates its scratch
-    once.
+    once. With ``texturing.active`` the textured terms are added per pixel after the untextured
+    ones (:func:`~engine.kernels.texturing.texture_row`; the tables hold 0 for textured
+    coefficients), before the XYZ channels are integrated.
     """
     face_id, bary = surfaces.face_id, surfaces.bary
     height, width = face_id.shape
@@ -417,6 +421,10 @@ def shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, o
         shadows = shadows or lights.shadows[li]
     eps = occluders.epsilon
     no_background = background[:0]
+    textured = texturing.active
+    n_texel = 3
+    for ti in range(texturing.tex_channels.shape[0]):
+        n_texel = max(n_texel, texturing.tex_channels[ti])
     for item in prange(n_items):
         pt = np.empty((POINT_FIELDS, width))
         pt_material = np.empty(width, dtype=np.int32)
@@ -424,6 +432,9 @@ def shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, o
         gh = np.empty((max(lights.kind.shape[0], 1), 3, width))
         acc = np.empty((width, nch))
         lacc = np.empty((width if n_layers else 0, nch))
+        point_of = np.empty(width if textured else 0, dtype=np.int64)
+        q = np.empty((3, nch if textured else 0))
+        texel = np.empty(n_texel if textured else 0)
         count = 0
         for rr in range(item * height // n_items, (item + 1) * height // n_items):
             i = row_order[rr]
@@ -436,6 +447,11 @@ def shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, o
                            background, acc, pt, pt_material, idx, materials)
             unit_normals(pt, k)
             shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, acc)
+            if textured:  # scenes with textures have no transmitting layers (render checks)
+                for kk in range(k):
+                    point_of[idx[kk]] = kk
+                texture_row(i, fid_row, bary[i].reshape(2 * width), point_of, gh,
+                            lights.kind.shape[0], geometry, texturing, acc, q, texel)
             for layer in range(n_layers - 1, -1, -1):  # farthest first
                 lf_row = surfaces.layer_face[layer, i]
                 any_layer = False

@@ -1,0 +1,254 @@
+"""Per-pixel texture lookup and the textured terms of the equation.
+
+The equation is linear in each coefficient, so a textured coefficient enters a pixel as
+
+    uplifted RGB texel t (3,):   term_c = Σ_k t_k · Q[k, c],  Q[k] = Σ_L f_L · B_k ⊙ I_L
+    spectral texel t (N,):       term_c = t_c · Q[0, c],      Q[0] = Σ_L f_L · I_L
+
+with f_L the term's geometric factor (1 for ambient, g_L for diffuse, h_L for specular,
+:mod:`engine.kernels.lighting`) and B_k the uplift basis (tint folded in), contracted to the
+render's channels ahead (engine/tables.py, :func:`~engine.tables.build_texture_tables`). Phong
+pixels form Q from the row's factors ``gh``; flat faces and Gouraud vertices have Q computed
+ahead per face or vertex (``face_colours``, ``vertex_colours``: slot 3·term + k), so their
+lighting is evaluated once per face or vertex and the texture, looked up per pixel,
+multiplies it. The channel tables hold 0 for textured coefficients, so :func:`texture_row`
+adds to what the untextured pass wrote. A spectral texel scales the first ``n_samples``
+channels; the XYZ channels of such a render are integrated from them afterwards
+(:func:`~engine.kernels.shading.contract_xyz`).
+
+Lookup: :func:`sample_texture` (conventions in :mod:`engine.textures`). Trilinear filtering's
+level of detail comes from analytic screen-space derivatives of (u, v): per face the 3×3
+matrix ``uv_map`` G takes the pixel position (x, y, 1) in raster space to
+(u·q, v·q, q), the projective map of the triangle's plane (G = [uv; 1] · adj(H), H the
+vertices' homogeneous raster coordinates), so ∂u/∂x = (G₀₀·q − u·q·G₂₀)/q² exactly, at every
+pixel, with no neighbour needed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+NEAREST, BILINEAR, TRILINEAR = 0, 1, 2
+REPEAT, CLAMP, MIRROR = 0, 1, 2
+SLOTS = 9
+"""Precomputed coefficient slots per flat face or Gouraud vertex: 3 terms × 3 basis channels."""
+
+Texturing = namedtuple("Texturing", "active texels level_offset level_width level_height "
+                                    "tex_first tex_levels tex_channels tex_wrap tex_filter "
+                                    "tex_spectral tex_transform material_texture material_basis "
+                                    "basis_ambient basis_lights unit_ambient unit_lights n_samples "
+                                    "uvs uv_map face_row face_colours vertex_row vertex_colours")
+Texturing.__doc__ = """What the shading pass needs for textures (T textures, M materials, B
+materials with RGB textures, L lights, C channels). ``active`` bool (False: no textured
+material is seen; every array may be empty). ``texels`` float32, every mip level of every
+texture in the render's channels, level by level (h, w, K) row-major; per level
+``level_offset``, ``level_width``, ``level_height`` int64; per texture ``tex_first`` (first
+level), ``tex_levels``, ``tex_channels`` K, ``tex_wrap``, ``tex_filter`` int64,
+``tex_spectral`` bool, ``tex_transform`` (T, 4) su, sv, ou, ov. ``material_texture`` (M, 3)
+int64 texture of ka, kd, ks (−1: none); ``material_basis`` (M,) int64 row of
+``basis_ambient`` (B, 3, C) and ``basis_lights`` (B, 2, L, 3, C) (diffuse, specular);
+``unit_ambient`` (C,) and ``unit_lights`` (L, C), the tables of a coefficient 1 (spectral
+textures); ``n_samples`` the channels a spectral texel scales. ``uvs`` (V, 2) float64,
+``uv_map`` (F, 9) float64. ``face_row`` (F,) int64 row of ``face_colours`` (R, 9, C) float64
+of flat faces (−1: none), ``vertex_row`` (V,) int64 row of ``vertex_colours`` (2, R, 9, C) of
+Gouraud vertices."""
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _wrap(i, n, mode):
+    """Texel index i wrapped into [0, n) by ``mode``."""
+    if mode == CLAMP:
+        return min(max(i, 0), n - 1)
+    if mode == MIRROR:
+        p = i % (2 * n)
+        return p if p < n else 2 * n - 1 - p
+    return i % n
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _floor_index(x):
+    """floor(x) as an int64, bounded to ±2⁶⁰ (a coordinate far outside the image wraps like
+    any other; beyond that the texel is arbitrary but valid)."""
+    x = min(max(x, -1.0e18), 1.0e18)
+    return np.int64(math.floor(x))
+
+
+@njit(cache=True, error_model="numpy")
+def _bilinear(tx, lev, k, wrap, s, t, weight, out, add):
+    """``out[:k] (+)= weight ×`` the bilinear blend of the four texel centres around (s, t)
+    in mip level ``lev``."""
+    off = tx.level_offset[lev]
+    w = tx.level_width[lev]
+    h = tx.level_height[lev]
+    x = s * w - 0.5
+    y = (1.0 - t) * h - 0.5
+    x0 = _floor_index(x)
+    y0 = _floor_index(y)
+    fx = x - x0
+    fy = y - y0
+    if not (fx >= 0.0 and fx <= 1.0):  # a NaN coordinate: the texel at index 0
+        fx = 0.0
+    if not (fy >= 0.0 and fy <= 1.0):
+        fy = 0.0
+    i0 = _wrap(x0, w, wrap)
+    i1 = _wrap(x0 + 1, w, wrap)
+    r0 = _wrap(y0, h, wrap)
+    r1 = _wrap(y0 + 1, h, wrap)
+    a = off + (r0 * w + i0) * k
+    b = off + (r0 * w + i1) * k
+    c = off + (r1 * w + i0) * k
+    d = off + (r1 * w + i1) * k
+    w00 = (1.0 - fx) * (1.0 - fy)
+    w01 = fx * (1.0 - fy)
+    w10 = (1.0 - fx) * fy
+    w11 = fx * fy
+    texels = tx.texels
+    for ch in range(k):
+        v = (w00 * texels[a + ch] + w01 * texels[b + ch] + w10 * texels[c + ch]
+             + w11 * texels[d + ch])
+        out[ch] = (out[ch] if add else 0.0) + weight * v
+
+
+@njit(cache=True, error_model="numpy")
+def sample_texture(tx, ti, u, v, dudx, dvdx, dudy, dvdy, out):
+    """Texture ``ti`` at mesh coordinates (u, v), into ``out[:K]``; returns K. The derivatives
+    (per raster pixel) are used by trilinear filtering only."""
+    su = tx.tex_transform[ti, 0]
+    sv = tx.tex_transform[ti, 1]
+    s = u * su + tx.tex_transform[ti, 2]
+    t = v * sv + tx.tex_transform[ti, 3]
+    k = tx.tex_channels[ti]
+    first = tx.tex_first[ti]
+    wrap = tx.tex_wrap[ti]
+    mode = tx.tex_filter[ti]
+    if mode == NEAREST:
+        w = tx.level_width[first]
+        h = tx.level_height[first]
+        i = _wrap(_floor_index(s * w), w, wrap)
+        r = _wrap(_floor_index((1.0 - t) * h), h, wrap)
+        a = tx.level_offset[first] + (r * w + i) * k
+        for ch in range(k):
+            out[ch] = tx.texels[a + ch]
+        return k
+    if mode == BILINEAR:
+        _bilinear(tx, first, k, wrap, s, t, 1.0, out, False)
+        return k
+    w0 = tx.level_width[first]
+    h0 = tx.level_height[first]
+    rho = max(math.hypot(dudx * su * w0, dvdx * sv * h0), math.hypot(dudy * su * w0, dvdy * sv * h0))
+    top = float(tx.tex_levels[ti] - 1)
+    lam = math.log2(rho) if rho > 0.0 else 0.0
+    if not (lam > 0.0):  # magnification, or a NaN footprint: level 0
+        lam = 0.0
+    if lam > top:
+        lam = top
+    l0 = int(math.floor(lam))
+    frac = lam - l0
+    _bilinear(tx, first + l0, k, wrap, s, t, 1.0 - frac, out, False)
+    if frac > 0.0:
+        _bilinear(tx, first + l0 + 1, k, wrap, s, t, frac, out, True)
+    return k
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def uv_derivatives(uv_map, f, x, y):
+    """(∂u/∂x, ∂v/∂x, ∂u/∂y, ∂v/∂y) of face f at raster point (x, y), from its projective map
+    (module docstring); NaN where the plane is seen edge-on (q = 0)."""
+    g = uv_map[f]
+    nu = g[0] * x + g[1] * y + g[2]
+    nv = g[3] * x + g[4] * y + g[5]
+    q = g[6] * x + g[7] * y + g[8]
+    inv = 1.0 / (q * q)
+    return ((g[0] * q - nu * g[6]) * inv, (g[3] * q - nv * g[6]) * inv,
+            (g[1] * q - nu * g[7]) * inv, (g[4] * q - nv * g[7]) * inv)
+
+
+@njit(cache=True, error_model="numpy")
+def texture_row(i, fid_row, bary_row, point_of, gh, n_lights, geometry, tx, acc, q, texel):
+    """Add the textured terms of every pixel of row ``i`` whose material has a texture to
+    ``acc`` (W, C) (module docstring). ``point_of`` (W,) the Phong point of each pixel (its
+    column of ``gh`` (≥ L, 3, ·), the row's light factors after visibility); ``q`` (3, C) and
+    ``texel`` (≥ K,) are scratch."""
+    width, nch = acc.shape
+    faces = geometry.faces
+    face_material = geometry.face_material
+    face_shading = geometry.face_shading
+    face_back = geometry.face_back
+    mt = tx.material_texture
+    uvs = tx.uvs
+    y = i + 0.5
+    for j in range(width):
+        f = fid_row[j]
+        if f < 0:
+            continue
+        m = face_material[f]
+        if mt[m, 0] < 0 and mt[m, 1] < 0 and mt[m, 2] < 0:
+            continue
+        b1 = bary_row[2 * j]
+        b2 = bary_row[2 * j + 1]
+        b0 = 1.0 - b1 - b2
+        v0 = faces[f, 0]
+        v1 = faces[f, 1]
+        v2 = faces[f, 2]
+        u = b0 * uvs[v0, 0] + b1 * uvs[v1, 0] + b2 * uvs[v2, 0]
+        v = b0 * uvs[v0, 1] + b1 * uvs[v1, 1] + b2 * uvs[v2, 1]
+        dudx, dvdx, dudy, dvdy = uv_derivatives(tx.uv_map, f, j + 0.5, y)
+        mode = face_shading[f]
+        for e in range(3):
+            ti = mt[m, e]
+            if ti < 0:
+                continue
+            spectral = tx.tex_spectral[ti]
+            nk = 1 if spectral else 3
+            k_ch = sample_texture(tx, ti, u, v, dudx, dvdx, dudy, dvdy, texel)
+            if mode == 0:  # FLAT
+                r = tx.face_row[f]
+                for kk in range(nk):
+                    for c in range(nch):
+                        q[kk, c] = tx.face_colours[r, 3 * e + kk, c]
+            elif mode == 1:  # GOURAUD
+                side = 1 if face_back[f] else 0
+                r0 = tx.vertex_row[v0]
+                r1 = tx.vertex_row[v1]
+                r2 = tx.vertex_row[v2]
+                vc = tx.vertex_colours
+                for kk in range(nk):
+                    s_ = 3 * e + kk
+                    for c in range(nch):
+                        q[kk, c] = (b0 * vc[side, r0, s_, c] + b1 * vc[side, r1, s_, c]
+                                    + b2 * vc[side, r2, s_, c])
+            else:
+                k = point_of[j]
+                b = tx.material_basis[m]
+                for kk in range(nk):
+                    for c in range(nch):
+                        q[kk, c] = 0.0
+                if e == 0:
+                    for kk in range(nk):
+                        for c in range(nch):
+                            q[kk, c] = tx.unit_ambient[c] if spectral else tx.basis_ambient[b, kk, c]
+                else:
+                    for li in range(n_lights):
+                        g = gh[li, e - 1, k]
+                        if g == 0.0:
+                            continue
+                        if spectral:
+                            for c in range(nch):
+                                q[0, c] += g * tx.unit_lights[li, c]
+                        else:
+                            for kk in range(3):
+                                for c in range(nch):
+                                    q[kk, c] += g * tx.basis_lights[b, e - 1, li, kk, c]
+            if spectral:
+                for c in range(min(k_ch, tx.n_samples)):
+                    acc[j, c] += texel[c] * q[0, c]
+            else:
+                t0 = texel[0]
+                t1 = texel[1]
+                t2 = texel[2]
+                for c in range(nch):
+                    acc[j, c] += t0 * q[0, c] + t1 * q[1, c] + t2 * q[2, c]
