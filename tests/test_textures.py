@@ -1,0 +1,311 @@
+"""Textures (issue 15): decoding, mipmaps, the lookup convention, and textured renders checked
+against ray casting, colour-science and the equivalent ``{ rgb }`` materials.
+
+Independent references: pixel centres are cast against the plane in numpy (the camera
+written out from its definition), texel colours come from Pillow's bytes through
+colour-science's sRGB decoding and matrix, spectral texels are integrated with
+``colour.sd_to_XYZ``.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+import zlib
+
+import colour
+import numpy as np
+import pytest
+from PIL import Image
+
+from conftest import SHAPE, cmfs_aligned, illuminant_aligned, patch_aligned, top_camera
+from engine import scene_from_dict
+from engine.errors import SceneError
+from engine.rendering import render
+from engine.textures import decode_srgb_image, downsample, mip_chain
+
+CHECK_A = (200, 40, 40)
+CHECK_B = (30, 120, 220)
+N_TEXELS = 8
+
+
+def checker_png(path, n=N_TEXELS, a=CHECK_A, b=CHECK_B, square=1):
+    """An n × n checkerboard of squares of ``square`` texels, A at the top-left."""
+    image = np.zeros((n, n, 3), np.uint8)
+    rows, cols = np.indices((n, n)) // square
+    image[(rows + cols) % 2 == 0] = a
+    image[(rows + cols) % 2 == 1] = b
+    Image.fromarray(image).save(path)
+    return image
+
+
+def linear(encoded_8bit) -> np.ndarray:
+    return colour.cctf_decoding(np.asarray(encoded_8bit, dtype=np.float64) / 255.0, function="sRGB")
+
+
+def plane_scene(folder, kd, *, camera=None, size=2.0, ambient=0.0, light=True, width=160,
+                height=120, shading="phong", ks=0.0, light_spectrum="D65", **render):
+    data = {
+        "render": {"width": width, "height": height, "samples": 31, **render},
+        "camera": camera or {"eye": [0.3, 1.6, 2.1], "target": [0.0, 0.0, -0.1], "fov": 50.0},
+        "ambient": {"spectrum": "D65", "intensity": ambient},
+        "light": [{"type": "directional", "direction": [0.0, -1.0, 0.0], "spectrum": light_spectrum,
+                   "intensity": 1.0}] if light else [],
+        "material": {"m": {"kd": kd, "ks": ks, "shininess": 8.0}},
+        "object": [{"mesh": "plane", "params": {"size": size}, "material": "m",
+                    "shading": shading}],
+    }
+    return scene_from_dict(data, base_dir=folder, source="textured plane")
+
+
+def cast_plane(camera: dict, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """World points (H, W, 3) where the pixel centres' rays meet y = 0, and whether they do
+    (t > 0): the perspective camera written out from its definition."""
+    eye = np.asarray(camera["eye"], float)
+    forward = np.asarray(camera["target"], float) - eye
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 1.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    tan = np.tan(np.radians(camera["fov"]) / 2)
+    x = (2 * (np.arange(width) + 0.5) / width - 1) * tan * width / height
+    y = (1 - 2 * (np.arange(height) + 0.5) / height) * tan
+    d = forward + x[None, :, None] * right + y[:, None, None] * up
+    t = -eye[1] / d[..., 1]
+    return eye + t[..., None] * d, t > 0
+
+
+# ------------------------------------------------------------------------- decoding, mipmaps
+
+def _png16(rgb16: np.ndarray, filters: list[int]) -> bytes:
+    """A 16-bit RGB PNG with the given filter type per row (0 none, 1 sub, 2 up, 4 Paeth),
+    encoded here from the PNG specification."""
+    h, w, _ = rgb16.shape
+    rows = [rgb16[i].astype(">u2").tobytes() for i in range(h)]
+    bpp = 6
+    out = b""
+    prev = bytes(len(rows[0]))
+    for raw, f in zip(rows, filters):
+        enc = bytearray(len(raw))
+        for x in range(len(raw)):
+            a = raw[x - bpp] if x >= bpp else 0
+            b = prev[x]
+            c = prev[x - bpp] if x >= bpp else 0
+            if f == 1:
+                pred = a
+            elif f == 2:
+                pred = b
+            elif f == 4:
+                p = a + b - c
+                pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+                pred = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
+            else:
+                pred = 0
+            enc[x] = (raw[x] - pred) % 256
+        out += bytes([f]) + bytes(enc)
+        prev = raw
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 16, 2, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(out)) + chunk(b"IEND", b""))
+
+
+def test_16_bit_png_keeps_16_bits(tmp_path):
+    values = np.random.default_rng(3).integers(0, 65536, (4, 5, 3)).astype(np.uint16)
+    path = tmp_path / "deep.png"
+    path.write_bytes(_png16(values, [0, 1, 2, 4]))
+    decoded = decode_srgb_image(path, where="test")
+    expected = colour.cctf_decoding(values / 65535.0, function="sRGB")
+    np.testing.assert_allclose(decoded, expected, rtol=0, atol=1e-12)
+
+
+def test_8_bit_png_and_jpeg_decode_to_linear_srgb(tmp_path):
+    image = checker_png(tmp_path / "c.png")
+    np.testing.assert_allclose(decode_srgb_image(tmp_path / "c.png", where="t"), linear(image),
+                               atol=1e-12)
+    Image.fromarray(np.full((8, 8, 3), 128, np.uint8)).save(tmp_path / "g.jpg", quality=100)
+    jpeg = decode_srgb_image(tmp_path / "g.jpg", where="t")
+    assert np.allclose(jpeg, linear(128), atol=2e-3)  # JPEG of a flat grey: within a level
+
+
+def test_mip_levels_are_area_averages():
+    rng = np.random.default_rng(0)
+    image = rng.random((6, 4, 3))
+    half = downsample(image)
+    np.testing.assert_allclose(half, image.reshape(3, 2, 2, 2, 3).mean(axis=(1, 3)), atol=1e-15)
+    odd = rng.random((3, 1, 2))
+    np.testing.assert_allclose(downsample(odd)[0, 0], odd.mean(axis=(0, 1)), atol=1e-15)
+    levels = mip_chain(image)
+    assert [lv.shape[:2] for lv in levels] == [(6, 4), (3, 2), (1, 1)]
+    np.testing.assert_allclose(levels[-1][0, 0], image.mean(axis=(0, 1)), rtol=1e-6)
+
+
+# ------------------------------------------------------------------------- renders
+
+def test_checkerboard_texel_edges_at_their_projected_positions(tmp_path):
+    """Nearest filtering: every pixel shows the texel its centre's ray meets (ray cast in
+    numpy); pixels within 1e-6 texel of an edge are not judged. So each texel edge is where
+    it projects, to within half a pixel."""
+    checker_png(tmp_path / "c.png")
+    scene = plane_scene(tmp_path, {"texture": "c.png", "filter": "nearest"}, ambient=1.0,
+                        light=False)
+    result = render(scene)
+    cam = {"eye": [0.3, 1.6, 2.1], "target": [0.0, 0.0, -0.1], "fov": 50.0}
+    points, ahead = cast_plane(cam, 160, 120)
+    u = (points[..., 0] + 1.0) / 2.0
+    v = (1.0 - points[..., 2]) / 2.0
+    inside = ahead & (u > 0) & (u < 1) & (v > 0) & (v < 1)
+    col, row = u * N_TEXELS, (1 - v) * N_TEXELS
+    clear = (np.abs(col - np.round(col)) > 1e-6) & (np.abs(row - np.round(row)) > 1e-6)
+    expected_a = ((np.floor(col) + np.floor(row)) % 2 == 0)
+    # classify rendered pixels by their red/blue ratio (A is red, B blue)
+    rgb = result.rgb
+    shows_a = rgb[..., 0] > rgb[..., 2]
+    judged = inside & clear
+    assert judged.sum() > 5000
+    assert np.array_equal(result.mask[judged], np.ones(judged.sum(), bool))
+    assert np.count_nonzero(shows_a[judged] != expected_a[judged]) == 0
+    # coverage: the plane's outline is where it projects too
+    assert np.count_nonzero(result.mask & ~inside & (np.abs(u - 0.5) < 0.499)
+                            & (np.abs(v - 0.5) < 0.499)) == 0
+
+
+def test_texel_colours_under_d65_match_their_srgb(tmp_path):
+    """Spectral mode, lit head-on by D65 of Y = 1: each texel's XYZ is within ΔE2000 0.5 of
+    the XYZ of its sRGB (colour-science), for saturated and neutral colours."""
+    colours = np.array([[200, 40, 40], [30, 120, 220], [240, 200, 30], [60, 160, 70],
+                        [128, 128, 128], [250, 250, 250], [20, 20, 20], [150, 60, 160]], np.uint8)
+    Image.fromarray(colours.reshape(2, 4, 3)).save(tmp_path / "p.png")
+    scene = plane_scene(tmp_path, {"texture": "p.png", "filter": "nearest"},
+                        camera=top_camera(2.0), width=40, height=40, mode="spectral")
+    result = render(scene)
+    white = colour.xy_to_XYZ(colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"])
+    for r in range(2):      # texel row r: image rows 20r..20r+19 (v = 1 at the top, world −z)
+        for c in range(4):  # texel column c: image columns 10c..10c+9
+            got = result.xyz[10 + 20 * r, 5 + 10 * c].astype(np.float64)
+            want = colour.sRGB_to_XYZ(colours[4 * r + c] / 255.0, apply_cctf_decoding=True)
+            lab = colour.XYZ_to_Lab(np.array([got, want]), colour.XYZ_to_xy(white))
+            assert colour.delta_E(lab[0], lab[1], method="CIE 2000") < 0.5, (r, c)
+
+
+@pytest.mark.parametrize("mode", ["spectral", "rgb", "exact"])
+@pytest.mark.parametrize("shading", ["phong", "flat", "gouraud"])
+def test_flat_texture_equals_the_rgb_material(tmp_path, mode, shading):
+    """A one-colour texture (kd, and ka by default) renders like ``{ rgb = [...] }`` of its
+    linear colour, up to float rounding; with a specular texture too."""
+    Image.fromarray(np.full((4, 4, 3), (180, 90, 30), np.uint8)).save(tmp_path / "f.png")
+    Image.fromarray(np.full((2, 2, 3), (90, 140, 200), np.uint8)).save(tmp_path / "s.png")
+    rgb = [float(x) for x in linear([180, 90, 30])]
+    rgb_s = [float(x) for x in linear([90, 140, 200])]
+    keys = dict(mode=mode, ambient=0.3, shading=shading, width=48, height=36)
+    cam = {"eye": [0.4, 1.2, 1.8], "target": [0.0, 0.0, 0.0], "fov": 60.0}
+    textured = render(plane_scene(tmp_path, {"texture": "f.png"}, camera=cam,
+                                  ks={"texture": "s.png"}, **keys))
+    plain = render(plane_scene(tmp_path, {"rgb": rgb}, camera=cam, ks={"rgb": rgb_s}, **keys))
+    assert textured.mask.sum() > 500
+    scale = float(np.abs(plain.rgb).max())
+    np.testing.assert_allclose(textured.rgb, plain.rgb, rtol=0, atol=2e-6 * scale)
+    np.testing.assert_allclose(textured.xyz, plain.xyz, rtol=0, atol=2e-6 * scale)
+
+
+def test_tint_multiplies_the_texels(tmp_path):
+    Image.fromarray(np.full((2, 2, 3), (200, 200, 200), np.uint8)).save(tmp_path / "w.png")
+    tint = [0.5, 0.8, 0.25]
+    texel = linear(200)
+    keys = dict(mode="rgb", ambient=0.2, width=32, height=24)
+    textured = render(plane_scene(tmp_path, {"texture": "w.png", "tint": tint}, **keys))
+    plain = render(plane_scene(tmp_path, {"rgb": [texel * t for t in tint]}, **keys))
+    np.testing.assert_allclose(textured.rgb, plain.rgb, atol=2e-6)
+
+
+TRILINEAR_CAMERA = {"eye": [0.0, 0.5, 0.0], "target": [0.0, 0.1, -10.0], "fov": 50.0}
+
+
+def receding_checker(folder, filt, camera, width, height):
+    """An endless-looking ground (400 × 400, the checker repeated 50 times per side: squares of
+    0.5) lit by ambient light only, in RGB mode: each pixel is its filtered texel colour."""
+    tex = {"texture": "c.png", "filter": filt, "scale": [50.0, 50.0]}
+    return plane_scene(folder, tex, camera=camera, size=400.0, ambient=1.0, light=False,
+                       width=width, height=height, mode="rgb")
+
+
+def test_trilinear_converges_to_the_mean_far_away(tmp_path):
+    """A checkerboard receding to the horizon, ambient light only (each pixel is its filtered
+    texel colour): far away trilinear filtering gives the mean colour of the two texels
+    (within 2 % per channel), where bilinear filtering aliases (moiré)."""
+    checker_png(tmp_path / "c.png", n=64, square=8)
+    cam, width, height = TRILINEAR_CAMERA, 320, 180
+    results = {}
+    for filt in ("bilinear", "trilinear"):
+        scene = receding_checker(tmp_path, filt, cam, width, height)
+        results[filt] = render(scene).rgb.astype(np.float64)
+    mean = 0.5 * (linear(CHECK_A) + linear(CHECK_B))
+    points, ahead = cast_plane(cam, width, height)
+    distance = np.where(ahead, np.hypot(points[..., 0], points[..., 2]), np.inf)
+    far = (distance > 20) & (distance < 150)  # squares of 0.5: many per pixel there
+    assert far.sum() > 1000
+    tri = results["trilinear"][far]
+    bil = results["bilinear"][far]
+    assert np.all(np.abs(tri - mean) <= 0.02 * mean.max())
+    assert np.abs(bil - mean).max() > 0.2 * mean.max()  # aliasing without mipmaps
+    near = ahead & (distance < 2.0)  # magnified (a texel over several pixels): level 0 only
+    assert near.sum() > 1000
+    np.testing.assert_allclose(results["trilinear"][near], results["bilinear"][near], atol=1e-6)
+
+
+def test_wrap_modes(tmp_path):
+    """A 2 × 1 texture (black, white) seen head-on with u over [−1, 2] (scale 3, offset −1),
+    nearest filtering: repeat, clamp and mirror give the texel each u maps to."""
+    Image.fromarray(np.array([[[0, 0, 0], [255, 255, 255]]], np.uint8)).save(tmp_path / "bw.png")
+    width = 120
+    for wrap, pattern in (("repeat", [0, 1, 0, 1, 0, 1]), ("clamp", [0, 0, 0, 1, 1, 1]),
+                          ("mirror", [1, 0, 0, 1, 1, 0])):
+        tex = {"texture": "bw.png", "filter": "nearest", "wrap": wrap, "scale": [3.0, 1.0],
+               "offset": [-1.0, 0.0]}
+        scene = plane_scene(tmp_path, tex, camera=top_camera(2.0), width=width, height=4,
+                            ambient=1.0, light=False, mode="rgb")
+        scene.camera.height = 2.0 * 4 / width  # a strip of 2 world units across
+        row = render(scene).rgb[2, :, 1]
+        # u = (x + 1)/2, s = 3u − 1: six half-texel intervals of 20 pixels each
+        got = [int(row[10 + 20 * k] > 0.5) for k in range(6)]
+        assert got == pattern, wrap
+
+
+def test_spectral_exr_texture_round_trip(tmp_path):
+    """A spectral EXR (ColorChecker patches at 1 nm, the engine's layout) seen head-on under
+    illuminant A: in exact mode each texel's XYZ is colour-science's integral of texel × A; at
+    31 samples within ΔE2000 0.5 of it."""
+    from engine.output.exr import write_spectral_exr
+
+    names = ["dark skin", "blue", "yellow", "cyan"]
+    texels = np.array([patch_aligned(n).values for n in names]).reshape(2, 2, 301)
+    write_spectral_exr(tmp_path / "spec.exr", texels.astype(np.float32), np.arange(400.0, 701.0),
+                       np.zeros((2, 2, 3), np.float32))
+    scene = plane_scene(tmp_path, {"texture": "spec.exr", "filter": "nearest"},
+                        camera=top_camera(2.0), width=40, height=40, mode="exact",
+                        light_spectrum="A")
+    light = illuminant_aligned("A")
+    white = colour.sd_to_XYZ(colour.sd_ones(SHAPE), cmfs_aligned(), light, method="Integration",
+                             shape=SHAPE) / 100
+    results = {mode: render(scene, mode=mode) for mode in ("exact", "spectral")}
+    for r in range(2):
+        for c in range(2):
+            sd = colour.SpectralDistribution(texels[r, c].astype(np.float32).astype(np.float64),
+                                             np.arange(400.0, 701.0))
+            want = colour.sd_to_XYZ(sd, cmfs_aligned(), light, method="Integration",
+                                    shape=SHAPE) / 100
+            got = results["exact"].xyz[10 + 20 * r, 10 + 20 * c].astype(np.float64)
+            np.testing.assert_allclose(got, want, rtol=2e-6)
+            got31 = results["spectral"].xyz[10 + 20 * r, 10 + 20 * c].astype(np.float64)
+            lab = colour.XYZ_to_Lab(np.array([got31, want]), colour.XYZ_to_xy(white))
+            assert colour.delta_E(lab[0], lab[1], method="CIE 2000") < 0.5
+
+
+def test_bad_texture_on_a_mesh_without_uvs(tmp_path):
+    checker_png(tmp_path / "c.png")
+    data = {"material": {"m": {"kd": {"texture": "c.png"}}},
+            "object": [{"mesh": "sphere", "material": "m", "name": "ball"}]}
+    with pytest.raises(SceneError, match="object 'ball' uses material 'm'.*no texture coordinates"):
+        scene_from_dict(data, base_dir=tmp_path, source="s.toml")
