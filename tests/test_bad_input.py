@@ -59,6 +59,19 @@ BASE = textwrap.dedent("""\
 PREVIOUS = b"an image from an earlier run: a failed render must not touch it\n"
 
 
+def _png_bytes() -> bytes:
+    import io
+
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.new("RGB", (2, 2), (200, 100, 50)).save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+TEXTURE = {"t.png": _png_bytes()}
+
+
 def replace(old: str, new: str) -> Callable[[str], str]:
     def edit(text: str) -> str:
         assert text.count(old) == 1, old
@@ -284,6 +297,29 @@ CASES = [
          replace("samples = 31", "samples = 31\nrgb_space = 3")),
     Case("render.rgb_prefilter empty", ["render.rgb_prefilter", "'none', 'dominant' or the name"],
          replace("samples = 31", 'samples = 31\nrgb_prefilter = " "')),
+    # ------------------------------------------------------------------ textures
+    Case("texture file missing", ["{scene}", "material.m.kd.texture", "'wood.png' not found"],
+         replace("kd = 0.5", 'kd = { texture = "wood.png" }')),
+    Case("texture of an unsupported format", ["{scene}", "material.m.kd.texture", "'t.bmp'",
+                                              "unsupported format '.bmp'", "expected .png"],
+         replace("kd = 0.5", 'kd = { texture = "t.bmp" }'), files={"t.bmp": b"BM not really"}),
+    Case("texture not an image", ["{scene}", "material.m.ks.texture", "cannot decode", "'t.png'"],
+         replace("ks = 0.2", 'ks = { texture = "t.png" }'), files={"t.png": b"not a png"}),
+    Case("unknown texture option", ["{scene}", "material.m.kd", "unknown texture option 'wrapp'",
+                                    "did you mean 'wrap'"],
+         replace("kd = 0.5", 'kd = { texture = "t.png", wrapp = "clamp" }'), files=TEXTURE),
+    Case("unknown texture wrap", ["{scene}", "material.m.kd.wrap", "expected one of 'repeat'"],
+         replace("kd = 0.5", 'kd = { texture = "t.png", wrap = "tile" }'), files=TEXTURE),
+    Case("texture scale zero", ["{scene}", "material.m.kd.scale", "non-zero"],
+         replace("kd = 0.5", 'kd = { texture = "t.png", scale = [1.0, 0.0] }'), files=TEXTURE),
+    Case("texture tint negative", ["{scene}", "material.m.kd.tint[1]", ">= 0"],
+         replace("kd = 0.5", 'kd = { texture = "t.png", tint = [1.0, -1.0, 1.0] }'), files=TEXTURE),
+    Case("texture as a transmittance", ["{scene}", "material.m.kt", "cannot be a texture"],
+         replace("kd = 0.5", 'kd = 0.5\nkt = { texture = "t.png" }'), files=TEXTURE),
+    Case("textured material on a mesh without UVs", ["{scene}", "object[0].material",
+                                                     "uses material 'm'", "no texture coordinates"],
+         lambda t: replace('mesh = "plane"', 'mesh = "sphere"')(
+             replace("kd = 0.5", 'kd = { texture = "t.png" }')(t)), files=TEXTURE),
     Case("spectral EXR asked of an RGB render", ["output", "{dir}/out.exr", "spectral output", "--exr-layout spectral", "--mode"],
          args=["--mode", "rgb", "--exr-layout", "spectral"], output="out.exr"),
 ]
