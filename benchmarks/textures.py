@@ -1,6 +1,7 @@
 """What textures cost: ``render_speed.py``'s scene with its floor textured, against untextured.
 
     python benchmarks/textures.py [--repeats 3] [--width 1920 --height 1080] [--size 1024]
+    python benchmarks/textures.py --figure docs/textures.png
 
 The floor (a plane of size 10 under an icosphere of 20480 triangles, two point lights, D65
 ambient, Phong interpolation; ``render_speed.benchmark_scene``) gets, in turn: its untextured
@@ -8,7 +9,10 @@ ColorChecker reflectance; an RGB texture (a ``--size``² PNG of coloured noise, 
 bilinear, then trilinear); a spectral EXR texture (``--size``/4 squared, 31 wavelengths,
 trilinear). For RGB mode, spectral N = 31 and exact mode, prints the median ms per frame
 (``total``) and of the ``shade`` stage, after a warm-up render of each, and the ratio of the
-frame to the untextured frame of the same mode. The floor covers about 45 % of the pixels.
+frame to the untextured frame of the same mode; then the process's CPU time per frame and
+its ratio (on a loaded shared machine the CPU time is the steadier figure; run with
+``NUMBA_NUM_THREADS=1`` to count no idle worker threads). The floor covers about 45 % of the
+pixels.
 """
 
 from __future__ import annotations
@@ -50,24 +54,58 @@ def textured_scene(folder: Path, kd, width: int, height: int):
     return scene_from_dict(data, base_dir=folder, source="benchmarks/textures.py")
 
 
-def time_frames(scene, repeats: int, **kw) -> tuple[float, float]:
+def time_frames(scene, repeats: int, **kw) -> tuple[float, float, float]:
+    """Median ms per frame: wall clock, its shade stage, and the process's CPU time."""
     render(scene, **kw)  # warm-up: kernels from the numba cache, texture tables
-    total, shade = [], []
+    total, shade, cpu = [], [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         result = render(scene, **kw)
         total.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
         shade.append(result.timings["shade"])
-    return statistics.median(total) * 1e3, statistics.median(shade) * 1e3
+    return tuple(statistics.median(x) * 1e3 for x in (total, shade, cpu))
+
+
+def figure(path: Path) -> None:
+    """docs/textures.png: a checkerboard (64² texels, squares of 8) on a ground of 400 × 400
+    repeated 50 times per side, seen from 0.5 above it, ambient light only, RGB mode; top to
+    bottom nearest, bilinear and trilinear filtering. Far away nearest and bilinear alias
+    (moiré); trilinear converges to the mean of the two colours."""
+    from PIL import ImageDraw
+
+    width, height, crop = 480, 270, 100  # the top rows are sky
+    camera = {"eye": [0.0, 0.5, 0.0], "target": [0.0, 0.1, -10.0], "fov": 50.0}
+    panels = []
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        rows, cols = np.indices((64, 64)) // 8
+        image = np.where(((rows + cols) % 2 == 0)[..., None], [200, 40, 40], [30, 120, 220])
+        Image.fromarray(image.astype(np.uint8)).save(folder / "c.png")
+        for filt in ("nearest", "bilinear", "trilinear"):
+            data = {"render": {"width": width, "height": height, "mode": "rgb", "background": 0.0},
+                    "camera": camera, "ambient": {"spectrum": "D65", "intensity": 1.0},
+                    "material": {"m": {"kd": {"texture": "c.png", "filter": filt,
+                                              "scale": [50.0, 50.0]}}},
+                    "object": [{"mesh": "plane", "params": {"size": 400.0}, "material": "m"}]}
+            panel = Image.fromarray(render(scene_from_dict(data, base_dir=folder)).display_image()[crop:])
+            ImageDraw.Draw(panel).text((6, 4), filt, fill=(255, 255, 255))
+            panels.append(np.asarray(panel))
+    Image.fromarray(np.concatenate(panels, axis=0)).save(path)
+    print(f"wrote {path}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--figure", type=Path, help="write the filtering figure there and stop")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--width", type=int, default=1920)
     parser.add_argument("--height", type=int, default=1080)
     parser.add_argument("--size", type=int, default=1024)
     args = parser.parse_args()
+    if args.figure:
+        figure(args.figure)
+        return
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         make_textures(folder, args.size)
@@ -82,17 +120,18 @@ def main() -> None:
         scenes = {k: textured_scene(folder, v, args.width, args.height) for k, v in floors.items()}
         print(f"{args.width}×{args.height}, RGB texture {args.size}², spectral texture "
               f"{max(args.size // 4, 1)}² × 31 wavelengths, median of {args.repeats}, ms per frame\n")
-        print("| mode | floor | frame | shade stage | frame / untextured |")
-        print("|---|---|---:|---:|---:|")
+        print("| mode | floor | frame | shade stage | frame / untextured | CPU | CPU / untextured |")
+        print("|---|---|---:|---:|---:|---:|---:|")
         for label, kw in (("RGB", {"mode": "rgb"}),
                           ("spectral N = 31", {"mode": "spectral", "samples": 31}),
                           ("exact (1 nm)", {"mode": "exact"})):
-            base = None
+            base = base_cpu = None
             for name, scene in scenes.items():
-                total, shade = time_frames(scene, args.repeats, **kw)
+                total, shade, cpu = time_frames(scene, args.repeats, **kw)
                 base = total if base is None else base
-                print(f"| {label} | {name} | {total:.0f} | {shade:.0f} | {total / base:.2f} |",
-                      flush=True)
+                base_cpu = cpu if base_cpu is None else base_cpu
+                print(f"| {label} | {name} | {total:.0f} | {shade:.0f} | {total / base:.2f} | "
+                      f"{cpu:.0f} | {cpu / base_cpu:.2f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -609,7 +609,8 @@ def no_texturing() -> Texturing:
     empty arrays of the kernel's types)."""
     i, f = np.zeros(0, np.int64), np.zeros(0)
     return Texturing(False, np.zeros(0, np.float32), i, i, i, i, i, i, i, i, np.zeros(0, np.bool_),
-                     np.zeros((0, 4)), np.zeros((0, 3), np.int64), i, np.zeros((0, 3, 0)),
+                     np.zeros((0, 4)), np.zeros((0, 3), np.int64), np.zeros(0, np.bool_), i,
+                     np.zeros((0, 3, 0)),
                      np.zeros((0, 2, 0, 3, 0)), f, np.zeros((0, 0)), 0, np.zeros((0, 2)),
                      np.zeros((0, 9)), i, np.zeros((0, SLOTS, 0)), i, np.zeros((2, 0, SLOTS, 0)))
 
@@ -675,6 +676,13 @@ def _slot_tables(tables: ChannelTables, tt: TextureTables, term: int, k: int) ->
     return tables._replace(ambient=a, diffuse=d, specular=s) if used else None
 
 
+def _material_lod(tt: TextureTables) -> np.ndarray:
+    """(M,) bool: the material has a trilinear texture (its pixels need UV derivatives)."""
+    trilinear = np.array([t.filter == "trilinear" for t in tt.textures] + [False])
+    return np.ascontiguousarray(((tt.material_texture >= 0)
+                                 & trilinear[tt.material_texture]).any(axis=1))
+
+
 def _texturing_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, view: View,
                      lights: Lights, materials: Materials, tables: ChannelTables,
                      occluders: Occluders, tt: TextureTables, n_samples: int) -> tuple[Texturing, int]:
@@ -725,7 +733,8 @@ def _texturing_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, view
         i64([FILTERS.index(t.filter) for t in tt.textures]),
         np.array([t.kind == "spectral" for t in tt.textures], dtype=np.bool_),
         np.array([[*t.scale, *t.offset] for t in tt.textures], dtype=np.float64).reshape(-1, 4),
-        np.ascontiguousarray(tt.material_texture), np.ascontiguousarray(tt.material_basis),
+        np.ascontiguousarray(tt.material_texture), _material_lod(tt),
+        np.ascontiguousarray(tt.material_basis),
         tt.basis_ambient, tt.basis_lights, tt.unit_ambient, tt.unit_lights, int(n_samples),
         _scene_uvs(scene), uv_maps(geometry.positions, geometry.faces, _scene_uvs(scene), camera,
                                    textured_face),

@@ -6,6 +6,8 @@
   point, and the SIMD passes that compute the same terms over a row of points.
 * :mod:`engine.kernels.shading` — the shading passes: flat faces and Gouraud vertices
   (:func:`shade_points`) and the pass over the G-buffer (:func:`shade_pixels`).
+* :mod:`engine.kernels.texturing` — texture lookup and the textured terms, compiled into
+  :func:`shade_pixels` (:func:`~engine.kernels.texturing.texture_row`).
 * :mod:`engine.kernels.visibility` — shadow rays: the BVH over the scene's triangles
   (:func:`build_bvh`) and its traversal (:func:`shadow_ray`), compiled into the shading
   kernels.

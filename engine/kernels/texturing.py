@@ -39,7 +39,7 @@ SLOTS = 9
 
 Texturing = namedtuple("Texturing", "active texels level_offset level_width level_height "
                                     "tex_first tex_levels tex_channels tex_wrap tex_filter "
-                                    "tex_spectral tex_transform material_texture material_basis "
+                                    "tex_spectral tex_transform material_texture material_lod material_basis "
                                     "basis_ambient basis_lights unit_ambient unit_lights n_samples "
                                     "uvs uv_map face_row face_colours vertex_row vertex_colours")
 Texturing.__doc__ = """What the shading pass needs for textures (T textures, M materials, B
@@ -49,7 +49,8 @@ texture in the render's channels, level by level (h, w, K) row-major; per level
 ``level_offset``, ``level_width``, ``level_height`` int64; per texture ``tex_first`` (first
 level), ``tex_levels``, ``tex_channels`` K, ``tex_wrap``, ``tex_filter`` int64,
 ``tex_spectral`` bool, ``tex_transform`` (T, 4) su, sv, ou, ov. ``material_texture`` (M, 3)
-int64 texture of ka, kd, ks (−1: none); ``material_basis`` (M,) int64 row of
+int64 texture of ka, kd, ks (−1: none); ``material_lod`` (M,) bool, one of them is trilinear
+(the pixel's UV derivatives are needed); ``material_basis`` (M,) int64 row of
 ``basis_ambient`` (B, 3, C) and ``basis_lights`` (B, 2, L, 3, C) (diffuse, specular);
 ``unit_ambient`` (C,) and ``unit_lights`` (L, C), the tables of a coefficient 1 (spectral
 textures); ``n_samples`` the channels a spectral texel scales. ``uvs`` (V, 2) float64,
@@ -77,13 +78,10 @@ def _floor_index(x):
     return np.int64(math.floor(x))
 
 
-@njit(cache=True, error_model="numpy")
-def _bilinear(tx, lev, k, wrap, s, t, weight, out, add):
+@njit(cache=True, error_model="numpy", inline="always")
+def _bilinear(texels, off, w, h, k, wrap, s, t, weight, out, add):
     """``out[:k] (+)= weight ×`` the bilinear blend of the four texel centres around (s, t)
-    in mip level ``lev``."""
-    off = tx.level_offset[lev]
-    w = tx.level_width[lev]
-    h = tx.level_height[lev]
+    in the level of ``w`` × ``h`` texels at ``texels[off:]``."""
     x = s * w - 0.5
     y = (1.0 - t) * h - 0.5
     x0 = _floor_index(x)
@@ -106,41 +104,37 @@ def _bilinear(tx, lev, k, wrap, s, t, weight, out, add):
     w01 = fx * (1.0 - fy)
     w10 = (1.0 - fx) * fy
     w11 = fx * fy
-    texels = tx.texels
     for ch in range(k):
         v = (w00 * texels[a + ch] + w01 * texels[b + ch] + w10 * texels[c + ch]
              + w11 * texels[d + ch])
         out[ch] = (out[ch] if add else 0.0) + weight * v
 
 
-@njit(cache=True, error_model="numpy")
-def sample_texture(tx, ti, u, v, dudx, dvdx, dudy, dvdy, out):
-    """Texture ``ti`` at mesh coordinates (u, v), into ``out[:K]``; returns K. The derivatives
-    (per raster pixel) are used by trilinear filtering only."""
-    su = tx.tex_transform[ti, 0]
-    sv = tx.tex_transform[ti, 1]
-    s = u * su + tx.tex_transform[ti, 2]
-    t = v * sv + tx.tex_transform[ti, 3]
-    k = tx.tex_channels[ti]
-    first = tx.tex_first[ti]
-    wrap = tx.tex_wrap[ti]
-    mode = tx.tex_filter[ti]
+@njit(cache=True, error_model="numpy", inline="always")
+def sample_texture(texels, level_offset, level_width, level_height, first, n_levels, k, wrap,
+                   mode, su, sv, ou, ov, u, v, dudx, dvdx, dudy, dvdy, out):
+    """A texture (its first level ``first``, ``n_levels`` levels of K = ``k`` channels, ``wrap``
+    and filter ``mode``, scale su, sv and offset ou, ov) at mesh coordinates (u, v), into
+    ``out[:k]``. The derivatives (per raster pixel) are used by trilinear filtering only.
+    Inlined, with the arrays as arguments: a call passing the bundle would copy it and count
+    references to each of its arrays, per pixel."""
+    s = u * su + ou
+    t = v * sv + ov
+    w0 = level_width[first]
+    h0 = level_height[first]
+    off0 = level_offset[first]
     if mode == NEAREST:
-        w = tx.level_width[first]
-        h = tx.level_height[first]
-        i = _wrap(_floor_index(s * w), w, wrap)
-        r = _wrap(_floor_index((1.0 - t) * h), h, wrap)
-        a = tx.level_offset[first] + (r * w + i) * k
+        i = _wrap(_floor_index(s * w0), w0, wrap)
+        r = _wrap(_floor_index((1.0 - t) * h0), h0, wrap)
+        a = off0 + (r * w0 + i) * k
         for ch in range(k):
-            out[ch] = tx.texels[a + ch]
-        return k
+            out[ch] = texels[a + ch]
+        return
     if mode == BILINEAR:
-        _bilinear(tx, first, k, wrap, s, t, 1.0, out, False)
-        return k
-    w0 = tx.level_width[first]
-    h0 = tx.level_height[first]
+        _bilinear(texels, off0, w0, h0, k, wrap, s, t, 1.0, out, False)
+        return
     rho = max(math.hypot(dudx * su * w0, dvdx * sv * h0), math.hypot(dudy * su * w0, dvdy * sv * h0))
-    top = float(tx.tex_levels[ti] - 1)
+    top = float(n_levels - 1)
     lam = math.log2(rho) if rho > 0.0 else 0.0
     if not (lam > 0.0):  # magnification, or a NaN footprint: level 0
         lam = 0.0
@@ -148,10 +142,13 @@ def sample_texture(tx, ti, u, v, dudx, dvdx, dudy, dvdy, out):
         lam = top
     l0 = int(math.floor(lam))
     frac = lam - l0
-    _bilinear(tx, first + l0, k, wrap, s, t, 1.0 - frac, out, False)
+    lev = first + l0
+    _bilinear(texels, level_offset[lev], level_width[lev], level_height[lev], k, wrap, s, t,
+              1.0 - frac, out, False)
     if frac > 0.0:
-        _bilinear(tx, first + l0 + 1, k, wrap, s, t, frac, out, True)
-    return k
+        lev += 1
+        _bilinear(texels, level_offset[lev], level_width[lev], level_height[lev], k, wrap, s, t,
+                  frac, out, True)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -178,9 +175,33 @@ def texture_row(i, fid_row, bary_row, point_of, gh, n_lights, geometry, tx, acc,
     face_material = geometry.face_material
     face_shading = geometry.face_shading
     face_back = geometry.face_back
+    # the bundle's arrays as locals: an attribute read in a loop would count a reference
     mt = tx.material_texture
     uvs = tx.uvs
+    uv_map = tx.uv_map
+    tex_spectral = tx.tex_spectral
+    face_row = tx.face_row
+    face_colours = tx.face_colours
+    vertex_row = tx.vertex_row
+    vc = tx.vertex_colours
+    material_basis = tx.material_basis
+    basis_ambient = tx.basis_ambient
+    basis_lights = tx.basis_lights
+    unit_ambient = tx.unit_ambient
+    unit_lights = tx.unit_lights
+    n_samples = tx.n_samples
+    texels = tx.texels
+    level_offset = tx.level_offset
+    level_width = tx.level_width
+    level_height = tx.level_height
+    tex_first = tx.tex_first
+    tex_levels = tx.tex_levels
+    tex_channels = tx.tex_channels
+    tex_wrap = tx.tex_wrap
+    tex_filter = tx.tex_filter
+    tex_transform = tx.tex_transform
     y = i + 0.5
+    needs_lod = tx.material_lod
     for j in range(width):
         f = fid_row[j]
         if f < 0:
@@ -196,26 +217,35 @@ def texture_row(i, fid_row, bary_row, point_of, gh, n_lights, geometry, tx, acc,
         v2 = faces[f, 2]
         u = b0 * uvs[v0, 0] + b1 * uvs[v1, 0] + b2 * uvs[v2, 0]
         v = b0 * uvs[v0, 1] + b1 * uvs[v1, 1] + b2 * uvs[v2, 1]
-        dudx, dvdx, dudy, dvdy = uv_derivatives(tx.uv_map, f, j + 0.5, y)
+        dudx = dvdx = dudy = dvdy = 0.0
+        if needs_lod[m]:
+            dudx, dvdx, dudy, dvdy = uv_derivatives(uv_map, f, j + 0.5, y)
         mode = face_shading[f]
+        looked_up = -1
+        k_ch = 0
         for e in range(3):
             ti = mt[m, e]
             if ti < 0:
                 continue
-            spectral = tx.tex_spectral[ti]
+            spectral = tex_spectral[ti]
             nk = 1 if spectral else 3
-            k_ch = sample_texture(tx, ti, u, v, dudx, dvdx, dudy, dvdy, texel)
+            if ti != looked_up:  # ka defaults to kd's texture: one lookup for both
+                k_ch = tex_channels[ti]
+                sample_texture(texels, level_offset, level_width, level_height, tex_first[ti],
+                               tex_levels[ti], k_ch, tex_wrap[ti], tex_filter[ti],
+                               tex_transform[ti, 0], tex_transform[ti, 1], tex_transform[ti, 2],
+                               tex_transform[ti, 3], u, v, dudx, dvdx, dudy, dvdy, texel)
+                looked_up = ti
             if mode == 0:  # FLAT
-                r = tx.face_row[f]
+                r = face_row[f]
                 for kk in range(nk):
                     for c in range(nch):
-                        q[kk, c] = tx.face_colours[r, 3 * e + kk, c]
+                        q[kk, c] = face_colours[r, 3 * e + kk, c]
             elif mode == 1:  # GOURAUD
                 side = 1 if face_back[f] else 0
-                r0 = tx.vertex_row[v0]
-                r1 = tx.vertex_row[v1]
-                r2 = tx.vertex_row[v2]
-                vc = tx.vertex_colours
+                r0 = vertex_row[v0]
+                r1 = vertex_row[v1]
+                r2 = vertex_row[v2]
                 for kk in range(nk):
                     s_ = 3 * e + kk
                     for c in range(nch):
@@ -223,28 +253,28 @@ def texture_row(i, fid_row, bary_row, point_of, gh, n_lights, geometry, tx, acc,
                                     + b2 * vc[side, r2, s_, c])
             else:
                 k = point_of[j]
-                b = tx.material_basis[m]
-                for kk in range(nk):
-                    for c in range(nch):
-                        q[kk, c] = 0.0
+                b = material_basis[m]
                 if e == 0:
                     for kk in range(nk):
                         for c in range(nch):
-                            q[kk, c] = tx.unit_ambient[c] if spectral else tx.basis_ambient[b, kk, c]
+                            q[kk, c] = unit_ambient[c] if spectral else basis_ambient[b, kk, c]
                 else:
+                    for kk in range(nk):
+                        for c in range(nch):
+                            q[kk, c] = 0.0
                     for li in range(n_lights):
                         g = gh[li, e - 1, k]
                         if g == 0.0:
                             continue
                         if spectral:
                             for c in range(nch):
-                                q[0, c] += g * tx.unit_lights[li, c]
+                                q[0, c] += g * unit_lights[li, c]
                         else:
                             for kk in range(3):
                                 for c in range(nch):
-                                    q[kk, c] += g * tx.basis_lights[b, e - 1, li, kk, c]
+                                    q[kk, c] += g * basis_lights[b, e - 1, li, kk, c]
             if spectral:
-                for c in range(min(k_ch, tx.n_samples)):
+                for c in range(min(k_ch, n_samples)):
                     acc[j, c] += texel[c] * q[0, c]
             else:
                 t0 = texel[0]
