@@ -88,6 +88,8 @@ def texture_from_array(image: np.ndarray, *, kind: str = "rgb", wavelengths=None
     image = np.asarray(image, dtype=np.float64)
     if image.ndim != 3 or image.shape[0] < 1 or image.shape[1] < 1:
         raise ValueError(f"texture image must be (H, W, K), got {image.shape}")
+    if not np.all(np.isfinite(image)) or np.any(image < 0):
+        raise ValueError("texture values must be finite and >= 0 (reflectances)")
     if kind == "rgb" and image.shape[2] != 3:
         raise ValueError(f"an RGB texture has 3 channels, got {image.shape[2]}")
     if kind == "spectral":

@@ -144,13 +144,15 @@ def test_mip_levels_are_area_averages():
 
 # ------------------------------------------------------------------------- renders
 
-def test_checkerboard_texel_edges_at_their_projected_positions(tmp_path):
+@pytest.mark.parametrize("shading", ["phong", "flat", "gouraud"])
+def test_checkerboard_texel_edges_at_their_projected_positions(tmp_path, shading):
     """Nearest filtering: every pixel shows the texel its centre's ray meets (ray cast in
     numpy); pixels within 1e-6 texel of an edge are not judged. So each texel edge is where
-    it projects, to within half a pixel."""
+    it projects, to within half a pixel, and the UVs are interpolated perspective-correctly
+    (the plane is two triangles). Flat and Gouraud faces show their texture too."""
     checker_png(tmp_path / "c.png")
     scene = plane_scene(tmp_path, {"texture": "c.png", "filter": "nearest"}, ambient=1.0,
-                        light=False)
+                        light=False, shading=shading)
     result = render(scene)
     cam = {"eye": [0.3, 1.6, 2.1], "target": [0.0, 0.0, -0.1], "fov": 50.0}
     points, ahead = cast_plane(cam, 160, 120)
@@ -208,6 +210,17 @@ def test_flat_texture_equals_the_rgb_material(tmp_path, mode, shading):
     scale = float(np.abs(plain.rgb).max())
     np.testing.assert_allclose(textured.rgb, plain.rgb, rtol=0, atol=2e-6 * scale)
     np.testing.assert_allclose(textured.xyz, plain.xyz, rtol=0, atol=2e-6 * scale)
+
+
+def test_spectral_output_of_a_textured_render_integrates_to_its_xyz(tmp_path):
+    """With the per-pixel spectrum kept (N = 31 samples + XYZ channels), the spectrum of a
+    textured pixel integrates (the sampling's XYZ weights) to the XYZ the render reports."""
+    checker_png(tmp_path / "c.png")
+    result = render(plane_scene(tmp_path, {"texture": "c.png"}, ambient=0.2, ks=0.3, width=48,
+                                height=36), spectrum=True)
+    xyz = result.sampling.to_xyz(result.spectrum.astype(np.float64))
+    np.testing.assert_allclose(xyz, result.xyz, rtol=0, atol=2e-6 * float(result.xyz.max()))
+    assert result.mask.sum() > 500
 
 
 def test_tint_multiplies_the_texels(tmp_path):
@@ -301,6 +314,26 @@ def test_spectral_exr_texture_round_trip(tmp_path):
             got31 = results["spectral"].xyz[10 + 20 * r, 10 + 20 * c].astype(np.float64)
             lab = colour.XYZ_to_Lab(np.array([got31, want]), colour.XYZ_to_xy(white))
             assert colour.delta_E(lab[0], lab[1], method="CIE 2000") < 0.5
+
+
+@pytest.mark.parametrize("mode", ["spectral", "rgb", "exact"])
+def test_flat_spectral_texture_equals_the_spectral_material(tmp_path, mode):
+    """A one-texel spectral EXR at 1 nm renders like the material whose kd (and ka) is that
+    spectrum, in every mode (up to float rounding: the texel is float32, and its XYZ is
+    integrated per pixel instead of contracted ahead)."""
+    from engine.output.exr import write_spectral_exr
+
+    values = patch_aligned("orange").values.astype(np.float32)
+    write_spectral_exr(tmp_path / "o.exr", values.reshape(1, 1, 301), np.arange(400.0, 701.0),
+                       np.zeros((1, 1, 3), np.float32))
+    keys = dict(mode=mode, ambient=0.2, width=40, height=30, ks=0.3)
+    textured = render(plane_scene(tmp_path, {"texture": "o.exr"}, **keys))
+    plain = render(plane_scene(tmp_path, {"wavelengths": list(range(400, 701)),
+                                          "values": [float(v) for v in values]}, **keys))
+    assert textured.mask.sum() > 300
+    scale = float(np.abs(plain.xyz).max())
+    np.testing.assert_allclose(textured.xyz, plain.xyz, rtol=0, atol=2e-6 * scale)
+    np.testing.assert_allclose(textured.rgb, plain.rgb, rtol=0, atol=2e-6 * scale)
 
 
 def test_bad_texture_on_a_mesh_without_uvs(tmp_path):
