@@ -133,13 +133,15 @@ def _downsample_axis(a: np.ndarray, axis: int) -> np.ndarray:
     return np.moveaxis(out, 0, axis)
 
 
-def spectral_operator(wavelengths: np.ndarray, reflectance_operator: np.ndarray) -> np.ndarray:
+def spectral_operator(wavelengths: np.ndarray, reflectance_operator: np.ndarray,
+                      grid_range=None) -> np.ndarray:
     """``(K, N)``: a spectral texel at ``wavelengths`` (K,) → its N values in a sampling with
-    ``reflectance_operator`` (N, 301): linear interpolation onto 400..700 nm at 1 nm (end values
-    held beyond the file's range), then the operator."""
-    from spectra.grid import wavelength_grid
+    ``reflectance_operator`` (N, M) over the 1 nm grid of ``grid_range`` (a
+    :class:`spectra.grid.WavelengthRange`, default 400–700 nm, M values): linear interpolation
+    onto that grid (end values held beyond the file's wavelengths), then the operator."""
+    from spectra.grid import DEFAULT_RANGE, wavelength_grid
 
-    grid = wavelength_grid()
+    grid = wavelength_grid(DEFAULT_RANGE if grid_range is None else grid_range)
     k = wavelengths.shape[0]
     interp = np.empty((grid.shape[0], k))
     for i in range(k):  # interpolation is linear: column i is the response to channel i
@@ -303,12 +305,18 @@ def representative_spectrum(texture: Texture):
     from spectra.grid import wavelength_grid
     from spectra.sources import rgb_basis
 
+    from spectra.grid import DEFAULT_RANGE, FULL_RANGE
+
     mean = texture.mean()
     if texture.kind == "rgb":
-        values = mean @ rgb_basis()
+        full = mean @ rgb_basis(FULL_RANGE)
+        domain = (380.0, 780.0)  # the basis' table
     else:
-        values = np.interp(wavelength_grid(), texture.wavelengths, mean)
-    return Spectrum(np.ascontiguousarray(np.maximum(values, 0.0)), f"texture:{texture.label}")
+        full = np.interp(wavelength_grid(FULL_RANGE), texture.wavelengths, mean)
+        domain = (float(texture.wavelengths[0]), float(texture.wavelengths[-1]))
+    full = np.ascontiguousarray(np.maximum(full, 0.0))
+    return Spectrum(np.ascontiguousarray(full[DEFAULT_RANGE.full_slice]), f"texture:{texture.label}",
+                    full=full, domain=domain)
 
 
 def level_of_detail(dsdx: float, dtdx: float, dsdy: float, dtdy: float, w: int, h: int) -> float:

@@ -8,12 +8,14 @@ from spectra import Spectrum, SpectrumError, normalise_light
 
 from ..kernels import COLD_COMPILE_SECONDS, KERNELS
 from ..lights import light_area
-from ..rendering import (MAX_LAYERS, effective_settings, estimate_bytes, hidden_face_count,
-                         render_sampling, shadow_plan)
+from ..rendering import (MAX_LAYERS, effective_settings, estimate_bytes, extended_spectra,
+                         hidden_face_count, render_sampling, shadow_plan)
 from ..scene import Scene, check_scene, scene_notes
 from ..tables import constant_attenuation, scene_transmits
 
-_INTERPOLATIONS = {"linear": "linear interpolation: fewer than 6 points",
+# "linear" is either a table of fewer than 6 points or colour-science's own choice (its
+# illuminants and light sources carry LinearInterpolator), so the text names no reason.
+_INTERPOLATIONS = {"linear": "linear interpolation",
                    "sprague": "Sprague interpolation", "cubic spline": "cubic spline interpolation"}
 
 
@@ -26,7 +28,7 @@ def _adapts(space: str) -> bool:
 def describe_spectrum(spectrum: Spectrum) -> str:
     """A spectrum's label, with how it was brought onto the 1 nm grid when it was
     interpolated (:attr:`spectra.Spectrum.interpolation`), e.g. ``"table (linear
-    interpolation: fewer than 6 points)"``."""
+    interpolation)"``."""
     how = _INTERPOLATIONS.get(spectrum.interpolation, spectrum.interpolation)
     return spectrum.label if spectrum.interpolation == "none" else f"{spectrum.label} ({how})"
 
@@ -40,14 +42,15 @@ def scene_features(scene: Scene) -> dict[str, object]:
     """
     used = {o.material for o in scene.objects}
     mats = [m for name, m in scene.materials.items() if name in used]
+    wl = scene.render.wavelengths
     lights: dict[str, int] = {}
     for light in scene.lights:
         lights[light.type] = lights.get(light.type, 0) + 1
     return {
-        "ambient": scene.ambient.intensity > 0 and any(np.any(m.ka.values > 0) for m in mats),
-        "diffuse": bool(scene.lights) and any(np.any(m.kd.values > 0) for m in mats),
+        "ambient": scene.ambient.intensity > 0 and any(np.any(m.ka.on(wl) > 0) for m in mats),
+        "diffuse": bool(scene.lights) and any(np.any(m.kd.on(wl) > 0) for m in mats),
         "specular": {scene.render.specular or m.specular for m in mats
-                     if np.any(m.ks.values > 0)} if scene.lights else set(),
+                     if np.any(m.ks.on(wl) > 0)} if scene.lights else set(),
         "attenuation": any(l.type != "directional" and constant_attenuation(l.attenuation) is None
                            for l in scene.lights),
         "lights": lights,
@@ -63,7 +66,7 @@ def scene_info(scene: Scene) -> str:
     lines = [f"scene {scene.name}",
              f"  image     {s.width}×{s.height}, mode {s.mode}"
              + (f", N={s.samples} {s.placement}" if s.mode == "spectral" else "")
-             + (" (1 nm, N = 301)" if s.mode == "exact" else "")
+             + (f" (1 nm, N = {sampling.n})" if s.mode == "exact" else "")
              + f", display {scene.output.display}, exposure {scene.output.exposure:g}"
              + (f", colourspace {scene.output.colourspace}"
                 + (f" ({scene.output.cat} from D65)" if _adapts(scene.output.colourspace) else "")
@@ -72,6 +75,11 @@ def scene_info(scene: Scene) -> str:
              f"target {list(scene.camera.target)}"
              + (f", fov {scene.camera.fov:g}°" if scene.camera.projection == "perspective"
                 else f", height {scene.camera.height:g}")]
+    if not s.wavelengths.is_default:
+        lines.append(f"  wavelengths {s.wavelengths} at 1 nm ({s.wavelengths.size} values; the "
+                     "default is 400–700 nm)")
+    for where, how in extended_spectra(scene):
+        lines.append(f"  extended  {where}: {how} (as colour-science extrapolates)")
     if s.sensor is not None:
         ext = f"; extended over {s.sensor.extended} with its end values" if s.sensor.extended else ""
         lines.append(f"  sensor    {s.sensor.name}: camera RGB instead of XYZ ({s.sensor.interpolation} "
@@ -105,7 +113,10 @@ def scene_info(scene: Scene) -> str:
     for o in scene.objects:
         nf = o.mesh.faces.shape[0]
         faces += nf
-        lines.append(f"  object    {o.name}: {nf} triangles, {o.mesh.vertices.shape[0]} vertices, "
+        polygons = nf if o.mesh.polygons is None else int(o.mesh.polygons.max()) + 1
+        uvs = ", UVs" if o.mesh.uvs is not None else ""
+        lines.append(f"  object    {o.name}: {polygons} polygons, {nf} triangles, "
+                     f"{o.mesh.vertices.shape[0]} vertices{uvs}, "
                      f"{scene.render.shading or o.shading} shading, material {o.material}")
     if not scene.objects:
         lines.append("  object    none (the image is the background)")
@@ -172,3 +183,41 @@ def scene_info(scene: Scene) -> str:
     lines.append(f"  memory    about {mem / 2**20:.0f} MiB (XYZ/PNG/RGB/XYZ EXR), "
                  f"{mem_spec / 2**20:.0f} MiB with the spectral EXR output")
     return "\n".join(lines)
+
+
+def asset_info(path: str) -> str:
+    """What a mesh file holds (:func:`engine.assets.load_asset`): its parts with their
+    polygons, triangles, UVs and materials, the materials' values as the scene reads them,
+    and its glTF cameras and lights."""
+    from ..assets import load_asset
+    from ..meshes import POLYGONS, UVS
+
+    asset = load_asset(path, where=path)
+    lines = [f"mesh file {path}: {len(asset.parts)} part{'s' * (len(asset.parts) != 1)}"]
+    for part in asset.parts:
+        tm = part.mesh
+        polygons = tm.face_attributes.get(POLYGONS)
+        count = len(tm.faces) if polygons is None else int(np.unique(polygons).size)
+        lines.append(f"  part      {count} polygons, {len(tm.faces)} triangles, "
+                     f"{len(tm.vertices)} vertices, {'UVs' if UVS in tm.vertex_attributes else 'no UVs'}"
+                     f", material {part.material or '(none: the default grey)'}")
+    for name, table in asset.materials.items():
+        values = ", ".join(f"{k} {_table_value(v)}" for k, v in table.items())
+        lines.append(f"  material  {name}: {values}")
+    for camera in asset.cameras:
+        lens = (f"fov {camera['fov']:.4g}°" if camera["projection"] == "perspective"
+                else f"height {camera['height']:.4g}")
+        lines.append(f"  camera    {camera['projection']}, eye "
+                     f"{np.round(camera['eye'], 4).tolist()}, {lens}")
+    for light in asset.lights:
+        lines.append(f"  light     {light['name']}: {light['type']}, intensity "
+                     f"{light['intensity']:g}, spectrum {_table_value(light['spectrum'])}")
+    return "\n".join(lines)
+
+
+def _table_value(value) -> str:
+    if isinstance(value, dict) and "rgb" in value:
+        return "rgb " + "/".join(f"{c:.4g}" for c in value["rgb"])
+    if isinstance(value, dict) and "texture" in value:
+        return f"texture {value['texture']}" + (f" × {value['tint']}" if "tint" in value else "")
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
