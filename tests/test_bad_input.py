@@ -386,8 +386,9 @@ CASES = [
          replace("kd = 0.5", 'kd = 0.5\nkt = { texture = "t.png" }'), files=TEXTURE),
     Case("textured material on a mesh without UVs", ["{scene}", "object[0].material",
                                                      "uses material 'm'", "no texture coordinates"],
-         lambda t: replace('mesh = "plane"', 'mesh = "sphere"')(
-             replace("kd = 0.5", 'kd = { texture = "t.png" }')(t)), files=TEXTURE),
+         lambda t: replace('mesh = "plane"', 'mesh = "tri.obj"')(
+             replace("kd = 0.5", 'kd = { texture = "t.png" }')(t)),
+         files={**TEXTURE, "tri.obj": b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"}),
     Case("spectral EXR asked of an RGB render", ["output", "{dir}/out.exr", "spectral output", "--exr-layout spectral", "--mode"],
          args=["--mode", "rgb", "--exr-layout", "spectral"], output="out.exr"),
 ]

@@ -337,8 +337,12 @@ def test_flat_spectral_texture_equals_the_spectral_material(tmp_path, mode):
 
 
 def test_bad_texture_on_a_mesh_without_uvs(tmp_path):
+    """A textured scene material on a mesh file without UVs (primitives get theirs)."""
     checker_png(tmp_path / "c.png")
+    (tmp_path / "tri.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     data = {"material": {"m": {"kd": {"texture": "c.png"}}},
-            "object": [{"mesh": "sphere", "material": "m", "name": "ball"}]}
-    with pytest.raises(SceneError, match="object 'ball' uses material 'm'.*no texture coordinates"):
+            "object": [{"mesh": "tri.obj", "material": "m", "name": "tri"}]}
+    with pytest.raises(SceneError, match="object 'tri' uses material 'm'.*no texture coordinates"):
         scene_from_dict(data, base_dir=tmp_path, source="s.toml")
+    data["object"][0]["mesh"] = "sphere"  # a primitive gets its default UVs
+    assert scene_from_dict(data, base_dir=tmp_path).objects[0].mesh.uvs is not None
