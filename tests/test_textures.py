@@ -223,6 +223,31 @@ def test_spectral_output_of_a_textured_render_integrates_to_its_xyz(tmp_path):
     assert result.mask.sum() > 500
 
 
+@pytest.mark.parametrize("kind", ["rgb", "spectral"])
+def test_flat_texture_over_another_wavelength_range(tmp_path, kind):
+    """Over [render] wavelengths = [380, 780] a one-colour texture still renders like the
+    material of its colour (the basis and the spectral texel are taken over the range)."""
+    from engine.output.exr import write_spectral_exr
+
+    if kind == "rgb":
+        Image.fromarray(np.full((2, 2, 3), (180, 90, 30), np.uint8)).save(tmp_path / "f.png")
+        tex, plain_kd = {"texture": "f.png"}, {"rgb": [float(x) for x in linear([180, 90, 30])]}
+    else:
+        values = patch_aligned("orange").values.astype(np.float32)
+        write_spectral_exr(tmp_path / "f.exr", values.reshape(1, 1, 301), np.arange(400.0, 701.0),
+                           np.zeros((1, 1, 3), np.float32))
+        # the texel's end values held beyond 400–700 nm, as the table's would be
+        wl = list(range(380, 781))
+        held = np.interp(np.arange(380.0, 781.0), np.arange(400.0, 701.0), values)
+        tex, plain_kd = {"texture": "f.exr"}, {"wavelengths": wl, "values": [float(v) for v in held]}
+    keys = dict(ambient=0.2, width=40, height=30, ks=0.3, wavelengths=[380, 780])
+    textured = render(plane_scene(tmp_path, tex, **keys))
+    plain = render(plane_scene(tmp_path, plain_kd, **keys))
+    assert textured.mask.sum() > 300
+    scale = float(np.abs(plain.xyz).max())
+    np.testing.assert_allclose(textured.xyz, plain.xyz, rtol=0, atol=2e-6 * scale)
+
+
 def test_tint_multiplies_the_texels(tmp_path):
     Image.fromarray(np.full((2, 2, 3), (200, 200, 200), np.uint8)).save(tmp_path / "w.png")
     tint = [0.5, 0.8, 0.25]
