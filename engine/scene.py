@@ -39,7 +39,9 @@ from .values import describe as _describe
 from .values import field_error as _field_error
 from .values import finite_float as _finite_float
 from .values import suggest as _suggest
-from .meshes import PRIMITIVES, Mesh, build_mesh, load_mesh_file, make_primitive, transform_matrix
+from .meshes import (PRIMITIVES, Mesh, build_mesh, load_mesh_file, make_primitive, surface_mesh,
+                     transform_matrix)
+from .tjunctions import fix_t_junctions
 
 MODES = ("spectral", "rgb", "exact")
 SHADING_MODELS = ("flat", "gouraud", "phong")
@@ -50,7 +52,13 @@ AREA_SHAPES = ("rect", "disk")
 MAX_AREA_SAMPLES = 4096
 """Largest number of point-light samples of an area light (``samples``)."""
 EXR_LAYOUTS = ("rgb", "xyz", "spectral")
-NORMAL_MODES = ("angle", "average", "file")
+NORMAL_MODES = ("angle", "average", "file", "surface")
+INTERPOLATIONS = ("perspective", "affine")
+"""How attributes are interpolated across a triangle on screen (docs/shading.md, "Interpolation
+problems"): perspective-correct (1/w-weighted) or affine (screen-space linear)."""
+GOURAUD_RULES = ("barycentric", "scanline")
+"""How Gouraud faces interpolate their vertex colours: over each triangle, or along a polygon's
+edges and then across each scanline (docs/shading.md, "Interpolation problems")."""
 MAX_SAMPLES = 301
 """Largest number of wavelength samples over the default 400–700 nm (the 1 nm grid); over
 another ``wavelengths`` range, its number of 1 nm values (at most 471, 360–830 nm)."""
@@ -275,6 +283,8 @@ class RenderSettings(_Checked):
     sensor: Any = None                # a spectra.sensors.Sensor: camera RGB instead of XYZ
     rgb_space: str = "sRGB"           # RGB mode: the rendering primaries (docs/rgb-strategies.md)
     rgb_prefilter: str = "none"       # RGB mode: none, dominant or a light's name
+    interpolation: str = "perspective"  # or "affine": screen-space linear (docs/shading.md)
+    gouraud: str = "barycentric"      # or "scanline": along polygon edges, then across spans
     wavelengths: WavelengthRange = DEFAULT_RANGE  # the integral's range, 1 nm grid in 360–830 nm
 
     _checks = {
@@ -291,6 +301,8 @@ class RenderSettings(_Checked):
         "sensor": _as_sensor,
         "rgb_space": _as_rgb_space,
         "rgb_prefilter": _as_rgb_prefilter,
+        "interpolation": partial(_as_choice, choices=INTERPOLATIONS),
+        "gouraud": partial(_as_choice, choices=GOURAUD_RULES),
         "wavelengths": _as_wavelengths,
     }
 
@@ -313,6 +325,9 @@ class RenderSettings(_Checked):
         n = f" N={s.samples} {s.placement}" if s.mode == "spectral" else ""
         extra = "".join(f", {k}={getattr(s, k)!r}" for k in ("shading", "specular", "white_balance")
                         if getattr(s, k) is not None)
+        extra += "".join(f", {k}={getattr(s, k)!r}" for k, d in (("interpolation", "perspective"),
+                                                                 ("gouraud", "barycentric"))
+                         if getattr(s, k) != d)
         extra += f", sensor {s.sensor.name!r}" if s.sensor is not None else ""
         extra += f", {s.wavelengths}" if not s.wavelengths.is_default else ""
         return (f"RenderSettings({s.width}×{s.height} {s.mode}{n}, "
@@ -525,8 +540,8 @@ class SceneObject(_Checked):
     The fields are named like the scene file's keys: ``material`` is the name of a material
     of the scene, ``name`` the object's ``name`` (for messages, ``info`` and ``compare``;
     from a file without one, ``"object[<i>] (<mesh>)"``). The file's ``mesh``, ``params``,
-    ``translate``, ``rotate``, ``scale``, ``normals`` and ``process`` are baked into
-    ``mesh``."""
+    ``translate``, ``rotate``, ``scale``, ``normals``, ``process`` and ``fix_t_junctions``
+    are baked into ``mesh``."""
 
     mesh: Mesh
     material: str
@@ -786,7 +801,7 @@ _TOP = ("render", "camera", "ambient", "light", "material", "object")
 _RENDER = ("width", "height", "mode", "samples", "target_de", "placement", "observer", "display", "exposure",
            "gamma", "log_min", "background", "exr_layout", "half", "shading", "specular",
            "white_balance", "white", "achromatic", "colourspace", "cat", "sensor",
-           "rgb_space", "rgb_prefilter", "wavelengths")
+           "rgb_space", "rgb_prefilter", "wavelengths", "interpolation", "gouraud")
 _CAMERA = ("eye", "target", "up", "fov", "projection", "height", "near")
 _AMBIENT = ("spectrum", "intensity")
 _LIGHT = ("type", "position", "direction", "spectrum", "intensity", "attenuation", "name", "shadows",
@@ -798,7 +813,7 @@ _LIGHT_TYPE_KEYS = {"position": ("point", "spot", "area"), "attenuation": ("poin
                     "falloff": ("spot",), "shape": ("area",), "size": ("area",),
                     "radius": ("area",), "up": ("area",), "samples": ("area",)}
 _OBJECT = ("mesh", "material", "shading", "translate", "rotate", "scale", "normals", "params",
-           "process", "name")
+           "process", "name", "fix_t_junctions")
 
 
 def load_scene(path: str | os.PathLike) -> Scene:
@@ -895,6 +910,8 @@ def _read_render(r: _Reader, base: Path) -> RenderSettings:
         sensor=_as_sensor(r.raw("sensor"), r.loc("sensor"), base) if r.has("sensor") else None,
         rgb_space=_reader_check(r, "rgb_space", d.rgb_space, _as_rgb_space),
         rgb_prefilter=_reader_check(r, "rgb_prefilter", d.rgb_prefilter, _as_rgb_prefilter),
+        interpolation=r.choice("interpolation", d.interpolation, INTERPOLATIONS),
+        gouraud=r.choice("gouraud", d.gouraud, GOURAUD_RULES),
         wavelengths=wavelengths,
     )
     return s
@@ -1104,6 +1121,10 @@ def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> list
         raise r.error(f"{mesh_ref!r} is neither a primitive nor a mesh file"
                       + _suggest(mesh_ref.lower(), PRIMITIVES) + "; primitives: "
                       + ", ".join(PRIMITIVES) + "; files: .obj, .ply, .stl, .glb, .gltf", "mesh")
+    fix = r.boolean("fix_t_junctions", False)
+    if is_file and normals == "surface":
+        raise r.error("'surface' normals come from a primitive's surface definition; a mesh "
+                      "file has none (expected 'angle', 'average' or 'file')", "normals")
     if is_file:
         if params:
             raise r.error("params are for primitives; a mesh file takes none", "params")
@@ -1113,13 +1134,18 @@ def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> list
             file = base / file
         process = r.boolean("process", True)
         if not r.has("material"):
-            return _file_objects(r, file, process, relative_to, matrix, normals, materials, base)
+            return _file_objects(r, file, process, relative_to, matrix, normals, materials, base,
+                                 fix)
         tm = load_mesh_file(file, process=process, where=r.loc("mesh"), relative_to=relative_to)
     else:
         if r.has("process"):
             raise r.error("'process' applies to mesh files, not primitives", "process")
         tm = make_primitive(mesh_ref.lower(), params, where=r.loc("params"),
                             uvs=_textured(materials.get(material)))
+    if normals == "surface":
+        tm = surface_mesh(mesh_ref.lower(), tm, where=r.loc("normals"))
+    if fix:
+        tm = fix_t_junctions(tm)
     mesh = build_mesh(tm, matrix=matrix, normals=normals, where=r.loc("normals"))
     obj = SceneObject(mesh=mesh, material=material,
                       shading=r.choice("shading", "phong", SHADING_MODELS),
@@ -1146,12 +1172,12 @@ def _textured(material: Material | None) -> bool:
 
 def _file_objects(r: _Reader, file: Path, process: bool, relative_to: Path | None,
                   matrix: np.ndarray, normals: str, materials: dict[str, Material],
-                  base: Path) -> list[SceneObject]:
+                  base: Path, fix: bool = False) -> list[SceneObject]:
     """The objects of a mesh file that keeps its materials (:func:`engine.assets.load_asset`):
     one per file material, named ``"<object name> [<material>]"``, each material added as
     ``"<mesh>:<material>"`` and checked like a ``[material.<name>]`` table; the parts without
     a material get the default material. A file without materials is one object, as
-    before."""
+    before. ``fix`` splits each part's T-junctions (:func:`engine.tjunctions.fix_t_junctions`)."""
     from .assets import load_asset
 
     mesh_ref = r.raw("mesh")
@@ -1167,7 +1193,8 @@ def _file_objects(r: _Reader, file: Path, process: bool, relative_to: Path | Non
                 reader = _Reader(asset.materials[part.material],
                                  f"{r.where}.mesh: material {part.material!r}", _MATERIAL, r.source)
                 materials[material] = _read_material(material, reader, base)
-        mesh = build_mesh(part.mesh, matrix=matrix, normals=normals, where=r.loc("normals"))
+        tm = fix_t_junctions(part.mesh) if fix else part.mesh
+        mesh = build_mesh(tm, matrix=matrix, normals=normals, where=r.loc("normals"))
         label = name if len(asset.parts) == 1 else f"{name} [{part.material or DEFAULT_MATERIAL}]"
         objects.append(SceneObject(mesh=mesh, material=material, shading=shading, name=label))
     return objects
