@@ -386,7 +386,7 @@ def _check_rgb_strategy(scene: Scene, settings: RenderSettings) -> None:
 
 
 def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
-           **overrides: Any) -> RenderResult:
+           per_pixel_samples: bool = False, **overrides: Any) -> RenderResult:
     """Render ``scene``.
 
     Parameters
@@ -396,6 +396,12 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     spectrum
         Keep the per-pixel spectrum (``result.spectrum``); spectral and exact mode only.
         Without it no N-wide framebuffer is allocated.
+    per_pixel_samples
+        Shade the N samples at every pixel and integrate XYZ there, as a scene with
+        transmitting materials must, without keeping the spectrum (spectral and exact mode).
+        The image is the same up to float rounding; what differs is the cost, which grows
+        with N here, while an XYZ-only render contracts the spectra once per frame and costs
+        the same at every N. ``spectrashade sweep`` times it.
     **overrides
         Like the command-line flags: ``mode`` ("spectral", "rgb", "exact"), ``samples`` (1–301
         or "auto"), ``target_de`` (for "auto"), ``placement`` ("box", "midpoint",
@@ -420,7 +426,7 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     """
     clock = _Stopwatch()
     check_scene(scene)
-    settings, scene, notes = _settings_stage(scene, overrides, spectrum)
+    settings, scene, notes = _settings_stage(scene, overrides, spectrum, per_pixel_samples)
     layers = None
     if terms is not None:
         from .terms import parse_terms
@@ -428,7 +434,8 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
         layers = parse_terms(terms, scene)
     sampling = render_sampling(settings, scene)
     entries = light_entries(scene)
-    tables, material_names = _tables_stage(scene, sampling, spectrum, entries, settings.sensor)
+    tables, material_names = _tables_stage(scene, sampling, spectrum or per_pixel_samples, entries,
+                                           settings.sensor)
     _check_memory(settings, tables.background.shape[0], scene)
     clock.lap("tables")
     geometry, camera, view = _vertex_stage(scene, settings, material_names)
@@ -511,8 +518,8 @@ class _Stopwatch:
         return {**self.laps, "total": time.perf_counter() - self.start}
 
 
-def _settings_stage(scene: Scene, overrides: dict[str, Any],
-                    spectrum: bool) -> tuple[RenderSettings, Scene, list[str]]:
+def _settings_stage(scene: Scene, overrides: dict[str, Any], spectrum: bool,
+                    per_pixel_samples: bool = False) -> tuple[RenderSettings, Scene, list[str]]:
     """The settings in force, the scene with the specular override applied, and notes (the
     N chosen by ``samples = "auto"``)."""
     settings = effective_settings(scene, **overrides)
@@ -520,6 +527,9 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
         scene = dataclasses.replace(scene, render=dataclasses.replace(scene.render, observer=settings.observer))
     if spectrum and settings.mode == "rgb":
         raise spectral_output_error(scene.name)
+    if per_pixel_samples and settings.mode == "rgb":
+        raise SceneError(f"{scene.name}: per_pixel_samples needs spectral or exact mode; RGB mode "
+                         "shades its 3 channels at every pixel already")
     if settings.sensor is not None:
         _check_sensor(scene, settings)
     _check_rgb_strategy(scene, settings)

@@ -11,8 +11,10 @@ import pytest
 
 from conftest import SCENES, colorchecker_board
 from engine import render
+from engine.errors import SceneError
 from engine.cli import main
-from engine.tools.sweep import recommend, sweep
+from engine.tools.sweep import (TARGETS, XYZ_NOTE, SweepResult, SweepRow, Timing, pareto_front,
+                                 recommend, sweep, sweep_figure, tie_groups, tied)
 from engine.tables import scene_white_xyz
 
 
@@ -39,10 +41,16 @@ def test_sweep_rows_files_and_recommendations(tmp_path):
                                           colour.XYZ_to_xy(white)), method="CIE 2000")
     assert by["box N=16"].mean == pytest.approx(float(de.mean()), rel=1e-9)
     assert by["box N=16"].p95 == pytest.approx(float(np.percentile(de, 95)), rel=1e-9)
-    # Pareto rows are not dominated by any row
+    # Pareto rows are not beaten by a row faster beyond noise with no more error, nor by one
+    # tied in time with less error; the front is on the spectral-buffer time
     for r in result.rows:
+        assert (r.spectrum is not None) == (r.mode == "spectral") == (r.per_pixel is not None)
         if r.pareto:
-            assert not any(o.time_xyz_ms < r.time_xyz_ms and o.mean < r.mean for o in result.rows)
+            assert not any((o.front_timing.median < r.front_timing.median and o.mean <= r.mean
+                            and not tied(o.front_timing, r.front_timing))
+                           or (tied(o.front_timing, r.front_timing) and o.mean < r.mean)
+                           for o in result.rows if o.mode == "spectral" and o is not r)
+    assert len(by["box N=16"].xyz.times) == 1
     # recommendation: the smallest N whose mean error meets the target
     for target, row in result.recommendations.items():
         ok = [r for r in result.rows if r.mode == "spectral" and r.mean <= target]
@@ -53,7 +61,9 @@ def test_sweep_rows_files_and_recommendations(tmp_path):
         table = list(csv.DictReader(fh))
     assert len(table) == len(result.rows)
     assert float(table[2]["mean_de2000"]) == pytest.approx(by["box N=16"].mean, rel=1e-5)
-    assert "| box | 16 |" in files["sweep.md"].read_text()
+    md = files["sweep.md"].read_text()
+    assert "| box | 16 |" in md and XYZ_NOTE in md
+    assert float(table[2]["time_spectrum_ms"]) == pytest.approx(by["box N=16"].spectrum.median, abs=1e-3)
     assert files["sweep.png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -66,3 +76,79 @@ def test_sweep_cli(tmp_path, capsys):
     assert "[1/5] box N=4" in text and "prefiltered" in text and "mean ΔE2000 ≤ 1" in text
     assert {p.name for p in out.iterdir()} == {"sweep.csv", "sweep.md", "sweep.png"}
     assert main(["sweep", str(SCENES / "colorchecker.toml"), "-o", str(tmp_path / "no" / "x")]) == 2
+
+
+def _row(label_n, mean, per_pixel, spectrum=None, mode="spectral", placement="box"):
+    t = Timing((10.0, 10.0, 10.0))
+    return SweepRow(mode, placement, label_n, t, None if per_pixel is None else Timing(per_pixel),
+                    None if spectrum is None else Timing(spectrum), mean, mean, mean, mean)
+
+
+def test_ties_on_synthetic_timings():
+    a, b = Timing((100.0, 104.0, 110.0)), Timing((108.0, 112.0, 120.0))
+    assert tied(a, b) and tied(b, a)  # ranges overlap
+    c = Timing((150.0, 151.0, 152.0))
+    # 110 + 0.05·104 = 115.2 < 150 − 0.05·151: apart even when widened by 5 % of each median
+    assert not tied(a, c)
+    # 112 + 0.05·112 = 117.6 < 126 − 0.05·126 = 119.7: apart; at 10 % (123.2 ≥ 113.4) they tie
+    d = Timing((126.0, 126.0, 126.0))
+    e = Timing((112.0, 112.0, 112.0))
+    assert not tied(e, d) and tied(e, d, noise=0.10)
+    # a chain a–b, b–f ties a and f into one group even though a and f do not tie
+    f = Timing((124.0, 126.0, 128.0))
+    assert not tied(a, f) and tied(b, f)
+    assert tie_groups([a, c, b, f, Timing((500.0,))]) == [0, 1, 0, 0, 2]
+    assert tie_groups([]) == []
+
+
+def test_pareto_front_counts_ties_as_equal_time():
+    rows = [_row(3, 8.0, (50.0, 51.0, 52.0)),     # fastest, worst
+            _row(8, 2.0, (51.0, 53.0, 54.0)),     # tied with N = 3 in time and better: beats it
+            _row(16, 1.0, (70.0, 71.0, 72.0)),    # slower beyond noise and better: on the front
+            _row(31, 1.0, (90.0, 95.0, 99.0)),    # slower, no better: beaten by N = 16
+            _row(61, 0.2, (90.0, 91.0, 92.0), spectrum=(200.0, 201.0, 202.0)),  # front on buffer time
+            _row(3, 3.0, None, mode="rgb", placement="rgb")]
+    pareto_front(rows)
+    assert [r.pareto for r in rows] == [False, True, True, False, True, False]
+    assert rows[0].tie == rows[1].tie != rows[2].tie
+    assert rows[5].tie == -1  # no N-dependent time: in no tie group
+    # with the old rule (strict dominance on medians) N = 3 would be on the front: 51 < 53
+    assert rows[0].per_pixel.median < rows[1].per_pixel.median
+
+
+def test_sweep_figure_labels_targets_ties_and_the_xyz_note():
+    rows = [_row(3, 8.0, (50.0, 51.0, 52.0), spectrum=(60.0, 61.0, 62.0)),
+            _row(8, 2.0, (51.0, 53.0, 54.0), spectrum=(61.0, 62.0, 63.0)),
+            _row(31, 0.3, (80.0, 81.0, 82.0), spectrum=(120.0, 121.0, 122.0)),
+            _row(3, 3.0, None, mode="rgb", placement="rgb")]
+    pareto_front(rows)
+    result = SweepResult(rows, 10.0, np.ones(3), 100, {t: recommend(rows, t) for t in TARGETS})
+    fig = sweep_figure(result, "synthetic")
+    ax_t, ax_n = fig.axes
+    texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+    for target in TARGETS:
+        assert texts.count(f"target: mean ΔE2000 ≤ {target:g}") == 2  # both panels
+    assert "smallest N for ≤ 1 and ≤ 0.5" in texts  # N = 31 meets both
+    legend = [t.get_text() for t in ax_t.get_legend().get_texts()]
+    assert "tie: times equal within noise" in legend
+    assert "XYZ only, every N: 10–10 ms" in legend
+    assert "box, + spectral buffer" in legend and "box, per-pixel N, no buffer" in legend
+    note = " ".join(t.get_text() for t in fig.texts).replace("\n", " ")
+    assert XYZ_NOTE in note
+    assert "render time that grows with N" in ax_t.get_xlabel() and ax_n.get_xlabel() == "N (samples)"
+    # the time panel plots the N-dependent times, never the XYZ-only ones (10 ms)
+    data = [line for line in ax_t.lines if line.get_label() != "rgb mode (3 channels)"
+            and list(line.get_xdata()) != [0, 1]]  # not the rgb point, not the target lines
+    xs = {float(x) for line in data for x in line.get_xdata()}
+    assert 10.0 not in xs and {61.0, 62.0, 121.0, 51.0, 53.0, 81.0} <= xs
+
+
+def test_per_pixel_samples_path_gives_the_contracted_image():
+    scene = colorchecker_board("FL11", width=40, height=30)
+    for kw in ({"samples": 16, "placement": "box"}, {"mode": "exact"}):
+        contracted = render(scene, **kw)
+        per_pixel = render(scene, per_pixel_samples=True, **kw)
+        assert per_pixel.spectrum is None
+        np.testing.assert_allclose(per_pixel.xyz, contracted.xyz, rtol=2e-6, atol=1e-9)
+    with pytest.raises(SceneError, match="per_pixel_samples needs spectral or exact mode"):
+        render(scene, mode="rgb", per_pixel_samples=True)
