@@ -3,7 +3,8 @@
     python benchmarks/peer_llvmpipe.py [--repeats 5] [--width 1920 --height 1080]
                                        [--subdivisions 5,7] [--check]
 
-The same scene as ``benchmarks/render_speed.py`` (its ``benchmark_scene``): a trimesh icosphere
+The scenes of ``benchmarks/render_speed.py`` (``--scenes``, default its ``benchmark_scene``; the
+meshes are the engine's own, vertex for vertex). The benchmark scene: a trimesh icosphere
 (subdivisions 5 = 20480 and 7 = 327680 triangles, angle-weighted vertex normals, as the engine
 makes them) on a 2-triangle plane of size 10 at y = -1; camera eye (0, 1.2, 4.5), target
 (0, 0.2, 0), 40° vertical field of view; two point lights (the first attenuated by
@@ -168,25 +169,6 @@ class SceneData:
     notes: list[str] = field(default_factory=list)
 
 
-def sphere_mesh(subdivisions: int, material: str) -> Mesh:
-    import trimesh
-
-    tm = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
-    # trimesh's vertex_normals: unit face normals weighted by the corner angle, the engine's
-    # default "angle" rule
-    v = np.hstack([np.asarray(tm.vertices), np.asarray(tm.vertex_normals)]).astype(np.float32)
-    return Mesh(np.ascontiguousarray(v), np.ascontiguousarray(tm.faces, dtype=np.uint32), material)
-
-
-def plane_mesh(size: float, y: float, material: str) -> Mesh:
-    h = size / 2
-    pos = np.array([[-h, y, -h], [h, y, -h], [-h, y, h], [h, y, h]])
-    nrm = np.tile([0.0, 1.0, 0.0], (4, 1))
-    # counter-clockwise seen from +y, as the engine's plane: (x0,z0) (x0,z1) (x1,z0), ...
-    faces = np.array([[0, 2, 1], [1, 2, 3]], dtype=np.uint32)
-    return Mesh(np.hstack([pos, nrm]).astype(np.float32), faces, material)
-
-
 def look_at(eye, target, up) -> np.ndarray:
     eye, target, up = (np.asarray(a, dtype=np.float64) for a in (eye, target, up))
     f = target - eye
@@ -209,14 +191,24 @@ def perspective(fov_y_deg: float, aspect: float, near: float, far: float) -> np.
     return m
 
 
-def scene_data(case: str, subdivisions: int, width: int, height: int) -> SceneData:
-    """The render_speed scene, sampled for ``case`` ("rgb": 3 channels; "spectral": N = 31)."""
-    from render_speed import benchmark_scene
+def engine_mesh(obj) -> Mesh:
+    """An engine :class:`~engine.scene.SceneObject`'s world-space mesh as the peer draws it:
+    the same positions, vertex normals (angle-weighted, as trimesh's) and winding."""
+    m = obj.mesh
+    v = np.hstack([m.vertices, m.vertex_normals]).astype(np.float32)
+    return Mesh(np.ascontiguousarray(v), np.ascontiguousarray(m.faces, dtype=np.uint32), obj.material)
+
+
+def scene_data(case: str, subdivisions: int, width: int, height: int,
+               scene_name: str = "benchmark") -> SceneData:
+    """A render_speed scene (``render_speed.SCENES[scene_name]``), sampled for ``case``
+    ("rgb": 3 channels; "spectral": N = 31)."""
+    from render_speed import SCENES
     from engine import scene_from_dict
     from engine.tables import background_radiance
     from spectra import make_sampling, normalise_light, rgb_sampling
 
-    raw = benchmark_scene(subdivisions, width, height)
+    raw = SCENES[scene_name](subdivisions, width, height)
     scene = scene_from_dict(raw)
     sampling = rgb_sampling() if case == "rgb" else make_sampling(SAMPLES, "box")
     f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
@@ -239,13 +231,7 @@ def scene_data(case: str, subdivisions: int, width: int, height: int) -> SceneDa
     if case == "spectral":
         bg = bg @ sampling.xyz_weights
 
-    meshes = []
-    for obj_raw in raw["object"]:
-        if obj_raw["mesh"] == "sphere":
-            meshes.append(sphere_mesh(obj_raw["params"]["subdivisions"], obj_raw["material"]))
-        else:
-            meshes.append(plane_mesh(obj_raw["params"]["size"], obj_raw["translate"][1],
-                                     obj_raw["material"]))
+    meshes = [engine_mesh(obj) for obj in scene.objects]
     cam = scene.camera
     mvp = perspective(cam.fov, width / height, NEAR, FAR) @ look_at(cam.eye, cam.target, cam.up)
     return SceneData(meshes=meshes, materials=materials, ambient=f32(ambient),
@@ -442,7 +428,8 @@ class PeerReport:
     best_with_readback: dict[tuple[str, int], float] = field(default_factory=dict)  # ms, min
 
 
-def measure(subdivisions=(5, 7), width: int = 1920, height: int = 1080, repeats: int = 5) -> PeerReport:
+def measure(subdivisions=(5, 7), width: int = 1920, height: int = 1080, repeats: int = 5,
+            scene_name: str = "benchmark") -> PeerReport:
     """Time both cases at each subdivision level; ms per frame, medians of ``repeats``."""
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
@@ -457,7 +444,7 @@ def measure(subdivisions=(5, 7), width: int = 1920, height: int = 1080, repeats:
         tris: dict[int, int] = {}
         for sub in subdivisions:
             for case in CASES:
-                data = scene_data(case, int(sub), width, height)
+                data = scene_data(case, int(sub), width, height, scene_name)
                 tris[int(sub)] = data.triangles
                 r = PeerRenderer(ctx, case, data, width, height)
                 try:
@@ -486,7 +473,7 @@ def measure(subdivisions=(5, 7), width: int = 1920, height: int = 1080, repeats:
 
 
 def paired_ratios(ours, subdivisions=(5, 7), width: int = 1920, height: int = 1080,
-                  repeats: int = 5) -> dict[tuple[str, int], list[float]]:
+                  repeats: int = 5, scene_name: str = "benchmark") -> dict[tuple[str, int], list[float]]:
     """``{(case, subdivisions): [our time / peer time, ...]}``, each ratio from one of our
     frames and one peer frame (with read-back) run back to back, so that both see the same
     load on a shared machine. ``ours(case, subdivisions)`` returns a callable that renders one
@@ -497,7 +484,8 @@ def paired_ratios(ours, subdivisions=(5, 7), width: int = 1920, height: int = 10
         for sub in subdivisions:
             for case in CASES:
                 ours_frame = ours(case, int(sub))
-                r = PeerRenderer(ctx, case, scene_data(case, int(sub), width, height), width, height)
+                r = PeerRenderer(ctx, case, scene_data(case, int(sub), width, height, scene_name),
+                                 width, height)
                 try:
                     for _ in range(WARMUP_FRAMES):
                         r.frame()
@@ -535,17 +523,19 @@ def peer_times(subdivisions=(5, 7), width: int = 1920, height: int = 1080, repea
 
 # ----------------------------------------------------------------------------- check
 
-def compare_with_engine(subdivisions: int = 5, width: int = 480, height: int = 270) -> list[str]:
+def compare_with_engine(subdivisions: int = 5, width: int = 480, height: int = 270,
+                        scene_name: str = "benchmark") -> list[str]:
     """Render both cases with the peer and with our engine; describe the differences."""
-    from render_speed import benchmark_scene
+    from render_speed import SCENES
     from engine import render, scene_from_dict
 
-    scene = scene_from_dict(benchmark_scene(subdivisions, width, height))
+    scene = scene_from_dict(SCENES[scene_name](subdivisions, width, height))
     lines = []
     ctx = _create_context()
     try:
         for case in CASES:
-            r = PeerRenderer(ctx, case, scene_data(case, subdivisions, width, height), width, height)
+            r = PeerRenderer(ctx, case, scene_data(case, subdivisions, width, height, scene_name),
+                             width, height)
             try:
                 r.frame()
                 peer = np.array(r.read()[..., :3], dtype=np.float64)
@@ -559,7 +549,7 @@ def compare_with_engine(subdivisions: int = 5, width: int = 480, height: int = 2
                 what = "XYZ"
             diff = np.abs(peer - ours).max(axis=-1)
             rel = diff / np.maximum(np.abs(ours).max(axis=-1), 1e-3)
-            lines.append(f"{CASE_LABELS[case]} ({what}, {width}×{height}, subdivisions "
+            lines.append(f"{scene_name}, {CASE_LABELS[case]} ({what}, {width}×{height}, subdivisions "
                          f"{subdivisions}): median |Δ| {np.median(diff):.2e}, mean |Δ| "
                          f"{diff.mean():.2e}, pixels off by > 1 %: {np.mean(rel > 0.01) * 100:.2f} % "
                          f"(mean of ours {ours.mean():.4f}, of the peer {peer.mean():.4f})")
@@ -576,6 +566,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--width", type=int, default=1920)
     ap.add_argument("--height", type=int, default=1080)
     ap.add_argument("--subdivisions", default="5,7")
+    ap.add_argument("--scenes", default="benchmark",
+                    help="render_speed.py scenes, comma-separated: benchmark, coverage, many")
     ap.add_argument("--check", action="store_true",
                     help="also compare the peer's images with our engine's (480×270)")
     args = ap.parse_args(argv)
@@ -590,7 +582,14 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     subs = tuple(int(s) for s in args.subdivisions.split(","))
-    report = measure(subs, args.width, args.height, args.repeats)
+    names = args.scenes.split(",")
+    from render_speed import SCENES
+
+    for name in names:
+        if name not in SCENES:
+            ap.error(f"--scenes: unknown scene {name!r}; expected some of {', '.join(SCENES)}")
+    reports = {name: measure(subs, args.width, args.height, args.repeats, name) for name in names}
+    report = reports[names[0]]
     import moderngl
 
     lp = (f"LP_NUM_THREADS was {_removed_lp_num_threads!r} and was unset"
@@ -601,22 +600,24 @@ def main(argv: list[str] | None = None) -> int:
     print(f"GL_VERSION: {report.gl_version}")
     print(f"llvmpipe threads: {report.threads if report.threads is not None else 'unknown'} "
           f"({lp}; LIBGL_ALWAYS_SOFTWARE=1, GALLIUM_DRIVER=llvmpipe)")
-    print(f"\n{args.width}×{args.height}, icosphere on a plane, 2 point lights, per-pixel Blinn-Phong, "
+    print(f"\n{args.width}×{args.height}, per-pixel Blinn-Phong, "
           f"RGBA32F target + depth; ms per frame, median of {report.repeats} after "
           f"{WARMUP_FRAMES} warm-up frames. A frame = clear + draw + ctx.finish(); "
           "\"with read-back\" adds reading the float framebuffer into numpy and is the number "
           "to compare with render_speed.py (our render() returns in-memory arrays).\n")
-    print("| triangles | mode | ms with read-back (compare) | ms without read-back | best ms with read-back |")
-    print("|---:|---|---:|---:|---:|")
-    for sub in subs:
-        for case in CASES:
-            key = (case, sub)
-            print(f"| {report.triangles[sub]} | {CASE_LABELS[case]} | {report.with_readback[key]:.1f} | "
-                  f"{report.without_readback[key]:.1f} | {report.best_with_readback[key]:.1f} |")
+    print("| scene | triangles | mode | ms with read-back (compare) | ms without read-back | best ms with read-back |")
+    print("|---|---:|---|---:|---:|---:|")
+    for name, rep in reports.items():
+        for sub in subs:
+            for case in CASES:
+                key = (case, sub)
+                print(f"| {name} | {rep.triangles[sub]} | {CASE_LABELS[case]} | {rep.with_readback[key]:.1f} | "
+                      f"{rep.without_readback[key]:.1f} | {rep.best_with_readback[key]:.1f} |")
     if args.check:
         print()
-        for line in compare_with_engine():
-            print(line)
+        for name in names:
+            for line in compare_with_engine(scene_name=name):
+                print(line)
     return 0
 
 
