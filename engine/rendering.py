@@ -14,7 +14,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -386,7 +386,8 @@ def _check_rgb_strategy(scene: Scene, settings: RenderSettings) -> None:
 
 
 def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
-           per_pixel_samples: bool = False, **overrides: Any) -> RenderResult:
+           per_pixel_samples: bool = False, out: RenderResult | None = None,
+           **overrides: Any) -> RenderResult:
     """Render ``scene``.
 
     Parameters
@@ -402,6 +403,15 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
         The image is the same up to float rounding; what differs is the cost, which grows
         with N here, while an XYZ-only render contracts the spectra once per frame and costs
         the same at every N. ``spectrashade sweep`` times it.
+    out
+        A previous result of a render of the same size (and N, for the spectrum) whose
+        arrays are written again instead of new ones: ``xyz``, ``rgb``, ``spectrum`` (with
+        ``spectrum=True``), ``object_id`` and ``mask``; the returned result holds those same
+        array objects, and ``out`` must not be used as the old image afterwards. A fresh
+        (H, W, N) buffer costs a page fault per 4 KiB on its first write, every frame; a
+        reused one does not (docs/benchmarks.md). The bits are those of a fresh render.
+        Per-term results (``terms``) are always new. A SceneError names the array whose
+        shape, dtype or layout does not fit.
     **overrides
         Like the command-line flags: ``mode`` ("spectral", "rgb", "exact"), ``samples`` (1–301
         or "auto"), ``target_de`` (for "auto"), ``placement`` ("box", "midpoint",
@@ -433,6 +443,7 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
 
         layers = parse_terms(terms, scene)
     sampling = render_sampling(settings, scene)
+    reuse = None if out is None else _reusable(out, scene, settings, sampling, spectrum)
     entries = light_entries(scene)
     tables, material_names = _tables_stage(scene, sampling, spectrum or per_pixel_samples, entries,
                                            settings.sensor)
@@ -450,16 +461,20 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     occluders = _occluders_stage(scene, settings, material_names, tables, lights)
     clock.lap("shadows")
     colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders)
-    frame = _new_frame(settings, sampling, tables, colours, spectrum, surfaces.layer_face.shape[0])
+    frame = _new_frame(settings, sampling, tables, colours, spectrum, surfaces.layer_face.shape[0],
+                       reuse)
     clamped += shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, occluders,
                             frame)
     clock.lap("shade")
     xyz, rgb, white = _colour_stage(scene, settings, frame)
+    if reuse is not None and rgb is not reuse.rgb and reuse.rgb is not None:
+        np.copyto(reuse.rgb, rgb)  # a display transform made a new array: into the caller's
+        rgb = reuse.rgb
     if clamped:
         notes.append(f"{int(clamped)} values beyond the float32 range (±{FLOAT32_MAX:.3g}) or NaN "
                      "were clamped")
     clock.lap("colour")
-    mask = _covered(surfaces)
+    mask = _covered(surfaces, None if reuse is None else reuse.mask)
     term_results: dict[str, RenderResult] = {}
     if layers:
         term_results = _terms_stage(layers, scene, settings, sampling, tables, entries.source,
@@ -628,12 +643,62 @@ def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, set
     return Surfaces(face_id, bary, layer_face[:used], layer_bary[:used]), int(over)
 
 
-def _covered(surfaces: Surfaces) -> np.ndarray:
-    """(H, W) bool: pixels that show a surface, opaque or transmitting."""
-    mask = surfaces.face_id >= 0
+def _covered(surfaces: Surfaces, out: np.ndarray | None = None) -> np.ndarray:
+    """(H, W) bool: pixels that show a surface, opaque or transmitting (into ``out``, if given)."""
+    mask = np.greater_equal(surfaces.face_id, 0, out=out)
     if surfaces.layer_face.shape[0]:
-        mask = mask | (surfaces.layer_face[0] >= 0)
+        np.logical_or(mask, surfaces.layer_face[0] >= 0, out=mask)
     return mask
+
+
+class _Reuse(NamedTuple):
+    """The caller's arrays a render writes into (``render(..., out=previous)``); None: new."""
+
+    xyz: np.ndarray | None
+    rgb: np.ndarray | None
+    spectrum: np.ndarray | None
+    object_id: np.ndarray
+    mask: np.ndarray
+
+
+def _reusable(out: Any, scene: Scene, settings: RenderSettings, sampling: Sampling,
+              spectrum: bool) -> _Reuse:
+    """Check that ``out``'s arrays fit this render (shape, dtype, C-contiguous, writeable,
+    not overlapping) and return them; SceneError naming the array otherwise."""
+    if not isinstance(out, RenderResult):
+        raise SceneError(f"{scene.name}: out: expected a RenderResult from an earlier render, got "
+                         f"{type(out).__name__}")
+    h, w = settings.height, settings.width
+    wanted = {"xyz": ((h, w, 3), np.float32), "rgb": ((h, w, 3), np.float32),
+              "object_id": ((h, w), np.int32), "mask": ((h, w), np.bool_)}
+    if spectrum:
+        wanted["spectrum"] = ((h, w, sampling.n), np.float32)
+        if out.spectrum is None:
+            raise SceneError(f"{scene.name}: out: the earlier result has no spectrum to reuse "
+                             f"(spectrum=True needs one of shape {wanted['spectrum'][0]}); render "
+                             "it with spectrum=True, or leave out out= once")
+    arrays = {}
+    for name, (shape, dtype) in wanted.items():
+        a = getattr(out, name)
+        if a is None and name == "xyz" and settings.sensor is not None:
+            arrays[name] = None  # a camera-RGB result has no XYZ; none is needed
+            continue
+        if not isinstance(a, np.ndarray) or a.shape != shape or a.dtype != dtype:
+            got = (f"{a.shape} {a.dtype}" if isinstance(a, np.ndarray) else type(a).__name__)
+            raise SceneError(f"{scene.name}: out.{name}: this render needs a {shape} "
+                             f"{np.dtype(dtype).name} array, the earlier result has {got} (a "
+                             "different size, N or mode); render without out= for new arrays")
+        if not (a.flags.c_contiguous and a.flags.writeable):
+            raise SceneError(f"{scene.name}: out.{name}: expected a C-contiguous, writeable array")
+        arrays[name] = a
+    present = [a for a in arrays.values() if a is not None]
+    for i, a in enumerate(present):
+        for b in present[i + 1:]:
+            if np.shares_memory(a, b):
+                raise SceneError(f"{scene.name}: out: its arrays overlap in memory; each must "
+                                 "be its own buffer")
+    return _Reuse(arrays.get("xyz"), arrays["rgb"], arrays.get("spectrum"), arrays["object_id"],
+                  arrays["mask"])
 
 
 def _occluders_stage(scene: Scene, settings: RenderSettings, material_names: tuple[str, ...],
@@ -699,19 +764,37 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
 
 
 def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
-               colours: PointColours, spectrum: bool, layers: int = 0) -> Frame:
-    """New output arrays for the shading pass. The shaded channels are XYZ (spectral, exact)
-    or linear sRGB (RGB mode); ``converted`` is the other of the two."""
+               colours: PointColours, spectrum: bool, layers: int = 0,
+               reuse: _Reuse | None = None) -> Frame:
+    """Output arrays for the shading pass: new, or the caller's (``reuse``). The shaded
+    channels are XYZ (spectral, exact) or linear sRGB (RGB mode, and camera RGB with a
+    sensor); ``converted`` is the other of the two."""
     height, width = settings.height, settings.width
     n_spectrum = sampling.n if spectrum else 0
+    if reuse is not None:
+        rgb_shaded = settings.mode == "rgb" or settings.sensor is not None
+        shaded, converted = (reuse.rgb, reuse.xyz) if rgb_shaded else (reuse.xyz, reuse.rgb)
+        if converted is None:
+            converted = np.empty((height, width, 3), dtype=np.float32)
+        spec = reuse.spectrum if n_spectrum else np.empty((1, 1, 0), dtype=np.float32)
+        return _frame(settings, sampling, tables, colours, layers, n_spectrum, shaded, converted,
+                      spec, reuse.object_id)
+    return _frame(settings, sampling, tables, colours, layers, n_spectrum,
+                  np.empty((height, width, 3), dtype=np.float32),
+                  np.empty((height, width, 3), dtype=np.float32),
+                  np.empty((height, width, n_spectrum) if n_spectrum else (1, 1, 0), dtype=np.float32),
+                  np.empty((height, width), dtype=np.int32))
+
+
+def _frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
+           colours: PointColours, layers: int, n_spectrum: int, shaded: np.ndarray,
+           converted: np.ndarray, spectrum: np.ndarray, object_id: np.ndarray) -> Frame:
+    """The :class:`~engine.kernels.shading.Frame` over the given output arrays."""
+    height = settings.height
     to_other = XYZ_TO_SRGB_MATRIX if sampling.is_spectral else sampling.xyz_weights.T
     if settings.sensor is not None:  # camera RGB: no matrix to anything; rgb is the shaded channels
         to_other = np.eye(3)
-    return Frame(shaded=np.empty((height, width, 3), dtype=np.float32),
-                 converted=np.empty((height, width, 3), dtype=np.float32),
-                 spectrum=np.empty((height, width, n_spectrum) if n_spectrum else (1, 1, 0),
-                                   dtype=np.float32),
-                 object_id=np.empty((height, width), dtype=np.int32),
+    return Frame(shaded=shaded, converted=converted, spectrum=spectrum, object_id=object_id,
                  n_spectrum=n_spectrum,
                  conversion=np.ascontiguousarray(to_other),
                  clamp=not frame_bound(tables, colours, to_other, layers),
