@@ -15,7 +15,7 @@ import threading
 import time
 from functools import partial
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -429,6 +429,7 @@ def _check_rgb_strategy(scene: Scene, settings: RenderSettings) -> None:
 
 
 def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
+           per_pixel_samples: bool = False, out: RenderResult | None = None,
            **overrides: Any) -> RenderResult:
     """Render ``scene``.
 
@@ -439,6 +440,21 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     spectrum
         Keep the per-pixel spectrum (``result.spectrum``); spectral and exact mode only.
         Without it no N-wide framebuffer is allocated.
+    per_pixel_samples
+        Shade the N samples at every pixel and integrate XYZ there, as a scene with
+        transmitting materials must, without keeping the spectrum (spectral and exact mode).
+        The image is the same up to float rounding; what differs is the cost, which grows
+        with N here, while an XYZ-only render contracts the spectra once per frame and costs
+        the same at every N. ``spectrashade sweep`` times it.
+    out
+        A previous result of a render of the same size (and N, for the spectrum) whose
+        arrays are written again instead of new ones: ``xyz``, ``rgb``, ``spectrum`` (with
+        ``spectrum=True``), ``object_id`` and ``mask``; the returned result holds those same
+        array objects, and ``out`` must not be used as the old image afterwards. A fresh
+        (H, W, N) buffer costs a page fault per 4 KiB on its first write, every frame; a
+        reused one does not (docs/benchmarks.md). The bits are those of a fresh render.
+        Per-term results (``terms``) are always new. A SceneError names the array whose
+        shape, dtype or layout does not fit.
     **overrides
         Like the command-line flags: ``mode`` ("spectral", "rgb", "exact"), ``samples`` (1–301
         or "auto"), ``target_de`` (for "auto"), ``placement`` ("box", "midpoint",
@@ -463,21 +479,24 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     """
     clock = _Stopwatch()
     check_scene(scene)
-    settings, scene, notes = _settings_stage(scene, overrides, spectrum)
+    settings, scene, notes = _settings_stage(scene, overrides, spectrum, per_pixel_samples)
     layers = None
     if terms is not None:
         from .terms import parse_terms
 
         layers = parse_terms(terms, scene)
     sampling = render_sampling(settings, scene)
+    reuse = None if out is None else _reusable(out, scene, settings, sampling, spectrum)
     entries = light_entries(scene)
-    tables, material_names = _tables_stage(scene, sampling, spectrum, entries, settings.sensor)
+    tables, material_names = _tables_stage(scene, sampling, spectrum or per_pixel_samples, entries,
+                                           settings.sensor)
     textured = bool(scene_textures(scene))
     if textured:
         if layers:
             raise SceneError(f"{scene.name}: --terms: per-term outputs of scenes with textured "
                              "materials are not supported yet")
-        texture_tables = _texture_tables_stage(scene, sampling, spectrum, entries, settings.sensor,
+        texture_tables = _texture_tables_stage(scene, sampling, spectrum or per_pixel_samples, entries,
+                                               settings.sensor,
                                                material_names)
     _check_memory(settings, tables.background.shape[0], scene)
     clock.lap("tables")
@@ -504,16 +523,19 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
                                            face_polygon)
         clamped += more
     frame = _new_frame(settings, sampling, tables, colours, spectrum, surfaces.layer_face.shape[0],
-                       textured)
+                       textured, reuse)
     clamped += shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials, tables,
                             occluders, frame, texturing)
     clock.lap("shade")
     xyz, rgb, white = _colour_stage(scene, settings, frame)
+    if reuse is not None and rgb is not reuse.rgb and reuse.rgb is not None:
+        np.copyto(reuse.rgb, rgb)  # a display transform made a new array: into the caller's
+        rgb = reuse.rgb
     if clamped:
         notes.append(f"{int(clamped)} values beyond the float32 range (±{FLOAT32_MAX:.3g}) or NaN "
                      "were clamped")
     clock.lap("colour")
-    mask = _covered(surfaces)
+    mask = _covered(surfaces, None if reuse is None else reuse.mask)
     term_results: dict[str, RenderResult] = {}
     if layers:
         term_results = _terms_stage(layers, scene, settings, sampling, tables, entries.source,
@@ -573,8 +595,8 @@ class _Stopwatch:
         return {**self.laps, "total": time.perf_counter() - self.start}
 
 
-def _settings_stage(scene: Scene, overrides: dict[str, Any],
-                    spectrum: bool) -> tuple[RenderSettings, Scene, list[str]]:
+def _settings_stage(scene: Scene, overrides: dict[str, Any], spectrum: bool,
+                    per_pixel_samples: bool = False) -> tuple[RenderSettings, Scene, list[str]]:
     """The settings in force, the scene with the specular override applied, and notes (the
     N chosen by ``samples = "auto"``)."""
     settings = effective_settings(scene, **overrides)
@@ -584,6 +606,9 @@ def _settings_stage(scene: Scene, overrides: dict[str, Any],
             scene.render, observer=settings.observer, wavelengths=settings.wavelengths))
     if spectrum and settings.mode == "rgb":
         raise spectral_output_error(scene.name)
+    if per_pixel_samples and settings.mode == "rgb":
+        raise SceneError(f"{scene.name}: per_pixel_samples needs spectral or exact mode; RGB mode "
+                         "shades its 3 channels at every pixel already")
     if settings.sensor is not None:
         _check_sensor(scene, settings)
     _check_rgb_strategy(scene, settings)
@@ -917,12 +942,62 @@ def _polygon_stage(scene: Scene, settings: RenderSettings, material_names: tuple
                     np.ascontiguousarray(viw), usable)
 
 
-def _covered(surfaces: Surfaces) -> np.ndarray:
-    """(H, W) bool: pixels that show a surface, opaque or transmitting."""
-    mask = surfaces.face_id >= 0
+def _covered(surfaces: Surfaces, out: np.ndarray | None = None) -> np.ndarray:
+    """(H, W) bool: pixels that show a surface, opaque or transmitting (into ``out``, if given)."""
+    mask = np.greater_equal(surfaces.face_id, 0, out=out)
     if surfaces.layer_face.shape[0]:
-        mask = mask | (surfaces.layer_face[0] >= 0)
+        np.logical_or(mask, surfaces.layer_face[0] >= 0, out=mask)
     return mask
+
+
+class _Reuse(NamedTuple):
+    """The caller's arrays a render writes into (``render(..., out=previous)``); None: new."""
+
+    xyz: np.ndarray | None
+    rgb: np.ndarray | None
+    spectrum: np.ndarray | None
+    object_id: np.ndarray
+    mask: np.ndarray
+
+
+def _reusable(out: Any, scene: Scene, settings: RenderSettings, sampling: Sampling,
+              spectrum: bool) -> _Reuse:
+    """Check that ``out``'s arrays fit this render (shape, dtype, C-contiguous, writeable,
+    not overlapping) and return them; SceneError naming the array otherwise."""
+    if not isinstance(out, RenderResult):
+        raise SceneError(f"{scene.name}: out: expected a RenderResult from an earlier render, got "
+                         f"{type(out).__name__}")
+    h, w = settings.height, settings.width
+    wanted = {"xyz": ((h, w, 3), np.float32), "rgb": ((h, w, 3), np.float32),
+              "object_id": ((h, w), np.int32), "mask": ((h, w), np.bool_)}
+    if spectrum:
+        wanted["spectrum"] = ((h, w, sampling.n), np.float32)
+        if out.spectrum is None:
+            raise SceneError(f"{scene.name}: out: the earlier result has no spectrum to reuse "
+                             f"(spectrum=True needs one of shape {wanted['spectrum'][0]}); render "
+                             "it with spectrum=True, or leave out out= once")
+    arrays = {}
+    for name, (shape, dtype) in wanted.items():
+        a = getattr(out, name)
+        if a is None and name == "xyz" and settings.sensor is not None:
+            arrays[name] = None  # a camera-RGB result has no XYZ; none is needed
+            continue
+        if not isinstance(a, np.ndarray) or a.shape != shape or a.dtype != dtype:
+            got = (f"{a.shape} {a.dtype}" if isinstance(a, np.ndarray) else type(a).__name__)
+            raise SceneError(f"{scene.name}: out.{name}: this render needs a {shape} "
+                             f"{np.dtype(dtype).name} array, the earlier result has {got} (a "
+                             "different size, N or mode); render without out= for new arrays")
+        if not (a.flags.c_contiguous and a.flags.writeable):
+            raise SceneError(f"{scene.name}: out.{name}: expected a C-contiguous, writeable array")
+        arrays[name] = a
+    present = [a for a in arrays.values() if a is not None]
+    for i, a in enumerate(present):
+        for b in present[i + 1:]:
+            if np.shares_memory(a, b):
+                raise SceneError(f"{scene.name}: out: its arrays overlap in memory; each must "
+                                 "be its own buffer")
+    return _Reuse(arrays.get("xyz"), arrays["rgb"], arrays.get("spectrum"), arrays["object_id"],
+                  arrays["mask"])
 
 
 def _occluders_stage(scene: Scene, settings: RenderSettings, material_names: tuple[str, ...],
@@ -1051,20 +1126,38 @@ def flat_polygon_points(geometry: Geometry, view: View, face_polygon: np.ndarray
 
 def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
                colours: PointColours, spectrum: bool, layers: int = 0,
-               textured: bool = False) -> Frame:
-    """New output arrays for the shading pass. The shaded channels are XYZ (spectral, exact)
-    or linear sRGB (RGB mode); ``converted`` is the other of the two. A textured frame is
-    always clamped (texels of an EXR are not bounded)."""
+               textured: bool = False, reuse: _Reuse | None = None) -> Frame:
+    """Output arrays for the shading pass: new, or the caller's (``reuse``). The shaded
+    channels are XYZ (spectral, exact) or linear sRGB (RGB mode, and camera RGB with a
+    sensor); ``converted`` is the other of the two. A textured frame is always clamped
+    (texels of an EXR are not bounded)."""
     height, width = settings.height, settings.width
     n_spectrum = sampling.n if spectrum else 0
+    if reuse is not None:
+        rgb_shaded = settings.mode == "rgb" or settings.sensor is not None
+        shaded, converted = (reuse.rgb, reuse.xyz) if rgb_shaded else (reuse.xyz, reuse.rgb)
+        if converted is None:
+            converted = np.empty((height, width, 3), dtype=np.float32)
+        spec = reuse.spectrum if n_spectrum else np.empty((1, 1, 0), dtype=np.float32)
+        return _frame(settings, sampling, tables, colours, layers, n_spectrum, shaded, converted,
+                      spec, reuse.object_id, textured)
+    return _frame(settings, sampling, tables, colours, layers, n_spectrum,
+                  np.empty((height, width, 3), dtype=np.float32),
+                  np.empty((height, width, 3), dtype=np.float32),
+                  np.empty((height, width, n_spectrum) if n_spectrum else (1, 1, 0), dtype=np.float32),
+                  np.empty((height, width), dtype=np.int32), textured)
+
+
+def _frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
+           colours: PointColours, layers: int, n_spectrum: int, shaded: np.ndarray,
+           converted: np.ndarray, spectrum: np.ndarray, object_id: np.ndarray,
+           textured: bool) -> Frame:
+    """The :class:`~engine.kernels.shading.Frame` over the given output arrays."""
+    height = settings.height
     to_other = XYZ_TO_SRGB_MATRIX if sampling.is_spectral else sampling.xyz_weights.T
     if settings.sensor is not None:  # camera RGB: no matrix to anything; rgb is the shaded channels
         to_other = np.eye(3)
-    return Frame(shaded=np.empty((height, width, 3), dtype=np.float32),
-                 converted=np.empty((height, width, 3), dtype=np.float32),
-                 spectrum=np.empty((height, width, n_spectrum) if n_spectrum else (1, 1, 0),
-                                   dtype=np.float32),
-                 object_id=np.empty((height, width), dtype=np.int32),
+    return Frame(shaded=shaded, converted=converted, spectrum=spectrum, object_id=object_id,
                  n_spectrum=n_spectrum,
                  conversion=np.ascontiguousarray(to_other),
                  clamp=textured or not frame_bound(tables, colours, to_other, layers),
