@@ -128,6 +128,14 @@ class Spectrum:
                 object.__setattr__(self, "domain", (WAVELENGTH_MIN, WAVELENGTH_MAX))
         self.full.setflags(write=False)
 
+    def __reduce__(self):
+        # ``values`` is a view of ``full``; pickling both would copy the 400–700 nm part twice
+        # (a study sends spectra to its workers: half the bytes).
+        part = self.full[DEFAULT_RANGE.full_slice]
+        if np.shares_memory(self.values, self.full) and np.array_equal(self.values, part):
+            return (_spectrum_from_full, (self.full, self.label, self.interpolation, self.domain))
+        return (Spectrum, (self.values, self.label, self.interpolation, self.full, self.domain))
+
     def on(self, wavelengths: WavelengthRange = DEFAULT_RANGE) -> np.ndarray:
         """``(wavelengths.size,)`` values over a range: ``values`` itself for 400–700 nm."""
         return self.values if wavelengths.is_default else self.full[wavelengths.full_slice]
@@ -159,6 +167,12 @@ class Spectrum:
         """True when every grid value is the same (a grey)."""
         return bool(np.all(self.values == self.values[0]))
 
+
+
+def _spectrum_from_full(full, label, interpolation, domain) -> Spectrum:
+    """A :class:`Spectrum` whose ``values`` is the 400–700 nm view of ``full`` (unpickling)."""
+    full = np.array(full, dtype=np.float64)
+    return Spectrum(full[DEFAULT_RANGE.full_slice], label, interpolation, full, domain)
 
 def _fail(where: str, ref: Any, problem: str) -> SpectrumError:
     prefix = f"{where}: " if where else ""
@@ -583,6 +597,27 @@ def _from_rgb(rgb: Any, *, where: str, ref: Any) -> _Resolved:
     sd = colour.recovery.RGB_to_sd_Mallett2019(arr)
     values, interpolation, domain = _align(sd, where=where, ref=ref)
     return np.clip(values, 0.0, 1.0), interpolation, domain
+
+
+@lru_cache(maxsize=None)
+def rgb_basis(wavelengths: WavelengthRange = DEFAULT_RANGE) -> np.ndarray:
+    """``(3, wavelengths.size)`` the Mallett & Yuksel 2019 sRGB basis spectra (red, green,
+    blue) on the grid of ``wavelengths`` (aligned onto 360–830 nm like every spectrum, then
+    sliced; beyond the basis' 380–780 nm its end values are held).
+
+    :func:`colour.recovery.RGB_to_sd_Mallett2019` is ``Σ_c rgb_c · B_c`` on the basis' own
+    380–780 nm, 5 nm table; aligning is linear, so ``rgb @ rgb_basis()`` is the ``{rgb = ...}``
+    reflectance of ``rgb`` up to rounding and the final clip to [0, 1] (on 400–700 nm the
+    aligned basis sums to 1 within 6.3e-9, every value is in [0.005, 0.98]). Textures uplift
+    their texels with it (engine/textures.py), which keeps the uplift linear in the texel.
+    Read-only."""
+    basis = colour.recovery.MSDS_BASIS_FUNCTIONS_sRGB_MALLETT2019
+    rows = [_align(colour.SpectralDistribution(basis.values[:, i], basis.wavelengths),
+                   where="", ref=f"Mallett 2019 basis {i}")[0][wavelengths.full_slice]
+            for i in range(3)]
+    out = np.ascontiguousarray(np.array(rows))
+    out.setflags(write=False)
+    return out
 
 
 def _from_dict(ref: dict, *, base_dir: Path | None, where: str) -> _Resolved:
