@@ -100,7 +100,7 @@ def main() -> None:
         if args.figures:
             args.figures.mkdir(parents=True, exist_ok=True)
             figure(problem, args.figures / f"problem_{problem.name}.png",
-                   columns=3 if problem.name in ("silhouette", "corrugated") else 4)
+                   columns=3 if problem.name in ("silhouette", "corrugated", "perspective") else 4)
     print(scanline_cost(args.repeats))
 
 

@@ -473,3 +473,51 @@ def test_affine_transmitting_layers_match_the_opaque_surface():
     for mode in ("perspective", "affine"):
         np.testing.assert_allclose(out[0.5, mode], out[0.0, mode], atol=2e-6)
     assert np.abs(out[0.5, "affine"] - out[0.5, "perspective"]).max() > 0.05
+
+
+def test_affine_texture_coordinates_follow_the_screen(tmp_path):
+    """A checker texture on the plane primitive (2 triangles), nearest filtering: with
+    interpolation = "affine" every pixel shows the texel at its screen-space interpolated UV
+    (numpy: the pixel's barycentrics in the projected triangle), not the ray-cast one."""
+    from PIL import Image
+
+    n_tex = 8
+    checker = ((np.add.outer(np.arange(n_tex), np.arange(n_tex)) % 2) * 255).astype(np.uint8)
+    rgb = np.stack([checker, np.zeros_like(checker), 255 - checker], axis=-1)  # blue, red
+    Image.fromarray(rgb).save(tmp_path / "c.png")
+    width, height = 160, 120
+    cam = {"eye": [0.3, 1.2, 2.1], "target": [0.0, 0.0, -0.1], "fov": 55.0}
+    shown = {}
+    for mode in ("perspective", "affine"):
+        scene = scene_from_dict({
+            "render": {"width": width, "height": height, "samples": 16, "interpolation": mode},
+            "camera": cam, "ambient": {"intensity": 1.0},
+            "material": {"t": {"kd": {"texture": "c.png", "filter": "nearest"}}},
+            "object": [{"mesh": "plane", "material": "t", "shading": "phong"}]},
+            base_dir=tmp_path)
+        result = render(scene)
+        shown[mode] = result.rgb[..., 0] > result.rgb[..., 2]  # red: texel (i + j) odd
+        mask = result.mask
+    eye, r, u, f, sx, sy = _look_at(cam["eye"], cam["target"], cam["fov"], width, height)
+    corners = np.array([[-1, 0, -1], [1, 0, -1], [-1, 0, 1], [1, 0, 1]], dtype=float)
+    uv = np.column_stack([(corners[:, 0] + 1) / 2, (1 - corners[:, 2]) / 2])
+    rel = corners - eye
+    depth = rel @ f
+    screen = np.column_stack([((rel @ r) * sx / depth + 1) / 2 * width,
+                              (1 - (rel @ u) * sy / depth) / 2 * height])
+    jj, ii = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    pix = np.stack([jj, ii], axis=-1)
+    tex = np.full((height, width, 2), np.nan)
+    for face in ([0, 2, 1], [1, 2, 3]):
+        l = _screen_barycentrics(pix, *screen[face])
+        inside = np.min(l, axis=0) > 1e-9
+        tex[inside] = np.einsum("kij,kc->ijc", np.stack(l), uv[face])[inside]
+    col, row = tex[..., 0] * n_tex, (1 - tex[..., 1]) * n_tex
+    judged = (mask & np.isfinite(col) & (np.abs(col - np.round(col)) > 1e-3)
+              & (np.abs(row - np.round(row)) > 1e-3) & (col > 0) & (col < n_tex)
+              & (row > 0) & (row < n_tex))
+    expected = (np.floor(np.nan_to_num(col)) + np.floor(np.nan_to_num(row))) % 2 == 1
+    assert judged.sum() > 4000
+    assert np.count_nonzero(shown["affine"][judged] != expected[judged]) == 0
+    # and perspective-correct UVs put the texels elsewhere: the warp of affine texturing
+    assert np.count_nonzero(shown["perspective"][judged] != expected[judged]) > 200

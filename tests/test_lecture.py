@@ -372,6 +372,7 @@ def test_silhouette_figure(gallery):
 def test_affine_figure(gallery):
     m = fig(gallery, "affine").measured
     assert m["max_dY"] > 0.05 and 0 < m["mean_dY"] < m["max_dY"]
+    assert m["texel_changed"] > 0.1  # tests/test_interpolation.py checks the texels one by one
 
 
 def test_scanline_figure(gallery):

@@ -46,16 +46,18 @@ def fig_affine(ctx: Context) -> Figure:
 
     p = perspective(size=_size(ctx))
     n = p.numbers
-    name = ctx.save("affine.png", list(p.images.values()))
+    name = ctx.save("affine.png", list(p.images.values()), columns=3)
     return Figure(
         "affine", "Perspective distortion",
         "interpolation = \"affine\" interpolates in screen space, as early hardware did; "
         "perspective-correct interpolation (the default) interpolates a/w and 1/w and divides, "
         "which is linear on the surface itself.",
         f"A Gouraud plane of 2 × 2 quads at a slant, vertices alternately bright and dark: "
-        f"perspective-correct (left), affine (middle), |ΔY| × 5 (right). Largest |ΔY| "
-        f"{_g(n['max_dY'])}, mean {_g(n['mean_dY'])} over {n['pixels']} pixels; the same "
-        f"pixels are covered.",
+        f"perspective-correct, affine, |ΔY| × 5; then a checker texture on the plane primitive "
+        f"(two triangles), perspective-correct and affine. Gouraud: largest |ΔY| "
+        f"{_g(n['max_dY'])}, mean {_g(n['mean_dY'])} over {n['pixels']} pixels; texture: "
+        f"{100 * n['texel_changed']:.0f} % of the plane's pixels show the other colour, the "
+        f"rows of texels bent and broken at the diagonal; the same pixels are covered.",
         (name,), dict(n), data={"problem": p})
 
 

@@ -129,27 +129,60 @@ PERSPECTIVE_CAMERA = {"eye": [0.0, 0.9, 2.0], "target": [0.0, 0.0, -0.3], "fov":
 SUN = [{"type": "directional", "direction": [0.0, -1.0, 0.0], "intensity": 1.0}]
 
 
+def checker_texture_scene(folder, size: int, mode: str, texels: int = 8) -> Scene:
+    """The plane primitive (2 triangles, its default UVs) under a ``texels``² red and blue
+    checker texture (nearest filtering, written to ``folder/checker.png``), lit by ambient
+    light alone, seen by :data:`PERSPECTIVE_CAMERA` with ``interpolation = mode``."""
+    from pathlib import Path
+
+    from ..output.png import write_png
+
+    path = Path(folder) / "checker.png"
+    if not path.exists():
+        odd = (np.add.outer(np.arange(texels), np.arange(texels)) % 2).astype(bool)
+        write_png(path, np.where(odd[..., None], [200, 30, 30], [30, 30, 200]).astype(np.uint8))
+    return scene_from_dict({
+        "render": {"width": size, "height": size, "samples": 16, "interpolation": mode},
+        "camera": PERSPECTIVE_CAMERA, "ambient": {"intensity": 1.0},
+        "material": {"checker": {"kd": {"texture": "checker.png", "filter": "nearest"}}},
+        "object": [{"mesh": "plane", "material": "checker", "shading": "phong"}]},
+        base_dir=folder)
+
+
 def perspective(size: int = 128) -> Problem:
     """A Gouraud checker plane tilted away from the camera, rendered with ``interpolation =
     "perspective"`` (the default: attributes/w and 1/w interpolated, then divided) and
-    ``"affine"`` (screen-space linear, as early hardware did). Affine bends the straight
-    grid lines of the pattern and breaks it at each quad's diagonal; numbers: the largest
-    and the mean |ΔY| between the two over the plane."""
+    ``"affine"`` (screen-space linear, as early hardware did), and the plane primitive with a
+    checker texture both ways. Affine breaks the Gouraud pattern at each quad's diagonal and
+    bends the texture's straight rows of texels (early consoles' texture warping); numbers:
+    the largest and the mean |ΔY| between the two Gouraud renders over the plane, and the
+    fraction of the textured plane's pixels that show another texel colour."""
+    import tempfile
+
     images, ys = {}, {}
     for mode in ("perspective", "affine"):
         scene = white_scene(size, size, PERSPECTIVE_CAMERA, SUN, interpolation=mode)
         result = render(with_mesh(scene, checker_plane(2), "gouraud"))
-        images[mode] = result.display_image()
+        images[f"Gouraud, {mode}"] = result.display_image()
         ys[mode] = result.xyz[..., 1].astype(np.float64)
         mask = result.mask
     delta = np.abs(ys["affine"] - ys["perspective"])
-    images["|ΔY| × 5"] = (np.clip(5 * delta, 0, 1)[..., None] * 255).round().astype(np.uint8).repeat(3, -1)
+    images["Gouraud |ΔY| × 5"] = (np.clip(5 * delta, 0, 1)[..., None] * 255).round().astype(np.uint8).repeat(3, -1)
+    red = {}
+    with tempfile.TemporaryDirectory() as folder:
+        for mode in ("perspective", "affine"):
+            result = render(checker_texture_scene(folder, size, mode))
+            images[f"texture, {mode}"] = result.display_image()
+            red[mode] = result.rgb[..., 0] > result.rgb[..., 2]
+            plane = result.mask
     diff = delta[mask]
     return Problem("perspective", "Interpolating in screen space (affine) instead of "
-                   "perspective-correctly bends the pattern of a plane seen at a slant; the "
-                   "engine interpolates perspective-correctly by default.", images,
-                   {"max_dY": float(diff.max()), "mean_dY": float(diff.mean()),
-                    "pixels": int(mask.sum())})
+                   "perspective-correctly bends the pattern of a plane seen at a slant, and "
+                   "its texture; the engine interpolates perspective-correctly by default.",
+                   images, {"max_dY": float(diff.max()), "mean_dY": float(diff.mean()),
+                            "pixels": int(mask.sum()),
+                            "texel_changed": float(np.mean(red["affine"][plane]
+                                                           != red["perspective"][plane]))})
 
 
 # -------------------------------------------------------------- 3. orientation dependence
