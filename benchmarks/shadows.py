@@ -24,6 +24,8 @@ Prints Markdown tables:
 from __future__ import annotations
 
 import argparse
+import copy
+import dataclasses
 import math
 import statistics
 import sys
@@ -157,8 +159,10 @@ def cost_table(repeats: int, width: int, height: int) -> None:
         data = benchmark_scene(5, width, height)
         data["light"] = [light]
         on = scene_from_dict(data)
-        data["light"] = [dict(light, shadows=False)]
-        off = scene_from_dict(data)
+        # the same objects (mesh for mesh), so that the concatenated meshes and their BVH are
+        # kept between the renders of a pair, as in an interactive loop
+        off = copy.copy(on)
+        off.lights = [dataclasses.replace(x, shadows=False) for x in on.lights]
         times, ratios = paired(lambda: render(off), lambda: render(on), repeats)
         t_off = statistics.median(t / r for t, r in zip(times, ratios))
         t_on = statistics.median(times)

@@ -232,10 +232,13 @@ class _Meshes:
         return self.transmit_bvh_kept
 
     def occluder_bvh(self) -> BVH:
-        """The BVH over every face (:func:`engine.kernels.visibility.build_bvh`), built once."""
+        """The BVH over every face (:func:`engine.kernels.visibility.build_bvh`), built once:
+        two-level, one tree per object, so that the shadow rays from a convex or planar
+        object's lit side skip that object."""
         if self.bvh is None:
             t = time.perf_counter()
-            self.bvh = build_bvh(self.positions, self.faces)
+            self.bvh = build_bvh(self.positions, self.faces, face_object=self.face_object,
+                                 face_normals=self.face_normals)
             self.bvh_seconds = time.perf_counter() - t
         return self.bvh
 

@@ -36,21 +36,40 @@ MAX_LEAF = 16
 BINS = 16
 """SAH bins per axis."""
 MAX_DEPTH = 60
-"""Deepest node of a BVH; the traversal stack holds STACK entries."""
-STACK = 64
+"""Deepest node of a BVH; the traversal stack holds STACK entries, the last of them the
+ray's occluder cache (:data:`CACHE_SLOT`)."""
+STACK = 65
+CACHE_SLOT = STACK - 1
+"""Index of the traversal scratch that remembers the triangle (its slot in ``tris``) that
+blocked the last ray traced with that scratch: :func:`trace` tests it first. The scratch lives
+per thread, per row and light in the shading passes, so neighbouring rays towards one light
+share it; its initial contents may be anything (see :func:`_cached_occluder`)."""
 MAX_FILTER_HITS = 16
 """Transmitting surfaces a shadow ray records; a ray crossing more is treated as blocked."""
 EPSILON_SCALE = 1e-7
 """Shadow-ray origin offset along the geometric normal, times the scene's bounding-box diagonal."""
 
-BVH = namedtuple("BVH", "lo hi child count tris face")
+BVH = namedtuple("BVH", "lo hi child count tris face parent leaf node_object face_object "
+                        "face_plane face_support support_margin")
 BVH.__doc__ = """A flattened BVH over T triangles in N nodes: ``lo``, ``hi`` (N, 3) float64
 node bounds; ``child`` (N,) int32, an inner node's left child (the right one follows it) or a
 leaf's first triangle; ``count`` (N,) int32, a leaf's number of triangles (0: an inner node);
 ``tris`` (T, 9) float64, each triangle's v0, e1 = v1 − v0, e2 = v2 − v0 in leaf order;
-``face`` (T,) int32, its face index. No nodes (N = 0): nothing can occlude."""
+``face`` (T,) int32, its face index; ``parent`` (N,) int32 each node's parent (−1: the root)
+and ``leaf`` (T,) int32 the leaf holding each triangle slot (for the occluder cache,
+:func:`_cached_occluder`). No nodes (N = 0): nothing can occlude.
 
-Occluders = namedtuple("Occluders", "lo hi child count tris face faces face_filter kt epsilon")
+Built per object (:func:`build_bvh` with ``face_object``), it is two-level: a tree over the
+objects' boxes whose leaves are the roots of the objects' own trees, and then
+``node_object`` (N,) int32 is the object of each node's subtree (−1 above the objects),
+``face_object`` (F,) int32 each face's object, ``face_plane`` (F, 4) float64 each face's
+unit normal n and n·v0, and ``face_support`` (F,) int8 bit 1 when the face's plane supports
+its object from the front (every vertex of the object has n·v − n·v0 ≤ ``support_margin``,
+world units), bit 2 from behind (≥ −``support_margin``): a convex object's faces have bit 1,
+a planar object's both. Without objects those face arrays have no rows and ``node_object``
+is all −1 (:func:`trace` then skips no object)."""
+
+Occluders = namedtuple("Occluders", BVH._fields + ("faces", "face_filter", "kt", "epsilon"))
 Occluders.__doc__ = """What shadow rays are traced against: the fields of a :class:`BVH` (flat:
 numba's parallel loops take no nested tuples); ``faces``
 (F, 3) int64 the meshes' vertex indices (to skip a Gouraud vertex's faces); ``face_filter``
@@ -61,7 +80,9 @@ channels (or (0, C)); ``epsilon`` the origin offset in world units."""
 
 def empty_bvh() -> BVH:
     return BVH(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int32), np.zeros(0, np.int32),
-               np.zeros((0, 9)), np.zeros(0, np.int32))
+               np.zeros((0, 9)), np.zeros(0, np.int32), np.zeros(0, np.int32),
+               np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0, np.int32),
+               np.zeros((0, 4)), np.zeros(0, np.int8), 0.0)
 
 
 def make_occluders(bvh: BVH, faces: np.ndarray, face_filter: np.ndarray | None = None,
@@ -75,14 +96,34 @@ def make_occluders(bvh: BVH, faces: np.ndarray, face_filter: np.ndarray | None =
                      np.ascontiguousarray(kt, dtype=np.float64), float(epsilon))
 
 
+def node_links(child: np.ndarray, count: np.ndarray, n_tris: int) -> tuple[np.ndarray, np.ndarray]:
+    """(parent (N,) int32, −1 at the root; leaf (T,) int32, the leaf of each triangle slot)."""
+    parent = np.full(count.shape[0], -1, dtype=np.int32)
+    leaf = np.zeros(n_tris, dtype=np.int32)
+    inner = np.flatnonzero(count == 0)
+    parent[child[inner]] = inner
+    parent[child[inner] + 1] = inner
+    leaves = np.flatnonzero(count > 0)
+    if leaves.size:
+        n = count[leaves].astype(np.int64)
+        within = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+        leaf[np.repeat(child[leaves].astype(np.int64), n) + within] = np.repeat(leaves, n)
+    return parent, leaf
+
+
 def no_occluders(channels: int) -> Occluders:
     """Occluders of a render that traces no shadow ray."""
     return make_occluders(empty_bvh(), np.zeros((0, 3), np.int64), channels=channels)
 
 
-def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None = None) -> BVH:
+def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None = None,
+              face_object: np.ndarray | None = None, face_normals: np.ndarray | None = None) -> BVH:
     """BVH over the faces of a mesh (``positions`` (V, 3), ``faces`` (F, 3)); ``use`` (F,)
-    bool selects faces (default all). Zero-area faces are left out (no ray can hit them)."""
+    bool selects faces (default all). Zero-area faces are left out (no ray can hit them).
+
+    With ``face_object`` (F,) int and the unit ``face_normals`` (F, 3) the BVH is two-level
+    (see :class:`BVH`): one binned-SAH tree per object under a tree over the objects, with
+    each face's support bits. With one object the tree is the same as without."""
     faces = np.asarray(faces, dtype=np.int64)
     ids = np.arange(faces.shape[0], dtype=np.int64) if use is None else np.flatnonzero(use)
     tri = np.asarray(positions, dtype=np.float64)[faces[ids]]
@@ -92,11 +133,154 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     ids, tri, e1, e2 = ids[keep], tri[keep], e1[keep], e2[keep]
     if ids.size == 0:
         return empty_bvh()
-    lo, hi, child, count, order = _build(np.ascontiguousarray(tri.min(axis=1)),
-                                         np.ascontiguousarray(tri.max(axis=1)),
-                                         np.ascontiguousarray(tri.mean(axis=1)))
+    t_lo = np.ascontiguousarray(tri.min(axis=1))
+    t_hi = np.ascontiguousarray(tri.max(axis=1))
+    t_c = np.ascontiguousarray(tri.mean(axis=1))
+    if face_object is None:
+        lo, hi, child, count, order = _build(t_lo, t_hi, t_c)
+        node_object = np.full(count.shape[0], -1, dtype=np.int32)
+    else:
+        lo, hi, child, count, order, node_object = _two_level(
+            t_lo, t_hi, t_c, np.asarray(face_object, dtype=np.int64)[ids])
     tris = np.ascontiguousarray(np.concatenate([tri[order, 0], e1[order], e2[order]], axis=1))
-    return BVH(lo, hi, child, count, tris, ids[order].astype(np.int32))
+    parent, leaf = node_links(child, count, tris.shape[0])
+    none = (np.zeros(0, np.int32), np.zeros((0, 4)), np.zeros(0, np.int8), 0.0)
+    bvh = BVH(lo, hi, child, count, tris, ids[order].astype(np.int32), parent, leaf, node_object,
+              *none)
+    if face_object is None:
+        return bvh
+    n = np.ascontiguousarray(face_normals, dtype=np.float64)
+    plane = np.ascontiguousarray(np.concatenate(
+        [n, np.einsum("ij,ij->i", n, np.asarray(positions, dtype=np.float64)[faces[:, 0]])[:, None]],
+        axis=1))
+    margin = SUPPORT_SCALE * float(np.linalg.norm(t_hi.max(axis=0) - t_lo.min(axis=0)))
+    fobj = np.ascontiguousarray(face_object, dtype=np.int32)
+    roots = np.full(int(fobj.max()) + 1 if fobj.size else 0, -1, dtype=np.int64)
+    objects_here = np.flatnonzero(node_object >= 0)
+    # an object's root: its node whose parent is above the objects (or the root itself)
+    tops = objects_here[(parent[objects_here] < 0) | (node_object[np.maximum(parent[objects_here], 0)] < 0)]
+    roots[node_object[tops]] = tops
+    support = np.zeros(faces.shape[0], dtype=np.int8)
+    _face_supports(lo, hi, child, count, tris, roots[fobj], plane, margin, support)
+    return bvh._replace(face_object=fobj, face_plane=plane, face_support=support,
+                        support_margin=margin)
+
+
+SUPPORT_SCALE = 1e-12
+"""Tolerance of the support bits (:class:`BVH`), times the BVH's bounding-box diagonal: far
+below the shadow-ray origin offset (:data:`EPSILON_SCALE`), far above rounding."""
+
+
+def _two_level(t_lo, t_hi, t_c, tri_object):
+    """The two-level tree (:class:`BVH`): (lo, hi, child, count, order, node_object)."""
+    objects = np.unique(tri_object)
+    if objects.size == 1:
+        lo, hi, child, count, order = _build(t_lo, t_hi, t_c)
+        return lo, hi, child, count, order, np.full(count.shape[0], int(objects[0]), dtype=np.int32)
+    subtrees = []
+    for k in objects:
+        idx = np.flatnonzero(tri_object == k)
+        lo, hi, child, count, order = _build(np.ascontiguousarray(t_lo[idx]), np.ascontiguousarray(t_hi[idx]),
+                                             np.ascontiguousarray(t_c[idx]))
+        subtrees.append((int(k), idx[order], lo, hi, child, count))
+    # the top tree: median splits of the objects' box centres on the widest axis; sibling
+    # slots adjacent, as the traversal expects; a leaf slot is an object's root
+    box_lo = np.array([st[2][0] for st in subtrees])
+    box_hi = np.array([st[3][0] for st in subtrees])
+    centre = (box_lo + box_hi) / 2
+    top_lo, top_hi, top_child, slot_of = [None], [None], [0], {}
+    stack = [(0, list(range(len(subtrees))))]
+    while stack:
+        slot, members = stack.pop()
+        top_lo[slot] = box_lo[members].min(axis=0)
+        top_hi[slot] = box_hi[members].max(axis=0)
+        if len(members) == 1:
+            slot_of[members[0]] = slot
+            continue
+        axis = int(np.argmax(centre[members].max(axis=0) - centre[members].min(axis=0)))
+        members = sorted(members, key=lambda m: (centre[m, axis], m))
+        half = len(members) // 2
+        left = len(top_lo)
+        top_lo += [None, None]
+        top_hi += [None, None]
+        top_child += [0, 0]
+        top_child[slot] = left
+        stack.append((left + 1, members[half:]))
+        stack.append((left, members[:half]))
+    n_top = len(top_lo)
+    n_nodes = n_top + sum(st[5].shape[0] - 1 for st in subtrees)
+    lo = np.empty((n_nodes, 3))
+    hi = np.empty((n_nodes, 3))
+    child = np.zeros(n_nodes, dtype=np.int32)
+    count = np.zeros(n_nodes, dtype=np.int32)
+    node_object = np.full(n_nodes, -1, dtype=np.int32)
+    lo[:n_top] = np.array(top_lo)
+    hi[:n_top] = np.array(top_hi)
+    child[:n_top] = top_child
+    orders = []
+    node_base = n_top
+    tri_base = 0
+    for m, (k, order, s_lo, s_hi, s_child, s_count) in enumerate(subtrees):
+        n = s_count.shape[0]
+        # local node j >= 1 goes to node_base + j - 1; the local root to its top slot
+        where = np.concatenate([[slot_of[m]], node_base + np.arange(n - 1)])
+        lo[where] = s_lo
+        hi[where] = s_hi
+        count[where] = s_count
+        inner = s_count == 0
+        child[where] = np.where(inner, node_base + s_child - 1, tri_base + s_child)
+        node_object[where] = k
+        orders.append(order)
+        node_base += n - 1
+        tri_base += order.shape[0]
+    return lo, hi, child, count, np.concatenate(orders), node_object
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def _face_supports(lo, hi, child, count, tris, root, plane, margin, out):
+    """``out[f]``: bit 1 when every vertex of the object under node ``root[f]`` (−1: none)
+    has n·v − d ≤ margin for face f's plane (n, d) = ``plane[f]``, bit 2 when every one has
+    n·v − d ≥ −margin. A branch-and-bound over the object's tree: a node is opened only while
+    its box can hold a vertex that breaks a bit still set."""
+    for f in prange(out.shape[0]):
+        r = root[f]
+        if r < 0:
+            out[f] = 0
+            continue
+        nx, ny, nz, d = plane[f, 0], plane[f, 1], plane[f, 2], plane[f, 3]
+        front = True
+        back = True
+        stack = np.empty(STACK, dtype=np.int64)
+        sp = 1
+        stack[0] = r
+        while sp > 0 and (front or back):
+            sp -= 1
+            node = stack[sp]
+            bmax = (max(nx * lo[node, 0], nx * hi[node, 0]) + max(ny * lo[node, 1], ny * hi[node, 1])
+                    + max(nz * lo[node, 2], nz * hi[node, 2]) - d)
+            bmin = (min(nx * lo[node, 0], nx * hi[node, 0]) + min(ny * lo[node, 1], ny * hi[node, 1])
+                    + min(nz * lo[node, 2], nz * hi[node, 2]) - d)
+            if not ((front and bmax > margin) or (back and bmin < -margin)):
+                continue
+            cnt = count[node]
+            if cnt == 0:
+                left = child[node]
+                stack[sp] = left + 1
+                stack[sp + 1] = left
+                sp += 2
+                continue
+            first = child[node]
+            for i in range(first, first + cnt):
+                for c in range(3):
+                    vx = tris[i, 0] + (tris[i, 3 * c] if c > 0 else 0.0)
+                    vy = tris[i, 1] + (tris[i, 3 * c + 1] if c > 0 else 0.0)
+                    vz = tris[i, 2] + (tris[i, 3 * c + 2] if c > 0 else 0.0)
+                    value = nx * vx + ny * vy + nz * vz - d
+                    if value > margin:
+                        front = False
+                    if value < -margin:
+                        back = False
+        out[f] = (1 if front else 0) + (2 if back else 0)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -295,13 +479,73 @@ def _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
     return t_near <= t_far
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
+def _cached_occluder(o, i, ox, oy, oz, dx, dy, dz, ix, iy, iz, t_max, skip_face, skip_vertex):
+    """Whether triangle slot ``i`` (any int64; out of range: no) blocks the ray in the sense
+    of :func:`trace`: it is opaque, not skipped, met at 0 < t < t_max by the same
+    :func:`ray_triangle`, and the ray enters the boxes of its leaf and of every ancestor of
+    the leaf by the same :func:`_box_hit`. Then the traversal reaches that leaf (a box is
+    skipped only when that test fails) and returns −1 there or before, so answering −1 at
+    once gives the same visibility bit for bit, whatever the order of the traversal."""
+    if i < 0 or i >= o.tris.shape[0]:
+        return False
+    f = o.face[i]
+    if f == skip_face:
+        return False
+    faces = o.faces
+    if skip_vertex >= 0 and (faces[f, 0] == skip_vertex or faces[f, 1] == skip_vertex
+                             or faces[f, 2] == skip_vertex):
+        return False
+    if o.face_filter.shape[0] > 0 and o.face_filter[f] >= 0:
+        return False
+    t, _, _ = ray_triangle(o.tris, i, ox, oy, oz, dx, dy, dz)
+    if not (t > 0.0 and t < t_max):
+        return False
+    node = o.leaf[i]
+    while node >= 0:
+        if not _box_hit(o.lo, o.hi, node, ox, oy, oz, ix, iy, iz, t_max):
+            return False
+        node = o.parent[node]
+    return True
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _own_object(o, f, ox, oy, oz, dx, dy, dz, t_max):
+    """The object the ray O + t·D, 0 < t < t_max, from a point of face ``f`` cannot meet (−1:
+    none): face f's plane supports its object (``face_support``, :class:`BVH`) and the
+    whole ray stays on the far side of the plane by more than 4 × ``support_margin``. Every
+    point of the object's triangles is within ``support_margin`` of the near side, so no
+    ray–triangle test of the object could report a hit: the rays of a convex or planar
+    object's lit side skip the object's tree."""
+    if f < 0 or o.face_support.shape[0] == 0:
+        return -1
+    support = o.face_support[f]
+    if support == 0:
+        return -1
+    p = o.face_plane
+    s0 = p[f, 0] * ox + p[f, 1] * oy + p[f, 2] * oz - p[f, 3]
+    sd = p[f, 0] * dx + p[f, 1] * dy + p[f, 2] * dz
+    limit = 4.0 * o.support_margin
+    # the ray's value at its far end (its least when it turns towards the plane)
+    front = s0 if sd >= 0.0 else s0 + sd * t_max
+    back = s0 if sd <= 0.0 else s0 + sd * t_max
+    if (support & 1) and front > limit:
+        return o.face_object[f]
+    if (support & 2) and back < -limit:
+        return o.face_object[f]
+    return -1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stack, hit_t, hit_m):
     """Faces met by the ray O + t·D (D a unit vector), 0 < t < t_max, other than
     ``skip_face`` and the faces using ``skip_vertex`` (−1: none).
 
-    Returns −1 as soon as an opaque face is met (any-hit), else the number of transmitting
-    faces met, recorded in ``hit_m`` (their rows of ``occluders.kt``) and ``hit_t``; two
+    The tree of the object of ``skip_face`` is skipped where the ray cannot meet it
+    (:func:`_own_object`). First tests the triangle that blocked the last ray traced with this ``stack``
+    (:data:`CACHE_SLOT`, :func:`_cached_occluder`): in an umbra it blocks the next ray too,
+    and the traversal is skipped. Returns −1 as soon as an opaque face is met (any-hit, and
+    remembered in the cache), else the number of transmitting faces met, recorded in ``hit_m`` (their rows of ``occluders.kt``) and ``hit_t``; two
     hits of one material at the same t (a ray through the edge two triangles of a surface
     share) count once. More than :data:`MAX_FILTER_HITS` returns −1."""
     o = occluders
@@ -314,12 +558,19 @@ def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stac
     ix = _inverse(dx)
     iy = _inverse(dy)
     iz = _inverse(dz)
+    if _cached_occluder(o, stack[CACHE_SLOT], ox, oy, oz, dx, dy, dz, ix, iy, iz, t_max,
+                        skip_face, skip_vertex):
+        return -1
+    own = _own_object(o, skip_face, ox, oy, oz, dx, dy, dz, t_max)
+    node_object = o.node_object
     n_hits = 0
     sp = 1
     stack[0] = 0
     while sp > 0:
         sp -= 1
         node = stack[sp]
+        if own >= 0 and node_object[node] == own:
+            continue
         if not _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
             continue
         cnt = count[node]
@@ -342,6 +593,7 @@ def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stac
                 continue
             m = face_filter[f] if filters else -1
             if m < 0:
+                stack[CACHE_SLOT] = i
                 return -1
             seen = False
             for j in range(n_hits):
