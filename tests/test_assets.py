@@ -324,11 +324,62 @@ def test_textured_obj_renders_its_image(tmp_path):
     pytest.importorskip("engine.textures")
     scene = scene_from_dict(head_on(str(textured_obj(tmp_path))), base_dir=tmp_path)
     r = render(scene)
-    # the 2×2 image's four texels in the four quadrants (v up: the bottom row is blue, white)
-    lin = colour.cctf_decoding(np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [1.0, 1, 1]]),
-                               function="sRGB")
-    for (row, col), rgb in zip(((2, 5), (2, 15), (7, 5), (7, 15)), lin):
-        assert r.rgb[row, col].argmax() == np.argmax(rgb) or rgb.min() == 1
+    # the 2×2 image's texels in the four quadrants, upright (v up): red, green over blue,
+    # white; at each quadrant's centre the texel's own channel leads (bilinear filtering
+    # mixes in at most 10 % of the neighbours there)
+    for (row, col), channel in zip(((2, 5), (2, 15), (7, 5)), (0, 1, 2)):
+        assert r.rgb[row, col].argmax() == channel, (row, col, r.rgb[row, col])
+    assert r.rgb[7, 15].min() > 0.8 * r.rgb[7, 15].max()  # white
+
+
+def uniform_png(path, srgb8):
+    from PIL import Image
+
+    Image.fromarray(np.full((4, 4, 3), srgb8, dtype=np.uint8)).save(path)
+    return colour.cctf_decoding(np.asarray(srgb8) / 255.0, function="sRGB")  # linear RGB
+
+
+def test_map_kd_is_decoded_from_srgb(tmp_path):
+    pytest.importorskip("engine.textures")
+    path = textured_obj(tmp_path)
+    linear = uniform_png(tmp_path / "tex.png", [200, 120, 40])  # in place of the 2×2 image
+    r = render(scene_from_dict(head_on(str(path)), base_dir=tmp_path))
+    expected = colour_xyz(uplift(linear), "D65")  # map_Kd replaces Kd 0.8; no Ks
+    np.testing.assert_allclose(r.xyz.reshape(-1, 3), np.broadcast_to(expected, (200, 3)),
+                               rtol=1e-4)
+
+
+def test_gltf_base_colour_texture_times_factor(tmp_path):
+    pytest.importorskip("engine.textures")
+    linear = uniform_png(tmp_path / "paint.png", [90, 160, 220])
+    factor = np.array([0.5, 0.8, 1.0])
+    positions = np.array([[-1, -0.5, 0], [1, -0.5, 0], [1, 0.5, 0], [-1, 0.5, 0]], np.float32)
+    uvs = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)  # glTF: v down
+    indices = np.array([0, 1, 2, 0, 2, 3], np.uint32)
+    blob = positions.tobytes() + uvs.tobytes() + indices.tobytes()
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+           "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1},
+                                       "indices": 2, "material": 0}]}],
+           "materials": [{"name": "paint", "pbrMetallicRoughness": {
+               "baseColorFactor": [*factor.tolist(), 1.0], "baseColorTexture": {"index": 0},
+               "metallicFactor": 0.0, "roughnessFactor": 1.0}}],
+           "textures": [{"source": 0}], "images": [{"uri": "paint.png"}],
+           "buffers": [{"byteLength": len(blob), "uri": "data:application/octet-stream;base64,"
+                        + base64.b64encode(blob).decode()}],
+           "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
+                           {"buffer": 0, "byteOffset": 48, "byteLength": 32},
+                           {"buffer": 0, "byteOffset": 80, "byteLength": 24}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
+                          "min": [-1, -0.5, 0], "max": [1, 0.5, 0]},
+                         {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
+                         {"bufferView": 2, "componentType": 5125, "count": 6, "type": "SCALAR"}]}
+    (tmp_path / "paint.gltf").write_text(json.dumps(doc))
+    r = render(scene_from_dict(head_on(str(tmp_path / "paint.gltf")), base_dir=tmp_path))
+    # kd = factor × texture (linear), ks = 0.04 (head-on: exponent irrelevant)
+    expected = colour_xyz(uplift(factor * linear), "D65") + colour_xyz(uplift([0.04] * 3), "D65")
+    np.testing.assert_allclose(r.xyz.reshape(-1, 3), np.broadcast_to(expected, (200, 3)),
+                               rtol=1e-4)
 
 
 @pytest.mark.parametrize("mtl, fragment", [
