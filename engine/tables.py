@@ -189,7 +189,9 @@ def build_tables(scene: Scene, sampling: Sampling, layout: str = "xyz",
         bg = np.concatenate([bg, bg @ w])
         K = np.concatenate([K, np.ones((K.shape[0], 3))], axis=-1)
         if transmits:
-            weights = np.ascontiguousarray(w, dtype=np.float64)
+            # a writeable copy: the sampling's array is read-only, and numba types a
+            # read-only array apart, which would compile every kernel a second time
+            weights = np.array(w, dtype=np.float64)
     elif layout != "samples":
         raise ValueError(f"unknown channel layout {layout!r}; known: {LAYOUTS}")
     c = bg.shape[-1]

@@ -386,7 +386,7 @@ def shadow_factors(pt, k_end, li, lights, occluders, gh):
         if g > 0.0 or h > 0.0:
             ox, oy, oz = _ray_origin(pt, k, kind, qx, qy, qz, eps)
             hits = shadow_ray(occluders, directional, qx, qy, qz, ox, oy, oz,
-                              np.int64(pt[FACE, k]), -1, stack, hit_t, hit_m)
+                              np.int64(pt[FACE, k]), np.int64(-1), stack, hit_t, hit_m)
             V_L = 0.0 if hits < 0 else 1.0
             gh[0, k] = g * V_L
             gh[1, k] = h * V_L
@@ -484,7 +484,7 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
         if shadows and (g > 0.0 or h > 0.0):
             ox, oy, oz = _ray_origin(pt, k, kind, qx, qy, qz, eps)
             hits = shadow_ray(occluders, directional, qx, qy, qz, ox, oy, oz,
-                              np.int64(pt[FACE, k]), -1, stack, hit_t, hit_m)
+                              np.int64(pt[FACE, k]), np.int64(-1), stack, hit_t, hit_m)
             V_L = 0.0 if hits < 0 else 1.0
             g = g * V_L
             h = h * V_L

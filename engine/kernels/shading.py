@@ -120,7 +120,7 @@ def shade_points(points, view, lights, materials, tables, occluders, out):
                                    points.vertex[k])
             phong_radiance(surface, view, lights, materials, tables, occluders, radiance[0])
             if contract:
-                contract_xyz(radiance, 1, tables.xyz_weights)
+                contract_xyz(radiance, np.int64(1), tables.xyz_weights)
             for c in range(nch):
                 v = radiance[0, c]
                 count += abs(v) > FLOAT32_MAX
@@ -412,7 +412,7 @@ def shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, o
     n_layers = surfaces.layer_face.shape[0]
     kt = tables.transmit
     contract = tables.xyz_weights.shape[0] > 0
-    shadows = False
+    shadows = np.bool_(False)  # not the literal False: gather_row gets one specialisation
     for li in range(lights.kind.shape[0]):
         shadows = shadows or lights.shadows[li]
     eps = occluders.epsilon
