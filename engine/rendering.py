@@ -24,6 +24,7 @@ from spectra.cmfs import xyz_observer
 from spectra.colorimetry import XYZ_TO_SRGB_MATRIX
 from spectra.sampling import DEFAULT_RGB_SPACE, SCENE_ADAPTIVE
 
+from . import compile_ahead
 from .camera import CameraFrame, camera_frame
 from .errors import SceneError, spectral_output_error
 from .kernels.lighting import DIRECTIONAL, POINT, SPOT, Lights, Materials, View
@@ -421,6 +422,17 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     clock = _Stopwatch()
     check_scene(scene)
     settings, scene, notes = _settings_stage(scene, overrides, spectrum)
+    ahead = compile_ahead.start(scene, spectrum, overrides)
+    try:
+        return _render(scene, settings, notes, spectrum, terms, clock, ahead)
+    finally:
+        if ahead is not None:
+            ahead.close()
+
+
+def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: bool, terms: Any,
+            clock: _Stopwatch, ahead: compile_ahead.Worker | None) -> RenderResult:
+    """:func:`render` after its settings stage; ``ahead`` is compiling the shading pass."""
     layers = None
     if terms is not None:
         from .terms import parse_terms
@@ -444,6 +456,8 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     clock.lap("shadows")
     colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders)
     frame = _new_frame(settings, sampling, tables, colours, spectrum, surfaces.layer_face.shape[0])
+    if ahead is not None:
+        ahead.wait()  # then the call below loads the kernel it compiled
     clamped += shade_pixels(surfaces, geometry, colours, view, lights, materials, tables, occluders,
                             frame)
     clock.lap("shade")
@@ -464,6 +478,36 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
                         object_id=frame.object_id, timings=clock.timings(), settings=settings,
                         sampling=sampling, notes=notes, output=scene.output, adopted_white=white,
                         terms=term_results)
+
+
+def shading_arguments(scene: Scene, spectrum: bool = False, **overrides: Any) -> tuple:
+    """The arguments :func:`render` passes the shading pass
+    (:func:`~engine.kernels.shading.shade_pixels`) for ``scene`` with these settings, with
+    the same numba types and no content: a 1×1 image that shows no surface, no occluders, no
+    flat or Gouraud colours. Calling the kernel with them compiles (or loads) the one
+    specialisation a render runs, and does nothing else (:mod:`engine.compile_ahead` does
+    so in a worker process while a cold-cache render compiles the other kernels)."""
+    settings, scene, _ = _settings_stage(scene, dict(overrides, width=1, height=1), spectrum)
+    sampling = render_sampling(settings, scene)
+    entries = light_entries(scene)
+    tables, material_names = _tables_stage(scene, sampling, spectrum, entries, settings.sensor)
+    meshes = _scene_meshes(scene, settings, {name: i for i, name in enumerate(material_names)})
+    camera = camera_frame(scene.camera, 1, 1)
+    view = View(np.ascontiguousarray(camera.eye), np.ascontiguousarray(camera.view_direction()),
+                bool(camera.perspective))
+    geometry = Geometry(meshes.positions, meshes.vertex_normals, meshes.faces, meshes.face_normals,
+                        meshes.face_material, meshes.face_shading,
+                        np.zeros(meshes.faces.shape[0], dtype=np.bool_), meshes.face_object)
+    surfaces = Surfaces(np.full((1, 1), -1, dtype=np.int32), np.zeros((1, 1, 2)),
+                        np.zeros((0, 1, 1), np.int32), np.zeros((0, 1, 1, 2)))
+    channels = tables.background.shape[0]
+    colours = PointColours(np.zeros((0, channels), dtype=np.float32),
+                           np.zeros((2, 0, channels), dtype=np.float32))
+    lights = light_bundle(scene, entries, shadow_plan(scene, settings))
+    materials = material_bundle(scene, material_names)
+    frame = _new_frame(settings, sampling, tables, colours, spectrum)
+    return (surfaces, geometry, colours, view, lights, materials, tables, no_occluders(channels),
+            frame)
 
 
 def _terms_stage(layers, scene: Scene, settings: RenderSettings, sampling: Sampling,

@@ -52,3 +52,170 @@ def test_public_names_stay_functions_whatever_was_imported_first():
             "print(render.__module__, compare.__module__)")
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
     assert out.split() == ["engine.rendering", "engine.tools.compare"]
+
+
+# Compiling the shading pass ahead in a worker process (engine/compile_ahead.py)
+
+def _shading_types(scene, **kw):
+    import numba
+
+    from engine.rendering import shading_arguments
+
+    return tuple(numba.typeof(a) for a in shading_arguments(scene, **kw))
+
+
+def test_shading_arguments_have_the_types_a_render_passes():
+    """The worker compiles the one specialisation the render runs: the types of
+    shading_arguments are those of the render's own call, for scenes with and without shadows,
+    flat and Gouraud faces, transmission, and in every mode."""
+    from pathlib import Path
+
+    from engine import load_scene, render
+    from engine.kernels.shading import shade_pixels
+
+    scenes = Path(__file__).resolve().parents[1] / "data" / "scenes"
+    cases = [("spheres.toml", {}), ("spheres.toml", {"spectrum": True}),
+             ("spheres.toml", {"mode": "rgb"}), ("spheres.toml", {"mode": "exact"}),
+             ("filters.toml", {}), ("colorchecker.toml", {"shading": "phong"})]
+    for name, kw in cases:
+        scene = load_scene(scenes / name)
+        render(scene, width=24, height=16, **kw)
+        assert len(shade_pixels.signatures) == 1, name
+        assert _shading_types(scene, **kw) == shade_pixels.signatures[0], (name, kw)
+
+
+def _patched_worker(monkeypatch, code):
+    from engine import compile_ahead
+
+    monkeypatch.setattr(compile_ahead, "needed", lambda: True)
+    monkeypatch.setattr(compile_ahead, "_WORKER_CODE", code)
+    started = []
+    real_start = compile_ahead.start
+
+    def start(*args):
+        worker = real_start(*args)
+        started.append(worker)
+        return worker
+
+    monkeypatch.setattr(compile_ahead, "start", start)
+    return started
+
+
+def test_a_failed_worker_leaves_the_render_unchanged(monkeypatch):
+    """A worker that fails (here: exits at once with status 3) changes nothing: the render
+    compiles or loads the kernel itself and gives the same image, and the worker is reaped."""
+    import numpy as np
+
+    from conftest import SCENES
+    from engine import load_scene, render
+
+    scene = load_scene(SCENES / "spheres.toml")
+    expected = render(scene, width=48, height=36)
+    from conftest import ROOT
+
+    started = _patched_worker(monkeypatch, f"import sys; sys.path.insert(0, {str(ROOT)!r}); "
+                              "from engine.compile_ahead import _read_payload; "
+                              "_read_payload(); sys.exit(3)")
+    got = render(scene, width=48, height=36)
+    assert len(started) == 1 and started[0].process.returncode == 3
+    assert np.array_equal(got.xyz, expected.xyz) and np.array_equal(got.rgb, expected.rgb)
+
+
+def test_a_render_that_fails_kills_its_worker(monkeypatch):
+    """A render ending early (here: a bad image size found after the worker started) kills a
+    worker still running: no process outlives the render."""
+    import pytest
+
+    from conftest import SCENES
+    from engine import SceneError, load_scene, render
+    from engine import rendering
+
+    started = _patched_worker(monkeypatch, "import time; time.sleep(120)")
+
+    def fail(*args):
+        raise SceneError("stop")
+
+    monkeypatch.setattr(rendering, "_render", fail)
+    with pytest.raises(SceneError, match="stop"):
+        render(load_scene(SCENES / "spheres.toml"), width=48, height=36)
+    assert len(started) == 1 and started[0].process.returncode is not None
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (Linux /proc)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_a_worker_exits_when_its_parent_dies():
+    """The worker watches its stdin: when the parent process is killed, the worker (here one
+    that would sleep for two minutes after reading its input) exits instead of living on as
+    an orphan."""
+    import os
+    import signal
+    import time
+
+    import pytest
+
+    from conftest import ROOT
+
+    if not os.path.exists(f"/proc/{os.getpid()}/stat"):
+        pytest.skip("needs Linux /proc")
+    worker = ("import sys, time; sys.path.insert(0, {root!r}); "
+              "from engine.compile_ahead import _read_payload; _read_payload(); time.sleep(120)")
+    parent = ("import sys, time; sys.path.insert(0, {root!r})\n"
+              "from engine import compile_ahead\n"
+              "compile_ahead.needed = lambda: True\n"
+              "compile_ahead._WORKER_CODE = {worker!r}\n"
+              "w = compile_ahead.start(None, False, {{}})\n"
+              "print(w.process.pid, flush=True)\n"
+              "time.sleep(120)\n")
+    code = parent.format(root=str(ROOT), worker=worker.format(root=str(ROOT)))
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    child = int(proc.stdout.readline())
+    time.sleep(0.5)
+    assert _running(child)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    for _ in range(200):
+        if not _running(child):
+            return
+        time.sleep(0.05)
+    os.kill(child, signal.SIGKILL)
+    raise AssertionError("the worker outlived its parent")
+
+
+def test_a_cold_render_loads_the_shading_pass_its_worker_compiled(tmp_path):
+    """On an empty numba cache (a fresh process) the worker compiles the shading pass and the
+    render loads it from the cache (a cache hit, no compile of its own), with the image of a
+    warm in-process render, bit for bit. The scene is opaque, Phong-shaded and without
+    shadows, so that the cold process compiles few kernels."""
+    import os
+
+    import numpy as np
+
+    from conftest import ROOT
+    from engine import render, scene_from_dict
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from render_speed import benchmark_scene
+
+    code = ("import sys, numpy as np; sys.path.insert(0, {bench!r})\n"
+            "from render_speed import benchmark_scene\n"
+            "from engine import render, scene_from_dict\n"
+            "from engine.kernels.shading import shade_pixels\n"
+            "r = render(scene_from_dict(benchmark_scene(1, 40, 30)))\n"
+            "np.save({out!r}, r.xyz)\n"
+            "s = shade_pixels.stats\n"
+            "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n")
+    out = tmp_path / "xyz.npy"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(ROOT))
+    printed = subprocess.run([sys.executable, "-c", code.format(bench=str(ROOT / "benchmarks"),
+                                                                out=str(out))],
+                             env=env, check=True, capture_output=True, text=True).stdout
+    assert printed.split() == ["1", "0"]
+    expected = render(scene_from_dict(benchmark_scene(1, 40, 30)))
+    assert np.array_equal(np.load(out), expected.xyz)
