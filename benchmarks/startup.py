@@ -94,9 +94,13 @@ import json, sys, time
 from collections import Counter
 from numba.core import codegen, event
 
-from engine import compile_ahead, load_scene, render, scene_from_dict
+from engine import load_scene, render, scene_from_dict
 
-compile_ahead.needed = lambda: False  # every kernel compiled here, where it is timed
+try:
+    from engine import compile_ahead
+    compile_ahead.needed = lambda: False  # every kernel compiled here, where it is timed
+except ImportError:  # a version without the compile-ahead worker
+    pass
 llvm = Counter()
 
 
@@ -193,12 +197,13 @@ def main() -> None:
     rows = []
     if not args.skip_cold:
         rows.append(("cold first run: `spectrashade render` of the demo, empty numba cache",
-                     cold_runs(args.cold_repeats)))
-    rows.append(("warm `spectrashade render` of the demo", warm_runs(args.repeats)))
+                     lambda: cold_runs(args.cold_repeats)))
+    rows.append(("warm `spectrashade render` of the demo", lambda: warm_runs(args.repeats)))
     for statement in ("import engine", "import spectra", "from engine import render",
                       "import engine.cli"):
-        rows.append((f"`{statement}`", import_runs(statement, args.repeats)))
-    for label, runs in rows:
+        rows.append((f"`{statement}`", lambda s=statement: import_runs(s, args.repeats)))
+    for label, measure in rows:
+        runs = measure()
         print(f"| {label} | {len(runs)} | {spread(runs)} | {spread(runs, 1)} |", flush=True)
     print(f"\n{load()}")
     if args.skip_kernels:
