@@ -179,3 +179,61 @@ def test_a_vertex_skips_every_face_using_it():
     np.testing.assert_array_equal(occluded_rays(occ, o, d, t, np.array([-1, -1]), np.array([0, 0])),
                                   [0, -1])
     assert occluded_rays(occ, o[:1], d[:1], t[:1], np.array([0]), np.array([-1]))[0] == -1
+
+
+def _three_objects():
+    """A sphere (convex), a plane (planar) and a torus (neither), concatenated, with each
+    face's object and unit normal."""
+    meshes = [trimesh.creation.icosphere(subdivisions=2, radius=0.7),
+              trimesh.Trimesh([[-3, -1, -3], [3, -1, -3], [-3, -1, 3], [3, -1, 3]],
+                              [[0, 2, 1], [1, 2, 3]], process=False),
+              trimesh.creation.torus(major_radius=0.8, minor_radius=0.25)]
+    meshes[2].apply_translation([1.8, 0.0, 0.0])
+    positions, faces, objects, base = [], [], [], 0
+    for k, m in enumerate(meshes):
+        positions.append(np.asarray(m.vertices, dtype=float))
+        faces.append(np.asarray(m.faces) + base)
+        objects.append(np.full(len(m.faces), k))
+        base += len(m.vertices)
+    positions, faces, objects = np.concatenate(positions), np.concatenate(faces), np.concatenate(objects)
+    tri = positions[faces]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    return positions, faces, objects, n
+
+
+def test_face_support_bits_against_brute_force():
+    positions, faces, objects, normals = _three_objects()
+    bvh = build_bvh(positions, faces, face_object=objects, face_normals=normals)
+    for f in range(faces.shape[0]):
+        verts = positions[np.unique(faces[objects == objects[f]])]
+        values = (verts - positions[faces[f, 0]]) @ normals[f]
+        want = (1 if values.max() <= bvh.support_margin else 0) + (2 if values.min() >= -bvh.support_margin else 0)
+        assert bvh.face_support[f] == want, f
+    assert set(bvh.face_support[objects == 0]) == {1}  # the sphere: convex
+    assert set(bvh.face_support[objects == 1]) == {3}  # the plane: both sides
+    assert 0 in set(bvh.face_support[objects == 2])  # the torus: not convex
+
+
+def test_two_level_bvh_and_its_shortcuts_answer_as_one_tree():
+    """Rays from every face's centroid, off either side, to random points: the two-level BVH
+    with its own-object skip gives the same answers as a single tree and as brute force
+    (the occluder cache is exercised by the renders of test_shadows.py)."""
+    positions, faces, objects, normals = _three_objects()
+    rng = np.random.default_rng(7)
+    cent = positions[faces].mean(axis=1)
+    side = rng.choice([-1.0, 1.0], size=faces.shape[0])
+    origins = cent + 1e-7 * side[:, None] * normals
+    target = rng.uniform(-3, 3, size=(faces.shape[0], 3)) + [0, 3, 0]
+    d = target - origins
+    t_max = np.linalg.norm(d, axis=1)
+    d /= t_max[:, None]
+    skip = np.arange(faces.shape[0], dtype=np.int64)
+    no_vertex = np.full(faces.shape[0], -1, dtype=np.int64)
+    one = make_occluders(build_bvh(positions, faces), faces)
+    two = make_occluders(build_bvh(positions, faces, face_object=objects, face_normals=normals), faces)
+    a = occluded_rays(one, origins, d, t_max, skip, no_vertex)
+    b = occluded_rays(two, origins, d, t_max, skip, no_vertex)
+    assert np.array_equal(a, b)
+    assert np.array_equal(a < 0, brute_force(positions, faces, origins, d, t_max, skip))
+    assert 0 < (a < 0).sum() < a.size  # both answers occur
