@@ -157,12 +157,13 @@ for cpu, wall, ev in recorder.events:
         name, c, w = stack.pop()
         if not stack and name.split(".")[0] in ("raster", "shading", "lighting", "visibility"):
             kernels[name] = (cpu - c, wall - w)
+# the project's dispatchers (numba's own overloads share names such as "arrayobj.impl")
+ours = {{k: n for k, n in compiled.items()
+        if k.split(".")[0] in ("raster", "shading", "lighting", "visibility")}}
 print(json.dumps({{"kernels": kernels, "cpu": cpu1 - cpu0, "wall": wall1 - wall0,
                   "llvm": llvm["_optimize_functions"] + llvm["finalize"],
-                  "specialisations": sum(n for k, n in compiled.items()
-                                         if k.split(".")[0] in ("raster", "shading", "lighting",
-                                                                 "visibility")),
-                  "twice": sorted(k for k, n in compiled.items() if n > 1)}}))
+                  "specialisations": sum(n for k, n in ours.items()),
+                  "twice": sorted(k for k, n in ours.items() if n > 1)}}))
 """
 
 PROFILE_SCENES = (("demo (spheres.toml: flat, Gouraud, Phong, shadows)", str(DEMO)),
