@@ -668,16 +668,10 @@ def check_scene(scene: Scene) -> None:
             raise SceneError(f"{where}: objects[{i}] ({obj.name or 'unnamed'}).material: no material "
                              f"named {obj.material!r}{hint}; materials: "
                              f"{', '.join(scene.materials) or 'none'}")
-    textured = False
     for i, obj in enumerate(scene.objects):
         m = scene.materials[obj.material]
-        if m.textures:
-            textured = True
-            if obj.mesh.uvs is None:
-                raise SceneError(f"{where}: objects[{i}].material: {_no_uvs_message(obj, m)}")
-    if textured and any(scene.materials[o.material].transmits for o in scene.objects):
-        raise SceneError(f"{where}: a scene with textured materials cannot have transmitting "
-                         "ones (kt > 0) yet; render them separately")
+        if m.textures and obj.mesh.uvs is None:
+            raise SceneError(f"{where}: objects[{i}].material: {_no_uvs_message(obj, m)}")
     problem = camera_problem(scene.camera)
     if problem is not None:
         raise SceneError(f"{where}: camera.{problem[0]}: {problem[1]}")

@@ -371,3 +371,75 @@ def test_bad_texture_on_a_mesh_without_uvs(tmp_path):
         scene_from_dict(data, base_dir=tmp_path, source="s.toml")
     data["object"][0]["mesh"] = "sphere"  # a primitive gets its default UVs
     assert scene_from_dict(data, base_dir=tmp_path).objects[0].mesh.uvs is not None
+
+
+# ------------------------------------------------------------------ with transmitting surfaces
+
+def gel_scene(folder, plane_kd, gel_material, *, ambient, light, shading="phong", mode="exact",
+              gel=True):
+    """A 2 × 2 plane of kd ``plane_kd`` (ks 0.3) seen straight down through a 6 × 6 gel 0.5
+    above it that covers the whole view and every shadow ray (the light is 11° off the
+    vertical); ``gel_material`` the gel's keys."""
+    objects = [{"mesh": "plane", "params": {"size": 2.0}, "material": "m", "shading": shading}]
+    if gel:
+        objects.append({"mesh": "plane", "params": {"size": 6.0}, "translate": [0.0, 0.5, 0.0],
+                        "material": "gel", "shading": shading})
+    data = {"render": {"width": 40, "height": 40, "mode": mode, "samples": 31},
+            "camera": top_camera(2.4),
+            "ambient": {"spectrum": "D65", "intensity": ambient},
+            "light": [{"type": "directional", "direction": [0.2, -1.0, 0.1], "spectrum": "D65",
+                       "intensity": light}],
+            "material": {"m": {"kd": plane_kd, "ks": 0.3, "shininess": 10.0}, "gel": gel_material},
+            "object": objects}
+    return scene_from_dict(data, base_dir=folder, source="gel over a plane")
+
+
+@pytest.mark.parametrize("shading", ["phong", "flat", "gouraud"])
+def test_textured_plane_through_a_gel(tmp_path, shading):
+    """A checker-textured plane seen through a non-reflecting yellow gel that also filters the
+    light: per sample, I = kt ⊙ (I_ambient + kt ⊙ I_light) with I_ambient and I_light the
+    plane rendered without the gel under the ambient light alone and the light alone (exact
+    mode, pixel by pixel, to float32 rounding). kt from the gel's CSV through colour-science."""
+    from conftest import SPECTRA
+
+    checker_png(tmp_path / "c.png")
+    data = np.loadtxt(SPECTRA / "gel_yellow.csv", delimiter=",", comments="#", skiprows=2)
+    kt = colour.SpectralDistribution(dict(zip(data[:, 0], data[:, 1]))).align(SHAPE).values
+    gel = {"kd": 0.0, "ka": 0.0, "kt": {"csv": str(SPECTRA / "gel_yellow.csv")}}
+    tex = {"texture": "c.png"}
+    keys = dict(shading=shading)
+    amb = render(gel_scene(tmp_path, tex, gel, ambient=0.3, light=0.0, gel=False, **keys),
+                 spectrum=True)
+    lit = render(gel_scene(tmp_path, tex, gel, ambient=0.0, light=1.0, gel=False, **keys),
+                 spectrum=True)
+    both = render(gel_scene(tmp_path, tex, gel, ambient=0.3, light=1.0, **keys), spectrum=True)
+    want = kt * (amb.spectrum.astype(np.float64) + kt * lit.spectrum.astype(np.float64))
+    plane = amb.mask
+    assert plane.sum() > 1000
+    # the checker shows: the two texel colours differ by far more than the tolerance
+    assert np.ptp(want[plane][:, 200]) > 0.1 * want[plane][:, 200].max()
+    scale = float(want.max())
+    np.testing.assert_allclose(both.spectrum[plane], want[plane], rtol=0, atol=2e-6 * scale)
+
+
+@pytest.mark.parametrize("mode", ["spectral", "rgb", "exact"])
+@pytest.mark.parametrize("shading", ["phong", "flat"])
+def test_flat_texture_on_a_gel_equals_the_rgb_gel(tmp_path, mode, shading):
+    """A gel (kt 0.5) whose kd (ka by default) and ks are one-colour textures renders like the
+    gel of ``{ rgb }`` materials, over a checker-textured plane, up to float rounding."""
+    checker_png(tmp_path / "c.png")
+    Image.fromarray(np.full((4, 4, 3), (180, 90, 30), np.uint8)).save(tmp_path / "f.png")
+    Image.fromarray(np.full((2, 2, 3), (90, 140, 200), np.uint8)).save(tmp_path / "s.png")
+    rgb = [float(x) for x in linear([180, 90, 30])]
+    rgb_s = [float(x) for x in linear([90, 140, 200])]
+    keys = dict(ambient=0.3, light=1.0, shading=shading, mode=mode)
+    textured = render(gel_scene(tmp_path, {"texture": "c.png"},
+                                {"kd": {"texture": "f.png"}, "ks": {"texture": "s.png"},
+                                 "shininess": 5.0, "kt": 0.5}, **keys))
+    plain = render(gel_scene(tmp_path, {"texture": "c.png"},
+                             {"kd": {"rgb": rgb}, "ks": {"rgb": rgb_s}, "shininess": 5.0,
+                              "kt": 0.5}, **keys))
+    assert textured.mask.all()
+    scale = float(np.abs(plain.xyz).max())
+    np.testing.assert_allclose(textured.xyz, plain.xyz, rtol=0, atol=2e-6 * scale)
+    np.testing.assert_allclose(textured.rgb, plain.rgb, rtol=0, atol=2e-6 * scale)

@@ -462,12 +462,40 @@ def ambient_terms(material, idx, k_end, tables, acc):
 
 
 @njit(cache=True, error_model="numpy")
-def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, acc):
+def textured_light_terms(tq, k, m, li, g, h, T, filtered, tx):
+    """Add light ``li``'s part of the textured coefficients' Q (engine/kernels/texturing.py)
+    of point k, material m, to ``tq[k]`` (2, 3, C): Q[e, kk] += f·T_L ⊙ B_k ⊙ I_L with f = g
+    (diffuse) or h (specular), T_L ≡ 1 where ``filtered`` is False; a spectral texture's
+    slot kk = 0 holds f·T_L ⊙ I_L. The filtered shadows' T_L is spectral and per light, so
+    it enters Q here, where it is known, and the texel multiplies Q afterwards
+    (:func:`~engine.kernels.texturing.texture_row`)."""
+    mt = tx.material_texture
+    nch = tq.shape[3]
+    for e in range(1, 3):
+        ti = mt[m, e]
+        f = g if e == 1 else h
+        if ti < 0 or not f > 0.0:
+            continue
+        if tx.tex_spectral[ti]:
+            unit = tx.unit_lights
+            for c in range(nch):
+                tq[k, e - 1, 0, c] += f * unit[li, c] * (T[c] if filtered else 1.0)
+        else:
+            b = tx.material_basis[m]
+            bl = tx.basis_lights
+            for kk in range(3):
+                for c in range(nch):
+                    tq[k, e - 1, kk, c] += f * bl[b, e - 1, li, kk, c] * (T[c] if filtered else 1.0)
+
+
+@njit(cache=True, error_model="numpy")
+def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, acc, tx, tq):
     """Add light ``li``'s terms to rows ``idx[k]`` of ``acc``, with its shadow rays, in a scene
     with transmitting surfaces: where a ray crosses some, the terms are multiplied channel by
     channel by T_L (:func:`~engine.kernels.visibility.filter_transmittance`). Lights are
     added one after another, each diffuse then specular, the order of
-    :func:`phong_radiance`."""
+    :func:`phong_radiance`. With ``tq`` (≥ k_end, 2, 3, C; empty: no texture) the textured
+    coefficients' light terms go to ``tq[k]`` (:func:`textured_light_terms`)."""
     nch = acc.shape[1]
     kind, qx, qy, qz, _, _, _, _ = light_source(lights, li)
     directional = kind == DIRECTIONAL
@@ -476,11 +504,14 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
     stack, hit_t, hit_m, T = shadow_scratch(occluders, nch)
     D = tables.diffuse
     S = tables.specular
+    textured = tq.shape[0] > 0
+    mt = tx.material_texture
     for k in range(k_end):
         g = gh[0, k]
         h = gh[1, k]
         m = material[k]
         j = idx[k]
+        has_texture = textured and (mt[m, 1] >= 0 or mt[m, 2] >= 0)
         if shadows and (g > 0.0 or h > 0.0):
             ox, oy, oz = _ray_origin(pt, k, kind, qx, qy, qz, eps)
             hits = shadow_ray(occluders, directional, qx, qy, qz, ox, oy, oz,
@@ -495,7 +526,11 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
                 if h > 0.0:
                     for c in range(nch):
                         acc[j, c] += h * S[m, li, c] * T[c]
+                if has_texture:
+                    textured_light_terms(tq, k, m, li, g, h, T, True, tx)
                 continue
+        if has_texture:
+            textured_light_terms(tq, k, m, li, g, h, T, False, tx)
         if nch == 3 or g != 0.0:
             for c in range(nch):
                 acc[j, c] += g * D[m, li, c]
@@ -505,13 +540,16 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
 
 
 @njit(cache=True, error_model="numpy")
-def shade_row(pt, material, idx, k_end, view, lights, occluders, gh, tables, acc):
+def shade_row(pt, material, idx, k_end, view, lights, occluders, gh, tables, acc, tx, tq):
     """The equation at the ``k_end`` points of ``pt`` (P, unit N, material fields and, for
     lights with shadows, the shadow-ray origin and face filled), into rows ``idx`` of ``acc``;
     ``gh`` (≥ max(L, 1), 3, ≥ k_end) is scratch (never read beyond the scene's L lights: a
     scene with no light is ambient only). The view vectors and the specular terms are
     computed only if some point has a specular term (V enters nothing else); shadow rays
-    only for lights with shadows."""
+    only for lights with shadows. In a scene with transmitting surfaces and textures
+    (``tq`` not empty; ``tx`` the :class:`~engine.kernels.texturing.Texturing`) the textured
+    coefficients' light terms are summed into ``tq[:k_end]`` (:func:`filtered_terms`); else
+    ``gh[L]`` keeps each light's factors for :func:`~engine.kernels.texturing.texture_row`."""
     with_specular = False
     for k in range(k_end):
         if pt[HAS_SPECULAR, k] != 0.0:
@@ -522,9 +560,12 @@ def shade_row(pt, material, idx, k_end, view, lights, occluders, gh, tables, acc
     n_lights = lights.kind.shape[0]
     if occluders.face_filter.shape[0] > 0:
         ambient_terms(material, idx, k_end, tables, acc)
+        if tq.shape[0] > 0:
+            tq[:k_end] = 0.0
         for li in range(n_lights):
             light_factors(pt, k_end, li, lights, with_specular, gh[0])
-            filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh[0], tables, acc)
+            filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh[0], tables, acc,
+                           tx, tq)
         return
     for li in range(n_lights):
         light_factors(pt, k_end, li, lights, with_specular, gh[li])

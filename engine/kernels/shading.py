@@ -488,7 +488,8 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     ``frame.row_order``, in a fixed number of work items so that each allocates its scratch
     once. With ``texturing.active`` the textured terms are added per pixel after the untextured
     ones (:func:`~engine.kernels.texturing.texture_row`; the tables hold 0 for textured
-    coefficients), before the XYZ channels are integrated.
+    coefficients), on the opaque surface and on each layer before it is composited, and
+    before the XYZ channels are integrated.
     """
     face_id, bary = surfaces.face_id, surfaces.bary
     height, width = face_id.shape
@@ -510,6 +511,7 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     eps = occluders.epsilon
     no_background = background[:0]
     textured = texturing.active
+    filters = occluders.face_filter.shape[0] > 0
     n_texel = 3
     for ti in range(texturing.tex_channels.shape[0]):
         n_texel = max(n_texel, texturing.tex_channels[ti])
@@ -522,6 +524,8 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
         lacc = np.empty((width if n_layers else 0, nch))
         point_of = np.empty(width if textured else 0, dtype=np.int64)
         q = np.empty((3, nch if textured else 0))
+        # textured Q per Phong point with the shadows' spectral T_L (transmitting scenes)
+        tq = np.empty((width if textured and filters else 0, 2, 3, nch))
         texel = np.empty(n_texel if textured else 0)
         count = 0
         for rr in range(item * height // n_items, (item + 1) * height // n_items):
@@ -534,11 +538,12 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
             k = gather_row(i, fid_row, bary[i].reshape(2 * width), geometry, colours, polygons,
                            shadows, eps, background, acc, pt, pt_material, idx, materials)
             unit_normals(pt, k)
-            shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, acc)
-            if textured:  # scenes with textures have no transmitting layers (render checks)
+            shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, acc,
+                      texturing, tq)
+            if textured:
                 for kk in range(k):
                     point_of[idx[kk]] = kk
-                texture_row(i, fid_row, bary[i].reshape(2 * width), point_of, gh,
+                texture_row(i, fid_row, bary[i].reshape(2 * width), point_of, gh, tq,
                             lights.kind.shape[0], geometry, texturing, acc, q, texel)
             for layer in range(n_layers - 1, -1, -1):  # farthest first
                 lf_row = surfaces.layer_face[layer, i]
@@ -553,7 +558,14 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
                                geometry, colours, polygons, shadows, eps, no_background, lacc, pt,
                                pt_material, idx, materials)
                 unit_normals(pt, k)
-                shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, lacc)
+                shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, lacc,
+                          texturing, tq)
+                if textured:  # the layer's own textures, at its barycentrics
+                    for kk in range(k):
+                        point_of[idx[kk]] = kk
+                    texture_row(i, lf_row, surfaces.layer_bary[layer, i].reshape(2 * width),
+                                point_of, gh, tq, lights.kind.shape[0], geometry, texturing, lacc,
+                                q, texel)
                 for j in range(width):  # I = I_layer + kt ⊙ I_behind
                     f = lf_row[j]
                     if f >= 0:

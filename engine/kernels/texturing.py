@@ -165,11 +165,14 @@ def uv_derivatives(uv_map, f, x, y):
 
 
 @njit(cache=True, error_model="numpy")
-def texture_row(i, fid_row, bary_row, point_of, gh, n_lights, geometry, tx, acc, q, texel):
+def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, acc, q, texel):
     """Add the textured terms of every pixel of row ``i`` whose material has a texture to
     ``acc`` (W, C) (module docstring). ``point_of`` (W,) the Phong point of each pixel (its
-    column of ``gh`` (≥ L, 3, ·), the row's light factors after visibility); ``q`` (3, C) and
-    ``texel`` (≥ K,) are scratch."""
+    column of ``gh`` (≥ L, 3, ·), the row's light factors after visibility), or, in a scene
+    with transmitting surfaces, its row of ``tq`` (≥ K, 2, 3, C), the diffuse and specular Q
+    summed over the lights with each light's spectral shadow transmittance
+    (:func:`~engine.kernels.lighting.filtered_terms`); ``q`` (3, C) and ``texel`` (≥ K,) are
+    scratch. Called for the opaque G-buffer and for each transmitting layer alike."""
     width, nch = acc.shape
     faces = geometry.faces
     face_material = geometry.face_material
@@ -202,6 +205,7 @@ def texture_row(i, fid_row, bary_row, point_of, gh, n_lights, geometry, tx, acc,
     tex_transform = tx.tex_transform
     y = i + 0.5
     needs_lod = tx.material_lod
+    filtered = tq.shape[0] > 0
     for j in range(width):
         f = fid_row[j]
         if f < 0:
@@ -258,6 +262,10 @@ def texture_row(i, fid_row, bary_row, point_of, gh, n_lights, geometry, tx, acc,
                     for kk in range(nk):
                         for c in range(nch):
                             q[kk, c] = unit_ambient[c] if spectral else basis_ambient[b, kk, c]
+                elif filtered:
+                    for kk in range(nk):
+                        for c in range(nch):
+                            q[kk, c] = tq[k, e - 1, kk, c]
                 else:
                     for kk in range(nk):
                         for c in range(nch):
