@@ -394,19 +394,31 @@ def gel_scene(folder, plane_kd, gel_material, *, ambient, light, shading="phong"
     return scene_from_dict(data, base_dir=folder, source="gel over a plane")
 
 
-@pytest.mark.parametrize("shading", ["phong", "flat", "gouraud"])
-def test_textured_plane_through_a_gel(tmp_path, shading):
-    """A checker-textured plane seen through a non-reflecting yellow gel that also filters the
-    light: per sample, I = kt ⊙ (I_ambient + kt ⊙ I_light) with I_ambient and I_light the
-    plane rendered without the gel under the ambient light alone and the light alone (exact
-    mode, pixel by pixel, to float32 rounding). kt from the gel's CSV through colour-science."""
+@pytest.mark.parametrize("shading, kind", [("phong", "rgb"), ("flat", "rgb"), ("gouraud", "rgb"),
+                                           ("phong", "spectral")])
+def test_textured_plane_through_a_gel(tmp_path, shading, kind):
+    """A checker-textured plane (an RGB PNG, or a spectral EXR of two ColorChecker patches)
+    seen through a non-reflecting yellow gel that also filters the light: per sample,
+    I = kt ⊙ (I_ambient + kt ⊙ I_light) with I_ambient and I_light the plane rendered without
+    the gel under the ambient light alone and the light alone (exact mode, pixel by pixel, to
+    float32 rounding). kt from the gel's CSV through colour-science."""
     from conftest import SPECTRA
 
-    checker_png(tmp_path / "c.png")
+    if kind == "rgb":
+        checker_png(tmp_path / "c.png")
+        tex = {"texture": "c.png"}
+    else:
+        from engine.output.exr import write_spectral_exr
+
+        a, b = patch_aligned("orange").values, patch_aligned("blue").values
+        rows, cols = np.indices((4, 4))
+        texels = np.where(((rows + cols) % 2 == 0)[..., None], a, b).astype(np.float32)
+        write_spectral_exr(tmp_path / "c.exr", texels, np.arange(400.0, 701.0),
+                           np.zeros((4, 4, 3), np.float32))
+        tex = {"texture": "c.exr", "filter": "nearest"}
     data = np.loadtxt(SPECTRA / "gel_yellow.csv", delimiter=",", comments="#", skiprows=2)
     kt = colour.SpectralDistribution(dict(zip(data[:, 0], data[:, 1]))).align(SHAPE).values
     gel = {"kd": 0.0, "ka": 0.0, "kt": {"csv": str(SPECTRA / "gel_yellow.csv")}}
-    tex = {"texture": "c.png"}
     keys = dict(shading=shading)
     amb = render(gel_scene(tmp_path, tex, gel, ambient=0.3, light=0.0, gel=False, **keys),
                  spectrum=True)
