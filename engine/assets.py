@@ -9,7 +9,8 @@ KHR_lights_punctual lights become ``[camera]`` and ``[[light]]`` tables.
 
 Colours in mesh files are linear RGB (MTL as Blender writes it, glTF by its specification),
 the same as the scene format's ``{ rgb = [...] }``; image textures are sRGB-encoded and are
-referenced as ``{ texture = "<path>", tint = [r, g, b] }`` (tint: a linear RGB multiplier).
+referenced as ``{ texture = "<path>", tint = [r, g, b] }`` (tint: a linear RGB multiplier);
+an image stored inside a glTF / GLB file as ``{ texture = "<the file>", image = <index>, ... }``.
 """
 
 from __future__ import annotations
@@ -257,7 +258,8 @@ def gltf_material(material: dict, document: dict, path: Path, where: str) -> dic
     With base colour b (baseColorFactor, linear RGB), metallic m and roughness r (factors;
     glTF's defaults 1, 1, 1; their textures are not read):
 
-    * kd = (1 − m) b, times baseColorTexture (sRGB) when there is one: ``{texture, tint}``;
+    * kd = (1 − m) b, times baseColorTexture (sRGB) when there is one: ``{texture, tint}``,
+      with ``image`` when the image is stored inside the file (:func:`_gltf_image`);
     * ks = 0.04 (1 − m) + m b, the specular colour at normal incidence of the glTF BRDF;
     * shininess = 2 / α² − 2 with α = r² (the Blinn-Phong exponent whose lobe matches a
       microfacet distribution of roughness α, Walter et al. 2007), at most
@@ -285,7 +287,7 @@ def gltf_material(material: dict, document: dict, path: Path, where: str) -> dic
         table["kt"] = 1.0 - alpha
     texture = pbr.get("baseColorTexture")
     if texture is not None:
-        table["kd"] = table["ka"] = {"texture": _gltf_image(texture, document, path, where),
+        table["kd"] = table["ka"] = {**_gltf_image(texture, document, path, where),
                                      "tint": kd.tolist()}
     return table
 
@@ -299,21 +301,20 @@ def _gltf_numbers(values, count: int, what: str, where: str) -> list[float]:
     return [float(v) for v in values]
 
 
-def _gltf_image(texture: dict, document: dict, path: Path, where: str) -> str:
-    """The image file a glTF texture reference uses (an external ``uri`` relative to the
-    file); SceneError for images stored inside the file, which cannot be named by a path."""
+def _gltf_image(texture: dict, document: dict, path: Path, where: str) -> dict:
+    """The texture reference of a glTF texture: ``{"texture": <image file>}`` for an image
+    with an external ``uri`` (relative to the glTF file), ``{"texture": <the glTF file>,
+    "image": <index>}`` for one stored inside it (a ``bufferView``, as in a GLB, or a data
+    URI), which :mod:`engine.textures` reads from the file. Paths are absolute."""
     try:
         source = document["textures"][texture["index"]]["source"]
         image = document["images"][source]
     except (KeyError, IndexError, TypeError):
         raise _fail(where, f"baseColorTexture {texture!r} names no image of the file") from None
     uri = image.get("uri")
-    if uri is None or uri.startswith("data:"):
-        raise _fail(where, f"baseColorTexture uses image {source}, which is stored inside the "
-                           f"file ({image.get('mimeType', 'no MIME type')}); expected an image "
-                           f"file next to it (glTF 'uri'): export with separate textures "
-                           f"(glTF Separate)")
-    return texture_path(path.parent / uri, where)
+    if isinstance(uri, str) and not uri.startswith("data:"):
+        return {"texture": texture_path(path.parent / uri, where)}
+    return {"texture": str(path.resolve()), "image": source}
 
 
 def _node_matrix(node: dict) -> np.ndarray:

@@ -7,25 +7,30 @@ drops or rounds, straight from the file:
   trimesh cuts into triangles (:func:`file_polygons`, matched back to trimesh's triangles by
   their corner positions, :func:`match_polygons`);
 * MTL materials (:func:`read_mtl`) and glTF materials, cameras and lights
-  (:func:`read_gltf_json`), whose colours trimesh stores as 8-bit integers.
+  (:func:`read_gltf_json`), whose colours trimesh stores as 8-bit integers;
+* the encoded bytes of images stored in a glTF or GLB file (:func:`read_gltf_image`), which
+  textures decode like image files.
 
 Nothing here depends on the rest of the engine; errors are :class:`engine.errors.SceneError`
-with the caller's ``where`` prefix.
+with the caller's ``where`` prefix (:func:`read_gltf_image`: ValueError / OSError, which the
+texture reader words).
 """
 
 from __future__ import annotations
 
+import base64
 import json
 import os
 import re
 import struct
+import urllib.parse
 from pathlib import Path
 
 import numpy as np
 
 from .errors import SceneError
 
-__all__ = ["file_polygons", "match_polygons", "read_gltf_json", "read_mtl"]
+__all__ = ["file_polygons", "match_polygons", "read_gltf_image", "read_gltf_json", "read_mtl"]
 
 
 def _fail(where: str, message: str) -> SceneError:
@@ -200,20 +205,83 @@ def obj_material_library(path: str) -> tuple[str | None, list[str]]:
 
 _GLB_MAGIC = 0x46546C67  # "glTF"
 _JSON_CHUNK = 0x4E4F534A  # "JSON"
+_BIN_CHUNK = 0x004E4942  # "BIN\0"
+
+
+def _gltf_chunks(raw: bytes) -> tuple[bytes, bytes | None]:
+    """The JSON text and the binary chunk (None if absent) of a GLB file's bytes (glTF 2.0
+    §4.4: a 12-byte header, then chunks of length, type, data, the JSON chunk first), or of
+    a ``.gltf`` file (all JSON, no binary chunk). ValueError or struct.error if malformed."""
+    if raw[:4] != b"glTF":
+        return raw, None
+    magic, _, _ = struct.unpack_from("<III", raw, 0)
+    length, kind = struct.unpack_from("<II", raw, 12)
+    if magic != _GLB_MAGIC or kind != _JSON_CHUNK:
+        raise ValueError("no JSON chunk after the GLB header")
+    text, binary = raw[20:20 + length], None
+    offset = 20 + length
+    if offset + 8 <= len(raw):
+        bin_length, bin_kind = struct.unpack_from("<II", raw, offset)
+        if bin_kind == _BIN_CHUNK:
+            binary = raw[offset + 8:offset + 8 + bin_length]
+    return text, binary
 
 
 def read_gltf_json(path: str, where: str = "") -> dict:
-    """The JSON document of a ``.gltf`` file, or of a ``.glb`` file's first chunk (glTF 2.0
-    §4.4: a 12-byte header, then chunks of length, type, data). SceneError if it is not
-    there."""
+    """The JSON document of a ``.gltf`` file, or of a ``.glb`` file's first chunk
+    (:func:`_gltf_chunks`). SceneError if it is not there."""
     raw = Path(path).read_bytes()
     try:
-        if raw[:4] == b"glTF":
-            magic, _, _ = struct.unpack_from("<III", raw, 0)
-            length, kind = struct.unpack_from("<II", raw, 12)
-            if magic != _GLB_MAGIC or kind != _JSON_CHUNK:
-                raise ValueError("no JSON chunk after the GLB header")
-            return json.loads(raw[20:20 + length].decode("utf-8"))
-        return json.loads(raw.decode("utf-8"))
+        return json.loads(_gltf_chunks(raw)[0].decode("utf-8"))
     except (ValueError, struct.error, UnicodeDecodeError) as exc:
         raise _fail(where, f"cannot read the glTF JSON of '{path}' ({exc})") from None
+
+
+def _data_uri_bytes(uri: str) -> bytes:
+    """The bytes of a base64 ``data:`` URI (RFC 2397, as glTF writers use it)."""
+    header, sep, payload = uri.partition(",")
+    if not sep or not header.endswith(";base64"):
+        raise ValueError("a data URI without ';base64,'")
+    return base64.b64decode(payload, validate=True)
+
+
+def _uri_bytes(uri: str, base: Path) -> bytes:
+    """The bytes a glTF ``uri`` names: a data URI, or a file relative to ``base`` (the glTF
+    file's folder; percent-escapes decoded, glTF 2.0 §3.2)."""
+    if uri.startswith("data:"):
+        return _data_uri_bytes(uri)
+    return (base / urllib.parse.unquote(uri)).read_bytes()
+
+
+def read_gltf_image(path: str | os.PathLike, index: int) -> bytes:
+    """The encoded bytes (PNG or JPEG, as stored) of image ``index`` of a glTF or GLB file
+    (glTF 2.0 §3.10 and §5.17): its ``bufferView``'s slice of a buffer (the GLB binary chunk
+    for a buffer without ``uri``, a data URI, or a file next to the glTF), or its ``uri``
+    (a data URI or a file). ValueError with a short reason for an index out of range or a
+    reference that leads nowhere; OSError for an unreadable file."""
+    path = Path(path)
+    text, binary = _gltf_chunks(path.read_bytes())
+    document = json.loads(text.decode("utf-8"))
+    images = document.get("images", [])
+    if not isinstance(images, list) or not 0 <= index < len(images):
+        raise ValueError(f"image {index} is out of range: the file has {len(images)} "
+                         f"image{'s' if len(images) != 1 else ''}")
+    image = images[index]
+    if isinstance(image.get("uri"), str):
+        return _uri_bytes(image["uri"], path.parent)
+    try:
+        view = document["bufferViews"][image["bufferView"]]
+        buffer = document["buffers"][view["buffer"]]
+        start, length = int(view.get("byteOffset", 0)), int(view["byteLength"])
+    except (KeyError, IndexError, TypeError, ValueError):
+        raise ValueError(f"image {index} has neither a uri nor a valid bufferView") from None
+    if "uri" in buffer:
+        data = _uri_bytes(buffer["uri"], path.parent)
+    elif binary is not None:
+        data = binary
+    else:
+        raise ValueError(f"image {index}'s buffer has no uri and the file no binary chunk")
+    if start < 0 or length < 0 or start + length > len(data):
+        raise ValueError(f"image {index}'s bufferView (bytes {start} to {start + length}) runs "
+                         f"past its buffer of {len(data)} bytes")
+    return data[start:start + length]

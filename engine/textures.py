@@ -5,6 +5,8 @@ A material's ``kd``, ``ka`` or ``ks`` may be ``{ texture = "file", ... }`` (docs
 * **8/16-bit PNG or JPEG**: encoded sRGB, decoded to linear sRGB with colour-science's
   ``cctf_decoding`` (IEC 61966-2-1); alpha is ignored, greyscale is R = G = B.
 * **RGB EXR** (R, G, B channels): linear sRGB as stored.
+* **An image inside a glTF / GLB file** (``image = <index>`` into its ``images``, stored in a
+  buffer or as a data URI): its PNG or JPEG bytes decoded exactly as the image file would be.
 * **Spectral EXR** (``S0.<wavelength>nm`` channels, the layout :mod:`engine.output.exr`
   writes): a reflectance per texel at the file's wavelengths, brought to the 1 nm grid by
   linear interpolation (end values held) and then to the render's sampling with its
@@ -39,12 +41,14 @@ from .errors import SceneError
 
 WRAPS = ("repeat", "clamp", "mirror")
 FILTERS = ("nearest", "bilinear", "trilinear")
-TEXTURE_KEYS = ("texture", "wrap", "filter", "scale", "offset", "tint")
+TEXTURE_KEYS = ("texture", "image", "wrap", "filter", "scale", "offset", "tint")
 TEXTURED_COEFFICIENTS = ("ka", "kd", "ks")
 """Material coefficients that may be textures, in the kernels' term order (ambient, diffuse,
 specular)."""
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 EXR_SUFFIXES = (".exr",)
+GLTF_SUFFIXES = (".glb", ".gltf")
+"""Files whose images a texture names by index (``{ texture = "model.glb", image = 0 }``)."""
 MAX_TEXTURE_SIDE = 16384
 
 
@@ -153,44 +157,86 @@ def spectral_operator(wavelengths: np.ndarray, reflectance_operator: np.ndarray,
 
 # ------------------------------------------------------------------------------- decoding
 
-def load_texture(path: Path, *, where: str, label: str | None = None, **options) -> Texture:
-    """Decode the file ``path`` (PNG, JPEG, RGB or spectral EXR) into a :class:`Texture` with
-    ``options``. SceneError naming ``where`` (``file: material.x.kd``) and the file when it is
-    missing, unreadable, of an unsupported format, empty or holds non-finite values.
-    Negative values (an EXR's out-of-gamut colours) are set to 0: a reflectance is >= 0."""
+def load_texture(path: Path, *, where: str, label: str | None = None, image: int | None = None,
+                 image_where: str | None = None, **options) -> Texture:
+    """Decode the file ``path`` (PNG, JPEG, RGB or spectral EXR), or with ``image`` the image of
+    that index inside the glTF / GLB file ``path``, into a :class:`Texture` with ``options``.
+    SceneError naming ``where`` (``file: material.x.kd``) and the file when it is missing,
+    unreadable, of an unsupported format, empty or holds non-finite values, or (``image``)
+    when the index is out of range or the image cannot be read or decoded (those name
+    ``image_where``, default ``where``, the ``image`` key's place). Negative values
+    (an EXR's out-of-gamut colours) are set to 0: a reflectance is >= 0."""
     label = label or str(path)
     if not path.is_file():
         raise SceneError(f"{where}: texture file {label!r} not found ({path})")
     suffix = path.suffix.lower()
-    if suffix in IMAGE_SUFFIXES:
-        image, kind, wavelengths = decode_srgb_image(path, where=where), "rgb", None
+    if image is not None:
+        image_where = image_where or where
+        if suffix not in GLTF_SUFFIXES:
+            raise SceneError(f"{image_where}: texture {label!r} is not a glTF file; expected "
+                             f"image only with a {' or '.join(GLTF_SUFFIXES)} file")
+        image_data, kind, wavelengths = _gltf_image_data(path, image, label, image_where), "rgb", None
+        label = f"{label}#image={image}"
+    elif suffix in IMAGE_SUFFIXES:
+        image_data, kind, wavelengths = decode_srgb_image(path, where=where), "rgb", None
     elif suffix in EXR_SUFFIXES:
-        image, kind, wavelengths = decode_exr(path, where=where)
+        image_data, kind, wavelengths = decode_exr(path, where=where)
+    elif suffix in GLTF_SUFFIXES:
+        raise SceneError(f"{where}: texture {label!r} is a glTF file; expected the index of one "
+                         f"of its images, {{ texture = {label!r}, image = 0 }}")
     else:
         raise SceneError(f"{where}: texture {label!r}: unsupported format {suffix or '(none)'!r}; "
-                         "expected .png, .jpg, .jpeg (8/16-bit sRGB) or .exr (linear RGB or "
-                         "spectral S0.<wavelength>nm channels)")
-    h, w = image.shape[:2]
+                         "expected .png, .jpg, .jpeg (8/16-bit sRGB), .exr (linear RGB or "
+                         "spectral S0.<wavelength>nm channels) or .glb/.gltf with image = <index>")
+    h, w = image_data.shape[:2]
     if h * w == 0 or max(h, w) > MAX_TEXTURE_SIDE:
         raise SceneError(f"{where}: texture {label!r} is {w}×{h} texels; expected 1 to "
                          f"{MAX_TEXTURE_SIDE} per side")
-    if not np.all(np.isfinite(image)):
+    if not np.all(np.isfinite(image_data)):
         raise SceneError(f"{where}: texture {label!r} has NaN or infinite values")
-    return Texture(label, kind, mip_chain(np.maximum(image, 0.0)), wavelengths, **options)
+    return Texture(label, kind, mip_chain(np.maximum(image_data, 0.0)), wavelengths, **options)
+
+
+def _gltf_image_data(path: Path, index: int, label: str, where: str) -> np.ndarray:
+    """(H, W, 3) linear sRGB of image ``index`` of a glTF / GLB file
+    (:func:`engine.mesh_files.read_gltf_image`, then :func:`decode_srgb_bytes`)."""
+    import json
+    import struct
+
+    from .mesh_files import read_gltf_image
+
+    try:
+        data = read_gltf_image(path, index)
+    except (ValueError, struct.error, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SceneError(f"{where}: texture {label!r}: {exc}") from None
+    except OSError as exc:
+        raise SceneError(f"{where}: texture {label!r}: cannot read image {index} "
+                         f"({exc.strerror or exc})") from None
+    return decode_srgb_bytes(data, name=f"image {index} of {label!r}", where=where)
 
 
 def decode_srgb_image(path: Path, *, where: str) -> np.ndarray:
-    """(H, W, 3) float64 linear sRGB of an 8- or 16-bit PNG or a JPEG (Pillow), row 0 the top.
+    """(H, W, 3) float64 linear sRGB of an 8- or 16-bit PNG or a JPEG file
+    (:func:`decode_srgb_bytes` of its bytes)."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise SceneError(f"{where}: cannot decode the texture image {path.name!r} ({exc})") from None
+    return decode_srgb_bytes(data, name=repr(path.name), where=where)
+
+
+def decode_srgb_bytes(data: bytes, *, name: str, where: str) -> np.ndarray:
+    """(H, W, 3) float64 linear sRGB of the bytes of an 8- or 16-bit PNG or a JPEG (Pillow),
+    row 0 the top; ``name`` says what they are in messages.
 
     Pillow reduces 16-bit RGB(A) PNGs to 8 bits when it unpacks them; the zip decoder
-    unfilters the raw bytes before unpacking, so the file is decoded twice, with the
+    unfilters the raw bytes before unpacking, so the image is decoded twice, with the
     big-endian raw mode (high bytes) and the little-endian one (low bytes), and the two are
     combined into the 16-bit values."""
     import colour
     from PIL import Image, UnidentifiedImageError
 
     try:
-        data = path.read_bytes()
         with Image.open(io.BytesIO(data)) as im:
             im.load()
             mode, tile = im.mode, None
@@ -211,7 +257,7 @@ def decode_srgb_image(path: Path, *, where: str) -> np.ndarray:
             else:
                 encoded = np.asarray(im.convert("RGB"), dtype=np.float64) / 255.0
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
-        raise SceneError(f"{where}: cannot decode the texture image {path.name!r} ({exc})") from None
+        raise SceneError(f"{where}: cannot decode the texture image {name} ({exc})") from None
     return np.asarray(colour.cctf_decoding(np.clip(encoded, 0.0, 1.0), function="sRGB"),
                       dtype=np.float64)
 
@@ -287,10 +333,16 @@ def read_texture_reference(value: dict, *, where: str, base_dir: Path | None) ->
             raise SceneError(f"{where}.tint: expected a list of 3 numbers (linear RGB), got {raw!r}")
         options["tint"] = tuple(as_number(x, f"{where}.tint[{i}]", minimum=0.0)
                                 for i, x in enumerate(raw))
+    image = None
+    if "image" in value:
+        from .values import as_int
+
+        image = as_int(value["image"], f"{where}.image", minimum=0)
     path = Path(name)
     if not path.is_absolute() and base_dir is not None:
         path = Path(base_dir) / path
-    texture = load_texture(path, where=f"{where}.texture", label=name, **options)
+    texture = load_texture(path, where=f"{where}.texture", label=name, image=image,
+                           image_where=f"{where}.image", **options)
     if texture.kind == "spectral" and "tint" in value:
         raise SceneError(f"{where}.tint: a spectral texture takes no tint (tint is a linear RGB "
                          "multiplier of RGB textures)")

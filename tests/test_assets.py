@@ -349,9 +349,15 @@ def test_map_kd_is_decoded_from_srgb(tmp_path):
                                rtol=1e-4)
 
 
-def test_gltf_base_colour_texture_times_factor(tmp_path):
+@pytest.mark.parametrize("stored", ["file", "data URI"])
+def test_gltf_base_colour_texture_times_factor(tmp_path, stored):
     pytest.importorskip("engine.textures")
     linear = uniform_png(tmp_path / "paint.png", [90, 160, 220])
+    image = {"uri": "paint.png"}
+    if stored == "data URI":
+        image = {"uri": "data:image/png;base64,"
+                 + base64.b64encode((tmp_path / "paint.png").read_bytes()).decode()}
+        (tmp_path / "paint.png").unlink()
     factor = np.array([0.5, 0.8, 1.0])
     positions = np.array([[-1, -0.5, 0], [1, -0.5, 0], [1, 0.5, 0], [-1, 0.5, 0]], np.float32)
     uvs = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)  # glTF: v down
@@ -364,7 +370,7 @@ def test_gltf_base_colour_texture_times_factor(tmp_path):
            "materials": [{"name": "paint", "pbrMetallicRoughness": {
                "baseColorFactor": [*factor.tolist(), 1.0], "baseColorTexture": {"index": 0},
                "metallicFactor": 0.0, "roughnessFactor": 1.0}}],
-           "textures": [{"source": 0}], "images": [{"uri": "paint.png"}],
+           "textures": [{"source": 0}], "images": [image],
            "buffers": [{"byteLength": len(blob), "uri": "data:application/octet-stream;base64,"
                         + base64.b64encode(blob).decode()}],
            "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
@@ -411,19 +417,71 @@ def test_missing_mtl_file(tmp_path):
     assert load_asset(path, materials=False).parts[0].material is None
 
 
-def test_gltf_embedded_texture_is_refused_clearly(tmp_path):
-    from PIL import Image
+FOUR_TEXELS = np.array([[[255, 0, 0], [0, 255, 0]], [[0, 0, 255], [255, 255, 255]]], np.uint8)
 
-    quad = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [[0, 1, 2], [0, 2, 3]],
-                           process=False)
+
+def trimesh_textured_glb(path, pixels):
+    """The −1..1 × −0.5..0.5 quad of :func:`head_on` with the 8-bit image ``pixels`` (H, W, 3)
+    as its baseColorTexture, exported by trimesh as a GLB (the image embedded as PNG in the
+    binary buffer; metallic 0, roughness 1)."""
+    from PIL import Image
     from trimesh.visual.material import PBRMaterial
 
-    image = Image.fromarray(np.full((2, 2, 3), 200, dtype=np.uint8))
-    quad.visual = trimesh.visual.TextureVisuals(uv=quad.vertices[:, :2].copy(), material=PBRMaterial(
-        name="painted", baseColorTexture=image))
-    quad.export(tmp_path / "tex.glb")
-    with pytest.raises(SceneError, match="stored inside the file"):
-        load_asset(tmp_path / "tex.glb")
+    quad = trimesh.Trimesh([[-1, -0.5, 0], [1, -0.5, 0], [1, 0.5, 0], [-1, 0.5, 0]],
+                           [[0, 1, 2], [0, 2, 3]], process=False)
+    quad.visual = trimesh.visual.TextureVisuals(
+        uv=np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]),
+        material=PBRMaterial(name="painted", baseColorTexture=Image.fromarray(pixels),
+                             metallicFactor=0.0, roughnessFactor=1.0))
+    quad.export(path, file_type="glb")
+    return path
+
+
+def test_glb_embedded_texture_is_read_from_the_file(tmp_path):
+    path = trimesh_textured_glb(tmp_path / "tex.glb", FOUR_TEXELS)
+    from engine.mesh_files import read_gltf_json
+
+    document = read_gltf_json(str(path))
+    assert "uri" not in document["images"][0] and "bufferView" in document["images"][0]
+    asset = load_asset(path)
+    kd = asset.materials["painted"]["kd"]
+    assert kd["texture"] == str(path) and kd["image"] == 0
+    assert asset.textured == {"painted"}
+
+
+def test_glb_embedded_texture_renders_like_the_image_file(tmp_path):
+    """The GLB's material, once as the file gives it (image inside the GLB) and once with the
+    same pixels written by Pillow as a PNG file: the renders are identical."""
+    from PIL import Image
+
+    path = trimesh_textured_glb(tmp_path / "tex.glb", FOUR_TEXELS)
+    embedded = render(scene_from_dict(head_on(str(path)), base_dir=tmp_path))
+    Image.fromarray(FOUR_TEXELS).save(tmp_path / "tex.png")
+    table = dict(load_asset(path).materials["painted"])
+    external = {k: v for k, v in table["kd"].items() if k != "image"}
+    table["kd"] = table["ka"] = {**external, "texture": "tex.png"}
+    scene = head_on(str(path), material="m")
+    scene["material"] = {"m": table}
+    separate = render(scene_from_dict(scene, base_dir=tmp_path))
+    np.testing.assert_array_equal(embedded.xyz, separate.xyz)
+    np.testing.assert_array_equal(embedded.rgb, separate.rgb)
+    for (row, col), channel in zip(((2, 5), (2, 15), (7, 5)), (0, 1, 2)):  # upright, v up
+        assert embedded.rgb[row, col].argmax() == channel, (row, col, embedded.rgb[row, col])
+
+
+def test_glb_embedded_texture_is_decoded_from_srgb(tmp_path):
+    srgb8 = [200, 120, 40]
+    path = trimesh_textured_glb(tmp_path / "tex.glb", np.full((4, 4, 3), srgb8, np.uint8))
+    from engine.mesh_files import read_gltf_json
+
+    pbr = read_gltf_json(str(path))["materials"][0]["pbrMetallicRoughness"]
+    factor = np.asarray(pbr.get("baseColorFactor", [1.0, 1.0, 1.0, 1.0])[:3])
+    linear = colour.cctf_decoding(np.asarray(srgb8) / 255.0, function="sRGB")
+    r = render(scene_from_dict(head_on(str(path)), base_dir=tmp_path))
+    # kd = factor × texture (linear), ks = 0.04 (head-on: exponent irrelevant)
+    expected = colour_xyz(uplift(factor * linear), "D65") + colour_xyz(uplift([0.04] * 3), "D65")
+    np.testing.assert_allclose(r.xyz.reshape(-1, 3), np.broadcast_to(expected, (200, 3)),
+                               rtol=1e-4)
 
 
 @pytest.mark.parametrize("name, params", [
@@ -542,6 +600,10 @@ def test_gltf_texture_reference_and_bad_factors(tmp_path):
                           document, tmp_path / "m.gltf", "x")
     assert table["kd"] == {"texture": str(tmp_path / "wood.png"), "tint": [0.5, 1.0, 1.0]}
     assert table["ka"] == table["kd"]
+    inside = {"textures": [{"source": 1}], "images": [{"uri": "wood.png"}, {"bufferView": 0}]}
+    table = gltf_material({"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}},
+                          inside, tmp_path / "m.glb", "x")
+    assert table["kd"] == {"texture": str(tmp_path / "m.glb"), "image": 1, "tint": [0.0] * 3}
     with pytest.raises(SceneError, match=r"x: baseColorFactor \[1, 1\]: expected 4 non-negative"):
         gltf_material({"pbrMetallicRoughness": {"baseColorFactor": [1, 1]}}, {}, None, "x")
     with pytest.raises(SceneError, match="must lie in"):
