@@ -221,8 +221,8 @@ def decode_srgb_image(path: Path, *, where: str) -> np.ndarray:
     try:
         data = path.read_bytes()
     except OSError as exc:
-        raise SceneError(f"{where}: cannot decode the texture image {path.name!r} ({exc})") from None
-    return decode_srgb_bytes(data, name=repr(path.name), where=where)
+        raise SceneError(f"{where}: cannot read the texture image {path.name!r} ({exc})") from None
+    return decode_srgb_bytes(data, name=f"image {path.name!r}", where=where)
 
 
 def decode_srgb_bytes(data: bytes, *, name: str, where: str) -> np.ndarray:
@@ -256,8 +256,11 @@ def decode_srgb_bytes(data: bytes, *, name: str, where: str) -> np.ndarray:
                 encoded = np.repeat(grey[..., None], 3, axis=2)
             else:
                 encoded = np.asarray(im.convert("RGB"), dtype=np.float64) / 255.0
-    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
-        raise SceneError(f"{where}: cannot decode the texture image {name} ({exc})") from None
+    except UnidentifiedImageError:
+        raise SceneError(f"{where}: cannot decode the texture {name} (not a PNG or JPEG "
+                         "image)") from None
+    except (OSError, ValueError, SyntaxError) as exc:
+        raise SceneError(f"{where}: cannot decode the texture {name} ({exc})") from None
     return np.asarray(colour.cctf_decoding(np.clip(encoded, 0.0, 1.0), function="sRGB"),
                       dtype=np.float64)
 

@@ -72,6 +72,46 @@ def _png_bytes() -> bytes:
 TEXTURE = {"t.png": _png_bytes()}
 
 
+def _glb_bytes(image: bytes) -> bytes:
+    """A GLB file (glTF 2.0 §4.4) with no geometry and one image, ``image``'s bytes, in its
+    binary chunk (a bufferView with a mimeType, as exporters store textures)."""
+    import json
+    import struct
+
+    binary = image + b"\0" * (-len(image) % 4)
+    doc = {"asset": {"version": "2.0"}, "buffers": [{"byteLength": len(binary)}],
+           "bufferViews": [{"buffer": 0, "byteLength": len(image)}],
+           "images": [{"bufferView": 0, "mimeType": "image/png"}]}
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    chunks = (struct.pack("<II", len(text), 0x4E4F534A) + text
+              + struct.pack("<II", len(binary), 0x004E4942) + binary)
+    return struct.pack("<III", 0x46546C67, 2, 12 + len(chunks)) + chunks
+
+
+def _textured_glb_bytes(corrupt: bool) -> bytes:
+    """A quad exported by trimesh as a GLB with a 2×2 PNG baseColorTexture inside; ``corrupt``
+    breaks the PNG's signature (same length, so the file's structure stays valid)."""
+    import io
+
+    import numpy as np
+    import trimesh
+    from PIL import Image
+    from trimesh.visual.material import PBRMaterial
+
+    quad = trimesh.Trimesh([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], [[0, 1, 2], [0, 2, 3]],
+                           process=False)
+    quad.visual = trimesh.visual.TextureVisuals(
+        uv=np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]),
+        material=PBRMaterial(name="paint", baseColorTexture=Image.new("RGB", (2, 2), (200, 100, 50))))
+    data = quad.export(file_type="glb")
+    assert data.count(b"\x89PNG") == 1
+    return data.replace(b"\x89PNG", b"\x00PNG") if corrupt else data
+
+
+GLB_TEXTURE = {"t.glb": _glb_bytes(_png_bytes())}
+
+
 def replace(old: str, new: str) -> Callable[[str], str]:
     def edit(text: str) -> str:
         assert text.count(old) == 1, old
@@ -384,6 +424,26 @@ CASES = [
          replace("kd = 0.5", 'kd = { texture = "t.png", tint = [1.0, -1.0, 1.0] }'), files=TEXTURE),
     Case("texture as a transmittance", ["{scene}", "material.m.kt", "cannot be a texture"],
          replace("kd = 0.5", 'kd = 0.5\nkt = { texture = "t.png" }'), files=TEXTURE),
+    Case("texture image index out of range", ["{scene}", "material.m.kd.image", "'t.glb'",
+                                              "image 1 is out of range", "has 1 image"],
+         replace("kd = 0.5", 'kd = { texture = "t.glb", image = 1 }'), files=GLB_TEXTURE),
+    Case("texture image index negative", ["{scene}", "material.m.kd.image", "whole number >= 0"],
+         replace("kd = 0.5", 'kd = { texture = "t.glb", image = -1 }'), files=GLB_TEXTURE),
+    Case("texture image of a file that is not glTF", ["{scene}", "material.m.kd.image", "'t.png'",
+                                                      "not a glTF file", ".glb or .gltf"],
+         replace("kd = 0.5", 'kd = { texture = "t.png", image = 0 }'), files=TEXTURE),
+    Case("texture glTF file without an image index", ["{scene}", "material.m.kd.texture", "'t.glb'",
+                                                      "is a glTF file", "image = 0"],
+         replace("kd = 0.5", 'kd = { texture = "t.glb" }'), files=GLB_TEXTURE),
+    Case("texture image inside a glTF not decodable", ["{scene}", "material.m.ks.image", "cannot decode",
+                                                       "image 0 of 't.glb'"],
+         replace("ks = 0.2", 'ks = { texture = "t.glb", image = 0 }'),
+         files={"t.glb": _glb_bytes(b"not a png at all")}),
+    Case("GLB with an undecodable embedded texture", ["{scene}", "object[0].mesh", "material 'paint'",
+                                                      "kd.image", "cannot decode", "image 0 of",
+                                                      "t.glb"],
+         replace('mesh = "plane"\nrotate = [90.0, 0.0, 0.0]\nmaterial = "m"', 'mesh = "t.glb"'),
+         files={"t.glb": _textured_glb_bytes(corrupt=True)}),
     Case("textured material on a mesh without UVs", ["{scene}", "object[0].material",
                                                      "uses material 'm'", "no texture coordinates"],
          lambda t: replace('mesh = "plane"', 'mesh = "tri.obj"')(
