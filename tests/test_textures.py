@@ -371,3 +371,50 @@ def test_bad_texture_on_a_mesh_without_uvs(tmp_path):
         scene_from_dict(data, base_dir=tmp_path, source="s.toml")
     data["object"][0]["mesh"] = "sphere"  # a primitive gets its default UVs
     assert scene_from_dict(data, base_dir=tmp_path).objects[0].mesh.uvs is not None
+
+
+def _glb_with_image(image: bytes, mime: str) -> bytes:
+    """A GLB (glTF 2.0 §4.4) holding only ``image``'s bytes, in a bufferView of its binary
+    chunk (after 3 bytes of padding, so the view has an offset)."""
+    import json
+
+    binary = b"pad" + image
+    binary += b"\0" * (-len(binary) % 4)
+    doc = {"asset": {"version": "2.0"}, "buffers": [{"byteLength": len(binary)}],
+           "bufferViews": [{"buffer": 0, "byteOffset": 3, "byteLength": len(image)}],
+           "images": [{"bufferView": 0, "mimeType": mime}]}
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    chunks = (struct.pack("<II", len(text), 0x4E4F534A) + text
+              + struct.pack("<II", len(binary), 0x004E4942) + binary)
+    return struct.pack("<III", 0x46546C67, 2, 12 + len(chunks)) + chunks
+
+
+def test_images_inside_gltf_decode_like_their_files(tmp_path):
+    """A 16-bit PNG inside a GLB and a JPEG as a data URI of a .gltf decode to the same texels
+    as the files themselves; the 16-bit one keeps its 16 bits (colour-science's decoding)."""
+    import base64
+    import json
+
+    from engine.textures import load_texture
+
+    values = np.random.default_rng(5).integers(0, 65536, (3, 4, 3)).astype(np.uint16)
+    png = _png16(values, [0, 1, 2, 4])
+    (tmp_path / "deep.png").write_bytes(png)
+    (tmp_path / "deep.glb").write_bytes(_glb_with_image(png, "image/png"))
+    Image.fromarray(np.random.default_rng(6).integers(0, 256, (8, 8, 3)).astype(np.uint8)).save(
+        tmp_path / "g.jpg", quality=90)
+    uri = "data:image/jpeg;base64," + base64.b64encode((tmp_path / "g.jpg").read_bytes()).decode()
+    (tmp_path / "g.gltf").write_text(json.dumps({"asset": {"version": "2.0"},
+                                                 "images": [{"uri": "g.jpg"}, {"uri": uri}]}))
+    for file, inside, index in (("deep.png", "deep.glb", 0), ("g.jpg", "g.gltf", 1),
+                                ("g.jpg", "g.gltf", 0)):
+        a = load_texture(tmp_path / file, where="t")
+        b = load_texture(tmp_path / inside, where="t", image=index)
+        assert len(a.levels) == len(b.levels)
+        for la, lb in zip(a.levels, b.levels):
+            np.testing.assert_array_equal(la, lb)
+    deep = load_texture(tmp_path / "deep.glb", where="t", image=0)
+    np.testing.assert_allclose(deep.levels[0], colour.cctf_decoding(values / 65535.0, function="sRGB"),
+                               rtol=0, atol=1e-7)  # float32 levels
+    assert deep.label == f"{tmp_path / 'deep.glb'}#image=0"
