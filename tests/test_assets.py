@@ -437,7 +437,7 @@ def trimesh_textured_glb(path, pixels):
     return path
 
 
-def test_glb_embedded_texture_is_read_from_the_file(tmp_path):
+def test_glb_embedded_texture_is_read_from_the_file(tmp_path, capsys):
     path = trimesh_textured_glb(tmp_path / "tex.glb", FOUR_TEXELS)
     from engine.mesh_files import read_gltf_json
 
@@ -447,6 +447,10 @@ def test_glb_embedded_texture_is_read_from_the_file(tmp_path):
     kd = asset.materials["painted"]["kd"]
     assert kd["texture"] == str(path) and kd["image"] == 0
     assert asset.textured == {"painted"}
+    assert main(["info", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert f"kd texture {path} image 0 × [1.0, 1.0, 1.0]" in text
+    assert f"kd texture:{path}#image=0" in text
 
 
 def test_glb_embedded_texture_renders_like_the_image_file(tmp_path):

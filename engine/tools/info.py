@@ -221,5 +221,7 @@ def _table_value(value) -> str:
     if isinstance(value, dict) and "rgb" in value:
         return "rgb " + "/".join(f"{c:.4g}" for c in value["rgb"])
     if isinstance(value, dict) and "texture" in value:
-        return f"texture {value['texture']}" + (f" × {value['tint']}" if "tint" in value else "")
+        image = f" image {value['image']}" if "image" in value else ""
+        return (f"texture {value['texture']}{image}"
+                + (f" × {value['tint']}" if "tint" in value else ""))
     return f"{value:.4g}" if isinstance(value, float) else str(value)
