@@ -391,8 +391,9 @@ def _glb_with_image(image: bytes, mime: str) -> bytes:
 
 
 def test_images_inside_gltf_decode_like_their_files(tmp_path):
-    """A 16-bit PNG inside a GLB and a JPEG as a data URI of a .gltf decode to the same texels
-    as the files themselves; the 16-bit one keeps its 16 bits (colour-science's decoding)."""
+    """A 16-bit PNG inside a GLB, a JPEG as a data URI of a .gltf and a PNG in a .gltf's
+    buffers (a .bin file, a data URI) decode to the same texels as the files themselves; the
+    16-bit one keeps its 16 bits (colour-science's decoding)."""
     import base64
     import json
 
@@ -407,8 +408,20 @@ def test_images_inside_gltf_decode_like_their_files(tmp_path):
     uri = "data:image/jpeg;base64," + base64.b64encode((tmp_path / "g.jpg").read_bytes()).decode()
     (tmp_path / "g.gltf").write_text(json.dumps({"asset": {"version": "2.0"},
                                                  "images": [{"uri": "g.jpg"}, {"uri": uri}]}))
+    # a bufferView of a .gltf's buffers: an external .bin file (percent-escaped name), a data URI
+    (tmp_path / "my data.bin").write_bytes(b"xy" + png)
+    packed = "data:application/octet-stream;base64," + base64.b64encode(b"xy" + png).decode()
+    (tmp_path / "b.gltf").write_text(json.dumps({
+        "asset": {"version": "2.0"},
+        "buffers": [{"uri": "my%20data.bin", "byteLength": len(png) + 2},
+                    {"uri": packed, "byteLength": len(png) + 2}],
+        "bufferViews": [{"buffer": 0, "byteOffset": 2, "byteLength": len(png)},
+                        {"buffer": 1, "byteOffset": 2, "byteLength": len(png)}],
+        "images": [{"bufferView": 0, "mimeType": "image/png"},
+                   {"bufferView": 1, "mimeType": "image/png"}]}))
     for file, inside, index in (("deep.png", "deep.glb", 0), ("g.jpg", "g.gltf", 1),
-                                ("g.jpg", "g.gltf", 0)):
+                                ("g.jpg", "g.gltf", 0), ("deep.png", "b.gltf", 0),
+                                ("deep.png", "b.gltf", 1)):
         a = load_texture(tmp_path / file, where="t")
         b = load_texture(tmp_path / inside, where="t", image=index)
         assert len(a.levels) == len(b.levels)
