@@ -267,6 +267,8 @@ def read_gltf_image(path: str | os.PathLike, index: int) -> bytes:
         raise ValueError(f"image {index} is out of range: the file has {len(images)} "
                          f"image{'s' if len(images) != 1 else ''}")
     image = images[index]
+    if not isinstance(image, dict):
+        raise ValueError(f"image {index} is {image!r}, not a glTF image object")
     if isinstance(image.get("uri"), str):
         return _uri_bytes(image["uri"], path.parent)
     try:

@@ -431,3 +431,26 @@ def test_images_inside_gltf_decode_like_their_files(tmp_path):
     np.testing.assert_allclose(deep.levels[0], colour.cctf_decoding(values / 65535.0, function="sRGB"),
                                rtol=0, atol=1e-7)  # float32 levels
     assert deep.label == f"{tmp_path / 'deep.glb'}#image=0"
+
+
+@pytest.mark.parametrize("doc, fragment", [
+    ({"images": [5]}, "image 0 is 5, not a glTF image object"),
+    ({"images": [{"bufferView": 9}]}, "neither a uri nor a valid bufferView"),
+    ({"images": [{"bufferView": 0}], "bufferViews": [{"buffer": 0, "byteLength": 99}],
+      "buffers": [{"uri": "data:application/octet-stream;base64,AAAA"}]},
+     "bytes 0 to 99) runs past its buffer of 3 bytes"),
+    ({"images": [{"bufferView": 0}], "bufferViews": [{"buffer": 0, "byteLength": 1}],
+      "buffers": [{"byteLength": 1}]}, "no uri and the file no binary chunk"),
+    ({"images": [{"uri": "data:image/png,xx"}]}, "a data URI without ';base64,'"),
+    ({"images": [{"uri": "gone.png"}]}, "cannot read image 0"),
+])
+def test_broken_image_references_inside_gltf(tmp_path, doc, fragment):
+    import json
+
+    from engine.textures import load_texture
+
+    (tmp_path / "a.gltf").write_text(json.dumps(doc))
+    with pytest.raises(SceneError) as e:
+        load_texture(tmp_path / "a.gltf", where="s.toml: material.m.kd", label="a.gltf", image=0)
+    assert str(e.value).startswith("s.toml: material.m.kd: texture 'a.gltf': ")
+    assert fragment in str(e.value)
