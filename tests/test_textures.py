@@ -371,3 +371,86 @@ def test_bad_texture_on_a_mesh_without_uvs(tmp_path):
         scene_from_dict(data, base_dir=tmp_path, source="s.toml")
     data["object"][0]["mesh"] = "sphere"  # a primitive gets its default UVs
     assert scene_from_dict(data, base_dir=tmp_path).objects[0].mesh.uvs is not None
+
+
+def _glb_with_image(image: bytes, mime: str) -> bytes:
+    """A GLB (glTF 2.0 §4.4) holding only ``image``'s bytes, in a bufferView of its binary
+    chunk (after 3 bytes of padding, so the view has an offset)."""
+    import json
+
+    binary = b"pad" + image
+    binary += b"\0" * (-len(binary) % 4)
+    doc = {"asset": {"version": "2.0"}, "buffers": [{"byteLength": len(binary)}],
+           "bufferViews": [{"buffer": 0, "byteOffset": 3, "byteLength": len(image)}],
+           "images": [{"bufferView": 0, "mimeType": mime}]}
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    chunks = (struct.pack("<II", len(text), 0x4E4F534A) + text
+              + struct.pack("<II", len(binary), 0x004E4942) + binary)
+    return struct.pack("<III", 0x46546C67, 2, 12 + len(chunks)) + chunks
+
+
+def test_images_inside_gltf_decode_like_their_files(tmp_path):
+    """A 16-bit PNG inside a GLB, a JPEG as a data URI of a .gltf and a PNG in a .gltf's
+    buffers (a .bin file, a data URI) decode to the same texels as the files themselves; the
+    16-bit one keeps its 16 bits (colour-science's decoding)."""
+    import base64
+    import json
+
+    from engine.textures import load_texture
+
+    values = np.random.default_rng(5).integers(0, 65536, (3, 4, 3)).astype(np.uint16)
+    png = _png16(values, [0, 1, 2, 4])
+    (tmp_path / "deep.png").write_bytes(png)
+    (tmp_path / "deep.glb").write_bytes(_glb_with_image(png, "image/png"))
+    Image.fromarray(np.random.default_rng(6).integers(0, 256, (8, 8, 3)).astype(np.uint8)).save(
+        tmp_path / "g.jpg", quality=90)
+    uri = "data:image/jpeg;base64," + base64.b64encode((tmp_path / "g.jpg").read_bytes()).decode()
+    (tmp_path / "g.gltf").write_text(json.dumps({"asset": {"version": "2.0"},
+                                                 "images": [{"uri": "g.jpg"}, {"uri": uri}]}))
+    # a bufferView of a .gltf's buffers: an external .bin file (percent-escaped name), a data URI
+    (tmp_path / "my data.bin").write_bytes(b"xy" + png)
+    packed = "data:application/octet-stream;base64," + base64.b64encode(b"xy" + png).decode()
+    (tmp_path / "b.gltf").write_text(json.dumps({
+        "asset": {"version": "2.0"},
+        "buffers": [{"uri": "my%20data.bin", "byteLength": len(png) + 2},
+                    {"uri": packed, "byteLength": len(png) + 2}],
+        "bufferViews": [{"buffer": 0, "byteOffset": 2, "byteLength": len(png)},
+                        {"buffer": 1, "byteOffset": 2, "byteLength": len(png)}],
+        "images": [{"bufferView": 0, "mimeType": "image/png"},
+                   {"bufferView": 1, "mimeType": "image/png"}]}))
+    for file, inside, index in (("deep.png", "deep.glb", 0), ("g.jpg", "g.gltf", 1),
+                                ("g.jpg", "g.gltf", 0), ("deep.png", "b.gltf", 0),
+                                ("deep.png", "b.gltf", 1)):
+        a = load_texture(tmp_path / file, where="t")
+        b = load_texture(tmp_path / inside, where="t", image=index)
+        assert len(a.levels) == len(b.levels)
+        for la, lb in zip(a.levels, b.levels):
+            np.testing.assert_array_equal(la, lb)
+    deep = load_texture(tmp_path / "deep.glb", where="t", image=0)
+    np.testing.assert_allclose(deep.levels[0], colour.cctf_decoding(values / 65535.0, function="sRGB"),
+                               rtol=0, atol=1e-7)  # float32 levels
+    assert deep.label == f"{tmp_path / 'deep.glb'}#image=0"
+
+
+@pytest.mark.parametrize("doc, fragment", [
+    ({"images": [5]}, "image 0 is 5, not a glTF image object"),
+    ({"images": [{"bufferView": 9}]}, "neither a uri nor a valid bufferView"),
+    ({"images": [{"bufferView": 0}], "bufferViews": [{"buffer": 0, "byteLength": 99}],
+      "buffers": [{"uri": "data:application/octet-stream;base64,AAAA"}]},
+     "bytes 0 to 99) runs past its buffer of 3 bytes"),
+    ({"images": [{"bufferView": 0}], "bufferViews": [{"buffer": 0, "byteLength": 1}],
+      "buffers": [{"byteLength": 1}]}, "no uri and the file no binary chunk"),
+    ({"images": [{"uri": "data:image/png,xx"}]}, "a data URI without ';base64,'"),
+    ({"images": [{"uri": "gone.png"}]}, "cannot read image 0"),
+])
+def test_broken_image_references_inside_gltf(tmp_path, doc, fragment):
+    import json
+
+    from engine.textures import load_texture
+
+    (tmp_path / "a.gltf").write_text(json.dumps(doc))
+    with pytest.raises(SceneError) as e:
+        load_texture(tmp_path / "a.gltf", where="s.toml: material.m.kd", label="a.gltf", image=0)
+    assert str(e.value).startswith("s.toml: material.m.kd: texture 'a.gltf': ")
+    assert fragment in str(e.value)
