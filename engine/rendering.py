@@ -28,6 +28,7 @@ from spectra.sampling import DEFAULT_RGB_SPACE, SCENE_ADAPTIVE
 from . import compile_ahead
 from .camera import CameraFrame, camera_frame
 from .errors import SceneError, spectral_output_error
+from .kernels import check_cache
 from .kernels.lighting import DIRECTIONAL, POINT, SPOT, Lights, Materials, View
 from .kernels.raster import interleaved_order, raster_positions, rasterize
 from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, Points, Polygons,
@@ -483,6 +484,7 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     """
     clock = _Stopwatch()
     check_scene(scene)
+    check_cache()
     settings, scene, notes = _settings_stage(scene, overrides, spectrum, per_pixel_samples)
     ahead = compile_ahead.start(scene, spectrum, overrides)
     try:

@@ -219,3 +219,36 @@ def test_a_cold_render_loads_the_shading_pass_its_worker_compiled(tmp_path):
     assert printed.split() == ["1", "0"]
     expected = render(scene_from_dict(benchmark_scene(1, 40, 30)))
     assert np.array_equal(np.load(out), expected.xyz)
+
+
+def test_a_kernel_cache_compiled_from_other_sources_is_dropped(tmp_path):
+    from engine.kernels import drop_stale_cache, sources_digest
+
+    kept = ["shading.shade_pixels-380.py311.nbi", "shading.shade_pixels-380.py311.1.nbc",
+            "visibility._build-200.py311.nbi"]
+    other = ["mymodule.f-1.py311.nbi", "shading.notes.txt"]
+    for name in kept + other:
+        (tmp_path / name).write_bytes(b"x")
+    assert drop_stale_cache(str(tmp_path), "aaa") == 3  # no stamp yet: compiled from unknown sources
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(other + ["spectrashade-kernels.sha256"])
+    for name in kept:
+        (tmp_path / name).write_bytes(b"x")
+    assert drop_stale_cache(str(tmp_path), "aaa") == 0  # same sources: the cache is kept
+    assert all((tmp_path / name).exists() for name in kept)
+    assert drop_stale_cache(str(tmp_path), "bbb") == 3  # a kernel module changed
+    assert drop_stale_cache(str(tmp_path / "missing"), "bbb") == 0
+
+
+def test_the_sources_digest_follows_every_kernel_module(tmp_path):
+    from pathlib import Path
+
+    import engine.kernels as kernels
+    from engine.kernels import sources_digest
+
+    here = Path(kernels.__file__).parent
+    for p in here.glob("*.py"):
+        (tmp_path / p.name).write_bytes(p.read_bytes())
+    assert sources_digest(str(tmp_path)) == sources_digest()
+    lighting = tmp_path / "lighting.py"
+    lighting.write_bytes(lighting.read_bytes() + b"\n# an edit\n")
+    assert sources_digest(str(tmp_path)) != sources_digest()

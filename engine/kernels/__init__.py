@@ -18,6 +18,7 @@ one specialisation, compiled once per installation (:data:`KERNELS`).
 
 from __future__ import annotations
 
+import hashlib
 import os
 
 KERNELS = ("raster.project_vertices", "raster.classify_faces", "raster.clip_faces",
@@ -50,7 +51,78 @@ def kernels_cached(names=None) -> bool:
     compiles some. Reads numba's cache index paths; True if that cannot be told."""
     if names is None:
         names = [k for k in KERNELS if k not in CONDITIONAL_KERNELS]
+    check_cache()
     try:
         return all(os.path.exists(kernel(k)._cache._cache_file._index_path) for k in names)
     except AttributeError:  # a numba without these internals: do not guess
         return True
+
+
+_SOURCES_STAMP = "spectrashade-kernels.sha256"
+_checked = False
+
+
+def sources_digest(folder: str | None = None) -> str:
+    """SHA-256 of every module of ``folder`` (default: this package), names and bytes."""
+    folder = folder or os.path.dirname(os.path.abspath(__file__))
+    digest = hashlib.sha256()
+    for name in sorted(os.listdir(folder)):
+        if name.endswith(".py"):
+            digest.update(name.encode())
+            with open(os.path.join(folder, name), "rb") as f:
+                digest.update(f.read())
+    return digest.hexdigest()
+
+
+def drop_stale_cache(cache_dir: str, digest: str) -> int:
+    """Delete the kernels' cache files in ``cache_dir`` when they were compiled from other
+    sources than ``digest`` (:func:`sources_digest`); returns how many files were deleted.
+
+    Why: numba's cache checks only the source file of the function it caches, while
+    ``shade_pixels`` and ``shade_points`` inline code from lighting.py, visibility.py and
+    texturing.py; after an edit of those (or an upgrade in place) numba would load the old
+    machine code. The digest of every kernel module is kept next to the cache files, and a
+    mismatch drops them all, so the next render compiles from the current sources."""
+    stamp = os.path.join(cache_dir, _SOURCES_STAMP)
+    try:
+        with open(stamp) as f:
+            if f.read().strip() == digest:
+                return 0
+    except OSError:
+        pass
+    modules = {name[:-3] for name in os.listdir(os.path.dirname(os.path.abspath(__file__)))
+               if name.endswith(".py")}
+    dropped = 0
+    try:
+        names = os.listdir(cache_dir)
+    except OSError:
+        return 0
+    for name in names:
+        if name.endswith((".nbi", ".nbc")) and name.split(".", 1)[0] in modules:
+            try:
+                os.remove(os.path.join(cache_dir, name))
+                dropped += 1
+            except OSError:
+                pass
+    try:  # written atomically: a concurrent process reads the old stamp or the new one
+        tmp = f"{stamp}.{os.getpid()}.tmp"
+        with open(tmp, "w") as f:
+            f.write(digest)
+        os.replace(tmp, stamp)
+    except OSError:
+        pass
+    return dropped
+
+
+def check_cache() -> None:
+    """Once per process, before the first kernel runs: :func:`drop_stale_cache` in the folder
+    numba caches these kernels in. Silent when that folder cannot be found or written."""
+    global _checked
+    if _checked:
+        return
+    _checked = True
+    try:
+        cache_dir = kernel("shading.shade_pixels")._cache._cache_path
+    except AttributeError:  # a numba without these internals
+        return
+    drop_stale_cache(cache_dir, sources_digest())

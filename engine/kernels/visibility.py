@@ -624,18 +624,26 @@ def shadow_ray(occluders, kind_directional, qx, qy, qz, ox, oy, oz, skip_face, s
     """:func:`trace` from origin O towards a light: the unit vector (qx, qy, qz) towards a
     directional light (``kind_directional``, no end), else to the light's position Q (up to
     |Q − O|, less a relative 1e-9 so that a surface through the light does not hide it)."""
+    # one call of trace for both kinds: it is inlined, and every call site is a copy to compile
     if kind_directional:
-        return trace(occluders, ox, oy, oz, qx, qy, qz, np.inf, skip_face, skip_vertex, stack,
-                     hit_t, hit_m)
-    dx = qx - ox
-    dy = qy - oy
-    dz = qz - oz
-    d = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if not d > 1e-300:
-        return 0
-    inv = 1.0 / d
-    return trace(occluders, ox, oy, oz, dx * inv, dy * inv, dz * inv, d * (1.0 - 1e-9),
-                 skip_face, skip_vertex, stack, hit_t, hit_m)
+        dx = qx
+        dy = qy
+        dz = qz
+        t_max = np.inf
+    else:
+        dx = qx - ox
+        dy = qy - oy
+        dz = qz - oz
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if not d > 1e-300:
+            return 0
+        inv = 1.0 / d
+        dx = dx * inv
+        dy = dy * inv
+        dz = dz * inv
+        t_max = d * (1.0 - 1e-9)
+    return trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stack,
+                 hit_t, hit_m)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
