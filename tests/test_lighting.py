@@ -22,6 +22,7 @@ from engine.kernels.lighting import (BLINN, DIRECTIONAL, FACE, FNX, HAS_SPECULAR
                                      POINT_FIELDS, PX, SHININESS, SIGN, SPOT, Lights, Materials,
                                      SurfacePoint, View, phong_radiance, shade_row)
 from engine.kernels.visibility import build_bvh, make_occluders, no_occluders
+from engine.rendering import no_texturing
 from engine.tables import channel_tables
 
 
@@ -297,7 +298,8 @@ def test_simd_row_pass_equals_phong_radiance_bit_for_bit(n_channels, shadows, fi
     n_lights = lights.kind.shape[0]
     gh = np.empty((n_lights, 3, k))
     acc = np.empty((k, n_channels))
-    shade_row(pt, material, idx, k, view, lights, occ, gh, tables, acc)
+    shade_row(pt, material, idx, k, view, lights, occ, gh, tables, acc, no_texturing(),
+              np.empty((0, 2, 3, n_channels)))  # untextured: no texturing, no filtered terms
     out = np.empty(n_channels)
     for j in range(k):
         phong_radiance(surface(P[j], N[j], material[j], O[j], faces[j], facet=F[j]), view, lights,
@@ -322,5 +324,6 @@ def test_no_light_is_ambient_only():
     material = np.zeros(k, np.int32)
     gh = np.full((1, 3, k), np.nan)
     acc = np.empty((k, 3))
-    shade_row(pt, material, np.arange(k), k, view, none, no_occluders(3), gh, tables, acc)
+    shade_row(pt, material, np.arange(k), k, view, none, no_occluders(3), gh, tables, acc,
+              no_texturing(), np.empty((0, 2, 3, 3)))
     np.testing.assert_array_equal(acc, np.broadcast_to(tables.ambient[0], (k, 3)))
