@@ -10,7 +10,6 @@ pass (:mod:`engine.kernels.shading`) → XYZ → linear sRGB.
 from __future__ import annotations
 
 import dataclasses
-import math
 import threading
 import time
 from functools import partial
@@ -21,7 +20,6 @@ import numpy as np
 
 from spectra import (Sampling, SpectrumError, WavelengthRange, luminance_rgb, make_sampling,
                      rgb_sampling, spectrum_xyz, white_balance, xyz_to_linear_srgb)
-from spectra.cmfs import xyz_observer
 from spectra.colorimetry import XYZ_TO_SRGB_MATRIX
 from spectra.sampling import DEFAULT_RGB_SPACE, SCENE_ADAPTIVE
 

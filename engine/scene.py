@@ -25,7 +25,6 @@ from spectra import (DEFAULT_RANGE, FULL_RANGE, GRID_SIZE, Spectrum, SpectrumErr
                      resolve_spectrum, wavelength_range)
 from spectra.cmfs import DEFAULT_OBSERVER, xyz_observer
 from spectra.display import DEFAULT_GAMMA, DEFAULT_LOG_MIN, DISPLAY_MAPPINGS
-from spectra.naming import did_you_mean
 from spectra.sampling import PLACEMENTS
 
 from .errors import SceneError
@@ -37,7 +36,6 @@ from .values import as_string as _as_string
 from .values import as_vector as _as_vector
 from .values import describe as _describe
 from .values import field_error as _field_error
-from .values import finite_float as _finite_float
 from .values import suggest as _suggest
 from .meshes import (PRIMITIVES, Mesh, build_mesh, load_mesh_file, make_primitive, surface_mesh,
                      transform_matrix)

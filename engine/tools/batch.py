@@ -547,12 +547,12 @@ def summary(result: BatchResult, worst: int = 5) -> str:
              f"{result.workers} worker(s) in {result.wall_s:.1f} s ({rate:.1f} cases/s while "
              f"computing), skipped {result.skipped} already complete, {result.failed} failed"]
     if study.skipped:
-        lines.append(f"  lights skipped (their data do not cover 400–700 nm): "
+        lines.append("  lights skipped (their data do not cover 400–700 nm): "
                      + ", ".join(study.skipped))
     rows = sorted((r for r in result.table.rows.values() if r.get("de2000_max") is not None),
                   key=lambda r: r["de2000_max"], reverse=True)[:worst]
     if rows:
-        lines.append(f"  worst cases (ΔE2000 of RGB mode against the spectral side, max over pixels):")
+        lines.append("  worst cases (ΔE2000 of RGB mode against the spectral side, max over pixels):")
         lines.append(f"    {'case':>5}  {'mean':>6} {'p95':>6} {'max':>6}  axes")
         shown = [a for a in ("scene", "light", "material", "mode", "samples", "placement")
                  if a in study.varied() or a == "light"]

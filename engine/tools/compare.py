@@ -44,7 +44,6 @@ so headless runs work and an interactive session's backend is left alone.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import os
@@ -57,13 +56,13 @@ import numpy as np
 
 import colour
 
-from spectra import (Spectrum, SpectrumError, delta_e_2000, delta_e_statistics, display_map,
+from spectra import (Spectrum, SpectrumError, delta_e_2000, delta_e_statistics,
                      encode, resolve_spectrum, spectrum_xyz, xyz_to_lab, xyz_to_linear_srgb)
 
 from ..output.atomic import atomic_write, check_output_folder, make_output_folder
 from ..errors import SceneError
 from ..rendering import RenderResult, effective_settings, render
-from ..scene import RenderSettings, Scene, load_scene
+from ..scene import Scene, load_scene
 from ..tables import scene_white
 
 FILES = ("spectral.png", "rgb.png", "delta_e.png", "side_by_side.png", "spectral.exr", "rgb.exr",
