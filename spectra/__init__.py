@@ -1,9 +1,9 @@
 """spectrashade's colour side: spectra, wavelength sampling, colorimetry, display mapping.
 
-This package never imports :mod:`engine`.
+This package never imports :mod:`engine`. Nor does importing it import colour-science: that
+happens on first use, and not at all when the table cache holds what a render needs
+(:mod:`spectra._colour`, :mod:`spectra.table_cache`).
 """
-
-from . import _import_colour  # noqa: F401  (first: keeps matplotlib out of start-up)
 
 from .cmfs import DEFAULT_OBSERVER, XYZ_OBSERVERS, cmfs, observer_names, xyz_observer
 from .colorimetry import (
@@ -21,7 +21,7 @@ from .colorimetry import (
 from .difference import delta_e_2000, delta_e_statistics, xyz_to_lab
 from .display import DISPLAY_MAPPINGS, clip_counts, display_map, encode, encode_log, log_levels
 from .errors import SpectrumError
-from .grid import (DEFAULT_RANGE, FULL_RANGE, GRID_SIZE, SHAPE, WAVELENGTH_MAX, WAVELENGTH_MIN,
+from .grid import (DEFAULT_RANGE, FULL_RANGE, GRID_SIZE, WAVELENGTH_MAX, WAVELENGTH_MIN,
                    WavelengthRange, wavelength_grid, wavelength_range)
 from .sampling import PLACEMENTS, Sampling, make_sampling, rgb_sampling
 from .sources import (REFLECTANCE_SETS, Spectrum, colorchecker_patch_names, illuminant_names,
@@ -38,3 +38,11 @@ __all__ = [
     "spectral_to_xyz", "spectrum_xyz", "srgb_white_xyz", "wavelength_grid", "white_balance",
     "xyz_to_lab", "xyz_to_linear_srgb", "XYZ_OBSERVERS", "xyz_observer",
 ]
+
+
+def __getattr__(name: str):
+    if name == "SHAPE":  # a colour-science object: made (importing colour-science) on first use
+        from .grid import SHAPE
+
+        return SHAPE
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

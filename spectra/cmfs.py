@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from functools import lru_cache
 
-import colour
 import numpy as np
 
+from ._colour import colour, import_colour
 from .errors import SpectrumError
-from .grid import DEFAULT_RANGE, SHAPE, WavelengthRange
+from .grid import DEFAULT_RANGE, WavelengthRange
 from .naming import did_you_mean
+from .table_cache import cached
 
 DEFAULT_OBSERVER = "CIE 1931 2 Degree Standard Observer"
 """The observer used everywhere unless another is asked for (DESIGN.md)."""
@@ -34,6 +35,7 @@ def observer_names() -> list[str]:
 
 @lru_cache(maxsize=None)
 def _datasets():
+    import_colour()
     from colour.colorimetry.datasets import cmfs as datasets
 
     return datasets
@@ -41,7 +43,12 @@ def _datasets():
 
 @lru_cache(maxsize=None)
 def _accepted() -> dict[str, str]:
-    """Lower-case name or colour-science alias (``cie_2_1931``) → canonical XYZ observer."""
+    """Lower-case name or colour-science alias (``cie_2_1931``) → canonical XYZ observer
+    (from the table cache when it holds it)."""
+    return cached("observer names", (), _accepted_from_colour)
+
+
+def _accepted_from_colour() -> dict[str, str]:
     names = {name.lower(): name for name in XYZ_OBSERVERS}
     standard = _datasets().MSDS_CMFS_STANDARD_OBSERVER
     for key in standard:
@@ -95,9 +102,18 @@ def cmfs(observer: str = DEFAULT_OBSERVER, wavelengths: WavelengthRange = DEFAUL
     colour-science's ``sd_to_XYZ`` does (it aligns the spectrum to the CMFs' shape). Values
     beyond the range never enter an integral.
     """
-    table = colour.MSDS_CMFS[xyz_observer(observer)]
+    name = xyz_observer(observer)
+    values = cached("cmfs", (name, wavelengths.start, wavelengths.end),
+                    lambda: _cmfs_from_colour(name, wavelengths))
+    values.setflags(write=False)
+    return values
+
+
+def _cmfs_from_colour(name: str, wavelengths: WavelengthRange) -> np.ndarray:
+    """:func:`cmfs` computed by colour-science (``MSDS_CMFS[name]`` aligned to the range)."""
+    table = colour.MSDS_CMFS[name]
     if wavelengths.is_default:
-        values = np.asarray(table.copy().align(SHAPE).values, dtype=np.float64)
+        values = np.asarray(table.copy().align(wavelengths.shape).values, dtype=np.float64)
     else:
         wl = wavelengths.wavelengths()
         known = np.asarray(table.wavelengths, dtype=np.float64)
@@ -105,6 +121,4 @@ def cmfs(observer: str = DEFAULT_OBSERVER, wavelengths: WavelengthRange = DEFAUL
         inside = (wl >= known[0]) & (wl <= known[-1])
         lo, hi = wl[inside][0], wl[inside][-1]
         values[inside] = table.copy().align(colour.SpectralShape(lo, hi, 1)).values
-    values = np.ascontiguousarray(values, dtype=np.float64)
-    values.setflags(write=False)
-    return values
+    return np.ascontiguousarray(values, dtype=np.float64)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import colour
+from ._colour import colour
 import numpy as np
 
 from .cmfs import DEFAULT_OBSERVER, cmfs
@@ -27,7 +27,8 @@ from .errors import SpectrumError
 from .grid import DEFAULT_RANGE, WavelengthRange
 from .sampling import Sampling
 from .sources import Spectrum
-from .srgb import SRGB, SRGB_TO_XYZ_MATRIX, XYZ_TO_SRGB_MATRIX  # noqa: F401  (re-exported)
+from .srgb import SRGB_TO_XYZ_MATRIX, SRGB_WHITEPOINT, XYZ_TO_SRGB_MATRIX  # noqa: F401  (re-exported)
+from .table_cache import cached
 
 
 LUMINANCE_FLOOR = 1e-300
@@ -137,13 +138,13 @@ def linear_srgb_to_xyz(rgb: np.ndarray) -> np.ndarray:
 
 
 def srgb_white_xyz() -> np.ndarray:
-    """XYZ of the sRGB white (D65 chromaticity, Y = 1)."""
-    return colour.xy_to_XYZ(SRGB.whitepoint)
+    """XYZ of the sRGB white (D65 chromaticity, Y = 1): ``colour.xy_to_XYZ`` of its xy."""
+    return cached("sRGB white XYZ", (), lambda: colour.xy_to_XYZ(SRGB_WHITEPOINT)).copy()
 
 
 def chromatic_adaptation_names() -> list[str]:
     """Names accepted by :func:`white_balance` (colour-science's CAT matrices)."""
-    return list(colour.CHROMATIC_ADAPTATION_TRANSFORMS)
+    return list(cached("CAT names", (), lambda: list(colour.CHROMATIC_ADAPTATION_TRANSFORMS)))
 
 
 def white_balance(xyz: np.ndarray, source_white: Any, *, transform: str = "CAT02",

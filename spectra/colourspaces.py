@@ -21,11 +21,12 @@ from __future__ import annotations
 import difflib
 from functools import lru_cache
 
-import colour
+from ._colour import colour
 import numpy as np
 
 from .errors import SpectrumError
-from .srgb import SRGB, XYZ_TO_SRGB_MATRIX
+from .srgb import SRGB_WHITEPOINT, XYZ_TO_SRGB_MATRIX
+from .table_cache import cached
 
 DEFAULT_COLOURSPACE = "sRGB"
 """The output colourspace unless another is asked for (the engine's linear sRGB, bitwise)."""
@@ -33,7 +34,7 @@ DEFAULT_COLOURSPACE = "sRGB"
 DEFAULT_CAT = "CAT02"
 """colour-science's default chromatic adaptation transform of ``XYZ_to_RGB``."""
 
-SCENE_WHITE_XY = np.asarray(SRGB.whitepoint, dtype=np.float64)
+SCENE_WHITE_XY = SRGB_WHITEPOINT
 """xy of the white the engine's XYZ is relative to: D65 (CIE 1931 2°), as for sRGB output."""
 
 
@@ -46,7 +47,11 @@ def colourspace_names() -> list[str]:
 
 @lru_cache(maxsize=None)
 def _lookup() -> dict[str, str]:
-    """Lower-case name or alias → canonical name."""
+    """Lower-case name or alias → canonical name (from the table cache when it holds it)."""
+    return cached("colourspace names", (), _lookup_from_colour)
+
+
+def _lookup_from_colour() -> dict[str, str]:
     table = {}
     for key, cs in colour.RGB_COLOURSPACES.items():
         table[key.lower()] = cs.name
@@ -80,7 +85,7 @@ def resolve_colourspace(name: str) -> str:
 
 def cat_names() -> list[str]:
     """Chromatic adaptation transforms colour-science knows (``CHROMATIC_ADAPTATION_TRANSFORMS``)."""
-    return list(colour.CHROMATIC_ADAPTATION_TRANSFORMS)
+    return list(cached("CAT names", (), lambda: list(colour.CHROMATIC_ADAPTATION_TRANSFORMS)))
 
 
 def resolve_cat(name: str) -> str:

@@ -8,7 +8,7 @@ statistics every report of them uses.
 
 from __future__ import annotations
 
-import colour
+from ._colour import colour
 import numpy as np
 
 from .errors import SpectrumError

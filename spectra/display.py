@@ -2,8 +2,10 @@
 
 Every mapping starts by multiplying by ``exposure``. Then:
 
-``srgb``   colour-science's sRGB encoding (IEC 61966-2-1 piecewise curve) of the value clipped
-           to [0, 1].
+``srgb``   the sRGB encoding (IEC 61966-2-1 piecewise curve) of the value clipped to [0, 1]:
+           colour-science's ``cctf_encoding(v, function="sRGB")`` written out with the same
+           numpy operations (:func:`srgb_encoding`), so that the PNG path does not import
+           colour-science; tests/test_table_cache.py checks the two agree bit for bit.
 ``gamma``  ``v ** (1 / gamma)`` of the value clipped to [0, 1] (a plain power law; 2.2 by
            default).
 ``linear`` the clipped value itself.
@@ -27,7 +29,6 @@ from __future__ import annotations
 
 import math
 
-import colour
 import numpy as np
 
 from .errors import SpectrumError
@@ -61,6 +62,15 @@ def encode_log(values: np.ndarray, log_min: float = DEFAULT_LOG_MIN) -> np.ndarr
     return np.clip(level, 0, 255).astype(np.uint8)
 
 
+def srgb_encoding(linear: np.ndarray) -> np.ndarray:
+    """The sRGB encoding of linear values (float64, any shape): ``12.92·L`` for L <= 0.0031308,
+    else ``1.055·L^(1/2.4) − 0.055`` (IEC 61966-2-1). These are the operations of
+    colour-science's ``eotf_inverse_sRGB`` (its ``spow``, sign(L)·|L|^p, included), in the
+    same order, so the result is the same to the bit."""
+    L = np.asarray(linear, dtype=np.float64)
+    return np.where(L <= 0.0031308, L * 12.92, 1.055 * (np.sign(L) * np.abs(L) ** (1 / 2.4)) - 0.055)
+
+
 def encode(values: np.ndarray, method: str = "srgb", *, gamma: float = DEFAULT_GAMMA,
            log_min: float = DEFAULT_LOG_MIN) -> np.ndarray:
     """Encode exposed linear values with ``method``; float in [0, 1] (uint8 levels for log)."""
@@ -69,7 +79,7 @@ def encode(values: np.ndarray, method: str = "srgb", *, gamma: float = DEFAULT_G
         return encode_log(v, log_min)
     clipped = np.clip(np.nan_to_num(v, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
     if method == "srgb":
-        return np.asarray(colour.cctf_encoding(clipped, function="sRGB"), dtype=np.float64)
+        return srgb_encoding(clipped)
     if method == "gamma":
         if not (math.isfinite(gamma) and gamma > 0):
             raise SpectrumError(f"display gamma must be a number > 0, got {gamma!r}")

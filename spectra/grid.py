@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import colour
+from ._colour import colour
 import numpy as np
 
 from .errors import SpectrumError
@@ -32,8 +32,8 @@ WAVELENGTH_MAX = 700.0
 GRID_SIZE = 301
 """Number of values of the default range (1 nm spacing)."""
 
-SHAPE = colour.SpectralShape(WAVELENGTH_MIN, WAVELENGTH_MAX, 1)
-"""colour-science shape of the default range, for ``align`` and ``shape=`` arguments."""
+# SHAPE, colour-science's shape of the default range (for ``align`` and ``shape=``
+# arguments), is made on first use (module ``__getattr__``): it needs colour-science.
 
 FULL_MIN = 360
 """First wavelength any range may start at, nm (colour-science's CIE observers start here)."""
@@ -63,7 +63,7 @@ class WavelengthRange:
     @property
     def shape(self) -> colour.SpectralShape:
         """colour-science shape of the range, 1 nm interval."""
-        return SHAPE if self.is_default else colour.SpectralShape(self.start, self.end, 1)
+        return _default_shape() if self.is_default else colour.SpectralShape(self.start, self.end, 1)
 
     @property
     def full_slice(self) -> slice:
@@ -125,6 +125,19 @@ def wavelength_range(value: Any, where: str = "wavelengths") -> WavelengthRange:
         raise SpectrumError(f"{where}: {start}–{end} nm reaches outside {FULL_MIN}–{FULL_MAX} nm; "
                             f"{expected}")
     return WavelengthRange(start, end)
+
+
+def _default_shape():
+    shape = globals().get("SHAPE")
+    if shape is None:
+        shape = globals()["SHAPE"] = colour.SpectralShape(WAVELENGTH_MIN, WAVELENGTH_MAX, 1)
+    return shape
+
+
+def __getattr__(name: str):
+    if name == "SHAPE":
+        return _default_shape()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def wavelength_grid(wavelengths: WavelengthRange = DEFAULT_RANGE) -> np.ndarray:

@@ -36,14 +36,15 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Callable
 
-import colour
+from ._colour import colour
 import numpy as np
 
 from .cmfs import DEFAULT_OBSERVER, cmfs
 from .errors import SpectrumError
 from .grid import DEFAULT_RANGE, WavelengthRange
 from .sources import Spectrum
-from .srgb import SRGB, SRGB_TO_XYZ_MATRIX, XYZ_TO_SRGB_MATRIX
+from .srgb import SRGB_TO_XYZ_MATRIX, SRGB_WHITEPOINT, XYZ_TO_SRGB_MATRIX
+from .table_cache import cached
 
 
 @dataclass(frozen=True)
@@ -315,7 +316,11 @@ def rgb_space_matrices(space: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     space's white, k = (M·W_space) ⊘ (M·W_D65) with W the whites' XYZ (Y = 1) from their xy:
     exactly 1 for a space whose white is D65 (sRGB, BT.2020, ...)."""
     space = resolve_rgb_space(space)
-    d65_xy = np.asarray(SRGB.whitepoint, dtype=np.float64)
+    return cached("rgb space matrices", space, lambda: _rgb_space_matrices(space))
+
+
+def _rgb_space_matrices(space: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    d65_xy = SRGB_WHITEPOINT
     if space == DEFAULT_RGB_SPACE:
         m, m_inv, white_xy = XYZ_TO_SRGB_MATRIX, SRGB_TO_XYZ_MATRIX, d65_xy
     elif space == XYZ_SPACE:
@@ -439,7 +444,11 @@ def _naive_srgb_sampling(observer: str = DEFAULT_OBSERVER,
 
 def _primary_wavelengths() -> np.ndarray:
     """Dominant wavelengths of the sRGB primaries (R, G, B), nm, relative to D65."""
-    srgb = SRGB
+    return cached("sRGB primary wavelengths", (), _primary_wavelengths_from_colour)
+
+
+def _primary_wavelengths_from_colour() -> np.ndarray:
+    srgb = colour.RGB_COLOURSPACES["sRGB"]
     out = []
     for xy in srgb.primaries:
         wl, _, _ = colour.dominant_wavelength(xy, srgb.whitepoint)

@@ -30,12 +30,12 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-import colour
+from ._colour import colour
 import numpy as np
 
 from .cmfs import DEFAULT_OBSERVER, cmfs
 from .errors import SpectrumError
-from .grid import SHAPE, WAVELENGTH_MAX, WAVELENGTH_MIN
+from .grid import DEFAULT_RANGE, WAVELENGTH_MAX, WAVELENGTH_MIN
 
 
 @dataclass(frozen=True)
@@ -159,7 +159,7 @@ def _from_msds(msds: colour.MultiSpectralDistributions, name: str, *, where: str
     interpolation = _interpolation(msds)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*is not uniform", category=Warning)
-        values = np.asarray(msds.copy().align(SHAPE).values, dtype=np.float64)
+        values = np.asarray(msds.copy().align(DEFAULT_RANGE.shape).values, dtype=np.float64)
     values = np.maximum(values, 0.0)
     green = float(values[:, 1].sum())
     if not green > 0:

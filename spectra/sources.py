@@ -57,13 +57,14 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-import colour
 import numpy as np
 
+from ._colour import colour, import_colour, is_spectral_distribution
 from .errors import SpectrumError
 from .grid import (DEFAULT_RANGE, FULL_RANGE, GRID_SIZE, WAVELENGTH_MAX, WAVELENGTH_MIN,
                    WavelengthRange)
 from .naming import did_you_mean
+from .table_cache import cached
 
 COLORCHECKER = "ColorChecker N Ohta"
 """colour-science dataset that ``colorchecker:<patch>`` references read."""
@@ -224,6 +225,7 @@ def _colour_checkers(name: str):
 
 def _quality(kind: str, name: str):
     def load():
+        import_colour()
         from colour.quality import datasets
 
         return getattr(datasets, kind)[name]
@@ -432,7 +434,8 @@ def _from_table(wavelengths: Any, values: Any, *, where: str, ref: Any) -> _Reso
         i = int(np.argmax(step < 0))
         raise _fail(where, ref, f"wavelengths must be strictly increasing: {wl[i + 1]:g} nm "
                                 f"(entry {i + 2}) comes after {wl[i]:g} nm; sort the table")
-    return _align(colour.SpectralDistribution(v, wl), where=where, ref=ref)
+    return cached("table", (wl.tobytes(), v.tobytes()),
+                  lambda: _align(colour.SpectralDistribution(v, wl), where=where, ref=ref))
 
 
 def read_spectrum_csv(path: str | os.PathLike, *, where: str = "") -> tuple[np.ndarray, np.ndarray]:
@@ -492,6 +495,12 @@ def _line(centre: Any, width: Any, *, where: str, ref: Any) -> np.ndarray:
 
 
 def _from_string(ref: str, *, where: str) -> _Resolved:
+    """A string reference resolved by :func:`_from_string_colour`, through the table cache
+    (the values depend on the text alone; failures are not stored)."""
+    return cached("string", ref.strip(), lambda: _from_string_colour(ref, where=where))
+
+
+def _from_string_colour(ref: str, *, where: str) -> _Resolved:
     text = ref.strip()
     prefix, sep, rest = text.partition(":")
     if sep:
@@ -571,16 +580,24 @@ def hsx_to_linear_srgb(model: str, triple: Any, *, where: str = "", ref: Any = N
         if not 0.0 <= x <= 1.0:
             raise _fail(where, ref, f"{model!r}: {label} = {x:g} must be within 0–1")
     hue = h % 360.0
-    if model == "hsv":
-        encoded = np.asarray(colour.HSV_to_RGB(np.array([hue / 360.0, sat, val])), dtype=np.float64)
-    elif model == "hsl":
-        encoded = np.asarray(colour.HSL_to_RGB(np.array([hue / 360.0, sat, val])), dtype=np.float64)
+    if model in ("hsv", "hsl"):
+        return cached("hsx", (model, hue, sat, val), lambda: _hsx_decoded(model, hue, sat, val))
     else:
         encoded = hsi_to_rgb(hue, sat, val)
         if encoded.max() > 1.0 + 1e-12:
             raise _fail(where, ref, f"'hsi': [h, s, i] = [{h:g}, {sat:g}, {val:g}] is outside the "
                                     f"RGB cube (its largest channel is {encoded.max():.4g} > 1): "
                                     "lower s or i")
+    return cached("sRGB decoding", encoded.tobytes(), lambda: _decoded(encoded))
+
+
+def _hsx_decoded(model: str, hue: float, sat: float, val: float) -> np.ndarray:
+    """Linear sRGB of an HSV or HSL triple (hue in degrees in [0, 360)), by colour-science."""
+    to_rgb = colour.HSV_to_RGB if model == "hsv" else colour.HSL_to_RGB
+    return _decoded(np.asarray(to_rgb(np.array([hue / 360.0, sat, val])), dtype=np.float64))
+
+
+def _decoded(encoded: np.ndarray) -> np.ndarray:
     encoded = np.clip(encoded, 0.0, 1.0)  # rounding of the conversions only
     return np.asarray(colour.cctf_decoding(encoded, function="sRGB"), dtype=np.float64)
 
@@ -594,7 +611,11 @@ def _from_rgb(rgb: Any, *, where: str, ref: Any) -> _Resolved:
         raise _fail(where, ref, "rgb must be three finite numbers (linear sRGB)")
     if np.any(arr < 0):
         raise _fail(where, ref, "rgb components must be >= 0")
-    sd = colour.recovery.RGB_to_sd_Mallett2019(arr)
+    return cached("rgb", arr.tobytes(), lambda: _from_rgb_colour(arr, where=where, ref=ref))
+
+
+def _from_rgb_colour(rgb: np.ndarray, *, where: str, ref: Any) -> _Resolved:
+    sd = colour.recovery.RGB_to_sd_Mallett2019(rgb)
     values, interpolation, domain = _align(sd, where=where, ref=ref)
     return np.clip(values, 0.0, 1.0), interpolation, domain
 
@@ -611,13 +632,17 @@ def rgb_basis(wavelengths: WavelengthRange = DEFAULT_RANGE) -> np.ndarray:
     aligned basis sums to 1 within 6.3e-9, every value is in [0.005, 0.98]). Textures uplift
     their texels with it (engine/textures.py), which keeps the uplift linear in the texel.
     Read-only."""
+    out = cached("rgb basis", (wavelengths.start, wavelengths.end), lambda: _rgb_basis(wavelengths))
+    out.setflags(write=False)
+    return out
+
+
+def _rgb_basis(wavelengths: WavelengthRange) -> np.ndarray:
     basis = colour.recovery.MSDS_BASIS_FUNCTIONS_sRGB_MALLETT2019
     rows = [_align(colour.SpectralDistribution(basis.values[:, i], basis.wavelengths),
                    where="", ref=f"Mallett 2019 basis {i}")[0][wavelengths.full_slice]
             for i in range(3)]
-    out = np.ascontiguousarray(np.array(rows))
-    out.setflags(write=False)
-    return out
+    return np.ascontiguousarray(np.array(rows))
 
 
 def _from_dict(ref: dict, *, base_dir: Path | None, where: str) -> _Resolved:
@@ -697,7 +722,7 @@ def resolve_spectrum(ref: Any, *, base_dir: str | os.PathLike | None = None, whe
     elif isinstance(ref, str):
         full, interpolation, domain = _from_string(ref, where=where)
         label = ref
-    elif isinstance(ref, colour.SpectralDistribution):
+    elif is_spectral_distribution(ref):
         full, interpolation, domain = _align(ref, where=where, ref=ref.name)
         label = ref.name
     elif isinstance(ref, dict):

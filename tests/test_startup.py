@@ -10,10 +10,12 @@ def _modules_after(code: str) -> set[str]:
     return set(out.split())
 
 
-def test_importing_the_engine_leaves_out_plotting_and_exr():
+def test_importing_the_engine_leaves_out_plotting_exr_and_colour_science():
+    """colour-science is imported on first use only (spectra/_colour.py), and not at all by a
+    render whose tables the cache holds (tests/test_table_cache.py)."""
     mods = _modules_after("import engine, engine.cli, engine.output")
-    assert "colour" in mods and "numba" in mods
-    assert not {m for m in mods if m.startswith(("matplotlib", "OpenEXR", "colour.plotting"))}
+    assert "numba" in mods
+    assert not {m for m in mods if m.startswith(("matplotlib", "OpenEXR", "colour"))}
 
 
 def test_colour_plotting_still_imports_after_spectra():

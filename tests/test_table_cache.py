@@ -1,0 +1,210 @@
+"""The on-disk cache of colour-science's tables (spectra/table_cache.py): it stores exactly what
+colour-science computes, a change of version or a corrupt file only costs a recomputation,
+and a render from a warm cache — which does not import colour-science — equals one from a
+cold cache bit for bit."""
+
+import os
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import colour
+import numpy as np
+import pytest
+
+from spectra import table_cache
+from spectra.display import srgb_encoding
+
+ROOT = Path(__file__).resolve().parents[1]
+FULL = colour.SpectralShape(360, 830, 1)
+OBSERVER = "CIE 1931 2 Degree Standard Observer"
+
+
+@pytest.fixture
+def fresh_cache(tmp_path, monkeypatch):
+    """An empty cache folder for this test; the process's entries are forgotten before and
+    after (other tests go on with the user's cache)."""
+    monkeypatch.setenv(table_cache.ENV_VAR, str(tmp_path / "cache"))
+    table_cache.clear_memory()
+    yield tmp_path / "cache"
+    table_cache.clear_memory()
+
+
+def _bitwise_equal(a, b) -> bool:
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    return a.shape == b.shape and np.array_equal(a.view(np.int64), b.view(np.int64))
+
+
+def _from_disk(kind, key):
+    """The entry as a new process reads it: from the file, not from this process's memory."""
+    table_cache.clear_memory()
+    return table_cache.cached(kind, key, lambda: pytest.fail(f"{kind} {key!r} was not stored"))
+
+
+def test_stored_tables_are_colour_sciences_values_bit_for_bit(fresh_cache):
+    from spectra.cmfs import cmfs
+    from spectra.sources import _from_string, rgb_basis
+    from spectra.srgb import _srgb_tables
+
+    cmfs.cache_clear()
+    rgb_basis.cache_clear()
+    cmfs(OBSERVER)
+    cmfs("CIE 2015 10 Degree Standard Observer", __import__("spectra").wavelength_range([370, 760]))
+    _from_string("D65", where="")
+    _from_string("blackbody:2300", where="")
+    _from_string("colorchecker:neutral 5 (.70 D)", where="")
+    rgb_basis()
+    table_cache.cached("srgb", (), _srgb_tables)
+    assert list(fresh_cache.glob("colour-tables-*.pickle")) == [table_cache.cache_path()]
+
+    # every value straight from colour-science, computed here
+    expected_cmfs = colour.MSDS_CMFS[OBSERVER].copy().align(colour.SpectralShape(400, 700, 1)).values
+    assert _bitwise_equal(_from_disk("cmfs", (OBSERVER, 400, 700)), expected_cmfs)
+    cmf15 = colour.MSDS_CMFS["CIE 2015 10 Degree Standard Observer"]
+    stored = _from_disk("cmfs", ("CIE 2015 10 Degree Standard Observer", 370, 760))
+    assert _bitwise_equal(stored[:20], np.zeros((20, 3)))  # 370–389 nm: outside the 2015 table
+    assert _bitwise_equal(stored[20:], cmf15.copy().align(colour.SpectralShape(390, 760, 1)).values)
+    d65 = colour.SDS_ILLUMINANTS["D65"].copy().align(FULL).values
+    values, interpolation, domain = _from_disk("string", "D65")
+    assert _bitwise_equal(values, np.maximum(d65, 0.0)) and domain == (300.0, 780.0)
+    values, interpolation, domain = _from_disk("string", "blackbody:2300")
+    assert _bitwise_equal(values, colour.sd_blackbody(2300, FULL).values) and domain is None
+    patch = colour.SDS_COLOURCHECKERS["ColorChecker N Ohta"]["neutral 5 (.70 D)"]
+    values, interpolation, _ = _from_disk("string", "colorchecker:neutral 5 (.70 D)")
+    assert interpolation == "sprague"
+    assert _bitwise_equal(values, np.maximum(patch.copy().align(FULL).values, 0.0))
+    srgb = colour.RGB_COLOURSPACES["sRGB"]
+    tables = _from_disk("srgb", ())
+    assert _bitwise_equal(tables["matrix_XYZ_to_RGB"], srgb.matrix_XYZ_to_RGB)
+    assert _bitwise_equal(tables["whitepoint"], srgb.whitepoint)
+    basis = colour.recovery.MSDS_BASIS_FUNCTIONS_sRGB_MALLETT2019
+    rows = [np.maximum(colour.SpectralDistribution(basis.values[:, i], basis.wavelengths)
+                       .align(FULL).values, 0.0)[40:341] for i in range(3)]
+    assert _bitwise_equal(_from_disk("rgb basis", (400, 700)), rows)
+    cmfs.cache_clear()
+    rgb_basis.cache_clear()
+
+
+def test_rgb_uplift_from_the_cache_equals_mallett2019(fresh_cache):
+    from spectra import resolve_spectrum
+
+    rgb = [0.15, 0.35, 1.0]
+    first = resolve_spectrum({"rgb": rgb}).full
+    table_cache.clear_memory()
+    again = resolve_spectrum({"rgb": rgb}).full
+    sd = colour.recovery.RGB_to_sd_Mallett2019(np.array(rgb))
+    expected = np.clip(np.maximum(sd.copy().align(FULL).values, 0.0), 0.0, 1.0)
+    assert _bitwise_equal(first, expected) and _bitwise_equal(again, expected)
+
+
+def test_a_version_change_starts_a_new_file(fresh_cache, monkeypatch):
+    calls = []
+    table_cache.cached("probe", 1, lambda: calls.append(1) or np.arange(3.0))
+    old = table_cache.cache_path()
+    monkeypatch.setattr(table_cache, "colour_version", lambda: "0.0.0-other")
+    table_cache.clear_memory()
+    assert table_cache.cache_path() != old
+    value = table_cache.cached("probe", 1, lambda: calls.append(2) or np.arange(4.0))
+    assert calls == [1, 2] and value.shape == (4,)
+    assert old.exists() and table_cache.cache_path().exists()
+
+
+def test_a_file_holding_another_key_is_ignored(fresh_cache):
+    path = table_cache.cache_path()
+    path.parent.mkdir(parents=True)
+    path.write_bytes(pickle.dumps({"key": "colour-science=0.1 numpy=1.0",
+                                   "entries": {("probe", 1): "stale"}}))
+    table_cache.clear_memory()
+    assert table_cache.cached("probe", 1, lambda: "fresh") == "fresh"
+    assert _from_disk("probe", 1) == "fresh"
+
+
+@pytest.mark.parametrize("content", [b"", b"not a pickle", pickle.dumps([1, 2, 3])[:-2],
+                                     pickle.dumps("a string")])
+def test_a_corrupt_file_is_rebuilt_silently(fresh_cache, content):
+    path = table_cache.cache_path()
+    path.parent.mkdir(parents=True)
+    path.write_bytes(content)
+    table_cache.clear_memory()
+    assert table_cache.cached("probe", "x", lambda: 42) == 42
+    assert _from_disk("probe", "x") == 42
+    assert [p.name for p in path.parent.iterdir()] == [path.name]  # no temporary file left
+
+
+def test_an_unwritable_cache_folder_only_keeps_values_in_memory(tmp_path, monkeypatch):
+    blocker = tmp_path / "a file"
+    blocker.write_text("")
+    monkeypatch.setenv(table_cache.ENV_VAR, str(blocker / "cache"))  # a folder inside a file
+    table_cache.clear_memory()
+    try:
+        assert table_cache.cached("probe", 2, lambda: 7) == 7
+        assert table_cache.cached("probe", 2, lambda: 8) == 7  # from memory
+    finally:
+        table_cache.clear_memory()
+
+
+def test_old_entries_of_a_kind_give_way(fresh_cache, monkeypatch):
+    monkeypatch.setattr(table_cache, "KIND_LIMIT", 3)
+    for i in range(5):
+        table_cache.cached("probe", i, lambda i=i: i)
+    table_cache.cached("other", 0, lambda: "kept")
+    table_cache.clear_memory()
+    stored = table_cache._read(table_cache.cache_path())
+    assert sorted(k for k in stored if k[0] == "probe") == [("probe", 2), ("probe", 3), ("probe", 4)]
+    assert stored[("other", 0)] == "kept"
+
+
+def test_cache_folder_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.delenv(table_cache.ENV_VAR, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert table_cache.cache_dir() == tmp_path / "xdg" / "spectrashade"
+    monkeypatch.setenv(table_cache.ENV_VAR, str(tmp_path / "mine"))
+    assert table_cache.cache_dir() == tmp_path / "mine"
+
+
+def test_srgb_encoding_is_colour_sciences_bit_for_bit():
+    x = np.concatenate([np.linspace(0.0, 1.0, 200_001), [0.0031308, np.nextafter(0.0031308, 1.0),
+                                                          np.nextafter(0.0031308, 0.0), 5e-324],
+                        np.random.default_rng(3).random(50_000) ** 4])
+    assert _bitwise_equal(srgb_encoding(x), colour.cctf_encoding(x, function="sRGB"))
+    image = np.random.default_rng(4).random((7, 5, 3))
+    assert _bitwise_equal(srgb_encoding(image), colour.cctf_encoding(image, function="sRGB"))
+
+
+_RENDER = """
+import sys
+import numpy as np
+from engine import load_scene, render
+result = render(load_scene({scene!r}), width=64, height=48)
+np.save({out!r}, result.rgb)
+print("colour" in sys.modules, "scipy" in sys.modules)
+"""
+
+
+def test_a_render_from_a_cold_cache_equals_one_from_a_warm_cache(tmp_path):
+    """Two fresh processes on one empty cache folder: the first computes every table with
+    colour-science and stores it, the second reads them back and never imports colour-science
+    (nor scipy); their images are equal bit for bit."""
+    env = dict(os.environ, **{table_cache.ENV_VAR: str(tmp_path / "cache"),
+                              "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")})
+    scene = str(ROOT / "data" / "scenes" / "spheres.toml")
+    seen = []
+    for run in ("cold", "warm"):
+        code = _RENDER.format(scene=scene, out=str(tmp_path / f"{run}.npy"))
+        out = subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                             capture_output=True, text=True).stdout.split()
+        seen.append(out)
+    assert seen[0][0] == "True"  # the cold run asked colour-science
+    assert seen[1][0] == "False"
+    cold, warm = np.load(tmp_path / "cold.npy"), np.load(tmp_path / "warm.npy")
+    assert cold.dtype == np.float32 and cold.shape == (48, 64, 3) and cold.max() > 0
+    assert np.array_equal(cold.view(np.int32), warm.view(np.int32))
+
+
+def test_importing_spectra_does_not_import_colour_science():
+    code = "import spectra, spectra.sampling, spectra.colourspaces, spectra.display, sys; " \
+           "print('colour' in sys.modules, 'scipy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                         text=True).stdout.split()
+    assert out == ["False", "False"]
