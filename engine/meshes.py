@@ -17,24 +17,37 @@ Bad input (unknown names, wrong types, unreadable files) raises
 
 from __future__ import annotations
 
+import importlib
 import inspect
 import io
 import math
 import numbers
 import os
+import types
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 from spectra.naming import did_you_mean
 
 from .errors import SceneError
 from .mesh_files import file_polygons, match_polygons
 from .values import as_int, as_number, as_vector
+
+
+class _LazyTrimesh(types.ModuleType):
+    """Stand-in for ``import trimesh``: the first attribute access imports it. trimesh (and
+    the scipy.spatial, scipy.optimize it imports) costs about 0.2 s of CPU, and a scene of
+    planes and spheres without textures does not need it (:func:`primitive_arrays`)."""
+
+    def __getattr__(self, name: str):
+        return getattr(importlib.import_module("trimesh"), name)
+
+
+trimesh = _LazyTrimesh("trimesh", "trimesh, imported on first attribute access")
 
 __all__ = [
     "FILE_NORMALS",
@@ -185,6 +198,30 @@ def _triple(value, what: str, where: str) -> tuple[float, float, float]:
 _Z_TO_Y = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]], dtype=float)
 
 
+@dataclass
+class MeshArrays:
+    """What :func:`build_mesh` reads of a mesh, without trimesh: ``vertices`` (V, 3) float64,
+    ``faces`` (F, 3) int64 and the attribute dicts (:data:`UVS`, :data:`POLYGONS`,
+    :data:`SURFACE_NORMALS`, ...) that a ``trimesh.Trimesh`` keeps in ``vertex_attributes`` and
+    ``face_attributes``. A primitive is built as one and becomes a Trimesh in
+    :func:`make_primitive` (:func:`to_trimesh`)."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    vertex_attributes: dict = field(default_factory=dict)
+    face_attributes: dict = field(default_factory=dict)
+
+
+def to_trimesh(arrays: MeshArrays) -> trimesh.Trimesh:
+    """``trimesh.Trimesh(vertices, faces, process=False)`` with the attributes of ``arrays``."""
+    tm = trimesh.Trimesh(arrays.vertices, arrays.faces, process=False)
+    for key, value in arrays.vertex_attributes.items():
+        tm.vertex_attributes[key] = value
+    for key, value in arrays.face_attributes.items():
+        tm.face_attributes[key] = value
+    return tm
+
+
 def _plane(*, size=2.0, subdivisions=1, where: str = "") -> trimesh.Trimesh:
     """Square ground plane in the x-z plane, centred at the origin, front side towards +y.
 
@@ -193,6 +230,11 @@ def _plane(*, size=2.0, subdivisions=1, where: str = "") -> trimesh.Trimesh:
         subdivisions: quads per side, 1..1024 (default 1); each quad is 2 triangles, so there
             are ``(n + 1)**2`` vertices and ``2 * n**2`` faces.
     """
+    return to_trimesh(_plane_arrays(size=size, subdivisions=subdivisions, where=where))
+
+
+def _plane_arrays(*, size=2.0, subdivisions=1, where: str = "") -> MeshArrays:
+    """:func:`_plane` as :class:`MeshArrays`."""
     size = _positive(size, "plane parameter 'size'", where)
     n = _integer(subdivisions, "plane parameter 'subdivisions'", 1, 1024, where)
     t = np.linspace(-size / 2, size / 2, n + 1)
@@ -204,7 +246,7 @@ def _plane(*, size=2.0, subdivisions=1, where: str = "") -> trimesh.Trimesh:
     c = d + 1
     # (x0,z0) -> (x0,z1) -> (x1,z0) turns counter-clockwise seen from +y
     faces = np.concatenate([np.column_stack([a, d, b]), np.column_stack([b, d, c])])
-    tm = trimesh.Trimesh(vertices, faces, process=False)
+    tm = MeshArrays(vertices, faces)
     tm.face_attributes[POLYGONS] = np.tile(np.arange(n * n, dtype=np.int64), 2)  # quad (i, k)
     # u along +x, v along -z: seen from above with -z up (Blender's plane, y up), the image
     # is upright; exact 0 and 1 at the edges
@@ -227,6 +269,42 @@ def _sphere(*, radius=1.0, subdivisions=3, where: str = "") -> trimesh.Trimesh:
     v = np.asarray(tm.vertices, dtype=np.float64)
     tm.vertex_attributes[SURFACE_NORMALS] = v / np.linalg.norm(v, axis=1, keepdims=True)
     return tm
+
+
+def _sphere_arrays(*, radius=1.0, subdivisions=3, where: str = "") -> MeshArrays:
+    """:func:`_sphere` as :class:`MeshArrays`: the same vertices and faces (trimesh's
+    ``creation.icosphere``, which the table cache keeps: :func:`icosphere_arrays`)."""
+    radius = _positive(radius, "sphere parameter 'radius'", where)
+    s = _integer(subdivisions, "sphere parameter 'subdivisions'", 0, 8, where)
+    vertices, faces = icosphere_arrays(s, radius)
+    v = np.asarray(vertices, dtype=np.float64)
+    return MeshArrays(vertices, faces,
+                      {SURFACE_NORMALS: v / np.linalg.norm(v, axis=1, keepdims=True)})
+
+
+CACHED_SUBDIVISIONS = 4
+"""Finest icosphere :func:`icosphere_arrays` keeps in the table cache."""
+
+
+def icosphere_arrays(subdivisions: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3) float64 and faces (F, 3) int64 of ``trimesh.creation.icosphere``, as
+    trimesh computes them, through the on-disk table cache (:mod:`spectra.table_cache`; the
+    entry is keyed by trimesh's version too), so that a warm render of spheres does not
+    import trimesh. Only up to :data:`CACHED_SUBDIVISIONS` (2562 vertices): finer spheres
+    are megabytes, and trimesh's import is small beside building them. Fresh copies."""
+    from importlib import metadata
+
+    from spectra.table_cache import cached
+
+    def compute():
+        tm = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+        return (np.array(tm.vertices, dtype=np.float64), np.array(tm.faces, dtype=np.int64))
+
+    if subdivisions > CACHED_SUBDIVISIONS:
+        return compute()
+    vertices, faces = cached("trimesh icosphere",
+                             (metadata.version("trimesh"), subdivisions, float(radius)), compute)
+    return vertices.copy(), faces.copy()
 
 
 def _box(*, extents=(2.0, 2.0, 2.0), where: str = "") -> trimesh.Trimesh:
@@ -465,6 +543,28 @@ def make_primitive(name: str, params: Mapping | None = None, *, where: str = "",
             )
     tm = builder(**params, where=where)
     return primitive_uvs(tm, name) if uvs and UVS not in tm.vertex_attributes else tm
+
+
+#: Primitives that :func:`primitive_arrays` builds without trimesh.
+_ARRAY_BUILDERS: dict[str, Callable[..., MeshArrays]] = {
+    "plane": _plane_arrays,
+    "sphere": _sphere_arrays,
+    "icosphere": _sphere_arrays,
+}
+
+
+def primitive_arrays(name: str, params: Mapping | None = None, *,
+                     where: str = "") -> MeshArrays | trimesh.Trimesh:
+    """:func:`make_primitive` without UVs, as :class:`MeshArrays` (no trimesh) for the plane
+    and the sphere, and as a ``trimesh.Trimesh`` for the others; for :func:`build_mesh`,
+    which gives the same :class:`Mesh` for either. Same checks and errors."""
+    builder = _ARRAY_BUILDERS.get(name) if isinstance(name, str) else None
+    if builder is None or not isinstance(params, Mapping | None):
+        return make_primitive(name, params, where=where)
+    known = [p for p in inspect.signature(builder).parameters if p != "where"]
+    if any(key not in known for key in (params or {})):
+        return make_primitive(name, params, where=where)  # its error message
+    return builder(**(params or {}), where=where)
 
 
 def _around(points: np.ndarray) -> np.ndarray:
@@ -1046,7 +1146,7 @@ def build_mesh(
             f"unknown normals mode {normals!r}; expected one of {_names(NORMAL_MODES)}"
             + _suggestion(str(normals), NORMAL_MODES),
         )
-    if not isinstance(tm, trimesh.Trimesh):
+    if not isinstance(tm, MeshArrays) and not isinstance(tm, trimesh.Trimesh):
         raise _fail(where, f"expected a trimesh.Trimesh, found {type(tm).__name__}")
     vertices = np.array(tm.vertices, dtype=np.float64).reshape(-1, 3)
     faces = np.array(tm.faces, dtype=np.int64).reshape(-1, 3)

@@ -37,8 +37,8 @@ from .values import as_vector as _as_vector
 from .values import describe as _describe
 from .values import field_error as _field_error
 from .values import suggest as _suggest
-from .meshes import (PRIMITIVES, Mesh, build_mesh, load_mesh_file, make_primitive, surface_mesh,
-                     transform_matrix)
+from .meshes import (PRIMITIVES, Mesh, build_mesh, load_mesh_file, make_primitive, primitive_arrays,
+                     surface_mesh, transform_matrix)
 from .tjunctions import fix_t_junctions
 
 MODES = ("spectral", "rgb", "exact")
@@ -1132,8 +1132,11 @@ def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> list
     else:
         if r.has("process"):
             raise r.error("'process' applies to mesh files, not primitives", "process")
-        tm = make_primitive(mesh_ref.lower(), params, where=r.loc("params"),
-                            uvs=_textured(materials.get(material)))
+        textured = _textured(materials.get(material))
+        if textured or fix:
+            tm = make_primitive(mesh_ref.lower(), params, where=r.loc("params"), uvs=textured)
+        else:  # planes and spheres without trimesh (its import is most of a warm start-up)
+            tm = primitive_arrays(mesh_ref.lower(), params, where=r.loc("params"))
     if normals == "surface":
         tm = surface_mesh(mesh_ref.lower(), tm, where=r.loc("normals"))
     if fix:

@@ -178,14 +178,16 @@ import numpy as np
 from engine import load_scene, render
 result = render(load_scene({scene!r}), width=64, height=48)
 np.save({out!r}, result.rgb)
-print("colour" in sys.modules, "scipy" in sys.modules)
+print("colour" in sys.modules, "trimesh" in sys.modules, "scipy.interpolate" in sys.modules,
+      "scipy.spatial" in sys.modules)
 """
 
 
 def test_a_render_from_a_cold_cache_equals_one_from_a_warm_cache(tmp_path):
     """Two fresh processes on one empty cache folder: the first computes every table with
-    colour-science and stores it, the second reads them back and never imports colour-science
-    (nor scipy); their images are equal bit for bit."""
+    colour-science (and trimesh's spheres) and stores them, the second reads them back and
+    imports neither colour-science nor trimesh, nor their parts of scipy; their images are
+    equal bit for bit."""
     env = dict(os.environ, **{table_cache.ENV_VAR: str(tmp_path / "cache"),
                               "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")})
     scene = str(ROOT / "data" / "scenes" / "spheres.toml")
@@ -196,7 +198,7 @@ def test_a_render_from_a_cold_cache_equals_one_from_a_warm_cache(tmp_path):
                              capture_output=True, text=True).stdout.split()
         seen.append(out)
     assert seen[0][0] == "True"  # the cold run asked colour-science
-    assert seen[1][0] == "False"
+    assert seen[1] == ["False"] * 4
     cold, warm = np.load(tmp_path / "cold.npy"), np.load(tmp_path / "warm.npy")
     assert cold.dtype == np.float32 and cold.shape == (48, 64, 3) and cold.max() > 0
     assert np.array_equal(cold.view(np.int32), warm.view(np.int32))
@@ -208,3 +210,47 @@ def test_importing_spectra_does_not_import_colour_science():
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                          text=True).stdout.split()
     assert out == ["False", "False"]
+
+
+@pytest.mark.parametrize("name, params", [("sphere", {}), ("sphere", {"subdivisions": 0, "radius": 2.5}),
+                                          ("icosphere", {"subdivisions": 2, "radius": 0.9}),
+                                          ("sphere", {"subdivisions": 5}),
+                                          ("plane", {}), ("plane", {"size": 14.0, "subdivisions": 8})])
+def test_primitives_without_trimesh_build_the_same_meshes(fresh_cache, name, params):
+    """A scene's untextured plane or sphere skips trimesh (engine.meshes.primitive_arrays):
+    the mesh is the one built from make_primitive's trimesh.Trimesh, bit for bit, from a cold
+    and from a warm cache."""
+    import trimesh
+
+    from engine.meshes import MeshArrays, build_mesh, make_primitive, primitive_arrays
+
+    matrix = np.array([[0.5, 0.1, 0.0, 1.0], [0.0, 2.0, 0.3, -1.0], [0.2, 0.0, 1.5, 0.5],
+                       [0.0, 0.0, 0.0, 1.0]])
+    for run in ("cold", "warm"):
+        table_cache.clear_memory()
+        arrays = primitive_arrays(name, params)
+        assert isinstance(arrays, MeshArrays)
+        for normals in ("angle", "average", "surface"):
+            a = build_mesh(arrays, matrix=matrix, normals=normals)
+            b = build_mesh(make_primitive(name, params), matrix=matrix, normals=normals)
+            for field in ("vertices", "faces", "vertex_normals", "face_normals", "uvs", "polygons"):
+                x, y = getattr(a, field), getattr(b, field)
+                assert (x is None and y is None) or (x.dtype == y.dtype and np.array_equal(x, y)), field
+            assert a.closed == b.closed
+    if name != "plane":
+        tm = trimesh.creation.icosphere(subdivisions=params.get("subdivisions", 3),
+                                        radius=params.get("radius", 1.0))
+        assert _bitwise_equal(arrays.vertices, tm.vertices)
+        assert np.array_equal(arrays.faces, tm.faces)
+
+
+def test_primitive_arrays_keep_make_primitives_errors():
+    from engine.errors import SceneError
+    from engine.meshes import primitive_arrays
+
+    for name, params, message in [("sphere", {"radus": 2}, "unknown sphere parameter 'radus'"),
+                                  ("sphere", {"subdivisions": 9}, "subdivisions"),
+                                  ("plane", {"size": -1.0}, "size"), ("spher", {}, "unknown primitive"),
+                                  ("sphere", [1, 2], "parameters must be a table")]:
+        with pytest.raises(SceneError, match=message):
+            primitive_arrays(name, params, where="scene.toml: object[0]")
