@@ -11,7 +11,16 @@ reported as the median of the runs with their range (min–max); the machine's l
   first command, pip install excluded) with an empty ``NUMBA_CACHE_DIR``, so that every
   kernel the demo needs is compiled; wall clock, and the CPU seconds of the process and its
   children (the compile-ahead worker, engine/compile_ahead.py).
-* warm render: the same command with the cache filled.
+* warm render: the same command with the numba cache and the colour-table cache
+  (spectra/table_cache.py, in a temporary ``SPECTRASHADE_CACHE_DIR`` filled by a first run)
+  filled; and with the numba cache filled but an empty table cache (the first render after
+  an install or an upgrade of colour-science, numpy or trimesh: the tables are computed by
+  colour-science, which is imported, and stored).
+* where the warm render's CPU goes: one process doing what the command does, timed per phase
+  (process CPU seconds): the imports, reading the scene, numba's first-use set-up (its target
+  context's ``refresh``, which imports and registers numba's implementations; the first
+  cached kernel would trigger it), loading the cached kernels (numba's
+  ``Cache.load_overload``), the rest of the render, and writing the PNG.
 * imports: ``import engine``, ``import spectra``, ``from engine import render`` (numba, the
   kernels and the colour side) and ``import engine.cli``.
 * per-kernel compile table: one process per scene on an empty cache, compiling in-process
@@ -24,7 +33,10 @@ reported as the median of the runs with their range (min–max); the machine's l
 
 CPU seconds are the figures to compare between versions on a loaded machine (they grow less
 with the load than wall clock does); instruction counts would be steadier, but the project's
-VM exposes no hardware counters to ``perf``.
+VM exposes no hardware counters to ``perf``. The child processes may write ``.pyc`` files
+(``PYTHONDONTWRITEBYTECODE`` is dropped from their environment), as an installed package has
+them (pip compiles them at install): without them every start-up compiles the engine's
+sources again, about 0.3 s of CPU.
 """
 
 from __future__ import annotations
@@ -43,6 +55,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "data" / "scenes" / "spheres.toml"
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+ENV.pop("PYTHONDONTWRITEBYTECODE", None)
+TABLE_CACHE = "SPECTRASHADE_CACHE_DIR"  # spectra/table_cache.py's ENV_VAR
 
 
 def _children_cpu() -> float:
@@ -75,8 +89,68 @@ def cold_runs(repeats: int) -> list[tuple[float, float]]:
 def warm_runs(repeats: int) -> list[tuple[float, float]]:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "warm.png"
-        timed(_render_cmd(out))  # fills the cache if it is cold
-        return [timed(_render_cmd(out)) for _ in range(repeats)]
+        env = dict(ENV, **{TABLE_CACHE: str(Path(tmp) / "tables")})
+        timed(_render_cmd(out), env)  # fills the caches if they are cold
+        return [timed(_render_cmd(out), env) for _ in range(repeats)]
+
+
+def cold_table_runs(repeats: int) -> list[tuple[float, float]]:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "warm.png"
+        timed(_render_cmd(out))  # fills the numba cache if it is cold
+        return [timed(_render_cmd(out), dict(ENV, **{TABLE_CACHE: str(Path(tmp) / f"tables{i}")}))
+                for i in range(repeats)]
+
+
+_PHASES = r"""
+import json, sys, time
+c0 = time.process_time()
+import engine.cli
+from engine import load_scene, render
+from engine.output import save_result
+c1 = time.process_time()
+scene = load_scene(sys.argv[1])
+c2 = time.process_time()
+from numba.core import caching
+from numba.core.registry import cpu_target
+cpu_target.target_context.refresh()
+c3 = time.process_time()
+loading = [0.0]
+load_overload = caching.Cache.load_overload
+
+
+def timed_load(self, *args, **kwargs):
+    t = time.process_time()
+    try:
+        return load_overload(self, *args, **kwargs)
+    finally:
+        loading[0] += time.process_time() - t
+
+
+caching.Cache.load_overload = timed_load
+result = render(scene)
+c4 = time.process_time()
+save_result(result, sys.argv[2])
+c5 = time.process_time()
+print(json.dumps({"imports": c1 - c0, "scene": c2 - c1, "numba set-up": c3 - c2,
+                  "kernel cache load": loading[0], "render": c4 - c3 - loading[0],
+                  "PNG write": c5 - c4, "total": c5,
+                  "imported": [m for m in ("colour", "trimesh", "scipy.interpolate",
+                                           "scipy.spatial") if m in sys.modules]}))
+"""
+
+
+def phase_runs(repeats: int) -> list[dict]:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "phases.png"
+        env = dict(ENV, **{TABLE_CACHE: str(Path(tmp) / "tables")})
+        timed(_render_cmd(out), env)  # fills the caches
+        runs = []
+        for _ in range(repeats):
+            done = subprocess.run([sys.executable, "-c", _PHASES, str(DEMO), str(out)], env=env,
+                                  check=True, cwd=ROOT, capture_output=True, text=True)
+            runs.append(json.loads(done.stdout.strip().splitlines()[-1]))
+        return runs
 
 
 def import_runs(statement: str, repeats: int) -> list[tuple[float, float]]:
@@ -200,6 +274,7 @@ def main() -> None:
         rows.append(("cold first run: `spectrashade render` of the demo, empty numba cache",
                      lambda: cold_runs(args.cold_repeats)))
     rows.append(("warm `spectrashade render` of the demo", lambda: warm_runs(args.repeats)))
+    rows.append(("the same, empty colour-table cache", lambda: cold_table_runs(args.repeats)))
     for statement in ("import engine", "import spectra", "from engine import render",
                       "import engine.cli"):
         rows.append((f"`{statement}`", lambda s=statement: import_runs(s, args.repeats)))
@@ -207,6 +282,17 @@ def main() -> None:
         runs = measure()
         print(f"| {label} | {len(runs)} | {spread(runs)} | {spread(runs, 1)} |", flush=True)
     print(f"\n{load()}")
+    phases = phase_runs(args.repeats)
+    print(f"\nWhere the warm render's CPU goes (one process, {len(phases)} runs; imported on "
+          f"the way: {', '.join(phases[0]['imported']) or 'none of colour, trimesh, scipy.interpolate, scipy.spatial'}):\n")
+    print("| phase | CPU s |")
+    print("|---|---:|")
+    for name in ("imports", "scene", "numba set-up", "kernel cache load", "render", "PNG write",
+                 "total"):
+        values = [p[name] for p in phases]
+        label = "total, from the process's start" if name == "total" else name
+        print(f"| {label} | {statistics.median(values):.3f} ({min(values):.3f}–{max(values):.3f}) |")
+    print(f"\n{load()}", flush=True)
     if args.skip_kernels:
         return
     for label, source in PROFILE_SCENES:
