@@ -210,7 +210,7 @@ class References:
     def srgb(self) -> np.ndarray:
         """(N, 3) encoded sRGB (IEC 61966-2-1 curve via ``colour.cctf_encoding``) of
         :attr:`linear_srgb`, unclipped."""
-        import colour
+        from spectra._colour import colour
 
         return np.asarray(colour.cctf_encoding(self.linear_srgb, function="sRGB"), dtype=np.float64)
 
@@ -455,7 +455,7 @@ def to_xyz(values: Any, space: str = "xyz") -> np.ndarray:
 
         return rgb_to_xyz(a, space)
     if space == "srgb":
-        import colour
+        from spectra._colour import colour
 
         a = np.asarray(colour.cctf_decoding(a, function="sRGB"), dtype=np.float64)
     return _spectra().linear_srgb_to_xyz(a)

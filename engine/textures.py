@@ -233,7 +233,7 @@ def decode_srgb_bytes(data: bytes, *, name: str, where: str) -> np.ndarray:
     unfilters the raw bytes before unpacking, so the image is decoded twice, with the
     big-endian raw mode (high bytes) and the little-endian one (low bytes), and the two are
     combined into the 16-bit values."""
-    import colour
+    from spectra._colour import colour
     from PIL import Image, UnidentifiedImageError
 
     try:

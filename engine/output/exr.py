@@ -50,11 +50,11 @@ import os
 import re
 from collections.abc import Mapping
 
-import colour
 import numpy as np
 import OpenEXR
 
 from engine.output.atomic import atomic_write
+from spectra._colour import colour  # without colour.plotting (matplotlib)
 
 __all__ = [
     "REC709_D65_CHROMATICITIES",

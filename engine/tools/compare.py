@@ -54,8 +54,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-import colour
-
+from spectra._colour import colour  # without colour.plotting (matplotlib)
 from spectra import (Spectrum, SpectrumError, delta_e_2000, delta_e_statistics,
                      encode, resolve_spectrum, spectrum_xyz, xyz_to_lab, xyz_to_linear_srgb)
 

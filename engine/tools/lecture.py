@@ -312,7 +312,7 @@ def patch_means(result: RenderResult, count: int, what: str = "rgb") -> np.ndarr
 
 def fig_hue(ctx: Context) -> Figure:
     """Hue, saturation and value / lightness / intensity: the colour pickers' coordinates."""
-    import colour
+    from spectra._colour import colour
 
     triples = [(model, t) for model, _, row in HUE_ROWS for t in row]
     materials = {f"p{k}": {"ka": {model: t}, "kd": 0.0, "ks": 0.0}
@@ -463,7 +463,7 @@ def fig_attenuation(ctx: Context) -> Figure:
 
 def fig_samples(ctx: Context) -> Figure:
     """3 wavelength samples against N under a spiky light (FL11)."""
-    import colour
+    from spectra._colour import colour
 
     from spectra import delta_e_2000, reference_xyz, resolve_spectrum
 
