@@ -9,17 +9,18 @@ importing colour-science.
 
     values = cached("cmfs", (observer, start, end), lambda: <colour-science's CMFs>)
 
-One file, ``colour-tables-<key>.pickle``, in :func:`cache_dir`: the environment variable
-``SPECTRASHADE_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/spectrashade``, else
-``~/.cache/spectrashade``. ``<key>`` digests colour-science's version, numpy's version and
-the source of this package (the code that asks colour-science for the values, and the
-arguments it asks with), so that a change of any of them starts a new file; the file also
-holds the full key, checked on reading. A file that cannot be read, does not unpickle, or
-holds another key is ignored and replaced on the next write; a cache folder that cannot be
-written leaves the cache in memory only. Writes are atomic (a temporary file in the same
-folder, then ``os.replace``), so concurrent processes see an old file or a new one, never
-half of one; a process that writes last may drop entries another added since it read, which
-only costs that other process's computation again next time.
+One small file per entry, in the folder ``colour-tables-<key>`` of :func:`cache_dir` (the
+environment variable ``SPECTRASHADE_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/spectrashade``,
+else ``~/.cache/spectrashade``), so that a process reads only the entries it asks for and a
+new entry costs one small write. ``<key>`` digests colour-science's version, numpy's and
+Python's versions and the source of this package (the code that asks colour-science for the
+values, and the arguments it asks with), so that a change of any of them starts a new
+folder; each file also holds the full key and its entry's ``(kind, key)``, checked on
+reading. A file that cannot be read, does not unpickle, or holds another key or entry is
+ignored and replaced; a cache folder that cannot be written leaves the values in memory
+only. Writes are atomic (a temporary file in the same folder, then ``os.replace``), so
+concurrent processes see no file or a whole one. Old folders are not removed: deleting the
+cache folder is always safe.
 
 Values are returned as stored: callers treat them as read-only.
 """
@@ -39,21 +40,16 @@ import numpy as np
 ENV_VAR = "SPECTRASHADE_CACHE_DIR"
 """Environment variable naming the cache folder (overrides the XDG default)."""
 
-FORMAT = 1
-"""Version of the file's layout (part of the key)."""
-
-KIND_LIMIT = 256
-"""Most entries of one kind the file keeps (the oldest go first): references to spectra are
-open-ended (every ``{rgb = ...}`` or blackbody temperature is one), and the whole file is read
-by every process and rewritten on every new entry, so it must stay small (about 1 MB at most)."""
+FORMAT = 2
+"""Version of the files' layout (part of the key)."""
 
 _PACKAGE = Path(__file__).resolve().parent
 
-_state: dict[str, Any] = {"key": None, "path": None, "entries": None}
+_state: dict[str, Any] = {"key": None, "entries": {}}
 
 
 def cache_dir() -> Path:
-    """The folder of the cache file: ``$SPECTRASHADE_CACHE_DIR``, else
+    """The cache's folder: ``$SPECTRASHADE_CACHE_DIR``, else
     ``$XDG_CACHE_HOME/spectrashade``, else ``~/.cache/spectrashade``."""
     folder = os.environ.get(ENV_VAR)
     if folder:
@@ -101,32 +97,43 @@ def _compute_key() -> str:
             f"python={sys.version_info[0]}.{sys.version_info[1]} spectra={source_digest()}")
 
 
-def cache_path() -> Path:
-    """The cache file for the current :func:`cache_key` in the current :func:`cache_dir`."""
+def cache_folder() -> Path:
+    """The folder of the entries for the current :func:`cache_key` in :func:`cache_dir`."""
     name = hashlib.sha256(cache_key().encode()).hexdigest()[:20]
-    return cache_dir() / f"colour-tables-{name}.pickle"
+    return cache_dir() / f"colour-tables-{name}"
 
 
-def _read(path: Path) -> dict:
-    """The entries of the file at ``path``; {} if it is missing, unreadable, corrupt or stale."""
+def entry_path(kind: str, key: Any) -> Path:
+    """The file of the entry ``(kind, key)``: its kind, then a digest of the pickled pair."""
+    digest = hashlib.sha256(pickle.dumps((kind, key), protocol=4)).hexdigest()[:32]
+    slug = "".join(c if c.isalnum() else "-" for c in kind)
+    return cache_folder() / f"{slug}-{digest}.pickle"
+
+
+_MISSING = object()
+
+
+def _read(path: Path, entry: tuple) -> Any:
+    """The value stored at ``path`` for ``entry``, or _MISSING (no file, unreadable, corrupt,
+    another key or another entry)."""
     try:
         data = pickle.loads(path.read_bytes())
-    except Exception:  # missing, unreadable, truncated, garbage: rebuilt as entries come
-        return {}
+    except Exception:  # missing, unreadable, truncated, garbage: computed and written again
+        return _MISSING
     if not (isinstance(data, dict) and data.get("key") == cache_key()
-            and isinstance(data.get("entries"), dict)):
-        return {}
-    return data["entries"]
+            and data.get("entry") == entry and "value" in data):
+        return _MISSING
+    return data["value"]
 
 
-def _write(path: Path, entries: dict) -> None:
-    """Replace the file at ``path`` atomically; silently nothing if the folder is not writable."""
+def _write(path: Path, entry: tuple, value: Any) -> None:
+    """Write the file at ``path`` atomically; silently nothing if the folder is not writable."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
         try:
             with os.fdopen(fd, "wb") as f:
-                pickle.dump({"key": cache_key(), "entries": entries}, f,
+                pickle.dump({"key": cache_key(), "entry": entry, "value": value}, f,
                             protocol=pickle.HIGHEST_PROTOCOL)
             os.replace(tmp, path)
         except BaseException:
@@ -136,37 +143,26 @@ def _write(path: Path, entries: dict) -> None:
         pass
 
 
-def _entries() -> dict:
-    path = cache_path()
-    if _state["path"] != path:
-        _state["path"], _state["entries"] = path, _read(path)
-    return _state["entries"]
-
-
 def cached(kind: str, key: Any, compute: Callable[[], Any]) -> Any:
     """The value stored for ``(kind, key)``, or ``compute()`` (which asks colour-science),
     stored for the next process. ``key`` must be hashable and picklable (strings, numbers,
-    tuples of them); the value picklable. Exceptions of ``compute`` propagate, and nothing
-    is stored for them."""
-    entries = _entries()
+    bytes, tuples of them); the value picklable. Exceptions of ``compute`` propagate, and
+    nothing is stored for them. Each entry is read from disk once a process."""
     entry = (kind, key)
-    if entry in entries:
-        return entries[entry]
-    value = compute()
-    path = _state["path"]
-    merged = _read(path)  # what other processes stored since this one read the file
-    merged.update(entries)
-    merged[entry] = value
-    same_kind = [k for k in merged if k[0] == kind]
-    for old in same_kind[:max(0, len(same_kind) - KIND_LIMIT)]:
-        del merged[old]
-    _write(path, merged)
-    entries.clear()
-    entries.update(merged)
+    path = entry_path(kind, key)
+    memory = _state["entries"]
+    if (path, entry) in memory:
+        return memory[path, entry]
+    value = _read(path, entry)
+    if value is _MISSING:
+        value = compute()
+        _write(path, entry, value)
+    memory[path, entry] = value
     return value
 
 
 def clear_memory() -> None:
-    """Forget the key and the entries of this process (the next :func:`cached` reads the
-    file again)."""
-    _state["key"], _state["path"], _state["entries"] = None, None, None
+    """Forget the key and the entries read or computed in this process (the next
+    :func:`cached` reads the files again)."""
+    _state["key"] = None
+    _state["entries"] = {}

@@ -56,7 +56,7 @@ def test_stored_tables_are_colour_sciences_values_bit_for_bit(fresh_cache):
     _from_string("colorchecker:neutral 5 (.70 D)", where="")
     rgb_basis()
     table_cache.cached("srgb", (), _srgb_tables)
-    assert list(fresh_cache.glob("colour-tables-*.pickle")) == [table_cache.cache_path()]
+    assert [p.name for p in fresh_cache.iterdir()] == [table_cache.cache_folder().name]
 
     # every value straight from colour-science, computed here
     expected_cmfs = colour.MSDS_CMFS[OBSERVER].copy().align(colour.SpectralShape(400, 700, 1)).values
@@ -101,20 +101,21 @@ def test_rgb_uplift_from_the_cache_equals_mallett2019(fresh_cache):
 def test_a_version_change_starts_a_new_file(fresh_cache, monkeypatch):
     calls = []
     table_cache.cached("probe", 1, lambda: calls.append(1) or np.arange(3.0))
-    old = table_cache.cache_path()
+    old = table_cache.entry_path("probe", 1)
     monkeypatch.setattr(table_cache, "colour_version", lambda: "0.0.0-other")
     table_cache.clear_memory()
-    assert table_cache.cache_path() != old
+    assert table_cache.entry_path("probe", 1).parent != old.parent
     value = table_cache.cached("probe", 1, lambda: calls.append(2) or np.arange(4.0))
     assert calls == [1, 2] and value.shape == (4,)
-    assert old.exists() and table_cache.cache_path().exists()
+    assert old.exists() and table_cache.entry_path("probe", 1).exists()
 
 
-def test_a_file_holding_another_key_is_ignored(fresh_cache):
-    path = table_cache.cache_path()
+@pytest.mark.parametrize("stored", [{"key": "colour-science=0.1 numpy=1.0", "entry": ("probe", 1)},
+                                    {"entry": ("probe", 2)}, {"key": None, "entry": ("probe", 1)}])
+def test_a_file_holding_another_key_or_entry_is_ignored(fresh_cache, stored):
+    path = table_cache.entry_path("probe", 1)
     path.parent.mkdir(parents=True)
-    path.write_bytes(pickle.dumps({"key": "colour-science=0.1 numpy=1.0",
-                                   "entries": {("probe", 1): "stale"}}))
+    path.write_bytes(pickle.dumps({"key": table_cache.cache_key(), "value": "stale", **stored}))
     table_cache.clear_memory()
     assert table_cache.cached("probe", 1, lambda: "fresh") == "fresh"
     assert _from_disk("probe", 1) == "fresh"
@@ -123,7 +124,7 @@ def test_a_file_holding_another_key_is_ignored(fresh_cache):
 @pytest.mark.parametrize("content", [b"", b"not a pickle", pickle.dumps([1, 2, 3])[:-2],
                                      pickle.dumps("a string")])
 def test_a_corrupt_file_is_rebuilt_silently(fresh_cache, content):
-    path = table_cache.cache_path()
+    path = table_cache.entry_path("probe", "x")
     path.parent.mkdir(parents=True)
     path.write_bytes(content)
     table_cache.clear_memory()
@@ -142,17 +143,6 @@ def test_an_unwritable_cache_folder_only_keeps_values_in_memory(tmp_path, monkey
         assert table_cache.cached("probe", 2, lambda: 8) == 7  # from memory
     finally:
         table_cache.clear_memory()
-
-
-def test_old_entries_of_a_kind_give_way(fresh_cache, monkeypatch):
-    monkeypatch.setattr(table_cache, "KIND_LIMIT", 3)
-    for i in range(5):
-        table_cache.cached("probe", i, lambda i=i: i)
-    table_cache.cached("other", 0, lambda: "kept")
-    table_cache.clear_memory()
-    stored = table_cache._read(table_cache.cache_path())
-    assert sorted(k for k in stored if k[0] == "probe") == [("probe", 2), ("probe", 3), ("probe", 4)]
-    assert stored[("other", 0)] == "kept"
 
 
 def test_cache_folder_follows_the_environment(monkeypatch, tmp_path):
