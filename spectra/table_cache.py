@@ -50,11 +50,17 @@ _state: dict[str, Any] = {"key": None, "entries": {}}
 
 def cache_dir() -> Path:
     """The cache's folder: ``$SPECTRASHADE_CACHE_DIR``, else
-    ``$XDG_CACHE_HOME/spectrashade``, else ``~/.cache/spectrashade``."""
+    ``$XDG_CACHE_HOME/spectrashade``, else ``~/.cache/spectrashade`` (without a home folder,
+    ``spectrashade-cache`` in the temporary folder)."""
     folder = os.environ.get(ENV_VAR)
     if folder:
         return Path(folder)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    base = os.environ.get("XDG_CACHE_HOME")
+    if not base:
+        home = os.path.expanduser("~")
+        if home.startswith("~"):  # no HOME and no password entry: not a folder in the cwd
+            return Path(tempfile.gettempdir()) / "spectrashade-cache"
+        base = os.path.join(home, ".cache")
     return Path(base) / "spectrashade"
 
 
