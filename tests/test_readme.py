@@ -175,3 +175,26 @@ def test_the_python_section_table_lists_every_key_named_otherwise():
                              "object": [{"mesh": "sphere"}]})
     assert other.lights[0].name == "light[0]" and other.lights[0].direction == (0.0, 0.0, -1.0)
     assert other.objects[0].name == "object[0] (sphere)"
+
+
+def test_the_command_line_reference_lists_every_option_of_every_subcommand():
+    """docs/cli.md has a section per subcommand, and every option string of that subcommand's
+    parser (``--samples``, ``-q``, ...) appears in backticks in its section."""
+    import argparse
+
+    from engine.cli import build_parser
+
+    text = (ROOT / "docs" / "cli.md").read_text(encoding="utf-8")
+    sections = dict(re.findall(r"^## +(\w+) *\n(.*?)(?=^## |\Z)", text, re.S | re.M))
+    parser = build_parser()
+    subparsers = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    missing = []
+    for name, sub in subparsers.choices.items():
+        assert name in sections, f"docs/cli.md has no '## {name}' section"
+        documented = set(re.findall(r"(?<![\w-])(--?[a-zA-Z][\w-]*)", " ".join(
+            re.findall(r"`([^`]+)`", sections[name]))))
+        for action in sub._actions:
+            for flag in action.option_strings:
+                if flag not in ("-h", "--help") and flag not in documented:
+                    missing.append(f"{name} {flag}")
+    assert not missing, "not in docs/cli.md: " + ", ".join(missing)
