@@ -107,31 +107,50 @@ def colourspace(name: str) -> colour.RGB_Colourspace:
 def chromaticities(name: str) -> tuple[float, ...]:
     """(xr, yr, xg, yg, xb, yb, xw, yw): the space's primaries and white, as an EXR's
     ``chromaticities`` attribute holds them."""
-    cs = colourspace(name)
-    return tuple(float(v) for v in np.concatenate([np.ravel(cs.primaries), np.ravel(cs.whitepoint)]))
+    space = _space(name)
+    return tuple(float(v) for v in np.concatenate([np.ravel(space["primaries"]),
+                                                   np.ravel(space["whitepoint"])]))
 
 
 def white_xyz(name: str) -> np.ndarray:
-    """XYZ (Y = 1) of the space's white."""
-    return np.asarray(colour.xy_to_XYZ(colourspace(name).whitepoint), dtype=np.float64)
+    """XYZ (Y = 1) of the space's white (``colour.xy_to_XYZ`` of its xy)."""
+    return _space(name)["white_xyz"].copy()
 
 
 def adapts(name: str) -> bool:
     """True when the space's white differs from D65 (the scene's XYZ is adapted to it)."""
-    return not np.allclose(colourspace(name).whitepoint, SCENE_WHITE_XY, rtol=0, atol=1e-6)
+    return not np.allclose(_space(name)["whitepoint"], SCENE_WHITE_XY, rtol=0, atol=1e-6)
+
+
+def _space(name: str) -> dict[str, np.ndarray]:
+    """Primaries (3, 2), white xy (2,) and white XYZ (3,) of the colourspace ``name``, from
+    colour-science through the table cache."""
+    name = resolve_colourspace(name)
+
+    def compute():
+        cs = colour.RGB_COLOURSPACES[name]
+        return {"primaries": np.asarray(cs.primaries, dtype=np.float64),
+                "whitepoint": np.asarray(cs.whitepoint, dtype=np.float64),
+                "white_xyz": np.asarray(colour.xy_to_XYZ(cs.whitepoint), dtype=np.float64)}
+
+    return cached("colourspace", name, compute)
 
 
 @lru_cache(maxsize=256)
 def _matrix(name: str, cat: str | None) -> np.ndarray:
+    m = cached("colourspace matrix", (name, cat), lambda: _matrix_from_colour(name, cat))
+    m.setflags(write=False)
+    return m
+
+
+def _matrix_from_colour(name: str, cat: str | None) -> np.ndarray:
     cs = colour.RGB_COLOURSPACES[name]
     if cat is None:
         m = np.asarray(colour.XYZ_to_RGB(np.eye(3), cs, illuminant=None), dtype=np.float64).T
     else:
         m = np.asarray(colour.XYZ_to_RGB(np.eye(3), cs, illuminant=SCENE_WHITE_XY,
                                          chromatic_adaptation_transform=cat), dtype=np.float64).T
-    m = np.ascontiguousarray(m)
-    m.setflags(write=False)
-    return m
+    return np.ascontiguousarray(m)
 
 
 def xyz_to_rgb_matrix(name: str, cat: str | None = DEFAULT_CAT) -> np.ndarray:

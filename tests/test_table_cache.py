@@ -244,3 +244,22 @@ def test_primitive_arrays_keep_make_primitives_errors():
                                   ("sphere", [1, 2], "parameters must be a table")]:
         with pytest.raises(SceneError, match=message):
             primitive_arrays(name, params, where="scene.toml: object[0]")
+
+
+def test_output_colourspace_tables_from_the_cache_are_colour_sciences(fresh_cache):
+    from spectra import colourspaces
+
+    for run in ("cold", "warm"):
+        table_cache.clear_memory()
+        colourspaces._matrix.cache_clear()
+        m = colourspaces.xyz_to_rgb_matrix("ACEScg", "Bradford")
+        white, chroma = colourspaces.white_xyz("acescg"), colourspaces.chromaticities("ACEScg")
+        cs = colour.RGB_COLOURSPACES["ACEScg"]
+        expected = colour.XYZ_to_RGB(np.eye(3), cs, illuminant=colourspaces.SCENE_WHITE_XY,
+                                     chromatic_adaptation_transform="Bradford").T
+        assert _bitwise_equal(m, expected)
+        assert _bitwise_equal(white, colour.xy_to_XYZ(cs.whitepoint))
+        assert chroma == tuple(float(v) for v in np.concatenate([np.ravel(cs.primaries),
+                                                                 np.ravel(cs.whitepoint)]))
+        assert colourspaces.adapts("ACEScg") and not colourspaces.adapts("sRGB")
+    colourspaces._matrix.cache_clear()
