@@ -54,7 +54,7 @@ import numpy as np
 import OpenEXR
 
 from engine.output.atomic import atomic_write
-from spectra._colour import colour  # without colour.plotting (matplotlib)
+from spectra.colourspaces import chromaticities
 
 __all__ = [
     "REC709_D65_CHROMATICITIES",
@@ -70,12 +70,9 @@ __all__ = [
     "write_xyz_exr",
 ]
 
-_SRGB = colour.RGB_COLOURSPACES["sRGB"]
-
-#: (xr, yr, xg, yg, xb, yb, xw, yw): Rec.709 primaries and D65 white of colour-science's sRGB.
-REC709_D65_CHROMATICITIES: tuple[float, ...] = tuple(
-    float(v) for v in np.concatenate([np.ravel(_SRGB.primaries), np.ravel(_SRGB.whitepoint)])
-)
+#: (xr, yr, xg, yg, xb, yb, xw, yw): Rec.709 primaries and D65 white of colour-science's sRGB
+#: (through the table cache: writing an EXR does not import colour-science).
+REC709_D65_CHROMATICITIES: tuple[float, ...] = chromaticities("sRGB")
 
 #: (xr, yr, xg, yg, xb, yb, xw, yw) for channels that hold CIE X, Y, Z (equal-energy white).
 XYZ_CHROMATICITIES: tuple[float, ...] = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1 / 3, 1 / 3)
