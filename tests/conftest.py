@@ -8,13 +8,25 @@ import path).
 
 from __future__ import annotations
 
+import atexit
 import copy
+import os
+import shutil
+import tempfile
 import tomllib
 from functools import lru_cache
 from pathlib import Path
 
 import colour
 import numpy as np
+
+# The suite's own colour-table cache (spectra/table_cache.py), empty at the start: every table
+# is computed by colour-science in this run (the path a fresh install takes) and nothing is
+# written to the user's ~/.cache. Subprocesses inherit it. A cache named by the caller wins.
+if "SPECTRASHADE_CACHE_DIR" not in os.environ:
+    _TABLE_CACHE = tempfile.mkdtemp(prefix="spectrashade-tables-")
+    os.environ["SPECTRASHADE_CACHE_DIR"] = _TABLE_CACHE
+    atexit.register(shutil.rmtree, _TABLE_CACHE, True)
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ROOT / "data" / "scenes"
