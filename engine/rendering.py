@@ -31,14 +31,14 @@ from .kernels.lighting import DIRECTIONAL, POINT, SPOT, Lights, Materials, View
 from .kernels.raster import interleaved_order, raster_positions, rasterize
 from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, Points, Polygons,
                               Surfaces, back_facing, frame_bound, shade_pixels, shade_points)
-from .kernels.visibility import (BVH, EPSILON_SCALE, CameraRays, Occluders, build_bvh,
+from .kernels.visibility import (BVH, EPSILON_SCALE, CameraRays, KtTextures, Occluders, build_bvh,
                                  make_occluders, no_occluders, view_layers)
 from .lights import LightEntries, light_entries
 from .meshes import Mesh
 from .scene import OutputSettings, RenderSettings, Scene, check_scene, scene_notes
 from .kernels.texturing import SLOTS, Texturing
 from .tables import (ChannelTables, TextureTables, build_tables, build_texture_tables,
-                     constant_attenuation, scene_light_spectrum, scene_textures, scene_transmits,
+                     build_transmittance_textures, constant_attenuation, scene_light_spectrum, scene_textures, scene_transmits,
                      table_layout)
 from .textures import FILTERS, WRAPS
 
@@ -527,6 +527,8 @@ def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: 
     plan = shadow_plan(scene, settings)
     lights, materials = light_bundle(scene, entries, plan), material_bundle(scene, material_names)
     occluders = _occluders_stage(scene, settings, material_names, tables, lights)
+    occluders = _kt_texture_stage(scene, sampling, spectrum or per_pixel_samples, material_names,
+                                  geometry, camera, occluders)
     clock.lap("shadows")
     face_polygon = _scene_meshes(scene, settings,
                                  {n: i for i, n in enumerate(material_names)}).face_polygon
@@ -839,6 +841,45 @@ def _material_lod(tt: TextureTables) -> np.ndarray:
                                  & trilinear[tt.material_texture]).any(axis=1))
 
 
+def texel_store(textures: list, texels: list) -> tuple:
+    """The kernels' texel store of ``textures`` with mip levels ``texels`` (per texture a
+    tuple of (h, w, K) float32 levels), the fields ``texels`` … ``tex_transform`` of
+    :class:`~engine.kernels.texturing.Texturing`: every level flattened into one float32
+    array, per level its offset, width and height, per texture its first level, number of
+    levels, channels, wrap, filter, kind and (su, sv, ou, ov)."""
+    levels = [level for chain in texels for level in chain]
+    sizes = np.array([level.size for level in levels], dtype=np.int64)
+    n_levels = np.array([len(t) for t in texels], dtype=np.int64)
+    i64 = partial(np.array, dtype=np.int64)
+    return (np.ascontiguousarray(np.concatenate([level.ravel() for level in levels]), dtype=np.float32),
+            np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64),
+            i64([level.shape[1] for level in levels]), i64([level.shape[0] for level in levels]),
+            np.concatenate([[0], np.cumsum(n_levels)[:-1]]).astype(np.int64), n_levels,
+            i64([t[0].shape[2] for t in texels]),
+            i64([WRAPS.index(t.wrap) for t in textures]),
+            i64([FILTERS.index(t.filter) for t in textures]),
+            np.array([t.kind == "spectral" for t in textures], dtype=np.bool_),
+            np.array([[*t.scale, *t.offset] for t in textures], dtype=np.float64).reshape(-1, 4))
+
+
+def _kt_texture_stage(scene: Scene, sampling: Sampling, spectrum: bool, names: tuple[str, ...],
+                      geometry: Geometry, camera: CameraFrame, occluders: Occluders) -> Occluders:
+    """``occluders`` with the textured transmittances of the scene (the ``kt_*`` fields of
+    :class:`~engine.kernels.visibility.Occluders`; :func:`engine.tables.build_transmittance_textures`),
+    or unchanged when no material an object uses has one. The shadow rays look them up at
+    their hits and the shading pass at the transmitting layers."""
+    kt = build_transmittance_textures(scene, sampling, table_layout(scene, sampling, spectrum),
+                                      names)
+    if kt is None:
+        return occluders
+    uvs = _scene_uvs(scene)
+    textured_face = (kt.kt_texture >= 0)[geometry.face_material]
+    fields = KtTextures(np.ascontiguousarray(kt.kt_texture), kt.kt_basis,
+                        *texel_store(kt.textures, kt.texels), uvs,
+                        uv_maps(geometry.positions, geometry.faces, uvs, camera, textured_face))
+    return occluders._replace(**fields._asdict())
+
+
 def _texturing_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, view: View,
                      lights: Lights, materials: Materials, tables: ChannelTables,
                      occluders: Occluders, tt: TextureTables, n_samples: int,
@@ -877,20 +918,8 @@ def _texturing_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, view
                     face_colours[:, 3 * term + k] = cols.face[flat]
                 if verts.size:
                     vertex_colours[:, :, 3 * term + k] = cols.vertex[:, verts]
-    levels = [level for texels in tt.texels for level in texels]
-    sizes = np.array([level.size for level in levels], dtype=np.int64)
-    n_levels = np.array([len(t) for t in tt.texels], dtype=np.int64)
-    i64 = partial(np.array, dtype=np.int64)
     texturing = Texturing(
-        True, np.ascontiguousarray(np.concatenate([level.ravel() for level in levels]), dtype=np.float32),
-        np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64),
-        i64([level.shape[1] for level in levels]), i64([level.shape[0] for level in levels]),
-        np.concatenate([[0], np.cumsum(n_levels)[:-1]]).astype(np.int64), n_levels,
-        i64([t[0].shape[2] for t in tt.texels]),
-        i64([WRAPS.index(t.wrap) for t in tt.textures]),
-        i64([FILTERS.index(t.filter) for t in tt.textures]),
-        np.array([t.kind == "spectral" for t in tt.textures], dtype=np.bool_),
-        np.array([[*t.scale, *t.offset] for t in tt.textures], dtype=np.float64).reshape(-1, 4),
+        True, *texel_store(tt.textures, tt.texels),
         np.ascontiguousarray(tt.material_texture), _material_lod(tt),
         np.ascontiguousarray(tt.material_basis),
         tt.basis_ambient, tt.basis_lights, tt.unit_ambient, tt.unit_lights, int(n_samples),

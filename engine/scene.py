@@ -93,14 +93,15 @@ def _as_spectrum(value: Any, where: str, base_dir: Path | None = None) -> Spectr
 
 
 def _as_textures(value: Any, where: str) -> dict:
-    """A dict of coefficient name ("ka", "kd", "ks") → :class:`~engine.textures.Texture`."""
-    from .textures import TEXTURED_COEFFICIENTS, Texture
+    """A dict of coefficient name ("ka", "kd", "ks", "kt") → :class:`~engine.textures.Texture`."""
+    from .textures import TEXTURED_COEFFICIENTS, TRANSMITTANCE, Texture
 
     if not isinstance(value, dict):
         raise _field_error(where, f"expected a dict of coefficient → Texture, got {_describe(value)}")
+    keys = TEXTURED_COEFFICIENTS + (TRANSMITTANCE,)
     for key, tex in value.items():
-        if key not in TEXTURED_COEFFICIENTS or not isinstance(tex, Texture):
-            raise _field_error(where, f"expected keys {', '.join(TEXTURED_COEFFICIENTS)} with "
+        if key not in keys or not isinstance(tex, Texture):
+            raise _field_error(where, f"expected keys {', '.join(keys)} with "
                                       f"engine.textures.Texture values, got {key!r}: {_describe(tex)}")
     return dict(value)
 
@@ -493,10 +494,10 @@ class Material(_Checked):
     materials are legal), ``shininess`` the Phong exponent n >= 0, ``specular`` "phong" or
     "blinn", ``kt`` a spectral transmittance in [0, 1] (default 0: opaque; a surface with
     kt > 0 lets kt times the radiance from behind it through, and filters the light that
-    passes it on its way to other surfaces). ``textures`` maps "ka", "kd", "ks" to a
+    passes it on its way to other surfaces). ``textures`` maps "ka", "kd", "ks", "kt" to a
     :class:`~engine.textures.Texture` that replaces that coefficient per pixel (the
-    coefficient's Spectrum then holds the texture's mean, for notes and ``info`` only;
-    :func:`engine.textures.representative_spectrum`)."""
+    coefficient's Spectrum then holds the texture's mean, clipped to 1 for kt, for notes,
+    ``info`` and whether the material transmits; :func:`engine.textures.representative_spectrum`)."""
 
     name: str
     kd: Spectrum
@@ -1070,8 +1071,12 @@ def _read_material(name: str, r: _Reader, base: Path) -> Material:
             coefficients[key] = representative_spectrum(textures[key])
         else:
             coefficients[key] = _as_spectrum(value, r.loc(key), base)
-    if is_texture_reference(r.raw("kt")):
-        raise r.error("a transmittance cannot be a texture (textures are for ka, kd and ks)", "kt")
+    kt_value = r.raw("kt", 0.0)
+    if is_texture_reference(kt_value):
+        textures["kt"] = read_texture_reference(kt_value, where=r.loc("kt"), base_dir=base)
+        kt = representative_spectrum(textures["kt"], maximum=1.0)
+    else:
+        kt = _as_transmittance(kt_value, r.loc("kt"), base)
     return Material(
         name=name,
         kd=coefficients["kd"],
@@ -1079,7 +1084,7 @@ def _read_material(name: str, r: _Reader, base: Path) -> Material:
         ka=coefficients["ka"],
         shininess=r.number("shininess", 32.0, minimum=0.0),
         specular=r.choice("specular", "phong", SPECULAR_MODELS),
-        kt=_as_transmittance(r.raw("kt", 0.0), r.loc("kt"), base),
+        kt=kt,
         textures=textures,
     )
 

@@ -323,3 +323,58 @@ def build_texture_tables(scene: Scene, sampling: Sampling, layout: str, names: t
         np.ascontiguousarray(np.array(basis_a).reshape(len(basis_a), 3, c)),
         np.ascontiguousarray(np.array(basis_l).reshape(len(basis_l), 2, n_l, 3, c)),
         _to_layout(ambient, layout, contraction), _to_layout(lights, layout, contraction).reshape(n_l, c))
+
+
+TransmittanceTextures = namedtuple("TransmittanceTextures", "textures texels kt_texture kt_basis")
+TransmittanceTextures.__doc__ = """The tables of textured transmittances (``kt = { texture }``,
+:func:`engine.kernels.texturing.textured_transmittance`): ``textures`` the distinct
+:class:`~engine.textures.Texture` objects (T) and ``texels`` their mip levels in the render's
+channels, as in :class:`TextureTables`; ``kt_texture`` (M,) int64 each material's kt texture
+(−1: none); ``kt_basis`` (M, 3, C) tint_k · B_k, the uplift basis of its RGB texels in the
+sampling (the N samples; 0 in the XYZ channels of ``samples+xyz``, which are integrated from
+the samples per pixel)."""
+
+
+def build_transmittance_textures(scene: Scene, sampling: Sampling, layout: str,
+                                 names: tuple[str, ...]) -> TransmittanceTextures | None:
+    """The :class:`TransmittanceTextures` of the transmitting materials with a kt texture that
+    objects use, materials in the order ``names``; None when there is none. An RGB texel t
+    is uplifted like ``{ rgb = t }``: kt = Σ_k t_k·tint_k·B_k with B the Mallett–Yuksel
+    basis sampled by the reflectance operator (linear, so the lookup combines three columns
+    per channel); a spectral texel is resampled like a spectral kd texture."""
+    from spectra.sources import rgb_basis
+
+    from .textures import TRANSMITTANCE, spectral_operator
+
+    used = {o.material for o in scene.objects}
+    n = sampling.n
+    c = n + 3 if layout == "samples+xyz" else n
+    kt_texture = np.full(len(names), -1, dtype=np.int64)
+    kt_basis = np.zeros((len(names), 3, c))
+    textures: list = []
+    texels: list = []
+    index: dict[int, int] = {}
+    basis = None
+    for row, name in enumerate(names):
+        m = scene.materials[name]
+        tex = m.textures.get(TRANSMITTANCE)
+        if tex is None or name not in used or not m.transmits:
+            continue
+        if id(tex) not in index:
+            index[id(tex)] = len(textures)
+            textures.append(tex)
+            if tex.kind == "rgb":
+                texels.append(tex.levels)
+            else:
+                op = spectral_operator(tex.wavelengths, sampling.reflectance_operator,
+                                       sampling.wavelength_range)
+                texels.append(tuple(np.ascontiguousarray(level @ op, dtype=np.float32)
+                                    for level in tex.levels))
+        kt_texture[row] = index[id(tex)]
+        if tex.kind == "rgb":
+            if basis is None:
+                basis = sampling.sample_reflectance(rgb_basis(sampling.wavelength_range))  # (3, N)
+            kt_basis[row, :, :n] = np.asarray(tex.tint)[:, None] * basis
+    if not textures:
+        return None
+    return TransmittanceTextures(textures, texels, kt_texture, np.ascontiguousarray(kt_basis))

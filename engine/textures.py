@@ -45,6 +45,9 @@ TEXTURE_KEYS = ("texture", "image", "wrap", "filter", "scale", "offset", "tint")
 TEXTURED_COEFFICIENTS = ("ka", "kd", "ks")
 """Material coefficients that may be textures, in the kernels' term order (ambient, diffuse,
 specular)."""
+TRANSMITTANCE = "kt"
+"""The transmittance may be a texture too; it enters the shadow rays and the layer compositing
+(:func:`engine.kernels.texturing.textured_transmittance`), not the lighting terms."""
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 EXR_SUFFIXES = (".exr",)
 GLTF_SUFFIXES = (".glb", ".gltf")
@@ -352,10 +355,11 @@ def read_texture_reference(value: dict, *, where: str, base_dir: Path | None) ->
     return texture
 
 
-def representative_spectrum(texture: Texture):
+def representative_spectrum(texture: Texture, maximum: float | None = None):
     """The texture's mean reflectance as a :class:`spectra.Spectrum` (label ``texture:<file>``):
     what a textured coefficient's Spectrum field holds, for notes, ``info`` and
-    ``samples = "auto"``; the render uses the texels."""
+    ``samples = "auto"``; the render uses the texels. ``maximum`` clips it (1 for a
+    transmittance)."""
     from spectra import Spectrum
     from spectra.grid import wavelength_grid
     from spectra.sources import rgb_basis
@@ -369,7 +373,7 @@ def representative_spectrum(texture: Texture):
     else:
         full = np.interp(wavelength_grid(FULL_RANGE), texture.wavelengths, mean)
         domain = (float(texture.wavelengths[0]), float(texture.wavelengths[-1]))
-    full = np.ascontiguousarray(np.maximum(full, 0.0))
+    full = np.ascontiguousarray(np.clip(full, 0.0, np.inf if maximum is None else maximum))
     return Spectrum(np.ascontiguousarray(full[DEFAULT_RANGE.full_slice]), f"texture:{texture.label}",
                     full=full, domain=domain)
 

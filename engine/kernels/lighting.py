@@ -56,7 +56,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .visibility import MAX_FILTER_HITS, STACK, filter_transmittance, ray_origin, shadow_ray
+from .visibility import STACK, filter_transmittance, hit_scratch, ray_origin, shadow_ray
 
 POINT, DIRECTIONAL, SPOT = 0, 1, 2
 
@@ -226,11 +226,12 @@ def light_emitter(lights, li):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def shadow_scratch(occluders, n_channels):
-    """Scratch of the shadow rays: the traversal stack, the recorded filter hits and the
-    transmittance T (C,) (empty where the scene has no transmitting surface)."""
+    """Scratch of the shadow rays: the traversal stack, the recorded filter hits
+    (:func:`~engine.kernels.visibility.hit_scratch`) and the transmittance T (C,) (empty where
+    the scene has no transmitting surface)."""
     filters = occluders.face_filter.shape[0] > 0
-    return (np.empty(STACK, dtype=np.int64), np.empty(MAX_FILTER_HITS),
-            np.empty(MAX_FILTER_HITS, dtype=np.int64), np.empty(n_channels if filters else 0))
+    hit_t, hit_m = hit_scratch(occluders, n_channels)
+    return (np.empty(STACK, dtype=np.int64), hit_t, hit_m, np.empty(n_channels if filters else 0))
 
 
 # --- the equation at one point ------------------------------------------------------------
@@ -282,7 +283,7 @@ def phong_radiance(surface, view, lights, materials, tables, occluders, out):
             g_L = g_L * V_L
             h_L = h_L * V_L
             if hits > 0:                                        # T_L = Π kt of the filters
-                filter_transmittance(occluders, hit_m, hits, T)
+                filter_transmittance(occluders, hit_m, hit_t, hits, T)
                 filtered = True
         if filtered:
             for c in range(n_channels):
@@ -520,7 +521,7 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
             g = g * V_L
             h = h * V_L
             if hits > 0:
-                filter_transmittance(occluders, hit_m, hits, T)
+                filter_transmittance(occluders, hit_m, hit_t, hits, T)
                 for c in range(nch):
                     acc[j, c] += g * D[m, li, c] * T[c]
                 if h > 0.0:

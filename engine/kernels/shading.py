@@ -29,7 +29,7 @@ from numba import njit, prange
 from .lighting import (BLINN, FACE, FNX, FNY, FNZ, HAS_SPECULAR, NX, NY, NZ, OX, OY, OZ,
                        POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, SurfacePoint, phong_radiance,
                        shade_row)
-from .texturing import texture_row
+from .texturing import TRILINEAR, texture_row, textured_transmittance, uv_derivatives
 from .visibility import shadow_origin
 
 FLAT, GOURAUD, PHONG = 0, 1, 2
@@ -464,6 +464,17 @@ def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, 
     return k
 
 
+@njit(cache=True, error_model="numpy")
+def _layer_transmittance(occluders, m, f, b, x, y, texel, out):
+    """``out`` = the textured kt of material m where a layer of face f (barycentrics ``b``)
+    covers raster point (x, y): :func:`~engine.kernels.texturing.textured_transmittance` with
+    the pixel's UV derivatives when the texture is trilinear."""
+    dudx = dvdx = dudy = dvdy = 0.0
+    if occluders.kt_tex_filter[occluders.kt_texture[m]] == TRILINEAR:
+        dudx, dvdx, dudy, dvdy = uv_derivatives(occluders.kt_uv_map, f, x, y)
+    textured_transmittance(occluders, m, f, b[0], b[1], dudx, dvdx, dudy, dvdy, texel, out, False)
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials, tables, occluders,
                  frame, texturing):
@@ -483,7 +494,8 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     shadow rays of the lights that cast shadows from the point's offset origin
     (:func:`~engine.kernels.visibility.shadow_origin`). Uncovered pixels get the background.
     Transmitting layers are shaded the same way, farthest first, each on top of what lies
-    behind it: I = I_layer + kt ⊙ I_behind (``tables.transmit``); the XYZ channels of such a
+    behind it: I = I_layer + kt ⊙ I_behind (``tables.transmit``, or a textured kt looked up
+    at the layer's UV, ``occluders.kt_texture``); the XYZ channels of such a
     render are then integrated from the N samples (:func:`contract_xyz`). Rows are shaded in
     ``frame.row_order``, in a fixed number of work items so that each allocates its scratch
     once. With ``texturing.active`` the textured terms are added per pixel after the untextured
@@ -515,6 +527,8 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     n_texel = 3
     for ti in range(texturing.tex_channels.shape[0]):
         n_texel = max(n_texel, texturing.tex_channels[ti])
+    kt_texture = occluders.kt_texture
+    kt_textured = kt_texture.shape[0] > 0
     for item in prange(n_items):
         pt = np.empty((POINT_FIELDS, width))
         pt_material = np.empty(width, dtype=np.int32)
@@ -527,6 +541,8 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
         # textured Q per Phong point with the shadows' spectral T_L (transmitting scenes)
         tq = np.empty((width if textured and filters else 0, 2, 3, nch))
         texel = np.empty(n_texel if textured else 0)
+        kt_texel = np.empty(nch if kt_textured else 0)  # a textured kt: its texel and kt
+        kt_pixel = np.empty(nch if kt_textured else 0)
         count = 0
         for rr in range(item * height // n_items, (item + 1) * height // n_items):
             i = row_order[rr]
@@ -570,6 +586,12 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
                     f = lf_row[j]
                     if f >= 0:
                         m = face_material[f]
+                        if kt_textured and kt_texture[m] >= 0:
+                            _layer_transmittance(occluders, m, f, surfaces.layer_bary[layer, i, j],
+                                                 j + 0.5, i + 0.5, kt_texel, kt_pixel)
+                            for c in range(nch):
+                                acc[j, c] = lacc[j, c] + kt_pixel[c] * acc[j, c]
+                            continue
                         for c in range(nch):
                             acc[j, c] = lacc[j, c] + kt[m, c] * acc[j, c]
             if contract:

@@ -290,3 +290,47 @@ def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, 
                 t2 = texel[2]
                 for c in range(nch):
                     acc[j, c] += t0 * q[0, c] + t1 * q[1, c] + t2 * q[2, c]
+
+
+@njit(cache=True, error_model="numpy")
+def textured_transmittance(o, m, f, b1, b2, dudx, dvdx, dudy, dvdy, texel, out, multiply):
+    """Material m's textured transmittance at barycentrics (b1, b2) of face f, in the render's
+    C = ``out.shape[0]`` channels, from the ``kt_*`` fields of ``o`` (an
+    :class:`~engine.kernels.visibility.Occluders`): the texel t at the point's UV
+    (:func:`sample_texture`, the derivatives per raster pixel for trilinear filtering, 0:
+    the top level), then
+
+        RGB texel:       kt_c = clip(Σ_k t_k · kt_basis[m, k, c], 0, 1)
+        spectral texel:  kt_c = clip(t_c, 0, 1)    (c < its K channels, 0 beyond)
+
+    (the channels beyond the N samples are the XYZ ones of a ``samples+xyz`` layout, which
+    the passes integrate from the samples afterwards). ``out`` = kt, or with ``multiply``
+    ``out`` ⊙= kt; ``texel`` (≥ K,) is scratch. Not inlined: the shadow rays and the layer
+    compositing share one compiled copy."""
+    ti = o.kt_texture[m]
+    faces = o.faces
+    uvs = o.kt_uvs
+    v0 = faces[f, 0]
+    v1 = faces[f, 1]
+    v2 = faces[f, 2]
+    b0 = 1.0 - b1 - b2
+    u = b0 * uvs[v0, 0] + b1 * uvs[v1, 0] + b2 * uvs[v2, 0]
+    v = b0 * uvs[v0, 1] + b1 * uvs[v1, 1] + b2 * uvs[v2, 1]
+    k = o.kt_tex_channels[ti]
+    tr = o.kt_tex_transform
+    sample_texture(o.kt_texels, o.kt_level_offset, o.kt_level_width, o.kt_level_height,
+                   o.kt_tex_first[ti], o.kt_tex_levels[ti], k, o.kt_tex_wrap[ti],
+                   o.kt_tex_filter[ti], tr[ti, 0], tr[ti, 1], tr[ti, 2], tr[ti, 3], u, v,
+                   dudx, dvdx, dudy, dvdy, texel)
+    spectral = o.kt_tex_spectral[ti]
+    basis = o.kt_basis
+    t0 = texel[0]
+    t1 = texel[1] if k > 1 else 0.0
+    t2 = texel[2] if k > 2 else 0.0
+    for c in range(out.shape[0]):
+        if spectral:
+            x = texel[c] if c < k else 0.0
+        else:
+            x = t0 * basis[m, 0, c] + t1 * basis[m, 1, c] + t2 * basis[m, 2, c]
+        x = min(max(x, 0.0), 1.0)
+        out[c] = out[c] * x if multiply else x

@@ -29,6 +29,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
+from .texturing import textured_transmittance
+
 LEAF_SIZE = 4
 """Triangles per leaf below which a node is never split."""
 MAX_LEAF = 16
@@ -46,6 +48,11 @@ per thread, per row and light in the shading passes, so neighbouring rays toward
 share it; its initial contents may be anything (see :func:`_cached_occluder`)."""
 MAX_FILTER_HITS = 16
 """Transmitting surfaces a shadow ray records; a ray crossing more is treated as blocked."""
+HIT_U, HIT_V = MAX_FILTER_HITS, 2 * MAX_FILTER_HITS
+"""Where :func:`trace` records a transmitting hit's barycentrics b1, b2 in ``hit_t`` (after the
+distances), and its face in ``hit_m`` (at ``HIT_U`` + j, after the materials), in scenes with
+textured transmittances (:func:`hit_scratch`); ``hit_t[HIT_TEXEL:]`` is the texel scratch."""
+HIT_TEXEL = 3 * MAX_FILTER_HITS
 EPSILON_SCALE = 1e-7
 """Shadow-ray origin offset along the geometric normal, times the scene's bounding-box diagonal."""
 
@@ -69,14 +76,38 @@ world units), bit 2 from behind (≥ −``support_margin``): a convex object's f
 a planar object's both. Without objects those face arrays have no rows and ``node_object``
 is all −1 (:func:`trace` then skips no object)."""
 
-Occluders = namedtuple("Occluders", BVH._fields + ("faces", "face_filter", "kt", "epsilon",
-                                                 "polygon"))
+Occluders = namedtuple("Occluders", BVH._fields + (
+    "faces", "face_filter", "kt", "epsilon", "polygon", "kt_texture", "kt_basis", "kt_texels",
+    "kt_level_offset", "kt_level_width", "kt_level_height", "kt_tex_first", "kt_tex_levels",
+    "kt_tex_channels", "kt_tex_wrap", "kt_tex_filter", "kt_tex_spectral", "kt_tex_transform",
+    "kt_uvs", "kt_uv_map"))
 Occluders.__doc__ = """What shadow rays are traced against: the fields of a :class:`BVH` (flat:
 numba's parallel loops take no nested tuples); ``faces``
 (F, 3) int64 the meshes' vertex indices (to skip a Gouraud vertex's faces); ``face_filter``
 (F,) int32, the row of ``kt`` of a transmitting face, −1 for an opaque one (or (0,): every
 face is opaque); ``kt`` (M, C) float64 the transmittance of each material in the render's
-channels (or (0, C)); ``epsilon`` the origin offset in world units."""
+channels (or (0, C)); ``epsilon`` the origin offset in world units.
+
+Textured transmittances (``kt = { texture }``, :func:`textured_transmittance`), or arrays
+with no rows: ``kt_texture`` (M,) int64 the texture of each material's kt (−1: none; (0,):
+no material has one); ``kt_basis`` (M, 3, C) float64 tint_k · B_k, the uplift basis of an
+RGB texel in the render's channels (1 in the XYZ channels of a ``samples+xyz`` layout); the
+texel store, laid out as :class:`~engine.kernels.texturing.Texturing`'s (``kt_texels``
+float32; per level ``kt_level_offset``, ``kt_level_width``, ``kt_level_height``; per texture
+``kt_tex_first``, ``kt_tex_levels``, ``kt_tex_channels``, ``kt_tex_wrap``,
+``kt_tex_filter`` int64, ``kt_tex_spectral`` bool, ``kt_tex_transform`` (T, 4)); ``kt_uvs``
+(V, 2) the vertices' texture coordinates and ``kt_uv_map`` (F, 9) the faces' projective UV
+maps (trilinear filtering of the layers seen through, :func:`~engine.kernels.texturing.uv_derivatives`)."""
+
+KtTextures = namedtuple("KtTextures", Occluders._fields[Occluders._fields.index("kt_texture"):])
+KtTextures.__doc__ = """The ``kt_*`` fields of :class:`Occluders` (:func:`no_kt_textures`)."""
+
+
+def no_kt_textures(channels: int) -> KtTextures:
+    """The kt-texture fields of a scene without textured transmittances."""
+    i = np.zeros(0, np.int64)
+    return KtTextures(i, np.zeros((0, 3, channels)), np.zeros(0, np.float32), i, i, i, i, i, i, i,
+                      i, np.zeros(0, np.bool_), np.zeros((0, 4)), np.zeros((0, 2)), np.zeros((0, 9)))
 
 
 def empty_bvh() -> BVH:
@@ -88,9 +119,11 @@ def empty_bvh() -> BVH:
 
 def make_occluders(bvh: BVH, faces: np.ndarray, face_filter: np.ndarray | None = None,
                    kt: np.ndarray | None = None, epsilon: float = 0.0, channels: int = 3,
-                   polygon: np.ndarray | None = None) -> Occluders:
+                   polygon: np.ndarray | None = None,
+                   kt_textures: KtTextures | None = None) -> Occluders:
     """An :class:`Occluders` bundle: ``face_filter`` None for an all-opaque scene, ``polygon``
-    None where a skipped face is skipped alone."""
+    None where a skipped face is skipped alone, ``kt_textures`` None without textured
+    transmittances."""
     if face_filter is None:
         face_filter = np.zeros(0, np.int32)
         kt = np.zeros((0, channels))
@@ -98,7 +131,8 @@ def make_occluders(bvh: BVH, faces: np.ndarray, face_filter: np.ndarray | None =
                      np.ascontiguousarray(face_filter, dtype=np.int32),
                      np.ascontiguousarray(kt, dtype=np.float64), float(epsilon),
                      np.ascontiguousarray(np.zeros(0) if polygon is None else polygon,
-                                          dtype=np.int64))
+                                          dtype=np.int64),
+                     *(no_kt_textures(channels) if kt_textures is None else kt_textures))
 
 
 def node_links(child: np.ndarray, count: np.ndarray, n_tris: int) -> tuple[np.ndarray, np.ndarray]:
@@ -552,7 +586,8 @@ def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stac
     (:func:`_own_object`). First tests the triangle that blocked the last ray traced with this ``stack``
     (:data:`CACHE_SLOT`, :func:`_cached_occluder`): in an umbra it blocks the next ray too,
     and the traversal is skipped. Returns −1 as soon as an opaque face is met (any-hit, and
-    remembered in the cache), else the number of transmitting faces met, recorded in ``hit_m`` (their rows of ``occluders.kt``) and ``hit_t``; two
+    remembered in the cache), else the number of transmitting faces met, recorded in ``hit_m`` (their rows of ``occluders.kt``) and ``hit_t``
+    (with textured transmittances also their faces and barycentrics, :data:`HIT_U`); two
     hits of one material at the same t (a ray through the edge two triangles of a surface
     share) count once. More than :data:`MAX_FILTER_HITS` returns −1."""
     o = occluders
@@ -562,6 +597,7 @@ def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stac
     faces = occluders.faces
     face_filter = occluders.face_filter
     filters = face_filter.shape[0] > 0
+    kt_textured = o.kt_texture.shape[0] > 0
     polygon = occluders.polygon
     skip_polygon = polygon[skip_face] if polygon.shape[0] > 0 and skip_face >= 0 else -1
     ix = _inverse(dx)
@@ -597,7 +633,7 @@ def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stac
             if skip_vertex >= 0 and (faces[f, 0] == skip_vertex or faces[f, 1] == skip_vertex
                                      or faces[f, 2] == skip_vertex):
                 continue
-            t, _, _ = ray_triangle(tris, i, ox, oy, oz, dx, dy, dz)
+            t, b1, b2 = ray_triangle(tris, i, ox, oy, oz, dx, dy, dz)
             if not (t > 0.0 and t < t_max):
                 continue
             m = face_filter[f] if filters else -1
@@ -614,6 +650,10 @@ def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stac
                 return -1
             hit_t[n_hits] = t
             hit_m[n_hits] = m
+            if kt_textured:
+                hit_t[HIT_U + n_hits] = b1
+                hit_t[HIT_V + n_hits] = b2
+                hit_m[HIT_U + n_hits] = f
             n_hits += 1
     return n_hits
 
@@ -647,13 +687,33 @@ def shadow_ray(occluders, kind_directional, qx, qy, qz, ox, oy, oz, skip_face, s
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def filter_transmittance(occluders, hit_m, n_hits, out):
-    """``out[c]`` = the product over the recorded hits of kt[material, c]."""
+def hit_scratch(occluders, n_channels):
+    """(hit_t, hit_m): the scratch :func:`trace` records transmitting hits in, and
+    :func:`filter_transmittance` looks textured transmittances up with (room for the hits'
+    barycentrics, faces and a texel of up to ``n_channels`` values when some kt is a
+    texture)."""
+    textured = occluders.kt_texture.shape[0] > 0
+    return (np.empty(HIT_TEXEL + n_channels if textured else MAX_FILTER_HITS),
+            np.empty(2 * MAX_FILTER_HITS if textured else MAX_FILTER_HITS, dtype=np.int64))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def filter_transmittance(occluders, hit_m, hit_t, n_hits, out):
+    """``out[c]`` = the product over the recorded hits of kt[material, c]; a textured kt is
+    looked up at the hit (:func:`~engine.kernels.texturing.textured_transmittance`, its top
+    mip level: a shadow ray has no footprint)."""
     kt = occluders.kt
+    kt_texture = occluders.kt_texture
+    kt_textured = kt_texture.shape[0] > 0
     for c in range(out.shape[0]):
         out[c] = 1.0
     for j in range(n_hits):
         m = hit_m[j]
+        if kt_textured and kt_texture[m] >= 0:
+            textured_transmittance(occluders, m, hit_m[HIT_U + j], hit_t[HIT_U + j],
+                                   hit_t[HIT_V + j], 0.0, 0.0, 0.0, 0.0, hit_t[HIT_TEXEL:], out,
+                                   True)
+            continue
         for c in range(out.shape[0]):
             out[c] *= kt[m, c]
 
@@ -700,8 +760,8 @@ def occluded_rays(occluders, origins, directions, t_max, skip_face, skip_vertex)
     out = np.empty(n, dtype=np.int64)
     for r in prange(n):
         stack = np.empty(STACK, dtype=np.int64)
-        hit_t = np.empty(MAX_FILTER_HITS)
-        hit_m = np.empty(MAX_FILTER_HITS, dtype=np.int64)
+        hit_t = np.empty(HIT_TEXEL)
+        hit_m = np.empty(2 * MAX_FILTER_HITS, dtype=np.int64)
         out[r] = trace(occluders, origins[r, 0], origins[r, 1], origins[r, 2], directions[r, 0],
                        directions[r, 1], directions[r, 2], t_max[r], skip_face[r], skip_vertex[r],
                        stack, hit_t, hit_m)
