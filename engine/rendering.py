@@ -38,8 +38,8 @@ from .meshes import Mesh
 from .scene import OutputSettings, RenderSettings, Scene, check_scene, scene_notes
 from .kernels.texturing import SLOTS, Texturing
 from .tables import (ChannelTables, TextureTables, build_tables, build_texture_tables,
-                     build_transmittance_textures, constant_attenuation, scene_light_spectrum, scene_textures, scene_transmits,
-                     table_layout)
+                     build_transmittance_textures, constant_attenuation, scene_light_spectrum,
+                     scene_textures, scene_transmits, table_layout)
 from .textures import FILTERS, WRAPS
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)

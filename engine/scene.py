@@ -519,8 +519,9 @@ class Material(_Checked):
 
     @property
     def transmits(self) -> bool:
-        """Whether the material lets light through (kt > 0 somewhere in 360–830 nm)."""
-        return bool(np.any(self.kt.full > 0))
+        """Whether the material lets light through: kt > 0 somewhere in 360–830 nm, or kt is
+        a texture."""
+        return bool(np.any(self.kt.full > 0)) or "kt" in self.textures
 
     def _field_name(self, key: str) -> str:
         name = self.__dict__.get("name")

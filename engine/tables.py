@@ -358,7 +358,7 @@ def build_transmittance_textures(scene: Scene, sampling: Sampling, layout: str,
     for row, name in enumerate(names):
         m = scene.materials[name]
         tex = m.textures.get(TRANSMITTANCE)
-        if tex is None or name not in used or not m.transmits:
+        if tex is None or name not in used:
             continue
         if id(tex) not in index:
             index[id(tex)] = len(textures)

@@ -175,3 +175,14 @@ def test_kt_texels_above_one_are_clipped_like_rgb(tmp_path):
     assert uplift(rgb).max() == 1.0  # the clip is in play
     scale = float(np.abs(plain.xyz).max())
     np.testing.assert_allclose(textured.xyz, plain.xyz, rtol=0, atol=2e-6 * scale)
+
+
+def test_per_term_outputs_of_a_kt_textured_scene_sum_to_the_image(tmp_path):
+    """``--terms`` works with a textured kt (the texel filters every term alike): ambient,
+    diffuse, specular and background layers sum to the render."""
+    Image.fromarray(CHECKER).save(tmp_path / "gel.png")
+    scene = gel_scene(tmp_path, {"texture": "gel.png"}, mode="spectral", ambient=0.2,
+                      gel={"kd": 0.1, "ks": 0.4, "shininess": 20.0})
+    r = render(scene, terms="ambient,diffuse,specular,background")
+    total = sum(layer.xyz.astype(np.float64) for layer in r.terms.values())
+    np.testing.assert_allclose(total, r.xyz, rtol=0, atol=1e-6 * float(np.abs(r.xyz).max()))
