@@ -186,3 +186,19 @@ def test_per_term_outputs_of_a_kt_textured_scene_sum_to_the_image(tmp_path):
     r = render(scene, terms="ambient,diffuse,specular,background")
     total = sum(layer.xyz.astype(np.float64) for layer in r.terms.values())
     np.testing.assert_allclose(total, r.xyz, rtol=0, atol=1e-6 * float(np.abs(r.xyz).max()))
+
+
+def test_trilinear_kt_seen_minified_is_the_mean_texel(tmp_path):
+    """A 2 × 2 checker repeated 32 × 32 times over the gel, trilinear: the pixel footprint
+    covers 4 texels (level of detail 2, clamped to the chain's 1 × 1 top level), so the view
+    through the gel shows the ground filtered by the uplift of the mean texel."""
+    Image.fromarray(CHECKER).save(tmp_path / "gel.png")
+    angle = 60.0
+    r = render(gel_scene(tmp_path, {"texture": "gel.png", "filter": "trilinear",
+                                    "scale": [32.0, 32.0]}, angle=angle))
+    xx, zz = ground_xz()
+    inner = gel_texel(xx, zz, n=1)[2] > 1.5 * PX
+    mean = linear(CHECKER).reshape(4, 3).mean(axis=0)
+    want = KD * math.cos(math.radians(angle)) * colour_xyz(uplift(mean), "D65")
+    assert inner.sum() > 100
+    np.testing.assert_allclose(r.xyz[inner], np.broadcast_to(want, (inner.sum(), 3)), rtol=1e-5)
