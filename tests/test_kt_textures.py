@@ -190,7 +190,7 @@ def test_per_term_outputs_of_a_kt_textured_scene_sum_to_the_image(tmp_path):
 
 def test_trilinear_kt_seen_minified_is_the_mean_texel(tmp_path):
     """A 2 × 2 checker repeated 32 × 32 times over the gel, trilinear: the pixel footprint
-    covers 4 texels (level of detail 2, clamped to the chain's 1 × 1 top level), so the view
+    covers 4 texels (level of detail 2, clamped to the chain's last level, 1 × 1), so the view
     through the gel shows the ground filtered by the uplift of the mean texel."""
     Image.fromarray(CHECKER).save(tmp_path / "gel.png")
     angle = 60.0

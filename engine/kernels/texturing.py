@@ -298,7 +298,7 @@ def textured_transmittance(o, m, f, b1, b2, dudx, dvdx, dudy, dvdy, texel, out, 
     C = ``out.shape[0]`` channels, from the ``kt_*`` fields of ``o`` (an
     :class:`~engine.kernels.visibility.Occluders`): the texel t at the point's UV
     (:func:`sample_texture`, the derivatives per raster pixel for trilinear filtering, 0:
-    the top level), then
+    level 0, the full-resolution image), then
 
         RGB texel:       kt_c = clip(Σ_k t_k · kt_basis[m, k, c], 0, 1)
         spectral texel:  kt_c = clip(t_c, 0, 1)    (c < its K channels, 0 beyond)

@@ -91,7 +91,8 @@ channels (or (0, C)); ``epsilon`` the origin offset in world units.
 Textured transmittances (``kt = { texture }``, :func:`textured_transmittance`), or arrays
 with no rows: ``kt_texture`` (M,) int64 the texture of each material's kt (−1: none; (0,):
 no material has one); ``kt_basis`` (M, 3, C) float64 tint_k · B_k, the uplift basis of an
-RGB texel in the render's channels (1 in the XYZ channels of a ``samples+xyz`` layout); the
+RGB texel in the render's channels (0 in the XYZ channels of a ``samples+xyz`` layout, which
+the passes integrate from the samples); the
 texel store, laid out as :class:`~engine.kernels.texturing.Texturing`'s (``kt_texels``
 float32; per level ``kt_level_offset``, ``kt_level_width``, ``kt_level_height``; per texture
 ``kt_tex_first``, ``kt_tex_levels``, ``kt_tex_channels``, ``kt_tex_wrap``,
@@ -700,8 +701,8 @@ def hit_scratch(occluders, n_channels):
 @njit(cache=True, error_model="numpy", inline="always")
 def filter_transmittance(occluders, hit_m, hit_t, n_hits, out):
     """``out[c]`` = the product over the recorded hits of kt[material, c]; a textured kt is
-    looked up at the hit (:func:`~engine.kernels.texturing.textured_transmittance`, its top
-    mip level: a shadow ray has no footprint)."""
+    looked up at the hit (:func:`~engine.kernels.texturing.textured_transmittance`, in mip
+    level 0: a shadow ray has no footprint)."""
     kt = occluders.kt
     kt_texture = occluders.kt_texture
     kt_textured = kt_texture.shape[0] > 0
