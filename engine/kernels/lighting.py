@@ -17,7 +17,8 @@ with L the unit vector from P to light L at distance d, θ_l (and the spot angle
 between the light's axis and the direction from the light to P, and spec_L = 0 wherever
 N·L ≤ 0 (as in OpenGL's lighting model). Transmitting surfaces between P and the light
 multiply the light by their kt(λ) instead of blocking it (V_L = 1, the light's terms times
-T_L,c = Π kt_c; only in renders whose channels are samples, docs/design.md, "Transmission").
+T_L,c = Π kt_c, a textured kt taken where the ray crosses it; only in renders whose channels
+are samples, docs/design.md, "Transmission").
 The products of spectra are taken ahead of time, per material m and light L, by
 :mod:`engine.tables` (``A = k_a ⊙ I_a``, ``D = k_d ⊙ I_L``, ``S = k_s ⊙ I_L``, on the render's
 channels), so per point the equation is
