@@ -874,8 +874,13 @@ def _kt_texture_stage(scene: Scene, sampling: Sampling, spectrum: bool, names: t
         return occluders
     uvs = _scene_uvs(scene)
     textured_face = (kt.kt_texture >= 0)[geometry.face_material]
-    fields = KtTextures(np.ascontiguousarray(kt.kt_texture), kt.kt_basis,
-                        *texel_store(kt.textures, kt.texels), uvs,
+    texels, *per_level, first, n_levels, channels, wrap, filters, spectral, transform = \
+        texel_store(kt.textures, kt.texels)
+    fields = KtTextures(np.ascontiguousarray(kt.kt_texture), kt.kt_basis, texels,
+                        np.ascontiguousarray(np.stack(per_level), dtype=np.int64),
+                        np.ascontiguousarray(np.stack([first, n_levels, channels, wrap, filters,
+                                                       spectral.astype(np.int64)])),
+                        transform, uvs,
                         uv_maps(geometry.positions, geometry.faces, uvs, camera, textured_face))
     return occluders._replace(**fields._asdict())
 

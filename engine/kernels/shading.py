@@ -470,7 +470,7 @@ def _layer_transmittance(occluders, m, f, b, x, y, texel, out):
     covers raster point (x, y): :func:`~engine.kernels.texturing.textured_transmittance` with
     the pixel's UV derivatives when the texture is trilinear."""
     dudx = dvdx = dudy = dvdy = 0.0
-    if occluders.kt_tex_filter[occluders.kt_texture[m]] == TRILINEAR:
+    if occluders.kt_tex[4, occluders.kt_texture[m]] == TRILINEAR:
         dudx, dvdx, dudy, dvdy = uv_derivatives(occluders.kt_uv_map, f, x, y)
     textured_transmittance(occluders, m, f, b[0], b[1], dudx, dvdx, dudy, dvdy, texel, out, False)
 

@@ -316,13 +316,14 @@ def textured_transmittance(o, m, f, b1, b2, dudx, dvdx, dudy, dvdy, texel, out, 
     b0 = 1.0 - b1 - b2
     u = b0 * uvs[v0, 0] + b1 * uvs[v1, 0] + b2 * uvs[v2, 0]
     v = b0 * uvs[v0, 1] + b1 * uvs[v1, 1] + b2 * uvs[v2, 1]
-    k = o.kt_tex_channels[ti]
+    tex = o.kt_tex
+    levels = o.kt_levels
+    k = tex[2, ti]
     tr = o.kt_tex_transform
-    sample_texture(o.kt_texels, o.kt_level_offset, o.kt_level_width, o.kt_level_height,
-                   o.kt_tex_first[ti], o.kt_tex_levels[ti], k, o.kt_tex_wrap[ti],
-                   o.kt_tex_filter[ti], tr[ti, 0], tr[ti, 1], tr[ti, 2], tr[ti, 3], u, v,
+    sample_texture(o.kt_texels, levels[0], levels[1], levels[2], tex[0, ti], tex[1, ti], k,
+                   tex[3, ti], tex[4, ti], tr[ti, 0], tr[ti, 1], tr[ti, 2], tr[ti, 3], u, v,
                    dudx, dvdx, dudy, dvdy, texel)
-    spectral = o.kt_tex_spectral[ti]
+    spectral = tex[5, ti] != 0
     basis = o.kt_basis
     t0 = texel[0]
     t1 = texel[1] if k > 1 else 0.0

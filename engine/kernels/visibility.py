@@ -78,9 +78,7 @@ is all −1 (:func:`trace` then skips no object)."""
 
 Occluders = namedtuple("Occluders", BVH._fields + (
     "faces", "face_filter", "kt", "epsilon", "polygon", "kt_texture", "kt_basis", "kt_texels",
-    "kt_level_offset", "kt_level_width", "kt_level_height", "kt_tex_first", "kt_tex_levels",
-    "kt_tex_channels", "kt_tex_wrap", "kt_tex_filter", "kt_tex_spectral", "kt_tex_transform",
-    "kt_uvs", "kt_uv_map"))
+    "kt_levels", "kt_tex", "kt_tex_transform", "kt_uvs", "kt_uv_map"))
 Occluders.__doc__ = """What shadow rays are traced against: the fields of a :class:`BVH` (flat:
 numba's parallel loops take no nested tuples); ``faces``
 (F, 3) int64 the meshes' vertex indices (to skip a Gouraud vertex's faces); ``face_filter``
@@ -94,9 +92,10 @@ no material has one); ``kt_basis`` (M, 3, C) float64 tint_k · B_k, the uplift b
 RGB texel in the render's channels (0 in the XYZ channels of a ``samples+xyz`` layout, which
 the passes integrate from the samples); the
 texel store, laid out as :class:`~engine.kernels.texturing.Texturing`'s (``kt_texels``
-float32; per level ``kt_level_offset``, ``kt_level_width``, ``kt_level_height``; per texture
-``kt_tex_first``, ``kt_tex_levels``, ``kt_tex_channels``, ``kt_tex_wrap``,
-``kt_tex_filter`` int64, ``kt_tex_spectral`` bool, ``kt_tex_transform`` (T, 4)); ``kt_uvs``
+float32; ``kt_levels`` (3, L) int64, each level's offset, width and height; ``kt_tex``
+(6, T) int64, each texture's first level, number of levels, channels, wrap, filter and
+kind (1: spectral); ``kt_tex_transform`` (T, 4)), few arrays because every kernel that
+takes the bundle passes each of them on (compile time); ``kt_uvs``
 (V, 2) the vertices' texture coordinates and ``kt_uv_map`` (F, 9) the faces' projective UV
 maps (trilinear filtering of the layers seen through, :func:`~engine.kernels.texturing.uv_derivatives`)."""
 
@@ -106,9 +105,9 @@ KtTextures.__doc__ = """The ``kt_*`` fields of :class:`Occluders` (:func:`no_kt_
 
 def no_kt_textures(channels: int) -> KtTextures:
     """The kt-texture fields of a scene without textured transmittances."""
-    i = np.zeros(0, np.int64)
-    return KtTextures(i, np.zeros((0, 3, channels)), np.zeros(0, np.float32), i, i, i, i, i, i, i,
-                      i, np.zeros(0, np.bool_), np.zeros((0, 4)), np.zeros((0, 2)), np.zeros((0, 9)))
+    return KtTextures(np.zeros(0, np.int64), np.zeros((0, 3, channels)), np.zeros(0, np.float32),
+                      np.zeros((3, 0), np.int64), np.zeros((6, 0), np.int64), np.zeros((0, 4)),
+                      np.zeros((0, 2)), np.zeros((0, 9)))
 
 
 def empty_bvh() -> BVH:
