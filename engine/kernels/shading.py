@@ -464,15 +464,20 @@ def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, 
     return k
 
 
-@njit(cache=True, error_model="numpy")
-def _layer_transmittance(occluders, m, f, b, x, y, texel, out):
+@njit(cache=True, error_model="numpy", inline="always")
+def _layer_transmittance(o, m, f, b, x, y, texel, out):
     """``out`` = the textured kt of material m where a layer of face f (barycentrics ``b``)
-    covers raster point (x, y): :func:`~engine.kernels.texturing.textured_transmittance` with
-    the pixel's UV derivatives when the texture is trilinear."""
+    covers raster point (x, y), ``o`` the :class:`~engine.kernels.visibility.Occluders`:
+    :func:`~engine.kernels.texturing.textured_transmittance` with the pixel's UV derivatives
+    when the texture is trilinear."""
     dudx = dvdx = dudy = dvdy = 0.0
-    if occluders.kt_tex[4, occluders.kt_texture[m]] == TRILINEAR:
-        dudx, dvdx, dudy, dvdy = uv_derivatives(occluders.kt_uv_map, f, x, y)
-    textured_transmittance(occluders, m, f, b[0], b[1], dudx, dvdx, dudy, dvdy, texel, out, False)
+    if o.kt_tex[4, o.kt_texture[m]] == TRILINEAR:
+        dudx, dvdx, dudy, dvdy = uv_derivatives(o.kt_uv_map, f, x, y)
+    # the argument types of the shadow rays' call (filter_transmittance, not literal bools):
+    # one specialisation
+    textured_transmittance(o.kt_texture, o.kt_basis, o.kt_texels, o.kt_levels, o.kt_tex,
+                           o.kt_tex_transform, o.kt_uvs, o.faces, np.int64(m), np.int64(f), b[0],
+                           b[1], dudx, dvdx, dudy, dvdy, texel[0:], out, np.bool_(False))
 
 
 @njit(cache=True, error_model="numpy", parallel=True)

@@ -293,10 +293,13 @@ def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, 
 
 
 @njit(cache=True, error_model="numpy")
-def textured_transmittance(o, m, f, b1, b2, dudx, dvdx, dudy, dvdy, texel, out, multiply):
+def textured_transmittance(kt_texture, kt_basis, texels, levels, tex, transform, uvs, faces, m,
+                           f, b1, b2, dudx, dvdx, dudy, dvdy, texel, out, multiply):
     """Material m's textured transmittance at barycentrics (b1, b2) of face f, in the render's
-    C = ``out.shape[0]`` channels, from the ``kt_*`` fields of ``o`` (an
-    :class:`~engine.kernels.visibility.Occluders`): the texel t at the point's UV
+    C = ``out.shape[0]`` channels, from the ``kt_*`` fields of an
+    :class:`~engine.kernels.visibility.Occluders` (``faces`` its faces; the arrays, not the
+    bundle: a call passing the bundle would pass every one of its arrays, and cost compile
+    time at each call site): the texel t at the point's UV
     (:func:`sample_texture`, the derivatives per raster pixel for trilinear filtering, 0:
     level 0, the full-resolution image), then
 
@@ -307,24 +310,20 @@ def textured_transmittance(o, m, f, b1, b2, dudx, dvdx, dudy, dvdy, texel, out, 
     the passes integrate from the samples afterwards). ``out`` = kt, or with ``multiply``
     ``out`` ⊙= kt; ``texel`` (≥ K,) is scratch. Not inlined: the shadow rays and the layer
     compositing share one compiled copy."""
-    ti = o.kt_texture[m]
-    faces = o.faces
-    uvs = o.kt_uvs
+    ti = kt_texture[m]
     v0 = faces[f, 0]
     v1 = faces[f, 1]
     v2 = faces[f, 2]
     b0 = 1.0 - b1 - b2
     u = b0 * uvs[v0, 0] + b1 * uvs[v1, 0] + b2 * uvs[v2, 0]
     v = b0 * uvs[v0, 1] + b1 * uvs[v1, 1] + b2 * uvs[v2, 1]
-    tex = o.kt_tex
-    levels = o.kt_levels
     k = tex[2, ti]
-    tr = o.kt_tex_transform
-    sample_texture(o.kt_texels, levels[0], levels[1], levels[2], tex[0, ti], tex[1, ti], k,
+    tr = transform
+    sample_texture(texels, levels[0], levels[1], levels[2], tex[0, ti], tex[1, ti], k,
                    tex[3, ti], tex[4, ti], tr[ti, 0], tr[ti, 1], tr[ti, 2], tr[ti, 3], u, v,
                    dudx, dvdx, dudy, dvdy, texel)
     spectral = tex[5, ti] != 0
-    basis = o.kt_basis
+    basis = kt_basis
     t0 = texel[0]
     t1 = texel[1] if k > 1 else 0.0
     t2 = texel[2] if k > 2 else 0.0

@@ -710,9 +710,11 @@ def filter_transmittance(occluders, hit_m, hit_t, n_hits, out):
     for j in range(n_hits):
         m = hit_m[j]
         if kt_textured and kt_texture[m] >= 0:
-            textured_transmittance(occluders, m, hit_m[HIT_U + j], hit_t[HIT_U + j],
-                                   hit_t[HIT_V + j], 0.0, 0.0, 0.0, 0.0, hit_t[HIT_TEXEL:], out,
-                                   True)
+            o = occluders
+            textured_transmittance(kt_texture, o.kt_basis, o.kt_texels, o.kt_levels, o.kt_tex,
+                                   o.kt_tex_transform, o.kt_uvs, o.faces, m, hit_m[HIT_U + j],
+                                   hit_t[HIT_U + j], hit_t[HIT_V + j], 0.0, 0.0, 0.0, 0.0,
+                                   hit_t[HIT_TEXEL:], out, np.bool_(True))
             continue
         for c in range(out.shape[0]):
             out[c] *= kt[m, c]
