@@ -1,12 +1,16 @@
 """Render the benchmark scene in a loop, with numba's kernels visible to ``perf``.
 
     python benchmarks/profile_frames.py [--subdivisions 5] [--mode rgb|spectral|exact] [--spectrum] [--seconds 8]
+                                        [--texture bilinear|trilinear|spectral]
 
 numba's JIT code has no symbols, so ``perf report`` shows bare addresses. This script compiles
 the kernels afresh (a temporary NUMBA_CACHE_DIR: cached code carries no LLVM module to read
 names from), writes ``/tmp/perf-<pid>.map`` (address, size, name of every compiled function
-of ``engine.kernels.raster``, ``engine.kernels.lighting`` and ``engine.kernels.shading``, the file ``perf`` looks for), prints its process
-id and renders frames for ``--seconds``. In another shell::
+of ``engine.kernels.raster``, ``.lighting``, ``.shading`` and ``.texturing``, the file ``perf``
+looks for), prints its process id and renders frames for ``--seconds``. ``--texture`` textures
+the floor as ``textures.py`` does (its RGB noise texture, bilinear or trilinear, or its
+spectral EXR). The kernels compile in this process (not in render()'s compile-ahead worker,
+whose code would arrive from the cache, unnamed). In another shell::
 
     perf record -F 2000 -p <pid> -- sleep 6
     perf report --no-children --sort sym
@@ -60,6 +64,8 @@ def main() -> None:
     ap.add_argument("--mode", default="rgb", choices=("rgb", "spectral", "exact"))
     ap.add_argument("--spectrum", action="store_true", help="keep the spectral buffer")
     ap.add_argument("--seconds", type=float, default=8.0)
+    ap.add_argument("--texture", choices=("bilinear", "trilinear", "spectral"),
+                    help="texture the floor (textures.py's textures)")
     args = ap.parse_args()
     if "NUMBA_CACHE_DIR" not in os.environ:  # must be set before numba is imported
         cache = tempfile.mkdtemp(prefix="spectrashade-profile-")
@@ -70,13 +76,30 @@ def main() -> None:
     import engine.kernels.lighting
     import engine.kernels.raster
     import engine.kernels.shading
-    from engine import render, scene_from_dict
+    import engine.kernels.texturing
+    from engine import compile_ahead, render, scene_from_dict
 
-    scene = scene_from_dict(benchmark_scene(args.subdivisions, 1920, 1080))
+    # compile in this process: a kernel compiled by render()'s worker process comes here from
+    # the cache, without the module that names its functions
+    compile_ahead.start = lambda *args, **kwargs: None
+
+    data = benchmark_scene(args.subdivisions, 1920, 1080)
+    folder = None
+    if args.texture:
+        from textures import make_textures
+
+        folder = Path(tempfile.mkdtemp(prefix="spectrashade-profile-textures-"))
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        make_textures(folder, 1024)
+        name = "spectral.exr" if args.texture == "spectral" else "noise.png"
+        filt = "bilinear" if args.texture == "bilinear" else "trilinear"
+        data["material"]["floor"]["kd"] = {"texture": name, "scale": [4.0, 4.0], "filter": filt}
+    scene = scene_from_dict(data, base_dir=folder)
     kw = {"mode": args.mode, "spectrum": args.spectrum}
     print("compiling the kernels (a fresh cache, so that perf can be given their names)…", flush=True)
     render(scene, **kw)
-    n = write_perf_map([engine.kernels.raster, engine.kernels.lighting, engine.kernels.shading])
+    n = write_perf_map([engine.kernels.raster, engine.kernels.lighting, engine.kernels.shading,
+                        engine.kernels.texturing])
     print(f"pid {os.getpid()}: {n} functions in /tmp/perf-{os.getpid()}.map; rendering for "
           f"{args.seconds:g} s", flush=True)
     frames, start = 0, time.perf_counter()
