@@ -16,7 +16,8 @@ adds to what the untextured pass wrote. A spectral texel scales the first ``n_sa
 channels; the XYZ channels of such a render are integrated from them afterwards
 (:func:`~engine.kernels.shading.contract_xyz`).
 
-Lookup: :func:`sample_texture` (conventions in :mod:`engine.textures`). Trilinear filtering's
+Lookup: :func:`sample_texture` (conventions in :mod:`engine.textures`; :func:`texture_row`
+writes the same lookup out, see :func:`sample_texture` for why). Trilinear filtering's
 level of detail comes from analytic screen-space derivatives of (u, v): per face the 3×3
 matrix ``uv_map`` G takes the pixel position (x, y, 1) in raster space to
 (u·q, v·q, q), the projective map of the triangle's plane (G = [uv; 1] · adj(H), H the
@@ -79,9 +80,35 @@ def _floor_index(x):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _bilinear(texels, off, w, h, k, wrap, s, t, weight, out, add):
-    """``out[:k] (+)= weight ×`` the bilinear blend of the four texel centres around (s, t)
-    in the level of ``w`` × ``h`` texels at ``texels[off:]``."""
+def _wrap_pair(i, n, mode):
+    """(``_wrap(i, n, mode)``, ``_wrap(i + 1, n, mode)``), a bilinear axis's two taps, with at
+    most one integer division (tens of cycles each): i + 1 wraps to the successor of i's
+    image; under ``repeat`` a power-of-two n needs none (i mod n is i's low bits, negative i
+    included)."""
+    if mode == CLAMP:
+        return min(max(i, 0), n - 1), min(max(i + 1, 0), n - 1)
+    if mode == MIRROR:
+        period = 2 * n
+        p = i % period
+        p1 = p + 1 if p + 1 < period else 0
+        return (p if p < n else period - 1 - p), (p1 if p1 < n else period - 1 - p1)
+    a = i & (n - 1) if n & (n - 1) == 0 else i % n
+    return a, (a + 1 if a + 1 < n else 0)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _nearest_tap(w, h, wrap, s, t):
+    """Index (row-major, in texels) of the texel containing (s, t) in a ``w`` × ``h`` level."""
+    i = _wrap(_floor_index(s * w), w, wrap)
+    r = _wrap(_floor_index((1.0 - t) * h), h, wrap)
+    return r * w + i
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _bilinear_taps(w, h, wrap, s, t):
+    """The four texel centres around (s, t) in a ``w`` × ``h`` level, as (row-major texel
+    indices a, b, c, d, weights w_a, w_b, w_c, w_d): top-left, top-right, bottom-left,
+    bottom-right."""
     x = s * w - 0.5
     y = (1.0 - t) * h - 0.5
     x0 = _floor_index(x)
@@ -92,18 +119,48 @@ def _bilinear(texels, off, w, h, k, wrap, s, t, weight, out, add):
         fx = 0.0
     if not (fy >= 0.0 and fy <= 1.0):
         fy = 0.0
-    i0 = _wrap(x0, w, wrap)
-    i1 = _wrap(x0 + 1, w, wrap)
-    r0 = _wrap(y0, h, wrap)
-    r1 = _wrap(y0 + 1, h, wrap)
-    a = off + (r0 * w + i0) * k
-    b = off + (r0 * w + i1) * k
-    c = off + (r1 * w + i0) * k
-    d = off + (r1 * w + i1) * k
-    w00 = (1.0 - fx) * (1.0 - fy)
-    w01 = fx * (1.0 - fy)
-    w10 = (1.0 - fx) * fy
-    w11 = fx * fy
+    i0, i1 = _wrap_pair(x0, w, wrap)
+    r0, r1 = _wrap_pair(y0, h, wrap)
+    return (r0 * w + i0, r0 * w + i1, r1 * w + i0, r1 * w + i1,
+            (1.0 - fx) * (1.0 - fy), fx * (1.0 - fy), (1.0 - fx) * fy, fx * fy)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _level_of_detail(w0, h0, n_levels, su, sv, dudx, dvdx, dudy, dvdy):
+    """Trilinear filtering's (level l0 from the first, weight of level l0 + 1) for a footprint
+    with mesh-coordinate derivatives (per raster pixel) in a texture of ``n_levels`` levels,
+    the first ``w0`` × ``h0``: λ = log2 ρ, ρ the longer of the footprint's two axes in
+    level-0 texels, clamped to [0, n_levels − 1]."""
+    ax = dudx * su * w0
+    ay = dvdx * sv * h0
+    bx = dudy * su * w0
+    by = dvdy * sv * h0
+    ra = ax * ax + ay * ay
+    rb = bx * bx + by * by
+    if ra == ra and rb == rb:  # λ = ½ log2 ρ², no hypot (the squares overflow only past 1e154)
+        rho2 = max(ra, rb)
+        lam = 0.5 * math.log2(rho2) if rho2 > 0.0 else 0.0
+    else:  # a NaN derivative (a plane seen edge-on): max's NaN rule on the lengths
+        rho = max(math.hypot(ax, ay), math.hypot(bx, by))
+        lam = math.log2(rho) if rho > 0.0 else 0.0
+    if not (lam > 0.0):  # magnification, or a NaN footprint: level 0
+        lam = 0.0
+    top = float(n_levels - 1)
+    if lam > top:
+        lam = top
+    l0 = int(math.floor(lam))
+    return l0, lam - l0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _bilinear(texels, off, w, h, k, wrap, s, t, weight, out, add):
+    """``out[:k] (+)= weight ×`` the bilinear blend of the four texel centres around (s, t)
+    in the level of ``w`` × ``h`` texels at ``texels[off:]``."""
+    ia, ib, ic, id_, w00, w01, w10, w11 = _bilinear_taps(w, h, wrap, s, t)
+    a = off + ia * k
+    b = off + ib * k
+    c = off + ic * k
+    d = off + id_ * k
     for ch in range(k):
         v = (w00 * texels[a + ch] + w01 * texels[b + ch] + w10 * texels[c + ch]
              + w11 * texels[d + ch])
@@ -116,32 +173,24 @@ def sample_texture(texels, level_offset, level_width, level_height, first, n_lev
     """A texture (its first level ``first``, ``n_levels`` levels of K = ``k`` channels, ``wrap``
     and filter ``mode``, scale su, sv and offset ou, ov) at mesh coordinates (u, v), into
     ``out[:k]``. The derivatives (per raster pixel) are used by trilinear filtering only.
-    Inlined, with the arrays as arguments: a call passing the bundle would copy it and count
-    references to each of its arrays, per pixel."""
+    An inlined function's array arguments still count a reference each, per call (an
+    atomic increment and decrement, more than the lookup itself): per-pixel loops use the
+    scalar parts (:func:`_nearest_tap`, :func:`_bilinear_taps`, :func:`_level_of_detail`)
+    and read the texels themselves, as :func:`texture_row` does."""
     s = u * su + ou
     t = v * sv + ov
     w0 = level_width[first]
     h0 = level_height[first]
     off0 = level_offset[first]
     if mode == NEAREST:
-        i = _wrap(_floor_index(s * w0), w0, wrap)
-        r = _wrap(_floor_index((1.0 - t) * h0), h0, wrap)
-        a = off0 + (r * w0 + i) * k
+        a = off0 + _nearest_tap(w0, h0, wrap, s, t) * k
         for ch in range(k):
             out[ch] = texels[a + ch]
         return
     if mode == BILINEAR:
         _bilinear(texels, off0, w0, h0, k, wrap, s, t, 1.0, out, False)
         return
-    rho = max(math.hypot(dudx * su * w0, dvdx * sv * h0), math.hypot(dudy * su * w0, dvdy * sv * h0))
-    top = float(n_levels - 1)
-    lam = math.log2(rho) if rho > 0.0 else 0.0
-    if not (lam > 0.0):  # magnification, or a NaN footprint: level 0
-        lam = 0.0
-    if lam > top:
-        lam = top
-    l0 = int(math.floor(lam))
-    frac = lam - l0
+    l0, frac = _level_of_detail(w0, h0, n_levels, su, sv, dudx, dvdx, dudy, dvdy)
     lev = first + l0
     _bilinear(texels, level_offset[lev], level_width[lev], level_height[lev], k, wrap, s, t,
               1.0 - frac, out, False)
@@ -152,16 +201,22 @@ def sample_texture(texels, level_offset, level_width, level_height, first, n_lev
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _uv_derivatives(g0, g1, g2, g3, g4, g5, g6, g7, g8, x, y):
+    """:func:`uv_derivatives` from the nine entries of the face's map."""
+    nu = g0 * x + g1 * y + g2
+    nv = g3 * x + g4 * y + g5
+    q = g6 * x + g7 * y + g8
+    inv = 1.0 / (q * q)
+    return ((g0 * q - nu * g6) * inv, (g3 * q - nv * g6) * inv,
+            (g1 * q - nu * g7) * inv, (g4 * q - nv * g7) * inv)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def uv_derivatives(uv_map, f, x, y):
     """(∂u/∂x, ∂v/∂x, ∂u/∂y, ∂v/∂y) of face f at raster point (x, y), from its projective map
     (module docstring); NaN where the plane is seen edge-on (q = 0)."""
-    g = uv_map[f]
-    nu = g[0] * x + g[1] * y + g[2]
-    nv = g[3] * x + g[4] * y + g[5]
-    q = g[6] * x + g[7] * y + g[8]
-    inv = 1.0 / (q * q)
-    return ((g[0] * q - nu * g[6]) * inv, (g[3] * q - nv * g[6]) * inv,
-            (g[1] * q - nu * g[7]) * inv, (g[4] * q - nv * g[7]) * inv)
+    return _uv_derivatives(uv_map[f, 0], uv_map[f, 1], uv_map[f, 2], uv_map[f, 3], uv_map[f, 4],
+                           uv_map[f, 5], uv_map[f, 6], uv_map[f, 7], uv_map[f, 8], x, y)
 
 
 @njit(cache=True, error_model="numpy")
@@ -172,7 +227,12 @@ def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, 
     with transmitting surfaces, its row of ``tq`` (≥ K, 2, 3, C), the diffuse and specular Q
     summed over the lights with each light's spectral shadow transmittance
     (:func:`~engine.kernels.lighting.filtered_terms`); ``q`` (3, C) and ``texel`` (≥ K,) are
-    scratch. Called for the opaque G-buffer and for each transmitting layer alike."""
+    scratch. Called for the opaque G-buffer and for each transmitting layer alike.
+
+    Written for speed (docs/benchmarks.md, "Textures"): no helper takes an array (each such
+    call counts references, atomically, per pixel), texel reads use unsigned indices, and the
+    common case, three channels and an RGB texel, sums each Q in nine scalars; every branch
+    adds the same terms in the same order as the general loops."""
     width, nch = acc.shape
     faces = geometry.faces
     face_material = geometry.face_material
@@ -206,6 +266,18 @@ def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, 
     y = i + 0.5
     needs_lod = tx.material_lod
     filtered = tq.shape[0] > 0
+    # RGB and XYZ-only renders (three channels) with an RGB texel: each Q a 3 × 3 block
+    # (Q[k, c] at 3·k + c, contiguous in every table) summed in scalars, written out without
+    # helpers (an array argument counts a reference per call); the same sums in the same
+    # order as the general loops
+    three = nch == 3
+    acc_f = acc.reshape(acc.size)
+    fc_f = face_colours.reshape(face_colours.size)
+    vc_f = vc.reshape(vc.size)
+    ba_f = basis_ambient.reshape(basis_ambient.size)
+    bl_f = basis_lights.reshape(basis_lights.size)
+    tq_f = tq.reshape(tq.size)
+    vc_side = 27 * vc.shape[1]  # (2, R, 9 slots, 3): one side's rows
     for j in range(width):
         f = fid_row[j]
         if f < 0:
@@ -223,7 +295,9 @@ def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, 
         v = b0 * uvs[v0, 1] + b1 * uvs[v1, 1] + b2 * uvs[v2, 1]
         dudx = dvdx = dudy = dvdy = 0.0
         if needs_lod[m]:
-            dudx, dvdx, dudy, dvdy = uv_derivatives(uv_map, f, j + 0.5, y)
+            dudx, dvdx, dudy, dvdy = _uv_derivatives(
+                uv_map[f, 0], uv_map[f, 1], uv_map[f, 2], uv_map[f, 3], uv_map[f, 4],
+                uv_map[f, 5], uv_map[f, 6], uv_map[f, 7], uv_map[f, 8], j + 0.5, y)
         mode = face_shading[f]
         looked_up = -1
         k_ch = 0
@@ -234,12 +308,116 @@ def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, 
             spectral = tex_spectral[ti]
             nk = 1 if spectral else 3
             if ti != looked_up:  # ka defaults to kd's texture: one lookup for both
+                # sample_texture's lookup, written out: see its docstring
                 k_ch = tex_channels[ti]
-                sample_texture(texels, level_offset, level_width, level_height, tex_first[ti],
-                               tex_levels[ti], k_ch, tex_wrap[ti], tex_filter[ti],
-                               tex_transform[ti, 0], tex_transform[ti, 1], tex_transform[ti, 2],
-                               tex_transform[ti, 3], u, v, dudx, dvdx, dudy, dvdy, texel)
+                first = tex_first[ti]
+                wrap = tex_wrap[ti]
+                filt = tex_filter[ti]
+                su = tex_transform[ti, 0]
+                sv = tex_transform[ti, 1]
+                s = u * su + tex_transform[ti, 2]
+                t = v * sv + tex_transform[ti, 3]
+                if filt == NEAREST:
+                    a = level_offset[first] + k_ch * _nearest_tap(
+                        level_width[first], level_height[first], wrap, s, t)
+                    for ch in range(k_ch):
+                        texel[ch] = texels[a + ch]
+                else:
+                    lev = first
+                    frac = 0.0
+                    if filt == TRILINEAR:
+                        l0, frac = _level_of_detail(level_width[first], level_height[first],
+                                                    tex_levels[ti], su, sv, dudx, dvdx, dudy, dvdy)
+                        lev = first + l0
+                    for lv in range(2 if frac > 0.0 else 1):
+                        weight = frac if lv else 1.0 - frac
+                        ia, ib, ic, id_, w00, w01, w10, w11 = _bilinear_taps(
+                            level_width[lev + lv], level_height[lev + lv], wrap, s, t)
+                        off = level_offset[lev + lv]
+                        # unsigned indices: no check for a negative (from-the-end) index
+                        ua = np.uint64(off + ia * k_ch)
+                        ub = np.uint64(off + ib * k_ch)
+                        uc = np.uint64(off + ic * k_ch)
+                        ud = np.uint64(off + id_ * k_ch)
+                        if k_ch == 3:
+                            one = np.uint64(1)
+                            two = np.uint64(2)
+                            red = (w00 * texels[ua] + w01 * texels[ub] + w10 * texels[uc]
+                                   + w11 * texels[ud])
+                            green = (w00 * texels[ua + one] + w01 * texels[ub + one]
+                                     + w10 * texels[uc + one] + w11 * texels[ud + one])
+                            blue = (w00 * texels[ua + two] + w01 * texels[ub + two]
+                                    + w10 * texels[uc + two] + w11 * texels[ud + two])
+                            if lv:
+                                texel[0] += weight * red
+                                texel[1] += weight * green
+                                texel[2] += weight * blue
+                            else:
+                                texel[0] = 0.0 + weight * red
+                                texel[1] = 0.0 + weight * green
+                                texel[2] = 0.0 + weight * blue
+                            continue
+                        for uch in range(np.uint64(k_ch)):
+                            val = (w00 * texels[ua + uch] + w01 * texels[ub + uch]
+                                   + w10 * texels[uc + uch] + w11 * texels[ud + uch])
+                            texel[uch] = (texel[uch] if lv else 0.0) + weight * val
                 looked_up = ti
+            if three and not spectral:
+                if mode == 0 or (mode == 2 and (e == 0 or filtered)):
+                    if mode == 0:
+                        o = 9 * (3 * face_row[f] + e)  # (R, 9 slots, 3)
+                        q0, q1, q2 = fc_f[o], fc_f[o + 1], fc_f[o + 2]
+                        q3, q4, q5 = fc_f[o + 3], fc_f[o + 4], fc_f[o + 5]
+                        q6, q7, q8 = fc_f[o + 6], fc_f[o + 7], fc_f[o + 8]
+                    elif e == 0:
+                        o = 9 * material_basis[m]
+                        q0, q1, q2 = ba_f[o], ba_f[o + 1], ba_f[o + 2]
+                        q3, q4, q5 = ba_f[o + 3], ba_f[o + 4], ba_f[o + 5]
+                        q6, q7, q8 = ba_f[o + 6], ba_f[o + 7], ba_f[o + 8]
+                    else:
+                        o = 9 * (2 * point_of[j] + e - 1)  # (W, 2, 3, 3)
+                        q0, q1, q2 = tq_f[o], tq_f[o + 1], tq_f[o + 2]
+                        q3, q4, q5 = tq_f[o + 3], tq_f[o + 4], tq_f[o + 5]
+                        q6, q7, q8 = tq_f[o + 6], tq_f[o + 7], tq_f[o + 8]
+                elif mode == 1:
+                    side = vc_side if face_back[f] else 0
+                    oa = side + 9 * (3 * vertex_row[v0] + e)
+                    ob = side + 9 * (3 * vertex_row[v1] + e)
+                    oc = side + 9 * (3 * vertex_row[v2] + e)
+                    q0 = b0 * vc_f[oa] + b1 * vc_f[ob] + b2 * vc_f[oc]
+                    q1 = b0 * vc_f[oa + 1] + b1 * vc_f[ob + 1] + b2 * vc_f[oc + 1]
+                    q2 = b0 * vc_f[oa + 2] + b1 * vc_f[ob + 2] + b2 * vc_f[oc + 2]
+                    q3 = b0 * vc_f[oa + 3] + b1 * vc_f[ob + 3] + b2 * vc_f[oc + 3]
+                    q4 = b0 * vc_f[oa + 4] + b1 * vc_f[ob + 4] + b2 * vc_f[oc + 4]
+                    q5 = b0 * vc_f[oa + 5] + b1 * vc_f[ob + 5] + b2 * vc_f[oc + 5]
+                    q6 = b0 * vc_f[oa + 6] + b1 * vc_f[ob + 6] + b2 * vc_f[oc + 6]
+                    q7 = b0 * vc_f[oa + 7] + b1 * vc_f[ob + 7] + b2 * vc_f[oc + 7]
+                    q8 = b0 * vc_f[oa + 8] + b1 * vc_f[ob + 8] + b2 * vc_f[oc + 8]
+                else:  # Phong diffuse or specular: Q = Σ_L f_L · B_L
+                    k = point_of[j]
+                    o = 9 * n_lights * (2 * material_basis[m] + e - 1)  # (B, 2, L, 3, 3)
+                    q0 = q1 = q2 = q3 = q4 = q5 = q6 = q7 = q8 = 0.0
+                    for li in range(n_lights):
+                        g = gh[li, e - 1, k]
+                        if g == 0.0:
+                            continue
+                        ol = o + 9 * li
+                        q0 += g * bl_f[ol]
+                        q1 += g * bl_f[ol + 1]
+                        q2 += g * bl_f[ol + 2]
+                        q3 += g * bl_f[ol + 3]
+                        q4 += g * bl_f[ol + 4]
+                        q5 += g * bl_f[ol + 5]
+                        q6 += g * bl_f[ol + 6]
+                        q7 += g * bl_f[ol + 7]
+                        q8 += g * bl_f[ol + 8]
+                t0 = texel[0]
+                t1 = texel[1]
+                t2 = texel[2]
+                acc_f[3 * j] += t0 * q0 + t1 * q3 + t2 * q6
+                acc_f[3 * j + 1] += t0 * q1 + t1 * q4 + t2 * q7
+                acc_f[3 * j + 2] += t0 * q2 + t1 * q5 + t2 * q8
+                continue
             if mode == 0:  # FLAT
                 r = face_row[f]
                 for kk in range(nk):
