@@ -529,10 +529,10 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
                     for c in range(nch):
                         acc[j, c] += h * S[m, li, c] * T[c]
                 if has_texture:
-                    textured_light_terms(tq, k, m, li, g, h, T, True, tx)
+                    textured_light_terms(tq, k, m, li, g, h, T, np.bool_(True), tx)
                 continue
         if has_texture:
-            textured_light_terms(tq, k, m, li, g, h, T, False, tx)
+            textured_light_terms(tq, k, m, li, g, h, T, np.bool_(False), tx)
         if nch == 3 or g != 0.0:
             for c in range(nch):
                 acc[j, c] += g * D[m, li, c]
