@@ -1,6 +1,7 @@
-"""Render the benchmark scene in a loop, with numba's kernels visible to ``perf``.
+"""Render one of render_speed.py's scenes in a loop, with numba's kernels visible to ``perf``.
 
-    python benchmarks/profile_frames.py [--subdivisions 5] [--mode rgb|spectral|exact] [--spectrum] [--seconds 8]
+    python benchmarks/profile_frames.py [--scene benchmark|coverage|many] [--subdivisions 5]
+                                        [--mode rgb|spectral|exact] [--spectrum] [--seconds 8]
 
 numba's JIT code has no symbols, so ``perf report`` shows bare addresses. This script compiles
 the kernels afresh (a temporary NUMBA_CACHE_DIR: cached code carries no LLVM module to read
@@ -56,6 +57,8 @@ def write_perf_map(modules) -> int:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scene", default="benchmark", choices=("benchmark", "coverage", "many"),
+                    help="one of render_speed.py's scenes")
     ap.add_argument("--subdivisions", type=int, default=5)
     ap.add_argument("--mode", default="rgb", choices=("rgb", "spectral", "exact"))
     ap.add_argument("--spectrum", action="store_true", help="keep the spectral buffer")
@@ -65,14 +68,18 @@ def main() -> None:
         cache = tempfile.mkdtemp(prefix="spectrashade-profile-")
         atexit.register(shutil.rmtree, cache, ignore_errors=True)
         os.environ["NUMBA_CACHE_DIR"] = cache
-    from render_speed import benchmark_scene
+    from render_speed import SCENES
 
+    import engine.compile_ahead
     import engine.kernels.lighting
     import engine.kernels.raster
     import engine.kernels.shading
     from engine import render, scene_from_dict
 
-    scene = scene_from_dict(benchmark_scene(args.subdivisions, 1920, 1080))
+    # compiled here, not in the compile-ahead worker: a kernel loaded from the worker's cache
+    # has no LLVM module, and perf would show shade_pixels as bare addresses
+    engine.compile_ahead.needed = lambda: False
+    scene = scene_from_dict(SCENES[args.scene](args.subdivisions, 1920, 1080))
     kw = {"mode": args.mode, "spectrum": args.spectrum}
     print("compiling the kernels (a fresh cache, so that perf can be given their names)…", flush=True)
     render(scene, **kw)
