@@ -318,6 +318,20 @@ def view_vectors(pt, k_end, view):
         pt[VX, k], pt[VY, k], pt[VZ, k] = view_vector(view, pt[PX, k], pt[PY, k], pt[PZ, k])
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3, attenuate, directed, spot, lobe, ax, ay,
+                    az, cone, falloff, cos_outer, cos_inner):
+    """``(Lx, Ly, Lz, f_L·s_L, N·L, lit)`` of point k of ``pt`` for a light given by
+    :func:`light_source` and :func:`light_emitter`; lit: the light reaches P and N·L > 0."""
+    lx, ly, lz, d, reach = light_vector(kind, qx, qy, qz, pt[PX, k], pt[PY, k], pt[PZ, k])
+    f_L = attenuation(c1, c2, c3, d) if attenuate else 1.0
+    if directed:
+        f_L = f_L * emission(spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner,
+                             lx, ly, lz)
+    n_dot_l = pt[NX, k] * lx + pt[NY, k] * ly + pt[NZ, k] * lz
+    return lx, ly, lz, f_L, n_dot_l, reach and n_dot_l > 0.0
+
+
 @njit(cache=True, error_model="numpy")
 def light_factors(pt, k_end, li, lights, with_specular, gh):
     """g_L and h_L of light ``li`` at points [0, k_end), before visibility: ``gh[0, k]`` =
@@ -329,31 +343,45 @@ def light_factors(pt, k_end, li, lights, with_specular, gh):
     work is done."""
     kind, qx, qy, qz, c1, c2, c3, attenuate = light_source(lights, li)
     directed, spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner = light_emitter(lights, li)
-    for k in range(k_end):
-        lx, ly, lz, d, reach = light_vector(kind, qx, qy, qz, pt[PX, k], pt[PY, k], pt[PZ, k])
-        f_L = attenuation(c1, c2, c3, d) if attenuate else 1.0
-        if directed:
-            f_L = f_L * emission(spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner,
-                                 lx, ly, lz)
-        nx = pt[NX, k]
-        ny = pt[NY, k]
-        nz = pt[NZ, k]
-        n_dot_l = nx * lx + ny * ly + nz * lz
-        lit = reach and n_dot_l > 0.0
-        gh[0, k] = f_L * n_dot_l if lit else 0.0
-        if not with_specular:
+    # separate loops for what is invariant: LLVM unswitched one loop testing these itself only
+    # while the function stayed small, and a loop with emission's acos (a call) stays scalar
+    if directed:  # spot lights and area-light samples: scalar
+        for k in range(k_end):
+            lx, ly, lz, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
+                                                            attenuate, True, spot, lobe, ax, ay,
+                                                            az, cone, falloff, cos_outer,
+                                                            cos_inner)
+            gh[0, k] = f_L * n_dot_l if lit else 0.0
+            specular = with_specular and lit and pt[HAS_SPECULAR, k] != 0.0
+            gh[1, k] = f_L if specular else 0.0
+            if with_specular:
+                gh[2, k] = specular_cosine(pt[NX, k], pt[NY, k], pt[NZ, k], lx, ly, lz,
+                                           pt[VX, k], pt[VY, k], pt[VZ, k], n_dot_l,
+                                           pt[BLINN, k] != 0.0)
+    elif not with_specular:
+        for k in range(k_end):
+            _, _, _, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
+                                                         attenuate, False, spot, lobe, ax, ay,
+                                                         az, cone, falloff, cos_outer, cos_inner)
+            gh[0, k] = f_L * n_dot_l if lit else 0.0
             gh[1, k] = 0.0
-            continue
-        specular = lit and pt[HAS_SPECULAR, k] != 0.0
-        gh[1, k] = f_L if specular else 0.0
-        gh[2, k] = specular_cosine(nx, ny, nz, lx, ly, lz, pt[VX, k], pt[VY, k], pt[VZ, k],
-                                   n_dot_l, pt[BLINN, k] != 0.0)
+    else:
+        for k in range(k_end):
+            lx, ly, lz, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
+                                                            attenuate, False, spot, lobe, ax, ay,
+                                                            az, cone, falloff, cos_outer,
+                                                            cos_inner)
+            gh[0, k] = f_L * n_dot_l if lit else 0.0
+            gh[1, k] = f_L if lit and pt[HAS_SPECULAR, k] != 0.0 else 0.0
+            gh[2, k] = specular_cosine(pt[NX, k], pt[NY, k], pt[NZ, k], lx, ly, lz, pt[VX, k],
+                                       pt[VY, k], pt[VZ, k], n_dot_l, pt[BLINN, k] != 0.0)
     if not with_specular:
         return
     for k in range(k_end):
         h = gh[1, k]
         if h > 0.0:
             gh[1, k] = h * specular_power(gh[2, k], pt[SHININESS, k])
+
 
 
 @njit(cache=True, error_model="numpy", inline="always")
