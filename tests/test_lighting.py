@@ -307,6 +307,40 @@ def test_simd_row_pass_equals_phong_radiance_bit_for_bit(n_channels, shadows, fi
         assert np.array_equal(acc[idx[j]], out), j
 
 
+@pytest.mark.parametrize("shininess", [[0.0, 1.0, 255.0, 128.0],    # the SIMD powers
+                                       [0.0, 256.0, 7.0, 13.7]])  # some n not: the scalar loop
+def test_row_pass_specular_powers_equal_phong_radiance_bit_for_bit(shininess):
+    """light_factors raises the specular cosines to whole exponents up to 255 in a SIMD loop
+    (small_powers) and to any other in specular_power's scalar loop; both give phong_radiance's
+    bits, clamped cosines (0) and points seen along their normal included."""
+    rng = np.random.default_rng(11)
+    lights, _, tables, view = random_setup(rng, 3)
+    materials = Materials(shininess=np.array(shininess), blinn=np.array([False, True, True, False]),
+                          has_specular=np.ones(4, dtype=np.bool_))
+    k = 240
+    P, N = random_points(rng, k)
+    P[:20] = P[0]
+    N[:20] = unit(view.eye - P[0])  # N = V
+    material = (np.arange(k) % 4).astype(np.int32)
+    pt = np.zeros((POINT_FIELDS, k))
+    pt[PX:PX + 3] = P.T
+    pt[NX:NX + 3] = N.T
+    pt[SIGN] = 1.0
+    pt[FACE] = -1.0
+    pt[HAS_SPECULAR] = 1.0
+    pt[BLINN] = materials.blinn[material]
+    pt[SHININESS] = materials.shininess[material]
+    gh = np.empty((lights.kind.shape[0], 3, k))
+    acc = np.empty((k, 3))
+    shade_row(pt, material, np.arange(k), k, view, lights, no_occluders(3), gh, tables, acc,
+              no_texturing(), np.empty((0, 2, 3, 3)))
+    out = np.empty(3)
+    for j in range(k):
+        phong_radiance(surface(P[j], N[j], material[j]), view, lights, materials, tables,
+                       no_occluders(3), out)
+        assert np.array_equal(acc[j], out), j
+
+
 def test_no_light_is_ambient_only():
     """A scene without lights: the row pass reads no light factor (its scratch holds one row
     of garbage) and gives the ambient term."""

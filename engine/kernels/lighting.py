@@ -337,10 +337,11 @@ def light_factors(pt, k_end, li, lights, with_specular, gh):
     """g_L and h_L of light ``li`` at points [0, k_end), before visibility: ``gh[0, k]`` =
     g_L, ``gh[1, k]`` = h_L (``gh[2]`` is scratch for the specular cosine).
 
-    One loop without point-dependent branches (SIMD) computes g_L, f_L and the cosine; a
-    scalar loop then raises the cosine to n where h_L > 0 (exp and log have no SIMD form
-    here). ``with_specular`` False: no point has a specular term, h_L = 0 and no specular
-    work is done."""
+    One loop without point-dependent branches (SIMD) computes g_L, f_L and the cosine; then
+    the cosine is raised to n where h_L > 0: in a second SIMD loop when every such n is a
+    whole number up to :data:`SMALL_EXPONENT` (:func:`small_powers`), else in a scalar loop
+    (exp and log have no SIMD form here). ``with_specular`` False: no point has a specular
+    term, h_L = 0 and no specular work is done."""
     kind, qx, qy, qz, c1, c2, c3, attenuate = light_source(lights, li)
     directed, spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner = light_emitter(lights, li)
     # separate loops for what is invariant: LLVM unswitched one loop testing these itself only
@@ -377,11 +378,41 @@ def light_factors(pt, k_end, li, lights, with_specular, gh):
                                        pt[VY, k], pt[VZ, k], n_dot_l, pt[BLINN, k] != 0.0)
     if not with_specular:
         return
+    large = 0  # specular points whose n is not a whole number up to SMALL_EXPONENT
+    for k in range(k_end):
+        n = pt[SHININESS, k]
+        large += (gh[1, k] > 0.0) & ((n > SMALL_EXPONENT) | (n != math.floor(n)))
+    if large == 0:
+        small_powers(pt, k_end, gh)
+        return
     for k in range(k_end):
         h = gh[1, k]
         if h > 0.0:
             gh[1, k] = h * specular_power(gh[2, k], pt[SHININESS, k])
 
+
+SMALL_EXPONENT = 255.0
+"""The largest shininess :func:`small_powers` raises to (8 bits)."""
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def small_powers(pt, k_end, gh):
+    """``gh[1, k]`` times x^n, x = ``gh[2, k]``, n = ``pt[SHININESS, k]``, at points [0, k_end)
+    where every n with ``gh[1, k]`` > 0 is a whole number up to :data:`SMALL_EXPONENT`: the
+    products of :func:`specular_power`'s repeated squaring in the same order (bitwise equal),
+    as one loop over the points with the 8 bits unrolled and selected (SIMD; the scalar
+    ``while`` over each point's bits is not). Where ``gh[1, k]`` is 0 it stays 0 (x^n ≤ 1)."""
+    for k in range(k_end):
+        x = gh[2, k]
+        n = pt[SHININESS, k]
+        e = np.int64(n) if n <= SMALL_EXPONENT else np.int64(0)
+        r = 1.0
+        b = x
+        for bit in range(8):
+            r = r * b if (e >> bit) & 1 else r
+            b = b * b
+        r = 1.0 if n == 0.0 or x >= 1.0 else (0.0 if x <= 0.0 else r)
+        gh[1, k] = gh[1, k] * r
 
 
 @njit(cache=True, error_model="numpy", inline="always")
