@@ -17,7 +17,8 @@ with L the unit vector from P to light L at distance d, θ_l (and the spot angle
 between the light's axis and the direction from the light to P, and spec_L = 0 wherever
 N·L ≤ 0 (as in OpenGL's lighting model). Transmitting surfaces between P and the light
 multiply the light by their kt(λ) instead of blocking it (V_L = 1, the light's terms times
-T_L,c = Π kt_c; only in renders whose channels are samples, docs/design.md, "Transmission").
+T_L,c = Π kt_c, a textured kt taken where the ray crosses it; only in renders whose channels
+are samples, docs/design.md, "Transmission").
 The products of spectra are taken ahead of time, per material m and light L, by
 :mod:`engine.tables` (``A = k_a ⊙ I_a``, ``D = k_d ⊙ I_L``, ``S = k_s ⊙ I_L``, on the render's
 channels), so per point the equation is
@@ -56,7 +57,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .visibility import MAX_FILTER_HITS, STACK, filter_transmittance, ray_origin, shadow_ray
+from .visibility import STACK, filter_transmittance, hit_scratch, ray_origin, shadow_ray
 
 POINT, DIRECTIONAL, SPOT = 0, 1, 2
 
@@ -226,11 +227,12 @@ def light_emitter(lights, li):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def shadow_scratch(occluders, n_channels):
-    """Scratch of the shadow rays: the traversal stack, the recorded filter hits and the
-    transmittance T (C,) (empty where the scene has no transmitting surface)."""
+    """Scratch of the shadow rays: the traversal stack, the recorded filter hits
+    (:func:`~engine.kernels.visibility.hit_scratch`) and the transmittance T (C,) (empty where
+    the scene has no transmitting surface)."""
     filters = occluders.face_filter.shape[0] > 0
-    return (np.empty(STACK, dtype=np.int64), np.empty(MAX_FILTER_HITS),
-            np.empty(MAX_FILTER_HITS, dtype=np.int64), np.empty(n_channels if filters else 0))
+    hit_t, hit_m = hit_scratch(occluders, n_channels)
+    return (np.empty(STACK, dtype=np.int64), hit_t, hit_m, np.empty(n_channels if filters else 0))
 
 
 # --- the equation at one point ------------------------------------------------------------
@@ -282,7 +284,7 @@ def phong_radiance(surface, view, lights, materials, tables, occluders, out):
             g_L = g_L * V_L
             h_L = h_L * V_L
             if hits > 0:                                        # T_L = Π kt of the filters
-                filter_transmittance(occluders, hit_m, hits, T)
+                filter_transmittance(occluders, hit_m, hit_t, hits, T)
                 filtered = True
         if filtered:
             for c in range(n_channels):
@@ -579,7 +581,7 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
             g = g * V_L
             h = h * V_L
             if hits > 0:
-                filter_transmittance(occluders, hit_m, hits, T)
+                filter_transmittance(occluders, hit_m, hit_t, hits, T)
                 for c in range(nch):
                     acc[j, c] += g * D[m, li, c] * T[c]
                 if h > 0.0:
