@@ -1,6 +1,7 @@
-"""Render the benchmark scene in a loop, with numba's kernels visible to ``perf``.
+"""Render one of render_speed.py's scenes in a loop, with numba's kernels visible to ``perf``.
 
-    python benchmarks/profile_frames.py [--subdivisions 5] [--mode rgb|spectral|exact] [--spectrum] [--seconds 8]
+    python benchmarks/profile_frames.py [--scene benchmark|coverage|many] [--subdivisions 5]
+                                        [--mode rgb|spectral|exact] [--spectrum] [--seconds 8]
                                         [--texture bilinear|trilinear|spectral]
 
 numba's JIT code has no symbols, so ``perf report`` shows bare addresses. This script compiles
@@ -60,6 +61,8 @@ def write_perf_map(modules) -> int:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scene", default="benchmark", choices=("benchmark", "coverage", "many"),
+                    help="one of render_speed.py's scenes")
     ap.add_argument("--subdivisions", type=int, default=5)
     ap.add_argument("--mode", default="rgb", choices=("rgb", "spectral", "exact"))
     ap.add_argument("--spectrum", action="store_true", help="keep the spectral buffer")
@@ -71,7 +74,7 @@ def main() -> None:
         cache = tempfile.mkdtemp(prefix="spectrashade-profile-")
         atexit.register(shutil.rmtree, cache, ignore_errors=True)
         os.environ["NUMBA_CACHE_DIR"] = cache
-    from render_speed import benchmark_scene
+    from render_speed import SCENES
 
     import engine.kernels.lighting
     import engine.kernels.raster
@@ -80,12 +83,14 @@ def main() -> None:
     from engine import compile_ahead, render, scene_from_dict
 
     # compile in this process: a kernel compiled by render()'s worker process comes here from
-    # the cache, without the module that names its functions
+    # the cache, without the LLVM module that names its functions for perf
     compile_ahead.start = lambda *args, **kwargs: None
 
-    data = benchmark_scene(args.subdivisions, 1920, 1080)
+    data = SCENES[args.scene](args.subdivisions, 1920, 1080)
     folder = None
     if args.texture:
+        if "floor" not in data["material"]:
+            raise SystemExit(f"--texture: the {args.scene} scene has no floor to texture")
         from textures import make_textures
 
         folder = Path(tempfile.mkdtemp(prefix="spectrashade-profile-textures-"))
