@@ -1,12 +1,15 @@
 """Render the benchmark scene in a loop, with numba's kernels visible to ``perf``.
 
     python benchmarks/profile_frames.py [--subdivisions 5] [--mode rgb|spectral|exact] [--spectrum] [--seconds 8]
+                                        [--light "point"|directional|spot|"area K=16"]
 
 numba's JIT code has no symbols, so ``perf report`` shows bare addresses. This script compiles
 the kernels afresh (a temporary NUMBA_CACHE_DIR: cached code carries no LLVM module to read
 names from), writes ``/tmp/perf-<pid>.map`` (address, size, name of every compiled function
-of ``engine.kernels.raster``, ``engine.kernels.lighting`` and ``engine.kernels.shading``, the file ``perf`` looks for), prints its process
-id and renders frames for ``--seconds``. In another shell::
+of ``engine.kernels.raster``, ``engine.kernels.lighting``, ``engine.kernels.shading`` and
+``engine.kernels.visibility``, the file ``perf`` looks for), prints its process
+id and renders frames for ``--seconds``. ``--light`` replaces the scene's two lights by one
+light of benchmarks/shadows.py's cost table, with shadows. In another shell::
 
     perf record -F 2000 -p <pid> -- sleep 6
     perf report --no-children --sort sym
@@ -60,6 +63,7 @@ def main() -> None:
     ap.add_argument("--mode", default="rgb", choices=("rgb", "spectral", "exact"))
     ap.add_argument("--spectrum", action="store_true", help="keep the spectral buffer")
     ap.add_argument("--seconds", type=float, default=8.0)
+    ap.add_argument("--light", default=None, help="one shadowed light of shadows.py's LIGHT_KINDS")
     args = ap.parse_args()
     if "NUMBA_CACHE_DIR" not in os.environ:  # must be set before numba is imported
         cache = tempfile.mkdtemp(prefix="spectrashade-profile-")
@@ -70,13 +74,19 @@ def main() -> None:
     import engine.kernels.lighting
     import engine.kernels.raster
     import engine.kernels.shading
+    import engine.kernels.visibility
     from engine import render, scene_from_dict
 
-    scene = scene_from_dict(benchmark_scene(args.subdivisions, 1920, 1080))
+    data = benchmark_scene(args.subdivisions, 1920, 1080)
+    if args.light is not None:
+        from shadows import LIGHT_KINDS
+        data["light"] = [LIGHT_KINDS[args.light]]
+    scene = scene_from_dict(data)
     kw = {"mode": args.mode, "spectrum": args.spectrum}
     print("compiling the kernels (a fresh cache, so that perf can be given their names)…", flush=True)
     render(scene, **kw)
-    n = write_perf_map([engine.kernels.raster, engine.kernels.lighting, engine.kernels.shading])
+    n = write_perf_map([engine.kernels.raster, engine.kernels.lighting, engine.kernels.shading,
+                        engine.kernels.visibility])
     print(f"pid {os.getpid()}: {n} functions in /tmp/perf-{os.getpid()}.map; rendering for "
           f"{args.seconds:g} s", flush=True)
     frames, start = 0, time.perf_counter()

@@ -174,7 +174,8 @@ def cost_table(repeats: int, width: int, height: int) -> None:
 
 def shadow_rays(scene) -> int:
     """Shadow rays a render of ``scene`` traces: lit Phong pixels × light samples (counted from
-    a render without shadows: pixels where a light entry has a term)."""
+    a render without shadows: covered pixels where a light entry has a term; the background's
+    pixels, lit by the scene's background colour, trace none)."""
     from engine.lights import light_entries
 
     total = 0
@@ -183,7 +184,7 @@ def shadow_rays(scene) -> int:
         light = scene.lights[int(entries.source[e])]
         one = scene_from_dict_like(scene, light, entries, e)
         r = render(one)
-        total += int((r.xyz[..., 1] > 0).sum())
+        total += int(((r.xyz[..., 1] > 0) & r.mask).sum())
     return total
 
 
