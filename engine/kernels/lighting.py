@@ -56,7 +56,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .visibility import MAX_FILTER_HITS, STACK, filter_transmittance, ray_origin, shadow_ray
+from .visibility import (MAX_FILTER_HITS, STACK, filter_transmittance, occluded_towards, ray_origin,
+                         shadow_ray)
 
 POINT, DIRECTIONAL, SPOT = 0, 1, 2
 
@@ -374,22 +375,30 @@ def shadow_factors(pt, k_end, li, lights, occluders, gh):
     """V_L at points [0, k_end) where light ``li`` has a term: ``gh[0, k]`` and ``gh[1, k]``
     (from :func:`light_factors`) multiplied by it. One shadow ray per point whose g_L or h_L
     is above 0, from P or ``pt[OX:OZ + 1, k]`` (:func:`~engine.kernels.visibility.ray_origin`),
-    skipping face ``pt[FACE, k]`` (a scalar loop: the
-    traversal branches). For scenes without transmitting surfaces."""
+    skipping face ``pt[FACE, k]``, all of them traced by one call of
+    :func:`~engine.kernels.visibility.occluded_towards` (a scalar loop: the traversal
+    branches), which answers as :func:`~engine.kernels.visibility.shadow_ray` does. For
+    scenes without transmitting surfaces."""
     kind, qx, qy, qz, _, _, _, _ = light_source(lights, li)
-    directional = kind == DIRECTIONAL
     eps = occluders.epsilon
-    stack, hit_t, hit_m, _ = shadow_scratch(occluders, 0)
+    # the rays, then one call that traces them all (occluded_towards: why one call)
+    which = np.empty(k_end, dtype=np.int64)
+    origins = np.empty((3, k_end))
+    skip = np.empty(k_end, dtype=np.int64)
+    n = 0
     for k in range(k_end):
-        g = gh[0, k]
-        h = gh[1, k]
-        if g > 0.0 or h > 0.0:
-            ox, oy, oz = _ray_origin(pt, k, kind, qx, qy, qz, eps)
-            hits = shadow_ray(occluders, directional, qx, qy, qz, ox, oy, oz,
-                              np.int64(pt[FACE, k]), np.int64(-1), stack, hit_t, hit_m)
-            V_L = 0.0 if hits < 0 else 1.0
-            gh[0, k] = g * V_L
-            gh[1, k] = h * V_L
+        if gh[0, k] > 0.0 or gh[1, k] > 0.0:
+            origins[0, n], origins[1, n], origins[2, n] = _ray_origin(pt, k, kind, qx, qy, qz, eps)
+            skip[n] = np.int64(pt[FACE, k])
+            which[n] = k
+            n += 1
+    blocked = np.empty(n, dtype=np.bool_)
+    occluded_towards(occluders, kind == DIRECTIONAL, qx, qy, qz, origins, skip, n, blocked)
+    for r in range(n):
+        k = which[r]
+        V_L = 0.0 if blocked[r] else 1.0
+        gh[0, k] = gh[0, k] * V_L
+        gh[1, k] = gh[1, k] * V_L
 
 
 @njit(cache=True, error_model="numpy")

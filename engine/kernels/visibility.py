@@ -10,6 +10,9 @@ traversal that tells whether (and through which transmitting surfaces) a point s
   (any-hit); the faces of transmitting materials are recorded, up to
   :data:`MAX_FILTER_HITS`, so that the caller can multiply their transmittances
   (:func:`filter_transmittance`).
+* :func:`occluded_towards` — the same for a row of rays towards one light in an opaque scene,
+  in one call (the per-pixel shadow pass): the same answers, without the per-ray cost of
+  passing the bundle.
 
 Self-shadowing (docs/design.md, "Shadows"): a ray skips the shaded point's own face (or, from a
 Gouraud vertex, every face using the vertex), and starts from an origin moved off the surface
@@ -644,6 +647,122 @@ def shadow_ray(occluders, kind_directional, qx, qy, qz, ox, oy, oz, skip_face, s
         t_max = d * (1.0 - 1e-9)
     return trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stack,
                  hit_t, hit_m)
+
+
+@njit(cache=True, error_model="numpy")
+def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face, n, out):
+    """``out[r]`` = whether :func:`shadow_ray` (no skipped vertex) from ``origins[:, r]`` (3, ≥ n)
+    towards the light (qx, qy, qz), skipping face ``skip_face[r]``, is blocked, for rays
+    r < n, in an opaque scene (``occluders.face_filter`` empty: any hit blocks). The same
+    answers, bit for bit, as :func:`shadow_ray` ray by ray (the same float operations, the same
+    tests in the same order, and an occluder cache (:func:`_cached_occluder`) shared by the n
+    rays), but one call for a row of rays: every function boundary a ray passes with the
+    bundle (an inlined one too) costs two atomic reference-count updates per array, about
+    100 per ray for :func:`shadow_ray`, more than its traversal. So the bundle's arrays are
+    taken apart once here, and the per-ray code below passes arrays only to the small
+    helpers (:func:`_box_hit`, :func:`ray_triangle`) whose updates LLVM removes."""
+    o = occluders
+    if o.count.shape[0] == 0:
+        for r in range(n):
+            out[r] = False
+        return
+    lo, hi, child, count, tris, face = o.lo, o.hi, o.child, o.count, o.tris, o.face
+    leaf, parent, node_object = o.leaf, o.parent, o.node_object
+    polygon = o.polygon
+    has_polygon = polygon.shape[0] > 0
+    face_support, face_plane, face_object = o.face_support, o.face_plane, o.face_object
+    has_support = face_support.shape[0] > 0
+    limit = 4.0 * o.support_margin
+    n_tris = tris.shape[0]
+    stack = np.empty(STACK, dtype=np.int64)
+    cached = np.int64(-1)
+    for r in range(n):
+        ox = origins[0, r]
+        oy = origins[1, r]
+        oz = origins[2, r]
+        sf = skip_face[r]
+        # the ray: shadow_ray's
+        if kind_directional:
+            dx = qx
+            dy = qy
+            dz = qz
+            t_max = np.inf
+        else:
+            dx = qx - ox
+            dy = qy - oy
+            dz = qz - oz
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if not d > 1e-300:
+                out[r] = False
+                continue
+            inv = 1.0 / d
+            dx = dx * inv
+            dy = dy * inv
+            dz = dz * inv
+            t_max = d * (1.0 - 1e-9)
+        skip_polygon = polygon[sf] if has_polygon and sf >= 0 else -1
+        ix = _inverse(dx)
+        iy = _inverse(dy)
+        iz = _inverse(dz)
+        # the occluder cache: _cached_occluder's test
+        c = cached
+        if c >= 0 and c < n_tris:
+            f = face[c]
+            if not (f == sf or (skip_polygon >= 0 and polygon[f] == skip_polygon)):
+                t, _, _ = ray_triangle(tris, c, ox, oy, oz, dx, dy, dz)
+                if t > 0.0 and t < t_max:
+                    node = leaf[c]
+                    while node >= 0:
+                        if not _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
+                            break
+                        node = parent[node]
+                    if node < 0:
+                        out[r] = True
+                        continue
+        # the own object: _own_object's test
+        own = -1
+        if sf >= 0 and has_support:
+            support = face_support[sf]
+            if support != 0:
+                s0 = face_plane[sf, 0] * ox + face_plane[sf, 1] * oy + face_plane[sf, 2] * oz - face_plane[sf, 3]
+                sd = face_plane[sf, 0] * dx + face_plane[sf, 1] * dy + face_plane[sf, 2] * dz
+                front = s0 if sd >= 0.0 else s0 + sd * t_max
+                back = s0 if sd <= 0.0 else s0 + sd * t_max
+                if (support & 1) and front > limit:
+                    own = face_object[sf]
+                elif (support & 2) and back < -limit:
+                    own = face_object[sf]
+        # trace's traversal, any hit
+        blocked = False
+        sp = 1
+        stack[0] = 0
+        while sp > 0:
+            sp -= 1
+            node = stack[sp]
+            if own >= 0 and node_object[node] == own:
+                continue
+            if not _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
+                continue
+            cnt = count[node]
+            if cnt == 0:
+                left = child[node]
+                stack[sp] = left + 1
+                stack[sp + 1] = left
+                sp += 2
+                continue
+            first = child[node]
+            for i in range(first, first + cnt):
+                f = face[i]
+                if f == sf or (skip_polygon >= 0 and polygon[f] == skip_polygon):
+                    continue
+                t, _, _ = ray_triangle(tris, i, ox, oy, oz, dx, dy, dz)
+                if t > 0.0 and t < t_max:
+                    cached = i
+                    blocked = True
+                    break
+            if blocked:
+                break
+        out[r] = blocked
 
 
 @njit(cache=True, error_model="numpy", inline="always")
