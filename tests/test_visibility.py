@@ -8,7 +8,7 @@ import pytest
 import trimesh
 
 from engine.kernels.visibility import (MAX_DEPTH, build_bvh, make_occluders, occluded_rays,
-                                       shadow_origin)
+                                       occluded_towards, shadow_origin)
 
 
 def brute_force(positions, faces, origins, directions, t_max, skip):
@@ -237,3 +237,42 @@ def test_two_level_bvh_and_its_shortcuts_answer_as_one_tree():
     assert np.array_equal(a, b)
     assert np.array_equal(a < 0, brute_force(positions, faces, origins, d, t_max, skip))
     assert 0 < (a < 0).sum() < a.size  # both answers occur
+
+
+@pytest.mark.parametrize("directional", [False, True])
+def test_a_row_of_rays_towards_a_light_against_brute_force(directional):
+    """occluded_towards (the per-pixel pass's batch of shadow rays) on the two-level BVH: rays
+    from points on every face, off either side, towards a point light or along a direction,
+    in an order that keeps the occluder cache busy (neighbouring faces share occluders),
+    against brute force over every triangle; in batches of every size, one ray too."""
+    positions, faces, objects, normals = _three_objects()
+    rng = np.random.default_rng(11)
+    tri = positions[faces]
+    b = rng.dirichlet(np.ones(3), faces.shape[0])
+    side = rng.choice([-1.0, 1.0], size=faces.shape[0])
+    origins = np.einsum("ij,ijk->ik", b, tri) + 1e-7 * side[:, None] * normals
+    order = np.argsort(origins[:, 0])
+    origins = np.ascontiguousarray(origins[order])
+    skip = np.ascontiguousarray(np.arange(faces.shape[0], dtype=np.int64)[order])
+    q = np.array([0.4, 3.0, 0.3])
+    if directional:
+        q = np.array([0.3, 1.0, -0.2]) / np.linalg.norm([0.3, 1.0, -0.2])
+        d = np.broadcast_to(q, origins.shape).copy()
+        t_max = np.full(len(origins), np.inf)
+    else:
+        d = q - origins
+        t_max = np.linalg.norm(d, axis=1)
+        d /= t_max[:, None]
+        t_max *= 1.0 - 1e-9
+    expected = brute_force(positions, faces, origins, d, t_max, skip)
+    assert 0.1 < expected.mean() < 0.9
+    occ = make_occluders(build_bvh(positions, faces, face_object=objects, face_normals=normals), faces)
+    for batch in (1, 7, len(origins)):
+        got = np.empty(len(origins), dtype=bool)
+        for start in range(0, len(origins), batch):
+            stop = min(start + batch, len(origins))
+            out = np.empty(stop - start, dtype=np.bool_)
+            occluded_towards(occ, directional, q[0], q[1], q[2], np.ascontiguousarray(origins[start:stop].T),
+                             skip[start:stop], stop - start, out)
+            got[start:stop] = out
+        np.testing.assert_array_equal(got, expected)

@@ -385,7 +385,7 @@ def shadow_factors(pt, k_end, li, lights, occluders, gh):
     which = np.empty(k_end, dtype=np.int64)
     origins = np.empty((3, k_end))
     skip = np.empty(k_end, dtype=np.int64)
-    n = 0
+    n = np.int64(0)  # not the literal 0: occluded_towards gets one specialisation
     for k in range(k_end):
         if gh[0, k] > 0.0 or gh[1, k] > 0.0:
             origins[0, n], origins[1, n], origins[2, n] = _ray_origin(pt, k, kind, qx, qy, qz, eps)
