@@ -37,8 +37,8 @@ from .values import as_vector as _as_vector
 from .values import describe as _describe
 from .values import field_error as _field_error
 from .values import suggest as _suggest
-from .meshes import (PRIMITIVES, Mesh, build_mesh, load_mesh_file, make_primitive, surface_mesh,
-                     transform_matrix)
+from .meshes import (PRIMITIVES, Mesh, build_mesh, load_mesh_file, make_primitive, primitive_arrays,
+                     surface_mesh, transform_matrix)
 from .tjunctions import fix_t_junctions
 
 MODES = ("spectral", "rgb", "exact")
@@ -93,14 +93,15 @@ def _as_spectrum(value: Any, where: str, base_dir: Path | None = None) -> Spectr
 
 
 def _as_textures(value: Any, where: str) -> dict:
-    """A dict of coefficient name ("ka", "kd", "ks") → :class:`~engine.textures.Texture`."""
-    from .textures import TEXTURED_COEFFICIENTS, Texture
+    """A dict of coefficient name ("ka", "kd", "ks", "kt") → :class:`~engine.textures.Texture`."""
+    from .textures import TEXTURED_COEFFICIENTS, TRANSMITTANCE, Texture
 
     if not isinstance(value, dict):
         raise _field_error(where, f"expected a dict of coefficient → Texture, got {_describe(value)}")
+    keys = TEXTURED_COEFFICIENTS + (TRANSMITTANCE,)
     for key, tex in value.items():
-        if key not in TEXTURED_COEFFICIENTS or not isinstance(tex, Texture):
-            raise _field_error(where, f"expected keys {', '.join(TEXTURED_COEFFICIENTS)} with "
+        if key not in keys or not isinstance(tex, Texture):
+            raise _field_error(where, f"expected keys {', '.join(keys)} with "
                                       f"engine.textures.Texture values, got {key!r}: {_describe(tex)}")
     return dict(value)
 
@@ -493,10 +494,10 @@ class Material(_Checked):
     materials are legal), ``shininess`` the Phong exponent n >= 0, ``specular`` "phong" or
     "blinn", ``kt`` a spectral transmittance in [0, 1] (default 0: opaque; a surface with
     kt > 0 lets kt times the radiance from behind it through, and filters the light that
-    passes it on its way to other surfaces). ``textures`` maps "ka", "kd", "ks" to a
+    passes it on its way to other surfaces). ``textures`` maps "ka", "kd", "ks", "kt" to a
     :class:`~engine.textures.Texture` that replaces that coefficient per pixel (the
-    coefficient's Spectrum then holds the texture's mean, for notes and ``info`` only;
-    :func:`engine.textures.representative_spectrum`)."""
+    coefficient's Spectrum then holds the texture's mean, clipped to 1 for kt, for notes,
+    ``info`` and whether the material transmits; :func:`engine.textures.representative_spectrum`)."""
 
     name: str
     kd: Spectrum
@@ -518,8 +519,9 @@ class Material(_Checked):
 
     @property
     def transmits(self) -> bool:
-        """Whether the material lets light through (kt > 0 somewhere in 360–830 nm)."""
-        return bool(np.any(self.kt.full > 0))
+        """Whether the material lets light through: kt > 0 somewhere in 360–830 nm, or kt is
+        a texture."""
+        return bool(np.any(self.kt.full > 0)) or "kt" in self.textures
 
     def _field_name(self, key: str) -> str:
         name = self.__dict__.get("name")
@@ -1070,8 +1072,12 @@ def _read_material(name: str, r: _Reader, base: Path) -> Material:
             coefficients[key] = representative_spectrum(textures[key])
         else:
             coefficients[key] = _as_spectrum(value, r.loc(key), base)
-    if is_texture_reference(r.raw("kt")):
-        raise r.error("a transmittance cannot be a texture (textures are for ka, kd and ks)", "kt")
+    kt_value = r.raw("kt", 0.0)
+    if is_texture_reference(kt_value):
+        textures["kt"] = read_texture_reference(kt_value, where=r.loc("kt"), base_dir=base)
+        kt = representative_spectrum(textures["kt"], maximum=1.0)
+    else:
+        kt = _as_transmittance(kt_value, r.loc("kt"), base)
     return Material(
         name=name,
         kd=coefficients["kd"],
@@ -1079,7 +1085,7 @@ def _read_material(name: str, r: _Reader, base: Path) -> Material:
         ka=coefficients["ka"],
         shininess=r.number("shininess", 32.0, minimum=0.0),
         specular=r.choice("specular", "phong", SPECULAR_MODELS),
-        kt=_as_transmittance(r.raw("kt", 0.0), r.loc("kt"), base),
+        kt=kt,
         textures=textures,
     )
 
@@ -1132,8 +1138,11 @@ def _read_object(r: _Reader, base: Path, materials: dict[str, Material]) -> list
     else:
         if r.has("process"):
             raise r.error("'process' applies to mesh files, not primitives", "process")
-        tm = make_primitive(mesh_ref.lower(), params, where=r.loc("params"),
-                            uvs=_textured(materials.get(material)))
+        textured = _textured(materials.get(material))
+        if textured or fix:
+            tm = make_primitive(mesh_ref.lower(), params, where=r.loc("params"), uvs=textured)
+        else:  # planes and spheres without trimesh (its import is most of a warm start-up)
+            tm = primitive_arrays(mesh_ref.lower(), params, where=r.loc("params"))
     if normals == "surface":
         tm = surface_mesh(mesh_ref.lower(), tm, where=r.loc("normals"))
     if fix:
