@@ -3,15 +3,18 @@
     python benchmarks/profile_frames.py [--scene benchmark|coverage|many] [--subdivisions 5]
                                         [--mode rgb|spectral|exact] [--spectrum] [--seconds 8]
                                         [--texture bilinear|trilinear|spectral]
+                                        [--light "point"|directional|spot|"area K=16"]
 
 numba's JIT code has no symbols, so ``perf report`` shows bare addresses. This script compiles
 the kernels afresh (a temporary NUMBA_CACHE_DIR: cached code carries no LLVM module to read
 names from), writes ``/tmp/perf-<pid>.map`` (address, size, name of every compiled function
-of ``engine.kernels.raster``, ``.lighting``, ``.shading`` and ``.texturing``, the file ``perf``
-looks for), prints its process id and renders frames for ``--seconds``. ``--texture`` textures
-the floor as ``textures.py`` does (its RGB noise texture, bilinear or trilinear, or its
-spectral EXR). The kernels compile in this process (not in render()'s compile-ahead worker,
-whose code would arrive from the cache, unnamed). In another shell::
+of ``engine.kernels.raster``, ``.lighting``, ``.shading``, ``.texturing`` and ``.visibility``,
+the file ``perf`` looks for), prints its process id and renders frames for ``--seconds``.
+``--texture`` textures the floor as ``textures.py`` does (its RGB noise texture, bilinear or
+trilinear, or its spectral EXR). ``--light`` replaces the scene's lights by one light of
+benchmarks/shadows.py's cost table, with shadows. The kernels compile in this process (not in
+render()'s compile-ahead worker, whose code would arrive from the cache, unnamed). In another
+shell::
 
     perf record -F 2000 -p <pid> -- sleep 6
     perf report --no-children --sort sym
@@ -69,6 +72,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--texture", choices=("bilinear", "trilinear", "spectral"),
                     help="texture the floor (textures.py's textures)")
+    ap.add_argument("--light", default=None, help="one shadowed light of shadows.py's LIGHT_KINDS")
     args = ap.parse_args()
     if "NUMBA_CACHE_DIR" not in os.environ:  # must be set before numba is imported
         cache = tempfile.mkdtemp(prefix="spectrashade-profile-")
@@ -80,6 +84,7 @@ def main() -> None:
     import engine.kernels.raster
     import engine.kernels.shading
     import engine.kernels.texturing
+    import engine.kernels.visibility
     from engine import compile_ahead, render, scene_from_dict
 
     # compile in this process: a kernel compiled by render()'s worker process comes here from
@@ -99,12 +104,16 @@ def main() -> None:
         name = "spectral.exr" if args.texture == "spectral" else "noise.png"
         filt = "bilinear" if args.texture == "bilinear" else "trilinear"
         data["material"]["floor"]["kd"] = {"texture": name, "scale": [4.0, 4.0], "filter": filt}
+    if args.light is not None:
+        from shadows import LIGHT_KINDS
+
+        data["light"] = [LIGHT_KINDS[args.light]]
     scene = scene_from_dict(data, base_dir=folder)
     kw = {"mode": args.mode, "spectrum": args.spectrum}
     print("compiling the kernels (a fresh cache, so that perf can be given their names)…", flush=True)
     render(scene, **kw)
     n = write_perf_map([engine.kernels.raster, engine.kernels.lighting, engine.kernels.shading,
-                        engine.kernels.texturing])
+                        engine.kernels.texturing, engine.kernels.visibility])
     print(f"pid {os.getpid()}: {n} functions in /tmp/perf-{os.getpid()}.map; rendering for "
           f"{args.seconds:g} s", flush=True)
     frames, start = 0, time.perf_counter()
