@@ -261,6 +261,19 @@ def _to_layout(products: np.ndarray, layout: str, contraction: np.ndarray) -> np
     return np.ascontiguousarray(np.clip(np.nan_to_num(out, nan=0.0), -TABLE_LIMIT, TABLE_LIMIT))
 
 
+def texture_levels(tex, sampling: Sampling) -> tuple[np.ndarray, ...]:
+    """A texture's mip levels in the texel channels the kernels read: an RGB texture's (h, w, 3)
+    linear RGB levels as they are (uplifted per pixel through the basis tables), a spectral
+    texture's (h, w, n) levels resampled onto the sampling's N samples, float32, by the same
+    reflectance operator as a tabulated kd (:func:`engine.textures.spectral_operator`)."""
+    if tex.kind == "rgb":
+        return tex.levels
+    from .textures import spectral_operator
+
+    op = spectral_operator(tex.wavelengths, sampling.reflectance_operator, sampling.wavelength_range)
+    return tuple(np.ascontiguousarray(level @ op, dtype=np.float32) for level in tex.levels)
+
+
 def build_texture_tables(scene: Scene, sampling: Sampling, layout: str, names: tuple[str, ...],
                          entries: LightEntries | None = None,
                          weights: np.ndarray | None = None) -> TextureTables:
@@ -274,7 +287,6 @@ def build_texture_tables(scene: Scene, sampling: Sampling, layout: str, names: t
     and multiplies I_L sample by sample."""
     from spectra.sources import rgb_basis
 
-    from .textures import spectral_operator
 
     if entries is None:
         entries = light_entries(scene)
@@ -309,15 +321,7 @@ def build_texture_tables(scene: Scene, sampling: Sampling, layout: str, names: t
             basis_l.append(np.stack([_to_layout(tinted[e][None, :, :] * lights[:, None, :], layout,
                                                 contraction) for e in (1, 2)]))
     c = _to_layout(np.zeros((1, sampling.n)), layout, contraction).shape[-1]
-    texels = []
-    for tex in textures:
-        if tex.kind == "rgb":
-            texels.append(tex.levels)
-        else:
-            op = spectral_operator(tex.wavelengths, sampling.reflectance_operator,
-                                   sampling.wavelength_range)
-            texels.append(tuple(np.ascontiguousarray(level @ op, dtype=np.float32)
-                                for level in tex.levels))
+    texels = [texture_levels(tex, sampling) for tex in textures]
     return TextureTables(
         textures, texels, material_texture, material_basis,
         np.ascontiguousarray(np.array(basis_a).reshape(len(basis_a), 3, c)),
@@ -344,7 +348,7 @@ def build_transmittance_textures(scene: Scene, sampling: Sampling, layout: str,
     per channel); a spectral texel is resampled like a spectral kd texture."""
     from spectra.sources import rgb_basis
 
-    from .textures import TRANSMITTANCE, spectral_operator
+    from .textures import TRANSMITTANCE
 
     used = {o.material for o in scene.objects}
     n = sampling.n
@@ -363,13 +367,7 @@ def build_transmittance_textures(scene: Scene, sampling: Sampling, layout: str,
         if id(tex) not in index:
             index[id(tex)] = len(textures)
             textures.append(tex)
-            if tex.kind == "rgb":
-                texels.append(tex.levels)
-            else:
-                op = spectral_operator(tex.wavelengths, sampling.reflectance_operator,
-                                       sampling.wavelength_range)
-                texels.append(tuple(np.ascontiguousarray(level @ op, dtype=np.float32)
-                                    for level in tex.levels))
+            texels.append(texture_levels(tex, sampling))
         kt_texture[row] = index[id(tex)]
         if tex.kind == "rgb":
             if basis is None:

@@ -119,3 +119,13 @@ def top_ground_points(view_height: float, width: int, height: int) -> np.ndarray
     u = (1.0 - 2.0 * (np.arange(height) + 0.5) / height) * half_h
     xx, uu = np.meshgrid(x, u, indexing="xy")
     return np.stack([xx, np.zeros_like(xx), -uu], axis=-1)   # image up is world −z
+
+
+def top_view_ground_xz(view: float, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """World (x, z) of the pixel centres, arrays (height, width), of an orthographic camera
+    looking straight down at y = 0 (eye above the origin, up = −z) with a view ``view`` wide."""
+    half = view / 2
+    x = (2.0 * (np.arange(width) + 0.5) / width - 1.0) * half
+    u = (1.0 - 2.0 * (np.arange(height) + 0.5) / height) * half
+    xx, uu = np.meshgrid(x, u, indexing="xy")
+    return xx, -uu

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from conftest import SHAPE, colour_xyz, patch_aligned
+from conftest import SHAPE, colour_xyz, patch_aligned, top_view_ground_xz
 from engine import render, scene_from_dict
 
 VIEW, W, H = 4.0, 64, 64
@@ -39,11 +39,7 @@ def uplift(rgb) -> np.ndarray:
 
 def ground_xz():
     """World (x, z) of the pixel centres of the top view on y = 0: arrays (H, W)."""
-    half = VIEW / 2
-    x = (2.0 * (np.arange(W) + 0.5) / W - 1.0) * half
-    u = (1.0 - 2.0 * (np.arange(H) + 0.5) / H) * half
-    xx, uu = np.meshgrid(x, u, indexing="xy")
-    return xx, -uu
+    return top_view_ground_xz(VIEW, W, H)
 
 
 def gel_texel(x, z, n=2):

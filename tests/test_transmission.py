@@ -12,7 +12,7 @@ import colour
 import numpy as np
 import pytest
 
-from conftest import SHAPE, SPECTRA, colour_xyz
+from conftest import SHAPE, SPECTRA, colour_xyz, top_view_ground_xz
 from engine import render, scene_from_dict
 
 VIEW, W, H = 4.0, 96, 96
@@ -25,11 +25,7 @@ def top_view():
 
 def ground_xz():
     """World (x, z) of the pixel centres of the top view on y = 0: arrays (H, W)."""
-    half = VIEW / 2
-    x = (2.0 * (np.arange(W) + 0.5) / W - 1.0) * half
-    u = (1.0 - 2.0 * (np.arange(H) + 0.5) / H) * half
-    xx, uu = np.meshgrid(x, u, indexing="xy")
-    return xx, -uu
+    return top_view_ground_xz(VIEW, W, H)
 
 
 def filter_plane(material, size, x, y, z, shading="phong"):
