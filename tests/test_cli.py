@@ -419,6 +419,18 @@ def test_info(capsys):
     assert str(CHECKER) in out
 
 
+def test_info_lists_the_transmittance_of_transmitting_materials(capsys):
+    code, out, _ = run(["info", str(ROOT / "data" / "scenes" / "filters.toml")], capsys)
+    assert code == 0
+    gel = next(line for line in out.splitlines() if "material  yellow_gel:" in line)
+    assert "kt " in gel and "gel_yellow.csv" in gel
+    floor = next(line for line in out.splitlines() if "material  floor:" in line)
+    assert "kt " not in floor  # kt = 0: an opaque material shows no kt
+    code, out, _ = run(["info", str(ROOT / "data" / "scenes" / "stained_glass.toml")], capsys)
+    assert code == 0 and any("kt " in line and "stained_glass.png" in line
+                             for line in out.splitlines() if line.startswith("  material"))
+
+
 def test_info_lists_every_light(capsys):
     scene = ROOT / "data" / "scenes" / "spheres.toml"
     code, out, _ = run(["info", scene], capsys)

@@ -110,7 +110,8 @@ def scene_info(scene: Scene) -> str:
     for name, m in scene.materials.items():
         lines.append(f"  material  {name}: kd {describe_spectrum(m.kd)}, ks {describe_spectrum(m.ks)}, "
                      f"ka {describe_spectrum(m.ka)}, "
-                     f"shininess {m.shininess:g}, {scene.render.specular or m.specular}")
+                     + (f"kt {describe_spectrum(m.kt)}, " if m.transmits else "")
+                     + f"shininess {m.shininess:g}, {scene.render.specular or m.specular}")
     faces = 0
     for o in scene.objects:
         nf = o.mesh.faces.shape[0]
