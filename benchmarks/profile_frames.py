@@ -108,7 +108,7 @@ def main() -> None:
         from shadows import LIGHT_KINDS
 
         data["light"] = [LIGHT_KINDS[args.light]]
-    scene = scene_from_dict(data, base_dir=folder)
+    scene = scene_from_dict(data, base_dir=folder) if folder else scene_from_dict(data)
     kw = {"mode": args.mode, "spectrum": args.spectrum}
     print("compiling the kernels (a fresh cache, so that perf can be given their names)…", flush=True)
     render(scene, **kw)
