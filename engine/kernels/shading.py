@@ -258,33 +258,6 @@ def frame_bound(tables, colours, to_other, layers: int = 0) -> bool:
     return bool(np.isfinite(bound) and bound < FLOAT32_MAX and other < FLOAT32_MAX)
 
 
-@njit(cache=True, error_model="numpy")
-def unit_normals(pt, k_end):
-    """Normalise the interpolated normals in ``pt`` (the face normal, rows FN*, where one
-    vanishes) and turn them towards the viewer (row SIGN = −1 for faces seen from behind)."""
-    for k in range(k_end):
-        nx = pt[NX, k]
-        ny = pt[NY, k]
-        nz = pt[NZ, k]
-        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
-        ok = nn > 1e-12
-        inv = 1.0 / nn
-        s = pt[SIGN, k]
-        pt[NX, k] = s * (nx * inv if ok else pt[FNX, k])
-        pt[NY, k] = s * (ny * inv if ok else pt[FNY, k])
-        pt[NZ, k] = s * (nz * inv if ok else pt[FNZ, k])
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _copy_channels(dst, d0, src, s0, n):
-    """``dst[d0:d0 + n] = src[s0:s0 + n]`` (1-D arrays), as a SIMD loop: unsigned indices
-    (see :func:`~engine.kernels.lighting.combine_terms`)."""
-    d = np.uint64(d0)
-    s = np.uint64(s0)
-    for c in range(np.uint64(n)):
-        dst[d + c] = src[s + c]
-
-
 @njit(cache=True, error_model="numpy", inline="always")
 def _blend_channels(dst, d0, src, s0, s1, s2, b0, b1, b2, n):
     """``dst[d0 + c] = b0·src[s0 + c] + b1·src[s1 + c] + b2·src[s2 + c]`` for c < n."""
@@ -366,10 +339,16 @@ def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, 
                pt_material, idx, materials):
     """Fill image row ``i`` for the shading pass: background pixels (``background`` (C,); an
     empty array leaves them alone: a layer pass) and flat and Gouraud pixels go straight into
-    ``acc`` (W, C); Phong pixels become points of ``pt`` (position and normal interpolated,
-    material fields, and with ``shadows`` the shadow-ray origin and face), their pixel
-    indices in ``idx``. Gouraud pixels follow :func:`scanline_weights` when ``polygons``
-    (:class:`Polygons`) has faces. Returns the number of Phong points."""
+    ``acc`` (W, C); Phong pixels become points of ``pt``, their pixel indices in ``idx``:
+    position and unit normal interpolated (the normal renormalised, the face normal where
+    the interpolated one vanishes, turned towards the viewer for faces seen from behind),
+    the material's fields, and with ``shadows`` the face normal, the side (±1), the
+    shadow-ray origin and the face (rows shade_row reads only for shadow rays). Gouraud
+    pixels follow :func:`scanline_weights` when ``polygons`` (:class:`Polygons`) has faces.
+    Returns the number of Phong points.
+
+    The row is walked in runs of consecutive pixels of one face: a run loads its face's
+    vertices and fields once, and its pixels only interpolate them."""
     width, nch = acc.shape
     acc_f = acc.reshape(acc.size)
     pos_f = geometry.positions.reshape(geometry.positions.size)
@@ -387,80 +366,110 @@ def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, 
     has_specular = materials.has_specular
     fill_background = background.shape[0] > 0
     scanline = polygons.face_polygon.shape[0] > 0
+    un = np.uint64(nch)
     k = 0
-    for j in range(width):
+    j = 0
+    while j < width:
         f = fid_row[j]
-        a = j * nch
+        run_end = j + 1
+        while run_end < width and fid_row[run_end] == f:
+            run_end += 1
         if f < 0:
-            if not fill_background:
-                continue
-            if nch == 3:
-                acc_f[a] = background[0]
-                acc_f[a + 1] = background[1]
-                acc_f[a + 2] = background[2]
-            else:
-                _copy_channels(acc_f, a, background, 0, nch)
+            if fill_background:
+                for jj in range(j, run_end):
+                    a = np.uint64(jj) * un
+                    for c in range(un):
+                        acc_f[a + c] = background[c]
+            j = run_end
             continue
-        b1 = bary_row[2 * j]
-        b2 = bary_row[2 * j + 1]
-        b0 = 1.0 - b1 - b2
-        v0 = faces_f[3 * f]
-        v1 = faces_f[3 * f + 1]
-        v2 = faces_f[3 * f + 2]
-        mode = face_shading[f]
+        uf = np.uint64(f)
+        mode = face_shading[uf]
+        v0 = faces_f[3 * uf]
+        v1 = faces_f[3 * uf + 1]
+        v2 = faces_f[3 * uf + 2]
         if mode == FLAT:
-            _copy_channels(acc_f, a, fc_f, f * nch, nch)
+            s0 = uf * un
+            for jj in range(j, run_end):
+                a = np.uint64(jj) * un
+                for c in range(un):
+                    acc_f[a + c] = fc_f[s0 + c]
         elif mode == GOURAUD:
-            o = side_stride if face_back[f] else 0
-            done = False
-            if scanline:
-                p = polygons.face_polygon[f]
-                if polygons.usable[p]:
-                    done, u0, u1, u2, u3, a0, a1, a2, a3 = scanline_weights(p, j + 0.5, i + 0.5,
-                                                                            polygons)
-                    if done:
-                        _blend4(acc_f, a, vc_f, o + u0 * nch, o + u1 * nch, o + u2 * nch,
-                                o + u3 * nch, a0, a1, a2, a3, nch)
-            if not done:
-                _blend_channels(acc_f, a, vc_f, o + v0 * nch, o + v1 * nch, o + v2 * nch,
-                                b0, b1, b2, nch)
+            o = side_stride if face_back[uf] else 0
+            for jj in range(j, run_end):
+                a = jj * nch
+                b1 = bary_row[2 * jj]
+                b2 = bary_row[2 * jj + 1]
+                b0 = 1.0 - b1 - b2
+                done = False
+                if scanline:
+                    p = polygons.face_polygon[uf]
+                    if polygons.usable[p]:
+                        done, u0, u1, u2, u3, a0, a1, a2, a3 = scanline_weights(
+                            p, jj + 0.5, i + 0.5, polygons)
+                        if done:
+                            _blend4(acc_f, a, vc_f, o + u0 * nch, o + u1 * nch, o + u2 * nch,
+                                    o + u3 * nch, a0, a1, a2, a3, nch)
+                if not done:
+                    _blend_channels(acc_f, a, vc_f, o + v0 * nch, o + v1 * nch, o + v2 * nch,
+                                    b0, b1, b2, nch)
         else:
-            p0, p1, p2 = 3 * v0, 3 * v1, 3 * v2
-            px = b0 * pos_f[p0] + b1 * pos_f[p1] + b2 * pos_f[p2]
-            py = b0 * pos_f[p0 + 1] + b1 * pos_f[p1 + 1] + b2 * pos_f[p2 + 1]
-            pz = b0 * pos_f[p0 + 2] + b1 * pos_f[p1 + 2] + b2 * pos_f[p2 + 2]
-            pt[PX, k] = px
-            pt[PY, k] = py
-            pt[PZ, k] = pz
-            pt[NX, k] = b0 * vn_f[p0] + b1 * vn_f[p1] + b2 * vn_f[p2]
-            pt[NY, k] = b0 * vn_f[p0 + 1] + b1 * vn_f[p1 + 1] + b2 * vn_f[p2 + 1]
-            pt[NZ, k] = b0 * vn_f[p0 + 2] + b1 * vn_f[p1 + 2] + b2 * vn_f[p2 + 2]
-            fnx = fn_f[3 * f]
-            fny = fn_f[3 * f + 1]
-            fnz = fn_f[3 * f + 2]
-            pt[FNX, k] = fnx
-            pt[FNY, k] = fny
-            pt[FNZ, k] = fnz
-            side = -1.0 if face_back[f] else 1.0
-            pt[SIGN, k] = side
-            m = face_material[f]
-            pt_material[k] = m
-            pt[HAS_SPECULAR, k] = 1.0 if has_specular[m] else 0.0
-            pt[BLINN, k] = 1.0 if blinn[m] else 0.0
-            pt[SHININESS, k] = shininess[m]
-            if shadows:
-                ox, oy, oz = shadow_origin(
-                    px, py, pz, b0, b1, b2,
-                    (pos_f[p0], pos_f[p0 + 1], pos_f[p0 + 2]), (pos_f[p1], pos_f[p1 + 1], pos_f[p1 + 2]),
-                    (pos_f[p2], pos_f[p2 + 1], pos_f[p2 + 2]), (vn_f[p0], vn_f[p0 + 1], vn_f[p0 + 2]),
-                    (vn_f[p1], vn_f[p1 + 1], vn_f[p1 + 2]), (vn_f[p2], vn_f[p2 + 1], vn_f[p2 + 2]),
-                    fnx, fny, fnz, side, eps)
-                pt[OX, k] = ox
-                pt[OY, k] = oy
-                pt[OZ, k] = oz
-                pt[FACE, k] = f
-            idx[k] = j
-            k += 1
+            p0 = 3 * np.uint64(v0)
+            p1 = 3 * np.uint64(v1)
+            p2 = 3 * np.uint64(v2)
+            x0, y0, z0 = pos_f[p0], pos_f[p0 + 1], pos_f[p0 + 2]
+            x1, y1, z1 = pos_f[p1], pos_f[p1 + 1], pos_f[p1 + 2]
+            x2, y2, z2 = pos_f[p2], pos_f[p2 + 1], pos_f[p2 + 2]
+            nx0, ny0, nz0 = vn_f[p0], vn_f[p0 + 1], vn_f[p0 + 2]
+            nx1, ny1, nz1 = vn_f[p1], vn_f[p1 + 1], vn_f[p1 + 2]
+            nx2, ny2, nz2 = vn_f[p2], vn_f[p2 + 1], vn_f[p2 + 2]
+            fnx = fn_f[3 * uf]
+            fny = fn_f[3 * uf + 1]
+            fnz = fn_f[3 * uf + 2]
+            side = -1.0 if face_back[uf] else 1.0
+            m = face_material[uf]
+            spec = 1.0 if has_specular[m] else 0.0
+            bl = 1.0 if blinn[m] else 0.0
+            sh = shininess[m]
+            ff = float(f)
+            for jj in range(j, run_end):
+                b1 = bary_row[2 * jj]
+                b2 = bary_row[2 * jj + 1]
+                b0 = 1.0 - b1 - b2
+                px = b0 * x0 + b1 * x1 + b2 * x2
+                py = b0 * y0 + b1 * y1 + b2 * y2
+                pz = b0 * z0 + b1 * z1 + b2 * z2
+                pt[PX, k] = px
+                pt[PY, k] = py
+                pt[PZ, k] = pz
+                nx = b0 * nx0 + b1 * nx1 + b2 * nx2
+                ny = b0 * ny0 + b1 * ny1 + b2 * ny2
+                nz = b0 * nz0 + b1 * nz1 + b2 * nz2
+                nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+                ok = nn > 1e-12
+                inv = 1.0 / nn
+                pt[NX, k] = side * (nx * inv if ok else fnx)
+                pt[NY, k] = side * (ny * inv if ok else fny)
+                pt[NZ, k] = side * (nz * inv if ok else fnz)
+                pt_material[k] = m
+                pt[HAS_SPECULAR, k] = spec
+                pt[BLINN, k] = bl
+                pt[SHININESS, k] = sh
+                if shadows:
+                    pt[FNX, k] = fnx
+                    pt[FNY, k] = fny
+                    pt[FNZ, k] = fnz
+                    pt[SIGN, k] = side
+                    ox, oy, oz = shadow_origin(px, py, pz, b0, b1, b2, (x0, y0, z0),
+                                               (x1, y1, z1), (x2, y2, z2), (nx0, ny0, nz0),
+                                               (nx1, ny1, nz1), (nx2, ny2, nz2), fnx, fny, fnz,
+                                               side, eps)
+                    pt[OX, k] = ox
+                    pt[OY, k] = oy
+                    pt[OZ, k] = oz
+                    pt[FACE, k] = ff
+                idx[k] = jj
+                k += 1
+        j = run_end
     return k
 
 
@@ -558,7 +567,6 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
                 obj_row[j] = face_object[f] if f >= 0 else -1
             k = gather_row(i, fid_row, bary[i].reshape(2 * width), geometry, colours, polygons,
                            shadows, eps, background, acc, pt, pt_material, idx, materials)
-            unit_normals(pt, k)
             shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, acc,
                       texturing, tq)
             if textured:
@@ -578,7 +586,6 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
                 k = gather_row(i, lf_row, surfaces.layer_bary[layer, i].reshape(2 * width),
                                geometry, colours, polygons, shadows, eps, no_background, lacc, pt,
                                pt_material, idx, materials)
-                unit_normals(pt, k)
                 shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, lacc,
                           texturing, tq)
                 if textured:  # the layer's own textures, at its barycentrics
