@@ -92,8 +92,6 @@ def _glb_bytes(image: bytes) -> bytes:
 def _textured_glb_bytes(corrupt: bool) -> bytes:
     """A quad exported by trimesh as a GLB with a 2×2 PNG baseColorTexture inside; ``corrupt``
     breaks the PNG's signature (same length, so the file's structure stays valid)."""
-    import io
-
     import numpy as np
     import trimesh
     from PIL import Image

@@ -370,7 +370,7 @@ def test_interrupted_study_resumes_with_the_missing_cases_only(cluster, tmp_path
     # nothing left to run: no cluster is needed, the table stays as it is
     assert main(["batch", *args[:3], "--scheduler", "tcp://127.0.0.1:9", "--resume"]) == 0
     said = capsys.readouterr()
-    assert f"ran 0 on 0 worker(s)" in said.out and f"skipped {N_CASES} already complete" in said.out
+    assert "ran 0 on 0 worker(s)" in said.out and f"skipped {N_CASES} already complete" in said.out
     assert (out / "results.csv").read_text() == final
 
 

@@ -21,14 +21,13 @@ import copy
 import json
 import tomllib
 from functools import lru_cache
-from pathlib import Path
 
 import colour
 import numpy as np
 import pytest
 from PIL import Image
 
-from conftest import OBSERVER, OHTA, ROOT, SCENES, SHAPE, SPECTRA, colour_xyz, white_xyz
+from conftest import OHTA, SCENES, SHAPE, SPECTRA, colour_xyz, white_xyz
 from engine import compare, load_scene, scene_from_dict
 from engine.cli import main
 from engine.tools.compare import FILES

@@ -771,5 +771,5 @@ def test_processing_after_the_check_is_trimeshs(tmp_path):
 def test_mesh_repr_is_one_short_line():
     mesh = build_mesh(make_primitive("sphere", {"subdivisions": 4}))
     text = repr(mesh)
-    assert text == (f"Mesh(2562 vertices, 5120 faces, closed, bounds [-1.0, -1.0, -1.0] to "
-                    f"[1.0, 1.0, 1.0])")
+    assert text == ("Mesh(2562 vertices, 5120 faces, closed, bounds [-1.0, -1.0, -1.0] to "
+                    "[1.0, 1.0, 1.0])")

@@ -24,7 +24,6 @@ lecture's first model) and must render finite. The mutations never write an inli
 from __future__ import annotations
 
 import copy
-import math
 import random
 import time
 import tomllib

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from spectra import SpectrumError, reference_xyz, resolve_spectrum
-from spectra.sources import Spectrum, colorchecker_patch_names, illuminant_names, light_source_names
+from spectra.sources import Spectrum, colorchecker_patch_names, illuminant_names
 
 SHAPE = colour.SpectralShape(400, 700, 1)
 WL = np.arange(400, 701, dtype=float)

@@ -224,7 +224,7 @@ def test_a_cold_render_loads_the_shading_pass_its_worker_compiled(tmp_path):
 
 
 def test_a_kernel_cache_compiled_from_other_sources_is_dropped(tmp_path):
-    from engine.kernels import drop_stale_cache, sources_digest
+    from engine.kernels import drop_stale_cache
 
     kept = ["shading.shade_pixels-380.py311.nbi", "shading.shade_pixels-380.py311.1.nbc",
             "visibility._build-200.py311.nbi"]

@@ -9,7 +9,6 @@ colour-science's sRGB decoding and matrix, spectral texels are integrated with
 
 from __future__ import annotations
 
-import io
 import struct
 import zlib
 
