@@ -662,29 +662,33 @@ def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stac
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def ray_towards_light(kind_directional, qx, qy, qz, ox, oy, oz):
+    """(dx, dy, dz, t_max): the shadow ray from O towards a light, D a unit vector. For a
+    directional light (``kind_directional``) D = (qx, qy, qz), the unit vector towards it, and
+    t_max = ∞; else D = (Q − O)/|Q − O| and t_max = |Q − O|·(1 − 1e-9), so that a surface
+    through the light does not hide it; t_max = 0 (no ray) when O is at Q. Scalars only: it is
+    inlined into per-ray loops, where an array argument would cost reference counts."""
+    if kind_directional:
+        return qx, qy, qz, np.inf
+    dx = qx - ox
+    dy = qy - oy
+    dz = qz - oz
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if not d > 1e-300:
+        return 0.0, 0.0, 0.0, 0.0
+    inv = 1.0 / d
+    return dx * inv, dy * inv, dz * inv, d * (1.0 - 1e-9)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def shadow_ray(occluders, kind_directional, qx, qy, qz, ox, oy, oz, skip_face, skip_vertex,
                stack, hit_t, hit_m):
-    """:func:`trace` from origin O towards a light: the unit vector (qx, qy, qz) towards a
-    directional light (``kind_directional``, no end), else to the light's position Q (up to
-    |Q − O|, less a relative 1e-9 so that a surface through the light does not hide it)."""
+    """:func:`trace` from origin O towards a light (:func:`ray_towards_light`): the unit vector
+    (qx, qy, qz) towards a directional light (``kind_directional``), else the light's position Q."""
     # one call of trace for both kinds: it is inlined, and every call site is a copy to compile
-    if kind_directional:
-        dx = qx
-        dy = qy
-        dz = qz
-        t_max = np.inf
-    else:
-        dx = qx - ox
-        dy = qy - oy
-        dz = qz - oz
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if not d > 1e-300:
-            return 0
-        inv = 1.0 / d
-        dx = dx * inv
-        dy = dy * inv
-        dz = dz * inv
-        t_max = d * (1.0 - 1e-9)
+    dx, dy, dz, t_max = ray_towards_light(kind_directional, qx, qy, qz, ox, oy, oz)
+    if not t_max > 0.0:
+        return 0
     return trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stack,
                  hit_t, hit_m)
 
@@ -721,25 +725,10 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
         oy = origins[1, r]
         oz = origins[2, r]
         sf = skip_face[r]
-        # the ray: shadow_ray's
-        if kind_directional:
-            dx = qx
-            dy = qy
-            dz = qz
-            t_max = np.inf
-        else:
-            dx = qx - ox
-            dy = qy - oy
-            dz = qz - oz
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if not d > 1e-300:
-                out[r] = False
-                continue
-            inv = 1.0 / d
-            dx = dx * inv
-            dy = dy * inv
-            dz = dz * inv
-            t_max = d * (1.0 - 1e-9)
+        dx, dy, dz, t_max = ray_towards_light(kind_directional, qx, qy, qz, ox, oy, oz)
+        if not t_max > 0.0:
+            out[r] = False
+            continue
         skip_polygon = polygon[sf] if has_polygon and sf >= 0 else -1
         ix = _inverse(dx)
         iy = _inverse(dy)
