@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 import trimesh
 
-from engine.kernels.visibility import (MAX_DEPTH, build_bvh, make_occluders, occluded_rays,
-                                       occluded_towards, shadow_origin)
+from engine.kernels.visibility import (MAX_DEPTH, PACKET, _box_hit, build_bvh, make_occluders,
+                                       node_links, occluded_rays, occluded_towards, shadow_origin)
 
 
-def brute_force(positions, faces, origins, directions, t_max, skip):
+def brute_force(positions, faces, origins, directions, t_max, skip, polygon=None):
     """(R,) bool: a ray meets a triangle (Möller–Trumbore written out in numpy, both sides,
-    edges included) at 0 < t < t_max, other than its skipped face."""
+    edges included) at 0 < t < t_max, other than its skipped face (and, with ``polygon`` (F,),
+    the other faces of the skipped face's polygon)."""
     tri = positions[faces]
     v0, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     out = np.zeros(origins.shape[0], dtype=bool)
@@ -31,6 +32,8 @@ def brute_force(positions, faces, origins, directions, t_max, skip):
         hit = (det != 0) & (u >= 0) & (u <= 1) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < t_max[r])
         if skip[r] >= 0:
             hit[skip[r]] = False
+            if polygon is not None:
+                hit[polygon == polygon[skip[r]]] = False
         out[r] = hit.any()
     return out
 
@@ -239,12 +242,14 @@ def test_two_level_bvh_and_its_shortcuts_answer_as_one_tree():
     assert 0 < (a < 0).sum() < a.size  # both answers occur
 
 
-@pytest.mark.parametrize("directional", [False, True])
-def test_a_row_of_rays_towards_a_light_against_brute_force(directional):
-    """occluded_towards (the per-pixel pass's batch of shadow rays) on the two-level BVH: rays
-    from points on every face, off either side, towards a point light or along a direction,
-    in an order that keeps the occluder cache busy (neighbouring faces share occluders),
-    against brute force over every triangle; in batches of every size, one ray too."""
+@pytest.mark.parametrize("directional, polygons", [(False, False), (True, False), (False, True)])
+def test_a_row_of_rays_towards_a_light_against_brute_force(directional, polygons):
+    """occluded_towards (the per-pixel pass's batch of shadow rays, traced in packets of
+    PACKET rays) on the two-level BVH: rays from points on every face, off either side,
+    towards a point light or along a direction, in an order that keeps the occluder cache busy
+    (neighbouring faces share occluders), against brute force over every triangle; in batches
+    of every size around the packet's (a partial last packet), one ray too; with polygons
+    (pairs of faces) whose rays skip every face of their polygon."""
     positions, faces, objects, normals = _three_objects()
     rng = np.random.default_rng(11)
     tri = positions[faces]
@@ -264,10 +269,12 @@ def test_a_row_of_rays_towards_a_light_against_brute_force(directional):
         t_max = np.linalg.norm(d, axis=1)
         d /= t_max[:, None]
         t_max *= 1.0 - 1e-9
-    expected = brute_force(positions, faces, origins, d, t_max, skip)
+    polygon = np.arange(faces.shape[0], dtype=np.int64) // 2 if polygons else None
+    expected = brute_force(positions, faces, origins, d, t_max, skip, polygon)
     assert 0.1 < expected.mean() < 0.9
-    occ = make_occluders(build_bvh(positions, faces, face_object=objects, face_normals=normals), faces)
-    for batch in (1, 7, len(origins)):
+    occ = make_occluders(build_bvh(positions, faces, face_object=objects, face_normals=normals), faces,
+                         polygon=polygon)
+    for batch in (1, 7, PACKET, PACKET + 1, 3 * PACKET - 1, len(origins)):
         got = np.empty(len(origins), dtype=bool)
         for start in range(0, len(origins), batch):
             stop = min(start + batch, len(origins))
@@ -276,3 +283,39 @@ def test_a_row_of_rays_towards_a_light_against_brute_force(directional):
                              skip[start:stop], stop - start, out)
             got[start:stop] = out
         np.testing.assert_array_equal(got, expected)
+    if not directional:   # a ray whose origin is the light traces nothing: not blocked
+        out = np.ones(1, dtype=np.bool_)
+        occluded_towards(occ, False, q[0], q[1], q[2], q.reshape(3, 1).copy(), np.array([-1]), 1, out)
+        assert not out[0]
+
+
+def test_a_leaf_box_entered_means_every_ancestor_box_entered():
+    """The occluder cache tests only the box of a cached triangle's leaf: a ray that enters
+    it by _box_hit (rounded float64) must enter every ancestor's box by the same test. Rays
+    grazing the leaves' boxes (origins on a face of the box, directions along it or nearly,
+    ends at the box), where rounding decides."""
+    rng = np.random.default_rng(5)
+    positions, faces = scene_soup(rng)
+    bvh = build_bvh(positions, faces)
+    parent, _ = node_links(bvh.child, bvh.count, bvh.tris.shape[0])
+    leaves = np.flatnonzero(bvh.count > 0)
+    entered = 0
+    for _ in range(3000):
+        node = int(rng.choice(leaves))
+        lo, hi = bvh.lo[node], bvh.hi[node]
+        o = lo + rng.random(3) * (hi - lo)
+        axis = rng.integers(3)
+        o[axis] = (lo if rng.random() < 0.5 else hi)[axis]    # on a face of the box
+        d = rng.normal(size=3)
+        d[axis] = rng.choice([0.0, 1e-17, -1e-12, d[axis]])   # along the face, or nearly
+        d /= np.linalg.norm(d)
+        inv = [1e300 if abs(x) < 1e-300 and x >= 0 else -1e300 if abs(x) < 1e-300 else 1.0 / x for x in d]
+        t_max = rng.choice([np.inf, rng.uniform(0.0, 0.1), 0.0])
+        if not _box_hit(bvh.lo, bvh.hi, node, *o, *inv, t_max):
+            continue
+        entered += 1
+        up = parent[node]
+        while up >= 0:
+            assert _box_hit(bvh.lo, bvh.hi, up, *o, *inv, t_max), (node, up)
+            up = parent[up]
+    assert entered > 1000

@@ -59,15 +59,15 @@ HIT_TEXEL = 3 * MAX_FILTER_HITS
 EPSILON_SCALE = 1e-7
 """Shadow-ray origin offset along the geometric normal, times the scene's bounding-box diagonal."""
 
-BVH = namedtuple("BVH", "lo hi child count tris face parent leaf node_object face_object "
+BVH = namedtuple("BVH", "lo hi child count tris face leaf node_object face_object "
                         "face_plane face_support support_margin")
 BVH.__doc__ = """A flattened BVH over T triangles in N nodes: ``lo``, ``hi`` (N, 3) float64
 node bounds; ``child`` (N,) int32, an inner node's left child (the right one follows it) or a
 leaf's first triangle; ``count`` (N,) int32, a leaf's number of triangles (0: an inner node);
 ``tris`` (T, 9) float64, each triangle's v0, e1 = v1 − v0, e2 = v2 − v0 in leaf order;
-``face`` (T,) int32, its face index; ``parent`` (N,) int32 each node's parent (−1: the root)
-and ``leaf`` (T,) int32 the leaf holding each triangle slot (for the occluder cache,
-:func:`_cached_occluder`). No nodes (N = 0): nothing can occlude.
+``face`` (T,) int32, its face index; ``leaf`` (T,) int32 the leaf holding each triangle slot
+(for the occluder cache, :func:`_cached_occluder`). A node's box holds its children's (the
+occluder cache relies on it). No nodes (N = 0): nothing can occlude.
 
 Built per object (:func:`build_bvh` with ``face_object``), it is two-level: a tree over the
 objects' boxes whose leaves are the roots of the objects' own trees, and then
@@ -115,7 +115,7 @@ def no_kt_textures(channels: int) -> KtTextures:
 
 def empty_bvh() -> BVH:
     return BVH(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int32), np.zeros(0, np.int32),
-               np.zeros((0, 9)), np.zeros(0, np.int32), np.zeros(0, np.int32),
+               np.zeros((0, 9)), np.zeros(0, np.int32),
                np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0, np.int32),
                np.zeros((0, 4)), np.zeros(0, np.int8), 0.0)
 
@@ -187,7 +187,7 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     tris = np.ascontiguousarray(np.concatenate([tri[order, 0], e1[order], e2[order]], axis=1))
     parent, leaf = node_links(child, count, tris.shape[0])
     none = (np.zeros(0, np.int32), np.zeros((0, 4)), np.zeros(0, np.int8), 0.0)
-    bvh = BVH(lo, hi, child, count, tris, ids[order].astype(np.int32), parent, leaf, node_object,
+    bvh = BVH(lo, hi, child, count, tris, ids[order].astype(np.int32), leaf, node_object,
               *none)
     if face_object is None:
         return bvh
@@ -526,10 +526,15 @@ def _cached_occluder(o, i, ox, oy, oz, dx, dy, dz, ix, iy, iz, t_max, skip_face,
                      skip_vertex):
     """Whether triangle slot ``i`` (any int64; out of range: no) blocks the ray in the sense
     of :func:`trace`: it is opaque, not skipped, met at 0 < t < t_max by the same
-    :func:`ray_triangle`, and the ray enters the boxes of its leaf and of every ancestor of
-    the leaf by the same :func:`_box_hit`. Then the traversal reaches that leaf (a box is
-    skipped only when that test fails) and returns −1 there or before, so answering −1 at
-    once gives the same visibility bit for bit, whatever the order of the traversal."""
+    :func:`ray_triangle`, and the ray enters the box of its leaf by the same
+    :func:`_box_hit`. Then it enters the box of every ancestor of the leaf too: a parent's
+    box holds its children's (its bounds are the min and max of theirs), and each operation
+    of the test is monotonic in the bounds (lo − o and hi − o rounded, times the same 1/d,
+    then min, max and the clamps to [0, t_max]), so a larger box gives an entry t no later
+    and an exit t no earlier, as computed, not only in exact arithmetic. So the traversal
+    reaches that leaf (a box is skipped only when that test fails) and returns −1 there or
+    before, and answering −1 at once gives the same visibility bit for bit, whatever the
+    order of the traversal (tests/test_visibility.py checks the nesting on random rays)."""
     if i < 0 or i >= o.tris.shape[0]:
         return False
     f = o.face[i]
@@ -544,12 +549,7 @@ def _cached_occluder(o, i, ox, oy, oz, dx, dy, dz, ix, iy, iz, t_max, skip_face,
     t, _, _ = ray_triangle(o.tris, i, ox, oy, oz, dx, dy, dz)
     if not (t > 0.0 and t < t_max):
         return False
-    node = o.leaf[i]
-    while node >= 0:
-        if not _box_hit(o.lo, o.hi, node, ox, oy, oz, ix, iy, iz, t_max):
-            return False
-        node = o.parent[node]
-    return True
+    return _box_hit(o.lo, o.hi, o.leaf[i], ox, oy, oz, ix, iy, iz, t_max)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -693,105 +693,268 @@ def shadow_ray(occluders, kind_directional, qx, qy, qz, ox, oy, oz, skip_face, s
                  hit_t, hit_m)
 
 
+PACKET = 8
+"""Rays :func:`occluded_towards` traces together (two AVX2 registers of float64 per slab)."""
+RAY_FIELDS = 10
+"""Rows of :func:`occluded_towards`'s per-ray scratch: origin, direction, t_max, 1/direction."""
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _inverse_lanes(d):
+    """:func:`_inverse` without a branch (a select), so that a loop over rays runs as SIMD;
+    the same value for every d, NaN included."""
+    r = 1.0 / d
+    big = 1e300 if d >= 0.0 else -1e300
+    return big if abs(d) < 1e-300 else r
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _packet_box(lo, hi, node, ray, p0):
+    """Bit k set where ray p0 + k of ``ray`` (:func:`occluded_towards`'s scratch) enters node's
+    box: :func:`_box_hit` for the :data:`PACKET` rays at once (the same operations, min and
+    max written as selects, which are the same values; one loop that LLVM vectorizes)."""
+    bx0, by0, bz0 = lo[node, 0], lo[node, 1], lo[node, 2]
+    bx1, by1, bz1 = hi[node, 0], hi[node, 1], hi[node, 2]
+    bits = np.int64(0)
+    for k in range(PACKET):
+        ox = ray[0, p0 + k]
+        oy = ray[1, p0 + k]
+        oz = ray[2, p0 + k]
+        ix = ray[7, p0 + k]
+        iy = ray[8, p0 + k]
+        iz = ray[9, p0 + k]
+        tx0 = (bx0 - ox) * ix
+        tx1 = (bx1 - ox) * ix
+        ty0 = (by0 - oy) * iy
+        ty1 = (by1 - oy) * iy
+        tz0 = (bz0 - oz) * iz
+        tz1 = (bz1 - oz) * iz
+        nx = tx0 if tx0 < tx1 else tx1
+        fx = tx1 if tx0 < tx1 else tx0
+        ny = ty0 if ty0 < ty1 else ty1
+        fy = ty1 if ty0 < ty1 else ty0
+        nz = tz0 if tz0 < tz1 else tz1
+        fz = tz1 if tz0 < tz1 else tz0
+        a = nx if nx > ny else ny
+        c = nz if nz > 0.0 else 0.0
+        t_near = a if a > c else c
+        t_max = ray[6, p0 + k]
+        a = fx if fx < fy else fy
+        c = fz if fz < t_max else t_max
+        t_far = a if a < c else c
+        bits |= np.int64(t_near <= t_far) << k
+    return bits
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _packet_triangle(tris, i, ray, p0):
+    """Bit k set where :func:`ray_triangle` of triangle i and ray p0 + k gives 0 < t < t_max:
+    its operations for the :data:`PACKET` rays at once, every lane computed and the early
+    exits turned into the same conditions (det ≠ 0, not u < 0 or u > 1, not v < 0 or
+    u + v > 1: NaNs pass them as they do there)."""
+    v0x, v0y, v0z = tris[i, 0], tris[i, 1], tris[i, 2]
+    e1x, e1y, e1z = tris[i, 3], tris[i, 4], tris[i, 5]
+    e2x, e2y, e2z = tris[i, 6], tris[i, 7], tris[i, 8]
+    bits = np.int64(0)
+    for k in range(PACKET):
+        dx = ray[3, p0 + k]
+        dy = ray[4, p0 + k]
+        dz = ray[5, p0 + k]
+        px = dy * e2z - dz * e2y
+        py = dz * e2x - dx * e2z
+        pz = dx * e2y - dy * e2x
+        det = e1x * px + e1y * py + e1z * pz
+        inv = 1.0 / det
+        sx = ray[0, p0 + k] - v0x
+        sy = ray[1, p0 + k] - v0y
+        sz = ray[2, p0 + k] - v0z
+        u = (sx * px + sy * py + sz * pz) * inv
+        qx = sy * e1z - sz * e1y
+        qy = sz * e1x - sx * e1z
+        qz = sx * e1y - sy * e1x
+        v = (dx * qx + dy * qy + dz * qz) * inv
+        t = (e2x * qx + e2y * qy + e2z * qz) * inv
+        hit = ((det != 0.0) & ~((u < 0.0) | (u > 1.0)) & ~((v < 0.0) | (u + v > 1.0))
+               & (t > 0.0) & (t < ray[6, p0 + k]))
+        bits |= np.int64(hit) << k
+    return bits
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _packet_skips(f, f_polygon, skip, skip_polygon, p0):
+    """Bit k set where ray p0 + k skips face f (its own face, or f is of its polygon)."""
+    bits = np.int64(0)
+    for k in range(PACKET):
+        bits |= np.int64((skip[p0 + k] == f) | ((f_polygon >= 0) & (skip_polygon[p0 + k] == f_polygon))) << k
+    return bits
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _packet_own(own, obj, p0):
+    """Bit k set where ray p0 + k skips object ``obj``'s tree (−1: no object, no bit)."""
+    bits = np.int64(0)
+    if obj >= 0:
+        for k in range(PACKET):
+            bits |= np.int64(own[p0 + k] == obj) << k
+    return bits
+
+
 @njit(cache=True, error_model="numpy")
 def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face, n, out):
     """``out[r]`` = whether :func:`shadow_ray` (no skipped vertex) from ``origins[:, r]`` (3, ≥ n)
     towards the light (qx, qy, qz), skipping face ``skip_face[r]``, is blocked, for rays
-    r < n, in an opaque scene (``occluders.face_filter`` empty: any hit blocks). The same
-    answers, bit for bit, as :func:`shadow_ray` ray by ray (the same float operations, the same
-    tests in the same order, and an occluder cache (:func:`_cached_occluder`) shared by the n
-    rays), but one call for a row of rays: every function boundary a ray passes with the
-    bundle (an inlined one too) costs two atomic reference-count updates per array, about
-    100 per ray for :func:`shadow_ray`, more than its traversal. So the bundle's arrays are
-    taken apart once here, and the per-ray code below passes arrays only to the small
-    helpers (:func:`_box_hit`, :func:`ray_triangle`) whose updates LLVM removes."""
+    r < n, in an opaque scene (``occluders.face_filter`` empty: any hit blocks).
+
+    The same answers, bit for bit, as :func:`shadow_ray` ray by ray: a ray is blocked when a
+    triangle it does not skip, in a leaf whose boxes (root to leaf) it enters by
+    :func:`_box_hit`, outside the tree of its own object (:func:`_own_object`), is met by
+    :func:`ray_triangle` at 0 < t < t_max; which of them is found first does not change the
+    answer. How, for speed (docs/design.md, "Shadows"):
+
+    * the rays' set-up (direction, t_max, 1/direction, :func:`ray_towards_light`'s and
+      :func:`_inverse`'s operations as selects) and their own objects are computed first, in
+      loops without branches (SIMD: the square root and the four divisions of 4 rays at once);
+    * packets of :data:`PACKET` consecutive rays (neighbouring pixels: their rays run side
+      by side) go down the tree together, with a bit mask of the rays still in: a node's box
+      is tested for the whole packet in one vectorized loop (:func:`_packet_box`), a leaf's
+      triangles likewise (:func:`_packet_triangle`), and a ray leaves the packet when
+      blocked. The mask of a node holds exactly the rays whose per-ray traversal reaches it;
+    * the occluder cache: before going down, a packet tests the leaf of the last occluder
+      found (its box, then its triangles). A ray that enters a leaf's box enters every
+      ancestor's box by :func:`_box_hit` (a parent's box holds its children's, and every
+      operation of the test is monotonic in the box's bounds: :func:`_cached_occluder`), so
+      a hit there is one that the traversal would reach.
+
+    One call a row of rays: every function boundary a ray passes with the bundle (an inlined
+    one too) costs two atomic reference-count updates per array, so the bundle's arrays are
+    taken apart once here and the per-packet helpers take arrays LLVM's reference-count
+    pruning removes."""
     o = occluders
     if o.count.shape[0] == 0:
         for r in range(n):
             out[r] = False
         return
     lo, hi, child, count, tris, face = o.lo, o.hi, o.child, o.count, o.tris, o.face
-    leaf, parent, node_object = o.leaf, o.parent, o.node_object
+    leaf, node_object = o.leaf, o.node_object
     polygon = o.polygon
     has_polygon = polygon.shape[0] > 0
     face_support, face_plane, face_object = o.face_support, o.face_plane, o.face_object
     has_support = face_support.shape[0] > 0
     limit = 4.0 * o.support_margin
-    n_tris = tris.shape[0]
-    stack = np.empty(STACK, dtype=np.int64)
-    cached = np.int64(-1)
+    P = PACKET
+    n_packets = (n + P - 1) // P
+    n_pad = n_packets * P
+    # per ray (the last packet padded with rays of length 0, which nothing blocks)
+    ray = np.zeros((RAY_FIELDS, n_pad))
     for r in range(n):
         ox = origins[0, r]
         oy = origins[1, r]
         oz = origins[2, r]
+        if kind_directional:
+            dx, dy, dz, t_max = qx, qy, qz, np.inf
+        else:   # ray_towards_light's operations, its early return as selects
+            ux = qx - ox
+            uy = qy - oy
+            uz = qz - oz
+            d = math.sqrt(ux * ux + uy * uy + uz * uz)
+            inv = 1.0 / d
+            ok = d > 1e-300
+            dx = ux * inv if ok else 0.0
+            dy = uy * inv if ok else 0.0
+            dz = uz * inv if ok else 0.0
+            t_max = d * (1.0 - 1e-9) if ok else 0.0
+        ray[0, r] = ox
+        ray[1, r] = oy
+        ray[2, r] = oz
+        ray[3, r] = dx
+        ray[4, r] = dy
+        ray[5, r] = dz
+        ray[6, r] = t_max
+        ray[7, r] = _inverse_lanes(dx)
+        ray[8, r] = _inverse_lanes(dy)
+        ray[9, r] = _inverse_lanes(dz)
+    skip = np.full(n_pad, -1, dtype=np.int64)
+    skip_polygon = np.full(n_pad, -1, dtype=np.int64)
+    own = np.full(n_pad, -1, dtype=np.int64)
+    for r in range(n):
         sf = skip_face[r]
-        dx, dy, dz, t_max = ray_towards_light(kind_directional, qx, qy, qz, ox, oy, oz)
-        if not t_max > 0.0:
-            out[r] = False
-            continue
-        skip_polygon = polygon[sf] if has_polygon and sf >= 0 else -1
-        ix = _inverse(dx)
-        iy = _inverse(dy)
-        iz = _inverse(dz)
-        # the occluder cache: _cached_occluder's test
-        c = cached
-        if c >= 0 and c < n_tris:
-            f = face[c]
-            if not (f == sf or (skip_polygon >= 0 and polygon[f] == skip_polygon)):
-                t, _, _ = ray_triangle(tris, c, ox, oy, oz, dx, dy, dz)
-                if t > 0.0 and t < t_max:
-                    node = leaf[c]
-                    while node >= 0:
-                        if not _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
-                            break
-                        node = parent[node]
-                    if node < 0:
-                        out[r] = True
-                        continue
-        # the own object: _own_object's test
-        own = -1
-        if sf >= 0 and has_support:
-            support = face_support[sf]
-            if support != 0:
-                s0 = face_plane[sf, 0] * ox + face_plane[sf, 1] * oy + face_plane[sf, 2] * oz - face_plane[sf, 3]
-                sd = face_plane[sf, 0] * dx + face_plane[sf, 1] * dy + face_plane[sf, 2] * dz
-                front = s0 if sd >= 0.0 else s0 + sd * t_max
-                back = s0 if sd <= 0.0 else s0 + sd * t_max
-                if (support & 1) and front > limit:
-                    own = face_object[sf]
-                elif (support & 2) and back < -limit:
-                    own = face_object[sf]
-        # trace's traversal, any hit
-        blocked = False
-        sp = 1
-        stack[0] = 0
-        while sp > 0:
-            sp -= 1
-            node = stack[sp]
-            if own >= 0 and node_object[node] == own:
-                continue
-            if not _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
-                continue
-            cnt = count[node]
-            if cnt == 0:
-                left = child[node]
-                stack[sp] = left + 1
-                stack[sp + 1] = left
-                sp += 2
-                continue
-            first = child[node]
-            for i in range(first, first + cnt):
-                f = face[i]
-                if f == sf or (skip_polygon >= 0 and polygon[f] == skip_polygon):
+        skip[r] = sf
+        if has_polygon and sf >= 0:
+            skip_polygon[r] = polygon[sf]
+    if has_support:
+        # _own_object's test, its branches as selects (face 0 stands in for no face)
+        for r in range(n):
+            sf = skip[r]
+            g = sf if sf >= 0 else 0
+            support = face_support[g] if sf >= 0 else 0
+            t_max = ray[6, r]
+            s0 = (face_plane[g, 0] * ray[0, r] + face_plane[g, 1] * ray[1, r]
+                  + face_plane[g, 2] * ray[2, r] - face_plane[g, 3])
+            sd = face_plane[g, 0] * ray[3, r] + face_plane[g, 1] * ray[4, r] + face_plane[g, 2] * ray[5, r]
+            front = s0 if sd >= 0.0 else s0 + sd * t_max
+            back = s0 if sd <= 0.0 else s0 + sd * t_max
+            outside = ((support & 1) != 0 and front > limit) or ((support & 2) != 0 and back < -limit)
+            own[r] = face_object[g] if outside else -1
+    stack_node = np.empty(STACK, dtype=np.int64)
+    stack_mask = np.empty(STACK, dtype=np.int64)
+    cached = np.int64(-1)   # the triangle slot of the last occluder found
+    for pk in range(n_packets):
+        p0 = pk * P
+        m = min(P, n - p0)
+        alive = np.int64(0)   # rays of the packet not yet blocked
+        for k in range(m):
+            if ray[6, p0 + k] > 0.0:
+                alive |= np.int64(1) << k
+        if cached >= 0 and alive != 0:
+            lf = leaf[cached]
+            inside = alive & _packet_box(lo, hi, lf, ray, p0) & ~_packet_own(own, node_object[lf], p0)
+            if inside != 0:
+                got = np.int64(0)
+                for i in range(child[lf], child[lf] + count[lf]):
+                    f = face[i]
+                    skips = _packet_skips(f, polygon[f] if has_polygon else -1, skip, skip_polygon, p0)
+                    got |= _packet_triangle(tris, i, ray, p0) & inside & ~skips
+                alive &= ~got
+        if alive != 0:
+            sp = 1
+            stack_node[0] = 0
+            stack_mask[0] = alive
+            while sp > 0:
+                sp -= 1
+                node = stack_node[sp]
+                mask = stack_mask[sp] & alive
+                if mask == 0:
                     continue
-                t, _, _ = ray_triangle(tris, i, ox, oy, oz, dx, dy, dz)
-                if t > 0.0 and t < t_max:
-                    cached = i
-                    blocked = True
+                mask &= ~_packet_own(own, node_object[node], p0)
+                if mask == 0:
+                    continue
+                mask &= _packet_box(lo, hi, node, ray, p0)
+                if mask == 0:
+                    continue
+                cnt = count[node]
+                if cnt == 0:
+                    left = child[node]
+                    stack_node[sp] = left + 1
+                    stack_mask[sp] = mask
+                    stack_node[sp + 1] = left
+                    stack_mask[sp + 1] = mask
+                    sp += 2
+                    continue
+                first = child[node]
+                for i in range(first, first + cnt):
+                    f = face[i]
+                    skips = _packet_skips(f, polygon[f] if has_polygon else -1, skip, skip_polygon, p0)
+                    got = _packet_triangle(tris, i, ray, p0) & mask & ~skips
+                    if got != 0:
+                        cached = i
+                        mask &= ~got
+                        alive &= ~got
+                        if mask == 0:
+                            break
+                if alive == 0:
                     break
-            if blocked:
-                break
-        out[r] = blocked
+        for k in range(m):
+            out[p0 + k] = ((alive >> k) & 1) == 0 and ray[6, p0 + k] > 0.0
 
 
 @njit(cache=True, error_model="numpy", inline="always")
