@@ -437,19 +437,25 @@ def shadow_factors(pt, k_end, li, lights, occluders, gh):
     (from :func:`light_factors`) multiplied by it. One shadow ray per point whose g_L or h_L
     is above 0, from P or ``pt[OX:OZ + 1, k]`` (:func:`~engine.kernels.visibility.ray_origin`),
     skipping face ``pt[FACE, k]``, all of them traced by one call of
-    :func:`~engine.kernels.visibility.occluded_towards` (a scalar loop: the traversal
-    branches), which answers as :func:`~engine.kernels.visibility.shadow_ray` does. For
-    scenes without transmitting surfaces."""
+    :func:`~engine.kernels.visibility.occluded_towards` (packets of rays), which answers as
+    :func:`~engine.kernels.visibility.shadow_ray` does. For scenes without transmitting
+    surfaces."""
     kind, qx, qy, qz, _, _, _, _ = light_source(lights, li)
     eps = occluders.epsilon
-    # the rays, then one call that traces them all (occluded_towards: why one call)
+    # the rays, then one call that traces them all (occluded_towards: why one call); every
+    # point's origin first, in a loop without branches (SIMD), then those with a term
+    at = np.empty((3, k_end))
+    for k in range(k_end):
+        at[0, k], at[1, k], at[2, k] = _ray_origin(pt, k, kind, qx, qy, qz, eps)
     which = np.empty(k_end, dtype=np.int64)
     origins = np.empty((3, k_end))
     skip = np.empty(k_end, dtype=np.int64)
     n = np.int64(0)  # not the literal 0: occluded_towards gets one specialisation
     for k in range(k_end):
         if gh[0, k] > 0.0 or gh[1, k] > 0.0:
-            origins[0, n], origins[1, n], origins[2, n] = _ray_origin(pt, k, kind, qx, qy, qz, eps)
+            origins[0, n] = at[0, k]
+            origins[1, n] = at[1, k]
+            origins[2, n] = at[2, k]
             skip[n] = np.int64(pt[FACE, k])
             which[n] = k
             n += 1
