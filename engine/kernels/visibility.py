@@ -11,8 +11,8 @@ traversal that tells whether (and through which transmitting surfaces) a point s
   :data:`MAX_FILTER_HITS`, so that the caller can multiply their transmittances
   (:func:`filter_transmittance`).
 * :func:`occluded_towards` — the same for a row of rays towards one light in an opaque scene,
-  in one call (the per-pixel shadow pass): the same answers, without the per-ray cost of
-  passing the bundle.
+  in one call (the per-pixel shadow pass), traced in packets of :data:`PACKET` rays with SIMD
+  box and triangle tests: the same answers, without the per-ray cost of passing the bundle.
 
 Self-shadowing (docs/design.md, "Shadows"): a ray skips the shaded point's own face (or, from a
 Gouraud vertex, every face using the vertex), and starts from an origin moved off the surface
