@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from engine.kernels.visibility import (MAX_DEPTH, PACKET, _box_hit, build_bvh, make_occluders,
-                                       node_links, occluded_rays, occluded_towards, shadow_origin)
+from engine.kernels.visibility import (MAX_DEPTH, PACKET, RAY_FIELDS, _box_hit, _inverse, _inverse_lanes,
+                                       _packet_box, _packet_triangle, build_bvh, make_occluders,
+                                       node_links, occluded_rays, occluded_towards, ray_triangle,
+                                       shadow_origin)
 
 
 def brute_force(positions, faces, origins, directions, t_max, skip, polygon=None):
@@ -319,3 +321,49 @@ def test_a_leaf_box_entered_means_every_ancestor_box_entered():
             assert _box_hit(bvh.lo, bvh.hi, up, *o, *inv, t_max), (node, up)
             up = parent[up]
     assert entered > 1000
+
+
+def test_the_packet_tests_answer_as_the_ray_tests():
+    """The SIMD pieces of the packet traversal give, lane by lane, exactly the scalar tests'
+    answers: _inverse_lanes is _inverse bit for bit (zeros of both signs, values around the
+    1e-300 cut, infinities, NaN); _packet_triangle's bits are ray_triangle's 0 < t < t_max,
+    _packet_box's are _box_hit's, on random rays and on rays through a triangle's vertices and
+    edges or parallel to its plane (det = 0)."""
+    for d in [0.0, -0.0, 1e-301, -1e-301, 1e-300, -1e-300, 5e-324, 1.0, -3.7, np.inf, -np.inf, np.nan]:
+        assert np.float64(_inverse(d)).tobytes() == np.float64(_inverse_lanes(d)).tobytes(), d
+    rng = np.random.default_rng(3)
+    positions, faces = scene_soup(rng)
+    bvh = build_bvh(positions, faces)
+    tris = bvh.tris
+    n = 64 * PACKET
+    ray = np.zeros((RAY_FIELDS, n))
+    checked = hits = 0
+    for trial in range(40):
+        i = int(rng.integers(tris.shape[0]))
+        v0, e1, e2 = tris[i, :3], tris[i, 3:6], tris[i, 6:9]
+        b = rng.dirichlet(np.ones(3), n)
+        b[: n // 4] = np.eye(3)[rng.integers(3, size=n // 4)]            # vertices
+        b[n // 4: n // 2, rng.integers(3)] = 0.0                           # edges
+        target = v0 + b[:, 1:2] * e1 + b[:, 2:3] * e2 + rng.normal(scale=0.05, size=(n, 3)) * (rng.random((n, 1)) < 0.3)
+        o = rng.uniform(-4, 4, (n, 3))
+        flat = rng.random(n) < 0.1                                          # in the plane: det = 0
+        normal = np.cross(e1, e2)
+        o[flat] -= np.outer((o[flat] - v0) @ normal / (normal @ normal), normal)
+        d = target - o
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        ray[0:3], ray[3:6] = o.T, d.T
+        ray[6] = rng.choice([np.inf, 0.5, 3.0, 0.0], size=n)
+        ray[7:10] = np.vectorize(_inverse)(d.T)
+        node = int(rng.integers(bvh.count.shape[0]))
+        for p0 in range(0, n, PACKET):
+            tri_bits = _packet_triangle(tris, i, ray, p0)
+            box_bits = _packet_box(bvh.lo, bvh.hi, node, ray, p0)
+            for k in range(PACKET):
+                r = p0 + k
+                t, _, _ = ray_triangle(tris, i, *ray[0:6, r])
+                want = t > 0.0 and t < ray[6, r]
+                assert bool((tri_bits >> k) & 1) == want, (trial, r)
+                assert bool((box_bits >> k) & 1) == _box_hit(bvh.lo, bvh.hi, node, *ray[0:3, r], *ray[7:10, r], ray[6, r])
+                checked += 1
+                hits += want
+    assert checked == 40 * n and 0.1 * checked < hits < 0.9 * checked
