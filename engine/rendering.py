@@ -35,6 +35,7 @@ from .kernels.visibility import (BVH, EPSILON_SCALE, CameraRays, KtTextures, Occ
                                  make_occluders, no_occluders, view_layers)
 from .lights import LightEntries, light_entries
 from .meshes import Mesh
+from .numba_setup import set_up_numba
 from .scene import OutputSettings, RenderSettings, Scene, check_scene, scene_notes
 from .kernels.texturing import SLOTS, Texturing
 from .tables import (ChannelTables, TextureTables, build_tables, build_texture_tables,
@@ -483,6 +484,7 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     clock = _Stopwatch()
     check_scene(scene)
     check_cache()
+    set_up_numba()
     settings, scene, notes = _settings_stage(scene, overrides, spectrum, per_pixel_samples)
     ahead = compile_ahead.start(scene, spectrum, overrides)
     try:

@@ -1,0 +1,76 @@
+"""numba's first-use set-up, done once per process before the first kernel runs.
+
+The first call of any kernel, even one loaded from numba's cache, makes numba refresh its CPU
+target: import and register all of numba's implementations and start its runtime (0.2 s of
+CPU). :func:`set_up_numba` does that refresh itself, without two costs that come with it:
+
+* numba checks for a BLAS by importing ``scipy.linalg.cython_blas``, which runs all of
+  scipy.linalg's ``__init__`` first (0.1 s of CPU with the numpy submodules it imports, and
+  a second OpenBLAS whose worker thread spins). No kernel calls BLAS. The extension module is
+  loaded on its own for numba's check and taken out of ``sys.modules`` after it, so that a
+  later ``import scipy.linalg`` (or numba's own, should a kernel ever call BLAS) runs as
+  usual and finds the same module.
+* ``OMP_WAIT_POLICY`` is set to ``PASSIVE`` unless it is set already, before numba loads its
+  OpenMP threading layer: a frame runs a few parallel loops, and between them libgomp's
+  default policy keeps the idle threads spinning, taking the cores from the main thread and
+  from other processes (0.1 s of CPU in a warm demo render); a sleeping thread wakes in
+  microseconds.
+
+This module is outside ``engine/kernels/`` on purpose: every edit there drops the kernels'
+cache (:func:`engine.kernels.drop_stale_cache`).
+"""
+
+from __future__ import annotations
+
+import importlib.machinery
+import importlib.util
+import os
+import sys
+
+_done = False
+
+
+def set_up_numba() -> None:
+    """numba's CPU-target refresh, once per process, as the module docstring says. Silent when
+    numba's internals differ or the JIT is disabled: the first kernel call then does it."""
+    global _done
+    if _done:
+        return
+    _done = True
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    try:
+        from numba.core import config
+        from numba.core.registry import cpu_target
+    except ImportError:
+        return
+    if config.DISABLE_JIT:
+        return
+    blas = load_alone("scipy.linalg.cython_blas")
+    try:
+        cpu_target.target_context.refresh()
+    finally:
+        if blas is not None:
+            sys.modules.pop("scipy.linalg.cython_blas", None)
+
+
+def load_alone(name: str):
+    """Load the extension module ``name`` (``top.sub.module``) into ``sys.modules`` without
+    importing the package ``top.sub`` (``top`` is imported); returns the module, or None when
+    the package or the module is imported already, or the module is not an extension module
+    found in the package's folder."""
+    parent = name.rpartition(".")[0]
+    if not parent or name in sys.modules or parent in sys.modules:
+        return None
+    try:
+        top = __import__(parent.split(".")[0])
+        folder = os.path.join(os.path.dirname(top.__file__), *parent.split(".")[1:])
+        spec = importlib.machinery.PathFinder.find_spec(name, [folder])
+        if spec is None or not isinstance(spec.loader, importlib.machinery.ExtensionFileLoader):
+            return None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    except Exception:  # any surprise (no scipy, another layout): numba imports it its own way
+        sys.modules.pop(name, None)
+        return None
+    return module
