@@ -16,18 +16,23 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
+import os
 import sys
 import time
 import traceback
 from pathlib import Path
 
-from spectra import SpectrumError
-from spectra.display import DISPLAY_MAPPINGS
-from spectra.sampling import PLACEMENTS
+# one OpenBLAS thread unless the caller chose, before numpy loads it (docs/design.md, "Start-up")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from .errors import SceneError
-from .scene import (EXR_LAYOUTS, GOURAUD_RULES, INTERPOLATIONS, MAX_SAMPLES, MODES, SHADING_MODELS,
-                    SPECULAR_MODELS)
+from spectra import SpectrumError  # noqa: E402
+from spectra.display import DISPLAY_MAPPINGS  # noqa: E402
+from spectra.sampling import PLACEMENTS  # noqa: E402
+
+from .errors import SceneError  # noqa: E402
+from .scene import (EXR_LAYOUTS, GOURAUD_RULES, INTERPOLATIONS, MAX_SAMPLES, MODES,  # noqa: E402
+                    SHADING_MODELS, SPECULAR_MODELS)
 
 MAX_ANY_SAMPLES = 471
 """Most samples any range allows (360–830 nm at 1 nm); each range checks its own limit."""
@@ -312,6 +317,7 @@ def _load_scene(path: str, light: str | None = None):
 def _render(args: argparse.Namespace) -> int:
     from .output import check_output, save_result
     from .kernels import COLD_COMPILE_SECONDS, kernels_cached
+    from .numba_setup import set_up_numba
     from .rendering import render
 
     t0 = time.perf_counter()
@@ -354,6 +360,8 @@ def _render(args: argparse.Namespace) -> int:
     if not args.quiet and not kernels_cached():
         print(f"compiling the numba kernels (first run only; {COLD_COMPILE_SECONDS} on 2 cores) ...",
               file=sys.stderr, flush=True)
+    set_up_numba()  # still in the start-up the collector is held off for
+    _resume_collection()
     result = render(scene, spectrum=(suffix == ".exr" and layout == "spectral"),
                     mode=args.mode, samples=args.samples, target_de=args.target_de,
                     placement=args.placement,
@@ -482,11 +490,19 @@ def _lecture(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run one command: ``argv`` (default: ``sys.argv[1:]``); returns the exit status.
+
+    Without ``argv`` this process is the program (``spectrashade``, ``python -m engine.cli``),
+    which exits after the command: its start-up runs with the garbage collector held off
+    (:func:`_hold_collection`). An in-process call with a list leaves the collector alone."""
+    if argv is None:
+        _hold_collection()
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
         if args.command == "render":
-            return _render(args)
+            return _render(args)  # resumes collecting once numba is set up
+        _resume_collection()  # the other commands may run many renders: collect as usual
         if args.command == "sweep":
             return _sweep(args)
         if args.command == "compare":
@@ -516,6 +532,31 @@ def main(argv: list[str] | None = None) -> int:
         print("spectrashade: internal error (a bug: please report it with the traceback above)",
               file=sys.stderr)
         return 1
+    finally:
+        _resume_collection()
+
+
+_collection = {"held": False}
+
+
+def _hold_collection() -> None:
+    """Hold off the cyclic garbage collector for the program's start-up (:func:`main` without
+    ``argv``): the imports and numba's set-up allocate about a million objects and free
+    almost none, and collecting them (twice in full, then once more at exit) cost 0.2–0.3 s
+    of CPU in a warm demo render. :func:`_resume_collection` ends it."""
+    if gc.isenabled():
+        gc.disable()
+        _collection["held"] = True
+
+
+def _resume_collection() -> None:
+    """End of start-up: freeze what it allocated (``gc.freeze``: the collector never scans
+    those objects again, not even at exit) and collect as usual from here; a no-op unless
+    :func:`_hold_collection` held the collector."""
+    if _collection["held"]:
+        _collection["held"] = False
+        gc.freeze()
+        gc.enable()
 
 
 if __name__ == "__main__":
