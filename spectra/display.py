@@ -89,16 +89,28 @@ def encode(values: np.ndarray, method: str = "srgb", *, gamma: float = DEFAULT_G
     raise SpectrumError(f"unknown display mapping {method!r}; known: {', '.join(DISPLAY_MAPPINGS)}")
 
 
+_BLOCK = 1 << 16
+"""Values :func:`display_map` maps at a time: its float64 temporaries (0.5 MiB each) stay in
+the cache and their memory is reused, where whole-image ones (7 MiB each at 640×480) cost
+their page faults again for every temporary."""
+
+
 def display_map(rgb: np.ndarray, method: str = "srgb", *, exposure: float = 1.0,
                 gamma: float = DEFAULT_GAMMA, log_min: float = DEFAULT_LOG_MIN) -> np.ndarray:
-    """Scene-linear RGB ``(..., 3)`` (or any shape) → 8-bit code values of the same shape."""
+    """Scene-linear RGB ``(..., 3)`` (or any shape) → 8-bit code values of the same shape.
+
+    Every value is mapped on its own (element-wise operations only), in blocks of
+    :data:`_BLOCK` values, so the result is that of mapping the whole array at once."""
     if not (math.isfinite(exposure) and exposure >= 0):
         raise SpectrumError(f"exposure must be a finite number >= 0, got {exposure!r}")
-    exposed = np.asarray(rgb, dtype=np.float64) * exposure
-    coded = encode(exposed, method, gamma=gamma, log_min=log_min)
-    if method == "log":
-        return coded
-    return np.round(coded * 255.0).astype(np.uint8)
+    values = np.asarray(rgb)
+    flat = values.reshape(-1)
+    out = np.empty(flat.shape, dtype=np.uint8)
+    for start in range(0, max(flat.size, 1), _BLOCK):  # an empty array still checks method
+        exposed = np.asarray(flat[start:start + _BLOCK], dtype=np.float64) * exposure
+        coded = encode(exposed, method, gamma=gamma, log_min=log_min)
+        out[start:start + _BLOCK] = coded if method == "log" else np.round(coded * 255.0)
+    return out.reshape(values.shape)
 
 
 def clip_counts(rgb: np.ndarray, *, exposure: float = 1.0) -> dict[str, int]:

@@ -15,7 +15,13 @@ from PIL.PngImagePlugin import PngInfo
 
 from engine.output.atomic import atomic_write
 
-__all__ = ["encode_png", "write_png"]
+__all__ = ["COMPRESS_LEVEL", "encode_png", "write_png"]
+
+COMPRESS_LEVEL = 3
+"""zlib level of the image data. Levels 1–3 are zlib's fast ones (greedy matching); 3 is the
+best of them: the demo's 640×480 PNG in 12 ms and 98 kB, where Pillow's default, level 6,
+takes 24 ms for 82 kB (docs/benchmarks.md). The level changes only the compressed bytes;
+the decoded pixels are the same at every level."""
 
 
 def _png_info(metadata: dict[str, str]) -> PngInfo:
@@ -51,7 +57,8 @@ def write_png(path, image: np.ndarray, *, metadata: dict[str, str] | None = None
     """
     pil, info = _prepare(image, metadata, chunks)
     # format="PNG": do not rely on the temp file's extension.
-    atomic_write(path, lambda tmp: pil.save(tmp, format="PNG", pnginfo=info))
+    atomic_write(path, lambda tmp: pil.save(tmp, format="PNG", pnginfo=info,
+                                            compress_level=COMPRESS_LEVEL))
 
 
 def encode_png(image: np.ndarray, *, metadata: dict[str, str] | None = None,
@@ -60,7 +67,7 @@ def encode_png(image: np.ndarray, *, metadata: dict[str, str] | None = None,
     ``chunks`` (same arguments and checks), in memory."""
     pil, info = _prepare(image, metadata, chunks)
     buffer = io.BytesIO()
-    pil.save(buffer, format="PNG", pnginfo=info)
+    pil.save(buffer, format="PNG", pnginfo=info, compress_level=COMPRESS_LEVEL)
     return buffer.getvalue()
 
 
