@@ -172,6 +172,41 @@ def test_image_shape_and_dtype(method):
     assert out.shape == (4, 5, 3) and out.dtype == np.uint8
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_an_image_larger_than_a_block_maps_as_a_whole(dtype):
+    """display_map works in blocks of _BLOCK values; an image of 2.6 blocks whose size is not a
+    multiple of any SIMD width, with non-finite, negative, subnormal and over-range values
+    (some at the blocks' edges), gets the codes of the formulas applied to the whole image."""
+    from spectra.display import _BLOCK
+
+    rng = np.random.default_rng(11)
+    rgb = rng.normal(0.4, 0.5, size=(229, 251, 3)).astype(dtype)   # 172,437 values
+    flat = rgb.reshape(-1)
+    assert flat.size > 2 * _BLOCK and flat.size % 64
+    specials = [np.nan, np.inf, -np.inf, -0.0, 0.0031308, 5e-324, 1.0, 1.0 + 1e-7]
+    for edge in (0, _BLOCK - 4, _BLOCK, 2 * _BLOCK - 1, flat.size - len(specials)):
+        flat[edge:edge + len(specials)] = specials
+    exposed = np.clip(np.nan_to_num(rgb.astype(np.float64) * 1.5, nan=0.0, posinf=1.0, neginf=0.0),
+                      0, 1)
+    srgb = np.round(255 * np.asarray(colour.cctf_encoding(exposed, function="sRGB")))
+    np.testing.assert_array_equal(display_map(rgb, "srgb", exposure=1.5), srgb.astype(np.uint8))
+    gamma = np.round(255 * exposed ** (1 / 1.8))
+    np.testing.assert_array_equal(display_map(rgb, "gamma", exposure=1.5, gamma=1.8),
+                                  gamma.astype(np.uint8))
+    np.testing.assert_array_equal(display_map(rgb, "linear", exposure=1.5),
+                                  np.round(255 * exposed).astype(np.uint8))
+    np.testing.assert_array_equal(display_map(rgb, "log", exposure=1.5),
+                                  encode_log(rgb.astype(np.float64) * 1.5))
+    assert display_map(rgb, "srgb").shape == rgb.shape
+
+
+def test_an_empty_image_maps_to_an_empty_image_and_is_still_checked():
+    out = display_map(np.zeros((0, 4, 3)), "srgb")
+    assert out.shape == (0, 4, 3) and out.dtype == np.uint8
+    with pytest.raises(SpectrumError, match="unknown display mapping"):
+        display_map(np.zeros((0, 3)), "hdr")
+
+
 @pytest.mark.parametrize("method", DISPLAY_MAPPINGS)
 def test_non_finite_values_give_finite_codes(method):
     v = np.array([np.nan, np.inf, -np.inf, 0.5])

@@ -141,6 +141,43 @@ def test_png_rgb_round_trip_with_metadata_and_row_order(tmp_path):
     assert _leftovers(tmp_path) == []
 
 
+def _idat(data: bytes) -> bytes:
+    """The concatenated IDAT payloads of a PNG file (the zlib stream), read chunk by chunk."""
+    import struct
+
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    pos, stream = 8, b""
+    while pos < len(data):
+        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        if kind == b"IDAT":
+            stream += data[pos + 8:pos + 8 + length]
+        pos += 12 + length
+    return stream
+
+
+def test_png_at_the_compress_level_holds_colour_sciences_srgb_image(tmp_path):
+    """The PNG is written at zlib level COMPRESS_LEVEL (its zlib header says a fast level,
+    where Pillow's default level 6 says "default"), and Pillow decodes it to the same pixels
+    as the file at Pillow's default level: colour-science's sRGB encoding of the float
+    image, clipped, as 8-bit codes."""
+    from engine.output.png import COMPRESS_LEVEL
+    from spectra import display_map
+
+    rgb = RNG.normal(0.4, 0.45, size=(96, 131, 3))
+    rgb[10:40, 20:90] = 0.25  # flat areas, where the level changes the compressed bytes most
+    expected = np.round(255 * colour.cctf_encoding(np.clip(rgb, 0, 1), function="sRGB"))
+    write_png(tmp_path / "new.png", display_map(rgb, "srgb"))
+    Image.fromarray(expected.astype(np.uint8)).save(tmp_path / "old.png", format="PNG")
+    new, old = (tmp_path / "new.png").read_bytes(), (tmp_path / "old.png").read_bytes()
+    assert new != old
+    # zlib header FLEVEL (RFC 1950): 0 for level 1, 1 for levels 2-5, 2 for 6 (the default)
+    assert COMPRESS_LEVEL in (1, 2, 3)
+    assert _idat(new)[1] >> 6 == (0 if COMPRESS_LEVEL == 1 else 1) and _idat(old)[1] >> 6 == 2
+    for path in ("new.png", "old.png"):
+        with Image.open(tmp_path / path) as im:
+            np.testing.assert_array_equal(np.asarray(im), expected.astype(np.uint8))
+
+
 def test_png_greyscale_round_trip(tmp_path):
     img = np.arange(4 * 64, dtype=np.uint8).reshape(4, 64)
     path = tmp_path / "grey.png"

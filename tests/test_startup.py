@@ -254,3 +254,69 @@ def test_the_sources_digest_follows_every_kernel_module(tmp_path):
     lighting = tmp_path / "lighting.py"
     lighting.write_bytes(lighting.read_bytes() + b"\n# an edit\n")
     assert sources_digest(str(tmp_path)) != sources_digest()
+
+
+# numba's set-up (engine/numba_setup.py) and the program's start-up (engine/cli.py)
+
+def test_numba_set_up_finds_blas_without_importing_scipy_linalg():
+    """numba's BLAS check passes with scipy's BLAS module loaded on its own; scipy.linalg is
+    not imported by it, imports as usual afterwards (holding the same module), and a kernel
+    that calls BLAS still runs; OMP_WAIT_POLICY defaults to PASSIVE, a caller's value kept."""
+    code = "\n".join([
+        "import os, sys",
+        "import numpy as np",
+        "from engine.numba_setup import set_up_numba",
+        "set_up_numba()",
+        "assert 'scipy.linalg' not in sys.modules and 'scipy.linalg.cython_blas' not in sys.modules",
+        "from numba.np import arraymath",
+        "assert arraymath._HAVE_BLAS",
+        "from numba import njit",
+        "dot = njit(lambda a, b: np.dot(a, b))",
+        "a = np.arange(9.0).reshape(3, 3)",
+        "assert (dot(a, a) == a @ a).all()",
+        "import scipy.linalg",
+        "assert scipy.linalg.cython_blas is sys.modules['scipy.linalg.cython_blas']",
+        "assert 'dgemm' in scipy.linalg.cython_blas.__pyx_capi__",
+        "assert (scipy.linalg.inv(np.diag([2.0, 4.0])) == np.diag([0.5, 0.25])).all()",
+        "print(os.environ['OMP_WAIT_POLICY'])",
+    ])
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    for given, expected in ((None, "PASSIVE"), ("ACTIVE", "ACTIVE")):
+        run_env = env if given is None else dict(env, OMP_WAIT_POLICY=given)
+        out = subprocess.run([sys.executable, "-c", code], env=run_env, check=True,
+                             capture_output=True, text=True).stdout.split()
+        assert out == [expected]
+
+
+def test_the_program_holds_the_collector_off_until_numba_is_set_up(tmp_path):
+    """``main()`` without argv (the program) renders with start-up's objects frozen and the
+    collector on; ``main([...])`` in-process leaves the collector as it was; the program
+    uses one OpenBLAS thread unless told otherwise."""
+    import os
+    from pathlib import Path
+
+    scene = Path(__file__).resolve().parents[1] / "data" / "scenes" / "spheres.toml"
+    code = "\n".join([
+        "import gc, os, sys",
+        "from engine import cli, numba_setup",
+        "held = []",
+        "set_up = numba_setup.set_up_numba",
+        "numba_setup.set_up_numba = lambda: (held.append(gc.isenabled()), set_up())",
+        "sys.argv = ['spectrashade', 'render', sys.argv[1], '-o', sys.argv[2], '-q',",
+        "            '--width', '16', '--height', '12']",
+        "assert cli.main() == 0",
+        "print(held[0], gc.isenabled(), gc.get_freeze_count() > 0, os.environ['OPENBLAS_NUM_THREADS'])",
+        "gc.unfreeze()",
+        "assert cli.main(sys.argv[1:]) == 0",
+        "print(gc.isenabled(), gc.get_freeze_count())",
+    ])
+    for given, threads in ((None, "1"), ("2", "2")):
+        env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+        if given is not None:
+            env["OPENBLAS_NUM_THREADS"] = given
+        out = subprocess.run([sys.executable, "-c", code, str(scene), str(tmp_path / "s.png")],
+                             env=env, check=True, capture_output=True, text=True).stdout.split("\n")
+        assert out[0] == f"False True True {threads}"
+        assert out[1] == "True 0"
