@@ -17,10 +17,11 @@ reported as the median of the runs with their range (min–max); the machine's l
   an install or an upgrade of colour-science, numpy or trimesh: the tables are computed by
   colour-science, which is imported, and stored).
 * where the warm render's CPU goes: one process doing what the command does, timed per phase
-  (process CPU seconds): the imports, reading the scene, numba's first-use set-up (its target
-  context's ``refresh``, which imports and registers numba's implementations; the first
-  cached kernel would trigger it), loading the cached kernels (numba's
-  ``Cache.load_overload``), the rest of the render, and writing the PNG.
+  (process CPU seconds; the garbage collector held off until numba is set up, as the
+  program does): the imports, reading the scene, numba's first-use set-up
+  (engine/numba_setup.py: its target context's ``refresh``, which imports and registers
+  numba's implementations; the first cached kernel would trigger it), loading the cached
+  kernels (numba's ``Cache.load_overload``), the rest of the render, and writing the PNG.
 * imports: ``import engine``, ``import spectra``, ``from engine import render`` (numba, the
   kernels and the colour side) and ``import engine.cli``.
 * per-kernel compile table: one process per scene on an empty cache, compiling in-process
@@ -103,7 +104,8 @@ def cold_table_runs(repeats: int) -> list[tuple[float, float]]:
 
 
 _PHASES = r"""
-import json, sys, time
+import gc, json, sys, time
+gc.disable()  # as the program does until numba is set up (engine/cli.py, _hold_collection)
 c0 = time.process_time()
 import engine.cli
 from engine import load_scene, render
@@ -112,8 +114,10 @@ c1 = time.process_time()
 scene = load_scene(sys.argv[1])
 c2 = time.process_time()
 from numba.core import caching
-from numba.core.registry import cpu_target
-cpu_target.target_context.refresh()
+from engine.numba_setup import set_up_numba
+set_up_numba()
+gc.freeze()
+gc.enable()
 c3 = time.process_time()
 loading = [0.0]
 load_overload = caching.Cache.load_overload
