@@ -212,6 +212,21 @@ def store_row(i, acc, frame):
             converted_row[b + 1] = t10 * m0 + t11 * m1 + t12 * m2
             converted_row[b + 2] = t20 * m0 + t21 * m1 + t22 * m2
         return 0
+    if not clamp:  # the spectral channels in front (stride nch): plain loads and stores too
+        for j in range(width):
+            uj = np.uint64(j)
+            a = uj * u_nch + u_off
+            m0 = acc_f[a]
+            m1 = acc_f[a + 1]
+            m2 = acc_f[a + 2]
+            b = uj * u3
+            shaded_row[b] = m0
+            shaded_row[b + 1] = m1
+            shaded_row[b + 2] = m2
+            converted_row[b] = t00 * m0 + t01 * m1 + t02 * m2
+            converted_row[b + 1] = t10 * m0 + t11 * m1 + t12 * m2
+            converted_row[b + 2] = t20 * m0 + t21 * m1 + t22 * m2
+        return 0
     for j in range(width):
         uj = np.uint64(j)
         a = uj * u_nch + u_off
