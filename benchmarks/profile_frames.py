@@ -1,7 +1,7 @@
 """Render one of render_speed.py's scenes in a loop, with numba's kernels visible to ``perf``.
 
     python benchmarks/profile_frames.py [--scene benchmark|coverage|many] [--subdivisions 5]
-                                        [--mode rgb|spectral|exact] [--spectrum] [--seconds 8]
+                                        [--mode rgb|spectral|exact] [--spectrum] [--out] [--seconds 8]
                                         [--texture bilinear|trilinear|spectral]
                                         [--light "point"|directional|spot|"area K=16"]
 
@@ -69,6 +69,8 @@ def main() -> None:
     ap.add_argument("--subdivisions", type=int, default=5)
     ap.add_argument("--mode", default="rgb", choices=("rgb", "spectral", "exact"))
     ap.add_argument("--spectrum", action="store_true", help="keep the spectral buffer")
+    ap.add_argument("--out", action="store_true",
+                    help="render into the previous frame's arrays (render(..., out=previous))")
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--texture", choices=("bilinear", "trilinear", "spectral"),
                     help="texture the floor (textures.py's textures)")
@@ -111,14 +113,18 @@ def main() -> None:
     scene = scene_from_dict(data, base_dir=folder) if folder else scene_from_dict(data)
     kw = {"mode": args.mode, "spectrum": args.spectrum}
     print("compiling the kernels (a fresh cache, so that perf can be given their names)…", flush=True)
-    render(scene, **kw)
+    previous = render(scene, **kw)
+    if args.out:
+        kw["out"] = previous
     n = write_perf_map([engine.kernels.raster, engine.kernels.lighting, engine.kernels.shading,
                         engine.kernels.texturing, engine.kernels.visibility])
     print(f"pid {os.getpid()}: {n} functions in /tmp/perf-{os.getpid()}.map; rendering for "
           f"{args.seconds:g} s", flush=True)
     frames, start = 0, time.perf_counter()
     while time.perf_counter() - start < args.seconds:
-        render(scene, **kw)
+        previous = render(scene, **kw)
+        if args.out:
+            kw["out"] = previous
         frames += 1
     print(f"{frames} frames, {(time.perf_counter() - start) / frames * 1e3:.1f} ms each")
 
