@@ -7,13 +7,16 @@ import numpy as np
 import pytest
 import trimesh
 
-from engine.kernels.visibility import (MAX_DEPTH, build_bvh, make_occluders, occluded_rays,
-                                       occluded_towards, shadow_origin)
+from engine.kernels.visibility import (MAX_DEPTH, PACKET, RAY_FIELDS, _box_hit, _inverse, _inverse_lanes,
+                                       _packet_box, _packet_triangle, build_bvh, make_occluders,
+                                       node_links, occluded_rays, occluded_towards, ray_triangle,
+                                       shadow_origin)
 
 
-def brute_force(positions, faces, origins, directions, t_max, skip):
+def brute_force(positions, faces, origins, directions, t_max, skip, polygon=None):
     """(R,) bool: a ray meets a triangle (Möller–Trumbore written out in numpy, both sides,
-    edges included) at 0 < t < t_max, other than its skipped face."""
+    edges included) at 0 < t < t_max, other than its skipped face (and, with ``polygon`` (F,),
+    the other faces of the skipped face's polygon)."""
     tri = positions[faces]
     v0, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     out = np.zeros(origins.shape[0], dtype=bool)
@@ -31,6 +34,8 @@ def brute_force(positions, faces, origins, directions, t_max, skip):
         hit = (det != 0) & (u >= 0) & (u <= 1) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < t_max[r])
         if skip[r] >= 0:
             hit[skip[r]] = False
+            if polygon is not None:
+                hit[polygon == polygon[skip[r]]] = False
         out[r] = hit.any()
     return out
 
@@ -239,12 +244,14 @@ def test_two_level_bvh_and_its_shortcuts_answer_as_one_tree():
     assert 0 < (a < 0).sum() < a.size  # both answers occur
 
 
-@pytest.mark.parametrize("directional", [False, True])
-def test_a_row_of_rays_towards_a_light_against_brute_force(directional):
-    """occluded_towards (the per-pixel pass's batch of shadow rays) on the two-level BVH: rays
-    from points on every face, off either side, towards a point light or along a direction,
-    in an order that keeps the occluder cache busy (neighbouring faces share occluders),
-    against brute force over every triangle; in batches of every size, one ray too."""
+@pytest.mark.parametrize("directional, polygons", [(False, False), (True, False), (False, True)])
+def test_a_row_of_rays_towards_a_light_against_brute_force(directional, polygons):
+    """occluded_towards (the per-pixel pass's batch of shadow rays, traced in packets of
+    PACKET rays) on the two-level BVH: rays from points on every face, off either side,
+    towards a point light or along a direction, in an order that keeps the occluder cache busy
+    (neighbouring faces share occluders), against brute force over every triangle; in batches
+    of every size around the packet's (a partial last packet), one ray too; with polygons
+    (pairs of faces) whose rays skip every face of their polygon."""
     positions, faces, objects, normals = _three_objects()
     rng = np.random.default_rng(11)
     tri = positions[faces]
@@ -264,10 +271,12 @@ def test_a_row_of_rays_towards_a_light_against_brute_force(directional):
         t_max = np.linalg.norm(d, axis=1)
         d /= t_max[:, None]
         t_max *= 1.0 - 1e-9
-    expected = brute_force(positions, faces, origins, d, t_max, skip)
+    polygon = np.arange(faces.shape[0], dtype=np.int64) // 2 if polygons else None
+    expected = brute_force(positions, faces, origins, d, t_max, skip, polygon)
     assert 0.1 < expected.mean() < 0.9
-    occ = make_occluders(build_bvh(positions, faces, face_object=objects, face_normals=normals), faces)
-    for batch in (1, 7, len(origins)):
+    occ = make_occluders(build_bvh(positions, faces, face_object=objects, face_normals=normals), faces,
+                         polygon=polygon)
+    for batch in (1, 7, PACKET, PACKET + 1, 3 * PACKET - 1, len(origins)):
         got = np.empty(len(origins), dtype=bool)
         for start in range(0, len(origins), batch):
             stop = min(start + batch, len(origins))
@@ -276,3 +285,85 @@ def test_a_row_of_rays_towards_a_light_against_brute_force(directional):
                              skip[start:stop], stop - start, out)
             got[start:stop] = out
         np.testing.assert_array_equal(got, expected)
+    if not directional:   # a ray whose origin is the light traces nothing: not blocked
+        out = np.ones(1, dtype=np.bool_)
+        occluded_towards(occ, False, q[0], q[1], q[2], q.reshape(3, 1).copy(), np.array([-1]), 1, out)
+        assert not out[0]
+
+
+def test_a_leaf_box_entered_means_every_ancestor_box_entered():
+    """The occluder cache tests only the box of a cached triangle's leaf: a ray that enters
+    it by _box_hit (rounded float64) must enter every ancestor's box by the same test. Rays
+    grazing the leaves' boxes (origins on a face of the box, directions along it or nearly,
+    ends at the box), where rounding decides."""
+    rng = np.random.default_rng(5)
+    positions, faces = scene_soup(rng)
+    bvh = build_bvh(positions, faces)
+    parent, _ = node_links(bvh.child, bvh.count, bvh.tris.shape[0])
+    leaves = np.flatnonzero(bvh.count > 0)
+    entered = 0
+    for _ in range(3000):
+        node = int(rng.choice(leaves))
+        lo, hi = bvh.lo[node], bvh.hi[node]
+        o = lo + rng.random(3) * (hi - lo)
+        axis = rng.integers(3)
+        o[axis] = (lo if rng.random() < 0.5 else hi)[axis]    # on a face of the box
+        d = rng.normal(size=3)
+        d[axis] = rng.choice([0.0, 1e-17, -1e-12, d[axis]])   # along the face, or nearly
+        d /= np.linalg.norm(d)
+        inv = [1e300 if abs(x) < 1e-300 and x >= 0 else -1e300 if abs(x) < 1e-300 else 1.0 / x for x in d]
+        t_max = rng.choice([np.inf, rng.uniform(0.0, 0.1), 0.0])
+        if not _box_hit(bvh.lo, bvh.hi, node, *o, *inv, t_max):
+            continue
+        entered += 1
+        up = parent[node]
+        while up >= 0:
+            assert _box_hit(bvh.lo, bvh.hi, up, *o, *inv, t_max), (node, up)
+            up = parent[up]
+    assert entered > 1000
+
+
+def test_the_packet_tests_answer_as_the_ray_tests():
+    """The SIMD pieces of the packet traversal give, lane by lane, exactly the scalar tests'
+    answers: _inverse_lanes is _inverse bit for bit (zeros of both signs, values around the
+    1e-300 cut, infinities, NaN); _packet_triangle's bits are ray_triangle's 0 < t < t_max,
+    _packet_box's are _box_hit's, on random rays and on rays through a triangle's vertices and
+    edges or parallel to its plane (det = 0)."""
+    for d in [0.0, -0.0, 1e-301, -1e-301, 1e-300, -1e-300, 5e-324, 1.0, -3.7, np.inf, -np.inf, np.nan]:
+        assert np.float64(_inverse(d)).tobytes() == np.float64(_inverse_lanes(d)).tobytes(), d
+    rng = np.random.default_rng(3)
+    positions, faces = scene_soup(rng)
+    bvh = build_bvh(positions, faces)
+    tris = bvh.tris
+    n = 64 * PACKET
+    ray = np.zeros((RAY_FIELDS, n))
+    checked = hits = 0
+    for trial in range(40):
+        i = int(rng.integers(tris.shape[0]))
+        v0, e1, e2 = tris[i, :3], tris[i, 3:6], tris[i, 6:9]
+        b = rng.dirichlet(np.ones(3), n)
+        b[: n // 4] = np.eye(3)[rng.integers(3, size=n // 4)]            # vertices
+        b[n // 4: n // 2, rng.integers(3)] = 0.0                           # edges
+        target = v0 + b[:, 1:2] * e1 + b[:, 2:3] * e2 + rng.normal(scale=0.05, size=(n, 3)) * (rng.random((n, 1)) < 0.3)
+        o = rng.uniform(-4, 4, (n, 3))
+        flat = rng.random(n) < 0.1                                          # in the plane: det = 0
+        normal = np.cross(e1, e2)
+        o[flat] -= np.outer((o[flat] - v0) @ normal / (normal @ normal), normal)
+        d = target - o
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        ray[0:3], ray[3:6] = o.T, d.T
+        ray[6] = rng.choice([np.inf, 0.5, 3.0, 0.0], size=n)
+        ray[7:10] = np.vectorize(_inverse)(d.T)
+        node = int(rng.integers(bvh.count.shape[0]))
+        for p0 in range(0, n, PACKET):
+            tri_bits = _packet_triangle(tris, i, ray, p0)
+            box_bits = _packet_box(bvh.lo, bvh.hi, node, ray, p0)
+            for k in range(PACKET):
+                r = p0 + k
+                t, _, _ = ray_triangle(tris, i, *ray[0:6, r])
+                want = t > 0.0 and t < ray[6, r]
+                assert bool((tri_bits >> k) & 1) == want, (trial, r)
+                assert bool((box_bits >> k) & 1) == _box_hit(bvh.lo, bvh.hi, node, *ray[0:3, r], *ray[7:10, r], ray[6, r])
+                checked += 1
+                hits += want
+    assert checked == 40 * n and 0.1 * checked < hits < 0.9 * checked
