@@ -172,7 +172,7 @@ from engine import load_scene, render, scene_from_dict
 
 try:
     from engine import compile_ahead
-    compile_ahead.needed = lambda: False  # every kernel compiled here, where it is timed
+    compile_ahead.needed = lambda *args: False  # every kernel compiled here, where it is timed
 except ImportError:  # a version without the compile-ahead worker
     pass
 llvm = Counter()

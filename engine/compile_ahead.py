@@ -70,21 +70,31 @@ def _cpus() -> int:
         return os.cpu_count() or 1
 
 
-def needed() -> bool:
-    """Whether compiling ahead can gain anything: the shading pass is not in numba's cache,
-    numba compiles at all, and another CPU is free to compile it on."""
-    from numba.core import config
+def needed(scene: Any) -> bool:
+    """Whether compiling ahead can gain anything for a render of ``scene``: numba compiles at
+    all, another CPU is free to compile on, and numba's cache holds no specialisation of the
+    shading pass for the scene's feature set (its last two arguments, texturing and kt, None
+    or not: :func:`engine.rendering.shading_features`)."""
+    from numba.core import config, types
 
-    from .kernels import kernels_cached
+    from .kernels import cached_signatures
+    from .rendering import shading_features
 
-    return _cpus() > 1 and not config.DISABLE_JIT and not kernels_cached(["shading.shade_pixels"])
+    if _cpus() < 2 or config.DISABLE_JIT:
+        return False
+    signatures = cached_signatures("shading.shade_pixels")
+    if signatures is None:  # cannot be told: do not guess
+        return False
+    features = shading_features(scene)
+    return not any(tuple(not isinstance(t, types.NoneType) for t in sig[-2:]) == features
+                   for sig in signatures)
 
 
 def start(scene: Any, spectrum: bool, overrides: dict[str, Any]) -> Worker | None:
     """Start a worker compiling the shading pass of ``render(scene, spectrum=spectrum,
     **overrides)``, or return None when that is not :func:`needed` or cannot be done (the
     render then compiles in-process)."""
-    if not needed():
+    if not needed(scene):
         return None
     try:
         payload = pickle.dumps((scene, spectrum, overrides), protocol=pickle.HIGHEST_PROTOCOL)

@@ -534,7 +534,7 @@ def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: 
                                  {n: i for i, n in enumerate(material_names)}).face_polygon
     colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders,
                                     face_polygon)
-    texturing = no_texturing()
+    texturing = None
     if textured:
         texturing, more = _texturing_stage(scene, geometry, camera, view, lights, materials,
                                            tables, occluders, texture_tables, sampling.n,
@@ -545,7 +545,7 @@ def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: 
     if ahead is not None:
         ahead.wait()  # then the call below loads the kernel it compiled
     clamped += shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials, tables,
-                            occluders, frame, texturing)
+                            occluders, frame, texturing, transmittances(tables))
     clock.lap("shade")
     xyz, rgb, white = _colour_stage(scene, settings, frame)
     if reuse is not None and rgb is not reuse.rgb and reuse.rgb is not None:
@@ -598,7 +598,8 @@ def shading_arguments(scene: Scene, spectrum: bool = False, **overrides: Any) ->
                        textured=bool(scene_textures(scene)))
     polygons = _polygon_stage(scene, settings, material_names, geometry, camera)
     return (surfaces, geometry, colours, polygons, view, lights, materials, tables,
-            no_occluders(channels), frame, no_texturing())
+            no_occluders(channels), frame, no_texturing() if scene_textures(scene) else None,
+            transmittances(tables))
 
 
 def _terms_stage(layers, scene: Scene, settings: RenderSettings, sampling: Sampling,
@@ -620,7 +621,7 @@ def _terms_stage(layers, scene: Scene, settings: RenderSettings, sampling: Sampl
                                         face_polygon)
         frame = _new_frame(settings, sampling, t, colours, spectrum, surfaces.layer_face.shape[0])
         clamped += shade_pixels(surfaces, geometry, colours, polygons, view, t_lights, t_materials,
-                                t, occluders, frame, no_texturing())
+                                t, occluders, frame, None, transmittances(t))
         xyz, rgb, white = _colour_stage(scene, settings, frame)
         notes = [f"{int(clamped)} values beyond the float32 range were clamped"] if clamped else []
         out[term.name] = RenderResult(
@@ -762,9 +763,25 @@ def _texture_tables_stage(scene: Scene, sampling: Sampling, spectrum: bool, entr
         raise SceneError(str(exc)) from None
 
 
+def shading_features(scene: Scene) -> tuple[bool, bool]:
+    """``(textured, transmitting)``: whether a render of ``scene`` passes the shading kernels
+    a :class:`~engine.kernels.texturing.Texturing` and a ``kt`` (:func:`transmittances`), or
+    None, which selects the kernels' specialisation (docs/design.md, "Compiled once")."""
+    return bool(scene_textures(scene)), scene_transmits(scene)
+
+
+def transmittances(tables: ChannelTables) -> np.ndarray | None:
+    """The ``kt`` argument of the shading kernels (:func:`~engine.kernels.shading.shade_pixels`,
+    :func:`~engine.kernels.shading.shade_points`): the materials' transmittances
+    ``tables.transmit`` in a render with transmitting materials, None in one without (their
+    code is then left out of the compiled kernel)."""
+    return tables.transmit if tables.transmit.shape[0] else None
+
+
 def no_texturing() -> Texturing:
-    """The :class:`~engine.kernels.texturing.Texturing` of a scene without textures (inactive,
-    empty arrays of the kernel's types)."""
+    """A :class:`~engine.kernels.texturing.Texturing` without textures (inactive, empty arrays
+    of the kernel's types): what :func:`shading_arguments` passes for a textured scene, whose
+    texel store it does not build. A render without textures passes None."""
     i, f = np.zeros(0, np.int64), np.zeros(0)
     return Texturing(False, np.zeros(0, np.float32), i, i, i, i, i, i, i, i, np.zeros(0, np.bool_),
                      np.zeros((0, 4)), np.zeros((0, 3), np.int64), np.zeros(0, np.bool_), i,
@@ -1118,6 +1135,7 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
     clamped = 0
     positions, faces = geometry.positions, geometry.faces
     eps = occluders.epsilon
+    kt = transmittances(tables)
     flat = np.nonzero(geometry.face_shading == FLAT)[0]
     if flat.size:
         face_colour = np.zeros((faces.shape[0], channels), dtype=np.float32)
@@ -1128,7 +1146,8 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
         points = Points(centroids, normals, geometry.face_material[face], origins,
                         np.zeros_like(normals), face, none)
         polygon_occluders = occluders._replace(polygon=np.ascontiguousarray(face_polygon))
-        clamped += shade_points(points, view, lights, materials, tables, polygon_occluders, out)
+        clamped += shade_points(points, view, lights, materials, tables, polygon_occluders, out,
+                                kt)
         face_colour[flat] = out[of_face]
     gouraud = geometry.face_shading == GOURAUD
     if gouraud.any():
@@ -1144,7 +1163,7 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
             out = np.empty((verts.size, channels), dtype=np.float32)
             points = Points(at, normals, vertex_material[verts], origins, np.zeros_like(normals),
                             none, verts.astype(np.int64))
-            clamped += shade_points(points, view, lights, materials, tables, occluders, out)
+            clamped += shade_points(points, view, lights, materials, tables, occluders, out, kt)
             vertex_colour[side, verts] = out
     return PointColours(face_colour, vertex_colour), int(clamped)
 

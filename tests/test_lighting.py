@@ -22,7 +22,6 @@ from engine.kernels.lighting import (BLINN, DIRECTIONAL, FACE, FNX, HAS_SPECULAR
                                      POINT_FIELDS, PX, SHININESS, SIGN, SPOT, Lights, Materials,
                                      SurfacePoint, View, phong_radiance, shade_row)
 from engine.kernels.visibility import build_bvh, make_occluders, no_occluders
-from engine.rendering import no_texturing
 from engine.tables import channel_tables
 
 
@@ -191,7 +190,7 @@ def test_phong_radiance_is_the_equation(n_channels, perspective):
     for k in range(P.shape[0]):
         m = k % 4
         V = unit(view.eye - P[k]) if perspective else view.direction
-        phong_radiance(surface(P[k], N[k], m), view, lights, materials, tables, none, out)
+        phong_radiance(surface(P[k], N[k], m), view, lights, materials, tables, none, out, None)
         expected = equation(P[k], N[k], V, m, lights, materials, tables)
         np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-15)
         lit += not np.array_equal(out, tables.ambient[m])
@@ -212,11 +211,12 @@ def test_phong_radiance_with_shadows_is_the_equation(n_channels, filters):
     for k in range(P.shape[0]):
         m = k % 4
         V = unit(view.eye - P[k])
-        phong_radiance(surface(P[k], N[k], m), view, lights, materials, tables, occ, out)
+        phong_radiance(surface(P[k], N[k], m), view, lights, materials, tables, occ, out,
+                       occ.kt if filters else None)
         expected = equation(P[k], N[k], V, m, lights, materials, tables, None, triangles, kts)
         np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-15)
         phong_radiance(surface(P[k], N[k], m), view, lights, materials, tables,
-                       no_occluders(n_channels), free)
+                       no_occluders(n_channels), free, None)
         shadowed += not np.allclose(out, free)
     assert shadowed > 30
 
@@ -233,12 +233,13 @@ def test_phong_radiance_edge_cases():
     N = np.array([0.0, 0.0, 1.0])
     none = no_occluders(3)
     # the light 1 unit straight above: N·L = 1, d = 1, denominator 0.1 < 1 → f = 1
-    phong_radiance(surface(np.zeros(3), N, 0), view, one, materials, tables, none, out)   # n = 0
+    phong_radiance(surface(np.zeros(3), N, 0), view, one, materials, tables, none, out, None)  # n = 0
     np.testing.assert_allclose(out, tables.ambient[0] + tables.diffuse[0, 0] + tables.specular[0, 0],
                                rtol=1e-15)
-    phong_radiance(surface(np.zeros(3), -N, 0), view, one, materials, tables, none, out)  # away
+    phong_radiance(surface(np.zeros(3), -N, 0), view, one, materials, tables, none, out, None)  # away
     np.testing.assert_array_equal(out, tables.ambient[0])
-    phong_radiance(surface(np.array([0.0, 0.0, 1.0]), N, 0), view, one, materials, tables, none, out)
+    phong_radiance(surface(np.array([0.0, 0.0, 1.0]), N, 0), view, one, materials, tables, none, out,
+                   None)
     np.testing.assert_array_equal(out, tables.ambient[0])   # d = 0
     assert np.isfinite(out).all()
 
@@ -257,7 +258,7 @@ def test_spot_edge_and_smoothstep():
         for angle in np.linspace(0.0, 70.0, 141):
             a = math.radians(angle)
             P = np.array([math.sin(a), 0.0, -math.cos(a)])
-            phong_radiance(surface(P, -P, 0), view, spot, mats, tab, no_occluders(3), out)
+            phong_radiance(surface(P, -P, 0), view, spot, mats, tab, no_occluders(3), out, None)
             expected = spot_factor(math.cos(a), cone, falloff) if abs(angle - cone) > 1e-9 else 0.0
             assert out[1] == pytest.approx(expected, abs=1e-12), (cone, falloff, angle)
 
@@ -298,12 +299,13 @@ def test_simd_row_pass_equals_phong_radiance_bit_for_bit(n_channels, shadows, fi
     n_lights = lights.kind.shape[0]
     gh = np.empty((n_lights, 3, k))
     acc = np.empty((k, n_channels))
-    shade_row(pt, material, idx, k, view, lights, occ, gh, tables, acc, no_texturing(),
-              np.empty((0, 2, 3, n_channels)))  # untextured: no texturing, no filtered terms
+    kt = tables.transmit if filters else None  # what a render passes (rendering.transmittances)
+    shade_row(pt, material, idx, k, view, lights, occ, gh, tables, acc, None,
+              np.empty((0, 2, 3, n_channels)), kt)  # untextured: no texturing
     out = np.empty(n_channels)
     for j in range(k):
         phong_radiance(surface(P[j], N[j], material[j], O[j], faces[j], facet=F[j]), view, lights,
-                       materials, tables, occ, out)
+                       materials, tables, occ, out, kt)
         assert np.array_equal(acc[idx[j]], out), j
 
 
@@ -333,11 +335,11 @@ def test_row_pass_specular_powers_equal_phong_radiance_bit_for_bit(shininess):
     gh = np.empty((lights.kind.shape[0], 3, k))
     acc = np.empty((k, 3))
     shade_row(pt, material, np.arange(k), k, view, lights, no_occluders(3), gh, tables, acc,
-              no_texturing(), np.empty((0, 2, 3, 3)))
+              None, np.empty((0, 2, 3, 3)), None)
     out = np.empty(3)
     for j in range(k):
         phong_radiance(surface(P[j], N[j], material[j]), view, lights, materials, tables,
-                       no_occluders(3), out)
+                       no_occluders(3), out, None)
         assert np.array_equal(acc[j], out), j
 
 
@@ -359,5 +361,5 @@ def test_no_light_is_ambient_only():
     gh = np.full((1, 3, k), np.nan)
     acc = np.empty((k, 3))
     shade_row(pt, material, np.arange(k), k, view, none, no_occluders(3), gh, tables, acc,
-              no_texturing(), np.empty((0, 2, 3, 3)))
+              None, np.empty((0, 2, 3, 3)), None)
     np.testing.assert_array_equal(acc, np.broadcast_to(tables.ambient[0], (k, 3)))

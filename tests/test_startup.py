@@ -67,29 +67,59 @@ def _shading_types(scene, **kw):
 
 
 def test_shading_arguments_have_the_types_a_render_passes():
-    """The worker compiles the one specialisation the render runs: the types of
-    shading_arguments are those of the render's own call, for scenes with and without shadows,
-    flat and Gouraud faces, transmission, and in every mode."""
+    """The worker compiles the specialisation the render runs: the types of shading_arguments
+    are those of the render's own call, for scenes with and without shadows, flat and
+    Gouraud faces, transmission, and in every mode; one specialisation per feature set
+    (texturing and kt None or not), whatever the mode."""
     from pathlib import Path
+
+    import numba
 
     from engine import load_scene, render
     from engine.kernels.shading import shade_pixels
+    from engine.rendering import shading_features
 
     scenes = Path(__file__).resolve().parents[1] / "data" / "scenes"
     cases = [("spheres.toml", {}), ("spheres.toml", {"spectrum": True}),
              ("spheres.toml", {"mode": "rgb"}), ("spheres.toml", {"mode": "exact"}),
              ("filters.toml", {}), ("colorchecker.toml", {"shading": "phong"})]
+    features = set()
     for name, kw in cases:
         scene = load_scene(scenes / name)
         render(scene, width=24, height=16, **kw)
-        assert len(shade_pixels.signatures) == 1, name
-        assert _shading_types(scene, **kw) == shade_pixels.signatures[0], (name, kw)
+        types = _shading_types(scene, **kw)
+        assert types in shade_pixels.signatures, (name, kw)
+        features.add(shading_features(scene))
+        assert tuple(t != numba.types.none for t in types[-2:]) == shading_features(scene)
+    assert features == {(False, False), (False, True)}
+    assert len(shade_pixels.signatures) == len(features)
+
+
+def test_the_worker_is_needed_only_for_an_uncached_feature_set(monkeypatch):
+    """compile_ahead.needed: True when the cache holds no shade_pixels specialisation of the
+    scene's feature set, False when it holds one, whatever the other feature sets cached."""
+    from conftest import SCENES
+
+    import engine.kernels
+    from engine import compile_ahead, load_scene
+
+    opaque, transmitting = load_scene(SCENES / "spheres.toml"), load_scene(SCENES / "filters.toml")
+    lean = _shading_types(opaque)
+    full = _shading_types(transmitting)
+    assert lean != full
+    monkeypatch.setattr(compile_ahead, "_cpus", lambda: 2)
+    for cached, opaque_needed, transmitting_needed in [([], True, True), ([lean], False, True),
+                                                      ([full], True, False),
+                                                      ([full, lean], False, False)]:
+        monkeypatch.setattr(engine.kernels, "cached_signatures", lambda name, c=cached: c)
+        assert compile_ahead.needed(opaque) == opaque_needed, cached
+        assert compile_ahead.needed(transmitting) == transmitting_needed, cached
 
 
 def _patched_worker(monkeypatch, code):
     from engine import compile_ahead
 
-    monkeypatch.setattr(compile_ahead, "needed", lambda: True)
+    monkeypatch.setattr(compile_ahead, "needed", lambda scene: True)
     monkeypatch.setattr(compile_ahead, "_WORKER_CODE", code)
     started = []
     real_start = compile_ahead.start
@@ -170,7 +200,7 @@ def test_a_worker_exits_when_its_parent_dies():
               "from engine.compile_ahead import _read_payload; _read_payload(); time.sleep(120)")
     parent = ("import sys, time; sys.path.insert(0, {root!r})\n"
               "from engine import compile_ahead\n"
-              "compile_ahead.needed = lambda: True\n"
+              "compile_ahead.needed = lambda scene: True\n"
               "compile_ahead._WORKER_CODE = {worker!r}\n"
               "w = compile_ahead.start(None, False, {{}})\n"
               "print(w.process.pid, flush=True)\n"

@@ -58,6 +58,21 @@ def kernels_cached(names=None) -> bool:
         return True
 
 
+def cached_signatures(name: str) -> list[tuple] | None:
+    """The argument types of every specialisation of the :data:`KERNELS` entry ``name`` that
+    numba's on-disk cache holds for the current sources (read from its cache index), or None
+    if that cannot be told. ``shade_pixels`` has one per feature set (docs/design.md,
+    "Compiled once"), so whether it is cached depends on the scene."""
+    check_cache()
+    try:
+        index = kernel(name)._cache._cache_file._load_index()
+    except AttributeError:  # a numba without these internals
+        return None
+    except Exception:  # an unreadable index: numba itself would compile
+        return []
+    return [key[0] for key in index]
+
+
 _SOURCES_STAMP = "spectrashade-kernels.sha256"
 _checked = False
 

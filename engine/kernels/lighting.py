@@ -239,10 +239,12 @@ def shadow_scratch(occluders, n_channels):
 # --- the equation at one point ------------------------------------------------------------
 
 @njit(cache=True, error_model="numpy")
-def phong_radiance(surface, view, lights, materials, tables, occluders, out):
+def phong_radiance(surface, view, lights, materials, tables, occluders, out, kt):
     """I_c of the module docstring at one point (a :class:`SurfacePoint`), for every channel c:
     writes ``out`` (C,). Shadow rays are traced against ``occluders`` for the lights with
-    shadows."""
+    shadows. ``kt`` (M, C) the materials' transmittances, or None in a render without
+    transmitting materials: then no shadow ray meets a filter, and the filters' code is left
+    out of the compiled function (:func:`engine.kernels.shading.shade_pixels`)."""
     P = surface.position
     N = surface.normal
     m = surface.material
@@ -284,7 +286,7 @@ def phong_radiance(surface, view, lights, materials, tables, occluders, out):
             V_L = 0.0 if hits < 0 else 1.0                      # V_L
             g_L = g_L * V_L
             h_L = h_L * V_L
-            if hits > 0:                                        # T_L = Π kt of the filters
+            if kt is not None and hits > 0:                     # T_L = Π kt of the filters
                 filter_transmittance(occluders, hit_m, hit_t, hits, T)
                 filtered = True
         if filtered:
@@ -565,7 +567,8 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
     channel by T_L (:func:`~engine.kernels.visibility.filter_transmittance`). Lights are
     added one after another, each diffuse then specular, the order of
     :func:`phong_radiance`. With ``tq`` (≥ k_end, 2, 3, C; empty: no texture) the textured
-    coefficients' light terms go to ``tq[k]`` (:func:`textured_light_terms`)."""
+    coefficients' light terms go to ``tq[k]`` (:func:`textured_light_terms`); ``tx`` None
+    (a render without textures) leaves that code out of the compiled function."""
     nch = acc.shape[1]
     kind, qx, qy, qz, _, _, _, _ = light_source(lights, li)
     directional = kind == DIRECTIONAL
@@ -575,13 +578,15 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
     D = tables.diffuse
     S = tables.specular
     textured = tq.shape[0] > 0
-    mt = tx.material_texture
     for k in range(k_end):
         g = gh[0, k]
         h = gh[1, k]
         m = material[k]
         j = idx[k]
-        has_texture = textured and (mt[m, 1] >= 0 or mt[m, 2] >= 0)
+        has_texture = False
+        if tx is not None:  # None: a render without textures (shade_pixels)
+            has_texture = textured and (tx.material_texture[m, 1] >= 0
+                                        or tx.material_texture[m, 2] >= 0)
         if shadows and (g > 0.0 or h > 0.0):
             ox, oy, oz = _ray_origin(pt, k, kind, qx, qy, qz, eps)
             hits = shadow_ray(occluders, directional, qx, qy, qz, ox, oy, oz,
@@ -596,10 +601,10 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
                 if h > 0.0:
                     for c in range(nch):
                         acc[j, c] += h * S[m, li, c] * T[c]
-                if has_texture:
+                if tx is not None and has_texture:
                     textured_light_terms(tq, k, m, li, g, h, T, np.bool_(True), tx)
                 continue
-        if has_texture:
+        if tx is not None and has_texture:
             textured_light_terms(tq, k, m, li, g, h, T, np.bool_(False), tx)
         if nch == 3 or g != 0.0:
             for c in range(nch):
@@ -610,7 +615,7 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
 
 
 @njit(cache=True, error_model="numpy")
-def shade_row(pt, material, idx, k_end, view, lights, occluders, gh, tables, acc, tx, tq):
+def shade_row(pt, material, idx, k_end, view, lights, occluders, gh, tables, acc, tx, tq, kt):
     """The equation at the ``k_end`` points of ``pt`` (P, unit N, material fields and, for
     lights with shadows, the shadow-ray origin and face filled), into rows ``idx`` of ``acc``;
     ``gh`` (≥ max(L, 1), 3, ≥ k_end) is scratch (never read beyond the scene's L lights: a
@@ -619,7 +624,10 @@ def shade_row(pt, material, idx, k_end, view, lights, occluders, gh, tables, acc
     only for lights with shadows. In a scene with transmitting surfaces and textures
     (``tq`` not empty; ``tx`` the :class:`~engine.kernels.texturing.Texturing`) the textured
     coefficients' light terms are summed into ``tq[:k_end]`` (:func:`filtered_terms`); else
-    ``gh[L]`` keeps each light's factors for :func:`~engine.kernels.texturing.texture_row`."""
+    ``gh[L]`` keeps each light's factors for :func:`~engine.kernels.texturing.texture_row`.
+    ``tx`` None (no textures) and ``kt`` None (no transmitting materials, the
+    :func:`engine.kernels.shading.shade_pixels` feature bundles) leave the textured and the
+    filtered code out of the compiled function."""
     with_specular = False
     for k in range(k_end):
         if pt[HAS_SPECULAR, k] != 0.0:
@@ -628,7 +636,7 @@ def shade_row(pt, material, idx, k_end, view, lights, occluders, gh, tables, acc
     if with_specular:
         view_vectors(pt, k_end, view)
     n_lights = lights.kind.shape[0]
-    if occluders.face_filter.shape[0] > 0:
+    if kt is not None and occluders.face_filter.shape[0] > 0:
         ambient_terms(material, idx, k_end, tables, acc)
         if tq.shape[0] > 0:
             tq[:k_end] = 0.0

@@ -109,14 +109,15 @@ _CHUNK = 256
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def shade_points(points, view, lights, materials, tables, occluders, out):
+def shade_points(points, view, lights, materials, tables, occluders, out, kt):
     """:func:`~engine.kernels.lighting.phong_radiance` at the K :class:`Points`; writes ``out``
     (K, C) float32. In a render with transmitting surfaces (``tables.xyz_weights`` has rows)
     the last three channels are then the XYZ of the first N (:func:`contract_xyz`).
 
     Values beyond the float32 range (a coefficient or intensity near float64's limit) are
     clamped to it, so that the pixel pass never meets ±inf (and never makes inf − inf = NaN);
-    returns how many were."""
+    returns how many were. ``kt``: the materials' transmittances, or None (no transmitting
+    material; :func:`shade_pixels`)."""
     n_points = points.position.shape[0]
     nch = out.shape[1]
     n_chunks = (n_points + _CHUNK - 1) // _CHUNK
@@ -129,7 +130,7 @@ def shade_points(points, view, lights, materials, tables, occluders, out):
             surface = SurfacePoint(points.position[k], points.normal[k], points.material[k],
                                    points.origin[k], points.facet[k], points.face[k],
                                    points.vertex[k])
-            phong_radiance(surface, view, lights, materials, tables, occluders, radiance[0])
+            phong_radiance(surface, view, lights, materials, tables, occluders, radiance[0], kt)
             if contract:
                 contract_xyz(radiance, np.int64(1), tables.xyz_weights)
             for c in range(nch):
@@ -491,7 +492,7 @@ def _layer_transmittance(o, m, f, b, x, y, texel, out):
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials, tables, occluders,
-                 frame, texturing):
+                 frame, texturing, kt):
     """Shading pass over the pixels' :class:`Surfaces` (the G-buffer of
     :mod:`engine.kernels.raster`, and transmitting layers in front of it).
 
@@ -516,6 +517,13 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     ones (:func:`~engine.kernels.texturing.texture_row`; the tables hold 0 for textured
     coefficients), on the opaque surface and on each layer before it is composited, and
     before the XYZ channels are integrated.
+
+    Feature bundles (docs/design.md, "Compiled once"): ``texturing`` is the
+    :class:`~engine.kernels.texturing.Texturing` of a render with textured materials, or
+    None; ``kt`` (M, C) the materials' transmittances (``tables.transmit``) in a render with
+    transmitting materials, or None. numba prunes the branches on ``is not None`` before it
+    types the kernel, so a None leaves the feature's code (texture lookup; layers, filtered
+    shadow rays, textured kt) out of the compiled specialisation.
     """
     face_id, bary = surfaces.face_id, surfaces.bary
     height, width = face_id.shape
@@ -529,18 +537,19 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     face_object = geometry.face_object
     face_material = geometry.face_material
     n_layers = surfaces.layer_face.shape[0]
-    kt = tables.transmit
     contract = tables.xyz_weights.shape[0] > 0
     shadows = np.bool_(False)  # not the literal False: gather_row gets one specialisation
     for li in range(lights.kind.shape[0]):
         shadows = shadows or lights.shadows[li]
     eps = occluders.epsilon
     no_background = background[:0]
-    textured = texturing.active
-    filters = occluders.face_filter.shape[0] > 0
+    textured = False
     n_texel = 3
-    for ti in range(texturing.tex_channels.shape[0]):
-        n_texel = max(n_texel, texturing.tex_channels[ti])
+    if texturing is not None:
+        textured = texturing.active
+        for ti in range(texturing.tex_channels.shape[0]):
+            n_texel = max(n_texel, texturing.tex_channels[ti])
+    filters = occluders.face_filter.shape[0] > 0
     kt_texture = occluders.kt_texture
     kt_textured = kt_texture.shape[0] > 0
     for item in prange(n_items):
@@ -568,44 +577,46 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
             k = gather_row(i, fid_row, bary[i].reshape(2 * width), geometry, colours, polygons,
                            shadows, eps, background, acc, pt, pt_material, idx, materials)
             shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, acc,
-                      texturing, tq)
-            if textured:
+                      texturing, tq, kt)
+            if texturing is not None and textured:
                 for kk in range(k):
                     point_of[idx[kk]] = kk
                 texture_row(i, fid_row, bary[i].reshape(2 * width), point_of, gh, tq,
                             lights.kind.shape[0], geometry, texturing, acc, q, texel)
-            for layer in range(n_layers - 1, -1, -1):  # farthest first
-                lf_row = surfaces.layer_face[layer, i]
-                any_layer = False
-                for j in range(width):
-                    if lf_row[j] >= 0:
-                        any_layer = True
-                        obj_row[j] = face_object[lf_row[j]]
-                if not any_layer:
-                    continue
-                k = gather_row(i, lf_row, surfaces.layer_bary[layer, i].reshape(2 * width),
-                               geometry, colours, polygons, shadows, eps, no_background, lacc, pt,
-                               pt_material, idx, materials)
-                shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, lacc,
-                          texturing, tq)
-                if textured:  # the layer's own textures, at its barycentrics
-                    for kk in range(k):
-                        point_of[idx[kk]] = kk
-                    texture_row(i, lf_row, surfaces.layer_bary[layer, i].reshape(2 * width),
-                                point_of, gh, tq, lights.kind.shape[0], geometry, texturing, lacc,
-                                q, texel)
-                for j in range(width):  # I = I_layer + kt ⊙ I_behind
-                    f = lf_row[j]
-                    if f >= 0:
-                        m = face_material[f]
-                        if kt_textured and kt_texture[m] >= 0:
-                            _layer_transmittance(occluders, m, f, surfaces.layer_bary[layer, i, j],
-                                                 j + 0.5, i + 0.5, kt_texel, kt_pixel)
+            if kt is not None:  # transmitting layers (None: an opaque render)
+                for layer in range(n_layers - 1, -1, -1):  # farthest first
+                    lf_row = surfaces.layer_face[layer, i]
+                    any_layer = False
+                    for j in range(width):
+                        if lf_row[j] >= 0:
+                            any_layer = True
+                            obj_row[j] = face_object[lf_row[j]]
+                    if not any_layer:
+                        continue
+                    lb_row = surfaces.layer_bary[layer, i].reshape(2 * width)
+                    k = gather_row(i, lf_row, lb_row, geometry, colours, polygons, shadows, eps,
+                                   no_background, lacc, pt, pt_material, idx, materials)
+                    shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, lacc,
+                              texturing, tq, kt)
+                    # the layer's own textures, at its barycentrics
+                    if texturing is not None and textured:
+                        for kk in range(k):
+                            point_of[idx[kk]] = kk
+                        texture_row(i, lf_row, lb_row, point_of, gh, tq, lights.kind.shape[0],
+                                    geometry, texturing, lacc, q, texel)
+                    for j in range(width):  # I = I_layer + kt ⊙ I_behind
+                        f = lf_row[j]
+                        if f >= 0:
+                            m = face_material[f]
+                            if kt_textured and kt_texture[m] >= 0:
+                                _layer_transmittance(occluders, m, f,
+                                                     surfaces.layer_bary[layer, i, j], j + 0.5,
+                                                     i + 0.5, kt_texel, kt_pixel)
+                                for c in range(nch):
+                                    acc[j, c] = lacc[j, c] + kt_pixel[c] * acc[j, c]
+                                continue
                             for c in range(nch):
-                                acc[j, c] = lacc[j, c] + kt_pixel[c] * acc[j, c]
-                            continue
-                        for c in range(nch):
-                            acc[j, c] = lacc[j, c] + kt[m, c] * acc[j, c]
+                                acc[j, c] = lacc[j, c] + kt[m, c] * acc[j, c]
             if contract:
                 contract_xyz(acc, width, tables.xyz_weights)
             count += store_row(i, acc, frame)
