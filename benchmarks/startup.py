@@ -8,9 +8,10 @@ reported as the median of the runs with their range (min–max); the machine's l
 (``os.getloadavg``) is printed before and after, since a shared machine changes every figure.
 
 * cold first run: ``spectrashade render data/scenes/spheres.toml -o <tmp>.png`` (the README's
-  first command, pip install excluded) with an empty ``NUMBA_CACHE_DIR``, so that every
-  kernel the demo needs is compiled; wall clock, and the CPU seconds of the process and its
-  children (the compile-ahead worker, engine/compile_ahead.py).
+  first command, pip install excluded) with an empty ``NUMBA_CACHE_DIR`` and an empty
+  colour-table cache, as after a fresh install, so that every kernel the demo needs is
+  compiled and every table computed by colour-science; wall clock, and the CPU seconds of
+  the process and its children (the compile-ahead worker, engine/compile_ahead.py).
 * warm render: the same command with the numba cache and the colour-table cache
   (spectra/table_cache.py, in a temporary ``SPECTRASHADE_CACHE_DIR`` filled by a first run)
   filled; and with the numba cache filled but an empty table cache (the first render after
@@ -81,7 +82,8 @@ def cold_runs(repeats: int) -> list[tuple[float, float]]:
     runs = []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(repeats):
-            env = dict(ENV, NUMBA_CACHE_DIR=str(Path(tmp) / f"cache{i}"))
+            env = dict(ENV, NUMBA_CACHE_DIR=str(Path(tmp) / f"cache{i}"),
+                       **{TABLE_CACHE: str(Path(tmp) / f"tables{i}")})
             runs.append(timed(_render_cmd(Path(tmp) / "cold.png"), env))
     return runs
 
@@ -271,7 +273,7 @@ def main() -> None:
     print("|---|---:|---:|---:|")
     rows = []
     if not args.skip_cold:
-        rows.append(("cold first run: `spectrashade render` of the demo, empty numba cache",
+        rows.append(("cold first run: `spectrashade render` of the demo, empty numba and table caches",
                      lambda: cold_runs(args.cold_repeats)))
     rows.append(("warm `spectrashade render` of the demo", lambda: warm_runs(args.repeats)))
     rows.append(("the same, empty colour-table cache", lambda: cold_table_runs(args.repeats)))

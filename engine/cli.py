@@ -311,6 +311,7 @@ def _load_scene(path: str, light: str | None = None):
 
 def _render(args: argparse.Namespace) -> int:
     from .output import check_output, save_result
+    from .compile_ahead import shading_cached
     from .kernels import COLD_COMPILE_SECONDS, kernels_cached
     from .rendering import render
 
@@ -351,7 +352,7 @@ def _render(args: argparse.Namespace) -> int:
             for term in terms:
                 check_output(term_path(args.output, term.name), colourspace=scene.output.colourspace,
                              display=scene.output.display, sensor=sensor)
-    if not args.quiet and not kernels_cached():
+    if not args.quiet and not (kernels_cached() and shading_cached(scene)):
         print(f"compiling the numba kernels (first run only; {COLD_COMPILE_SECONDS} on 2 cores) ...",
               file=sys.stderr, flush=True)
     result = render(scene, spectrum=(suffix == ".exr" and layout == "spectral"),

@@ -2,10 +2,11 @@
 the other kernels.
 
 On a cold numba cache a render compiles its kernels one after the other, in the order it
-runs them; the shading pass (:func:`~engine.kernels.shading.shade_pixels`) is the largest,
-about half of the compile time, and is needed last. When it is not cached and more than one
-CPU is available, :func:`start` runs one worker process (``python -c`` calling :func:`main`)
-that compiles it for the render's argument types
+runs them; the shading pass (:func:`~engine.kernels.shading.shade_pixels`) is the largest
+(about 40 % of the demo's compile time) and is needed last. When it is not cached for the
+scene's feature set (:func:`needed`) and more than one CPU is available, :func:`start` runs
+one worker process (``python -c`` calling :func:`main`) that compiles it for the render's
+argument types
 (:func:`engine.rendering.shading_arguments`), which writes numba's cache file, while the
 render compiles and runs its other stages; before the shading pass the render waits for the
 worker (:meth:`Worker.wait`) and numba loads the kernel from the cache.
@@ -70,24 +71,30 @@ def _cpus() -> int:
         return os.cpu_count() or 1
 
 
-def needed(scene: Any) -> bool:
-    """Whether compiling ahead can gain anything for a render of ``scene``: numba compiles at
-    all, another CPU is free to compile on, and numba's cache holds no specialisation of the
-    shading pass for the scene's feature set (its last two arguments, texturing and kt, None
-    or not: :func:`engine.rendering.shading_features`)."""
-    from numba.core import config, types
+def shading_cached(scene: Any) -> bool:
+    """Whether numba's cache holds a specialisation of the shading pass for the feature set
+    of ``scene`` (its last two arguments, texturing and kt, None or not:
+    :func:`engine.rendering.shading_features`); True if that cannot be told."""
+    from numba.core import types
 
     from .kernels import cached_signatures
     from .rendering import shading_features
 
-    if _cpus() < 2 or config.DISABLE_JIT:
-        return False
     signatures = cached_signatures("shading.shade_pixels")
     if signatures is None:  # cannot be told: do not guess
-        return False
+        return True
     features = shading_features(scene)
-    return not any(tuple(not isinstance(t, types.NoneType) for t in sig[-2:]) == features
-                   for sig in signatures)
+    return any(tuple(not isinstance(t, types.NoneType) for t in sig[-2:]) == features
+               for sig in signatures)
+
+
+def needed(scene: Any) -> bool:
+    """Whether compiling ahead can gain anything for a render of ``scene``: numba compiles at
+    all, another CPU is free to compile on, and the shading pass is not cached for the
+    scene's feature set (:func:`shading_cached`)."""
+    from numba.core import config
+
+    return _cpus() > 1 and not config.DISABLE_JIT and not shading_cached(scene)
 
 
 def start(scene: Any, spectrum: bool, overrides: dict[str, Any]) -> Worker | None:

@@ -13,7 +13,9 @@
   kernels.
 
 Every kernel is compiled with ``cache=True`` and takes arguments of fixed types, so each has
-one specialisation, compiled once per installation (:data:`KERNELS`).
+one specialisation, compiled once per installation (:data:`KERNELS`); the shading kernels
+have one per feature set, their feature bundles None or not (textures, transmission:
+docs/design.md, "Compiled once"), each compiled when a scene first needs it.
 """
 
 from __future__ import annotations
