@@ -4,7 +4,7 @@ the other kernels.
 On a cold numba cache a render compiles its kernels one after the other, in the order it
 runs them; the shading pass (:func:`~engine.kernels.shading.shade_pixels`) is the largest
 (about 40 % of the demo's compile time) and is needed last. When it is not cached for the
-scene's feature set (:func:`needed`) and more than one CPU is available, :func:`start` runs
+scene (:func:`needed`) and more than one CPU is available, :func:`start` runs
 one worker process (``python -c`` calling :func:`main`) that compiles it for the render's
 argument types
 (:func:`engine.rendering.shading_arguments`), which writes numba's cache file, while the
@@ -72,26 +72,25 @@ def _cpus() -> int:
 
 
 def shading_cached(scene: Any) -> bool:
-    """Whether numba's cache holds a specialisation of the shading pass for the feature set
-    of ``scene`` (its last two arguments, texturing and kt, None or not:
-    :func:`engine.rendering.shading_features`); True if that cannot be told."""
+    """Whether numba's cache holds the specialisation of the shading pass a render of
+    ``scene`` runs, the lean or the full one (its last argument, kt, None or not:
+    :func:`engine.rendering.full_shading`); True if that cannot be told."""
     from numba.core import types
 
     from .kernels import cached_signatures
-    from .rendering import shading_features
+    from .rendering import full_shading
 
     signatures = cached_signatures("shading.shade_pixels")
     if signatures is None:  # cannot be told: do not guess
         return True
-    features = shading_features(scene)
-    return any(tuple(not isinstance(t, types.NoneType) for t in sig[-2:]) == features
-               for sig in signatures)
+    full = full_shading(scene)
+    return any((not isinstance(sig[-1], types.NoneType)) == full for sig in signatures)
 
 
 def needed(scene: Any) -> bool:
     """Whether compiling ahead can gain anything for a render of ``scene``: numba compiles at
-    all, another CPU is free to compile on, and the shading pass is not cached for the
-    scene's feature set (:func:`shading_cached`)."""
+    all, another CPU is free to compile on, and the shading pass's specialisation for the
+    scene is not cached (:func:`shading_cached`)."""
     from numba.core import config
 
     return _cpus() > 1 and not config.DISABLE_JIT and not shading_cached(scene)

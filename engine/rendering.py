@@ -545,7 +545,8 @@ def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: 
     if ahead is not None:
         ahead.wait()  # then the call below loads the kernel it compiled
     clamped += shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials, tables,
-                            occluders, frame, texturing, transmittances(tables))
+                            occluders, frame, *feature_bundles(full_shading(scene), tables,
+                                                               texturing))
     clock.lap("shade")
     xyz, rgb, white = _colour_stage(scene, settings, frame)
     if reuse is not None and rgb is not reuse.rgb and reuse.rgb is not None:
@@ -598,8 +599,7 @@ def shading_arguments(scene: Scene, spectrum: bool = False, **overrides: Any) ->
                        textured=bool(scene_textures(scene)))
     polygons = _polygon_stage(scene, settings, material_names, geometry, camera)
     return (surfaces, geometry, colours, polygons, view, lights, materials, tables,
-            no_occluders(channels), frame, no_texturing() if scene_textures(scene) else None,
-            transmittances(tables))
+            no_occluders(channels), frame, *feature_bundles(full_shading(scene), tables))
 
 
 def _terms_stage(layers, scene: Scene, settings: RenderSettings, sampling: Sampling,
@@ -621,7 +621,7 @@ def _terms_stage(layers, scene: Scene, settings: RenderSettings, sampling: Sampl
                                         face_polygon)
         frame = _new_frame(settings, sampling, t, colours, spectrum, surfaces.layer_face.shape[0])
         clamped += shade_pixels(surfaces, geometry, colours, polygons, view, t_lights, t_materials,
-                                t, occluders, frame, None, transmittances(t))
+                                t, occluders, frame, *feature_bundles(full_shading(scene), t))
         xyz, rgb, white = _colour_stage(scene, settings, frame)
         notes = [f"{int(clamped)} values beyond the float32 range were clamped"] if clamped else []
         out[term.name] = RenderResult(
@@ -763,25 +763,36 @@ def _texture_tables_stage(scene: Scene, sampling: Sampling, spectrum: bool, entr
         raise SceneError(str(exc)) from None
 
 
-def shading_features(scene: Scene) -> tuple[bool, bool]:
-    """``(textured, transmitting)``: whether a render of ``scene`` passes the shading kernels
-    a :class:`~engine.kernels.texturing.Texturing` and a ``kt`` (:func:`transmittances`), or
-    None, which selects the kernels' specialisation (docs/design.md, "Compiled once")."""
-    return bool(scene_textures(scene)), scene_transmits(scene)
+def full_shading(scene: Scene) -> bool:
+    """Whether a render of ``scene`` runs the full specialisation of the shading pass (some
+    material an object uses is textured or transmits) or the lean one, whose feature bundles
+    are None and which leaves the code of textures and transmission out
+    (:func:`feature_bundles`; docs/design.md, "Compiled once")."""
+    return bool(scene_textures(scene)) or scene_transmits(scene)
+
+
+def feature_bundles(full: bool, tables: ChannelTables,
+                    texturing: Texturing | None = None) -> tuple[Texturing | None, np.ndarray | None]:
+    """The last two arguments of :func:`~engine.kernels.shading.shade_pixels`, ``(texturing,
+    kt)``: ``(None, None)`` for the lean specialisation; for the full one the render's
+    :class:`~engine.kernels.texturing.Texturing` (:func:`no_texturing` without textures) and
+    the materials' transmittances ``tables.transmit`` (no rows without transmission)."""
+    if not full:
+        return None, None
+    return (no_texturing() if texturing is None else texturing), tables.transmit
 
 
 def transmittances(tables: ChannelTables) -> np.ndarray | None:
-    """The ``kt`` argument of the shading kernels (:func:`~engine.kernels.shading.shade_pixels`,
-    :func:`~engine.kernels.shading.shade_points`): the materials' transmittances
-    ``tables.transmit`` in a render with transmitting materials, None in one without (their
-    code is then left out of the compiled kernel)."""
+    """The ``kt`` argument of :func:`~engine.kernels.shading.shade_points`: the materials'
+    transmittances ``tables.transmit`` in a render with transmitting materials, None in one
+    without (the filters' code is then left out of the compiled kernel)."""
     return tables.transmit if tables.transmit.shape[0] else None
 
 
 def no_texturing() -> Texturing:
     """A :class:`~engine.kernels.texturing.Texturing` without textures (inactive, empty arrays
-    of the kernel's types): what :func:`shading_arguments` passes for a textured scene, whose
-    texel store it does not build. A render without textures passes None."""
+    of the kernel's types), for the full specialisation of a render without textures and
+    for :func:`shading_arguments`, which builds no texel store."""
     i, f = np.zeros(0, np.int64), np.zeros(0)
     return Texturing(False, np.zeros(0, np.float32), i, i, i, i, i, i, i, i, np.zeros(0, np.bool_),
                      np.zeros((0, 4)), np.zeros((0, 3), np.int64), np.zeros(0, np.bool_), i,

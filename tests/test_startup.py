@@ -69,35 +69,36 @@ def _shading_types(scene, **kw):
 def test_shading_arguments_have_the_types_a_render_passes():
     """The worker compiles the specialisation the render runs: the types of shading_arguments
     are those of the render's own call, for scenes with and without shadows, flat and
-    Gouraud faces, transmission, and in every mode; one specialisation per feature set
-    (texturing and kt None or not), whatever the mode."""
+    Gouraud faces, transmission, and in every mode; one specialisation for the lean scenes
+    (feature bundles None) and one for the full ones, whatever the mode."""
     from pathlib import Path
 
     import numba
 
     from engine import load_scene, render
     from engine.kernels.shading import shade_pixels
-    from engine.rendering import shading_features
+    from engine.rendering import full_shading
 
     scenes = Path(__file__).resolve().parents[1] / "data" / "scenes"
     cases = [("spheres.toml", {}), ("spheres.toml", {"spectrum": True}),
              ("spheres.toml", {"mode": "rgb"}), ("spheres.toml", {"mode": "exact"}),
-             ("filters.toml", {}), ("colorchecker.toml", {"shading": "phong"})]
-    features = set()
+             ("filters.toml", {}), ("filters.toml", {"mode": "exact"}),
+             ("colorchecker.toml", {"shading": "phong"})]
+    seen = {}
     for name, kw in cases:
         scene = load_scene(scenes / name)
         render(scene, width=24, height=16, **kw)
         types = _shading_types(scene, **kw)
         assert types in shade_pixels.signatures, (name, kw)
-        features.add(shading_features(scene))
-        assert tuple(t != numba.types.none for t in types[-2:]) == shading_features(scene)
-    assert features == {(False, False), (False, True)}
-    assert len(shade_pixels.signatures) == len(features)
+        full = full_shading(scene)
+        assert (types[-2] != numba.types.none, types[-1] != numba.types.none) == (full, full)
+        seen.setdefault(full, set()).add(types)
+    assert {full: len(types) for full, types in seen.items()} == {False: 1, True: 1}
 
 
-def test_the_worker_is_needed_only_for_an_uncached_feature_set(monkeypatch):
+def test_the_worker_is_needed_only_for_an_uncached_specialisation(monkeypatch):
     """compile_ahead.needed: True when the cache holds no shade_pixels specialisation of the
-    scene's feature set, False when it holds one, whatever the other feature sets cached."""
+    scene's kind (lean or full), False when it holds one, whatever else it holds."""
     from conftest import SCENES
 
     import engine.kernels

@@ -14,8 +14,9 @@
 
 Every kernel is compiled with ``cache=True`` and takes arguments of fixed types, so each has
 one specialisation, compiled once per installation (:data:`KERNELS`); the shading kernels
-have one per feature set, their feature bundles None or not (textures, transmission:
-docs/design.md, "Compiled once"), each compiled when a scene first needs it.
+have two, a lean one without the code of textures and transmission (their feature bundles
+None) and the full one (docs/design.md, "Compiled once"), each compiled when a scene first
+needs it.
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ def kernels_cached(names=None) -> bool:
 def cached_signatures(name: str) -> list[tuple] | None:
     """The argument types of every specialisation of the :data:`KERNELS` entry ``name`` that
     numba's on-disk cache holds for the current sources (read from its cache index), or None
-    if that cannot be told. ``shade_pixels`` has one per feature set (docs/design.md,
+    if that cannot be told. ``shade_pixels`` has a lean and a full one (docs/design.md,
     "Compiled once"), so whether it is cached depends on the scene."""
     check_cache()
     try:
