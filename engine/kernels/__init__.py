@@ -35,9 +35,10 @@ CONDITIONAL_KERNELS = ("raster.clip_faces", "visibility._build", "visibility.vie
 ``_build`` (the BVH) only when some light casts shadows or a material transmits,
 ``view_layers`` only when a material transmits."""
 
-COLD_COMPILE_SECONDS = "about 55 s"
+COLD_COMPILE_SECONDS = "about 30-40 s"
 """What compiling the demo's kernels takes on a cold cache on 2 idle cores, the shading pass
-in a worker process (engine/compile_ahead.py; benchmarks/startup.py measures it)."""
+in a worker process (engine/compile_ahead.py; benchmarks/startup.py measures it): estimated
+from its 56 s of CPU, about 30 s of it in the render's own process (docs/benchmarks.md)."""
 
 
 def kernel(name: str):

@@ -518,12 +518,13 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     coefficients), on the opaque surface and on each layer before it is composited, and
     before the XYZ channels are integrated.
 
-    Feature bundles (docs/design.md, "Compiled once"): ``texturing`` is the
-    :class:`~engine.kernels.texturing.Texturing` of a render with textured materials, or
-    None; ``kt`` (M, C) the materials' transmittances (``tables.transmit``) in a render with
-    transmitting materials, or None. numba prunes the branches on ``is not None`` before it
-    types the kernel, so a None leaves the feature's code (texture lookup; layers, filtered
-    shadow rays, textured kt) out of the compiled specialisation.
+    Feature bundles (docs/design.md, "Compiled once"): ``texturing``, the render's
+    :class:`~engine.kernels.texturing.Texturing`, and ``kt`` (M, C), the materials'
+    transmittances (``tables.transmit``; no rows without transmission), or both None in a
+    render with no textured and no transmitting material. numba prunes the branches on
+    ``is not None`` before it types the kernel, so the None specialisation leaves the code
+    of textures and transmission (texture lookup; layers, filtered shadow rays, textured
+    kt) out.
     """
     face_id, bary = surfaces.face_id, surfaces.bary
     height, width = face_id.shape
