@@ -2,10 +2,11 @@
 the other kernels.
 
 On a cold numba cache a render compiles its kernels one after the other, in the order it
-runs them; the shading pass (:func:`~engine.kernels.shading.shade_pixels`) is the largest,
-about half of the compile time, and is needed last. When it is not cached and more than one
-CPU is available, :func:`start` runs one worker process (``python -c`` calling :func:`main`)
-that compiles it for the render's argument types
+runs them; the shading pass (:func:`~engine.kernels.shading.shade_pixels`) is the largest
+(about 40 % of the demo's compile time) and is needed last. When it is not cached for the
+scene (:func:`needed`) and more than one CPU is available, :func:`start` runs
+one worker process (``python -c`` calling :func:`main`) that compiles it for the render's
+argument types
 (:func:`engine.rendering.shading_arguments`), which writes numba's cache file, while the
 render compiles and runs its other stages; before the shading pass the render waits for the
 worker (:meth:`Worker.wait`) and numba loads the kernel from the cache.
@@ -70,21 +71,36 @@ def _cpus() -> int:
         return os.cpu_count() or 1
 
 
-def needed() -> bool:
-    """Whether compiling ahead can gain anything: the shading pass is not in numba's cache,
-    numba compiles at all, and another CPU is free to compile it on."""
+def shading_cached(scene: Any) -> bool:
+    """Whether numba's cache holds the specialisation of the shading pass a render of
+    ``scene`` runs, the lean or the full one (its last argument, kt, None or not:
+    :func:`engine.rendering.full_shading`); True if that cannot be told."""
+    from numba.core import types
+
+    from .kernels import cached_signatures
+    from .rendering import full_shading
+
+    signatures = cached_signatures("shading.shade_pixels")
+    if signatures is None:  # cannot be told: do not guess
+        return True
+    full = full_shading(scene)
+    return any((not isinstance(sig[-1], types.NoneType)) == full for sig in signatures)
+
+
+def needed(scene: Any) -> bool:
+    """Whether compiling ahead can gain anything for a render of ``scene``: numba compiles at
+    all, another CPU is free to compile on, and the shading pass's specialisation for the
+    scene is not cached (:func:`shading_cached`)."""
     from numba.core import config
 
-    from .kernels import kernels_cached
-
-    return _cpus() > 1 and not config.DISABLE_JIT and not kernels_cached(["shading.shade_pixels"])
+    return _cpus() > 1 and not config.DISABLE_JIT and not shading_cached(scene)
 
 
 def start(scene: Any, spectrum: bool, overrides: dict[str, Any]) -> Worker | None:
     """Start a worker compiling the shading pass of ``render(scene, spectrum=spectrum,
     **overrides)``, or return None when that is not :func:`needed` or cannot be done (the
     render then compiles in-process)."""
-    if not needed():
+    if not needed(scene):
         return None
     try:
         payload = pickle.dumps((scene, spectrum, overrides), protocol=pickle.HIGHEST_PROTOCOL)

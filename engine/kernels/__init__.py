@@ -13,7 +13,10 @@
   kernels.
 
 Every kernel is compiled with ``cache=True`` and takes arguments of fixed types, so each has
-one specialisation, compiled once per installation (:data:`KERNELS`).
+one specialisation, compiled once per installation (:data:`KERNELS`); the shading kernels
+have two, a lean one without the code of textures and transmission (their feature bundles
+None) and the full one (docs/design.md, "Compiled once"), each compiled when a scene first
+needs it.
 """
 
 from __future__ import annotations
@@ -32,9 +35,10 @@ CONDITIONAL_KERNELS = ("raster.clip_faces", "visibility._build", "visibility.vie
 ``_build`` (the BVH) only when some light casts shadows or a material transmits,
 ``view_layers`` only when a material transmits."""
 
-COLD_COMPILE_SECONDS = "about 55 s"
+COLD_COMPILE_SECONDS = "about 30-40 s"
 """What compiling the demo's kernels takes on a cold cache on 2 idle cores, the shading pass
-in a worker process (engine/compile_ahead.py; benchmarks/startup.py measures it)."""
+in a worker process (engine/compile_ahead.py; benchmarks/startup.py measures it): estimated
+from its 56 s of CPU, about 30 s of it in the render's own process (docs/benchmarks.md)."""
 
 
 def kernel(name: str):
@@ -56,6 +60,21 @@ def kernels_cached(names=None) -> bool:
         return all(os.path.exists(kernel(k)._cache._cache_file._index_path) for k in names)
     except AttributeError:  # a numba without these internals: do not guess
         return True
+
+
+def cached_signatures(name: str) -> list[tuple] | None:
+    """The argument types of every specialisation of the :data:`KERNELS` entry ``name`` that
+    numba's on-disk cache holds for the current sources (read from its cache index), or None
+    if that cannot be told. ``shade_pixels`` has a lean and a full one (docs/design.md,
+    "Compiled once"), so whether it is cached depends on the scene."""
+    check_cache()
+    try:
+        index = kernel(name)._cache._cache_file._load_index()
+    except AttributeError:  # a numba without these internals
+        return None
+    except Exception:  # an unreadable index: numba itself would compile
+        return []
+    return [key[0] for key in index]
 
 
 _SOURCES_STAMP = "spectrashade-kernels.sha256"
