@@ -478,6 +478,10 @@ def test_compile_notice_only_when_a_kernel_will_be_compiled(tmp_path, capsys, mo
     compile time once (engine.kernels.COLD_COMPILE_SECONDS)."""
     import engine.kernels as kernels
 
+    # one render first, so that every kernel is cached whatever ran before this test (on a
+    # cold numba cache the case with nothing marked uncached would rightly announce)
+    assert run(["render", str(SPHERES), "-o", str(tmp_path / "warm.png"), "--width", "16",
+                "--height", "12"], capsys)[0] == 0
     real = kernels.kernel
     monkeypatch.setattr(kernels, "kernel", lambda name: _Uncached if name in uncached else real(name))
     code, _, err = run(["render", str(SPHERES), "-o", str(tmp_path / "a.png"), "--width", "16",

@@ -12,7 +12,11 @@ def _modules_after(code: str) -> set[str]:
 
 def test_importing_the_engine_leaves_out_plotting_exr_and_colour_science():
     """colour-science is imported on first use only (spectra/_colour.py), and not at all by a
-    render whose tables the cache holds (tests/test_table_cache.py)."""
+    render whose tables the cache holds (tests/test_table_cache.py). The first import with an
+    empty table cache computes engine.output's sRGB tables with colour-science and stores
+    them, so the claim is checked on the second: this test does not depend on which tests ran
+    before it."""
+    _modules_after("import engine.output")
     mods = _modules_after("import engine, engine.cli, engine.output")
     assert "numba" in mods
     assert not {m for m in mods if m.startswith(("matplotlib", "OpenEXR", "colour"))}
