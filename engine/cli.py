@@ -537,7 +537,9 @@ def main(argv: list[str] | None = None) -> int:
         _resume_collection()
 
 
-_collection = {"held": False}
+_collection_held = False
+"""Whether :func:`_hold_collection` disabled the collector and :func:`_resume_collection` has
+not yet enabled it again."""
 
 
 def _hold_collection() -> None:
@@ -545,17 +547,19 @@ def _hold_collection() -> None:
     ``argv``): the imports and numba's set-up allocate about a million objects and free
     almost none, and collecting them (twice in full, then once more at exit) cost 0.2–0.3 s
     of CPU in a warm demo render. :func:`_resume_collection` ends it."""
+    global _collection_held
     if gc.isenabled():
         gc.disable()
-        _collection["held"] = True
+        _collection_held = True
 
 
 def _resume_collection() -> None:
     """End of start-up: freeze what it allocated (``gc.freeze``: the collector never scans
     those objects again, not even at exit) and collect as usual from here; a no-op unless
     :func:`_hold_collection` held the collector."""
-    if _collection["held"]:
-        _collection["held"] = False
+    global _collection_held
+    if _collection_held:
+        _collection_held = False
         gc.freeze()
         gc.enable()
 

@@ -445,19 +445,19 @@ def shadow_factors(pt, k_end, li, lights, occluders, gh):
     kind, qx, qy, qz, _, _, _, _ = light_source(lights, li)
     eps = occluders.epsilon
     # the rays, then one call that traces them all (occluded_towards: why one call); every
-    # point's origin first, in a loop without branches (SIMD), then those with a term
-    at = np.empty((3, k_end))
-    for k in range(k_end):
-        at[0, k], at[1, k], at[2, k] = _ray_origin(pt, k, kind, qx, qy, qz, eps)
-    which = np.empty(k_end, dtype=np.int64)
+    # point's origin first, in a loop without branches (SIMD), then those with a term moved
+    # to the front in place (n ≤ k: a column is read before it can be overwritten)
     origins = np.empty((3, k_end))
+    for k in range(k_end):
+        origins[0, k], origins[1, k], origins[2, k] = _ray_origin(pt, k, kind, qx, qy, qz, eps)
+    which = np.empty(k_end, dtype=np.int64)
     skip = np.empty(k_end, dtype=np.int64)
     n = np.int64(0)  # not the literal 0: occluded_towards gets one specialisation
     for k in range(k_end):
         if gh[0, k] > 0.0 or gh[1, k] > 0.0:
-            origins[0, n] = at[0, k]
-            origins[1, n] = at[1, k]
-            origins[2, n] = at[2, k]
+            origins[0, n] = origins[0, k]
+            origins[1, n] = origins[1, k]
+            origins[2, n] = origins[2, k]
             skip[n] = np.int64(pt[FACE, k])
             which[n] = k
             n += 1
