@@ -80,7 +80,7 @@ def shading_cached(scene: Any) -> bool:
     from .kernels import cached_signatures
     from .rendering import full_shading
 
-    signatures = cached_signatures("shading.shade_pixels")
+    signatures = cached_signatures("shading.shade_pixel_rows")
     if signatures is None:  # cannot be told: do not guess
         return True
     full = full_shading(scene)

@@ -470,7 +470,7 @@ class _Uncached:
 
 
 @pytest.mark.parametrize("uncached, announced", [((), False), (("raster.clip_faces",), False),
-                                                 (("shading.shade_pixels",), True)])
+                                                 (("shading.shade_pixel_rows",), True)])
 def test_compile_notice_only_when_a_kernel_will_be_compiled(tmp_path, capsys, monkeypatch,
                                                             uncached, announced):
     """The demo never clips a face, so an uncached clip_faces alone is no reason to announce

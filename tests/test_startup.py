@@ -80,7 +80,7 @@ def test_shading_arguments_have_the_types_a_render_passes():
     import numba
 
     from engine import load_scene, render
-    from engine.kernels.shading import shade_pixels
+    from engine.kernels.shading import shade_pixel_rows
     from engine.rendering import full_shading
 
     scenes = Path(__file__).resolve().parents[1] / "data" / "scenes"
@@ -93,7 +93,8 @@ def test_shading_arguments_have_the_types_a_render_passes():
         scene = load_scene(scenes / name)
         render(scene, width=24, height=16, **kw)
         types = _shading_types(scene, **kw)
-        assert types in shade_pixels.signatures, (name, kw)
+        part = (numba.types.int64, numba.types.int64)  # the thread's part, of how many
+        assert part + types in shade_pixel_rows.signatures, (name, kw)
         full = full_shading(scene)
         assert (types[-2] != numba.types.none, types[-1] != numba.types.none) == (full, full)
         seen.setdefault(full, set()).add(types)
@@ -243,10 +244,10 @@ def test_a_cold_render_loads_the_shading_pass_its_worker_compiled(tmp_path):
     code = ("import sys, numpy as np; sys.path.insert(0, {bench!r})\n"
             "from render_speed import benchmark_scene\n"
             "from engine import render, scene_from_dict\n"
-            "from engine.kernels.shading import shade_pixels\n"
+            "from engine.kernels.shading import shade_pixel_rows\n"
             "r = render(scene_from_dict(benchmark_scene(1, 40, 30)))\n"
             "np.save({out!r}, r.xyz)\n"
-            "s = shade_pixels.stats\n"
+            "s = shade_pixel_rows.stats\n"
             "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n")
     out = tmp_path / "xyz.npy"
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(ROOT))
@@ -261,7 +262,7 @@ def test_a_cold_render_loads_the_shading_pass_its_worker_compiled(tmp_path):
 def test_a_kernel_cache_compiled_from_other_sources_is_dropped(tmp_path):
     from engine.kernels import drop_stale_cache
 
-    kept = ["shading.shade_pixels-380.py311.nbi", "shading.shade_pixels-380.py311.1.nbc",
+    kept = ["shading.shade_pixel_rows-380.py311.nbi", "shading.shade_pixel_rows-380.py311.1.nbc",
             "visibility._build-200.py311.nbi"]
     other = ["mymodule.f-1.py311.nbi", "shading.notes.txt"]
     for name in kept + other:

@@ -26,7 +26,7 @@ import os
 
 KERNELS = ("raster.project_vertices", "raster.classify_faces", "raster.clip_faces",
            "raster.bin_triangles", "raster._rasterize_tiles", "shading.back_facing",
-           "shading.shade_points", "shading.shade_pixels", "visibility._build",
+           "shading.shade_point_chunks", "shading.shade_pixel_rows", "visibility._build",
            "visibility.view_layers")
 """The kernels a render may run (each calls helpers compiled into it)."""
 
@@ -43,7 +43,7 @@ first command in a fresh install, 26.7-30.3 s in benchmarks/startup.py's cold ru
 
 
 def kernel(name: str):
-    """The numba dispatcher of a :data:`KERNELS` entry, e.g. ``kernel("shading.shade_pixels")``."""
+    """The numba dispatcher of a :data:`KERNELS` entry, e.g. ``kernel("shading.shade_pixel_rows")``."""
     from importlib import import_module
 
     module, function = name.split(".")
@@ -142,7 +142,7 @@ def check_cache() -> None:
         return
     _checked = True
     try:
-        cache_dir = kernel("shading.shade_pixels")._cache._cache_path
+        cache_dir = kernel("shading.shade_pixel_rows")._cache._cache_path
     except AttributeError:  # a numba without these internals
         return
     drop_stale_cache(cache_dir, sources_digest())

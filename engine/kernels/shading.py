@@ -3,6 +3,8 @@ Gouraud vertices and the pixels of the G-buffer.
 
 * :func:`shade_points` evaluates :func:`~engine.kernels.lighting.phong_radiance` at a list
   of points: the centroid of each flat face, each vertex of a Gouraud face.
+* Both run their work in parts on threads (:mod:`engine.kernels.threads`: why not
+  ``prange``).
 * :func:`shade_pixels` is the deferred shading pass over the G-buffer: flat faces copy their
   face colour, Gouraud faces interpolate their vertex colours, Phong faces interpolate the
   position and the normal and evaluate the equation per pixel; then one store pass writes
@@ -30,6 +32,7 @@ from .lighting import (BLINN, FACE, FNX, FNY, FNZ, HAS_SPECULAR, NX, NY, NZ, OX,
                        POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, SurfacePoint, phong_radiance,
                        shade_row)
 from .texturing import TRILINEAR, texture_row, textured_transmittance, uv_derivatives
+from .threads import run_parts
 from .visibility import shadow_origin
 
 FLAT, GOURAUD, PHONG = 0, 1, 2
@@ -105,10 +108,9 @@ def back_facing(positions, faces, face_normals, view):
 
 
 _CHUNK = 256
-"""Points per work item of :func:`shade_points`."""
+"""Points per chunk of :func:`shade_points`."""
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
 def shade_points(points, view, lights, materials, tables, occluders, out, kt):
     """:func:`~engine.kernels.lighting.phong_radiance` at the K :class:`Points`; writes ``out``
     (K, C) float32. In a render with transmitting surfaces (``tables.xyz_weights`` has rows)
@@ -117,15 +119,24 @@ def shade_points(points, view, lights, materials, tables, occluders, out, kt):
     Values beyond the float32 range (a coefficient or intensity near float64's limit) are
     clamped to it, so that the pixel pass never meets ±inf (and never makes inf − inf = NaN);
     returns how many were. ``kt``: the materials' transmittances, or None (no transmitting
-    material; :func:`shade_pixels`)."""
+    material; :func:`shade_pixels`). The points are shaded in chunks of :data:`_CHUNK`, the
+    chunks shared among numba's number of threads (:func:`shade_point_chunks`,
+    :func:`~engine.kernels.threads.run_parts`)."""
+    return run_parts(shade_point_chunks, points, view, lights, materials, tables, occluders, out,
+                     kt)
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def shade_point_chunks(part, parts, points, view, lights, materials, tables, occluders, out, kt):
+    """Part ``part`` of ``parts`` of :func:`shade_points`: its chunks part, part + parts, …;
+    returns how many values it clamped."""
     n_points = points.position.shape[0]
     nch = out.shape[1]
     n_chunks = (n_points + _CHUNK - 1) // _CHUNK
-    changed = np.zeros(max(n_chunks, 1), dtype=np.int64)
     contract = tables.xyz_weights.shape[0] > 0
-    for ch in prange(n_chunks):
-        radiance = np.empty((1, nch))  # float64: the sum is rounded to float32 once, at the end
-        count = 0
+    radiance = np.empty((1, nch))  # float64: the sum is rounded to float32 once, at the end
+    count = 0
+    for ch in range(part, n_chunks, parts):
         for k in range(ch * _CHUNK, min(n_points, (ch + 1) * _CHUNK)):
             surface = SurfacePoint(points.position[k], points.normal[k], points.material[k],
                                    points.origin[k], points.facet[k], points.face[k],
@@ -137,8 +148,7 @@ def shade_points(points, view, lights, materials, tables, occluders, out, kt):
                 v = radiance[0, c]
                 count += abs(v) > FLOAT32_MAX
                 out[k, c] = min(max(v, -FLOAT32_MAX), FLOAT32_MAX)
-        changed[ch] = count
-    return changed.sum()
+    return count
 
 
 @njit(cache=True, error_model="numpy")
@@ -505,11 +515,12 @@ def _layer_transmittance(o, m, f, b, x, y, texel, out):
                            b[1], dudx, dvdx, dudy, dvdy, texel[0:], out, np.bool_(False))
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
 def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials, tables, occluders,
                  frame, texturing, kt):
     """Shading pass over the pixels' :class:`Surfaces` (the G-buffer of
-    :mod:`engine.kernels.raster`, and transmitting layers in front of it).
+    :mod:`engine.kernels.raster`, and transmitting layers in front of it): the parts of
+    :func:`shade_pixel_rows` on numba's number of threads
+    (:func:`~engine.kernels.threads.run_parts`).
 
     The C table channels are the per-pixel spectrum (``frame.n_spectrum`` samples, 0 when no
     spectral output is asked for) followed by the three main channels: XYZ in spectral and
@@ -527,9 +538,10 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     behind it: I = I_layer + kt ⊙ I_behind (``tables.transmit``, or a textured kt looked up
     at the layer's UV, ``occluders.kt_texture``); the XYZ channels of such a
     render are then integrated from the N samples (:func:`contract_xyz`). Rows are shaded in
-    ``frame.row_order``, in a fixed number of work items so that each allocates its scratch
-    once. With ``texturing.active`` the textured terms are added per pixel after the untextured
-    ones (:func:`~engine.kernels.texturing.texture_row`; the tables hold 0 for textured
+    ``frame.row_order``, a contiguous part of that order a thread, so that each thread
+    allocates its scratch once and its rows are spread over the image. With
+    ``texturing.active`` the textured terms are added per pixel after the untextured ones
+    (:func:`~engine.kernels.texturing.texture_row`; the tables hold 0 for textured
     coefficients), on the opaque surface and on each layer before it is composited, and
     before the XYZ channels are integrated.
 
@@ -541,15 +553,21 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     of textures and transmission (texture lookup; layers, filtered shadow rays, textured
     kt) out.
     """
+    return run_parts(shade_pixel_rows, surfaces, geometry, colours, polygons, view, lights,
+                     materials, tables, occluders, frame, texturing, kt)
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def shade_pixel_rows(part, parts, surfaces, geometry, colours, polygons, view, lights, materials,
+                     tables, occluders, frame, texturing, kt):
+    """Part ``part`` of ``parts`` of :func:`shade_pixels`: the rows
+    ``frame.row_order[part·H // parts:(part + 1)·H // parts]``; returns how many values it
+    clamped to the float32 range."""
     face_id, bary = surfaces.face_id, surfaces.bary
     height, width = face_id.shape
     background = tables.background
     nch = background.shape[0]
     row_order = frame.row_order
-    # few work items: each allocates ~0.4 MB of scratch (fresh pages cost a fault each), and
-    # the interleaved row order keeps even 16 items balanced
-    n_items = min(height, 16)
-    changed = np.zeros(n_items, dtype=np.int64)
     face_object = geometry.face_object
     face_material = geometry.face_material
     n_layers = surfaces.layer_face.shape[0]
@@ -568,73 +586,71 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     filters = occluders.face_filter.shape[0] > 0
     kt_texture = occluders.kt_texture
     kt_textured = kt_texture.shape[0] > 0
-    for item in prange(n_items):
-        pt = np.empty((POINT_FIELDS, width))
-        pt_material = np.empty(width, dtype=np.int32)
-        idx = np.empty(width, dtype=np.int64)
-        gh = np.empty((max(lights.kind.shape[0], 1), 3, width))
-        acc = np.empty((width, nch))
-        lacc = np.empty((width if n_layers else 0, nch))
-        point_of = np.empty(width if textured else 0, dtype=np.int64)
-        q = np.empty((3, nch if textured else 0))
-        # textured Q per Phong point with the shadows' spectral T_L (transmitting scenes)
-        tq = np.empty((width if textured and filters else 0, 2, 3, nch))
-        texel = np.empty(n_texel if textured else 0)
-        kt_texel = np.empty(nch if kt_textured else 0)  # a textured kt: its texel and kt
-        kt_pixel = np.empty(nch if kt_textured else 0)
-        count = 0
-        for rr in range(item * height // n_items, (item + 1) * height // n_items):
-            i = row_order[rr]
-            fid_row = face_id[i]
-            obj_row = frame.object_id[i]
-            for j in range(width):
-                f = fid_row[j]
-                obj_row[j] = face_object[f] if f >= 0 else -1
-            k = gather_row(i, fid_row, bary[i].reshape(2 * width), geometry, colours, polygons,
-                           shadows, eps, background, acc, pt, pt_material, idx, materials)
-            shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, acc,
-                      texturing, tq, kt)
-            if texturing is not None and textured:
-                for kk in range(k):
-                    point_of[idx[kk]] = kk
-                texture_row(i, fid_row, bary[i].reshape(2 * width), point_of, gh, tq,
-                            lights.kind.shape[0], geometry, texturing, acc, q, texel)
-            if kt is not None:  # transmitting layers (None: an opaque render)
-                for layer in range(n_layers - 1, -1, -1):  # farthest first
-                    lf_row = surfaces.layer_face[layer, i]
-                    any_layer = False
-                    for j in range(width):
-                        if lf_row[j] >= 0:
-                            any_layer = True
-                            obj_row[j] = face_object[lf_row[j]]
-                    if not any_layer:
-                        continue
-                    lb_row = surfaces.layer_bary[layer, i].reshape(2 * width)
-                    k = gather_row(i, lf_row, lb_row, geometry, colours, polygons, shadows, eps,
-                                   no_background, lacc, pt, pt_material, idx, materials)
-                    shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, lacc,
-                              texturing, tq, kt)
-                    # the layer's own textures, at its barycentrics
-                    if texturing is not None and textured:
-                        for kk in range(k):
-                            point_of[idx[kk]] = kk
-                        texture_row(i, lf_row, lb_row, point_of, gh, tq, lights.kind.shape[0],
-                                    geometry, texturing, lacc, q, texel)
-                    for j in range(width):  # I = I_layer + kt ⊙ I_behind
-                        f = lf_row[j]
-                        if f >= 0:
-                            m = face_material[f]
-                            if kt_textured and kt_texture[m] >= 0:
-                                _layer_transmittance(occluders, m, f,
-                                                     surfaces.layer_bary[layer, i, j], j + 0.5,
-                                                     i + 0.5, kt_texel, kt_pixel)
-                                for c in range(nch):
-                                    acc[j, c] = lacc[j, c] + kt_pixel[c] * acc[j, c]
-                                continue
+    pt = np.empty((POINT_FIELDS, width))
+    pt_material = np.empty(width, dtype=np.int32)
+    idx = np.empty(width, dtype=np.int64)
+    gh = np.empty((max(lights.kind.shape[0], 1), 3, width))
+    acc = np.empty((width, nch))
+    lacc = np.empty((width if n_layers else 0, nch))
+    point_of = np.empty(width if textured else 0, dtype=np.int64)
+    q = np.empty((3, nch if textured else 0))
+    # textured Q per Phong point with the shadows' spectral T_L (transmitting scenes)
+    tq = np.empty((width if textured and filters else 0, 2, 3, nch))
+    texel = np.empty(n_texel if textured else 0)
+    kt_texel = np.empty(nch if kt_textured else 0)  # a textured kt: its texel and kt
+    kt_pixel = np.empty(nch if kt_textured else 0)
+    count = 0
+    for rr in range(part * height // parts, (part + 1) * height // parts):
+        i = row_order[rr]
+        fid_row = face_id[i]
+        obj_row = frame.object_id[i]
+        for j in range(width):
+            f = fid_row[j]
+            obj_row[j] = face_object[f] if f >= 0 else -1
+        k = gather_row(i, fid_row, bary[i].reshape(2 * width), geometry, colours, polygons,
+                       shadows, eps, background, acc, pt, pt_material, idx, materials)
+        shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, acc,
+                  texturing, tq, kt)
+        if texturing is not None and textured:
+            for kk in range(k):
+                point_of[idx[kk]] = kk
+            texture_row(i, fid_row, bary[i].reshape(2 * width), point_of, gh, tq,
+                        lights.kind.shape[0], geometry, texturing, acc, q, texel)
+        if kt is not None:  # transmitting layers (None: an opaque render)
+            for layer in range(n_layers - 1, -1, -1):  # farthest first
+                lf_row = surfaces.layer_face[layer, i]
+                any_layer = False
+                for j in range(width):
+                    if lf_row[j] >= 0:
+                        any_layer = True
+                        obj_row[j] = face_object[lf_row[j]]
+                if not any_layer:
+                    continue
+                lb_row = surfaces.layer_bary[layer, i].reshape(2 * width)
+                k = gather_row(i, lf_row, lb_row, geometry, colours, polygons, shadows, eps,
+                               no_background, lacc, pt, pt_material, idx, materials)
+                shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, lacc,
+                          texturing, tq, kt)
+                # the layer's own textures, at its barycentrics
+                if texturing is not None and textured:
+                    for kk in range(k):
+                        point_of[idx[kk]] = kk
+                    texture_row(i, lf_row, lb_row, point_of, gh, tq, lights.kind.shape[0],
+                                geometry, texturing, lacc, q, texel)
+                for j in range(width):  # I = I_layer + kt ⊙ I_behind
+                    f = lf_row[j]
+                    if f >= 0:
+                        m = face_material[f]
+                        if kt_textured and kt_texture[m] >= 0:
+                            _layer_transmittance(occluders, m, f,
+                                                 surfaces.layer_bary[layer, i, j], j + 0.5,
+                                                 i + 0.5, kt_texel, kt_pixel)
                             for c in range(nch):
-                                acc[j, c] = lacc[j, c] + kt[m, c] * acc[j, c]
-            if contract:
-                contract_xyz(acc, width, tables.xyz_weights)
-            count += store_row(i, acc, frame)
-        changed[item] = count
-    return changed.sum()
+                                acc[j, c] = lacc[j, c] + kt_pixel[c] * acc[j, c]
+                            continue
+                        for c in range(nch):
+                            acc[j, c] = lacc[j, c] + kt[m, c] * acc[j, c]
+        if contract:
+            contract_xyz(acc, width, tables.xyz_weights)
+        count += store_row(i, acc, frame)
+    return count

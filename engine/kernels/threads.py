@@ -1,0 +1,56 @@
+"""Running a kernel's parts on threads, for the shading passes.
+
+:func:`~engine.kernels.shading.shade_pixels` and :func:`~engine.kernels.shading.shade_points`
+are not numba ``parallel=True`` kernels with a ``prange`` loop: numba compiles a ``prange``
+body into a gufunc whose library links the IR of every function it calls, then a wrapper that
+links it again, then the kernel that links both, and LLVM optimises and generates machine code
+for the callees each time (for the shading pass, 7.1 s of the 8.6 s its own body took to
+compile, against 1.9 s without ``parallel``: docs/benchmarks.md, "First run"). Instead their
+work is split into ``parts`` parts, a plain ``nogil`` kernel does part p, and
+:func:`run_parts` runs the parts on Python threads, one a thread, as numba's default static
+schedule of a ``prange`` over ``parts`` items would.
+
+The number of threads is numba's, :func:`numba.get_num_threads` of the calling thread
+(``NUMBA_NUM_THREADS``, or :func:`numba.set_num_threads`), so a caller that limits numba's
+threads limits these too.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+
+import numba
+
+_pool: ThreadPoolExecutor | None = None
+_pool_size = 0
+
+
+def _threads(n: int) -> ThreadPoolExecutor:
+    """A pool of at least ``n`` threads, kept for the process's later calls."""
+    global _pool, _pool_size
+    if _pool is None or _pool_size < n:
+        if _pool is not None:
+            _pool.shutdown(wait=True)
+        _pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix="spectrashade")
+        _pool_size = n
+    return _pool
+
+
+def run_parts(kernel, *args) -> int:
+    """``kernel(p, parts, *args)`` for p < parts, each on a thread (the calling thread takes
+    part 0), with ``parts`` = :func:`numba.get_num_threads`; returns the sum of their results
+    (the kernels return how many values they clamped). ``kernel`` must be compiled with
+    ``nogil=True``: it runs while the others do. Every part has finished when this returns or
+    raises (the first part's error, else the first of the others')."""
+    parts = numba.get_num_threads()
+    if parts == 1:
+        return kernel(0, 1, *args)
+    futures = [_threads(parts - 1).submit(kernel, p, parts, *args) for p in range(1, parts)]
+    try:
+        total = kernel(0, parts, *args)
+    finally:
+        results = [f.exception() or f.result() for f in futures]  # waits for every part
+    for r in results:
+        if isinstance(r, BaseException):
+            raise r
+    return total + sum(results)
