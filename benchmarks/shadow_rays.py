@@ -44,7 +44,7 @@ def trace_rows(occluders, directional, qx, qy, qz, origins, skip, offsets, out):
     for i in range(offsets.shape[0] - 1):
         a, b = offsets[i], offsets[i + 1]
         occluded_towards(occluders, directional, qx, qy, qz, np.ascontiguousarray(origins[:, a:b]),
-                         np.ascontiguousarray(skip[a:b]), b - a, out[a:b])
+                         np.ascontiguousarray(skip[a:b]), np.empty(0, np.int64), b - a, out[a:b])
 
 
 def scene_rays(light: str):

@@ -3,19 +3,24 @@ the other kernels.
 
 On a cold numba cache a render compiles its kernels one after the other, in the order it
 runs them; the shading pass (:func:`~engine.kernels.shading.shade_pixels`) is the largest
-(about 40 % of the demo's compile time) and is needed last. When it is not cached for the
+(about half of the demo's compile time) and is needed last. When it is not cached for the
 scene (:func:`needed`) and more than one CPU is available, :func:`start` runs
-one worker process (``python -c`` calling :func:`main`) that compiles it for the render's
-argument types
-(:func:`engine.rendering.shading_arguments`), which writes numba's cache file, while the
-render compiles and runs its other stages; before the shading pass the render waits for the
-worker (:meth:`Worker.wait`) and numba loads the kernel from the cache.
+one worker process (``python -c`` calling :func:`main`) that compiles, for the render's
+argument types (:func:`engine.rendering.kernel_arguments`), first the kernel of the flat
+faces and Gouraud vertices (:func:`~engine.kernels.shading.shade_points`, which shares the
+row pass :func:`~engine.kernels.lighting.shade_row` with the shading pass, so compiling both
+in one process compiles the row pass once), then the shading pass, each of which writes
+numba's cache file, while the render compiles and runs its other stages (rasterizer, BVH).
+Before the points the render waits for the first (:meth:`Worker.wait_points`), before the
+shading pass for the worker to end (:meth:`Worker.wait`), and numba loads each kernel from
+the cache.
 
 Nothing depends on the worker: if it cannot start, fails, or its cache file cannot be read
 (a read-only cache folder: numba then caches under the user's cache folder, in both
 processes alike), the render's own call compiles the kernel, as without a worker. The worker
 is killed when the render ends before waiting for it (an error, Ctrl-C), and exits by itself
-when its parent process dies (its stdin reaches end of file). Its output is discarded.
+when its parent process dies (its stdin reaches end of file). Of its output the render reads
+only the line saying the points' kernel is done (:data:`POINTS_DONE`).
 """
 
 from __future__ import annotations
@@ -37,11 +42,31 @@ _WORKER_CODE = (f"import sys; sys.path.insert(0, {_ROOT!r}); "
                 "from engine.compile_ahead import main; main()")
 
 
+POINTS_DONE = b"points\n"
+"""What the worker writes to its stdout when the points' kernel is compiled (or was not needed)."""
+
+
 class Worker:
     """A running worker process (:func:`start`)."""
 
     def __init__(self, process: subprocess.Popen) -> None:
         self.process = process
+        self._points = threading.Event()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        try:
+            for line in self.process.stdout:
+                if line == POINTS_DONE:
+                    self._points.set()
+        except (OSError, ValueError):  # closed by close()
+            pass
+        self._points.set()  # the worker ended: nothing more to wait for
+
+    def wait_points(self) -> None:
+        """Wait until the worker has compiled the points' kernel (or ended, or
+        :data:`WAIT_SECONDS` passed); a render then loads it from the cache, or compiles it."""
+        self._points.wait(WAIT_SECONDS)
 
     def wait(self) -> bool:
         """Wait for the worker to finish (at most :data:`WAIT_SECONDS`); True if it compiled
@@ -58,10 +83,11 @@ class Worker:
         if self.process.poll() is None:
             self.process.kill()
             self.process.wait()
-        try:
-            self.process.stdin.close()
-        except OSError:
-            pass
+        for stream in (self.process.stdin, self.process.stdout):
+            try:
+                stream.close()
+            except OSError:
+                pass
 
 
 def _cpus() -> int:
@@ -108,7 +134,7 @@ def start(scene: Any, spectrum: bool, overrides: dict[str, Any]) -> Worker | Non
         return None
     try:
         process = subprocess.Popen([sys.executable, "-c", _WORKER_CODE],
-                                   stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                    stderr=subprocess.DEVNULL)
     except OSError:
         return None
@@ -157,12 +183,82 @@ def _read_payload() -> bytes:
     return payload
 
 
+PARENT_SHARE = ("lighting.light_factors", "shading.gather_row")
+"""Functions of the row pass the render compiles itself, first, while the worker compiles
+:data:`WORKER_FIRST`: the worker's kernels then load them from the cache (numba loads a
+called function's cached machine code and IR instead of compiling it)."""
+WORKER_FIRST = ("lighting.shadow_factors",)
+"""What the worker compiles before the points' kernel, while the render compiles
+:data:`PARENT_SHARE`."""
+
+
+def row_pass_calls(shading: tuple) -> dict[str, tuple]:
+    """Calls that compile (or load) the row pass's largest functions for the types the
+    shading pass (arguments ``shading``, :func:`engine.rendering.kernel_arguments`) calls
+    them with, and do no work (no points, a row of background): ``"module.function"`` →
+    ``(dispatcher, arguments)``. Without lights, only ``gather_row``.
+
+    Why: on 2 CPUs the row pass the worker compiles for the points and the shading pass is
+    the longest chain of the demo's compile (light_factors, shadow_factors, shade_row, then
+    the two kernels, in one process), while the render's own kernels (rasterizer, BVH) take
+    a third of the time; compiling two of its functions in the render evens the two out
+    (docs/benchmarks.md, "First run"). tests/test_startup.py checks that these are the
+    types of the render's own calls (one specialisation each)."""
+    import numpy as np
+
+    from .kernels.lighting import POINT_FIELDS, light_factors, shadow_factors
+    from .kernels.shading import gather_row
+
+    (surfaces, geometry, colours, polygons, _, lights, materials, tables, occluders, *_) = shading
+    width = surfaces.face_id.shape[1]
+    n_lights = lights.kind.shape[0]
+    pt = np.zeros((POINT_FIELDS, width))
+    gh = np.zeros((max(n_lights, 1), 3, width))
+    zero = np.int64(0)
+    calls = {"shading.gather_row": (gather_row, (
+        zero, surfaces.face_id[0], surfaces.bary[0].reshape(2 * width), geometry, colours,
+        polygons, np.bool_(False), occluders.epsilon, tables.background,
+        np.empty((width, tables.background.shape[0])), pt, np.empty(width, dtype=np.int32),
+        np.empty(width, dtype=np.int64), materials))}
+    if n_lights:
+        calls["lighting.light_factors"] = (light_factors, (pt, zero, zero, lights, False, gh[0]))
+        calls["lighting.shadow_factors"] = (shadow_factors, (
+            pt, zero, zero, lights, occluders, gh[0], np.empty(0, dtype=np.int64)))
+    return calls
+
+
+def compile_share(shading: tuple, names: tuple[str, ...]) -> None:
+    """Compile (or load) the functions ``names`` of :func:`row_pass_calls`."""
+    calls = row_pass_calls(shading)
+    for name in names:
+        if name in calls:
+            function, arguments = calls[name]
+            function(*arguments)
+
+
+def compile_parent_share(scene: Any, spectrum: bool, overrides: dict[str, Any]) -> None:
+    """In the render, after :func:`start` started a worker: compile :data:`PARENT_SHARE`.
+    Errors are left to the render's own calls, which would meet them again."""
+    from .rendering import kernel_arguments
+
+    try:
+        compile_share(kernel_arguments(scene, spectrum, **overrides)[1], PARENT_SHARE)
+    except Exception:  # noqa: BLE001 - the render's own call of the same code reports it
+        pass
+
+
 def main() -> None:
-    """The worker: read ``(scene, spectrum, overrides)`` from stdin, compile the shading pass
-    for them, exit 0."""
+    """The worker: read ``(scene, spectrum, overrides)`` from stdin, compile
+    :data:`WORKER_FIRST`, then the points' kernel (if the scene has flat or Gouraud faces)
+    and say so (:data:`POINTS_DONE`), then the shading pass; exit 0."""
     scene, spectrum, overrides = pickle.loads(_read_payload())
 
-    from .kernels.shading import shade_pixels
-    from .rendering import shading_arguments
+    from .kernels.shading import shade_pixels, shade_points
+    from .rendering import kernel_arguments
 
-    shade_pixels(*shading_arguments(scene, spectrum, **overrides))
+    points, shading = kernel_arguments(scene, spectrum, **overrides)
+    compile_share(shading, WORKER_FIRST)
+    if points is not None:
+        shade_points(*points)
+    os.write(sys.stdout.fileno(), POINTS_DONE)
+    shade_pixels(*shading)

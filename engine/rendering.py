@@ -487,6 +487,8 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     set_up_numba()
     settings, scene, notes = _settings_stage(scene, overrides, spectrum, per_pixel_samples)
     ahead = compile_ahead.start(scene, spectrum, overrides)
+    if ahead is not None:
+        compile_ahead.compile_parent_share(scene, spectrum, overrides)
     try:
         return _render(scene, settings, notes, spectrum, terms, clock, ahead, per_pixel_samples, out)
     finally:
@@ -534,6 +536,8 @@ def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: 
     clock.lap("shadows")
     face_polygon = _scene_meshes(scene, settings,
                                  {n: i for i, n in enumerate(material_names)}).face_polygon
+    if ahead is not None:
+        ahead.wait_points()  # the worker compiles the flat and Gouraud points' kernel first
     colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders,
                                     face_polygon)
     texturing = None
@@ -579,6 +583,15 @@ def shading_arguments(scene: Scene, spectrum: bool = False, **overrides: Any) ->
     flat or Gouraud colours. Calling the kernel with them compiles (or loads) the one
     specialisation a render runs, and does nothing else (:mod:`engine.compile_ahead` does
     so in a worker process while a cold-cache render compiles the other kernels)."""
+    return kernel_arguments(scene, spectrum, **overrides)[1]
+
+
+def kernel_arguments(scene: Scene, spectrum: bool = False,
+                     **overrides: Any) -> tuple[tuple | None, tuple]:
+    """``(points, shading)``: the arguments :func:`render` passes
+    :func:`~engine.kernels.shading.shade_points` (no points; None when the scene has no flat
+    or Gouraud face, so the render never calls it) and the shading pass
+    (:func:`shading_arguments`), with the numba types of the render's own calls."""
     settings, scene, _ = _settings_stage(scene, dict(overrides, width=1, height=1), spectrum)
     sampling = render_sampling(settings, scene)
     entries = light_entries(scene)
@@ -600,8 +613,16 @@ def shading_arguments(scene: Scene, spectrum: bool = False, **overrides: Any) ->
     frame = _new_frame(settings, sampling, tables, colours, spectrum,
                        textured=bool(scene_textures(scene)))
     polygons = _polygon_stage(scene, settings, material_names, geometry, camera)
-    return (surfaces, geometry, colours, polygons, view, lights, materials, tables,
-            no_occluders(channels), frame, *feature_bundles(full_shading(scene), tables))
+    occluders = no_occluders(channels)
+    points = None
+    if (meshes.face_shading != PHONG).any():
+        none = np.zeros((0, 3))
+        face = np.zeros(0, dtype=np.int64)
+        points = (Points(none, none, np.zeros(0, dtype=np.int32), none, none, face, face), view,
+                  lights, materials, tables, occluders, np.zeros((0, channels), dtype=np.float32),
+                  transmittances(tables))
+    return points, (surfaces, geometry, colours, polygons, view, lights, materials, tables,
+                    occluders, frame, *feature_bundles(full_shading(scene), tables))
 
 
 def _terms_stage(layers, scene: Scene, settings: RenderSettings, sampling: Sampling,

@@ -284,6 +284,8 @@ def test_simd_row_pass_equals_phong_radiance_bit_for_bit(n_channels, shadows, fi
     F /= np.linalg.norm(F, axis=1)[:, None]
     side = np.where(rng.random(k) < 0.3, -1.0, 1.0)
     faces = rng.integers(-1, 40, k)
+    # the Gouraud vertices' shadow rays skip the faces of a vertex (shade_points)
+    vertex = rng.integers(-1, int(occ.faces.max()) + 1 if occ.faces.size else 1, k)
     material = (np.arange(k) % 4).astype(np.int32)
     pt = np.zeros((POINT_FIELDS, k))
     pt[PX:PX + 3] = P.T
@@ -301,11 +303,11 @@ def test_simd_row_pass_equals_phong_radiance_bit_for_bit(n_channels, shadows, fi
     acc = np.empty((k, n_channels))
     kt = tables.transmit if filters else None  # what a render passes (rendering.transmittances)
     shade_row(pt, material, idx, k, view, lights, occ, gh, tables, acc, None,
-              np.empty((0, 2, 3, n_channels)), kt)  # untextured: no texturing
+              np.empty((0, 2, 3, n_channels)), kt, vertex)  # untextured: no texturing
     out = np.empty(n_channels)
     for j in range(k):
-        phong_radiance(surface(P[j], N[j], material[j], O[j], faces[j], facet=F[j]), view, lights,
-                       materials, tables, occ, out, kt)
+        phong_radiance(surface(P[j], N[j], material[j], O[j], faces[j], vertex[j], facet=F[j]),
+                       view, lights, materials, tables, occ, out, kt)
         assert np.array_equal(acc[idx[j]], out), j
 
 
@@ -335,7 +337,7 @@ def test_row_pass_specular_powers_equal_phong_radiance_bit_for_bit(shininess):
     gh = np.empty((lights.kind.shape[0], 3, k))
     acc = np.empty((k, 3))
     shade_row(pt, material, np.arange(k), k, view, lights, no_occluders(3), gh, tables, acc,
-              None, np.empty((0, 2, 3, 3)), None)
+              None, np.empty((0, 2, 3, 3)), None, np.empty(0, np.int64))
     out = np.empty(3)
     for j in range(k):
         phong_radiance(surface(P[j], N[j], material[j]), view, lights, materials, tables,
@@ -361,5 +363,5 @@ def test_no_light_is_ambient_only():
     gh = np.full((1, 3, k), np.nan)
     acc = np.empty((k, 3))
     shade_row(pt, material, np.arange(k), k, view, none, no_occluders(3), gh, tables, acc,
-              None, np.empty((0, 2, 3, 3)), None)
+              None, np.empty((0, 2, 3, 3)), None, np.empty(0, np.int64))
     np.testing.assert_array_equal(acc, np.broadcast_to(tables.ambient[0], (k, 3)))

@@ -226,36 +226,44 @@ def test_a_worker_exits_when_its_parent_dies():
     raise AssertionError("the worker outlived its parent")
 
 
-def test_a_cold_render_loads_the_shading_pass_its_worker_compiled(tmp_path):
-    """On an empty numba cache (a fresh process) the worker compiles the shading pass and the
-    render loads it from the cache (a cache hit, no compile of its own), with the image of a
-    warm in-process render, bit for bit. The scene is opaque, Phong-shaded and without
-    shadows, so that the cold process compiles few kernels."""
+def test_a_cold_render_loads_the_kernels_its_worker_compiled(tmp_path):
+    """On an empty numba cache (a fresh process) the demo (flat, Gouraud and Phong faces,
+    shadows) is compiled in two processes: the worker compiles the points' kernel and the
+    shading pass, which the render loads from the cache (cache hits, no compile of its own),
+    and the render compiles its share of the row pass (compile_ahead.PARENT_SHARE), which the
+    worker loads. Each function of the row pass the two share has one specialisation in the
+    cache afterwards: the warm-up calls (compile_ahead.row_pass_calls) have the types of the
+    render's own calls. The image is that of a warm in-process render, bit for bit."""
     import os
 
     import numpy as np
 
-    from conftest import ROOT
-    from engine import render, scene_from_dict
+    from conftest import ROOT, SCENES
+    from engine import load_scene, render
 
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    from render_speed import benchmark_scene
-
-    code = ("import sys, numpy as np; sys.path.insert(0, {bench!r})\n"
-            "from render_speed import benchmark_scene\n"
-            "from engine import render, scene_from_dict\n"
-            "from engine.kernels.shading import shade_pixel_rows\n"
-            "r = render(scene_from_dict(benchmark_scene(1, 40, 30)))\n"
+    code = ("import numpy as np\n"
+            "from engine import load_scene, render\n"
+            "from engine.kernels import cached_signatures\n"
+            "from engine.kernels.shading import shade_pixel_rows, shade_point_chunks\n"
+            "from engine.kernels.lighting import light_factors\n"
+            "r = render(load_scene({scene!r}), width=40, height=30)\n"
             "np.save({out!r}, r.xyz)\n"
-            "s = shade_pixel_rows.stats\n"
-            "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n")
+            "for kernel in (shade_point_chunks, shade_pixel_rows, light_factors):\n"
+            "    s = kernel.stats\n"
+            "    print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n"
+            "for name in ('lighting.light_factors', 'lighting.shadow_factors',\n"
+            "             'shading.gather_row', 'lighting.shade_row'):\n"
+            "    print(len(cached_signatures(name)))\n")
     out = tmp_path / "xyz.npy"
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(ROOT))
-    printed = subprocess.run([sys.executable, "-c", code.format(bench=str(ROOT / "benchmarks"),
+    printed = subprocess.run([sys.executable, "-c", code.format(scene=str(SCENES / "spheres.toml"),
                                                                 out=str(out))],
                              env=env, check=True, capture_output=True, text=True).stdout
-    assert printed.split() == ["1", "0"]
-    expected = render(scene_from_dict(benchmark_scene(1, 40, 30)))
+    lines = printed.splitlines()
+    # the two kernels loaded (a hit each, no miss), light_factors compiled here (a miss)
+    assert lines[:3] == ["1 0", "1 0", "0 1"], printed
+    assert lines[3:] == ["1", "1", "1", "1"], printed
+    expected = render(load_scene(SCENES / "spheres.toml"), width=40, height=30)
     assert np.array_equal(np.load(out), expected.xyz)
 
 

@@ -13,10 +13,12 @@ from engine.kernels.visibility import (MAX_DEPTH, PACKET, RAY_FIELDS, _box_hit, 
                                        shadow_origin)
 
 
-def brute_force(positions, faces, origins, directions, t_max, skip, polygon=None):
+def brute_force(positions, faces, origins, directions, t_max, skip, polygon=None,
+                skip_vertex=None):
     """(R,) bool: a ray meets a triangle (Möller–Trumbore written out in numpy, both sides,
     edges included) at 0 < t < t_max, other than its skipped face (and, with ``polygon`` (F,),
-    the other faces of the skipped face's polygon)."""
+    the other faces of the skipped face's polygon; with ``skip_vertex`` (R,), the faces using
+    the ray's vertex)."""
     tri = positions[faces]
     v0, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     out = np.zeros(origins.shape[0], dtype=bool)
@@ -36,6 +38,8 @@ def brute_force(positions, faces, origins, directions, t_max, skip, polygon=None
             hit[skip[r]] = False
             if polygon is not None:
                 hit[polygon == polygon[skip[r]]] = False
+        if skip_vertex is not None and skip_vertex[r] >= 0:
+            hit[(faces == skip_vertex[r]).any(axis=1)] = False
         out[r] = hit.any()
     return out
 
@@ -282,13 +286,65 @@ def test_a_row_of_rays_towards_a_light_against_brute_force(directional, polygons
             stop = min(start + batch, len(origins))
             out = np.empty(stop - start, dtype=np.bool_)
             occluded_towards(occ, directional, q[0], q[1], q[2], np.ascontiguousarray(origins[start:stop].T),
-                             skip[start:stop], stop - start, out)
+                             skip[start:stop], NO_VERTEX, stop - start, out)
             got[start:stop] = out
         np.testing.assert_array_equal(got, expected)
     if not directional:   # a ray whose origin is the light traces nothing: not blocked
         out = np.ones(1, dtype=np.bool_)
-        occluded_towards(occ, False, q[0], q[1], q[2], q.reshape(3, 1).copy(), np.array([-1]), 1, out)
+        occluded_towards(occ, False, q[0], q[1], q[2], q.reshape(3, 1).copy(), np.array([-1]),
+                         NO_VERTEX, 1, out)
         assert not out[0]
+
+
+NO_VERTEX = np.empty(0, dtype=np.int64)
+
+
+@pytest.mark.parametrize("directional", [False, True])
+def test_rays_from_vertices_skip_the_faces_using_them(directional):
+    """occluded_towards with a skipped vertex per ray (a Gouraud vertex's shadow rays,
+    shade_points): rays from every vertex, just off the surface along either side of its
+    normal, skip the faces that use it (which they would otherwise graze) and nothing else;
+    against brute force, in batches around the packet size, with rays that skip no vertex
+    mixed in; and the same answers as the scalar trace (occluded_rays)."""
+    positions, faces, objects, normals = _three_objects()
+    rng = np.random.default_rng(12)
+    n_v = positions.shape[0]
+    vertex_normal = np.zeros((n_v, 3))
+    np.add.at(vertex_normal, faces.ravel(), np.repeat(normals, 3, axis=0))
+    vertex_normal /= np.linalg.norm(vertex_normal, axis=1)[:, None]
+    side = rng.choice([-1.0, 1.0], size=n_v)
+    origins = np.ascontiguousarray(positions + 1e-9 * side[:, None] * vertex_normal)
+    skip_vertex = np.arange(n_v, dtype=np.int64)
+    skip_vertex[rng.random(n_v) < 0.2] = -1   # some rays skip nothing (and may graze a face)
+    skip = np.full(n_v, -1, dtype=np.int64)
+    q = np.array([0.4, 3.0, 0.3])
+    if directional:
+        q = np.array([0.3, 1.0, -0.2]) / np.linalg.norm([0.3, 1.0, -0.2])
+        d = np.broadcast_to(q, origins.shape).copy()
+        t_max = np.full(n_v, np.inf)
+    else:
+        d = q - origins
+        t_max = np.linalg.norm(d, axis=1)
+        d /= t_max[:, None]
+        t_max *= 1.0 - 1e-9
+    expected = brute_force(positions, faces, origins, d, t_max, skip, skip_vertex=skip_vertex)
+    without = brute_force(positions, faces, origins, d, t_max, skip)
+    assert 0.1 < expected.mean() < 0.9
+    assert (without & ~expected).any()   # skipping the vertex's faces changes some answers
+    occ = make_occluders(build_bvh(positions, faces, face_object=objects, face_normals=normals),
+                         faces)
+    for batch in (1, PACKET, PACKET + 1, 3 * PACKET - 1, n_v):
+        got = np.empty(n_v, dtype=bool)
+        for start in range(0, n_v, batch):
+            stop = min(start + batch, n_v)
+            out = np.empty(stop - start, dtype=np.bool_)
+            occluded_towards(occ, directional, q[0], q[1], q[2],
+                             np.ascontiguousarray(origins[start:stop].T), skip[start:stop],
+                             skip_vertex[start:stop], stop - start, out)
+            got[start:stop] = out
+        np.testing.assert_array_equal(got, expected)
+    np.testing.assert_array_equal(occluded_rays(occ, origins, d, t_max, skip, skip_vertex) < 0,
+                                  expected)
 
 
 def test_a_leaf_box_entered_means_every_ancestor_box_entered():

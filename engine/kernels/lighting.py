@@ -434,11 +434,12 @@ def _ray_origin(pt, k, kind, qx, qy, qz, eps):
 
 
 @njit(cache=True, error_model="numpy")
-def shadow_factors(pt, k_end, li, lights, occluders, gh):
+def shadow_factors(pt, k_end, li, lights, occluders, gh, vertex):
     """V_L at points [0, k_end) where light ``li`` has a term: ``gh[0, k]`` and ``gh[1, k]``
     (from :func:`light_factors`) multiplied by it. One shadow ray per point whose g_L or h_L
     is above 0, from P or ``pt[OX:OZ + 1, k]`` (:func:`~engine.kernels.visibility.ray_origin`),
-    skipping face ``pt[FACE, k]``, all of them traced by one call of
+    skipping face ``pt[FACE, k]`` and the faces using vertex ``vertex[k]`` (−1: none;
+    ``vertex`` empty: no point skips one), all of them traced by one call of
     :func:`~engine.kernels.visibility.occluded_towards` (packets of rays), which answers as
     :func:`~engine.kernels.visibility.shadow_ray` does. For scenes without transmitting
     surfaces."""
@@ -452,6 +453,8 @@ def shadow_factors(pt, k_end, li, lights, occluders, gh):
         origins[0, k], origins[1, k], origins[2, k] = _ray_origin(pt, k, kind, qx, qy, qz, eps)
     which = np.empty(k_end, dtype=np.int64)
     skip = np.empty(k_end, dtype=np.int64)
+    has_vertex = vertex.shape[0] > 0
+    skip_vertex = np.empty(k_end if has_vertex else 0, dtype=np.int64)
     n = np.int64(0)  # not the literal 0: occluded_towards gets one specialisation
     for k in range(k_end):
         if gh[0, k] > 0.0 or gh[1, k] > 0.0:
@@ -459,10 +462,13 @@ def shadow_factors(pt, k_end, li, lights, occluders, gh):
             origins[1, n] = origins[1, k]
             origins[2, n] = origins[2, k]
             skip[n] = np.int64(pt[FACE, k])
+            if has_vertex:
+                skip_vertex[n] = vertex[k]
             which[n] = k
             n += 1
     blocked = np.empty(n, dtype=np.bool_)
-    occluded_towards(occluders, kind == DIRECTIONAL, qx, qy, qz, origins, skip, n, blocked)
+    occluded_towards(occluders, kind == DIRECTIONAL, qx, qy, qz, origins, skip, skip_vertex, n,
+                     blocked)
     for r in range(n):
         k = which[r]
         V_L = 0.0 if blocked[r] else 1.0
@@ -567,14 +573,16 @@ def textured_light_terms(tq, k, m, li, g, h, T, filtered, tx):
 
 
 @njit(cache=True, error_model="numpy")
-def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, acc, tx, tq):
+def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, acc, tx, tq,
+                   vertex):
     """Add light ``li``'s terms to rows ``idx[k]`` of ``acc``, with its shadow rays, in a scene
     with transmitting surfaces: where a ray crosses some, the terms are multiplied channel by
     channel by T_L (:func:`~engine.kernels.visibility.filter_transmittance`). Lights are
     added one after another, each diffuse then specular, the order of
     :func:`phong_radiance`. With ``tq`` (≥ k_end, 2, 3, C; empty: no texture) the textured
     coefficients' light terms go to ``tq[k]`` (:func:`textured_light_terms`); ``tx`` None
-    (a render without textures) leaves that code out of the compiled function."""
+    (a render without textures) leaves that code out of the compiled function. ``vertex``: the
+    vertex each point's shadow rays skip, as in :func:`shadow_factors`."""
     nch = acc.shape[1]
     kind, qx, qy, qz, _, _, _, _ = light_source(lights, li)
     directional = kind == DIRECTIONAL
@@ -584,6 +592,7 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
     D = tables.diffuse
     S = tables.specular
     textured = tq.shape[0] > 0
+    has_vertex = vertex.shape[0] > 0
     for k in range(k_end):
         g = gh[0, k]
         h = gh[1, k]
@@ -596,7 +605,8 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
         if shadows and (g > 0.0 or h > 0.0):
             ox, oy, oz = _ray_origin(pt, k, kind, qx, qy, qz, eps)
             hits = shadow_ray(occluders, directional, qx, qy, qz, ox, oy, oz,
-                              np.int64(pt[FACE, k]), np.int64(-1), stack, hit_t, hit_m)
+                              np.int64(pt[FACE, k]), vertex[k] if has_vertex else np.int64(-1),
+                              stack, hit_t, hit_m)
             V_L = 0.0 if hits < 0 else 1.0
             g = g * V_L
             h = h * V_L
@@ -621,7 +631,8 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
 
 
 @njit(cache=True, error_model="numpy")
-def shade_row(pt, material, idx, k_end, view, lights, occluders, gh, tables, acc, tx, tq, kt):
+def shade_row(pt, material, idx, k_end, view, lights, occluders, gh, tables, acc, tx, tq, kt,
+              vertex):
     """The equation at the ``k_end`` points of ``pt`` (P, unit N, material fields and, for
     lights with shadows, the shadow-ray origin and face filled), into rows ``idx`` of ``acc``;
     ``gh`` (≥ max(L, 1), 3, ≥ k_end) is scratch (never read beyond the scene's L lights: a
@@ -633,7 +644,9 @@ def shade_row(pt, material, idx, k_end, view, lights, occluders, gh, tables, acc
     ``gh[L]`` keeps each light's factors for :func:`~engine.kernels.texturing.texture_row`.
     ``tx`` None (no textures) and ``kt`` None (no transmitting materials, the
     :func:`engine.kernels.shading.shade_pixels` feature bundles) leave the textured and the
-    filtered code out of the compiled function."""
+    filtered code out of the compiled function. ``vertex`` (≥ k_end,) int64: the vertex each
+    point's shadow rays skip, with the faces using it (a Gouraud vertex of
+    :func:`engine.kernels.shading.shade_points`; −1: none), or empty (the pixels: none)."""
     with_specular = False
     for k in range(k_end):
         if pt[HAS_SPECULAR, k] != 0.0:
@@ -649,10 +662,10 @@ def shade_row(pt, material, idx, k_end, view, lights, occluders, gh, tables, acc
         for li in range(n_lights):
             light_factors(pt, k_end, li, lights, with_specular, gh[0])
             filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh[0], tables, acc,
-                           tx, tq)
+                           tx, tq, vertex)
         return
     for li in range(n_lights):
         light_factors(pt, k_end, li, lights, with_specular, gh[li])
         if lights.shadows[li]:
-            shadow_factors(pt, k_end, li, lights, occluders, gh[li])
+            shadow_factors(pt, k_end, li, lights, occluders, gh[li], vertex)
     combine_terms(material, idx, k_end, gh, n_lights, tables, acc)

@@ -26,7 +26,7 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .lighting import (BLINN, FACE, FNX, FNY, FNZ, HAS_SPECULAR, NX, NY, NZ, OX, OY, OZ,
                        POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, SurfacePoint, phong_radiance,
@@ -83,17 +83,23 @@ their image under ``conversion`` (3, 3) (linear sRGB; XYZ in RGB mode);
 rows are shaded in (interleaved, for balanced work items)."""
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
 def back_facing(positions, faces, face_normals, view):
     """``(F,)`` bool: faces the viewer sees from behind (face normal · (eye − vertex 0) < 0, or
     · view direction for an orthographic camera). A plane's facing is the same at every
     point, so one vertex decides."""
+    out = np.empty(faces.shape[0], dtype=np.bool_)
+    run_parts(_back_facing_part, positions, faces, face_normals, view, out)
+    return out
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def _back_facing_part(part, parts, positions, faces, face_normals, view, out):
+    """Part ``part`` of ``parts`` of :func:`back_facing` (a contiguous range of faces)."""
     nf = faces.shape[0]
-    out = np.empty(nf, dtype=np.bool_)
     eye = view.eye
     view_dir = view.direction
     perspective = view.perspective
-    for f in prange(nf):
+    for f in range(part * nf // parts, (part + 1) * nf // parts):
         if perspective:
             v = faces[f, 0]
             tx = eye[0] - positions[v, 0]
@@ -104,7 +110,7 @@ def back_facing(positions, faces, face_normals, view):
             ty = view_dir[1]
             tz = view_dir[2]
         out[f] = face_normals[f, 0] * tx + face_normals[f, 1] * ty + face_normals[f, 2] * tz < 0.0
-    return out
+    return 0
 
 
 _CHUNK = 256
@@ -129,13 +135,50 @@ def shade_points(points, view, lights, materials, tables, occluders, out, kt):
 @njit(cache=True, error_model="numpy", nogil=True)
 def shade_point_chunks(part, parts, points, view, lights, materials, tables, occluders, out, kt):
     """Part ``part`` of ``parts`` of :func:`shade_points`: its chunks part, part + parts, …;
-    returns how many values it clamped."""
+    returns how many values it clamped. Without transmitting materials (``kt`` None) a chunk
+    is one row pass (:func:`~engine.kernels.lighting.shade_row`, the code the pixels run,
+    bitwise equal to ``phong_radiance``): the lean kernel then needs no scalar shadow ray."""
     n_points = points.position.shape[0]
     nch = out.shape[1]
     n_chunks = (n_points + _CHUNK - 1) // _CHUNK
     contract = tables.xyz_weights.shape[0] > 0
-    radiance = np.empty((1, nch))  # float64: the sum is rounded to float32 once, at the end
     count = 0
+    if kt is None:
+        pt = np.zeros((POINT_FIELDS, _CHUNK))
+        pt[SIGN] = 1.0  # the facet (FNX…) is the points' own: turned already
+        pt_material = np.empty(_CHUNK, dtype=np.int32)
+        idx = np.arange(_CHUNK)
+        vertex = np.empty(_CHUNK, dtype=np.int64)
+        gh = np.empty((max(lights.kind.shape[0], 1), 3, _CHUNK))
+        acc = np.empty((_CHUNK, nch))
+        no_tq = np.empty((0, 2, 3, nch))
+        for ch in range(part, n_chunks, parts):
+            k0 = ch * _CHUNK
+            n = min(n_points, k0 + _CHUNK) - k0
+            for k in range(n):
+                m = points.material[k0 + k]
+                pt_material[k] = m
+                for a in range(3):
+                    pt[PX + a, k] = points.position[k0 + k, a]
+                    pt[NX + a, k] = points.normal[k0 + k, a]
+                    pt[OX + a, k] = points.origin[k0 + k, a]
+                    pt[FNX + a, k] = points.facet[k0 + k, a]
+                pt[HAS_SPECULAR, k] = 1.0 if materials.has_specular[m] else 0.0
+                pt[BLINN, k] = 1.0 if materials.blinn[m] else 0.0
+                pt[SHININESS, k] = materials.shininess[m]
+                pt[FACE, k] = float(points.face[k0 + k])
+                vertex[k] = points.vertex[k0 + k]
+            shade_row(pt, pt_material, idx, n, view, lights, occluders, gh, tables, acc, None,
+                      no_tq, None, vertex)
+            if contract:
+                contract_xyz(acc, n, tables.xyz_weights)
+            for k in range(n):
+                for c in range(nch):
+                    v = acc[k, c]
+                    count += abs(v) > FLOAT32_MAX
+                    out[k0 + k, c] = min(max(v, -FLOAT32_MAX), FLOAT32_MAX)
+        return count
+    radiance = np.empty((1, nch))  # float64: the sum is rounded to float32 once, at the end
     for ch in range(part, n_chunks, parts):
         for k in range(ch * _CHUNK, min(n_points, (ch + 1) * _CHUNK)):
             surface = SurfacePoint(points.position[k], points.normal[k], points.material[k],
@@ -599,6 +642,7 @@ def shade_pixel_rows(part, parts, surfaces, geometry, colours, polygons, view, l
     texel = np.empty(n_texel if textured else 0)
     kt_texel = np.empty(nch if kt_textured else 0)  # a textured kt: its texel and kt
     kt_pixel = np.empty(nch if kt_textured else 0)
+    no_vertex = np.empty(0, dtype=np.int64)  # a pixel's shadow rays skip no vertex
     count = 0
     for rr in range(part * height // parts, (part + 1) * height // parts):
         i = row_order[rr]
@@ -610,7 +654,7 @@ def shade_pixel_rows(part, parts, surfaces, geometry, colours, polygons, view, l
         k = gather_row(i, fid_row, bary[i].reshape(2 * width), geometry, colours, polygons,
                        shadows, eps, background, acc, pt, pt_material, idx, materials)
         shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, acc,
-                  texturing, tq, kt)
+                  texturing, tq, kt, no_vertex)
         if texturing is not None and textured:
             for kk in range(k):
                 point_of[idx[kk]] = kk
@@ -630,7 +674,7 @@ def shade_pixel_rows(part, parts, surfaces, geometry, colours, polygons, view, l
                 k = gather_row(i, lf_row, lb_row, geometry, colours, polygons, shadows, eps,
                                no_background, lacc, pt, pt_material, idx, materials)
                 shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, lacc,
-                          texturing, tq, kt)
+                          texturing, tq, kt, no_vertex)
                 # the layer's own textures, at its barycentrics
                 if texturing is not None and textured:
                     for kk in range(k):

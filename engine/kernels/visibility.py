@@ -33,6 +33,7 @@ import numpy as np
 from numba import njit, prange
 
 from .texturing import textured_transmittance
+from .threads import run_parts
 
 LEAF_SIZE = 4
 """Triangles per leaf below which a node is never split."""
@@ -203,7 +204,7 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     tops = objects_here[(parent[objects_here] < 0) | (node_object[np.maximum(parent[objects_here], 0)] < 0)]
     roots[node_object[tops]] = tops
     support = np.zeros(faces.shape[0], dtype=np.int8)
-    _face_supports(lo, hi, child, count, tris, roots[fobj], plane, margin, support)
+    run_parts(_face_supports, lo, hi, child, count, tris, roots[fobj], plane, margin, support)
     return bvh._replace(face_object=fobj, face_plane=plane, face_support=support,
                         support_margin=margin)
 
@@ -278,13 +279,15 @@ def _two_level(t_lo, t_hi, t_c, tri_object):
     return lo, hi, child, count, np.concatenate(orders), node_object
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
-def _face_supports(lo, hi, child, count, tris, root, plane, margin, out):
+@njit(cache=True, error_model="numpy", nogil=True)
+def _face_supports(part, parts, lo, hi, child, count, tris, root, plane, margin, out):
     """``out[f]``: bit 1 when every vertex of the object under node ``root[f]`` (−1: none)
     has n·v − d ≤ margin for face f's plane (n, d) = ``plane[f]``, bit 2 when every one has
-    n·v − d ≥ −margin. A branch-and-bound over the object's tree: a node is opened only while
-    its box can hold a vertex that breaks a bit still set."""
-    for f in prange(out.shape[0]):
+    n·v − d ≥ −margin, for the faces f = part, part + parts, … (part ``part`` of ``parts``,
+    :func:`~engine.kernels.threads.run_parts`). A branch-and-bound over the object's tree: a
+    node is opened only while its box can hold a vertex that breaks a bit still set."""
+    stack = np.empty(STACK, dtype=np.int64)
+    for f in range(part, out.shape[0], parts):
         r = root[f]
         if r < 0:
             out[f] = 0
@@ -292,7 +295,6 @@ def _face_supports(lo, hi, child, count, tris, root, plane, margin, out):
         nx, ny, nz, d = plane[f, 0], plane[f, 1], plane[f, 2], plane[f, 3]
         front = True
         back = True
-        stack = np.empty(STACK, dtype=np.int64)
         sp = 1
         stack[0] = r
         while sp > 0 and (front or back):
@@ -323,6 +325,7 @@ def _face_supports(lo, hi, child, count, tris, root, plane, margin, out):
                     if value < -margin:
                         back = False
         out[f] = (1 if front else 0) + (2 if back else 0)
+    return 0
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -790,6 +793,19 @@ def _packet_skips(f, f_polygon, skip, skip_polygon, p0):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _packet_vertex_skips(faces, f, skip_vertex, p0):
+    """Bit k set where ray p0 + k skips face f because f uses its skipped vertex (−1: none)."""
+    a = faces[f, 0]
+    b = faces[f, 1]
+    c = faces[f, 2]
+    bits = np.int64(0)
+    for k in range(PACKET):
+        v = skip_vertex[p0 + k]
+        bits |= np.int64((v >= 0) & ((a == v) | (b == v) | (c == v))) << k
+    return bits
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _packet_own(own, obj, p0):
     """Bit k set where ray p0 + k skips object ``obj``'s tree (−1: no object, no bit)."""
     bits = np.int64(0)
@@ -800,10 +816,12 @@ def _packet_own(own, obj, p0):
 
 
 @njit(cache=True, error_model="numpy")
-def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face, n, out):
-    """``out[r]`` = whether :func:`shadow_ray` (no skipped vertex) from ``origins[:, r]`` (3, ≥ n)
-    towards the light (qx, qy, qz), skipping face ``skip_face[r]``, is blocked, for rays
-    r < n, in an opaque scene (``occluders.face_filter`` empty: any hit blocks).
+def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face, skip_vertex, n,
+                     out):
+    """``out[r]`` = whether :func:`shadow_ray` from ``origins[:, r]`` (3, ≥ n) towards the light
+    (qx, qy, qz), skipping face ``skip_face[r]`` and the faces using vertex ``skip_vertex[r]``
+    (−1: none; ``skip_vertex`` empty: no ray skips a vertex), is blocked, for rays r < n, in
+    an opaque scene (``occluders.face_filter`` empty: any hit blocks).
 
     The same answers, bit for bit, as :func:`shadow_ray` ray by ray: a ray is blocked when a
     triangle it does not skip, in a leaf whose boxes (root to leaf) it enters by
@@ -881,6 +899,11 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
         skip[r] = sf
         if has_polygon and sf >= 0:
             skip_polygon[r] = polygon[sf]
+    faces = o.faces
+    has_vertex = skip_vertex.shape[0] > 0
+    skip_v = np.full(n_pad if has_vertex else 0, -1, dtype=np.int64)
+    for r in range(n if has_vertex else 0):
+        skip_v[r] = skip_vertex[r]
     if has_support:
         # _own_object's test, its branches as selects (face 0 stands in for no face)
         for r in range(n):
@@ -913,6 +936,8 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
                 for i in range(child[lf], child[lf] + count[lf]):
                     f = face[i]
                     skips = _packet_skips(f, polygon[f] if has_polygon else -1, skip, skip_polygon, p0)
+                    if has_vertex:
+                        skips |= _packet_vertex_skips(faces, f, skip_v, p0)
                     got |= _packet_triangle(tris, i, ray, p0) & inside & ~skips
                 alive &= ~got
         if alive != 0:
@@ -944,6 +969,8 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
                 for i in range(first, first + cnt):
                     f = face[i]
                     skips = _packet_skips(f, polygon[f] if has_polygon else -1, skip, skip_polygon, p0)
+                    if has_vertex:
+                        skips |= _packet_vertex_skips(faces, f, skip_v, p0)
                     got = _packet_triangle(tris, i, ray, p0) & mask & ~skips
                     if got != 0:
                         cached = i
