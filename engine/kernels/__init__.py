@@ -25,8 +25,7 @@ import hashlib
 import os
 
 KERNELS = ("raster._project_part", "raster._classify_part", "raster.clip_faces",
-           "raster._count_part", "raster._bin_starts", "raster._fill_part",
-           "raster._rasterize_tiles", "shading._back_facing_part",
+           "raster.bin_triangles", "raster._rasterize_tiles", "shading._back_facing_part",
            "shading.shade_point_chunks", "shading.shade_pixel_rows", "visibility._build",
            "visibility.view_layers")
 """The kernels a render may run (each calls helpers compiled into it)."""

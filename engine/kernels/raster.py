@@ -27,10 +27,13 @@ Conventions:
   themselves (screen-space linear, as early hardware did: docs/shading.md, "Interpolation
   problems"); the depth test is the same either way.
 * Parallelism: the image is cut into square tiles; triangles are binned (in parallel) to the
-  tiles their bounding box touches, and each tile is rasterized by one thread into
-  tile-sized buffers, so z-buffer updates never race. Each parallel stage is a plain
-  ``nogil`` kernel doing part p of its work, run on threads by
-  :func:`~engine.kernels.threads.run_parts` (why not ``prange``: that module).
+  tiles their bounding box touches, and each tile is rasterized by one thread (``prange``)
+  into tile-sized buffers, so z-buffer updates never race. The per-vertex and per-face
+  stages are plain ``nogil`` kernels doing part p of their work, run on threads by
+  :func:`~engine.kernels.threads.run_parts` (why: that module). The binning and the tiles
+  stay ``prange`` loops: outside a parfor, each call of the small helpers that take the
+  triangles' arrays (:func:`_triangle`) cost two reference-count updates per array, which
+  made the binning 10 × slower on one thread, for 1.4 s less compile.
 
 Triangle indices: ``t < F`` is face t drawn from its projected vertices (when all three are
 in front), ``t = F + s`` is slot s of the clipped pieces (two slots per clipped face).
@@ -41,7 +44,7 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .threads import run_parts
 
@@ -249,49 +252,27 @@ def _tile_range(t, tris, width, height, tile):
     return bx0 // tile, bx1 // tile, by0 // tile, by1 // tile
 
 
+@njit(cache=True, error_model="numpy", parallel=True)
 def bin_triangles(tris, width, height, tile):
     """Bin triangles to tiles. Returns ``(offsets (T+1,), items (K,) int32)``: the triangles
     of tile ``k`` (row-major tiles of ``tile`` × ``tile`` pixels) are
-    ``items[offsets[k]:offsets[k+1]]``, in increasing triangle order. The triangles are cut
-    into chunks; both passes run in parallel over the chunks (:func:`_count_part`,
-    :func:`_fill_part`): each chunk counts, then writes, its own part of every tile's list."""
+    ``items[offsets[k]:offsets[k+1]]``, in increasing triangle order. Both passes run in
+    parallel over chunks of triangles: each chunk counts, then writes, its own part of every
+    tile's list."""
     tiles_x = (width + tile - 1) // tile
     tiles_y = (height + tile - 1) // tile
     n_tiles = tiles_x * tiles_y
     n_tri = tris.faces.shape[0] + tris.cface.shape[0]
     n_chunks = max(1, min(64, n_tri // 2048))
     counts = np.zeros((n_chunks, n_tiles), dtype=np.int64)
-    run_parts(_count_part, tris, width, height, tile, counts)
-    offsets = np.empty(n_tiles + 1, dtype=np.int64)
-    start = np.empty((n_chunks, n_tiles), dtype=np.int64)
-    total = _bin_starts(counts, offsets, start)
-    items = np.empty(total, dtype=np.int32)
-    run_parts(_fill_part, tris, width, height, tile, start, items)
-    return offsets, items
-
-
-@njit(cache=True, error_model="numpy", nogil=True)
-def _count_part(part, parts, tris, width, height, tile, counts):
-    """Part ``part`` of ``parts`` of :func:`bin_triangles`'s count: ``counts[c, k]``, the
-    triangles of chunk c (of ``counts.shape[0]``) touching tile k, for its chunks c = part,
-    part + parts, …"""
-    tiles_x = (width + tile - 1) // tile
-    n_tri = tris.faces.shape[0] + tris.cface.shape[0]
-    n_chunks = counts.shape[0]
-    for c in range(part, n_chunks, parts):
+    for c in prange(n_chunks):
         for t in range(c * n_tri // n_chunks, (c + 1) * n_tri // n_chunks):
             tx0, tx1, ty0, ty1 = _tile_range(t, tris, width, height, tile)
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
                     counts[c, ty * tiles_x + tx] += 1
-    return 0
-
-
-@njit(cache=True, error_model="numpy")
-def _bin_starts(counts, offsets, start):
-    """The lists' layout from ``counts`` (chunks, T): tile k's list starts at ``offsets[k]``
-    (``offsets[T]`` the total, returned), chunk c's part of it at ``start[c, k]``."""
-    n_chunks, n_tiles = counts.shape
+    offsets = np.zeros(n_tiles + 1, dtype=np.int64)
+    start = np.empty((n_chunks, n_tiles), dtype=np.int64)
     total = 0
     for k in range(n_tiles):
         offsets[k] = total
@@ -299,17 +280,8 @@ def _bin_starts(counts, offsets, start):
             start[c, k] = total
             total += counts[c, k]
     offsets[n_tiles] = total
-    return total
-
-
-@njit(cache=True, error_model="numpy", nogil=True)
-def _fill_part(part, parts, tris, width, height, tile, start, items):
-    """Part ``part`` of ``parts`` of :func:`bin_triangles`'s fill: chunk c's triangles
-    written from ``start[c, k]`` on in tile k's list, for its chunks c = part, part + parts, …"""
-    tiles_x = (width + tile - 1) // tile
-    n_tri = tris.faces.shape[0] + tris.cface.shape[0]
-    n_chunks = start.shape[0]
-    for c in range(part, n_chunks, parts):
+    items = np.empty(total, dtype=np.int32)
+    for c in prange(n_chunks):
         fill = start[c]
         for t in range(c * n_tri // n_chunks, (c + 1) * n_tri // n_chunks):
             tx0, tx1, ty0, ty1 = _tile_range(t, tris, width, height, tile)
@@ -318,7 +290,7 @@ def _fill_part(part, parts, tris, width, height, tile, start, items):
                     k = ty * tiles_x + tx
                     items[fill[k]] = t
                     fill[k] += 1
-    return 0
+    return offsets, items
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -336,7 +308,8 @@ def _edge_setup(ax, ay, bx, by):
 
 def interleaved_order(n):
     """A permutation of range(n) that interleaves distant items (tiles, rows), so that the
-    contiguous parts of it each thread takes get similar amounts of geometry."""
+    contiguous parts of it each thread takes (the static chunks of a ``prange``, the parts of
+    :func:`~engine.kernels.threads.run_parts`) get similar amounts of geometry."""
     stride = 1
     for s in (7919, 104729, 15485863):
         if np.gcd(s, n) == 1 and s % n != 0:
@@ -364,12 +337,11 @@ def _span(lo, hi, s, dy, ox, r):
     return lo, hi
 
 
-@njit(cache=True, error_model="numpy", nogil=True)
-def _rasterize_tiles(part, parts, tris, bins, projection, tile, affine, gbuffer):
-    """Rasterize part ``part`` of ``parts`` of the tiles (a contiguous range of ``bins.order``)
-    into ``gbuffer``: ``face_id``, ``bary`` (written at covered pixels only: it must come
-    zeroed) and, unless it has no rows, ``zbuf``; ``affine``: screen-space barycentrics
-    instead of perspective-correct ones.
+@njit(cache=True, error_model="numpy", parallel=True)
+def _rasterize_tiles(tris, bins, projection, tile, affine, gbuffer):
+    """Rasterize every tile into ``gbuffer``: ``face_id``, ``bary`` (written at covered pixels
+    only: it must come zeroed) and, unless it has no rows, ``zbuf``; ``affine``: screen-space
+    barycentrics instead of perspective-correct ones.
 
     Each tile keeps its depth, face and barycentrics in tile-sized scratch arrays (in the
     L1 cache) while its triangles are drawn, and writes the G-buffer once at the end."""
@@ -380,47 +352,48 @@ def _rasterize_tiles(part, parts, tris, bins, projection, tile, affine, gbuffer)
     faces, cbeta, cface = tris.faces, tris.cbeta, tris.cface
     tiles_x = (width + tile - 1) // tile
     n_tiles = order.shape[0]
+    n_items = min(n_tiles, 64)
     keep_z = zbuf.shape[0] > 0
     nf = faces.shape[0]
-    tz = np.empty(tile * tile)
-    tf = np.empty(tile * tile, dtype=np.int32)
-    tb1 = np.empty(tile * tile)
-    tb2 = np.empty(tile * tile)
-    for kk in range(part * n_tiles // parts, (part + 1) * n_tiles // parts):
-        k = order[kk]
-        tx0 = (k % tiles_x) * tile
-        ty0 = (k // tiles_x) * tile
-        tx1 = min(tx0 + tile, width) - 1
-        ty1 = min(ty0 + tile, height) - 1
-        tz[:] = -np.inf  # the only scratch to clear: the others are read where tz was set
-        for it in range(offsets[k], offsets[k + 1]):
-            t = items[it]
-            _, x0, y0, x1, y1, x2, y2, z0, z1, z2 = _triangle(t, tris)
-            if t < nf:
-                f = t
-                p01, p11, p21, p02, p12, p22 = 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
-            else:
-                s = t - nf
-                f = cface[s]
-                p01, p11, p21 = cbeta[s, 0, 1], cbeta[s, 1, 1], cbeta[s, 2, 1]
-                p02, p12, p22 = cbeta[s, 0, 2], cbeta[s, 1, 2], cbeta[s, 2, 2]
-            _draw_triangle(f, (x0, y0, x1, y1, x2, y2, z0, z1, z2),
-                           (p01, p11, p21, p02, p12, p22), hyperbolic,
-                           (tx0, ty0, tx1, ty1, width, height, tile), (tz, tf, tb1, tb2))
-        for py in range(ty0, ty1 + 1):
-            row = (py - ty0) * tile - tx0
-            for px in range(tx0, tx1 + 1):
-                q = row + px
-                if tz[q] > -np.inf:
-                    face_id[py, px] = tf[q]
-                    bary[py, px, 0] = tb1[q]
-                    bary[py, px, 1] = tb2[q]
-                else:  # bary stays 0 (the array comes zeroed): untouched pages cost nothing
-                    face_id[py, px] = -1
-            if keep_z:
+    for item in prange(n_items):
+        tz = np.empty(tile * tile)
+        tf = np.empty(tile * tile, dtype=np.int32)
+        tb1 = np.empty(tile * tile)
+        tb2 = np.empty(tile * tile)
+        for kk in range(item * n_tiles // n_items, (item + 1) * n_tiles // n_items):
+            k = order[kk]
+            tx0 = (k % tiles_x) * tile
+            ty0 = (k // tiles_x) * tile
+            tx1 = min(tx0 + tile, width) - 1
+            ty1 = min(ty0 + tile, height) - 1
+            tz[:] = -np.inf  # the only scratch to clear: the others are read where tz was set
+            for it in range(offsets[k], offsets[k + 1]):
+                t = items[it]
+                _, x0, y0, x1, y1, x2, y2, z0, z1, z2 = _triangle(t, tris)
+                if t < nf:
+                    f = t
+                    p01, p11, p21, p02, p12, p22 = 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+                else:
+                    s = t - nf
+                    f = cface[s]
+                    p01, p11, p21 = cbeta[s, 0, 1], cbeta[s, 1, 1], cbeta[s, 2, 1]
+                    p02, p12, p22 = cbeta[s, 0, 2], cbeta[s, 1, 2], cbeta[s, 2, 2]
+                _draw_triangle(f, (x0, y0, x1, y1, x2, y2, z0, z1, z2),
+                               (p01, p11, p21, p02, p12, p22), hyperbolic,
+                               (tx0, ty0, tx1, ty1, width, height, tile), (tz, tf, tb1, tb2))
+            for py in range(ty0, ty1 + 1):
+                row = (py - ty0) * tile - tx0
                 for px in range(tx0, tx1 + 1):
-                    zbuf[py, px] = tz[row + px]
-    return 0
+                    q = row + px
+                    if tz[q] > -np.inf:
+                        face_id[py, px] = tf[q]
+                        bary[py, px, 0] = tb1[q]
+                        bary[py, px, 1] = tb2[q]
+                    else:  # bary stays 0 (the array comes zeroed): untouched pages cost nothing
+                        face_id[py, px] = -1
+                if keep_z:
+                    for px in range(tx0, tx1 + 1):
+                        zbuf[py, px] = tz[row + px]
 
 
 @njit(cache=True, error_model="numpy")
@@ -587,6 +560,5 @@ def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=N
     tris = Triangles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface)
     offsets, items = bin_triangles(tris, width, height, int(tile))
     bins = Bins(offsets, items, interleaved_order(offsets.shape[0] - 1))
-    run_parts(_rasterize_tiles, tris, bins, projection, int(tile), bool(affine),
-              GBuffer(face_id, bary, zbuf))
+    _rasterize_tiles(tris, bins, projection, int(tile), bool(affine), GBuffer(face_id, bary, zbuf))
     return face_id, bary, zbuf if depth else None

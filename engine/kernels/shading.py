@@ -152,22 +152,26 @@ def shade_point_chunks(part, parts, points, view, lights, materials, tables, occ
         gh = np.empty((max(lights.kind.shape[0], 1), 3, _CHUNK))
         acc = np.empty((_CHUNK, nch))
         no_tq = np.empty((0, 2, 3, nch))
+        # the bundles' arrays taken out once: per point it would cost reference counts
+        position, normal, origin, facet = points.position, points.normal, points.origin, points.facet
+        material, face, skip_vertex = points.material, points.face, points.vertex
+        has_specular, blinn, shininess = materials.has_specular, materials.blinn, materials.shininess
         for ch in range(part, n_chunks, parts):
             k0 = ch * _CHUNK
             n = min(n_points, k0 + _CHUNK) - k0
             for k in range(n):
-                m = points.material[k0 + k]
+                m = material[k0 + k]
                 pt_material[k] = m
                 for a in range(3):
-                    pt[PX + a, k] = points.position[k0 + k, a]
-                    pt[NX + a, k] = points.normal[k0 + k, a]
-                    pt[OX + a, k] = points.origin[k0 + k, a]
-                    pt[FNX + a, k] = points.facet[k0 + k, a]
-                pt[HAS_SPECULAR, k] = 1.0 if materials.has_specular[m] else 0.0
-                pt[BLINN, k] = 1.0 if materials.blinn[m] else 0.0
-                pt[SHININESS, k] = materials.shininess[m]
-                pt[FACE, k] = float(points.face[k0 + k])
-                vertex[k] = points.vertex[k0 + k]
+                    pt[PX + a, k] = position[k0 + k, a]
+                    pt[NX + a, k] = normal[k0 + k, a]
+                    pt[OX + a, k] = origin[k0 + k, a]
+                    pt[FNX + a, k] = facet[k0 + k, a]
+                pt[HAS_SPECULAR, k] = 1.0 if has_specular[m] else 0.0
+                pt[BLINN, k] = 1.0 if blinn[m] else 0.0
+                pt[SHININESS, k] = shininess[m]
+                pt[FACE, k] = float(face[k0 + k])
+                vertex[k] = skip_vertex[k0 + k]
             shade_row(pt, pt_material, idx, n, view, lights, occluders, gh, tables, acc, None,
                       no_tq, None, vertex)
             if contract:
