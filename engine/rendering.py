@@ -37,7 +37,7 @@ from .lights import LightEntries, light_entries
 from .meshes import Mesh
 from .numba_setup import set_up_numba
 from .scene import OutputSettings, RenderSettings, Scene, check_scene, scene_notes
-from .kernels.texturing import SLOTS, Texturing
+from .kernels.texturing import SLOTS, Texturing, no_texturing
 from .tables import (ChannelTables, TextureTables, build_tables, build_texture_tables,
                      build_transmittance_textures, constant_attenuation, scene_light_spectrum,
                      scene_textures, scene_transmits, table_layout)
@@ -810,18 +810,6 @@ def transmittances(tables: ChannelTables) -> np.ndarray | None:
     transmittances ``tables.transmit`` in a render with transmitting materials, None in one
     without (the filters' code is then left out of the compiled kernel)."""
     return tables.transmit if tables.transmit.shape[0] else None
-
-
-def no_texturing() -> Texturing:
-    """A :class:`~engine.kernels.texturing.Texturing` without textures (inactive, empty arrays
-    of the kernel's types), for the full specialisation of a render without textures and
-    for :func:`shading_arguments`, which builds no texel store."""
-    i, f = np.zeros(0, np.int64), np.zeros(0)
-    return Texturing(False, np.zeros(0, np.float32), i, i, i, i, i, i, i, i, np.zeros(0, np.bool_),
-                     np.zeros((0, 4)), np.zeros((0, 3), np.int64), np.zeros(0, np.bool_), i,
-                     np.zeros((0, 3, 0)),
-                     np.zeros((0, 2, 0, 3, 0)), f, np.zeros((0, 0)), 0, np.zeros((0, 2)),
-                     np.zeros((0, 9)), i, np.zeros((0, SLOTS, 0)), i, np.zeros((2, 0, SLOTS, 0)))
 
 
 def _scene_uvs(scene: Scene) -> np.ndarray:

@@ -1,8 +1,9 @@
 """Shading passes: the lighting equation (:mod:`engine.kernels.lighting`) at flat faces,
 Gouraud vertices and the pixels of the G-buffer.
 
-* :func:`shade_points` evaluates :func:`~engine.kernels.lighting.phong_radiance` at a list
-  of points: the centroid of each flat face, each vertex of a Gouraud face.
+* :func:`shade_points` evaluates the equation (bit for bit
+  :func:`~engine.kernels.lighting.phong_radiance`) at a list of points: the centroid of each
+  flat face, each vertex of a Gouraud face.
 * Both run their work in parts on threads (:mod:`engine.kernels.threads`: why not
   ``prange``).
 * :func:`shade_pixels` is the deferred shading pass over the G-buffer: flat faces copy their
@@ -29,9 +30,9 @@ import numpy as np
 from numba import njit
 
 from .lighting import (BLINN, FACE, FNX, FNY, FNZ, HAS_SPECULAR, NX, NY, NZ, OX, OY, OZ,
-                       POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, SurfacePoint, phong_radiance,
-                       shade_row)
-from .texturing import TRILINEAR, texture_row, textured_transmittance, uv_derivatives
+                       POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, shade_row)
+from .texturing import (TRILINEAR, no_texturing, texture_row, textured_transmittance,
+                        uv_derivatives)
 from .threads import run_parts
 from .visibility import shadow_origin
 
@@ -118,83 +119,72 @@ _CHUNK = 256
 
 
 def shade_points(points, view, lights, materials, tables, occluders, out, kt):
-    """:func:`~engine.kernels.lighting.phong_radiance` at the K :class:`Points`; writes ``out``
+    """The lighting equation at the K :class:`Points` (the value of
+    :func:`~engine.kernels.lighting.phong_radiance` at each, bit for bit); writes ``out``
     (K, C) float32. In a render with transmitting surfaces (``tables.xyz_weights`` has rows)
     the last three channels are then the XYZ of the first N (:func:`contract_xyz`).
 
     Values beyond the float32 range (a coefficient or intensity near float64's limit) are
     clamped to it, so that the pixel pass never meets ±inf (and never makes inf − inf = NaN);
     returns how many were. ``kt``: the materials' transmittances, or None (no transmitting
-    material; :func:`shade_pixels`). The points are shaded in chunks of :data:`_CHUNK`, the
-    chunks shared among numba's number of threads (:func:`shade_point_chunks`,
-    :func:`~engine.kernels.threads.run_parts`)."""
+    material; :func:`shade_pixels`). The points are shaded in chunks of :data:`_CHUNK` by the
+    row pass the pixels run (:func:`~engine.kernels.lighting.shade_row`, its lean or full
+    specialisation: no texture terms, ``no_texturing()``, when ``kt`` is given), so no kernel
+    compiles the scalar equation; the chunks are shared among numba's number of threads
+    (:func:`shade_point_chunks`, :func:`~engine.kernels.threads.run_parts`)."""
     return run_parts(shade_point_chunks, points, view, lights, materials, tables, occluders, out,
-                     kt)
+                     None if kt is None else no_texturing(), kt)
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def shade_point_chunks(part, parts, points, view, lights, materials, tables, occluders, out, kt):
+def shade_point_chunks(part, parts, points, view, lights, materials, tables, occluders, out,
+                       texturing, kt):
     """Part ``part`` of ``parts`` of :func:`shade_points`: its chunks part, part + parts, …;
-    returns how many values it clamped. Without transmitting materials (``kt`` None) a chunk
-    is one row pass (:func:`~engine.kernels.lighting.shade_row`, the code the pixels run,
-    bitwise equal to ``phong_radiance``): the lean kernel then needs no scalar shadow ray."""
+    returns how many values it clamped. ``texturing`` and ``kt`` both None (the lean
+    specialisation) or an inactive :class:`~engine.kernels.texturing.Texturing` and the
+    transmittances (the full one)."""
     n_points = points.position.shape[0]
     nch = out.shape[1]
     n_chunks = (n_points + _CHUNK - 1) // _CHUNK
     contract = tables.xyz_weights.shape[0] > 0
     count = 0
-    if kt is None:
-        pt = np.zeros((POINT_FIELDS, _CHUNK))
-        pt[SIGN] = 1.0  # the facet (FNX…) is the points' own: turned already
-        pt_material = np.empty(_CHUNK, dtype=np.int32)
-        idx = np.arange(_CHUNK)
-        vertex = np.empty(_CHUNK, dtype=np.int64)
-        gh = np.empty((max(lights.kind.shape[0], 1), 3, _CHUNK))
-        acc = np.empty((_CHUNK, nch))
-        no_tq = np.empty((0, 2, 3, nch))
-        # the bundles' arrays taken out once: per point it would cost reference counts
-        position, normal, origin, facet = points.position, points.normal, points.origin, points.facet
-        material, face, skip_vertex = points.material, points.face, points.vertex
-        has_specular, blinn, shininess = materials.has_specular, materials.blinn, materials.shininess
-        for ch in range(part, n_chunks, parts):
-            k0 = ch * _CHUNK
-            n = min(n_points, k0 + _CHUNK) - k0
-            for k in range(n):
-                m = material[k0 + k]
-                pt_material[k] = m
-                for a in range(3):
-                    pt[PX + a, k] = position[k0 + k, a]
-                    pt[NX + a, k] = normal[k0 + k, a]
-                    pt[OX + a, k] = origin[k0 + k, a]
-                    pt[FNX + a, k] = facet[k0 + k, a]
-                pt[HAS_SPECULAR, k] = 1.0 if has_specular[m] else 0.0
-                pt[BLINN, k] = 1.0 if blinn[m] else 0.0
-                pt[SHININESS, k] = shininess[m]
-                pt[FACE, k] = float(face[k0 + k])
-                vertex[k] = skip_vertex[k0 + k]
-            shade_row(pt, pt_material, idx, n, view, lights, occluders, gh, tables, acc, None,
-                      no_tq, None, vertex)
-            if contract:
-                contract_xyz(acc, n, tables.xyz_weights)
-            for k in range(n):
-                for c in range(nch):
-                    v = acc[k, c]
-                    count += abs(v) > FLOAT32_MAX
-                    out[k0 + k, c] = min(max(v, -FLOAT32_MAX), FLOAT32_MAX)
-        return count
-    radiance = np.empty((1, nch))  # float64: the sum is rounded to float32 once, at the end
+    pt = np.zeros((POINT_FIELDS, _CHUNK))
+    pt[SIGN] = 1.0  # the facet (FNX…) is the points' own: turned already
+    pt_material = np.empty(_CHUNK, dtype=np.int32)
+    idx = np.arange(_CHUNK)
+    vertex = np.empty(_CHUNK, dtype=np.int64)
+    gh = np.empty((max(lights.kind.shape[0], 1), 3, _CHUNK))
+    acc = np.empty((_CHUNK, nch))
+    no_tq = np.empty((0, 2, 3, nch))  # no textured terms at the points
+    # the bundles' arrays taken out once: per point it would cost reference counts
+    position, normal, origin, facet = points.position, points.normal, points.origin, points.facet
+    material, face, skip_vertex = points.material, points.face, points.vertex
+    has_specular, blinn, shininess = materials.has_specular, materials.blinn, materials.shininess
     for ch in range(part, n_chunks, parts):
-        for k in range(ch * _CHUNK, min(n_points, (ch + 1) * _CHUNK)):
-            surface = SurfacePoint(points.position[k], points.normal[k], points.material[k],
-                                   points.origin[k], points.facet[k], points.face[k],
-                                   points.vertex[k])
-            phong_radiance(surface, view, lights, materials, tables, occluders, radiance[0], kt)
-            if contract:
-                contract_xyz(radiance, np.int64(1), tables.xyz_weights)
+        k0 = ch * _CHUNK
+        n = min(n_points, k0 + _CHUNK) - k0
+        for k in range(n):
+            m = material[k0 + k]
+            pt_material[k] = m
+            for a in range(3):
+                pt[PX + a, k] = position[k0 + k, a]
+                pt[NX + a, k] = normal[k0 + k, a]
+                pt[OX + a, k] = origin[k0 + k, a]
+                pt[FNX + a, k] = facet[k0 + k, a]
+            pt[HAS_SPECULAR, k] = 1.0 if has_specular[m] else 0.0
+            pt[BLINN, k] = 1.0 if blinn[m] else 0.0
+            pt[SHININESS, k] = shininess[m]
+            pt[FACE, k] = float(face[k0 + k])
+            vertex[k] = skip_vertex[k0 + k]
+        shade_row(pt, pt_material, idx, n, view, lights, occluders, gh, tables, acc, texturing,
+                  no_tq, kt, vertex)
+        if contract:
+            contract_xyz(acc, n, tables.xyz_weights)
+        for k in range(n):
             for c in range(nch):
-                v = radiance[0, c]
+                v = acc[k, c]
                 count += abs(v) > FLOAT32_MAX
-                out[k, c] = min(max(v, -FLOAT32_MAX), FLOAT32_MAX)
+                out[k0 + k, c] = min(max(v, -FLOAT32_MAX), FLOAT32_MAX)
     return count
 
 

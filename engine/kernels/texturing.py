@@ -60,6 +60,20 @@ of flat faces (−1: none), ``vertex_row`` (V,) int64 row of ``vertex_colours`` 
 Gouraud vertices."""
 
 
+def no_texturing() -> Texturing:
+    """A :class:`~engine.kernels.texturing.Texturing` without textures (inactive, empty arrays
+    of the kernel's types), for the full specialisation of a render without textures and
+    for :func:`engine.rendering.shading_arguments`, which builds no texel store, and for the
+    flat faces and Gouraud vertices of a render with transmission
+    (:func:`engine.kernels.shading.shade_points`)."""
+    i, f = np.zeros(0, np.int64), np.zeros(0)
+    return Texturing(False, np.zeros(0, np.float32), i, i, i, i, i, i, i, i, np.zeros(0, np.bool_),
+                     np.zeros((0, 4)), np.zeros((0, 3), np.int64), np.zeros(0, np.bool_), i,
+                     np.zeros((0, 3, 0)),
+                     np.zeros((0, 2, 0, 3, 0)), f, np.zeros((0, 0)), 0, np.zeros((0, 2)),
+                     np.zeros((0, 9)), i, np.zeros((0, SLOTS, 0)), i, np.zeros((2, 0, SLOTS, 0)))
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _wrap(i, n, mode):
     """Texel index i wrapped into [0, n) by ``mode``."""
