@@ -17,23 +17,30 @@ threads limits these too.
 
 from __future__ import annotations
 
+import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import numba
 
 _pool: ThreadPoolExecutor | None = None
 _pool_size = 0
+_pool_pid = 0
+_pool_lock = threading.Lock()
 
 
 def _threads(n: int) -> ThreadPoolExecutor:
-    """A pool of at least ``n`` threads, kept for the process's later calls."""
-    global _pool, _pool_size
-    if _pool is None or _pool_size < n:
-        if _pool is not None:
-            _pool.shutdown(wait=True)
-        _pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix="spectrashade")
-        _pool_size = n
-    return _pool
+    """A pool of at least ``n`` threads, kept for the process's later calls. A process forked
+    after the pool was made has none of its threads: it makes its own."""
+    global _pool, _pool_size, _pool_pid
+    with _pool_lock:
+        if _pool is None or _pool_size < n or _pool_pid != os.getpid():
+            if _pool is not None and _pool_pid == os.getpid():
+                _pool.shutdown(wait=False)  # its queued parts still run
+            _pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix="spectrashade")
+            _pool_size = n
+            _pool_pid = os.getpid()
+        return _pool
 
 
 def run_parts(kernel, *args) -> int:
