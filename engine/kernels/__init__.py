@@ -24,8 +24,8 @@ from __future__ import annotations
 import hashlib
 import os
 
-KERNELS = ("raster._project_part", "raster._classify_part", "raster.clip_faces",
-           "raster.bin_triangles", "raster._rasterize_tiles", "shading._back_facing_part",
+KERNELS = ("raster.project_vertices", "raster.classify_faces", "raster.clip_faces",
+           "raster.bin_triangles", "raster._rasterize_tiles", "shading.back_facing",
            "shading.shade_point_chunks", "shading.shade_pixel_rows", "visibility._build",
            "visibility.view_layers")
 """The kernels a render may run (each calls helpers compiled into it)."""

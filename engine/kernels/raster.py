@@ -28,12 +28,13 @@ Conventions:
   problems"); the depth test is the same either way.
 * Parallelism: the image is cut into square tiles; triangles are binned (in parallel) to the
   tiles their bounding box touches, and each tile is rasterized by one thread (``prange``)
-  into tile-sized buffers, so z-buffer updates never race. The per-vertex and per-face
-  stages are plain ``nogil`` kernels doing part p of their work, run on threads by
-  :func:`~engine.kernels.threads.run_parts` (why: that module). The binning and the tiles
-  stay ``prange`` loops: outside a parfor, each call of the small helpers that take the
-  triangles' arrays (:func:`_triangle`) cost two reference-count updates per array, which
-  made the binning 10 × slower on one thread, for 1.4 s less compile.
+  into tile-sized buffers, so z-buffer updates never race. These kernels stay ``prange``
+  loops, unlike the shading passes (:mod:`engine.kernels.threads`): as plain kernels the
+  binning's per-triangle helper (:func:`_triangle`, inline, taking the triangles' arrays)
+  counted references at every call (binning 328k triangles took 85 ms on one thread instead
+  of 35), and the per-vertex and per-face loops writing into an argument array instead of a
+  fresh one were not vectorised (classifying 328k faces: 2.9 ms instead of 2.0), for less
+  than 2 s of compile together.
 
 Triangle indices: ``t < F`` is face t drawn from its projected vertices (when all three are
 in front), ``t = F + s`` is slot s of the clipped pieces (two slots per clipped face).
@@ -45,8 +46,6 @@ from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
-
-from .threads import run_parts
 
 TILE = 32
 """Tile side in pixels."""
@@ -73,23 +72,17 @@ GBuffer.__doc__ = """``face_id`` (H, W) int32, ``bary`` (H, W, 2) float64 and ``
 float64 (or (0, 0): not kept); see :func:`rasterize`."""
 
 
+@njit(cache=True, error_model="numpy", parallel=True)
 def project_vertices(cam, projection):
     """Raster position ``vxy`` (V, 2) and depth key ``vkey`` (V,) of each camera-space vertex
     ``cam`` (V, 3); values for vertices behind the near plane are not used."""
-    vxy = np.empty((cam.shape[0], 2))
-    vkey = np.empty(cam.shape[0])
-    run_parts(_project_part, cam, projection, vxy, vkey)
-    return vxy, vkey
-
-
-@njit(cache=True, error_model="numpy", nogil=True)
-def _project_part(part, parts, cam, projection, vxy, vkey):
-    """Part ``part`` of ``parts`` of :func:`project_vertices` (a contiguous range of vertices)."""
     perspective = projection.perspective
     scale_x, scale_y = projection.scale_x, projection.scale_y
     width, height = projection.width, projection.height
     nv = cam.shape[0]
-    for v in range(part * nv // parts, (part + 1) * nv // parts):
+    vxy = np.empty((nv, 2))
+    vkey = np.empty(nv)
+    for v in prange(nv):
         depth = cam[v, 2]
         if perspective:
             iw = 1.0 / depth
@@ -102,29 +95,23 @@ def _project_part(part, parts, cam, projection, vxy, vkey):
             vkey[v] = -depth
         vxy[v, 0] = (xn + 1.0) * 0.5 * width
         vxy[v, 1] = (1.0 - yn) * 0.5 * height
-    return 0
+    return vxy, vkey
 
 
+@njit(cache=True, error_model="numpy", parallel=True)
 def classify_faces(cam, faces, near, skip):
     """``(F,)`` int8: _DIRECT (all three vertices at depth ≥ near), _CLIPPED (one or two) or
     _CULLED (none, or ``skip[f]``; ``skip`` may be empty: skip nothing)."""
-    kind = np.empty(faces.shape[0], dtype=np.int8)
-    run_parts(_classify_part, cam, faces, float(near), skip, kind)
-    return kind
-
-
-@njit(cache=True, error_model="numpy", nogil=True)
-def _classify_part(part, parts, cam, faces, near, skip, kind):
-    """Part ``part`` of ``parts`` of :func:`classify_faces` (a contiguous range of faces)."""
     nf = faces.shape[0]
+    kind = np.empty(nf, dtype=np.int8)
     use_skip = skip.shape[0] == nf
-    for f in range(part * nf // parts, (part + 1) * nf // parts):
+    for f in prange(nf):
         inside = ((cam[faces[f, 0], 2] >= near) + (cam[faces[f, 1], 2] >= near)
                   + (cam[faces[f, 2], 2] >= near))
         kind[f] = _DIRECT if inside == 3 else (_CULLED if inside == 0 else _CLIPPED)
         if use_skip and skip[f]:
             kind[f] = _CULLED
-    return 0
+    return kind
 
 
 @njit(cache=True, error_model="numpy")

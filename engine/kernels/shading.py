@@ -27,7 +27,7 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .lighting import (BLINN, FACE, FNX, FNY, FNZ, HAS_SPECULAR, NX, NY, NZ, OX, OY, OZ,
                        POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, shade_row)
@@ -84,23 +84,17 @@ their image under ``conversion`` (3, 3) (linear sRGB; XYZ in RGB mode);
 rows are shaded in (interleaved, for balanced work items)."""
 
 
+@njit(cache=True, error_model="numpy", parallel=True)
 def back_facing(positions, faces, face_normals, view):
     """``(F,)`` bool: faces the viewer sees from behind (face normal · (eye − vertex 0) < 0, or
     · view direction for an orthographic camera). A plane's facing is the same at every
     point, so one vertex decides."""
-    out = np.empty(faces.shape[0], dtype=np.bool_)
-    run_parts(_back_facing_part, positions, faces, face_normals, view, out)
-    return out
-
-
-@njit(cache=True, error_model="numpy", nogil=True)
-def _back_facing_part(part, parts, positions, faces, face_normals, view, out):
-    """Part ``part`` of ``parts`` of :func:`back_facing` (a contiguous range of faces)."""
     nf = faces.shape[0]
+    out = np.empty(nf, dtype=np.bool_)
     eye = view.eye
     view_dir = view.direction
     perspective = view.perspective
-    for f in range(part * nf // parts, (part + 1) * nf // parts):
+    for f in prange(nf):
         if perspective:
             v = faces[f, 0]
             tx = eye[0] - positions[v, 0]
@@ -111,7 +105,7 @@ def _back_facing_part(part, parts, positions, faces, face_normals, view, out):
             ty = view_dir[1]
             tz = view_dir[2]
         out[f] = face_normals[f, 0] * tx + face_normals[f, 1] * ty + face_normals[f, 2] * tz < 0.0
-    return 0
+    return out
 
 
 _CHUNK = 256
