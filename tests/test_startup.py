@@ -22,6 +22,29 @@ def test_importing_the_engine_leaves_out_plotting_exr_and_colour_science():
     assert not {m for m in mods if m.startswith(("matplotlib", "OpenEXR", "colour"))}
 
 
+def test_kernels_compiled_before_the_first_render_stay_cached(tmp_path):
+    """The stale-cache check runs before the first kernel of a process, whichever entry point
+    runs it: kernels compiled by a direct rasterize() call (no render yet) are not dropped
+    by the check of a render that follows (they would be missing from the cache, and
+    compiled again by the next process)."""
+    import os
+
+    from conftest import ROOT, SCENES
+
+    code = ("import numpy as np\n"
+            "from engine import load_scene, render\n"
+            "from engine.kernels import kernels_cached\n"
+            "from engine.kernels.raster import Projection, rasterize\n"
+            "cam = np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.0, 1.0, 2.0]])\n"
+            "rasterize(cam, np.array([[0, 1, 2]]), Projection(0.1, True, 1.0, 1.0, 8, 8))\n"
+            "render(load_scene({scene!r}), width=16, height=12)\n"
+            "print(kernels_cached())\n")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(ROOT))
+    out = subprocess.run([sys.executable, "-c", code.format(scene=str(SCENES / "spheres.toml"))],
+                         env=env, check=True, capture_output=True, text=True).stdout
+    assert out.split() == ["True"]
+
+
 def test_colour_plotting_still_imports_after_spectra():
     mods = _modules_after("import spectra\nimport colour.plotting\n"
                           "assert callable(colour.plotting.plot_single_sd)")

@@ -136,7 +136,10 @@ def drop_stale_cache(cache_dir: str, digest: str) -> int:
 
 def check_cache() -> None:
     """Once per process, before the first kernel runs: :func:`drop_stale_cache` in the folder
-    numba caches these kernels in. Silent when that folder cannot be found or written."""
+    numba caches these kernels in. Silent when that folder cannot be found or written. Called
+    by the Python entry points that run kernels (``render``, ``rasterize``, ``build_bvh``,
+    ``shade_pixels``, ``shade_points``): a kernel compiled in this process before the check
+    would have its fresh cache files dropped with the stale ones."""
     global _checked
     if _checked:
         return

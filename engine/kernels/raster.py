@@ -47,6 +47,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
+from . import check_cache
+
 TILE = 32
 """Tile side in pixels."""
 
@@ -512,6 +514,7 @@ def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=N
         The depth key of the nearest surface (1/depth or −depth), −inf where uncovered; None
         with ``depth=False`` (a render does not need it, and writing it costs 8 bytes a pixel).
     """
+    check_cache()  # before a kernel is loaded or compiled, not after (it would be dropped)
     cam = np.ascontiguousarray(cam, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
     near, perspective = float(projection.near), bool(projection.perspective)

@@ -29,6 +29,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
+from . import check_cache
 from .lighting import (BLINN, FACE, FNX, FNY, FNZ, HAS_SPECULAR, NX, NY, NZ, OX, OY, OZ,
                        POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, shade_row)
 from .texturing import (TRILINEAR, no_texturing, texture_row, textured_transmittance,
@@ -126,6 +127,7 @@ def shade_points(points, view, lights, materials, tables, occluders, out, kt):
     specialisation: no texture terms, ``no_texturing()``, when ``kt`` is given), so no kernel
     compiles the scalar equation; the chunks are shared among numba's number of threads
     (:func:`shade_point_chunks`, :func:`~engine.kernels.threads.run_parts`)."""
+    check_cache()
     return run_parts(shade_point_chunks, points, view, lights, materials, tables, occluders, out,
                      None if kt is None else no_texturing(), kt)
 
@@ -584,6 +586,7 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     of textures and transmission (texture lookup; layers, filtered shadow rays, textured
     kt) out.
     """
+    check_cache()
     return run_parts(shade_pixel_rows, surfaces, geometry, colours, polygons, view, lights,
                      materials, tables, occluders, frame, texturing, kt)
 

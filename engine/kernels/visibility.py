@@ -32,6 +32,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
+from . import check_cache
 from .texturing import textured_transmittance
 from .threads import run_parts
 
@@ -167,6 +168,7 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     With ``face_object`` (F,) int and the unit ``face_normals`` (F, 3) the BVH is two-level
     (see :class:`BVH`): one binned-SAH tree per object under a tree over the objects, with
     each face's support bits. With one object the tree is the same as without."""
+    check_cache()  # before a kernel is loaded or compiled, not after (it would be dropped)
     faces = np.asarray(faces, dtype=np.int64)
     ids = np.arange(faces.shape[0], dtype=np.int64) if use is None else np.flatnonzero(use)
     tri = np.asarray(positions, dtype=np.float64)[faces[ids]]
