@@ -37,7 +37,7 @@ from .lights import LightEntries, light_entries
 from .meshes import Mesh
 from .numba_setup import set_up_numba
 from .scene import OutputSettings, RenderSettings, Scene, check_scene, scene_notes
-from .kernels.texturing import SLOTS, Texturing
+from .kernels.texturing import SLOTS, Texturing, no_texturing
 from .tables import (ChannelTables, TextureTables, build_tables, build_texture_tables,
                      build_transmittance_textures, constant_attenuation, scene_light_spectrum,
                      scene_textures, scene_transmits, table_layout)
@@ -487,6 +487,8 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
     set_up_numba()
     settings, scene, notes = _settings_stage(scene, overrides, spectrum, per_pixel_samples)
     ahead = compile_ahead.start(scene, spectrum, overrides)
+    if ahead is not None:
+        compile_ahead.compile_parent_share(scene, spectrum, overrides)
     try:
         return _render(scene, settings, notes, spectrum, terms, clock, ahead, per_pixel_samples, out)
     finally:
@@ -534,6 +536,8 @@ def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: 
     clock.lap("shadows")
     face_polygon = _scene_meshes(scene, settings,
                                  {n: i for i, n in enumerate(material_names)}).face_polygon
+    if ahead is not None:
+        ahead.wait_points()  # the worker compiles the flat and Gouraud points' kernel first
     colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders,
                                     face_polygon)
     texturing = None
@@ -579,6 +583,15 @@ def shading_arguments(scene: Scene, spectrum: bool = False, **overrides: Any) ->
     flat or Gouraud colours. Calling the kernel with them compiles (or loads) the one
     specialisation a render runs, and does nothing else (:mod:`engine.compile_ahead` does
     so in a worker process while a cold-cache render compiles the other kernels)."""
+    return kernel_arguments(scene, spectrum, **overrides)[1]
+
+
+def kernel_arguments(scene: Scene, spectrum: bool = False,
+                     **overrides: Any) -> tuple[tuple | None, tuple]:
+    """``(points, shading)``: the arguments :func:`render` passes
+    :func:`~engine.kernels.shading.shade_points` (no points; None when the scene has no flat
+    or Gouraud face, so the render never calls it) and the shading pass
+    (:func:`shading_arguments`), with the numba types of the render's own calls."""
     settings, scene, _ = _settings_stage(scene, dict(overrides, width=1, height=1), spectrum)
     sampling = render_sampling(settings, scene)
     entries = light_entries(scene)
@@ -600,8 +613,16 @@ def shading_arguments(scene: Scene, spectrum: bool = False, **overrides: Any) ->
     frame = _new_frame(settings, sampling, tables, colours, spectrum,
                        textured=bool(scene_textures(scene)))
     polygons = _polygon_stage(scene, settings, material_names, geometry, camera)
-    return (surfaces, geometry, colours, polygons, view, lights, materials, tables,
-            no_occluders(channels), frame, *feature_bundles(full_shading(scene), tables))
+    occluders = no_occluders(channels)
+    points = None
+    if (meshes.face_shading != PHONG).any():
+        none = np.zeros((0, 3))
+        face = np.zeros(0, dtype=np.int64)
+        points = (Points(none, none, np.zeros(0, dtype=np.int32), none, none, face, face), view,
+                  lights, materials, tables, occluders, np.zeros((0, channels), dtype=np.float32),
+                  transmittances(tables))
+    return points, (surfaces, geometry, colours, polygons, view, lights, materials, tables,
+                    occluders, frame, *feature_bundles(full_shading(scene), tables))
 
 
 def _terms_stage(layers, scene: Scene, settings: RenderSettings, sampling: Sampling,
@@ -789,18 +810,6 @@ def transmittances(tables: ChannelTables) -> np.ndarray | None:
     transmittances ``tables.transmit`` in a render with transmitting materials, None in one
     without (the filters' code is then left out of the compiled kernel)."""
     return tables.transmit if tables.transmit.shape[0] else None
-
-
-def no_texturing() -> Texturing:
-    """A :class:`~engine.kernels.texturing.Texturing` without textures (inactive, empty arrays
-    of the kernel's types), for the full specialisation of a render without textures and
-    for :func:`shading_arguments`, which builds no texel store."""
-    i, f = np.zeros(0, np.int64), np.zeros(0)
-    return Texturing(False, np.zeros(0, np.float32), i, i, i, i, i, i, i, i, np.zeros(0, np.bool_),
-                     np.zeros((0, 4)), np.zeros((0, 3), np.int64), np.zeros(0, np.bool_), i,
-                     np.zeros((0, 3, 0)),
-                     np.zeros((0, 2, 0, 3, 0)), f, np.zeros((0, 0)), 0, np.zeros((0, 2)),
-                     np.zeros((0, 9)), i, np.zeros((0, SLOTS, 0)), i, np.zeros((2, 0, SLOTS, 0)))
 
 
 def _scene_uvs(scene: Scene) -> np.ndarray:

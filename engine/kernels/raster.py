@@ -28,7 +28,13 @@ Conventions:
   problems"); the depth test is the same either way.
 * Parallelism: the image is cut into square tiles; triangles are binned (in parallel) to the
   tiles their bounding box touches, and each tile is rasterized by one thread (``prange``)
-  into tile-sized buffers, so z-buffer updates never race.
+  into tile-sized buffers, so z-buffer updates never race. These kernels stay ``prange``
+  loops, unlike the shading passes (:mod:`engine.kernels.threads`): as plain kernels the
+  binning's per-triangle helper (:func:`_triangle`, inline, taking the triangles' arrays)
+  counted references at every call (binning 328k triangles took 85 ms on one thread instead
+  of 35), and the per-vertex and per-face loops writing into an argument array instead of a
+  fresh one were not vectorised (classifying 328k faces: 2.9 ms instead of 2.0), for less
+  than 2 s of compile together.
 
 Triangle indices: ``t < F`` is face t drawn from its projected vertices (when all three are
 in front), ``t = F + s`` is slot s of the clipped pieces (two slots per clipped face).
@@ -40,6 +46,8 @@ from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
+
+from . import check_cache
 
 TILE = 32
 """Tile side in pixels."""
@@ -289,7 +297,8 @@ def _edge_setup(ax, ay, bx, by):
 
 def interleaved_order(n):
     """A permutation of range(n) that interleaves distant items (tiles, rows), so that the
-    static chunks ``prange`` hands each thread get similar amounts of geometry."""
+    contiguous parts of it each thread takes (the static chunks of a ``prange``, the parts of
+    :func:`~engine.kernels.threads.run_parts`) get similar amounts of geometry."""
     stride = 1
     for s in (7919, 104729, 15485863):
         if np.gcd(s, n) == 1 and s % n != 0:
@@ -505,6 +514,7 @@ def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=N
         The depth key of the nearest surface (1/depth or −depth), −inf where uncovered; None
         with ``depth=False`` (a render does not need it, and writing it costs 8 bytes a pixel).
     """
+    check_cache()  # before a kernel is loaded or compiled, not after (it would be dropped)
     cam = np.ascontiguousarray(cam, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
     near, perspective = float(projection.near), bool(projection.perspective)

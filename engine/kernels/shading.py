@@ -1,8 +1,11 @@
 """Shading passes: the lighting equation (:mod:`engine.kernels.lighting`) at flat faces,
 Gouraud vertices and the pixels of the G-buffer.
 
-* :func:`shade_points` evaluates :func:`~engine.kernels.lighting.phong_radiance` at a list
-  of points: the centroid of each flat face, each vertex of a Gouraud face.
+* :func:`shade_points` evaluates the equation (bit for bit
+  :func:`~engine.kernels.lighting.phong_radiance`) at a list of points: the centroid of each
+  flat face, each vertex of a Gouraud face.
+* Both run their work in parts on threads (:mod:`engine.kernels.threads`: why not
+  ``prange``).
 * :func:`shade_pixels` is the deferred shading pass over the G-buffer: flat faces copy their
   face colour, Gouraud faces interpolate their vertex colours, Phong faces interpolate the
   position and the normal and evaluate the equation per pixel; then one store pass writes
@@ -26,10 +29,12 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
+from . import check_cache
 from .lighting import (BLINN, FACE, FNX, FNY, FNZ, HAS_SPECULAR, NX, NY, NZ, OX, OY, OZ,
-                       POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, SurfacePoint, phong_radiance,
-                       shade_row)
-from .texturing import TRILINEAR, texture_row, textured_transmittance, uv_derivatives
+                       POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, shade_row)
+from .texturing import (TRILINEAR, no_texturing, texture_row, textured_transmittance,
+                        uv_derivatives)
+from .threads import run_parts
 from .visibility import shadow_origin
 
 FLAT, GOURAUD, PHONG = 0, 1, 2
@@ -105,40 +110,78 @@ def back_facing(positions, faces, face_normals, view):
 
 
 _CHUNK = 256
-"""Points per work item of :func:`shade_points`."""
+"""Points per chunk of :func:`shade_points`."""
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
 def shade_points(points, view, lights, materials, tables, occluders, out, kt):
-    """:func:`~engine.kernels.lighting.phong_radiance` at the K :class:`Points`; writes ``out``
+    """The lighting equation at the K :class:`Points` (the value of
+    :func:`~engine.kernels.lighting.phong_radiance` at each, bit for bit); writes ``out``
     (K, C) float32. In a render with transmitting surfaces (``tables.xyz_weights`` has rows)
     the last three channels are then the XYZ of the first N (:func:`contract_xyz`).
 
     Values beyond the float32 range (a coefficient or intensity near float64's limit) are
     clamped to it, so that the pixel pass never meets ±inf (and never makes inf − inf = NaN);
     returns how many were. ``kt``: the materials' transmittances, or None (no transmitting
-    material; :func:`shade_pixels`)."""
+    material; :func:`shade_pixels`). The points are shaded in chunks of :data:`_CHUNK` by the
+    row pass the pixels run (:func:`~engine.kernels.lighting.shade_row`, its lean or full
+    specialisation: no texture terms, ``no_texturing()``, when ``kt`` is given), so no kernel
+    compiles the scalar equation; the chunks are shared among numba's number of threads
+    (:func:`shade_point_chunks`, :func:`~engine.kernels.threads.run_parts`)."""
+    check_cache()
+    return run_parts(shade_point_chunks, points, view, lights, materials, tables, occluders, out,
+                     None if kt is None else no_texturing(), kt)
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def shade_point_chunks(part, parts, points, view, lights, materials, tables, occluders, out,
+                       texturing, kt):
+    """Part ``part`` of ``parts`` of :func:`shade_points`: its chunks part, part + parts, …;
+    returns how many values it clamped. ``texturing`` and ``kt`` both None (the lean
+    specialisation) or an inactive :class:`~engine.kernels.texturing.Texturing` and the
+    transmittances (the full one)."""
     n_points = points.position.shape[0]
     nch = out.shape[1]
     n_chunks = (n_points + _CHUNK - 1) // _CHUNK
-    changed = np.zeros(max(n_chunks, 1), dtype=np.int64)
     contract = tables.xyz_weights.shape[0] > 0
-    for ch in prange(n_chunks):
-        radiance = np.empty((1, nch))  # float64: the sum is rounded to float32 once, at the end
-        count = 0
-        for k in range(ch * _CHUNK, min(n_points, (ch + 1) * _CHUNK)):
-            surface = SurfacePoint(points.position[k], points.normal[k], points.material[k],
-                                   points.origin[k], points.facet[k], points.face[k],
-                                   points.vertex[k])
-            phong_radiance(surface, view, lights, materials, tables, occluders, radiance[0], kt)
-            if contract:
-                contract_xyz(radiance, np.int64(1), tables.xyz_weights)
+    count = 0
+    pt = np.zeros((POINT_FIELDS, _CHUNK))
+    pt[SIGN] = 1.0  # the facet (FNX…) is the points' own: turned already
+    pt_material = np.empty(_CHUNK, dtype=np.int32)
+    idx = np.arange(_CHUNK)
+    vertex = np.empty(_CHUNK, dtype=np.int64)
+    gh = np.empty((max(lights.kind.shape[0], 1), 3, _CHUNK))
+    acc = np.empty((_CHUNK, nch))
+    no_tq = np.empty((0, 2, 3, nch))  # no textured terms at the points
+    # the bundles' arrays taken out once: per point it would cost reference counts
+    position, normal, origin, facet = points.position, points.normal, points.origin, points.facet
+    material, face, skip_vertex = points.material, points.face, points.vertex
+    has_specular, blinn, shininess = materials.has_specular, materials.blinn, materials.shininess
+    for ch in range(part, n_chunks, parts):
+        k0 = ch * _CHUNK
+        n = min(n_points, k0 + _CHUNK) - k0
+        for k in range(n):
+            m = material[k0 + k]
+            pt_material[k] = m
+            for a in range(3):
+                pt[PX + a, k] = position[k0 + k, a]
+                pt[NX + a, k] = normal[k0 + k, a]
+                pt[OX + a, k] = origin[k0 + k, a]
+                pt[FNX + a, k] = facet[k0 + k, a]
+            pt[HAS_SPECULAR, k] = 1.0 if has_specular[m] else 0.0
+            pt[BLINN, k] = 1.0 if blinn[m] else 0.0
+            pt[SHININESS, k] = shininess[m]
+            pt[FACE, k] = float(face[k0 + k])
+            vertex[k] = skip_vertex[k0 + k]
+        shade_row(pt, pt_material, idx, n, view, lights, occluders, gh, tables, acc, texturing,
+                  no_tq, kt, vertex)
+        if contract:
+            contract_xyz(acc, n, tables.xyz_weights)
+        for k in range(n):
             for c in range(nch):
-                v = radiance[0, c]
+                v = acc[k, c]
                 count += abs(v) > FLOAT32_MAX
-                out[k, c] = min(max(v, -FLOAT32_MAX), FLOAT32_MAX)
-        changed[ch] = count
-    return changed.sum()
+                out[k0 + k, c] = min(max(v, -FLOAT32_MAX), FLOAT32_MAX)
+    return count
 
 
 @njit(cache=True, error_model="numpy")
@@ -505,11 +548,12 @@ def _layer_transmittance(o, m, f, b, x, y, texel, out):
                            b[1], dudx, dvdx, dudy, dvdy, texel[0:], out, np.bool_(False))
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
 def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials, tables, occluders,
                  frame, texturing, kt):
     """Shading pass over the pixels' :class:`Surfaces` (the G-buffer of
-    :mod:`engine.kernels.raster`, and transmitting layers in front of it).
+    :mod:`engine.kernels.raster`, and transmitting layers in front of it): the parts of
+    :func:`shade_pixel_rows` on numba's number of threads
+    (:func:`~engine.kernels.threads.run_parts`).
 
     The C table channels are the per-pixel spectrum (``frame.n_spectrum`` samples, 0 when no
     spectral output is asked for) followed by the three main channels: XYZ in spectral and
@@ -527,9 +571,10 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     behind it: I = I_layer + kt ⊙ I_behind (``tables.transmit``, or a textured kt looked up
     at the layer's UV, ``occluders.kt_texture``); the XYZ channels of such a
     render are then integrated from the N samples (:func:`contract_xyz`). Rows are shaded in
-    ``frame.row_order``, in a fixed number of work items so that each allocates its scratch
-    once. With ``texturing.active`` the textured terms are added per pixel after the untextured
-    ones (:func:`~engine.kernels.texturing.texture_row`; the tables hold 0 for textured
+    ``frame.row_order``, a contiguous part of that order a thread, so that each thread
+    allocates its scratch once and its rows are spread over the image. With
+    ``texturing.active`` the textured terms are added per pixel after the untextured ones
+    (:func:`~engine.kernels.texturing.texture_row`; the tables hold 0 for textured
     coefficients), on the opaque surface and on each layer before it is composited, and
     before the XYZ channels are integrated.
 
@@ -541,15 +586,22 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     of textures and transmission (texture lookup; layers, filtered shadow rays, textured
     kt) out.
     """
+    check_cache()
+    return run_parts(shade_pixel_rows, surfaces, geometry, colours, polygons, view, lights,
+                     materials, tables, occluders, frame, texturing, kt)
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def shade_pixel_rows(part, parts, surfaces, geometry, colours, polygons, view, lights, materials,
+                     tables, occluders, frame, texturing, kt):
+    """Part ``part`` of ``parts`` of :func:`shade_pixels`: the rows
+    ``frame.row_order[part·H // parts:(part + 1)·H // parts]``; returns how many values it
+    clamped to the float32 range."""
     face_id, bary = surfaces.face_id, surfaces.bary
     height, width = face_id.shape
     background = tables.background
     nch = background.shape[0]
     row_order = frame.row_order
-    # few work items: each allocates ~0.4 MB of scratch (fresh pages cost a fault each), and
-    # the interleaved row order keeps even 16 items balanced
-    n_items = min(height, 16)
-    changed = np.zeros(n_items, dtype=np.int64)
     face_object = geometry.face_object
     face_material = geometry.face_material
     n_layers = surfaces.layer_face.shape[0]
@@ -568,73 +620,72 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     filters = occluders.face_filter.shape[0] > 0
     kt_texture = occluders.kt_texture
     kt_textured = kt_texture.shape[0] > 0
-    for item in prange(n_items):
-        pt = np.empty((POINT_FIELDS, width))
-        pt_material = np.empty(width, dtype=np.int32)
-        idx = np.empty(width, dtype=np.int64)
-        gh = np.empty((max(lights.kind.shape[0], 1), 3, width))
-        acc = np.empty((width, nch))
-        lacc = np.empty((width if n_layers else 0, nch))
-        point_of = np.empty(width if textured else 0, dtype=np.int64)
-        q = np.empty((3, nch if textured else 0))
-        # textured Q per Phong point with the shadows' spectral T_L (transmitting scenes)
-        tq = np.empty((width if textured and filters else 0, 2, 3, nch))
-        texel = np.empty(n_texel if textured else 0)
-        kt_texel = np.empty(nch if kt_textured else 0)  # a textured kt: its texel and kt
-        kt_pixel = np.empty(nch if kt_textured else 0)
-        count = 0
-        for rr in range(item * height // n_items, (item + 1) * height // n_items):
-            i = row_order[rr]
-            fid_row = face_id[i]
-            obj_row = frame.object_id[i]
-            for j in range(width):
-                f = fid_row[j]
-                obj_row[j] = face_object[f] if f >= 0 else -1
-            k = gather_row(i, fid_row, bary[i].reshape(2 * width), geometry, colours, polygons,
-                           shadows, eps, background, acc, pt, pt_material, idx, materials)
-            shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, acc,
-                      texturing, tq, kt)
-            if texturing is not None and textured:
-                for kk in range(k):
-                    point_of[idx[kk]] = kk
-                texture_row(i, fid_row, bary[i].reshape(2 * width), point_of, gh, tq,
-                            lights.kind.shape[0], geometry, texturing, acc, q, texel)
-            if kt is not None:  # transmitting layers (None: an opaque render)
-                for layer in range(n_layers - 1, -1, -1):  # farthest first
-                    lf_row = surfaces.layer_face[layer, i]
-                    any_layer = False
-                    for j in range(width):
-                        if lf_row[j] >= 0:
-                            any_layer = True
-                            obj_row[j] = face_object[lf_row[j]]
-                    if not any_layer:
-                        continue
-                    lb_row = surfaces.layer_bary[layer, i].reshape(2 * width)
-                    k = gather_row(i, lf_row, lb_row, geometry, colours, polygons, shadows, eps,
-                                   no_background, lacc, pt, pt_material, idx, materials)
-                    shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, lacc,
-                              texturing, tq, kt)
-                    # the layer's own textures, at its barycentrics
-                    if texturing is not None and textured:
-                        for kk in range(k):
-                            point_of[idx[kk]] = kk
-                        texture_row(i, lf_row, lb_row, point_of, gh, tq, lights.kind.shape[0],
-                                    geometry, texturing, lacc, q, texel)
-                    for j in range(width):  # I = I_layer + kt ⊙ I_behind
-                        f = lf_row[j]
-                        if f >= 0:
-                            m = face_material[f]
-                            if kt_textured and kt_texture[m] >= 0:
-                                _layer_transmittance(occluders, m, f,
-                                                     surfaces.layer_bary[layer, i, j], j + 0.5,
-                                                     i + 0.5, kt_texel, kt_pixel)
-                                for c in range(nch):
-                                    acc[j, c] = lacc[j, c] + kt_pixel[c] * acc[j, c]
-                                continue
+    pt = np.empty((POINT_FIELDS, width))
+    pt_material = np.empty(width, dtype=np.int32)
+    idx = np.empty(width, dtype=np.int64)
+    gh = np.empty((max(lights.kind.shape[0], 1), 3, width))
+    acc = np.empty((width, nch))
+    lacc = np.empty((width if n_layers else 0, nch))
+    point_of = np.empty(width if textured else 0, dtype=np.int64)
+    q = np.empty((3, nch if textured else 0))
+    # textured Q per Phong point with the shadows' spectral T_L (transmitting scenes)
+    tq = np.empty((width if textured and filters else 0, 2, 3, nch))
+    texel = np.empty(n_texel if textured else 0)
+    kt_texel = np.empty(nch if kt_textured else 0)  # a textured kt: its texel and kt
+    kt_pixel = np.empty(nch if kt_textured else 0)
+    no_vertex = np.empty(0, dtype=np.int64)  # a pixel's shadow rays skip no vertex
+    count = 0
+    for rr in range(part * height // parts, (part + 1) * height // parts):
+        i = row_order[rr]
+        fid_row = face_id[i]
+        obj_row = frame.object_id[i]
+        for j in range(width):
+            f = fid_row[j]
+            obj_row[j] = face_object[f] if f >= 0 else -1
+        k = gather_row(i, fid_row, bary[i].reshape(2 * width), geometry, colours, polygons,
+                       shadows, eps, background, acc, pt, pt_material, idx, materials)
+        shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, acc,
+                  texturing, tq, kt, no_vertex)
+        if texturing is not None and textured:
+            for kk in range(k):
+                point_of[idx[kk]] = kk
+            texture_row(i, fid_row, bary[i].reshape(2 * width), point_of, gh, tq,
+                        lights.kind.shape[0], geometry, texturing, acc, q, texel)
+        if kt is not None:  # transmitting layers (None: an opaque render)
+            for layer in range(n_layers - 1, -1, -1):  # farthest first
+                lf_row = surfaces.layer_face[layer, i]
+                any_layer = False
+                for j in range(width):
+                    if lf_row[j] >= 0:
+                        any_layer = True
+                        obj_row[j] = face_object[lf_row[j]]
+                if not any_layer:
+                    continue
+                lb_row = surfaces.layer_bary[layer, i].reshape(2 * width)
+                k = gather_row(i, lf_row, lb_row, geometry, colours, polygons, shadows, eps,
+                               no_background, lacc, pt, pt_material, idx, materials)
+                shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, lacc,
+                          texturing, tq, kt, no_vertex)
+                # the layer's own textures, at its barycentrics
+                if texturing is not None and textured:
+                    for kk in range(k):
+                        point_of[idx[kk]] = kk
+                    texture_row(i, lf_row, lb_row, point_of, gh, tq, lights.kind.shape[0],
+                                geometry, texturing, lacc, q, texel)
+                for j in range(width):  # I = I_layer + kt ⊙ I_behind
+                    f = lf_row[j]
+                    if f >= 0:
+                        m = face_material[f]
+                        if kt_textured and kt_texture[m] >= 0:
+                            _layer_transmittance(occluders, m, f,
+                                                 surfaces.layer_bary[layer, i, j], j + 0.5,
+                                                 i + 0.5, kt_texel, kt_pixel)
                             for c in range(nch):
-                                acc[j, c] = lacc[j, c] + kt[m, c] * acc[j, c]
-            if contract:
-                contract_xyz(acc, width, tables.xyz_weights)
-            count += store_row(i, acc, frame)
-        changed[item] = count
-    return changed.sum()
+                                acc[j, c] = lacc[j, c] + kt_pixel[c] * acc[j, c]
+                            continue
+                        for c in range(nch):
+                            acc[j, c] = lacc[j, c] + kt[m, c] * acc[j, c]
+        if contract:
+            contract_xyz(acc, width, tables.xyz_weights)
+        count += store_row(i, acc, frame)
+    return count
