@@ -383,12 +383,20 @@ def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, 
     fill_background = background.shape[0] > 0
     scanline = polygons.face_polygon.shape[0] > 0
     un = np.uint64(nch)
+    one = np.uint64(1)
+    two = np.uint64(2)
+    # rows of pt as 1-D views: indexed with unsigned ints, no negative-index wraparound
+    px_row, py_row, pz_row = pt[PX], pt[PY], pt[PZ]
+    nx_row, ny_row, nz_row = pt[NX], pt[NY], pt[NZ]
+    spec_row, blinn_row, shin_row = pt[HAS_SPECULAR], pt[BLINN], pt[SHININESS]
+    fnx_row, fny_row, fnz_row, sign_row = pt[FNX], pt[FNY], pt[FNZ], pt[SIGN]
+    ox_row, oy_row, oz_row, face_row = pt[OX], pt[OY], pt[OZ], pt[FACE]
     k = 0
     j = 0
     while j < width:
         f = fid_row[j]
         run_end = j + 1
-        while run_end < width and fid_row[run_end] == f:
+        while run_end < width and fid_row[np.uint64(run_end)] == f:  # unsigned: no wraparound
             run_end += 1
         if f < 0:
             if fill_background:
@@ -447,44 +455,70 @@ def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, 
             bl = 1.0 if blinn[m] else 0.0
             sh = shininess[m]
             ff = float(f)
-            for jj in range(j, run_end):
-                b1 = bary_row[2 * jj]
-                b2 = bary_row[2 * jj + 1]
+            # the run's points are k0 + t for pixels j + t: affine unsigned indices and loops
+            # with few streams each, which LLVM vectorizes (docs/design.md, "Kernels")
+            uj = np.uint64(j)
+            uk = np.uint64(k)
+            n_run = np.uint64(run_end - j)
+            for t in range(n_run):  # P and N
+                ub = two * (uj + t)
+                b1 = bary_row[ub]
+                b2 = bary_row[ub + one]
                 b0 = 1.0 - b1 - b2
-                px = b0 * x0 + b1 * x1 + b2 * x2
-                py = b0 * y0 + b1 * y1 + b2 * y2
-                pz = b0 * z0 + b1 * z1 + b2 * z2
-                pt[PX, k] = px
-                pt[PY, k] = py
-                pt[PZ, k] = pz
+                px_row[uk + t] = b0 * x0 + b1 * x1 + b2 * x2
+                py_row[uk + t] = b0 * y0 + b1 * y1 + b2 * y2
+                pz_row[uk + t] = b0 * z0 + b1 * z1 + b2 * z2
                 nx = b0 * nx0 + b1 * nx1 + b2 * nx2
                 ny = b0 * ny0 + b1 * ny1 + b2 * ny2
                 nz = b0 * nz0 + b1 * nz1 + b2 * nz2
                 nn = math.sqrt(nx * nx + ny * ny + nz * nz)
                 ok = nn > 1e-12
                 inv = 1.0 / nn
-                pt[NX, k] = side * (nx * inv if ok else fnx)
-                pt[NY, k] = side * (ny * inv if ok else fny)
-                pt[NZ, k] = side * (nz * inv if ok else fnz)
-                pt_material[k] = m
-                pt[HAS_SPECULAR, k] = spec
-                pt[BLINN, k] = bl
-                pt[SHININESS, k] = sh
-                if shadows:
-                    pt[FNX, k] = fnx
-                    pt[FNY, k] = fny
-                    pt[FNZ, k] = fnz
-                    pt[SIGN, k] = side
+                # the products before the selection: with them inside it LLVM sinks the
+                # division into a branch and the loop stays scalar
+                ux = nx * inv
+                uy = ny * inv
+                uz = nz * inv
+                nx_row[uk + t] = side * (ux if ok else fnx)
+                ny_row[uk + t] = side * (uy if ok else fny)
+                nz_row[uk + t] = side * (uz if ok else fnz)
+            for t in range(n_run):
+                idx[uk + t] = np.int64(uj + t)
+            for t in range(n_run):
+                pt_material[uk + t] = m
+            for t in range(n_run):
+                spec_row[uk + t] = spec
+            for t in range(n_run):
+                blinn_row[uk + t] = bl
+            for t in range(n_run):
+                shin_row[uk + t] = sh
+            if shadows:
+                for t in range(n_run):
+                    fnx_row[uk + t] = fnx
+                for t in range(n_run):
+                    fny_row[uk + t] = fny
+                for t in range(n_run):
+                    fnz_row[uk + t] = fnz
+                for t in range(n_run):
+                    sign_row[uk + t] = side
+                for t in range(n_run):
+                    face_row[uk + t] = ff
+                for t in range(n_run):  # the shadow rays' origins: P recomputed, bitwise the same
+                    ub = two * (uj + t)
+                    b1 = bary_row[ub]
+                    b2 = bary_row[ub + one]
+                    b0 = 1.0 - b1 - b2
+                    px = b0 * x0 + b1 * x1 + b2 * x2
+                    py = b0 * y0 + b1 * y1 + b2 * y2
+                    pz = b0 * z0 + b1 * z1 + b2 * z2
                     ox, oy, oz = shadow_origin(px, py, pz, b0, b1, b2, (x0, y0, z0),
                                                (x1, y1, z1), (x2, y2, z2), (nx0, ny0, nz0),
                                                (nx1, ny1, nz1), (nx2, ny2, nz2), fnx, fny, fnz,
                                                side, eps)
-                    pt[OX, k] = ox
-                    pt[OY, k] = oy
-                    pt[OZ, k] = oz
-                    pt[FACE, k] = ff
-                idx[k] = jj
-                k += 1
+                    ox_row[uk + t] = ox
+                    oy_row[uk + t] = oy
+                    oz_row[uk + t] = oz
+            k += run_end - j
         j = run_end
     return k
 
