@@ -482,28 +482,47 @@ def combine_terms(material, idx, k_end, gh, n_lights, tables, acc):
     s_f = tables.specular.reshape(tables.specular.size)
     acc_f = acc.reshape(acc.size)
     if nch == 3:
-        for k in range(k_end):
-            m = material[k]
+        # point-major, over runs of points of one material (their table entries are then
+        # constants): per light and channel a loop of affine loads and one store, which LLVM
+        # vectorizes; the sums are scattered to the pixels' rows at the end. Each point's
+        # terms are added in the same order as in the loop over points they replace.
+        sums = np.empty((3, k_end))
+        k0 = 0
+        while k0 < k_end:
+            m = material[k0]
+            k1 = k0 + 1
+            while k1 < k_end and material[k1] == m:
+                k1 += 1
+            uk = np.uint64(k0)
+            n = np.uint64(k1 - k0)
             o = 3 * m
-            a0 = a_f[o]
-            a1 = a_f[o + 1]
-            a2 = a_f[o + 2]
+            for c in range(3):
+                s_row = sums[c]
+                a = a_f[o + c]
+                for t in range(n):
+                    s_row[uk + t] = a
             o = 3 * n_lights * m
             for li in range(n_lights):
-                g = gh[li, 0, k]
-                h = gh[li, 1, k]
-                a0 += g * d_f[o]
-                a1 += g * d_f[o + 1]
-                a2 += g * d_f[o + 2]
-                if h > 0.0:
-                    a0 += h * s_f[o]
-                    a1 += h * s_f[o + 1]
-                    a2 += h * s_f[o + 2]
+                g_row = gh[li, 0]
+                h_row = gh[li, 1]
+                for c in range(3):
+                    s_row = sums[c]
+                    d = d_f[o + c]
+                    e = s_f[o + c]
+                    for t in range(n):
+                        g = g_row[uk + t]
+                        h = h_row[uk + t]
+                        v = s_row[uk + t] + g * d
+                        w = v + h * e  # before the selection, which stays a select (SIMD)
+                        s_row[uk + t] = w if h > 0.0 else v
                 o += 3
+            k0 = k1
+        s0_row, s1_row, s2_row = sums[0], sums[1], sums[2]
+        for k in range(k_end):
             j = 3 * idx[k]
-            acc_f[j] = a0
-            acc_f[j + 1] = a1
-            acc_f[j + 2] = a2
+            acc_f[j] = s0_row[k]
+            acc_f[j + 1] = s1_row[k]
+            acc_f[j + 2] = s2_row[k]
         return
     # N channels: SIMD loops over the channels, with unsigned indices (numba's wraparound of
     # negative indices would hide the access pattern from the vectorizer)
