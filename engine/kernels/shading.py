@@ -484,24 +484,16 @@ def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, 
                 nz_row[uk + t] = side * (uz if ok else fnz)
             for t in range(n_run):
                 idx[uk + t] = np.int64(uj + t)
-            for t in range(n_run):
                 pt_material[uk + t] = m
-            for t in range(n_run):
                 spec_row[uk + t] = spec
-            for t in range(n_run):
                 blinn_row[uk + t] = bl
-            for t in range(n_run):
                 shin_row[uk + t] = sh
             if shadows:
                 for t in range(n_run):
                     fnx_row[uk + t] = fnx
-                for t in range(n_run):
                     fny_row[uk + t] = fny
-                for t in range(n_run):
                     fnz_row[uk + t] = fnz
-                for t in range(n_run):
                     sign_row[uk + t] = side
-                for t in range(n_run):
                     face_row[uk + t] = ff
                 for t in range(n_run):  # the shadow rays' origins: P recomputed, bitwise the same
                     ub = two * (uj + t)
