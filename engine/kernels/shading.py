@@ -474,8 +474,9 @@ def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, 
                 nn = math.sqrt(nx * nx + ny * ny + nz * nz)
                 ok = nn > 1e-12
                 inv = 1.0 / nn
-                # the products before the selection: with them inside it LLVM sinks the
-                # division into a branch and the loop stays scalar
+                # the products before the selection: with them inside it, LLVM sinks the
+                # division into a branch and its vector loop is never entered (docs/design.md,
+                # "A selection's operands computed before it")
                 ux = nx * inv
                 uy = ny * inv
                 uz = nz * inv
