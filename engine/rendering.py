@@ -41,7 +41,7 @@ from .kernels.texturing import SLOTS, Texturing
 from .tables import (ChannelTables, TextureTables, build_tables, build_texture_tables,
                      build_transmittance_textures, constant_attenuation, scene_light_spectrum,
                      scene_textures, scene_transmits, table_layout)
-from .textures import FILTERS, WRAPS
+from .textures import FILTERS, WRAPS, levels_max
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 MAX_LAYERS = 4
@@ -543,7 +543,8 @@ def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: 
                                            face_polygon)
         clamped += more
     frame = _new_frame(settings, sampling, tables, colours, spectrum, surfaces.layer_face.shape[0],
-                       textured, reuse)
+                       textured, reuse,
+                       (texturing, texel_max(texture_tables)) if textured else None)
     if ahead is not None:
         ahead.wait()  # then the call below loads the kernel it compiled
     clamped += shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials, tables,
@@ -869,6 +870,14 @@ def _material_lod(tt: TextureTables) -> np.ndarray:
     trilinear = np.array([t.filter == "trilinear" for t in tt.textures] + [False])
     return np.ascontiguousarray(((tt.material_texture >= 0)
                                  & trilinear[tt.material_texture]).any(axis=1))
+
+
+def texel_max(tt: TextureTables) -> float:
+    """The largest texel magnitude of the render's textures, in the channels the kernels read:
+    an RGB texture's own (computed once per texture, :meth:`~engine.textures.Texture.texel_max`),
+    a spectral texture's over its levels resampled to the render's sampling."""
+    return max((tex.texel_max() if tex.kind == "rgb" else levels_max(levels)
+                for tex, levels in zip(tt.textures, tt.texels)), default=0.0)
 
 
 def texel_store(textures: list, texels: list) -> tuple:
@@ -1242,11 +1251,13 @@ def flat_polygon_points(geometry: Geometry, view: View, face_polygon: np.ndarray
 
 def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
                colours: PointColours, spectrum: bool, layers: int = 0,
-               textured: bool = False, reuse: _Reuse | None = None) -> Frame:
+               textured: bool = False, reuse: _Reuse | None = None,
+               texture_bound: tuple[Texturing, float] | None = None) -> Frame:
     """Output arrays for the shading pass: new, or the caller's (``reuse``). The shaded
     channels are XYZ (spectral, exact) or linear sRGB (RGB mode, and camera RGB with a
-    sensor); ``converted`` is the other of the two. A textured frame is always clamped
-    (texels of an EXR are not bounded)."""
+    sensor); ``converted`` is the other of the two. A textured frame is clamped unless
+    ``texture_bound``, its Texturing and largest texel (:func:`texel_max`), lets
+    :func:`~engine.kernels.shading.frame_bound` prove it bounded."""
     height, width = settings.height, settings.width
     n_spectrum = sampling.n if spectrum else 0
     if reuse is not None:
@@ -1256,27 +1267,31 @@ def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTabl
             converted = np.empty((height, width, 3), dtype=np.float32)
         spec = reuse.spectrum if n_spectrum else np.empty((1, 1, 0), dtype=np.float32)
         return _frame(settings, sampling, tables, colours, layers, n_spectrum, shaded, converted,
-                      spec, reuse.object_id, textured)
+                      spec, reuse.object_id, textured, texture_bound)
     return _frame(settings, sampling, tables, colours, layers, n_spectrum,
                   np.empty((height, width, 3), dtype=np.float32),
                   np.empty((height, width, 3), dtype=np.float32),
                   np.empty((height, width, n_spectrum) if n_spectrum else (1, 1, 0), dtype=np.float32),
-                  np.empty((height, width), dtype=np.int32), textured)
+                  np.empty((height, width), dtype=np.int32), textured, texture_bound)
 
 
 def _frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
            colours: PointColours, layers: int, n_spectrum: int, shaded: np.ndarray,
            converted: np.ndarray, spectrum: np.ndarray, object_id: np.ndarray,
-           textured: bool) -> Frame:
+           textured: bool, texture_bound: tuple[Texturing, float] | None) -> Frame:
     """The :class:`~engine.kernels.shading.Frame` over the given output arrays."""
     height = settings.height
     to_other = XYZ_TO_SRGB_MATRIX if sampling.is_spectral else sampling.xyz_weights.T
     if settings.sensor is not None:  # camera RGB: no matrix to anything; rgb is the shaded channels
         to_other = np.eye(3)
+    if texture_bound is not None:
+        bounded = frame_bound(tables, colours, to_other, layers, *texture_bound)
+    else:  # a textured frame without its textures' bound is clamped
+        bounded = not textured and frame_bound(tables, colours, to_other, layers)
     return Frame(shaded=shaded, converted=converted, spectrum=spectrum, object_id=object_id,
                  n_spectrum=n_spectrum,
                  conversion=np.ascontiguousarray(to_other),
-                 clamp=textured or not frame_bound(tables, colours, to_other, layers),
+                 clamp=not bounded,
                  row_order=np.ascontiguousarray(interleaved_order(height)))
 
 

@@ -74,7 +74,7 @@ class Texture:
     scale: tuple[float, float] = (1.0, 1.0)
     offset: tuple[float, float] = (0.0, 0.0)
     tint: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    _mean: dict = field(default_factory=dict, repr=False)
+    _cache: dict = field(default_factory=dict, repr=False)  # mean, texel_max: computed once
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -82,10 +82,24 @@ class Texture:
 
     def mean(self) -> np.ndarray:
         """``(K,)`` float64 mean texel of level 0 (tint applied to RGB textures)."""
-        if "v" not in self._mean:
+        if "mean" not in self._cache:
             m = self.levels[0].reshape(-1, self.levels[0].shape[2]).astype(np.float64).mean(axis=0)
-            self._mean["v"] = m * np.asarray(self.tint) if self.kind == "rgb" else m
-        return self._mean["v"]
+            self._cache["mean"] = m * np.asarray(self.tint) if self.kind == "rgb" else m
+        return self._cache["mean"]
+
+    def texel_max(self) -> float:
+        """The largest texel magnitude over every mip level (float64; an RGB texture's before
+        its tint, which the basis tables carry), computed once: it bounds every filtered
+        lookup (a convex combination of texels), so the frame's bound
+        (:func:`engine.kernels.shading.frame_bound`) covers textured terms."""
+        if "max" not in self._cache:
+            self._cache["max"] = levels_max(self.levels)
+        return self._cache["max"]
+
+
+def levels_max(levels) -> float:
+    """max |texel| over the mip ``levels`` (each (h, w, K)), as a float64; 0 for none."""
+    return max((float(np.abs(level).max(initial=0.0)) for level in levels), default=0.0)
 
 
 def texture_from_array(image: np.ndarray, *, kind: str = "rgb", wavelengths=None,

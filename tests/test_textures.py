@@ -537,3 +537,67 @@ def test_flat_texture_on_a_gel_equals_the_rgb_gel(tmp_path, mode, shading):
     scale = float(np.abs(plain.xyz).max())
     np.testing.assert_allclose(textured.xyz, plain.xyz, rtol=0, atol=2e-6 * scale)
     np.testing.assert_allclose(textured.rgb, plain.rgb, rtol=0, atol=2e-6 * scale)
+
+
+# ------------------------------------------------------------------ the store pass's bound
+
+def _frame_clamps(monkeypatch):
+    """Record each render's Frame.clamp (what shade_pixels is given)."""
+    import engine.rendering as rendering
+
+    seen = []
+    original = rendering.shade_pixels
+
+    def spy(*args):
+        seen.append(bool(args[9].clamp))
+        return original(*args)
+
+    monkeypatch.setattr(rendering, "shade_pixels", spy)
+    return seen
+
+
+@pytest.mark.parametrize("mode, spectrum, shading", [("rgb", False, "phong"),
+                                                     ("spectral", True, "phong"),
+                                                     ("spectral", False, "gouraud"),
+                                                     ("exact", False, "flat")])
+def test_textured_frame_takes_the_plain_store_bitwise_as_the_clamped_one(tmp_path, monkeypatch,
+                                                                         mode, spectrum, shading):
+    """A textured frame with bounded texels (its largest texel times its Q tables, frame_bound)
+    skips clamping; forcing the clamping store must give bit-identical images and no note."""
+    import engine.rendering as rendering
+
+    checker_png(tmp_path / "c.png", square=2)
+    Image.fromarray(np.full((2, 2, 3), (90, 140, 200), np.uint8)).save(tmp_path / "s.png")
+    scene = plane_scene(tmp_path, {"texture": "c.png", "filter": "trilinear"}, ambient=0.3,
+                        ks={"texture": "s.png"}, shading=shading, mode=mode, width=64, height=48)
+    seen = _frame_clamps(monkeypatch)
+    fast = render(scene, spectrum=spectrum)
+    monkeypatch.setattr(rendering, "frame_bound", lambda *a: False)
+    safe = render(scene, spectrum=spectrum)
+    assert seen == [False, True]
+    assert fast.mask.sum() > 1000
+    assert np.array_equal(fast.xyz, safe.xyz) and np.array_equal(fast.rgb, safe.rgb)
+    if spectrum:
+        assert np.array_equal(fast.spectrum, safe.spectrum)
+    assert not fast.notes and not safe.notes
+
+
+@pytest.mark.parametrize("value, bounded", [(1.0e30, True), (3.0e38, False)])
+def test_huge_exr_texels_take_the_clamped_store(tmp_path, monkeypatch, value, bounded):
+    """EXR texels have no bound ahead: the frame's bound uses the texture's largest texel, so
+    a texel near float32's largest (whose products overflow float32) keeps the clamping
+    store, and the output stays finite with a note; one well inside the range does not."""
+    import OpenEXR
+
+    texels = np.full((2, 2, 3), 0.5, np.float32)
+    texels[0, 0] = value
+    OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
+                 {"RGB": texels}).write(str(tmp_path / "big.exr"))
+    scene = plane_scene(tmp_path, {"texture": "big.exr", "filter": "nearest"}, ambient=2.0,
+                        mode="rgb", width=32, height=24)
+    seen = _frame_clamps(monkeypatch)
+    result = render(scene)
+    assert seen == [not bounded]
+    assert np.isfinite(result.rgb).all() and np.isfinite(result.xyz).all()
+    assert np.abs(result.rgb).max() > (value * 0.01 if bounded else 1e38)
+    assert any("clamped" in note for note in result.notes) == (not bounded)

@@ -248,7 +248,8 @@ def store_row(i, acc, frame):
     return changed
 
 
-def frame_bound(tables, colours, to_other, layers: int = 0) -> bool:
+def frame_bound(tables, colours, to_other, layers: int = 0, texturing=None,
+                texel_max: float = math.inf) -> bool:
     """Whether every value a frame can produce is provably below float32's largest, so the
     store pass may skip clamping (:func:`store_row`).
 
@@ -258,20 +259,51 @@ def frame_bound(tables, colours, to_other, layers: int = 0) -> bool:
     :class:`PointColours`); the background is itself. The other output is ``to_other`` times
     the main channels. A pixel behind ``layers`` transmitting surfaces sums up to
     ``layers + 1`` such values (kt ≤ 1); with transmission its XYZ is integrated from the N
-    samples (the weights' absolute row sums bound it). A 1 % margin covers the rounding."""
+    samples (the weights' absolute row sums bound it). A 1 % margin covers the rounding.
+
+    A textured frame (``texturing`` its :class:`~engine.kernels.texturing.Texturing`,
+    ``texel_max`` the largest texel magnitude of its textures, :meth:`engine.textures.Texture.texel_max`;
+    None and inf: the frame is not provably bounded) adds, per pixel, Σ_terms Σ_k t_k·Q[k, c]
+    to the untextured value above (its tables hold 0 for textured coefficients): a filtered
+    texel is a convex combination of texels, so |t_k| ≤ ``texel_max``, and Q is a basis table
+    (ambient), Σ_L f_L times one (0 ≤ f_L ≤ 1, the transmittances of filtered shadow rays ≤ 1
+    too), a coefficient-1 table for spectral texels, or a flat face's or (interpolated)
+    Gouraud vertex's precomputed slots: :func:`_texture_bound` bounds their sum."""
     bound = float(np.abs(tables.background).max(initial=0.0))
+    pixel = 0.0
     if tables.ambient.size:
         per_channel = (np.abs(tables.ambient) + np.abs(tables.diffuse).sum(axis=1)
                        + np.abs(tables.specular).sum(axis=1))
-        bound = max(bound, float(per_channel.max()))
+        pixel = float(per_channel.max())
     for values in colours:
         if values.size:
-            bound = max(bound, float(np.abs(values).max()))
-    bound *= 1.01 * (layers + 1)
+            pixel = max(pixel, float(np.abs(values).max()))
+    if texturing is not None:
+        pixel += _texture_bound(texturing, texel_max)
+    bound = max(bound, pixel) * 1.01 * (layers + 1)
     if tables.xyz_weights.shape[0]:
         bound *= max(1.0, float(np.abs(tables.xyz_weights).sum(axis=0).max()))
     other = bound * float(np.abs(to_other).sum(axis=1).max())
     return bool(np.isfinite(bound) and bound < FLOAT32_MAX and other < FLOAT32_MAX)
+
+
+def _texture_bound(texturing, texel_max: float) -> float:
+    """An upper bound of |Σ_terms Σ_k t_k·Q[k, c]| over every channel c and pixel of a textured
+    frame (:func:`frame_bound`): ``texel_max`` times the sum, over the sources of Q, of the
+    largest over materials (or faces, vertices) and channels of Σ_k |Q[k, c]| (each term of
+    a pixel takes its Q from one of them; summing all of them over-counts, safely)."""
+    tx = texturing
+
+    def most(a: np.ndarray, axes: tuple) -> float:
+        return float(np.abs(a).sum(axis=axes).max(initial=0.0)) if a.size else 0.0
+
+    q_sum = (most(tx.basis_ambient, (1,))  # (B, 3, C): Σ_k
+             + 2.0 * most(tx.basis_lights, (2, 3))  # (B, 2, L, 3, C): Σ_L Σ_k, each term
+             + float(np.abs(tx.unit_ambient).max(initial=0.0))
+             + 2.0 * most(tx.unit_lights, (0,))  # (L, C): Σ_L
+             + most(tx.face_colours, (1,))  # (R, 9, C): all slots
+             + most(tx.vertex_colours, (2,)))  # (2, R, 9, C)
+    return texel_max * q_sum
 
 
 @njit(cache=True, error_model="numpy", inline="always")
