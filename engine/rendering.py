@@ -41,7 +41,7 @@ from .kernels.texturing import SLOTS, Texturing
 from .tables import (ChannelTables, TextureTables, build_tables, build_texture_tables,
                      build_transmittance_textures, constant_attenuation, scene_light_spectrum,
                      scene_textures, scene_transmits, table_layout)
-from .textures import FILTERS, WRAPS, levels_max
+from .textures import FILTERS, WRAPS, flat_levels, levels_max
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 MAX_LAYERS = 4
@@ -890,7 +890,10 @@ def texel_store(textures: list, texels: list) -> tuple:
     sizes = np.array([level.size for level in levels], dtype=np.int64)
     n_levels = np.array([len(t) for t in texels], dtype=np.int64)
     i64 = partial(np.array, dtype=np.int64)
-    return (np.ascontiguousarray(np.concatenate([level.ravel() for level in levels]), dtype=np.float32),
+    # an RGB texture's levels are its own (engine.tables.texture_levels): flattened once
+    flats = [tex.flat() if chain is tex.levels else flat_levels(chain)
+             for tex, chain in zip(textures, texels)]
+    return (flats[0] if len(flats) == 1 else np.concatenate(flats),
             np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64),
             i64([level.shape[1] for level in levels]), i64([level.shape[0] for level in levels]),
             np.concatenate([[0], np.cumsum(n_levels)[:-1]]).astype(np.int64), n_levels,

@@ -74,7 +74,7 @@ class Texture:
     scale: tuple[float, float] = (1.0, 1.0)
     offset: tuple[float, float] = (0.0, 0.0)
     tint: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    _cache: dict = field(default_factory=dict, repr=False)  # mean, texel_max: computed once
+    _cache: dict = field(default_factory=dict, repr=False)  # mean, flat, max: computed once
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -87,6 +87,15 @@ class Texture:
             self._cache["mean"] = m * np.asarray(self.tint) if self.kind == "rgb" else m
         return self._cache["mean"]
 
+    def flat(self) -> np.ndarray:
+        """Every mip level flattened into one float32 array (:func:`flat_levels`), computed
+        once (a render of an RGB texture reads its levels as they are; copying 1024² × 3
+        texels each frame cost 2–3 ms). The kernels only read it (a read-only flag would make
+        numba compile a second specialisation)."""
+        if "flat" not in self._cache:
+            self._cache["flat"] = flat_levels(self.levels)
+        return self._cache["flat"]
+
     def texel_max(self) -> float:
         """The largest texel magnitude over every mip level (float64; an RGB texture's before
         its tint, which the basis tables carry), computed once: it bounds every filtered
@@ -95,6 +104,13 @@ class Texture:
         if "max" not in self._cache:
             self._cache["max"] = levels_max(self.levels)
         return self._cache["max"]
+
+
+def flat_levels(levels) -> np.ndarray:
+    """The mip ``levels`` (each (h, w, K)) flattened one after the other into one float32
+    array, the kernels' texel store (:func:`engine.rendering.texel_store`)."""
+    return np.ascontiguousarray(np.concatenate([level.ravel() for level in levels]),
+                                dtype=np.float32)
 
 
 def levels_max(levels) -> float:

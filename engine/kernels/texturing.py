@@ -219,6 +219,209 @@ def uv_derivatives(uv_map, f, x, y):
                            uv_map[f, 5], uv_map[f, 6], uv_map[f, 7], uv_map[f, 8], x, y)
 
 
+RUN_FIELDS = 16
+"""Float rows of :func:`_phong_rgb_run`'s scratch: u, v, the four UV derivatives, the trilinear
+weight, the texel's three channels, the four bilinear weights; its integer scratch holds the
+level and the four tap offsets (:data:`RUN_INDICES`)."""
+RUN_INDICES = 5
+
+
+@njit(cache=True, error_model="numpy")
+def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights, filtered,
+                   geometry, tx, acc_f, fs, isc):
+    """The textured terms of pixels ``j0`` … ``j1 − 1`` of a row (:func:`texture_row`'s
+    arguments), a run of Phong pixels of one material m whose textures are all RGB, bilinear
+    or trilinear, in a three-channel render: the same sums as :func:`texture_row`'s per-pixel
+    loop, in the same order per pixel, but a stage at a time over the run (u, v and their
+    derivatives; each texture's level of detail; each level's taps and weights; the texel
+    blend; each term's Q and its product with the texel) in short loops over structure-of-
+    arrays scratch ``fs`` (≥ :data:`RUN_FIELDS`, W) float64 and ``isc`` (≥ :data:`RUN_INDICES`,
+    W) int64. The per-pixel loop is one long dependent chain per pixel (floor, conversion,
+    index, gather, blend) in a body too large for the processor to overlap two pixels; these
+    loops are short, so consecutive pixels' chains overlap, and LLVM can vectorise several.
+
+    The Phong light sum adds g_L · B_L for every light, where the per-pixel loop skips
+    g_L = 0: the same value, since the sums start at +0, a sum of +0 and ±0 is +0, and a
+    product 0 · B (B finite, the tables are bounded) is ±0."""
+    n = j1 - j0
+    # unsigned indices throughout (uint64 with uint64 only: numba makes a mixed sum float):
+    # no check for a negative (from-the-end) index, which LLVM cannot rule out here
+    u1, u2, u3 = np.uint64(1), np.uint64(2), np.uint64(3)
+    u9 = np.uint64(9)
+    faces = geometry.faces.reshape(geometry.faces.size)
+    mt = tx.material_texture
+    uvs = tx.uvs.reshape(tx.uvs.size)
+    uv_map = tx.uv_map
+    texels = tx.texels
+    level_offset = tx.level_offset
+    level_width = tx.level_width
+    level_height = tx.level_height
+    ba_f = tx.basis_ambient.reshape(tx.basis_ambient.size)
+    bl_f = tx.basis_lights.reshape(tx.basis_lights.size)
+    b_row = tx.material_basis[m]
+    uu = fs[0]
+    vv = fs[1]
+    dudx = fs[2]
+    dvdx = fs[3]
+    dudy = fs[4]
+    dvdy = fs[5]
+    frac = fs[6]
+    t0 = fs[7]
+    t1 = fs[8]
+    t2 = fs[9]
+    w00 = fs[10]
+    w01 = fs[11]
+    w10 = fs[12]
+    w11 = fs[13]
+    lev = isc[0]
+    ia = isc[1]
+    ib = isc[2]
+    ic = isc[3]
+    id_ = isc[4]
+    uj0 = np.uint64(j0)
+    for r in range(n):
+        j = uj0 + np.uint64(r)
+        f = np.uint64(fid_row[j])
+        b1 = bary_row[u2 * j]
+        b2 = bary_row[u2 * j + u1]
+        b0 = 1.0 - b1 - b2
+        v0 = u2 * np.uint64(faces[u3 * f])
+        v1 = u2 * np.uint64(faces[u3 * f + u1])
+        v2 = u2 * np.uint64(faces[u3 * f + u2])
+        uu[r] = b0 * uvs[v0] + b1 * uvs[v1] + b2 * uvs[v2]
+        vv[r] = b0 * uvs[v0 + u1] + b1 * uvs[v1 + u1] + b2 * uvs[v2 + u1]
+    if tx.material_lod[m]:
+        for r in range(n):
+            j = j0 + r
+            f = fid_row[j]
+            dudx[r], dvdx[r], dudy[r], dvdy[r] = _uv_derivatives(
+                uv_map[f, 0], uv_map[f, 1], uv_map[f, 2], uv_map[f, 3], uv_map[f, 4],
+                uv_map[f, 5], uv_map[f, 6], uv_map[f, 7], uv_map[f, 8], j + 0.5, y)
+    looked_up = -1
+    for e in range(3):
+        ti = mt[m, e]
+        if ti < 0:
+            continue
+        if ti != looked_up:  # ka defaults to kd's texture: one lookup for both
+            first = tx.tex_first[ti]
+            wrap = tx.tex_wrap[ti]
+            trilinear = tx.tex_filter[ti] == TRILINEAR
+            su = tx.tex_transform[ti, 0]
+            sv = tx.tex_transform[ti, 1]
+            ou = tx.tex_transform[ti, 2]
+            ov = tx.tex_transform[ti, 3]
+            if trilinear:
+                n_levels = tx.tex_levels[ti]
+                w0 = level_width[first]
+                h0 = level_height[first]
+                for r in range(n):
+                    l0, fr = _level_of_detail(w0, h0, n_levels, su, sv, dudx[r], dvdx[r],
+                                              dudy[r], dvdy[r])
+                    lev[r] = first + l0
+                    frac[r] = fr
+            else:
+                for r in range(n):
+                    lev[r] = first
+                    frac[r] = 0.0
+            for lv in range(2 if trilinear else 1):
+                for r in range(n):
+                    if lv and not frac[r] > 0.0:
+                        continue
+                    le = np.uint64(lev[r] + lv)
+                    a, b, c, d, wa, wb, wc, wd = _bilinear_taps(
+                        level_width[le], level_height[le], wrap, uu[r] * su + ou, vv[r] * sv + ov)
+                    off = level_offset[le]
+                    ia[r] = off + a * 3
+                    ib[r] = off + b * 3
+                    ic[r] = off + c * 3
+                    id_[r] = off + d * 3
+                    w00[r] = wa
+                    w01[r] = wb
+                    w10[r] = wc
+                    w11[r] = wd
+                for r in range(n):
+                    if lv and not frac[r] > 0.0:
+                        continue
+                    ua = np.uint64(ia[r])
+                    ub = np.uint64(ib[r])
+                    uc = np.uint64(ic[r])
+                    ud = np.uint64(id_[r])
+                    wa = w00[r]
+                    wb = w01[r]
+                    wc = w10[r]
+                    wd = w11[r]
+                    red = wa * texels[ua] + wb * texels[ub] + wc * texels[uc] + wd * texels[ud]
+                    green = (wa * texels[ua + u1] + wb * texels[ub + u1]
+                             + wc * texels[uc + u1] + wd * texels[ud + u1])
+                    blue = (wa * texels[ua + u2] + wb * texels[ub + u2]
+                            + wc * texels[uc + u2] + wd * texels[ud + u2])
+                    if lv:
+                        weight = frac[r]
+                        t0[r] += weight * red
+                        t1[r] += weight * green
+                        t2[r] += weight * blue
+                    else:
+                        weight = 1.0 - frac[r]
+                        t0[r] = 0.0 + weight * red
+                        t1[r] = 0.0 + weight * green
+                        t2[r] = 0.0 + weight * blue
+            looked_up = ti
+        if e == 0:  # Q = the ambient basis table, the run's constant
+            o = 9 * b_row
+            q0, q1, q2 = ba_f[o], ba_f[o + 1], ba_f[o + 2]
+            q3, q4, q5 = ba_f[o + 3], ba_f[o + 4], ba_f[o + 5]
+            q6, q7, q8 = ba_f[o + 6], ba_f[o + 7], ba_f[o + 8]
+            for r in range(n):
+                a = u3 * (uj0 + np.uint64(r))
+                x0 = t0[r]
+                x1 = t1[r]
+                x2 = t2[r]
+                acc_f[a] += x0 * q0 + x1 * q3 + x2 * q6
+                acc_f[a + u1] += x0 * q1 + x1 * q4 + x2 * q7
+                acc_f[a + u2] += x0 * q2 + x1 * q5 + x2 * q8
+        elif filtered:  # Q per Phong point, with the shadows' spectral transmittances
+            ue = np.uint64(e - 1)
+            for r in range(n):
+                j = uj0 + np.uint64(r)
+                o = u9 * (u2 * np.uint64(point_of[j]) + ue)  # (W, 2, 3, 3)
+                x0 = t0[r]
+                x1 = t1[r]
+                x2 = t2[r]
+                a = u3 * j
+                acc_f[a] += (x0 * tq_f[o] + x1 * tq_f[o + u3]
+                             + x2 * tq_f[o + np.uint64(6)])
+                acc_f[a + u1] += (x0 * tq_f[o + u1] + x1 * tq_f[o + np.uint64(4)]
+                                  + x2 * tq_f[o + np.uint64(7)])
+                acc_f[a + u2] += (x0 * tq_f[o + u2] + x1 * tq_f[o + np.uint64(5)]
+                                  + x2 * tq_f[o + np.uint64(8)])
+        else:  # Q = Σ_L g_L · B_L
+            gh_e = gh[:, e - 1]  # (L, ≥ K)
+            ob = 9 * n_lights * (2 * b_row + e - 1)  # (B, 2, L, 3, 3)
+            for r in range(n):
+                j = uj0 + np.uint64(r)
+                k = np.uint64(point_of[j])
+                q0 = q1 = q2 = q3 = q4 = q5 = q6 = q7 = q8 = 0.0
+                for li in range(n_lights):
+                    g = gh_e[li, k]
+                    ol = np.uint64(ob + 9 * li)
+                    q0 += g * bl_f[ol]
+                    q1 += g * bl_f[ol + u1]
+                    q2 += g * bl_f[ol + u2]
+                    q3 += g * bl_f[ol + u3]
+                    q4 += g * bl_f[ol + np.uint64(4)]
+                    q5 += g * bl_f[ol + np.uint64(5)]
+                    q6 += g * bl_f[ol + np.uint64(6)]
+                    q7 += g * bl_f[ol + np.uint64(7)]
+                    q8 += g * bl_f[ol + np.uint64(8)]
+                x0 = t0[r]
+                x1 = t1[r]
+                x2 = t2[r]
+                a = u3 * j
+                acc_f[a] += x0 * q0 + x1 * q3 + x2 * q6
+                acc_f[a + u1] += x0 * q1 + x1 * q4 + x2 * q7
+                acc_f[a + u2] += x0 * q2 + x1 * q5 + x2 * q8
+
+
 @njit(cache=True, error_model="numpy")
 def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, acc, q, texel):
     """Add the textured terms of every pixel of row ``i`` whose material has a texture to
@@ -278,13 +481,37 @@ def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, 
     bl_f = basis_lights.reshape(basis_lights.size)
     tq_f = tq.reshape(tq.size)
     vc_side = 27 * vc.shape[1]  # (2, R, 9 slots, 3): one side's rows
+    # runs of Phong pixels of one material with RGB bilinear or trilinear textures in a
+    # three-channel render go to _phong_rgb_run, a stage at a time
+    fs = np.empty((RUN_FIELDS if three else 0, width))
+    isc = np.empty((RUN_INDICES if three else 0, width), dtype=np.int64)
+    run_end = 0
     for j in range(width):
+        if j < run_end:
+            continue
         f = fid_row[j]
         if f < 0:
             continue
         m = face_material[f]
         if mt[m, 0] < 0 and mt[m, 1] < 0 and mt[m, 2] < 0:
             continue
+        if three and face_shading[f] == 2:
+            runs = True
+            for e in range(3):
+                ti = mt[m, e]
+                if ti >= 0 and (tex_spectral[ti] or tex_channels[ti] != 3
+                                or tex_filter[ti] == NEAREST):
+                    runs = False
+            if runs:
+                run_end = j + 1
+                while run_end < width:
+                    f1 = fid_row[run_end]
+                    if f1 < 0 or face_material[f1] != m or face_shading[f1] != 2:
+                        break
+                    run_end += 1
+                _phong_rgb_run(j, run_end, y, m, fid_row, bary_row, point_of, gh, tq_f,
+                               n_lights, filtered, geometry, tx, acc_f, fs, isc)
+                continue
         b1 = bary_row[2 * j]
         b2 = bary_row[2 * j + 1]
         b0 = 1.0 - b1 - b2
