@@ -2,6 +2,7 @@
 
     python benchmarks/textures.py [--repeats 3] [--width 1920 --height 1080] [--size 1024]
     python benchmarks/textures.py --figure docs/textures.png
+    NUMBA_NUM_THREADS=1 python benchmarks/textures.py --pass [--repeats 7]
 
 The floor (a plane of size 10 under an icosphere of 20480 triangles, two point lights, D65
 ambient, Phong interpolation; ``render_speed.benchmark_scene``) gets, in turn: its untextured
@@ -13,6 +14,11 @@ frame to the untextured frame of the same mode; then the process's CPU time per 
 its ratio (on a loaded shared machine the CPU time is the steadier figure; run with
 ``NUMBA_NUM_THREADS=1`` to count no idle worker threads). The floor covers about 45 % of the
 pixels.
+
+``--pass`` times the texture pass alone (``texture_row`` over every row of the RGB frame,
+bilinear and trilinear, from a small driver with fixed light factors; the thread's CPU ms,
+minimum and median of ``--repeats``) and prints a digest of its sums, which any rewrite of
+the pass must leave unchanged.
 """
 
 from __future__ import annotations
@@ -67,6 +73,64 @@ def time_frames(scene, repeats: int, **kw) -> tuple[float, float, float]:
     return tuple(statistics.median(x) * 1e3 for x in (total, shade, cpu))
 
 
+def texture_pass(folder: Path, repeats: int) -> None:
+    """The ``--pass`` table (module docstring)."""
+    import hashlib
+
+    from numba import njit
+
+    import engine.rendering as rendering
+    from engine.kernels.texturing import texture_row
+
+    @njit(cache=False, error_model="numpy")
+    def every_row(face_id, bary, geometry, tx, n_lights, tq, acc):
+        height, width = face_id.shape
+        gh = np.empty((max(n_lights, 1), 3, width))  # light factors, some 0 (skipped lights)
+        for li in range(n_lights):
+            for t in range(3):
+                for j in range(width):
+                    gh[li, t, j] = 0.25 + 0.5 * ((j * 7 + li * 3 + t) % 11) / 11.0 if (j + li) % 13 else 0.0
+        point_of = np.arange(width)
+        q = np.empty((3, acc.shape[2]))
+        texel = np.empty(3)
+        for i in range(height):
+            texture_row(i, face_id[i], bary[i].reshape(2 * width), point_of, gh, tq, n_lights,
+                        geometry, tx, acc[i], q, texel)
+
+    captured = {}
+    original = rendering.shade_pixels
+
+    def spy(*args):
+        captured["args"] = args
+        return original(*args)
+
+    rendering.shade_pixels = spy
+    try:
+        print("| filter | CPU ms, min | median | digest of the sums |")
+        print("|---|---:|---:|---|")
+        for name, kd in (("bilinear", {"texture": "noise.png", "scale": [4.0, 4.0]}),
+                         ("trilinear", {"texture": "noise.png", "scale": [4.0, 4.0],
+                                        "filter": "trilinear"})):
+            render(textured_scene(folder, kd, 1920, 1080), mode="rgb")
+            (surfaces, geometry, _colours, _polygons, _view, lights, _materials, tables,
+             _occluders, _frame, tx, _kt) = captured["args"]
+            nch = tables.background.shape[0]
+            tq = np.empty((0, 2, 3, nch))  # no filtered shadow rays
+            acc = np.zeros((*surfaces.face_id.shape, nch))
+            n_lights = lights.kind.shape[0]
+            times = []
+            for _ in range(repeats + 1):  # the first compiles the driver
+                acc[:] = 0.0
+                t = time.thread_time()
+                every_row(surfaces.face_id, surfaces.bary, geometry, tx, n_lights, tq, acc)
+                times.append(time.thread_time() - t)
+            digest = hashlib.sha256(acc.tobytes()).hexdigest()[:16]
+            print(f"| {name} | {min(times[1:]) * 1e3:.1f} | {statistics.median(times[1:]) * 1e3:.1f} "
+                  f"| {digest} |", flush=True)
+    finally:
+        rendering.shade_pixels = original
+
+
 def figure(path: Path) -> None:
     """docs/textures.png: a checkerboard (64² texels, squares of 8) on a ground of 400 × 400
     repeated 50 times per side, seen from 0.5 above it, ambient light only, RGB mode; top to
@@ -102,6 +166,8 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=1920)
     parser.add_argument("--height", type=int, default=1080)
     parser.add_argument("--size", type=int, default=1024)
+    parser.add_argument("--pass", dest="texture_pass", action="store_true",
+                        help="time the texture pass alone (run with NUMBA_NUM_THREADS=1)")
     args = parser.parse_args()
     if args.figure:
         figure(args.figure)
@@ -109,6 +175,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         make_textures(folder, args.size)
+        if args.texture_pass:
+            texture_pass(folder, args.repeats)
+            return
         floors = {
             "untextured": "colorchecker:neutral 6.5 (.44 D)",
             "RGB texture, bilinear": {"texture": "noise.png", "scale": [4.0, 4.0]},
