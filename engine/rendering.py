@@ -41,7 +41,7 @@ from .kernels.texturing import SLOTS, Texturing, no_texturing
 from .tables import (ChannelTables, TextureTables, build_tables, build_texture_tables,
                      build_transmittance_textures, constant_attenuation, scene_light_spectrum,
                      scene_textures, scene_transmits, table_layout)
-from .textures import FILTERS, WRAPS
+from .textures import FILTERS, WRAPS, flat_levels, levels_max
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 MAX_LAYERS = 4
@@ -547,7 +547,8 @@ def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: 
                                            face_polygon)
         clamped += more
     frame = _new_frame(settings, sampling, tables, colours, spectrum, surfaces.layer_face.shape[0],
-                       textured, reuse)
+                       textured, reuse,
+                       (texturing, texel_max(texture_tables)) if textured else None)
     if ahead is not None:
         ahead.wait()  # then the call below loads the kernel it compiled
     clamped += shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials, tables,
@@ -880,6 +881,14 @@ def _material_lod(tt: TextureTables) -> np.ndarray:
                                  & trilinear[tt.material_texture]).any(axis=1))
 
 
+def texel_max(tt: TextureTables) -> float:
+    """The largest texel magnitude of the render's textures, in the channels the kernels read:
+    an RGB texture's own (computed once per texture, :meth:`~engine.textures.Texture.texel_max`),
+    a spectral texture's over its levels resampled to the render's sampling."""
+    return max((tex.texel_max() if tex.kind == "rgb" else levels_max(levels)
+                for tex, levels in zip(tt.textures, tt.texels)), default=0.0)
+
+
 def texel_store(textures: list, texels: list) -> tuple:
     """The kernels' texel store of ``textures`` with mip levels ``texels`` (per texture a
     tuple of (h, w, K) float32 levels), the fields ``texels`` … ``tex_transform`` of
@@ -890,7 +899,10 @@ def texel_store(textures: list, texels: list) -> tuple:
     sizes = np.array([level.size for level in levels], dtype=np.int64)
     n_levels = np.array([len(t) for t in texels], dtype=np.int64)
     i64 = partial(np.array, dtype=np.int64)
-    return (np.ascontiguousarray(np.concatenate([level.ravel() for level in levels]), dtype=np.float32),
+    # an RGB texture's levels are its own (engine.tables.texture_levels): flattened once
+    flats = [tex.flat() if chain is tex.levels else flat_levels(chain)
+             for tex, chain in zip(textures, texels)]
+    return (flats[0] if len(flats) == 1 else np.concatenate(flats),
             np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64),
             i64([level.shape[1] for level in levels]), i64([level.shape[0] for level in levels]),
             np.concatenate([[0], np.cumsum(n_levels)[:-1]]).astype(np.int64), n_levels,
@@ -1251,11 +1263,13 @@ def flat_polygon_points(geometry: Geometry, view: View, face_polygon: np.ndarray
 
 def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
                colours: PointColours, spectrum: bool, layers: int = 0,
-               textured: bool = False, reuse: _Reuse | None = None) -> Frame:
+               textured: bool = False, reuse: _Reuse | None = None,
+               texture_bound: tuple[Texturing, float] | None = None) -> Frame:
     """Output arrays for the shading pass: new, or the caller's (``reuse``). The shaded
     channels are XYZ (spectral, exact) or linear sRGB (RGB mode, and camera RGB with a
-    sensor); ``converted`` is the other of the two. A textured frame is always clamped
-    (texels of an EXR are not bounded)."""
+    sensor); ``converted`` is the other of the two. A textured frame is clamped unless
+    ``texture_bound``, its Texturing and largest texel (:func:`texel_max`), lets
+    :func:`~engine.kernels.shading.frame_bound` prove it bounded."""
     height, width = settings.height, settings.width
     n_spectrum = sampling.n if spectrum else 0
     if reuse is not None:
@@ -1265,27 +1279,31 @@ def _new_frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTabl
             converted = np.empty((height, width, 3), dtype=np.float32)
         spec = reuse.spectrum if n_spectrum else np.empty((1, 1, 0), dtype=np.float32)
         return _frame(settings, sampling, tables, colours, layers, n_spectrum, shaded, converted,
-                      spec, reuse.object_id, textured)
+                      spec, reuse.object_id, textured, texture_bound)
     return _frame(settings, sampling, tables, colours, layers, n_spectrum,
                   np.empty((height, width, 3), dtype=np.float32),
                   np.empty((height, width, 3), dtype=np.float32),
                   np.empty((height, width, n_spectrum) if n_spectrum else (1, 1, 0), dtype=np.float32),
-                  np.empty((height, width), dtype=np.int32), textured)
+                  np.empty((height, width), dtype=np.int32), textured, texture_bound)
 
 
 def _frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
            colours: PointColours, layers: int, n_spectrum: int, shaded: np.ndarray,
            converted: np.ndarray, spectrum: np.ndarray, object_id: np.ndarray,
-           textured: bool) -> Frame:
+           textured: bool, texture_bound: tuple[Texturing, float] | None) -> Frame:
     """The :class:`~engine.kernels.shading.Frame` over the given output arrays."""
     height = settings.height
     to_other = XYZ_TO_SRGB_MATRIX if sampling.is_spectral else sampling.xyz_weights.T
     if settings.sensor is not None:  # camera RGB: no matrix to anything; rgb is the shaded channels
         to_other = np.eye(3)
+    if texture_bound is not None:
+        bounded = frame_bound(tables, colours, to_other, layers, *texture_bound)
+    else:  # a textured frame without its textures' bound is clamped
+        bounded = not textured and frame_bound(tables, colours, to_other, layers)
     return Frame(shaded=shaded, converted=converted, spectrum=spectrum, object_id=object_id,
                  n_spectrum=n_spectrum,
                  conversion=np.ascontiguousarray(to_other),
-                 clamp=textured or not frame_bound(tables, colours, to_other, layers),
+                 clamp=not bounded,
                  row_order=np.ascontiguousarray(interleaved_order(height)))
 
 
