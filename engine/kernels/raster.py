@@ -245,40 +245,45 @@ def _tile_range(t, tris, width, height, tile):
 def bin_triangles(tris, width, height, tile):
     """Bin triangles to tiles. Returns ``(offsets (T+1,), items (K,) int32)``: the triangles
     of tile ``k`` (row-major tiles of ``tile`` × ``tile`` pixels) are
-    ``items[offsets[k]:offsets[k+1]]``, in increasing triangle order. Both passes run in
-    parallel over chunks of triangles: each chunk counts, then writes, its own part of every
-    tile's list."""
+    ``items[offsets[k]:offsets[k+1]]``, in increasing triangle order. One parallel pass over
+    chunks of triangles finds each triangle's tile range and counts, per chunk, the
+    triangles of every tile; the lists are then filled in one serial pass over those ranges
+    (no helper call per triangle: a few stores each). One ``prange`` loop rather than a
+    second one for the fill: each costs the compile a gufunc (docs/design.md, "Parts on
+    threads, not prange")."""
     tiles_x = (width + tile - 1) // tile
     tiles_y = (height + tile - 1) // tile
     n_tiles = tiles_x * tiles_y
     n_tri = tris.faces.shape[0] + tris.cface.shape[0]
     n_chunks = max(1, min(64, n_tri // 2048))
     counts = np.zeros((n_chunks, n_tiles), dtype=np.int64)
+    ranges = np.empty((n_tri, 4), dtype=np.int64)
     for c in prange(n_chunks):
         for t in range(c * n_tri // n_chunks, (c + 1) * n_tri // n_chunks):
             tx0, tx1, ty0, ty1 = _tile_range(t, tris, width, height, tile)
+            ranges[t, 0] = tx0
+            ranges[t, 1] = tx1
+            ranges[t, 2] = ty0
+            ranges[t, 3] = ty1
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
                     counts[c, ty * tiles_x + tx] += 1
     offsets = np.zeros(n_tiles + 1, dtype=np.int64)
-    start = np.empty((n_chunks, n_tiles), dtype=np.int64)
+    fill = np.zeros(n_tiles, dtype=np.int64)
     total = 0
     for k in range(n_tiles):
         offsets[k] = total
+        fill[k] = total
         for c in range(n_chunks):
-            start[c, k] = total
             total += counts[c, k]
     offsets[n_tiles] = total
     items = np.empty(total, dtype=np.int32)
-    for c in prange(n_chunks):
-        fill = start[c]
-        for t in range(c * n_tri // n_chunks, (c + 1) * n_tri // n_chunks):
-            tx0, tx1, ty0, ty1 = _tile_range(t, tris, width, height, tile)
-            for ty in range(ty0, ty1 + 1):
-                for tx in range(tx0, tx1 + 1):
-                    k = ty * tiles_x + tx
-                    items[fill[k]] = t
-                    fill[k] += 1
+    for t in range(n_tri):
+        for ty in range(ranges[t, 2], ranges[t, 3] + 1):
+            for tx in range(ranges[t, 0], ranges[t, 1] + 1):
+                k = ty * tiles_x + tx
+                items[fill[k]] = t
+                fill[k] += 1
     return offsets, items
 
 
