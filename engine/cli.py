@@ -316,8 +316,8 @@ def _load_scene(path: str, light: str | None = None):
 
 def _render(args: argparse.Namespace) -> int:
     from .output import check_output, save_result
-    from .compile_ahead import shading_cached
-    from .kernels import COLD_COMPILE_SECONDS, kernels_cached
+    from .compile_ahead import COLD_COMPILE_SECONDS, shading_cached
+    from .kernels import kernels_cached
     from .numba_setup import set_up_numba
     from .rendering import render
 

@@ -34,6 +34,11 @@ import threading
 from pathlib import Path
 from typing import Any
 
+COLD_COMPILE_SECONDS = "about 15-20 s"
+"""What compiling the demo's kernels takes on a cold cache on 2 idle cores, in the render and
+its worker: 16.3-19.0 s of wall clock measured (docs/benchmarks.md, "Start-up and compile
+time"). Kept here, not in the kernels package, whose every edit drops the kernel cache
+(:func:`engine.kernels.drop_stale_cache`)."""
 WAIT_SECONDS = 900.0
 """How long a render waits for the worker before killing it and compiling in-process."""
 

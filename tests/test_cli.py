@@ -475,8 +475,9 @@ def test_compile_notice_only_when_a_kernel_will_be_compiled(tmp_path, capsys, mo
                                                             uncached, announced):
     """The demo never clips a face, so an uncached clip_faces alone is no reason to announce
     a compilation; an uncached kernel every render runs is. The notice states the cold
-    compile time once (engine.kernels.COLD_COMPILE_SECONDS)."""
+    compile time once (engine.compile_ahead.COLD_COMPILE_SECONDS)."""
     import engine.kernels as kernels
+    from engine.compile_ahead import COLD_COMPILE_SECONDS
 
     # one render first, so that every kernel is cached whatever ran before this test (on a
     # cold numba cache the case with nothing marked uncached would rightly announce)
@@ -489,7 +490,7 @@ def test_compile_notice_only_when_a_kernel_will_be_compiled(tmp_path, capsys, mo
     assert code == 0
     assert ("compiling the numba kernels" in err) == announced
     if announced:
-        assert kernels.COLD_COMPILE_SECONDS in err
+        assert COLD_COMPILE_SECONDS in err
 
 
 def test_exact_mode_summary_says_exact(tmp_path, capsys):

@@ -35,11 +35,6 @@ CONDITIONAL_KERNELS = ("raster.clip_faces", "visibility._build", "visibility.vie
 ``_build`` (the BVH) only when some light casts shadows or a material transmits,
 ``view_layers`` only when a material transmits."""
 
-COLD_COMPILE_SECONDS = "about 20-30 s"
-"""What compiling the demo's kernels takes on a cold cache on 2 idle cores, the shading pass
-in a worker process (engine/compile_ahead.py): measured 22.5 s of wall clock for the README's
-first command in a fresh install, 26.7-30.3 s in benchmarks/startup.py's cold runs
-(docs/benchmarks.md)."""
 
 
 def kernel(name: str):

@@ -6,7 +6,8 @@ import numpy as np
 
 from spectra import Spectrum, SpectrumError, normalise_light
 
-from ..kernels import COLD_COMPILE_SECONDS, KERNELS
+from ..compile_ahead import COLD_COMPILE_SECONDS
+from ..kernels import KERNELS
 from ..lights import light_area
 from ..rendering import (MAX_LAYERS, effective_settings, estimate_bytes, extended_spectra,
                          hidden_face_count, render_sampling, shadow_plan)
