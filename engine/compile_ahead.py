@@ -34,9 +34,10 @@ import threading
 from pathlib import Path
 from typing import Any
 
-COLD_COMPILE_SECONDS = "about 15-20 s"
+COLD_COMPILE_SECONDS = "about 14-16 s"
 """What compiling the demo's kernels takes on a cold cache on 2 idle cores, in the render and
-its worker: 16.3-19.0 s of wall clock measured (docs/benchmarks.md, "Start-up and compile
+its worker: 14.0 s of wall clock for the README's first command in a fresh install (twice),
+14.2-15.6 s in benchmarks/startup.py's cold runs (docs/benchmarks.md, "Start-up and compile
 time"). Kept here, not in the kernels package, whose every edit drops the kernel cache
 (:func:`engine.kernels.drop_stale_cache`)."""
 WAIT_SECONDS = 900.0
@@ -207,8 +208,8 @@ def row_pass_calls(shading: tuple) -> dict[str, tuple]:
     the longest chain of the demo's compile (light_factors, shadow_factors, shade_row, then
     the two kernels, in one process), while the render's own kernels (rasterizer, BVH) take
     a third of the time; compiling two of its functions in the render evens the two out
-    (docs/benchmarks.md, "First run"). tests/test_startup.py checks that these are the
-    types of the render's own calls (one specialisation each)."""
+    (docs/benchmarks.md, "Start-up and compile time"). tests/test_startup.py checks that these
+    are the types of the render's own calls (one specialisation each)."""
     import numpy as np
 
     from .kernels.lighting import POINT_FIELDS, light_factors, shadow_factors

@@ -5,10 +5,12 @@ are not numba ``parallel=True`` kernels with a ``prange`` loop: numba compiles a
 body into a gufunc whose library links the IR of every function it calls, then a wrapper that
 links it again, then the kernel that links both, and LLVM optimises and generates machine code
 for the callees each time (for the shading pass, 7.1 s of the 8.6 s its own body took to
-compile, against 1.9 s without ``parallel``: docs/benchmarks.md, "First run"). Instead their
-work is split into ``parts`` parts, a plain ``nogil`` kernel does part p, and
-:func:`run_parts` runs the parts on Python threads, one a thread, as numba's default static
-schedule of a ``prange`` over ``parts`` items would.
+compile, against 1.9 s without ``parallel``: docs/benchmarks.md, "Start-up and compile
+time"). Instead their work is split into ``parts`` parts, a plain ``nogil`` kernel does part
+p, and :func:`run_parts` runs the parts on Python threads, one a thread, as numba's default
+static schedule of a ``prange`` over ``parts`` items would. Not for loops whose body calls
+small inline helpers with array arguments: outside a parfor each such call counts references
+(docs/design.md, "Parts on threads, not prange").
 
 The number of threads is numba's, :func:`numba.get_num_threads` of the calling thread
 (``NUMBA_NUM_THREADS``, or :func:`numba.set_num_threads`), so a caller that limits numba's
