@@ -521,3 +521,19 @@ def test_affine_texture_coordinates_follow_the_screen(tmp_path):
     assert np.count_nonzero(shown["affine"][judged] != expected[judged]) == 0
     # and perspective-correct UVs put the texels elsewhere: the warp of affine texturing
     assert np.count_nonzero(shown["perspective"][judged] != expected[judged]) > 200
+
+
+def test_three_channel_gouraud_pixels_are_the_per_channel_blend_bit_for_bit():
+    """Gouraud pixels with three table channels (XYZ only, RGB mode) take a run loop that
+    loads the face's vertex colours once; with the spectral buffer (N + 3 channels) the same
+    pixels take the per-channel blend. Both give the same XYZ, bit for bit, on the demo with
+    every object Gouraud-shaded (Phong and Blinn specular), and the Gouraud faces really are
+    interpolated (the image is not the flat one)."""
+    scene = load_scene(SCENES / "spheres.toml")
+    for kw in ({"shading": "gouraud"}, {"shading": "gouraud", "specular": "blinn"}):
+        fast = render(scene, width=160, height=120, **kw)
+        general = render(scene, width=160, height=120, spectrum=True, **kw)
+        assert fast.mask.mean() > 0.2
+        assert np.array_equal(fast.xyz, general.xyz)
+        flat = render(scene, width=160, height=120, shading="flat")
+        assert np.abs(fast.xyz - flat.xyz).max() > 0.01

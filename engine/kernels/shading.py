@@ -492,6 +492,24 @@ def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, 
                 a = np.uint64(jj) * un
                 for c in range(un):
                     acc_f[a + c] = fc_f[s0 + c]
+        elif mode == GOURAUD and nch == 3 and not scanline:
+            # the three channels of the run's vertices loaded once; per pixel the sums of
+            # _blend_channels, term for term (bitwise the same), in a loop without branches
+            o = side_stride if face_back[uf] else 0
+            s0 = np.uint64(o + v0 * 3)
+            s1 = np.uint64(o + v1 * 3)
+            s2 = np.uint64(o + v2 * 3)
+            x0, y0, z0 = vc_f[s0], vc_f[s0 + 1], vc_f[s0 + 2]
+            x1, y1, z1 = vc_f[s1], vc_f[s1 + 1], vc_f[s1 + 2]
+            x2, y2, z2 = vc_f[s2], vc_f[s2 + 1], vc_f[s2 + 2]
+            for jj in range(np.uint64(j), np.uint64(run_end)):
+                b1 = bary_row[2 * jj]
+                b2 = bary_row[2 * jj + 1]
+                b0 = 1.0 - b1 - b2
+                a = 3 * jj
+                acc_f[a] = b0 * x0 + b1 * x1 + b2 * x2
+                acc_f[a + 1] = b0 * y0 + b1 * y1 + b2 * y2
+                acc_f[a + 2] = b0 * z0 + b1 * z1 + b2 * z2
         elif mode == GOURAUD:
             o = side_stride if face_back[uf] else 0
             for jj in range(j, run_end):
