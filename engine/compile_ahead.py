@@ -39,8 +39,8 @@ COLD_COMPILE_SECONDS = "about 15-20 s"
 its worker: 14.0 s of wall clock for the README's first command in a fresh install and
 14.2-15.6 s in benchmarks/startup.py's cold runs at one time of the day, 20.0 s and
 18.5-19.7 s an hour later on the same idle VM, whose host was then slower for everything
-(docs/benchmarks.md, "Start-up and compile time"). Kept here, not in the kernels package, whose every edit drops the kernel cache
-(:func:`engine.kernels.drop_stale_cache`)."""
+(docs/benchmarks.md, "Start-up and compile time"). Kept here, not in the kernels package,
+whose every edit drops the kernel cache (:func:`engine.kernels.drop_stale_cache`)."""
 WAIT_SECONDS = 900.0
 """How long a render waits for the worker before killing it and compiling in-process."""
 

@@ -36,7 +36,6 @@ CONDITIONAL_KERNELS = ("raster.clip_faces", "visibility._build", "visibility.vie
 ``view_layers`` only when a material transmits."""
 
 
-
 def kernel(name: str):
     """The numba dispatcher of a :data:`KERNELS` entry, e.g. ``kernel("shading.shade_pixel_rows")``."""
     from importlib import import_module

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import os
 import threading
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 
 import numba
 
@@ -58,8 +58,7 @@ def run_parts(kernel, *args) -> int:
     try:
         total = kernel(0, parts, *args)
     finally:
-        results = [f.exception() or f.result() for f in futures]  # waits for every part
-    for r in results:
-        if isinstance(r, BaseException):
-            raise r
-    return total + sum(results)
+        wait(futures)  # every part finished, whatever part 0 did
+    for f in futures:
+        total += f.result()  # raises the first failed part's error
+    return total
