@@ -261,7 +261,10 @@ def main() -> None:
     scene, spectrum, overrides = pickle.loads(_read_payload())
 
     from .kernels.shading import shade_pixels, shade_points
+    from .numba_setup import set_up_numba
     from .rendering import kernel_arguments
+
+    set_up_numba()
 
     points, shading = kernel_arguments(scene, spectrum, **overrides)
     compile_share(shading, WORKER_FIRST)

@@ -15,6 +15,8 @@ CPU). :func:`set_up_numba` does that refresh itself, without two costs that come
   default policy keeps the idle threads spinning, taking the cores from the main thread and
   from other processes (0.1 s of CPU in a warm demo render); a sleeping thread wakes in
   microseconds.
+* numba compares compile flags slowly (:func:`faster_flag_comparison`): 13 % of the CPU of
+  compiling the demo's kernels on an empty cache.
 
 This module is outside ``engine/kernels/`` on purpose: every edit there drops the kernels'
 cache (:func:`engine.kernels.drop_stale_cache`).
@@ -45,6 +47,7 @@ def set_up_numba() -> None:
         return
     if config.DISABLE_JIT:
         return
+    faster_flag_comparison()
     blas = load_alone("scipy.linalg.cython_blas")
     try:
         cpu_target.target_context.refresh()
@@ -74,3 +77,59 @@ def load_alone(name: str):
         sys.modules.pop(name, None)
         return None
     return module
+
+
+def faster_flag_comparison() -> bool:
+    """Make numba's compile flags (``numba.core.targetconfig.TargetConfig``) compare equal and
+    hash without building a dict of every option; True if done (numba 0.60–0.69, whose class
+    this was checked against), False otherwise.
+
+    Why: typing a call looks up each ``@overload`` template's implementation cache, whose key
+    holds the current flags, and ``TargetConfig.__hash__`` is a hash of the option *names*
+    (the same for every instance), so every lookup compares flags with ``__eq__``, which
+    builds ``values()`` (about 50 property reads) for both sides. Compiling the demo's
+    kernels on an empty cache made 120 k such comparisons and 54 k hashes: 4–5 s of 31 s of
+    CPU (one process, one thread), which this saves.
+
+    The replacements give the same answers. The hash is computed from ``options`` as before
+    (``values()``' keys are ``options``' keys), without the property reads. Equality: an
+    option reads ``_values.get(name, option.default)``, so two instances of one class are
+    equal when their ``_values`` are, and otherwise when every option set in either reads
+    the same on both (the others read their default on both); anything else (another class,
+    an unknown key) goes to numba's own ``__eq__``. tests/test_startup.py checks both
+    against numba's on the flags of real compiles."""
+    try:
+        import numba
+        from numba.core.targetconfig import TargetConfig
+    except ImportError:
+        return False
+    version = tuple(int(part) for part in numba.__version__.split(".")[:2] if part.isdigit())
+    if not (0, 60) <= version < (0, 70):
+        return False
+    if getattr(TargetConfig.__eq__, "_spectrashade", False):
+        return True
+    numba_eq = TargetConfig.__eq__
+
+    def __eq__(self, other):
+        if self is other:
+            return True
+        if not isinstance(other, TargetConfig) or self.options is not other.options:
+            return numba_eq(self, other)
+        mine, theirs = self._values, other._values
+        if mine == theirs:
+            return True
+        for name in mine.keys() | theirs.keys():
+            option = self.options.get(name)
+            if option is None:
+                return numba_eq(self, other)
+            if mine.get(name, option.default) != theirs.get(name, option.default):
+                return False
+        return True
+
+    def __hash__(self):
+        return hash(tuple(sorted(self.options)))
+
+    __eq__._spectrashade = True
+    TargetConfig.__eq__ = __eq__
+    TargetConfig.__hash__ = __hash__
+    return True

@@ -357,6 +357,65 @@ def test_numba_set_up_finds_blas_without_importing_scipy_linalg():
         assert out == [expected]
 
 
+def test_numba_flags_compare_and_hash_as_numba_defines_them():
+    """After :func:`faster_flag_comparison`, compile flags (numba's ``Flags``) compare equal
+    exactly when numba's definition, ``values() == values()``, says so, and equal flags hash
+    alike: on flags built with options set, set to their defaults and deleted, and on every
+    flags object real compiles (parallel, fastmath, nogil, inlining) left in memory."""
+    import gc
+    import itertools
+
+    import numba
+    import numpy as np
+    from numba.core.compiler import Flags
+    from numba.core.cpu import ParallelOptions
+
+    from engine.numba_setup import faster_flag_comparison
+
+    assert faster_flag_comparison() is True  # the installed numba is in the checked range
+    assert faster_flag_comparison() is True  # a second call leaves the first's methods
+
+    def parallel_sum(a):
+        s = 0.0
+        for i in numba.prange(a.shape[0]):
+            s += a[i]
+        return s
+
+    def scaled(a):
+        return np.zeros_like(a) * 2.0 + a[0]
+
+    a = np.arange(8.0)
+    for options in ({"parallel": True}, {"fastmath": True}, {"nogil": True}, {}):
+        assert numba.njit(**options)(parallel_sum)(a) == 28.0
+        assert numba.njit(**options)(scaled)(a)[0] == 0.0
+
+    built = [Flags() for _ in range(8)]
+    built[1].nrt = True
+    built[2].nrt = True
+    built[2].release_gil = False  # explicitly the default: equal to built[1]
+    built[3].auto_parallel = ParallelOptions(True)
+    built[4].auto_parallel = ParallelOptions(True)
+    built[5].error_model = "numpy"
+    built[6].error_model = "numpy"
+    built[6].release_gil = True
+    built[7].nrt = True
+    del built[7].nrt  # back to unset: equal to Flags()
+    seen = [obj for obj in gc.get_objects() if type(obj) is Flags][:300]
+    assert len(seen) > len(built)
+    flags = built + seen
+    equal_pairs = 0
+    for x, y in itertools.product(flags, repeat=2):
+        expected = x.values() == y.values()
+        assert (x == y) is expected, (x, y)
+        assert (x != y) is not expected
+        if expected:
+            assert hash(x) == hash(y)
+            equal_pairs += x is not y
+    assert built[1] == built[2] and built[7] == built[0] and built[3] == built[4]
+    assert built[5] != built[6] and built[0] != built[1]
+    assert equal_pairs > 20
+
+
 def test_the_program_holds_the_collector_off_until_numba_is_set_up(tmp_path):
     """``main()`` without argv (the program) renders with start-up's objects frozen and the
     collector on; ``main([...])`` in-process leaves the collector as it was; the program
