@@ -189,6 +189,54 @@ def test_contact_shadow_without_a_gap():
     assert max(gaps) <= 1, f"gap of {max(gaps)} pixels"
 
 
+def test_one_plane_test_matches_its_definition_past_the_first_faces():
+    """``_in_one_plane`` (which tests each mesh's first faces before all of them) answers as
+    the definition over every face and vertex at once does: planes of 300 faces, some with
+    zero normals first, with one vertex lifted or one normal tilted past the first 64, in one
+    mesh or split into two, and a mesh whose faces all have zero normals."""
+    from types import SimpleNamespace
+
+    from engine.rendering import _in_one_plane
+
+    def definition(meshes):
+        points = np.concatenate([m.vertices for m in meshes])
+        normals = np.concatenate([m.face_normals for m in meshes])
+        normals = normals[np.any(normals != 0.0, axis=1)]
+        if not normals.shape[0]:
+            return False
+        n = normals[0]
+        size = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+        return bool(np.all(np.abs(normals @ n) >= 1.0 - 1e-12)
+                    and np.all(np.abs((points - points[0]) @ n) <= 1e-12 * max(size, 1e-300)))
+
+    rng = np.random.default_rng(3)
+    tilt = np.array([0.0, np.sin(1e-5), np.cos(1e-5)])
+    cases = []
+    for change in ("none", "lift", "tilt", "flip", "zeros first", "all zero"):
+        vertices = np.column_stack([rng.uniform(-5, 5, (450, 2)), np.full(450, 2.0)])
+        normals = np.tile([0.0, 0.0, 1.0], (300, 1))
+        if change == "lift":
+            vertices[400, 2] += 1e-6
+        elif change == "tilt":
+            normals[200] = tilt
+        elif change == "flip":
+            normals[150:] *= -1.0   # antiparallel normals: still one plane
+        elif change == "zeros first":
+            normals[:70] = 0.0
+        elif change == "all zero":
+            normals[:] = 0.0
+        one = [SimpleNamespace(vertices=vertices, face_normals=normals)]
+        two = [SimpleNamespace(vertices=vertices[:100], face_normals=normals[:40]),
+               SimpleNamespace(vertices=vertices[100:], face_normals=normals[40:])]
+        cases += [(change, one), (change, two)]
+    answers = {}
+    for change, meshes in cases:
+        assert _in_one_plane(meshes) is definition(meshes), change
+        answers.setdefault(change, set()).add(_in_one_plane(meshes))
+    assert answers == {"none": {True}, "lift": {False}, "tilt": {False}, "flip": {True},
+                       "zeros first": {True}, "all zero": {False}}
+
+
 def test_what_needs_no_shadow_work():
     """No shadow rays for lights with shadows = false, for a single convex object on its
     own, or for surfaces all in one plane; the images are those of unshadowed renders."""
