@@ -28,7 +28,7 @@ from .camera import CameraFrame, camera_frame
 from .errors import SceneError, spectral_output_error
 from .kernels import check_cache
 from .kernels.lighting import DIRECTIONAL, POINT, SPOT, Lights, Materials, View
-from .kernels.raster import interleaved_order, raster_positions, rasterize
+from .kernels.raster import camera_coordinates, interleaved_order, raster_positions, rasterize
 from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, Points, Polygons,
                               Surfaces, back_facing, frame_bound, shade_pixels, shade_points)
 from .kernels.visibility import (BVH, EPSILON_SCALE, CameraRays, KtTextures, Occluders, build_bvh,
@@ -1328,7 +1328,11 @@ def _colour_stage(scene: Scene, settings: RenderSettings,
 
 
 def _camera_space(camera: CameraFrame, positions: np.ndarray) -> np.ndarray:
-    return camera.to_camera(positions) if positions.size else np.zeros((0, 3))
+    """``camera.to_camera(positions)`` of (V, 3) points, bitwise, by a kernel."""
+    if not positions.size:
+        return np.zeros((0, 3))
+    return camera_coordinates(np.ascontiguousarray(positions, dtype=np.float64), camera.eye,
+                              camera.right, camera.up, camera.forward)
 
 
 _GBUFFERS = threading.local()

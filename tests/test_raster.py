@@ -313,3 +313,28 @@ def test_degenerate_and_empty_input():
     cam = np.array([[0.0, 0.0, 2.0], [0.5, 0.5, 2.0], [1.0, 1.0, 2.0]])
     fid, _, _ = rasterize(cam, np.array([[0, 1, 2]]), Projection(near=0.1, perspective=True, scale_x=1.0, scale_y=1.0, width=8, height=8))
     assert np.all(fid == -1)
+
+
+def test_camera_coordinates_are_to_camera_bit_for_bit():
+    """The kernel behind every render's camera-space vertices gives
+    ``CameraFrame.to_camera``'s values exactly, for perspective and orthographic cameras in
+    general positions, and the known frame of a camera on the +z axis looking at the origin."""
+    from engine.camera import camera_frame
+    from engine.kernels.raster import camera_coordinates
+    from engine.scene import Camera
+
+    rng = np.random.default_rng(11)
+    points = rng.normal(scale=20.0, size=(5000, 3))
+    for projection in ("perspective", "orthographic"):
+        for _ in range(5):
+            eye = rng.normal(scale=10.0, size=3)
+            camera = Camera(eye=tuple(eye), target=tuple(eye + rng.normal(size=3)), up=(0.0, 1.0, 0.0),
+                            fov=50.0, projection=projection, height=4.0, near=0.1)
+            frame = camera_frame(camera, 64, 48)
+            got = camera_coordinates(points, frame.eye, frame.right, frame.up, frame.forward)
+            assert np.array_equal(got, frame.to_camera(points))
+    frame = camera_frame(Camera(eye=(0.0, 0.0, 5.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0),
+                                fov=50.0, projection="perspective", height=2.0, near=0.1), 64, 48)
+    got = camera_coordinates(np.array([[1.0, 2.0, 3.0]]), frame.eye, frame.right, frame.up,
+                             frame.forward)
+    assert np.array_equal(got, [[1.0, 2.0, 2.0]])   # x right, y up, depth 5 − 3

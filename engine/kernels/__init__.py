@@ -24,7 +24,7 @@ from __future__ import annotations
 import hashlib
 import os
 
-KERNELS = ("raster.project_vertices", "raster.classify_faces", "raster.clip_faces",
+KERNELS = ("raster.camera_coordinates", "raster.project_vertices", "raster.classify_faces", "raster.clip_faces",
            "raster.bin_triangles", "raster._rasterize_tiles", "shading.back_facing",
            "shading.shade_point_chunks", "shading.shade_pixel_rows", "visibility._build",
            "visibility.view_layers")

@@ -74,6 +74,24 @@ GBuffer.__doc__ = """``face_id`` (H, W) int32, ``bary`` (H, W, 2) float64 and ``
 float64 (or (0, 0): not kept); see :func:`rasterize`."""
 
 
+@njit(cache=True, error_model="numpy")
+def camera_coordinates(points, eye, right, up, forward):
+    """``(V, 3)`` world points → ``(V, 3)`` camera coordinates (x_c, y_c, depth): d = P − eye
+    and its dot products with the unit vectors ``right``, ``up`` and ``forward`` (3,), summed
+    in :meth:`engine.camera.CameraFrame.to_camera`'s order, so bitwise its values (numpy's
+    element-wise form takes 15 passes over the array: 6 ms for 164k vertices, this 0.3 ms)."""
+    nv = points.shape[0]
+    out = np.empty((nv, 3))
+    for v in range(nv):
+        dx = points[v, 0] - eye[0]
+        dy = points[v, 1] - eye[1]
+        dz = points[v, 2] - eye[2]
+        out[v, 0] = dx * right[0] + dy * right[1] + dz * right[2]
+        out[v, 1] = dx * up[0] + dy * up[1] + dz * up[2]
+        out[v, 2] = dx * forward[0] + dy * forward[1] + dz * forward[2]
+    return out
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def project_vertices(cam, projection):
     """Raster position ``vxy`` (V, 2) and depth key ``vkey`` (V,) of each camera-space vertex
