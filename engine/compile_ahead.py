@@ -105,19 +105,26 @@ def _cpus() -> int:
 
 
 def shading_cached(scene: Any) -> bool:
-    """Whether numba's cache holds the specialisation of the shading pass a render of
-    ``scene`` runs, the lean or the full one (its last argument, kt, None or not:
-    :func:`engine.rendering.full_shading`); True if that cannot be told."""
+    """Whether this process has, or numba's cache holds, the specialisation of the shading
+    pass a render of ``scene`` runs, the lean or the full one (its last argument, kt, None or
+    not: :func:`engine.rendering.full_shading`); True if that cannot be told. The process's
+    own dispatcher is asked first: reading the cache index costs 1 ms a frame."""
     from numba.core import types
 
-    from .kernels import cached_signatures
+    from .kernels import cached_signatures, kernel
     from .rendering import full_shading
 
+    full = full_shading(scene)
+
+    def has_one(signatures) -> bool:
+        return any((not isinstance(sig[-1], types.NoneType)) == full for sig in signatures)
+
+    if has_one(kernel("shading.shade_pixel_rows").signatures):
+        return True
     signatures = cached_signatures("shading.shade_pixel_rows")
     if signatures is None:  # cannot be told: do not guess
         return True
-    full = full_shading(scene)
-    return any((not isinstance(sig[-1], types.NoneType)) == full for sig in signatures)
+    return has_one(signatures)
 
 
 def needed(scene: Any) -> bool:

@@ -125,8 +125,11 @@ def test_shading_arguments_have_the_types_a_render_passes():
 
 
 def test_the_worker_is_needed_only_for_an_uncached_specialisation(monkeypatch):
-    """compile_ahead.needed: True when the cache holds no shade_pixels specialisation of the
-    scene's kind (lean or full), False when it holds one, whatever else it holds."""
+    """compile_ahead.needed: True when neither this process nor the cache has a shade_pixels
+    specialisation of the scene's kind (lean or full), False when either has one, whatever
+    else they hold; the cache index is not read when the process has it."""
+    from types import SimpleNamespace
+
     from conftest import SCENES
 
     import engine.kernels
@@ -137,12 +140,24 @@ def test_the_worker_is_needed_only_for_an_uncached_specialisation(monkeypatch):
     full = _shading_types(transmitting)
     assert lean != full
     monkeypatch.setattr(compile_ahead, "_cpus", lambda: 2)
-    for cached, opaque_needed, transmitting_needed in [([], True, True), ([lean], False, True),
-                                                      ([full], True, False),
-                                                      ([full, lean], False, False)]:
-        monkeypatch.setattr(engine.kernels, "cached_signatures", lambda name, c=cached: c)
-        assert compile_ahead.needed(opaque) == opaque_needed, cached
-        assert compile_ahead.needed(transmitting) == transmitting_needed, cached
+    reads = []
+
+    def cached_signatures(name, cached):
+        reads.append(name)
+        return cached
+
+    for loaded, cached, opaque_needed, transmitting_needed in [
+            ([], [], True, True), ([], [lean], False, True), ([], [full], True, False),
+            ([], [full, lean], False, False), ([lean], [], False, True),
+            ([full], [lean], False, False), ([full, lean], [], False, False)]:
+        monkeypatch.setattr(engine.kernels, "kernel",
+                            lambda name, s=loaded: SimpleNamespace(signatures=s))
+        monkeypatch.setattr(engine.kernels, "cached_signatures",
+                            lambda name, c=cached: cached_signatures(name, c))
+        reads.clear()
+        assert compile_ahead.needed(opaque) == opaque_needed, (loaded, cached)
+        assert reads == ([] if lean in loaded else ["shading.shade_pixel_rows"])
+        assert compile_ahead.needed(transmitting) == transmitting_needed, (loaded, cached)
 
 
 def _patched_worker(monkeypatch, code):
