@@ -462,7 +462,10 @@ def test_info_reports_what_the_scene_leaves_out(capsys):
 
 
 class _Uncached:
-    """Stands for a numba dispatcher whose on-disk cache has no entry yet."""
+    """Stands for a numba dispatcher whose on-disk cache has no entry yet, and which this
+    process has not compiled or loaded (no signatures)."""
+
+    signatures = ()
 
     class _cache:
         class _cache_file:
