@@ -310,6 +310,32 @@ def test_wrap_modes(tmp_path):
         assert got == pattern, wrap
 
 
+@pytest.mark.parametrize("mode", ["rgb", "spectral"])
+def test_repeated_power_of_two_texture_equals_its_tiles_clamped(tmp_path, mode):
+    """Bilinear, ``repeat`` and power-of-two sides take their own tap loop
+    (``texturing._repeat_taps``): an 8 × 4 random texture repeated 2 × 2 over the plane
+    renders bitwise like the 16 × 8 image of its four tiles, clamped and scaled 1 × 1 (the
+    general per-point taps, same s·w), away from the plane's border, where clamp and repeat
+    differ; and a 6 × 4 texture (not a power of two) repeated likewise equals its tiles too."""
+    rng = np.random.default_rng(5)
+    for name, (h, w) in (("pow2", (4, 8)), ("odd", (4, 6))):
+        image = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+        Image.fromarray(image).save(tmp_path / f"{name}.png")
+        Image.fromarray(np.tile(image, (2, 2, 1))).save(tmp_path / f"{name}_tiles.png")
+        renders = []
+        for texture in ({"texture": f"{name}.png", "filter": "bilinear", "wrap": "repeat",
+                         "scale": [2.0, 2.0]},
+                        {"texture": f"{name}_tiles.png", "filter": "bilinear", "wrap": "clamp"}):
+            scene = plane_scene(tmp_path, texture, camera=top_camera(2.0), width=64, height=64,
+                                ambient=0.3, mode=mode)
+            renders.append(render(scene))
+        inner = (slice(5, -5), slice(5, -5))  # half a texel of the tiles: 4 and 2.7 pixels
+        for a, b in ((renders[0].xyz, renders[1].xyz), (renders[0].rgb, renders[1].rgb)):
+            assert np.array_equal(a[inner], b[inner]), name
+        assert np.ptp(renders[0].rgb[inner][..., 1]) > 0.3  # the texels vary: a real test
+        assert not np.array_equal(renders[0].rgb, renders[1].rgb)  # the border differs
+
+
 def test_spectral_exr_texture_round_trip(tmp_path):
     """A spectral EXR (ColorChecker patches at 1 nm, the engine's layout) seen head-on under
     illuminant A: in exact mode each texel's XYZ is colour-science's integral of texel × A; at

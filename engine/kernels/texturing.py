@@ -233,11 +233,61 @@ def uv_derivatives(uv_map, f, x, y):
                            uv_map[f, 5], uv_map[f, 6], uv_map[f, 7], uv_map[f, 8], x, y)
 
 
-RUN_FIELDS = 16
+RUN_FIELDS = 18
 """Float rows of :func:`_phong_rgb_run`'s scratch: u, v, the four UV derivatives, the trilinear
-weight, the texel's three channels, the four bilinear weights; its integer scratch holds the
-level and the four tap offsets (:data:`RUN_INDICES`)."""
-RUN_INDICES = 5
+weight, the texel's three channels, the four bilinear weights, the two axes' fractions
+(:func:`_repeat_taps`); its integer scratch holds the level, the four tap offsets and the
+two axes' tap pairs (:data:`RUN_INDICES`)."""
+RUN_INDICES = 9
+
+
+@njit(cache=True, error_model="numpy")
+def _repeat_taps(n, uu, vv, su, ou, sv, ov, w, h, off, fx, fy, i0, i1, r0, r1, ia, ib, ic, id_,
+                 w00, w01, w10, w11):
+    """:func:`_bilinear_taps` of points [0, n) at (s, t) = (u·su + ou, v·sv + ov), u and v from
+    ``uu`` and ``vv``, in one level (``w`` × ``h`` texels, both powers of two, wrap
+    ``repeat``, its texels from offset ``off``): the tap offsets ``off`` + 3·texel into
+    ``ia`` … ``id_`` and the weights into ``w00`` … ``w11``, as :func:`_phong_rgb_run`'s
+    per-point loop writes them, bitwise.
+
+    The same operations, each axis in a loop of its own with few streams and selects for
+    the branches (a NaN fraction's 0, the wrap of i + 1), so that LLVM vectorises them; the
+    per-point loop, one call of :func:`_bilinear_taps` with its mode tests and integer
+    divisions, does not vectorise."""
+    fw = float(w)
+    fh = float(h)
+    mw = np.int64(w - 1)
+    mh = np.int64(h - 1)
+    for r in range(n):
+        x = (uu[r] * su + ou) * fw - 0.5
+        x0 = np.int64(math.floor(min(max(x, -1.0e18), 1.0e18)))
+        f = x - x0
+        fx[r] = f if (f >= 0.0) & (f <= 1.0) else 0.0
+        a = x0 & mw
+        i0[r] = a
+        i1[r] = a + 1 if a + 1 < w else 0
+    for r in range(n):
+        y = (1.0 - (vv[r] * sv + ov)) * fh - 0.5
+        y0 = np.int64(math.floor(min(max(y, -1.0e18), 1.0e18)))
+        f = y - y0
+        fy[r] = f if (f >= 0.0) & (f <= 1.0) else 0.0
+        a = y0 & mh
+        r0[r] = a
+        r1[r] = a + 1 if a + 1 < h else 0
+    for r in range(n):
+        top = r0[r] * w
+        bottom = r1[r] * w
+        ia[r] = off + (top + i0[r]) * 3
+        ib[r] = off + (top + i1[r]) * 3
+        ic[r] = off + (bottom + i0[r]) * 3
+        id_[r] = off + (bottom + i1[r]) * 3
+    for r in range(n):
+        a = fx[r]
+        b = fy[r]
+        w00[r] = (1.0 - a) * (1.0 - b)
+        w01[r] = a * (1.0 - b)
+        w10[r] = (1.0 - a) * b
+        w11[r] = a * b
 
 
 @njit(cache=True, error_model="numpy")
@@ -337,8 +387,16 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
                 for r in range(n):
                     lev[r] = first
                     frac[r] = 0.0
+            w_first = level_width[first]
+            h_first = level_height[first]
+            repeat_taps = (not trilinear and wrap == REPEAT and w_first & (w_first - 1) == 0
+                           and h_first & (h_first - 1) == 0)
             for lv in range(2 if trilinear else 1):
-                for r in range(n):
+                if repeat_taps:
+                    _repeat_taps(n, uu, vv, su, ou, sv, ov, w_first, h_first,
+                                 level_offset[first], fs[16], fs[17], isc[5], isc[6], isc[7],
+                                 isc[8], ia, ib, ic, id_, w00, w01, w10, w11)
+                for r in range(n if not repeat_taps else 0):
                     if lv and not frac[r] > 0.0:
                         continue
                     le = np.uint64(lev[r] + lv)
