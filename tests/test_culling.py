@@ -158,15 +158,18 @@ def test_info_reports_the_skipped_back_faces(monkeypatch):
 
 def test_rasterize_into_reused_buffers_clears_what_is_no_longer_covered():
     """``out=`` reuses a G-buffer: pixels covered before and not now get face −1; covered
-    pixels get the barycentrics of fresh arrays, and the rest stay finite."""
+    pixels get the barycentrics of fresh arrays, and the rest keep the finite values they had
+    (the buffer comes filled with 0.5: ``np.empty``'s garbage may hold NaNs)."""
     kw = {"near": 0.1, "perspective": True, "scale_x": 1.0, "scale_y": 1.0, "width": 40,
           "height": 24}
     big = np.array([[-3.0, -3.0, 2.0], [3.0, -3.0, 2.0], [0.0, 3.0, 2.0]])
     small = np.array([[-0.2, -0.2, 2.0], [0.2, -0.2, 2.0], [0.0, 0.2, 2.0]])
     faces = np.array([[0, 1, 2]])
-    out = (np.empty((24, 40), np.int32), np.empty((24, 40, 2)))
+    out = (np.empty((24, 40), np.int32), np.full((24, 40, 2), 0.5))
     first = rasterize(big, faces, Projection(**kw), out=out)
     assert (first[0] == 0).mean() > 0.5
+    never = first[0] < 0
+    assert never.any() and np.all(first[1][never] == 0.5)
     fid, bary, _ = rasterize(small, faces, Projection(**kw), out=out)
     fresh_fid, fresh_bary, _ = rasterize(small, faces, Projection(**kw))
     assert fid is out[0] and np.array_equal(fid, fresh_fid)
