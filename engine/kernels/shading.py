@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections import namedtuple
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -664,8 +665,33 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     kt) out.
     """
     check_cache()
+    if kt is not None and kt.shape[0] > 0:  # transmission: see shade_pixel_parts
+        return shade_pixel_parts(numba.get_num_threads(), surfaces, geometry, colours, polygons,
+                                 view, lights, materials, tables, occluders, frame, texturing,
+                                 kt)
     return run_parts(shade_pixel_rows, surfaces, geometry, colours, polygons, view, lights,
                      materials, tables, occluders, frame, texturing, kt)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def shade_pixel_parts(parts, surfaces, geometry, colours, polygons, view, lights, materials,
+                      tables, occluders, frame, texturing, kt):
+    """:func:`shade_pixel_rows`' ``parts`` parts in a ``prange`` (the same parts and rows as
+    :func:`~engine.kernels.threads.run_parts` gives it, so bitwise the same frame), for
+    renders with transmitting materials; returns the clamped count.
+
+    Why not threads there: inside a ``prange`` body the arrays are the gufunc's arguments,
+    which carry no reference count, while a kernel called from Python gets counted arrays,
+    and every per-ray call of the filtered shadow rays (``shadow_ray``, ``trace`` and
+    ``filter_transmittance``, inline, each taking the occluders' bundle of arrays) then
+    updates their counts atomically: 80 % of a filters.toml frame (perf), 1.48 s on one
+    thread at 1080p against 0.54 s here. The price is the gufunc's compile (numba links
+    shade_pixel_rows into it again: docs/design.md, "Parts on threads, not prange")."""
+    counts = np.zeros(parts, dtype=np.int64)
+    for p in prange(parts):
+        counts[p] = shade_pixel_rows(p, parts, surfaces, geometry, colours, polygons, view,
+                                     lights, materials, tables, occluders, frame, texturing, kt)
+    return counts.sum()
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
