@@ -241,6 +241,18 @@ two axes' tap pairs (:data:`RUN_INDICES`)."""
 RUN_INDICES = 9
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _repeat_axis(x, n, mask):
+    """``(fraction, i, i + 1 wrapped)`` of texel coordinate x (the tap centre's −0.5 applied)
+    on a ``repeat``-wrapped axis of n = mask + 1 texels, n a power of two: the floor bounded as
+    :func:`_floor_index` does, its low bits, and the fraction, 0 where it is not in [0, 1] (a
+    NaN coordinate), as :func:`_bilinear_taps` computes them; selects, no branches."""
+    x0 = np.int64(math.floor(min(max(x, -1.0e18), 1.0e18)))
+    f = x - x0
+    a = x0 & mask
+    return (f if (f >= 0.0) & (f <= 1.0) else 0.0), a, (a + 1 if a + 1 < n else 0)
+
+
 @njit(cache=True, error_model="numpy")
 def _repeat_taps(n, uu, vv, su, ou, sv, ov, w, h, off, fx, fy, i0, i1, r0, r1, ia, ib, ic, id_,
                  w00, w01, w10, w11):
@@ -259,21 +271,9 @@ def _repeat_taps(n, uu, vv, su, ou, sv, ov, w, h, off, fx, fy, i0, i1, r0, r1, i
     mw = np.int64(w - 1)
     mh = np.int64(h - 1)
     for r in range(n):
-        x = (uu[r] * su + ou) * fw - 0.5
-        x0 = np.int64(math.floor(min(max(x, -1.0e18), 1.0e18)))
-        f = x - x0
-        fx[r] = f if (f >= 0.0) & (f <= 1.0) else 0.0
-        a = x0 & mw
-        i0[r] = a
-        i1[r] = a + 1 if a + 1 < w else 0
+        fx[r], i0[r], i1[r] = _repeat_axis((uu[r] * su + ou) * fw - 0.5, w, mw)
     for r in range(n):
-        y = (1.0 - (vv[r] * sv + ov)) * fh - 0.5
-        y0 = np.int64(math.floor(min(max(y, -1.0e18), 1.0e18)))
-        f = y - y0
-        fy[r] = f if (f >= 0.0) & (f <= 1.0) else 0.0
-        a = y0 & mh
-        r0[r] = a
-        r1[r] = a + 1 if a + 1 < h else 0
+        fy[r], r0[r], r1[r] = _repeat_axis((1.0 - (vv[r] * sv + ov)) * fh - 0.5, h, mh)
     for r in range(n):
         top = r0[r] * w
         bottom = r1[r] * w
