@@ -109,7 +109,7 @@ def test_transmission_through_the_prange_driver_equals_the_threaded_parts(monkey
     import numpy as np
 
     import engine.kernels.shading as shading
-    from engine import load_scene, render
+    from engine import compile_ahead, load_scene, render
     from engine.kernels.threads import run_parts
 
     scene = load_scene(Path(__file__).resolve().parents[1] / "data" / "scenes" / "filters.toml")
@@ -123,8 +123,8 @@ def test_transmission_through_the_prange_driver_equals_the_threaded_parts(monkey
     def on_threads(parts, *args):
         return run_parts(shading.shade_pixel_rows, *args)
 
-    # compile_ahead asks the driver's dispatcher whether it is compiled: it is, by then
-    spy.signatures = on_threads.signatures = [(None,)]
+    # no compile-ahead worker: it would ask these stand-ins for their compiled signatures
+    monkeypatch.setattr(compile_ahead, "needed", lambda scene: False)
     for mode in ("spectral", "rgb"):
         monkeypatch.setattr(shading, "shade_pixel_parts", spy)
         a = render(scene, width=48, height=36, mode=mode)

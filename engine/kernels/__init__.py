@@ -24,10 +24,10 @@ from __future__ import annotations
 import hashlib
 import os
 
-KERNELS = ("raster.camera_coordinates", "raster.project_vertices", "raster.classify_faces", "raster.clip_faces",
-           "raster.bin_triangles", "raster._rasterize_tiles", "shading.back_facing",
-           "shading.shade_point_chunks", "shading.shade_pixel_rows", "shading.shade_pixel_parts",
-           "visibility._build", "visibility.view_layers")
+KERNELS = ("raster.camera_coordinates", "raster.project_vertices", "raster.classify_faces",
+           "raster.clip_faces", "raster.bin_triangles", "raster._rasterize_tiles",
+           "shading.back_facing", "shading.shade_point_chunks", "shading.shade_pixel_rows",
+           "shading.shade_pixel_parts", "visibility._build", "visibility.view_layers")
 """The kernels a render may run (each calls helpers compiled into it)."""
 
 CONDITIONAL_KERNELS = ("raster.clip_faces", "shading.shade_pixel_parts", "visibility._build",

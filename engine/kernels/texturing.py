@@ -233,7 +233,7 @@ def uv_derivatives(uv_map, f, x, y):
                            uv_map[f, 5], uv_map[f, 6], uv_map[f, 7], uv_map[f, 8], x, y)
 
 
-RUN_FIELDS = 18
+RUN_FIELDS = 16
 """Float rows of :func:`_phong_rgb_run`'s scratch: u, v, the four UV derivatives, the trilinear
 weight, the texel's three channels, the four bilinear weights, the two axes' fractions
 (:func:`_repeat_taps`); its integer scratch holds the level, the four tap offsets and the
@@ -337,11 +337,17 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
     w01 = fs[11]
     w10 = fs[12]
     w11 = fs[13]
+    fx = fs[14]  # _repeat_taps' fractions and tap pairs
+    fy = fs[15]
     lev = isc[0]
     ia = isc[1]
     ib = isc[2]
     ic = isc[3]
     id_ = isc[4]
+    i0 = isc[5]
+    i1 = isc[6]
+    r0 = isc[7]
+    r1 = isc[8]
     uj0 = np.uint64(j0)
     for r in range(n):
         j = uj0 + np.uint64(r)
@@ -394,23 +400,25 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
             for lv in range(2 if trilinear else 1):
                 if repeat_taps:
                     _repeat_taps(n, uu, vv, su, ou, sv, ov, w_first, h_first,
-                                 level_offset[first], fs[16], fs[17], isc[5], isc[6], isc[7],
-                                 isc[8], ia, ib, ic, id_, w00, w01, w10, w11)
-                for r in range(n if not repeat_taps else 0):
-                    if lv and not frac[r] > 0.0:
-                        continue
-                    le = np.uint64(lev[r] + lv)
-                    a, b, c, d, wa, wb, wc, wd = _bilinear_taps(
-                        level_width[le], level_height[le], wrap, uu[r] * su + ou, vv[r] * sv + ov)
-                    off = level_offset[le]
-                    ia[r] = off + a * 3
-                    ib[r] = off + b * 3
-                    ic[r] = off + c * 3
-                    id_[r] = off + d * 3
-                    w00[r] = wa
-                    w01[r] = wb
-                    w10[r] = wc
-                    w11[r] = wd
+                                 level_offset[first], fx, fy, i0, i1, r0, r1, ia, ib, ic, id_,
+                                 w00, w01, w10, w11)
+                else:
+                    for r in range(n):
+                        if lv and not frac[r] > 0.0:
+                            continue
+                        le = np.uint64(lev[r] + lv)
+                        a, b, c, d, wa, wb, wc, wd = _bilinear_taps(
+                            level_width[le], level_height[le], wrap, uu[r] * su + ou,
+                            vv[r] * sv + ov)
+                        off = level_offset[le]
+                        ia[r] = off + a * 3
+                        ib[r] = off + b * 3
+                        ic[r] = off + c * 3
+                        id_[r] = off + d * 3
+                        w00[r] = wa
+                        w01[r] = wb
+                        w10[r] = wc
+                        w11[r] = wd
                 for r in range(n):
                     if lv and not frac[r] > 0.0:
                         continue
