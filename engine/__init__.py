@@ -14,6 +14,7 @@ from importlib import import_module
 _EXPORTS = {
     "SceneError": ".errors",
     "RenderResult": ".rendering",
+    "free_buffers": ".buffers",
     "render": ".rendering",
     "Scene": ".scene",
     "load_scene": ".scene",

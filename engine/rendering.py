@@ -10,7 +10,6 @@ pass (:mod:`engine.kernels.shading`) → XYZ → linear sRGB.
 from __future__ import annotations
 
 import dataclasses
-import threading
 import time
 from functools import partial
 from dataclasses import dataclass, field
@@ -24,6 +23,7 @@ from spectra.colorimetry import XYZ_TO_SRGB_MATRIX
 from spectra.sampling import DEFAULT_RGB_SPACE, SCENE_ADAPTIVE
 
 from . import compile_ahead
+from .buffers import Outputs, gbuffer, layer_buffers, released_outputs, remember_outputs
 from .camera import CameraFrame, camera_frame
 from .errors import SceneError, spectral_output_error
 from .kernels import check_cache
@@ -458,7 +458,9 @@ def render(scene: Scene, *, spectrum: bool = False, terms: Any = None,
         (H, W, N) buffer costs a page fault per 4 KiB on its first write, every frame; a
         reused one does not (docs/benchmarks.md). The bits are those of a fresh render.
         Per-term results (``terms``) are always new. A SceneError names the array whose
-        shape, dtype or layout does not fit.
+        shape, dtype or layout does not fit. Without ``out``, a render still writes into the
+        arrays of one of this thread's last two results when nothing refers to them any
+        more (:mod:`engine.buffers`; :func:`engine.free_buffers` drops them).
     **overrides
         Like the command-line flags: ``mode`` ("spectral", "rgb", "exact"), ``samples`` (1–301
         or "auto"), ``target_de`` (for "auto"), ``placement`` ("box", "midpoint",
@@ -506,7 +508,12 @@ def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: 
 
         layers = parse_terms(terms, scene)
     sampling = render_sampling(settings, scene)
-    reuse = None if out is None else _reusable(out, scene, settings, sampling, spectrum)
+    if out is not None:
+        reuse = _reusable(out, scene, settings, sampling, spectrum)
+    else:  # this thread's arrays of an earlier result nothing refers to any more, if any
+        kept = released_outputs(settings.height, settings.width, sampling.n if spectrum else 0,
+                                settings.sensor is None)
+        reuse = None if kept is None else _Reuse(*kept)
     entries = light_entries(scene)
     tables, material_names = _tables_stage(scene, sampling, spectrum or per_pixel_samples, entries,
                                            settings.sensor)
@@ -570,6 +577,8 @@ def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: 
                                     (surfaces, geometry, view, occluders, face_polygon, polygons),
                                     lights, materials, spectrum, mask, frame.object_id)
         clock.lap("terms")
+    remember_outputs(Outputs(xyz, rgb, frame.spectrum if spectrum else None, frame.object_id,
+                             mask))
     return RenderResult(xyz=xyz, rgb=rgb, spectrum=frame.spectrum if spectrum else None,
                         wavelengths=np.array(sampling.wavelengths), mask=mask,
                         object_id=frame.object_id, timings=clock.timings(), settings=settings,
@@ -1003,8 +1012,8 @@ def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, set
                       material_names: tuple[str, ...], tables: ChannelTables) -> tuple[Surfaces, int]:
     """What each pixel shows: the G-buffer of the nearest opaque surface (face id (H, W) int32
     and barycentrics (H, W, 2) of each pixel centre, in this thread's kept arrays,
-    :func:`_gbuffer`) and, in a scene with transmitting materials, the transmitting layers in
-    front of it, nearest first (up to :data:`MAX_LAYERS`, found by casting the pixels' view
+    :func:`~engine.buffers.gbuffer`) and, in a scene with transmitting materials, the
+    transmitting layers in front of it, nearest first (up to :data:`MAX_LAYERS`, found by casting the pixels' view
     rays against a BVH of the transmitting faces). Also returns how many pixels had more."""
     cam_coords = _camera_space(camera, geometry.positions)
     hidden = hidden_back_faces(scene, cam_coords, geometry.face_back, camera.near)
@@ -1015,7 +1024,7 @@ def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, set
         hidden = transmit if hidden is None else hidden | transmit
     affine = settings.interpolation == "affine"
     face_id, bary, _ = rasterize(cam_coords, geometry.faces, camera.projection(), depth=False,
-                                 skip=hidden, out=_gbuffer(settings.height, settings.width),
+                                 skip=hidden, out=gbuffer(settings.height, settings.width),
                                  affine=affine)
     if transmit is None or not transmit.any():
         return Surfaces(face_id, bary, np.zeros((0, 1, 1), np.int32), np.zeros((0, 1, 1, 2))), 0
@@ -1027,7 +1036,7 @@ def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, set
                       np.ascontiguousarray(camera.up), np.ascontiguousarray(camera.forward),
                       bool(camera.perspective), float(camera.scale_x), float(camera.scale_y),
                       float(camera.near))
-    layer_face, layer_bary = _layer_buffers(settings.height, settings.width)
+    layer_face, layer_bary = layer_buffers(settings.height, settings.width, MAX_LAYERS)
     over = view_layers(transmitters, rays, face_id, bary, geometry.positions, geometry.faces,
                        layer_face, layer_bary)
     used = int(np.count_nonzero((layer_face >= 0).any(axis=(1, 2))))
@@ -1333,31 +1342,6 @@ def _camera_space(camera: CameraFrame, positions: np.ndarray) -> np.ndarray:
         return np.zeros((0, 3))
     return camera_coordinates(np.ascontiguousarray(positions, dtype=np.float64), camera.eye,
                               camera.right, camera.up, camera.forward)
-
-
-_GBUFFERS = threading.local()
-
-
-def _gbuffer(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
-    """This thread's G-buffer (face ids, barycentrics) for an image size, kept between renders:
-    at 1080p it is 41 MB whose fresh pages would each cost a page fault, every frame. Only
-    the last size is kept; it never leaves :func:`render` (the result's arrays are new)."""
-    buf = getattr(_GBUFFERS, "arrays", None)
-    if buf is None or buf[0].shape != (height, width):
-        buf = (np.empty((height, width), dtype=np.int32), np.zeros((height, width, 2)))
-        _GBUFFERS.arrays = buf
-    return buf
-
-
-def _layer_buffers(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
-    """This thread's layered G-buffer (:data:`MAX_LAYERS` face ids and barycentrics a pixel,
-    36 bytes; 75 MB at 1080p), kept like :func:`_gbuffer` for the last image size."""
-    buf = getattr(_GBUFFERS, "layers", None)
-    if buf is None or buf[0].shape != (MAX_LAYERS, height, width):
-        buf = (np.empty((MAX_LAYERS, height, width), dtype=np.int32),
-               np.zeros((MAX_LAYERS, height, width, 2)))
-        _GBUFFERS.layers = buf
-    return buf
 
 
 def hidden_face_count(scene: Scene) -> int:

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 
 from engine import render, scene_from_dict
+from engine.buffers import free_buffers
 
 
 def _scene(mesh: str, material: str = "a", shading: str = "phong", width: int = 48):
@@ -25,7 +26,7 @@ def _scene(mesh: str, material: str = "a", shading: str = "phong", width: int = 
 def _fresh(scene, **kw):
     mod = sys.modules["engine.rendering"]
     mod._MESHES_CACHE.clear()
-    mod._GBUFFERS.__dict__.clear()
+    free_buffers()
     return render(scene, **kw)
 
 
