@@ -107,30 +107,23 @@ def _cpus() -> int:
 def shading_cached(scene: Any) -> bool:
     """Whether this process has, or numba's cache holds, the specialisation of the shading
     pass a render of ``scene`` runs, the lean or the full one (its last argument, kt, None or
-    not: :func:`engine.rendering.full_shading`), and for a scene with transmitting materials
-    its ``prange`` driver (``shade_pixel_parts``) too; True if that cannot be told. The
-    process's own dispatchers are asked first: reading a cache index costs 1 ms a frame."""
+    not: :func:`engine.rendering.full_shading`); True if that cannot be told. The process's
+    own dispatcher is asked first: reading a cache index costs 1 ms a frame."""
     from numba.core import types
 
     from .kernels import cached_signatures, kernel
     from .rendering import full_shading
-    from .tables import scene_transmits
 
     full = full_shading(scene)
 
     def has_one(signatures) -> bool:
         return any((not isinstance(sig[-1], types.NoneType)) == full for sig in signatures)
 
-    names = ["shading.shade_pixel_rows"]
-    if scene_transmits(scene):
-        names.append("shading.shade_pixel_parts")
-    for name in names:
-        if has_one(kernel(name).signatures):
-            continue
-        signatures = cached_signatures(name)
-        if signatures is not None and not has_one(signatures):  # None: cannot be told
-            return False
-    return True
+    name = "shading.shade_pixel_rows"
+    if has_one(kernel(name).signatures):
+        return True
+    signatures = cached_signatures(name)
+    return signatures is None or has_one(signatures)  # None: cannot be told
 
 
 def needed(scene: Any) -> bool:

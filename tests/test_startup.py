@@ -95,8 +95,8 @@ def _shading_types(scene, **kw):
 
 def test_shading_arguments_have_the_types_a_render_passes():
     """The worker compiles the specialisation the render runs: the types of shading_arguments
-    are those of the render's own call (of shade_pixel_rows, or with transmission of its
-    prange driver shade_pixel_parts), for scenes with and without shadows, flat and
+    are those of the render's own call of shade_pixel_rows, for scenes with and without
+    shadows, flat and
     Gouraud faces, transmission, and in every mode; one specialisation for the lean scenes
     (feature bundles None) and one for the full ones, whatever the mode."""
     from pathlib import Path
@@ -104,9 +104,8 @@ def test_shading_arguments_have_the_types_a_render_passes():
     import numba
 
     from engine import load_scene, render
-    from engine.kernels.shading import shade_pixel_parts, shade_pixel_rows
+    from engine.kernels.shading import shade_pixel_rows
     from engine.rendering import full_shading
-    from engine.tables import scene_transmits
 
     scenes = Path(__file__).resolve().parents[1] / "data" / "scenes"
     cases = [("spheres.toml", {}), ("spheres.toml", {"spectrum": True}),
@@ -118,11 +117,8 @@ def test_shading_arguments_have_the_types_a_render_passes():
         scene = load_scene(scenes / name)
         render(scene, width=24, height=16, **kw)
         types = _shading_types(scene, **kw)
-        if scene_transmits(scene):  # the prange driver, with how many parts
-            assert (numba.types.int64,) + types in shade_pixel_parts.signatures, (name, kw)
-        else:
-            part = (numba.types.int64, numba.types.int64)  # the thread's part, of how many
-            assert part + types in shade_pixel_rows.signatures, (name, kw)
+        part = (numba.types.int64, numba.types.int64)  # the thread's part, of how many
+        assert part + types in shade_pixel_rows.signatures, (name, kw)
         full = full_shading(scene)
         assert (types[-2] != numba.types.none, types[-1] != numba.types.none) == (full, full)
         seen.setdefault(full, set()).add(types)

@@ -100,36 +100,25 @@ def test_the_shading_pass_gives_the_same_image_on_one_thread_and_on_all():
     assert np.array_equal(alone.object_id, everywhere.object_id)
 
 
-def test_transmission_through_the_prange_driver_equals_the_threaded_parts(monkeypatch):
-    """A render with transmitting materials runs shade_pixel_rows' parts in a prange
-    (shade_pixel_parts); the frame is bitwise that of the same parts on Python threads
-    (run_parts), in spectral and RGB mode."""
+def test_transmission_on_threads_equals_one_thread():
+    """A render with transmitting materials (layers, filtered shadow rays traced a row at a
+    time by filtered_towards through uncounted views of the occluders' arrays) on numba's
+    threads is bitwise the one-thread render, in spectral and RGB mode."""
     from pathlib import Path
 
+    import numba
     import numpy as np
 
-    import engine.kernels.shading as shading
-    from engine import compile_ahead, load_scene, render
-    from engine.kernels.threads import run_parts
+    from engine import load_scene, render
 
     scene = load_scene(Path(__file__).resolve().parents[1] / "data" / "scenes" / "filters.toml")
-    called = []
-    real = shading.shade_pixel_parts
-
-    def spy(*args):
-        called.append(True)
-        return real(*args)
-
-    def on_threads(parts, *args):
-        return run_parts(shading.shade_pixel_rows, *args)
-
-    # no compile-ahead worker: it would ask these stand-ins for their compiled signatures
-    monkeypatch.setattr(compile_ahead, "needed", lambda scene: False)
     for mode in ("spectral", "rgb"):
-        monkeypatch.setattr(shading, "shade_pixel_parts", spy)
-        a = render(scene, width=48, height=36, mode=mode)
-        assert called
-        monkeypatch.setattr(shading, "shade_pixel_parts", on_threads)
-        b = render(scene, width=48, height=36, mode=mode)
-        assert np.array_equal(a.xyz, b.xyz) and np.array_equal(a.rgb, b.rgb), mode
-        assert np.ptp(a.rgb) > 0.1
+        threaded = render(scene, width=48, height=36, mode=mode)
+        old = numba.get_num_threads()
+        numba.set_num_threads(1)
+        try:
+            alone = render(scene, width=48, height=36, mode=mode)
+        finally:
+            numba.set_num_threads(old)
+        assert np.array_equal(alone.xyz, threaded.xyz) and np.array_equal(alone.rgb, threaded.rgb)
+        assert np.ptp(threaded.rgb) > 0.1

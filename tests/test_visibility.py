@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from engine.kernels.visibility import (MAX_DEPTH, PACKET, RAY_FIELDS, _box_hit, _inverse, _inverse_lanes,
-                                       _packet_box, _packet_triangle, build_bvh, make_occluders,
-                                       node_links, occluded_rays, occluded_towards, ray_triangle,
-                                       shadow_origin)
+from engine.kernels.visibility import (MAX_DEPTH, MAX_FILTER_HITS, PACKET, RAY_FIELDS, STACK,
+                                       _box_hit, _inverse, _inverse_lanes, _packet_box,
+                                       _packet_triangle, build_bvh, filtered_towards,
+                                       make_occluders, node_links, occluded_rays,
+                                       occluded_towards, ray_triangle, shadow_origin)
 
 
 def brute_force(positions, faces, origins, directions, t_max, skip, polygon=None,
@@ -423,3 +424,110 @@ def test_the_packet_tests_answer_as_the_ray_tests():
                 checked += 1
                 hits += want
     assert checked == 40 * n and 0.1 * checked < hits < 0.9 * checked
+
+
+def brute_force_filtered(positions, faces, face_filter, kt, origins, directions, t_max, skip):
+    """(R,) hit counts (−1: an opaque face or more than MAX_FILTER_HITS crossings) and (R, C)
+    transmittances, the product of kt over the transmitting faces met at 0 < t < t_max:
+    Möller–Trumbore in numpy, every face tested, none skipped but the ray's own."""
+    tri = positions[faces]
+    v0, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    counts = np.zeros(origins.shape[0], dtype=np.int64)
+    T = np.ones((origins.shape[0], kt.shape[1]))
+    for r in range(origins.shape[0]):
+        d = directions[r]
+        p = np.cross(d, e2)
+        det = np.einsum("ij,ij->i", e1, p)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / det
+            s = origins[r] - v0
+            u = np.einsum("ij,ij->i", s, p) * inv
+            q = np.cross(s, e1)
+            v = (q @ d) * inv
+            t = np.einsum("ij,ij->i", e2, q) * inv
+        hit = (det != 0) & (u >= 0) & (u <= 1) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < t_max[r])
+        if skip[r] >= 0:
+            hit[skip[r]] = False
+        met = np.flatnonzero(hit)
+        if (face_filter[met] < 0).any() or met.size > MAX_FILTER_HITS:
+            counts[r] = -1
+            continue
+        counts[r] = met.size
+        for f in met:
+            T[r] *= kt[face_filter[f]]
+    return counts, T
+
+
+@pytest.mark.parametrize("directional", [False, True])
+def test_a_row_of_filtered_rays_against_brute_force(directional):
+    """filtered_towards (a row's shadow rays in a scene with transmitting surfaces, one
+    call): rays from points on the faces of three objects, a third of whose faces transmit
+    (three materials), towards a light; each ray's count (−1 blocked) and transmittance
+    against brute force over every triangle, in batches of several sizes with the caller's
+    scratch reused; every kind of answer occurs."""
+    positions, faces, objects, normals = _three_objects()
+    rng = np.random.default_rng(13)
+    n_f = faces.shape[0]
+    face_filter = np.where(rng.random(n_f) < 0.35, rng.integers(0, 3, n_f), -1).astype(np.int32)
+    kt = np.array([[0.9, 0.5, 0.2, 0.7], [0.3, 0.8, 0.6, 0.1], [0.5, 0.5, 0.95, 0.4]])
+    tri = positions[faces]
+    b = rng.dirichlet(np.ones(3), n_f)
+    side = rng.choice([-1.0, 1.0], size=n_f)
+    origins = np.ascontiguousarray(np.einsum("ij,ijk->ik", b, tri) + 1e-7 * side[:, None] * normals)
+    skip = np.arange(n_f, dtype=np.int64)
+    q = np.array([0.4, 3.0, 0.3])
+    if directional:
+        q = np.array([0.3, 1.0, -0.2]) / np.linalg.norm([0.3, 1.0, -0.2])
+        d = np.broadcast_to(q, origins.shape).copy()
+        t_max = np.full(n_f, np.inf)
+    else:
+        d = q - origins
+        t_max = np.linalg.norm(d, axis=1)
+        d /= t_max[:, None]
+        t_max *= 1.0 - 1e-9
+    want_hits, want_T = brute_force_filtered(positions, faces, face_filter, kt, origins, d, t_max, skip)
+    assert (want_hits < 0).any() and (want_hits == 0).any() and (want_hits >= 2).any()
+    occ = make_occluders(build_bvh(positions, faces, face_object=objects, face_normals=normals),
+                         faces, face_filter, kt, channels=4)
+    stack = np.empty(STACK, dtype=np.int64)
+    hit_t, hit_m = np.empty(MAX_FILTER_HITS), np.empty(MAX_FILTER_HITS, dtype=np.int64)
+    row = np.empty(4)
+    for batch in (1, 9, n_f):
+        hits = np.empty(n_f, dtype=np.int64)
+        T = np.full((n_f, 4), np.nan)
+        for start in range(0, n_f, batch):
+            stop = min(start + batch, n_f)
+            h = np.empty(stop - start, dtype=np.int64)
+            t = np.full((stop - start, 4), np.nan)
+            filtered_towards(occ, directional, q[0], q[1], q[2],
+                             np.ascontiguousarray(origins[start:stop].T), skip[start:stop],
+                             NO_VERTEX, stop - start, h, t, stack, hit_t, hit_m, row)
+            hits[start:stop], T[start:stop] = h, t
+        np.testing.assert_array_equal(hits, want_hits)
+        some = hits > 0
+        np.testing.assert_allclose(T[some], want_T[some], rtol=1e-12)
+        assert np.isnan(T[~some]).all()   # rows of rays that cross no filter are not written
+
+
+def test_an_uncounted_view_is_the_array():
+    """threads.uncounted: a view with the array's type, values, shape and strides (of a
+    strided view too), through which a kernel writes into the array."""
+    from numba import njit
+
+    from engine.kernels.threads import uncounted
+
+    @njit
+    def through(a, b):
+        u, w = uncounted(a), uncounted(b)
+        total = 0.0
+        for i in range(u.shape[0]):
+            for j in range(u.shape[1]):
+                total += u[i, j]
+                w[i, j] = 2.0 * u[i, j]
+        return total, u.shape[0], u.shape[1], u.strides[0], u.strides[1]
+
+    a = np.arange(12.0).reshape(3, 4)[:, ::2]
+    b = np.zeros((3, 2))
+    total, rows, cols, s0, s1 = through(a, b)
+    assert (total, rows, cols, s0, s1) == (a.sum(), 3, 2, a.strides[0], a.strides[1])
+    np.testing.assert_array_equal(b, 2.0 * a)

@@ -27,14 +27,13 @@ import os
 KERNELS = ("raster.camera_coordinates", "raster.project_vertices", "raster.classify_faces",
            "raster.clip_faces", "raster.bin_triangles", "raster._rasterize_tiles",
            "shading.back_facing", "shading.shade_point_chunks", "shading.shade_pixel_rows",
-           "shading.shade_pixel_parts", "visibility._build", "visibility.view_layers")
+           "visibility._build", "visibility.view_layers")
 """The kernels a render may run (each calls helpers compiled into it)."""
 
-CONDITIONAL_KERNELS = ("raster.clip_faces", "shading.shade_pixel_parts", "visibility._build",
-                       "visibility.view_layers")
+CONDITIONAL_KERNELS = ("raster.clip_faces", "visibility._build", "visibility.view_layers")
 """Kernels only some scenes run: ``clip_faces`` only when a face crosses the near plane,
 ``_build`` (the BVH) only when some light casts shadows or a material transmits,
-``view_layers`` and ``shade_pixel_parts`` only when a material transmits."""
+``view_layers`` only when a material transmits."""
 
 
 def kernel(name: str):

@@ -57,8 +57,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .visibility import (STACK, filter_transmittance, hit_scratch, occluded_towards, ray_origin,
-                         shadow_ray)
+from .visibility import (STACK, filter_transmittance, filtered_towards, hit_scratch, occluded_towards,
+                         ray_origin, shadow_ray)
 
 POINT, DIRECTIONAL, SPOT = 0, 1, 2
 
@@ -601,10 +601,11 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
     :func:`phong_radiance`. With ``tq`` (≥ k_end, 2, 3, C; empty: no texture) the textured
     coefficients' light terms go to ``tq[k]`` (:func:`textured_light_terms`); ``tx`` None
     (a render without textures) leaves that code out of the compiled function. ``vertex``: the
-    vertex each point's shadow rays skip, as in :func:`shadow_factors`."""
+    vertex each point's shadow rays skip, as in :func:`shadow_factors`. The shadow rays of
+    the points with a term are traced first, all in one call of
+    :func:`~engine.kernels.visibility.filtered_towards`."""
     nch = acc.shape[1]
     kind, qx, qy, qz, _, _, _, _ = light_source(lights, li)
-    directional = kind == DIRECTIONAL
     shadows = lights.shadows[li]
     eps = occluders.epsilon
     stack, hit_t, hit_m, T = shadow_scratch(occluders, nch)
@@ -612,6 +613,28 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
     S = tables.specular
     textured = tq.shape[0] > 0
     has_vertex = vertex.shape[0] > 0
+    # the shadow rays of the points with a term, traced in one call (filtered_towards: why)
+    ray_of = np.full(k_end, -1, dtype=np.int64)
+    n = np.int64(0)
+    if shadows:
+        for k in range(k_end):
+            if gh[0, k] > 0.0 or gh[1, k] > 0.0:
+                ray_of[k] = n
+                n += 1
+    origins = np.empty((3, n))
+    skip = np.empty(n, dtype=np.int64)
+    skip_vertex = np.empty(n if has_vertex else 0, dtype=np.int64)
+    for k in range(k_end):
+        r = ray_of[k]
+        if r >= 0:
+            origins[0, r], origins[1, r], origins[2, r] = _ray_origin(pt, k, kind, qx, qy, qz, eps)
+            skip[r] = np.int64(pt[FACE, k])
+            if has_vertex:
+                skip_vertex[r] = vertex[k]
+    ray_hits = np.empty(n, dtype=np.int64)
+    ray_T = np.empty((n, nch))
+    filtered_towards(occluders, kind == DIRECTIONAL, qx, qy, qz, origins, skip, skip_vertex, n,
+                     ray_hits, ray_T, stack, hit_t, hit_m, T)
     for k in range(k_end):
         g = gh[0, k]
         h = gh[1, k]
@@ -621,16 +644,15 @@ def filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh, tables, 
         if tx is not None:  # None: a render without textures (shade_pixels)
             has_texture = textured and (tx.material_texture[m, 1] >= 0
                                         or tx.material_texture[m, 2] >= 0)
-        if shadows and (g > 0.0 or h > 0.0):
-            ox, oy, oz = _ray_origin(pt, k, kind, qx, qy, qz, eps)
-            hits = shadow_ray(occluders, directional, qx, qy, qz, ox, oy, oz,
-                              np.int64(pt[FACE, k]), vertex[k] if has_vertex else np.int64(-1),
-                              stack, hit_t, hit_m)
+        r = ray_of[k]
+        if r >= 0:
+            hits = ray_hits[r]
             V_L = 0.0 if hits < 0 else 1.0
             g = g * V_L
             h = h * V_L
             if hits > 0:
-                filter_transmittance(occluders, hit_m, hit_t, hits, T)
+                for c in range(nch):
+                    T[c] = ray_T[r, c]
                 for c in range(nch):
                     acc[j, c] += g * D[m, li, c] * T[c]
                 if h > 0.0:

@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 from collections import namedtuple
 
-import numba
 import numpy as np
 from numba import njit, prange
 
@@ -611,19 +610,21 @@ def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, 
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _layer_transmittance(o, m, f, b, x, y, texel, out):
-    """``out`` = the textured kt of material m where a layer of face f (barycentrics ``b``)
-    covers raster point (x, y), ``o`` the :class:`~engine.kernels.visibility.Occluders`:
-    :func:`~engine.kernels.texturing.textured_transmittance` with the pixel's UV derivatives
-    when the texture is trilinear."""
+def _layer_transmittance(kt_texture, kt_basis, kt_texels, kt_levels, kt_tex, kt_tex_transform,
+                         kt_uvs, kt_uv_map, faces, m, f, b1, b2, x, y, texel, out):
+    """``out`` = the textured kt of material m where a layer of face f (barycentrics b1, b2)
+    covers raster point (x, y): :func:`~engine.kernels.texturing.textured_transmittance` with
+    the pixel's UV derivatives when the texture is trilinear. The arrays are the ``kt_*``
+    fields and ``faces`` of the :class:`~engine.kernels.visibility.Occluders`, one by one (a
+    call with the bundle, per pixel, costs its arrays' reference counts on threads)."""
     dudx = dvdx = dudy = dvdy = 0.0
-    if o.kt_tex[4, o.kt_texture[m]] == TRILINEAR:
-        dudx, dvdx, dudy, dvdy = uv_derivatives(o.kt_uv_map, f, x, y)
+    if kt_tex[4, kt_texture[m]] == TRILINEAR:
+        dudx, dvdx, dudy, dvdy = uv_derivatives(kt_uv_map, f, x, y)
     # the argument types of the shadow rays' call (filter_transmittance, not literal bools):
     # one specialisation
-    textured_transmittance(o.kt_texture, o.kt_basis, o.kt_texels, o.kt_levels, o.kt_tex,
-                           o.kt_tex_transform, o.kt_uvs, o.faces, np.int64(m), np.int64(f), b[0],
-                           b[1], dudx, dvdx, dudy, dvdy, texel[0:], out, np.bool_(False))
+    textured_transmittance(kt_texture, kt_basis, kt_texels, kt_levels, kt_tex, kt_tex_transform,
+                           kt_uvs, faces, np.int64(m), np.int64(f), b1, b2, dudx, dvdx, dudy,
+                           dvdy, texel[0:], out, np.bool_(False))
 
 
 def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials, tables, occluders,
@@ -665,33 +666,8 @@ def shade_pixels(surfaces, geometry, colours, polygons, view, lights, materials,
     kt) out.
     """
     check_cache()
-    if kt is not None and kt.shape[0] > 0:  # transmission: see shade_pixel_parts
-        return shade_pixel_parts(numba.get_num_threads(), surfaces, geometry, colours, polygons,
-                                 view, lights, materials, tables, occluders, frame, texturing,
-                                 kt)
     return run_parts(shade_pixel_rows, surfaces, geometry, colours, polygons, view, lights,
                      materials, tables, occluders, frame, texturing, kt)
-
-
-@njit(cache=True, error_model="numpy", parallel=True)
-def shade_pixel_parts(parts, surfaces, geometry, colours, polygons, view, lights, materials,
-                      tables, occluders, frame, texturing, kt):
-    """:func:`shade_pixel_rows`' ``parts`` parts in a ``prange`` (the same parts and rows as
-    :func:`~engine.kernels.threads.run_parts` gives it, so bitwise the same frame), for
-    renders with transmitting materials; returns the clamped count.
-
-    Why not threads there: inside a ``prange`` body the arrays are the gufunc's arguments,
-    which carry no reference count, while a kernel called from Python gets counted arrays,
-    and every per-ray call of the filtered shadow rays (``shadow_ray``, ``trace`` and
-    ``filter_transmittance``, inline, each taking the occluders' bundle of arrays) then
-    updates their counts atomically: 80 % of a filters.toml frame (perf), 1.48 s on one
-    thread at 1080p against 0.54 s here. The price is the gufunc's compile (numba links
-    shade_pixel_rows into it again: docs/design.md, "Parts on threads, not prange")."""
-    counts = np.zeros(parts, dtype=np.int64)
-    for p in prange(parts):
-        counts[p] = shade_pixel_rows(p, parts, surfaces, geometry, colours, polygons, view,
-                                     lights, materials, tables, occluders, frame, texturing, kt)
-    return counts.sum()
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
@@ -723,6 +699,9 @@ def shade_pixel_rows(part, parts, surfaces, geometry, colours, polygons, view, l
     filters = occluders.face_filter.shape[0] > 0
     kt_texture = occluders.kt_texture
     kt_textured = kt_texture.shape[0] > 0
+    kt_basis, kt_texels, kt_levels = occluders.kt_basis, occluders.kt_texels, occluders.kt_levels
+    kt_tex, kt_tex_transform = occluders.kt_tex, occluders.kt_tex_transform
+    kt_uvs, kt_uv_map, occluder_faces = occluders.kt_uvs, occluders.kt_uv_map, occluders.faces
     pt = np.empty((POINT_FIELDS, width))
     pt_material = np.empty(width, dtype=np.int32)
     idx = np.empty(width, dtype=np.int64)
@@ -780,9 +759,11 @@ def shade_pixel_rows(part, parts, surfaces, geometry, colours, polygons, view, l
                     if f >= 0:
                         m = face_material[f]
                         if kt_textured and kt_texture[m] >= 0:
-                            _layer_transmittance(occluders, m, f,
-                                                 surfaces.layer_bary[layer, i, j], j + 0.5,
-                                                 i + 0.5, kt_texel, kt_pixel)
+                            _layer_transmittance(kt_texture, kt_basis, kt_texels, kt_levels,
+                                                 kt_tex, kt_tex_transform, kt_uvs, kt_uv_map,
+                                                 occluder_faces, m, f, lb_row[2 * j],
+                                                 lb_row[2 * j + 1], j + 0.5, i + 0.5, kt_texel,
+                                                 kt_pixel)
                             for c in range(nch):
                                 acc[j, c] = lacc[j, c] + kt_pixel[c] * acc[j, c]
                             continue

@@ -8,9 +8,10 @@ for the callees each time (for the shading pass, 7.1 s of the 8.6 s its own body
 compile, against 1.9 s without ``parallel``: docs/benchmarks.md, "Start-up and compile
 time"). Instead their work is split into ``parts`` parts, a plain ``nogil`` kernel does part
 p, and :func:`run_parts` runs the parts on Python threads, one a thread, as numba's default
-static schedule of a ``prange`` over ``parts`` items would. Not for loops whose body calls
-small inline helpers with array arguments: outside a parfor each such call counts references
-(docs/design.md, "Parts on threads, not prange").
+static schedule of a ``prange`` over ``parts`` items would. Outside a parfor, a loop whose
+body calls inline helpers with array arguments counts references at each call, atomically:
+such loops take scalars, or :func:`uncounted` views of the arrays (docs/design.md, "Parts on
+threads, not prange").
 
 The number of threads is numba's, :func:`numba.get_num_threads` of the calling thread
 (``NUMBA_NUM_THREADS``, or :func:`numba.set_num_threads`), so a caller that limits numba's
@@ -24,6 +25,8 @@ import threading
 from concurrent.futures import ThreadPoolExecutor, wait
 
 import numba
+from numba.core import types
+from numba.extending import intrinsic
 
 _pool: ThreadPoolExecutor | None = None
 _pool_size = 0
@@ -62,3 +65,25 @@ def run_parts(kernel, *args) -> int:
     for f in futures:
         total += f.result()  # raises the first failed part's error
     return total
+
+
+@intrinsic
+def uncounted(typingctx, a):
+    """A view of array ``a`` (same type, data, shape and strides) that carries no reference
+    count (a null meminfo, as a ``prange`` gufunc's arguments have), for a kernel's inner
+    loops on threads: every array argument of an inline helper in a loop is counted up and
+    down again (an atomic add, on a cache line every thread shares) where numba's pruning
+    cannot pair the counts, which a helper with more than one exit defeats; the view's
+    counts are a test of a null pointer. It must not outlive ``a``: use it only inside the
+    function that holds ``a``, never store or return it."""
+    if not isinstance(a, types.Array):
+        return None
+
+    def codegen(context, builder, signature, args):
+        src = context.make_array(a)(context, builder, value=args[0])
+        view = context.make_array(a)(context, builder)
+        context.populate_array(view, data=src.data, shape=src.shape, strides=src.strides,
+                               itemsize=src.itemsize, meminfo=None)
+        return view._getvalue()
+
+    return a(a), codegen

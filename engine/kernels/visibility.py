@@ -12,7 +12,9 @@ traversal that tells whether (and through which transmitting surfaces) a point s
   (:func:`filter_transmittance`).
 * :func:`occluded_towards` — the same for a row of rays towards one light in an opaque scene,
   in one call (the per-pixel shadow pass), traced in packets of :data:`PACKET` rays with SIMD
-  box and triangle tests: the same answers, without the per-ray cost of passing the bundle.
+  box and triangle tests: the same answers, without the per-ray cost of passing the bundle;
+  :func:`filtered_towards` likewise, ray by ray, with the filters' transmittances, in a
+  scene with transmitting surfaces.
 
 Self-shadowing (docs/design.md, "Shadows"): a ray skips the shaded point's own face (or, from a
 Gouraud vertex, every face using the vertex), and starts from an origin moved off the surface
@@ -34,7 +36,7 @@ from numba import njit, prange
 
 from . import check_cache
 from .texturing import textured_transmittance
-from .threads import run_parts
+from .threads import run_parts, uncounted
 
 LEAF_SIZE = 4
 """Triangles per leaf below which a node is never split."""
@@ -527,8 +529,8 @@ def _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _cached_occluder(o, i, ox, oy, oz, dx, dy, dz, ix, iy, iz, t_max, skip_face, skip_polygon,
-                     skip_vertex):
+def _cached_occluder(lo, hi, leaf, tris, face, faces, face_filter, polygon, i, ox, oy, oz, dx,
+                     dy, dz, ix, iy, iz, t_max, skip_face, skip_polygon, skip_vertex):
     """Whether triangle slot ``i`` (any int64; out of range: no) blocks the ray in the sense
     of :func:`trace`: it is opaque, not skipped, met at 0 < t < t_max by the same
     :func:`ray_triangle`, and the ray enters the box of its leaf by the same
@@ -539,48 +541,49 @@ def _cached_occluder(o, i, ox, oy, oz, dx, dy, dz, ix, iy, iz, t_max, skip_face,
     and an exit t no earlier, as computed, not only in exact arithmetic. So the traversal
     reaches that leaf (a box is skipped only when that test fails) and returns −1 there or
     before, and answering −1 at once gives the same visibility bit for bit, whatever the
-    order of the traversal (tests/test_visibility.py checks the nesting on random rays)."""
-    if i < 0 or i >= o.tris.shape[0]:
+    order of the traversal (tests/test_visibility.py checks the nesting on random rays).
+    The arrays are :class:`Occluders`' fields."""
+    if i < 0 or i >= tris.shape[0]:
         return False
-    f = o.face[i]
-    if f == skip_face or (skip_polygon >= 0 and o.polygon[f] == skip_polygon):
+    f = face[i]
+    if f == skip_face or (skip_polygon >= 0 and polygon[f] == skip_polygon):
         return False
-    faces = o.faces
     if skip_vertex >= 0 and (faces[f, 0] == skip_vertex or faces[f, 1] == skip_vertex
                              or faces[f, 2] == skip_vertex):
         return False
-    if o.face_filter.shape[0] > 0 and o.face_filter[f] >= 0:
+    if face_filter.shape[0] > 0 and face_filter[f] >= 0:
         return False
-    t, _, _ = ray_triangle(o.tris, i, ox, oy, oz, dx, dy, dz)
+    t, _, _ = ray_triangle(tris, i, ox, oy, oz, dx, dy, dz)
     if not (t > 0.0 and t < t_max):
         return False
-    return _box_hit(o.lo, o.hi, o.leaf[i], ox, oy, oz, ix, iy, iz, t_max)
+    return _box_hit(lo, hi, leaf[i], ox, oy, oz, ix, iy, iz, t_max)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _own_object(o, f, ox, oy, oz, dx, dy, dz, t_max):
+def _own_object(face_support, face_plane, face_object, support_margin, f, ox, oy, oz, dx, dy,
+                dz, t_max):
     """The object the ray O + t·D, 0 < t < t_max, from a point of face ``f`` cannot meet (−1:
     none): face f's plane supports its object (``face_support``, :class:`BVH`) and the
     whole ray stays on the far side of the plane by more than 4 × ``support_margin``. Every
     point of the object's triangles is within ``support_margin`` of the near side, so no
     ray–triangle test of the object could report a hit: the rays of a convex or planar
     object's lit side skip the object's tree."""
-    if f < 0 or o.face_support.shape[0] == 0:
+    if f < 0 or face_support.shape[0] == 0:
         return -1
-    support = o.face_support[f]
+    support = face_support[f]
     if support == 0:
         return -1
-    p = o.face_plane
+    p = face_plane
     s0 = p[f, 0] * ox + p[f, 1] * oy + p[f, 2] * oz - p[f, 3]
     sd = p[f, 0] * dx + p[f, 1] * dy + p[f, 2] * dz
-    limit = 4.0 * o.support_margin
+    limit = 4.0 * support_margin
     # the ray's value at its far end (its least when it turns towards the plane)
     front = s0 if sd >= 0.0 else s0 + sd * t_max
     back = s0 if sd <= 0.0 else s0 + sd * t_max
     if (support & 1) and front > limit:
-        return o.face_object[f]
+        return face_object[f]
     if (support & 2) and back < -limit:
-        return o.face_object[f]
+        return face_object[f]
     return -1
 
 
@@ -597,73 +600,92 @@ def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stac
     remembered in the cache), else the number of transmitting faces met, recorded in ``hit_m`` (their rows of ``occluders.kt``) and ``hit_t``
     (with textured transmittances also their faces and barycentrics, :data:`HIT_U`); two
     hits of one material at the same t (a ray through the edge two triangles of a surface
-    share) count once. More than :data:`MAX_FILTER_HITS` returns −1."""
+    share) count once. More than :data:`MAX_FILTER_HITS` returns −1. The traversal itself
+    is :func:`_traverse`, which takes the bundle's arrays one by one."""
     o = occluders
-    if o.count.shape[0] == 0:
-        return 0
-    lo, hi, child, count, tris, face = o.lo, o.hi, o.child, o.count, o.tris, o.face
-    faces = occluders.faces
-    face_filter = occluders.face_filter
-    filters = face_filter.shape[0] > 0
-    kt_textured = o.kt_texture.shape[0] > 0
-    polygon = occluders.polygon
-    skip_polygon = polygon[skip_face] if polygon.shape[0] > 0 and skip_face >= 0 else -1
-    ix = _inverse(dx)
-    iy = _inverse(dy)
-    iz = _inverse(dz)
-    if _cached_occluder(o, stack[CACHE_SLOT], ox, oy, oz, dx, dy, dz, ix, iy, iz, t_max,
-                        skip_face, skip_polygon, skip_vertex):
-        return -1
-    own = _own_object(o, skip_face, ox, oy, oz, dx, dy, dz, t_max)
-    node_object = o.node_object
-    n_hits = 0
-    sp = 1
-    stack[0] = 0
-    while sp > 0:
-        sp -= 1
-        node = stack[sp]
-        if own >= 0 and node_object[node] == own:
-            continue
-        if not _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
-            continue
-        cnt = count[node]
-        if cnt == 0:
-            left = child[node]
-            stack[sp] = left + 1
-            stack[sp + 1] = left
-            sp += 2
-            continue
-        first = child[node]
-        for i in range(first, first + cnt):
-            f = face[i]
-            if f == skip_face or (skip_polygon >= 0 and polygon[f] == skip_polygon):
+    return _traverse(o.lo, o.hi, o.child, o.count, o.tris, o.face, o.leaf, o.node_object,
+                     o.face_object, o.face_plane, o.face_support, o.support_margin, o.faces,
+                     o.face_filter, o.polygon, o.kt_texture.shape[0] > 0, ox, oy, oz, dx, dy,
+                     dz, t_max, skip_face, skip_vertex, stack, hit_t, hit_m)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _traverse(lo, hi, child, count, tris, face, leaf, node_object, face_object, face_plane,
+              face_support, support_margin, faces, face_filter, polygon, kt_textured, ox, oy,
+              oz, dx, dy, dz, t_max, skip_face, skip_vertex, stack, hit_t, hit_m):
+    """:func:`trace` with :class:`Occluders`' fields as separate arguments (``kt_textured``:
+    some kt is a texture), for loops over rays that take the bundle apart once
+    (:func:`filtered_towards`): a call with the bundle costs every array's reference count
+    twice, atomically, on Python threads."""
+    # one exit: numba's reference-count pruning removes the inlined arguments' counts only
+    # when each incref has its decref on every path, which a return in the loop defeats
+    result = np.int64(0)
+    if count.shape[0] > 0:
+        filters = face_filter.shape[0] > 0
+        skip_polygon = polygon[skip_face] if polygon.shape[0] > 0 and skip_face >= 0 else -1
+        ix = _inverse(dx)
+        iy = _inverse(dy)
+        iz = _inverse(dz)
+        if _cached_occluder(lo, hi, leaf, tris, face, faces, face_filter, polygon,
+                            stack[CACHE_SLOT], ox, oy, oz, dx, dy, dz, ix, iy, iz, t_max,
+                            skip_face, skip_polygon, skip_vertex):
+            result = -1
+        own = _own_object(face_support, face_plane, face_object, support_margin, skip_face, ox,
+                          oy, oz, dx, dy, dz, t_max)
+        n_hits = 0
+        sp = 1 if result == 0 else 0
+        stack[0] = 0
+        while sp > 0:
+            sp -= 1
+            node = stack[sp]
+            if own >= 0 and node_object[node] == own:
                 continue
-            if skip_vertex >= 0 and (faces[f, 0] == skip_vertex or faces[f, 1] == skip_vertex
-                                     or faces[f, 2] == skip_vertex):
+            if not _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
                 continue
-            t, b1, b2 = ray_triangle(tris, i, ox, oy, oz, dx, dy, dz)
-            if not (t > 0.0 and t < t_max):
+            cnt = count[node]
+            if cnt == 0:
+                left = child[node]
+                stack[sp] = left + 1
+                stack[sp + 1] = left
+                sp += 2
                 continue
-            m = face_filter[f] if filters else -1
-            if m < 0:
-                stack[CACHE_SLOT] = i
-                return -1
-            seen = False
-            for j in range(n_hits):
-                if hit_m[j] == m and abs(hit_t[j] - t) <= 1e-9 * max(t, 1e-300):
-                    seen = True
-            if seen:
-                continue
-            if n_hits == MAX_FILTER_HITS:
-                return -1
-            hit_t[n_hits] = t
-            hit_m[n_hits] = m
-            if kt_textured:
-                hit_t[HIT_U + n_hits] = b1
-                hit_t[HIT_V + n_hits] = b2
-                hit_m[HIT_U + n_hits] = f
-            n_hits += 1
-    return n_hits
+            first = child[node]
+            for i in range(first, first + cnt):
+                f = face[i]
+                if f == skip_face or (skip_polygon >= 0 and polygon[f] == skip_polygon):
+                    continue
+                if skip_vertex >= 0 and (faces[f, 0] == skip_vertex or faces[f, 1] == skip_vertex
+                                         or faces[f, 2] == skip_vertex):
+                    continue
+                t, b1, b2 = ray_triangle(tris, i, ox, oy, oz, dx, dy, dz)
+                if not (t > 0.0 and t < t_max):
+                    continue
+                m = face_filter[f] if filters else -1
+                if m < 0:
+                    stack[CACHE_SLOT] = i
+                    result = -1
+                    break
+                seen = False
+                for j in range(n_hits):
+                    if hit_m[j] == m and abs(hit_t[j] - t) <= 1e-9 * max(t, 1e-300):
+                        seen = True
+                if seen:
+                    continue
+                if n_hits == MAX_FILTER_HITS:
+                    result = -1
+                    break
+                hit_t[n_hits] = t
+                hit_m[n_hits] = m
+                if kt_textured:
+                    hit_t[HIT_U + n_hits] = b1
+                    hit_t[HIT_V + n_hits] = b2
+                    hit_m[HIT_U + n_hits] = f
+                n_hits += 1
+            if result < 0:
+                sp = 0
+        if result == 0:
+            result = n_hits
+    return result
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -1001,23 +1023,87 @@ def hit_scratch(occluders, n_channels):
 def filter_transmittance(occluders, hit_m, hit_t, n_hits, out):
     """``out[c]`` = the product over the recorded hits of kt[material, c]; a textured kt is
     looked up at the hit (:func:`~engine.kernels.texturing.textured_transmittance`, in mip
-    level 0: a shadow ray has no footprint)."""
-    kt = occluders.kt
-    kt_texture = occluders.kt_texture
+    level 0: a shadow ray has no footprint). The product itself is :func:`_filter_product`."""
+    o = occluders
+    _filter_product(o.kt, o.kt_texture, o.kt_basis, o.kt_texels, o.kt_levels, o.kt_tex,
+                    o.kt_tex_transform, o.kt_uvs, o.faces, hit_m, hit_t, hit_t[HIT_TEXEL:],
+                    n_hits, out)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _filter_product(kt, kt_texture, kt_basis, kt_texels, kt_levels, kt_tex, kt_tex_transform,
+                    kt_uvs, faces, hit_m, hit_t, texel, n_hits, out):
+    """:func:`filter_transmittance` with :class:`Occluders`' fields as separate arguments
+    (``texel``: ``hit_t[HIT_TEXEL:]``), as :func:`_traverse` is :func:`trace`'s."""
     kt_textured = kt_texture.shape[0] > 0
     for c in range(out.shape[0]):
         out[c] = 1.0
     for j in range(n_hits):
         m = hit_m[j]
         if kt_textured and kt_texture[m] >= 0:
-            o = occluders
-            textured_transmittance(kt_texture, o.kt_basis, o.kt_texels, o.kt_levels, o.kt_tex,
-                                   o.kt_tex_transform, o.kt_uvs, o.faces, m, hit_m[HIT_U + j],
+            textured_transmittance(kt_texture, kt_basis, kt_texels, kt_levels, kt_tex,
+                                   kt_tex_transform, kt_uvs, faces, m, hit_m[HIT_U + j],
                                    hit_t[HIT_U + j], hit_t[HIT_V + j], 0.0, 0.0, 0.0, 0.0,
-                                   hit_t[HIT_TEXEL:], out, np.bool_(True))
+                                   texel, out, np.bool_(True))
             continue
         for c in range(out.shape[0]):
             out[c] *= kt[m, c]
+
+
+@njit(cache=True, error_model="numpy")
+def filtered_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face, skip_vertex, n,
+                     hits, T, stack, hit_t, hit_m, row):
+    """``hits[r]`` = :func:`shadow_ray` from ``origins[:, r]`` (3, ≥ n) towards the light
+    (qx, qy, qz), skipping face ``skip_face[r]`` and the faces using vertex
+    ``skip_vertex[r]`` (−1: none; ``skip_vertex`` empty: no ray skips a vertex): −1 blocked,
+    else the number of transmitting faces it crosses; where that is above 0, ``T[r]`` (C,) =
+    :func:`filter_transmittance` of them. For rays r < n, in a scene with transmitting
+    surfaces; the same answers, bit for bit, as those calls ray by ray. ``stack``,
+    ``hit_t``, ``hit_m`` (:func:`hit_scratch`) and ``row`` (C,) are the caller's scratch.
+
+    One call a row of rays, as :func:`occluded_towards` is for opaque scenes: the bundle's
+    arrays are taken apart once here, and the rays go through :func:`_traverse` and
+    :func:`_filter_product`, which take them one by one (a call with the bundle, per ray,
+    updated every array's reference count atomically: 80 % of a filters.toml frame on two
+    Python threads). One ray at a time, not in packets: each records its own filters."""
+    o = occluders
+    # every array as an uncounted view: they outlive the call (the caller holds them), and
+    # numba's counts of the inlined helpers' arguments, per ray, were 70 % of a filters.toml
+    # frame on two threads
+    lo, hi, child, count = uncounted(o.lo), uncounted(o.hi), uncounted(o.child), uncounted(o.count)
+    tris, face, leaf = uncounted(o.tris), uncounted(o.face), uncounted(o.leaf)
+    node_object, face_object = uncounted(o.node_object), uncounted(o.face_object)
+    face_plane, face_support = uncounted(o.face_plane), uncounted(o.face_support)
+    faces, face_filter, polygon = uncounted(o.faces), uncounted(o.face_filter), uncounted(o.polygon)
+    kt, kt_texture, kt_basis = uncounted(o.kt), uncounted(o.kt_texture), uncounted(o.kt_basis)
+    kt_texels, kt_levels, kt_tex = uncounted(o.kt_texels), uncounted(o.kt_levels), uncounted(o.kt_tex)
+    kt_tex_transform, kt_uvs = uncounted(o.kt_tex_transform), uncounted(o.kt_uvs)
+    support_margin = o.support_margin
+    kt_textured = kt_texture.shape[0] > 0
+    n_channels = T.shape[1]
+    origins, skip_face, skip_vertex = uncounted(origins), uncounted(skip_face), uncounted(skip_vertex)
+    hits, T, stack, row = uncounted(hits), uncounted(T), uncounted(stack), uncounted(row)
+    hit_t, hit_m = uncounted(hit_t), uncounted(hit_m)
+    texel = hit_t[HIT_TEXEL:]
+    has_vertex = skip_vertex.shape[0] > 0
+    for r in range(n):
+        ox = origins[0, r]
+        oy = origins[1, r]
+        oz = origins[2, r]
+        dx, dy, dz, t_max = ray_towards_light(kind_directional, qx, qy, qz, ox, oy, oz)
+        if not t_max > 0.0:
+            hits[r] = 0
+            continue
+        h = _traverse(lo, hi, child, count, tris, face, leaf, node_object, face_object,
+                      face_plane, face_support, support_margin, faces, face_filter, polygon,
+                      kt_textured, ox, oy, oz, dx, dy, dz, t_max, skip_face[r],
+                      skip_vertex[r] if has_vertex else np.int64(-1), stack, hit_t, hit_m)
+        hits[r] = h
+        if h > 0:
+            _filter_product(kt, kt_texture, kt_basis, kt_texels, kt_levels, kt_tex,
+                            kt_tex_transform, kt_uvs, faces, hit_m, hit_t, texel, h, row)
+            for c in range(n_channels):
+                T[r, c] = row[c]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
