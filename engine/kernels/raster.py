@@ -48,6 +48,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import check_cache
+from .threads import uncounted
 
 TILE = 32
 """Tile side in pixels."""
@@ -390,9 +391,13 @@ def _rasterize_tiles(tris, bins, projection, tile, affine, gbuffer):
                     f = cface[s]
                     p01, p11, p21 = cbeta[s, 0, 1], cbeta[s, 1, 1], cbeta[s, 2, 1]
                     p02, p12, p22 = cbeta[s, 0, 2], cbeta[s, 1, 2], cbeta[s, 2, 2]
+                # uncounted views: the scratch, made in this body, is counted at each call
+                # (NRT_incref/decref were 10 % of a 328k-triangle frame); tz, tf, tb1 and tb2
+                # themselves stay alive for the write-out below
                 _draw_triangle(f, (x0, y0, x1, y1, x2, y2, z0, z1, z2),
                                (p01, p11, p21, p02, p12, p22), hyperbolic,
-                               (tx0, ty0, tx1, ty1, width, height, tile), (tz, tf, tb1, tb2))
+                               (tx0, ty0, tx1, ty1, width, height, tile),
+                               (uncounted(tz), uncounted(tf), uncounted(tb1), uncounted(tb2)))
             for py in range(ty0, ty1 + 1):
                 row = (py - ty0) * tile - tx0
                 for px in range(tx0, tx1 + 1):
