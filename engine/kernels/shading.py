@@ -34,7 +34,7 @@ from .lighting import (BLINN, FACE, FNX, FNY, FNZ, HAS_SPECULAR, NX, NY, NZ, OX,
                        POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, shade_row)
 from .texturing import (TRILINEAR, no_texturing, texture_row, textured_transmittance,
                         uv_derivatives)
-from .threads import run_parts
+from .threads import run_parts, uncounted
 from .visibility import shadow_origin
 
 FLAT, GOURAUD, PHONG = 0, 1, 2
@@ -699,9 +699,13 @@ def shade_pixel_rows(part, parts, surfaces, geometry, colours, polygons, view, l
     filters = occluders.face_filter.shape[0] > 0
     kt_texture = occluders.kt_texture
     kt_textured = kt_texture.shape[0] > 0
-    kt_basis, kt_texels, kt_levels = occluders.kt_basis, occluders.kt_texels, occluders.kt_levels
-    kt_tex, kt_tex_transform = occluders.kt_tex, occluders.kt_tex_transform
-    kt_uvs, kt_uv_map, occluder_faces = occluders.kt_uvs, occluders.kt_uv_map, occluders.faces
+    # a layer pixel's textured kt: the arrays as uncounted views (an argument's fields, held
+    # for the whole call), which the per-pixel helper does not count
+    kt_tex, kt_tex_transform = uncounted(occluders.kt_tex), uncounted(occluders.kt_tex_transform)
+    kt_basis, kt_texels = uncounted(occluders.kt_basis), uncounted(occluders.kt_texels)
+    kt_levels, kt_uvs = uncounted(occluders.kt_levels), uncounted(occluders.kt_uvs)
+    kt_uv_map, occluder_faces = uncounted(occluders.kt_uv_map), uncounted(occluders.faces)
+    kt_texture_view = uncounted(kt_texture)
     pt = np.empty((POINT_FIELDS, width))
     pt_material = np.empty(width, dtype=np.int32)
     idx = np.empty(width, dtype=np.int64)
@@ -759,7 +763,7 @@ def shade_pixel_rows(part, parts, surfaces, geometry, colours, polygons, view, l
                     if f >= 0:
                         m = face_material[f]
                         if kt_textured and kt_texture[m] >= 0:
-                            _layer_transmittance(kt_texture, kt_basis, kt_texels, kt_levels,
+                            _layer_transmittance(kt_texture_view, kt_basis, kt_texels, kt_levels,
                                                  kt_tex, kt_tex_transform, kt_uvs, kt_uv_map,
                                                  occluder_faces, m, f, lb_row[2 * j],
                                                  lb_row[2 * j + 1], j + 0.5, i + 0.5, kt_texel,
