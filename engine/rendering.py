@@ -546,7 +546,8 @@ def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: 
     if ahead is not None:
         ahead.wait_points()  # the worker compiles the flat and Gouraud points' kernel first
     colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders,
-                                    face_polygon)
+                                    face_polygon,
+                                    unseen_faces(scene, geometry, camera, tables, material_names))
     texturing = None
     if textured:
         texturing, more = _texturing_stage(scene, geometry, camera, view, lights, materials,
@@ -1162,27 +1163,37 @@ def _occluders_stage(scene: Scene, settings: RenderSettings, material_names: tup
 
 
 def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Materials,
-                 tables: ChannelTables, occluders: Occluders,
-                 face_polygon: np.ndarray) -> tuple[PointColours, int]:
+                 tables: ChannelTables, occluders: Occluders, face_polygon: np.ndarray,
+                 unseen: np.ndarray | None = None) -> tuple[PointColours, int]:
     """Radiance of every flat polygon (:func:`flat_polygon_points`: once per polygon, at its
     area centroid with its Newell normal, turned towards the viewer; a triangle of a mesh
     without polygons is its own polygon, shaded at its centroid with its face normal), given
     to each of its faces, and at both sides of every Gouraud vertex; empty arrays where no
     face uses the model. Visibility is that of the shaded point (docs/design.md, "Shadows"):
     a polygon's shadow rays start ε off its plane and skip its faces, a vertex's start ε
-    along its normal and skip the faces using it. Also returns how many values were clamped
-    to the float32 range."""
+    along its normal and skip the faces using it. Only faces a pixel can show are shaded
+    (``unseen`` (F,) bool: faces none can, :func:`unseen_faces`; None: any), and a vertex on
+    the side its faces show (0 for faces seen from the front, 1 from behind: what the pixel
+    pass reads); the other colours stay 0. The points are shaded in
+    :func:`spatial_order`, so that a packet's shadow rays start side by side. Also returns how many values were clamped to the
+    float32 range."""
     channels = tables.background.shape[0]
-    face_colour = np.zeros((0, channels), dtype=np.float32)
     vertex_colour = np.zeros((2, 0, channels), dtype=np.float32)
     clamped = 0
     positions, faces = geometry.positions, geometry.faces
     eps = occluders.epsilon
     kt = transmittances(tables)
-    flat = np.nonzero(geometry.face_shading == FLAT)[0]
+    flat_faces = geometry.face_shading == FLAT
+    face_colour = np.zeros((faces.shape[0] if flat_faces.any() else 0, channels), dtype=np.float32)
+    # a polygon's faces share its plane and object, so they are all unseen or none
+    flat = np.nonzero(flat_faces if unseen is None else flat_faces & ~unseen)[0]
     if flat.size:
-        face_colour = np.zeros((faces.shape[0], channels), dtype=np.float32)
         centroids, normals, face, of_face = flat_polygon_points(geometry, view, face_polygon, flat)
+        order = spatial_order(centroids)  # coherent packets of shadow rays, as for vertices
+        centroids = np.ascontiguousarray(centroids[order])
+        normals = np.ascontiguousarray(normals[order])
+        face = face[order]
+        of_face = np.argsort(order)[of_face]
         origins = np.ascontiguousarray(centroids + eps * normals) if eps else centroids
         none = np.full(face.size, -1, dtype=np.int64)
         out = np.empty((face.size, channels), dtype=np.float32)
@@ -1194,13 +1205,21 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
         face_colour[flat] = out[of_face]
     gouraud = geometry.face_shading == GOURAUD
     if gouraud.any():
-        verts = np.unique(faces[gouraud])
         vertex_material = np.zeros(positions.shape[0], dtype=np.int32)
         vertex_material[faces[gouraud].ravel()] = np.repeat(geometry.face_material[gouraud], 3)
         vertex_colour = np.zeros((2, positions.shape[0], channels), dtype=np.float32)
-        at = np.ascontiguousarray(positions[verts])
-        none = np.full(verts.size, -1, dtype=np.int64)
+        shown = gouraud if unseen is None else gouraud & ~unseen
         for side, sign in ((0, 1.0), (1, -1.0)):
+            used = np.zeros(positions.shape[0], dtype=np.bool_)
+            used[faces[shown & (geometry.face_back == (side == 1))].ravel()] = True
+            if not used.any():
+                continue
+            # in space-filling-curve order, so that the shadow rays of a packet (consecutive
+            # points) start side by side (their colours are scattered back by index)
+            verts = np.flatnonzero(used)
+            verts = verts[spatial_order(positions[verts])]
+            at = np.ascontiguousarray(positions[verts])
+            none = np.full(verts.size, -1, dtype=np.int64)
             normals = np.ascontiguousarray(sign * geometry.vertex_normals[verts])
             origins = np.ascontiguousarray(at + eps * normals) if eps else at
             out = np.empty((verts.size, channels), dtype=np.float32)
@@ -1209,6 +1228,40 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
             clamped += shade_points(points, view, lights, materials, tables, occluders, out, kt)
             vertex_colour[side, verts] = out
     return PointColours(face_colour, vertex_colour), int(clamped)
+
+
+def unseen_faces(scene: Scene, geometry: Geometry, camera: CameraFrame,
+                 tables: ChannelTables, material_names: tuple[str, ...]) -> np.ndarray | None:
+    """(F,) bool: faces no pixel can show, opaque or through a transmitting surface: the
+    hidden back faces of closed objects (:func:`hidden_back_faces`) that are not themselves
+    transmitting (those are seen through their front faces); None if none."""
+    hidden = hidden_back_faces(scene, _camera_space(camera, geometry.positions),
+                               geometry.face_back, camera.near)
+    if hidden is not None and tables.transmit.shape[0]:
+        transmits = np.array([scene.materials[n].transmits for n in material_names])
+        hidden = hidden & ~transmits[geometry.face_material]
+    return hidden
+
+
+def spatial_order(points: np.ndarray) -> np.ndarray:
+    """The permutation (K,) int64 that sorts points (K, 3) along a Morton (Z-order) curve of
+    their bounding box, 10 bits an axis: points close in the order are close in space."""
+    if points.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    axes = np.ascontiguousarray(points.T)  # (3, K): numpy reduces rows faster than columns
+    lo = axes.min(axis=1)
+    span = axes.max(axis=1) - lo
+    span[~(span > 0)] = 1.0
+    q = np.clip((axes - lo[:, None]) * (1023.0 / span)[:, None], 0, 1023).astype(np.uint64)
+    key = np.zeros(points.shape[0], dtype=np.uint64)
+    for axis in range(3):  # each axis's 10 bits spread to every third bit (magic numbers)
+        v = q[axis]
+        v = (v | (v << np.uint64(16))) & np.uint64(0x030000FF)
+        v = (v | (v << np.uint64(8))) & np.uint64(0x0300F00F)
+        v = (v | (v << np.uint64(4))) & np.uint64(0x030C30C3)
+        v = (v | (v << np.uint64(2))) & np.uint64(0x09249249)
+        key |= v << np.uint64(axis)
+    return np.argsort(key)  # any order of equal keys will do
 
 
 def flat_polygon_points(geometry: Geometry, view: View, face_polygon: np.ndarray,
