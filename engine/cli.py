@@ -316,7 +316,7 @@ def _load_scene(path: str, light: str | None = None):
 
 def _render(args: argparse.Namespace) -> int:
     from .output import check_output, save_result
-    from .compile_ahead import COLD_COMPILE_SECONDS, shading_cached
+    from .compile_ahead import cold_compile_estimate, shading_cached
     from .kernels import kernels_cached
     from .numba_setup import set_up_numba
     from .rendering import render
@@ -359,7 +359,8 @@ def _render(args: argparse.Namespace) -> int:
                 check_output(term_path(args.output, term.name), colourspace=scene.output.colourspace,
                              display=scene.output.display, sensor=sensor)
     if not args.quiet and not (kernels_cached() and shading_cached(scene)):
-        print(f"compiling the numba kernels (first run only; {COLD_COMPILE_SECONDS} on 2 cores) ...",
+        print(f"compiling the numba kernels (first run only; {cold_compile_estimate(scene)} on 2 "
+              "cores) ...",
               file=sys.stderr, flush=True)
     set_up_numba()  # still in the start-up the collector is held off for
     _resume_collection()

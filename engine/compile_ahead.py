@@ -41,6 +41,21 @@ its worker: 14.0 s of wall clock for the README's first command in a fresh insta
 18.5-19.7 s an hour later on the same idle VM, whose host was then slower for everything
 (docs/benchmarks.md, "Start-up and compile time"). Kept here, not in the kernels package,
 whose every edit drops the kernel cache (:func:`engine.kernels.drop_stale_cache`)."""
+COLD_COMPILE_SECONDS_FULL = "about 35-45 s"
+"""The same for a scene whose shading pass is the full specialisation (textured or
+transmitting materials, :func:`engine.rendering.full_shading`): a cold ``spectrashade
+render`` of data/scenes/filters.toml took 42.2 s of wall clock (61 s of CPU), of
+stained_glass.toml 36.2 s (53 s), on the same VM as the demo's 13.9 s."""
+
+
+def cold_compile_estimate(scene: Any) -> str:
+    """:data:`COLD_COMPILE_SECONDS`, or :data:`COLD_COMPILE_SECONDS_FULL` for a scene that
+    needs the full shading kernel."""
+    from .rendering import full_shading
+
+    return COLD_COMPILE_SECONDS_FULL if full_shading(scene) else COLD_COMPILE_SECONDS
+
+
 WAIT_SECONDS = 900.0
 """How long a render waits for the worker before killing it and compiling in-process."""
 

@@ -496,6 +496,20 @@ def test_compile_notice_only_when_a_kernel_will_be_compiled(tmp_path, capsys, mo
         assert COLD_COMPILE_SECONDS in err
 
 
+def test_the_compile_notice_states_the_scene_kernels_time():
+    """The lean kernel's estimate for the demo, the full kernel's (longer: textures and
+    transmission) for scenes that need it."""
+    from engine import load_scene
+    from engine.compile_ahead import (COLD_COMPILE_SECONDS, COLD_COMPILE_SECONDS_FULL,
+                                      cold_compile_estimate)
+
+    scenes = SPHERES.parent
+    assert cold_compile_estimate(load_scene(SPHERES)) == COLD_COMPILE_SECONDS
+    for name in ("filters.toml", "stained_glass.toml"):
+        assert cold_compile_estimate(load_scene(scenes / name)) == COLD_COMPILE_SECONDS_FULL
+    assert COLD_COMPILE_SECONDS != COLD_COMPILE_SECONDS_FULL
+
+
 def test_exact_mode_summary_says_exact(tmp_path, capsys):
     code, out, _ = run(["render", str(SPHERES), "-o", str(tmp_path / "a.png"), "--mode", "exact",
                         "--width", "16", "--height", "12"], capsys)

@@ -6,7 +6,7 @@ import numpy as np
 
 from spectra import Spectrum, SpectrumError, normalise_light
 
-from ..compile_ahead import COLD_COMPILE_SECONDS
+from ..compile_ahead import cold_compile_estimate
 from ..kernels import KERNELS
 from ..lights import light_area
 from ..rendering import (MAX_LAYERS, effective_settings, estimate_bytes, extended_spectra,
@@ -178,7 +178,7 @@ def scene_info(scene: Scene) -> str:
         lines.append(f"  outputs   PNG / RGB or XYZ EXR: {per_pixel} per pixel, N = {sampling.n} only in "
                      f"the per-frame tables; spectral EXR: {sampling.n} + 3 channels per pixel")
     lines.append(f"  kernels   {len(KERNELS)} numba kernels, one compiled specialisation each, "
-                 f"cached next to the package (a cold cache compiles them in {COLD_COMPILE_SECONDS})")
+                 f"cached next to the package (a cold cache compiles them in {cold_compile_estimate(scene)})")
     channels = sampling.n + 3 if scene_transmits(scene) and s.mode != "rgb" else 3
     layers = MAX_LAYERS if scene_transmits(scene) else 0
     vertices = sum(o.mesh.vertices.shape[0] for o in scene.objects)
