@@ -148,9 +148,18 @@ class Mesh:
         dents). Seen from outside, such a mesh cannot shadow itself where N·L > 0."""
         return self.closed and is_convex_solid(self.vertices, self.faces, self.face_normals)
 
+    @cached_property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) float64: the vertices' least and greatest x, y, z (world units); NaN for a
+        mesh without vertices. Kept: a render reads it every frame (the scene's extent)."""
+        if not self.vertices.shape[0]:
+            return np.full((2, 3), np.nan)
+        axes = np.ascontiguousarray(self.vertices.T)  # numpy reduces rows faster than columns
+        return np.stack([axes.min(axis=1), axes.max(axis=1)])
+
     def __repr__(self) -> str:
         v = self.vertices
-        box = (f", bounds {np.round(v.min(axis=0), 4).tolist()} to {np.round(v.max(axis=0), 4).tolist()}"
+        box = (f", bounds {np.round(self.bounds[0], 4).tolist()} to {np.round(self.bounds[1], 4).tolist()}"
                if v.size else "")
         return (f"Mesh({v.shape[0]} vertices, {self.faces.shape[0]} faces"
                 f"{', closed' if self.closed else ''}{box})")

@@ -234,6 +234,7 @@ class _Meshes:
     bvh_seconds: float = 0.0
     transmit_key: bytes | None = None  # which faces the kept transmit_bvh holds
     transmit_bvh_kept: BVH | None = None
+    epsilon_kept: float | None = None
 
     def transmit_bvh(self, transmit: np.ndarray) -> BVH:
         """The BVH over the transmitting faces ``transmit`` (F,) bool, kept for the same set."""
@@ -263,11 +264,16 @@ class _Meshes:
         return self.bvh
 
     def epsilon(self) -> float:
-        """The shadow-ray origin offset: EPSILON_SCALE × the bounding-box diagonal."""
-        if self.positions.shape[0] == 0:
-            return 0.0
-        extent = float(np.linalg.norm(self.positions.max(axis=0) - self.positions.min(axis=0)))
-        return EPSILON_SCALE * extent
+        """The shadow-ray origin offset: EPSILON_SCALE × the bounding-box diagonal (kept: 7 ms
+        a frame at 164k vertices)."""
+        if self.epsilon_kept is None:
+            if self.positions.shape[0] == 0:
+                self.epsilon_kept = 0.0
+            else:
+                axes = np.ascontiguousarray(self.positions.T)
+                extent = float(np.linalg.norm(axes.max(axis=1) - axes.min(axis=1)))
+                self.epsilon_kept = EPSILON_SCALE * extent
+        return self.epsilon_kept
 
 
 _MESHES_CACHE: dict[tuple, tuple[list[Mesh], _Meshes]] = {}
@@ -1512,8 +1518,8 @@ def _in_one_plane(meshes: list) -> bool:
     if n is None:
         return False
     meshes = [mesh for mesh in meshes if mesh.vertices.shape[0]]
-    low = np.min([mesh.vertices.min(axis=0) for mesh in meshes], axis=0)
-    high = np.max([mesh.vertices.max(axis=0) for mesh in meshes], axis=0)
+    low = np.min([mesh.bounds[0] for mesh in meshes], axis=0)
+    high = np.max([mesh.bounds[1] for mesh in meshes], axis=0)
     tolerance = 1e-12 * max(float(np.linalg.norm(high - low)), 1e-300)
     origin = meshes[0].vertices[0]
     for head in (64, None):

@@ -773,3 +773,18 @@ def test_mesh_repr_is_one_short_line():
     text = repr(mesh)
     assert text == ("Mesh(2562 vertices, 5120 faces, closed, bounds [-1.0, -1.0, -1.0] to "
                     "[1.0, 1.0, 1.0])")
+
+
+def test_mesh_bounds_are_the_vertices_extremes():
+    """Mesh.bounds: the least and greatest coordinate on each axis, the same object on every
+    read (kept), NaN without vertices."""
+    from engine.meshes import Mesh
+
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(500, 3)) * [1.0, 5.0, 0.1]
+    f = np.array([[0, 1, 2]])
+    m = Mesh(v, f, np.zeros_like(v), np.zeros((1, 3)))
+    np.testing.assert_array_equal(m.bounds, np.stack([v.min(axis=0), v.max(axis=0)]))
+    assert m.bounds is m.bounds
+    empty = Mesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
+    assert np.isnan(empty.bounds).all() and empty.bounds.shape == (2, 3)

@@ -189,13 +189,19 @@ def test_contact_shadow_without_a_gap():
     assert max(gaps) <= 1, f"gap of {max(gaps)} pixels"
 
 
+def _plane_mesh(vertices, normals):
+    """What _in_one_plane reads of a Mesh."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(vertices=vertices, face_normals=normals,
+                           bounds=np.stack([vertices.min(axis=0), vertices.max(axis=0)]))
+
+
 def test_one_plane_test_matches_its_definition_past_the_first_faces():
     """``_in_one_plane`` (which tests each mesh's first faces before all of them) answers as
     the definition over every face and vertex at once does: planes of 300 faces, some with
     zero normals first, with one vertex lifted or one normal tilted past the first 64, in one
     mesh or split into two, and a mesh whose faces all have zero normals."""
-    from types import SimpleNamespace
-
     from engine.rendering import _in_one_plane
 
     def definition(meshes):
@@ -225,9 +231,8 @@ def test_one_plane_test_matches_its_definition_past_the_first_faces():
             normals[:70] = 0.0
         elif change == "all zero":
             normals[:] = 0.0
-        one = [SimpleNamespace(vertices=vertices, face_normals=normals)]
-        two = [SimpleNamespace(vertices=vertices[:100], face_normals=normals[:40]),
-               SimpleNamespace(vertices=vertices[100:], face_normals=normals[40:])]
+        one = [_plane_mesh(vertices, normals)]
+        two = [_plane_mesh(vertices[:100], normals[:40]), _plane_mesh(vertices[100:], normals[40:])]
         cases += [(change, one), (change, two)]
     answers = {}
     for change, meshes in cases:
