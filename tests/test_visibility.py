@@ -14,27 +14,31 @@ from engine.kernels.visibility import (MAX_DEPTH, MAX_FILTER_HITS, PACKET, RAY_F
                                        occluded_towards, ray_triangle, shadow_origin)
 
 
-def brute_force(positions, faces, origins, directions, t_max, skip, polygon=None,
-                skip_vertex=None):
-    """(R,) bool: a ray meets a triangle (Möller–Trumbore written out in numpy, both sides,
-    edges included) at 0 < t < t_max, other than its skipped face (and, with ``polygon`` (F,),
-    the other faces of the skipped face's polygon; with ``skip_vertex`` (R,), the faces using
-    the ray's vertex)."""
+def _faces_met(positions, faces, origin, d, t_max):
+    """(F,) bool: the faces a ray meets at 0 < t < t_max (Möller–Trumbore written out in
+    numpy, both sides, edges included)."""
     tri = positions[faces]
     v0, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    p = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, p)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / det
+        s = origin - v0
+        u = np.einsum("ij,ij->i", s, p) * inv
+        q = np.cross(s, e1)
+        v = (q @ d) * inv
+        t = np.einsum("ij,ij->i", e2, q) * inv
+    return (det != 0) & (u >= 0) & (u <= 1) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < t_max)
+
+
+def brute_force(positions, faces, origins, directions, t_max, skip, polygon=None,
+                skip_vertex=None):
+    """(R,) bool: a ray meets a triangle (:func:`_faces_met`) at 0 < t < t_max, other than
+    its skipped face (and, with ``polygon`` (F,), the other faces of the skipped face's
+    polygon; with ``skip_vertex`` (R,), the faces using the ray's vertex)."""
     out = np.zeros(origins.shape[0], dtype=bool)
     for r in range(origins.shape[0]):
-        d = directions[r]
-        p = np.cross(d, e2)
-        det = np.einsum("ij,ij->i", e1, p)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / det
-            s = origins[r] - v0
-            u = np.einsum("ij,ij->i", s, p) * inv
-            q = np.cross(s, e1)
-            v = (q @ d) * inv
-            t = np.einsum("ij,ij->i", e2, q) * inv
-        hit = (det != 0) & (u >= 0) & (u <= 1) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < t_max[r])
+        hit = _faces_met(positions, faces, origins[r], directions[r], t_max[r])
         if skip[r] >= 0:
             hit[skip[r]] = False
             if polygon is not None:
@@ -249,6 +253,20 @@ def test_two_level_bvh_and_its_shortcuts_answer_as_one_tree():
     assert 0 < (a < 0).sum() < a.size  # both answers occur
 
 
+def _rays_towards_light(origins, directional):
+    """(q, d, t_max) of rays from ``origins`` (R, 3) towards the tests' light: q the point
+    light's position, or the unit vector towards a directional light; unit directions d and
+    t_max as ray_towards_light makes them."""
+    if directional:
+        q = np.array([0.3, 1.0, -0.2]) / np.linalg.norm([0.3, 1.0, -0.2])
+        return q, np.broadcast_to(q, origins.shape).copy(), np.full(origins.shape[0], np.inf)
+    q = np.array([0.4, 3.0, 0.3])
+    d = q - origins
+    t_max = np.linalg.norm(d, axis=1)
+    d /= t_max[:, None]
+    return q, d, t_max * (1.0 - 1e-9)
+
+
 @pytest.mark.parametrize("directional, polygons", [(False, False), (True, False), (False, True)])
 def test_a_row_of_rays_towards_a_light_against_brute_force(directional, polygons):
     """occluded_towards (the per-pixel pass's batch of shadow rays, traced in packets of
@@ -266,16 +284,7 @@ def test_a_row_of_rays_towards_a_light_against_brute_force(directional, polygons
     order = np.argsort(origins[:, 0])
     origins = np.ascontiguousarray(origins[order])
     skip = np.ascontiguousarray(np.arange(faces.shape[0], dtype=np.int64)[order])
-    q = np.array([0.4, 3.0, 0.3])
-    if directional:
-        q = np.array([0.3, 1.0, -0.2]) / np.linalg.norm([0.3, 1.0, -0.2])
-        d = np.broadcast_to(q, origins.shape).copy()
-        t_max = np.full(len(origins), np.inf)
-    else:
-        d = q - origins
-        t_max = np.linalg.norm(d, axis=1)
-        d /= t_max[:, None]
-        t_max *= 1.0 - 1e-9
+    q, d, t_max = _rays_towards_light(origins, directional)
     polygon = np.arange(faces.shape[0], dtype=np.int64) // 2 if polygons else None
     expected = brute_force(positions, faces, origins, d, t_max, skip, polygon)
     assert 0.1 < expected.mean() < 0.9
@@ -318,16 +327,7 @@ def test_rays_from_vertices_skip_the_faces_using_them(directional):
     skip_vertex = np.arange(n_v, dtype=np.int64)
     skip_vertex[rng.random(n_v) < 0.2] = -1   # some rays skip nothing (and may graze a face)
     skip = np.full(n_v, -1, dtype=np.int64)
-    q = np.array([0.4, 3.0, 0.3])
-    if directional:
-        q = np.array([0.3, 1.0, -0.2]) / np.linalg.norm([0.3, 1.0, -0.2])
-        d = np.broadcast_to(q, origins.shape).copy()
-        t_max = np.full(n_v, np.inf)
-    else:
-        d = q - origins
-        t_max = np.linalg.norm(d, axis=1)
-        d /= t_max[:, None]
-        t_max *= 1.0 - 1e-9
+    q, d, t_max = _rays_towards_light(origins, directional)
     expected = brute_force(positions, faces, origins, d, t_max, skip, skip_vertex=skip_vertex)
     without = brute_force(positions, faces, origins, d, t_max, skip)
     assert 0.1 < expected.mean() < 0.9
@@ -428,24 +428,12 @@ def test_the_packet_tests_answer_as_the_ray_tests():
 
 def brute_force_filtered(positions, faces, face_filter, kt, origins, directions, t_max, skip):
     """(R,) hit counts (−1: an opaque face or more than MAX_FILTER_HITS crossings) and (R, C)
-    transmittances, the product of kt over the transmitting faces met at 0 < t < t_max:
-    Möller–Trumbore in numpy, every face tested, none skipped but the ray's own."""
-    tri = positions[faces]
-    v0, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    transmittances, the product of kt over the transmitting faces met at 0 < t < t_max
+    (:func:`_faces_met`, every face tested, none skipped but the ray's own)."""
     counts = np.zeros(origins.shape[0], dtype=np.int64)
     T = np.ones((origins.shape[0], kt.shape[1]))
     for r in range(origins.shape[0]):
-        d = directions[r]
-        p = np.cross(d, e2)
-        det = np.einsum("ij,ij->i", e1, p)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / det
-            s = origins[r] - v0
-            u = np.einsum("ij,ij->i", s, p) * inv
-            q = np.cross(s, e1)
-            v = (q @ d) * inv
-            t = np.einsum("ij,ij->i", e2, q) * inv
-        hit = (det != 0) & (u >= 0) & (u <= 1) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < t_max[r])
+        hit = _faces_met(positions, faces, origins[r], directions[r], t_max[r])
         if skip[r] >= 0:
             hit[skip[r]] = False
         met = np.flatnonzero(hit)
@@ -475,16 +463,7 @@ def test_a_row_of_filtered_rays_against_brute_force(directional):
     side = rng.choice([-1.0, 1.0], size=n_f)
     origins = np.ascontiguousarray(np.einsum("ij,ijk->ik", b, tri) + 1e-7 * side[:, None] * normals)
     skip = np.arange(n_f, dtype=np.int64)
-    q = np.array([0.4, 3.0, 0.3])
-    if directional:
-        q = np.array([0.3, 1.0, -0.2]) / np.linalg.norm([0.3, 1.0, -0.2])
-        d = np.broadcast_to(q, origins.shape).copy()
-        t_max = np.full(n_f, np.inf)
-    else:
-        d = q - origins
-        t_max = np.linalg.norm(d, axis=1)
-        d /= t_max[:, None]
-        t_max *= 1.0 - 1e-9
+    q, d, t_max = _rays_towards_light(origins, directional)
     want_hits, want_T = brute_force_filtered(positions, faces, face_filter, kt, origins, d, t_max, skip)
     assert (want_hits < 0).any() and (want_hits == 0).any() and (want_hits >= 2).any()
     occ = make_occluders(build_bvh(positions, faces, face_object=objects, face_normals=normals),
