@@ -71,8 +71,14 @@ def test_held_results_keep_their_pixels():
 @pytest.mark.parametrize("hold", ["view", "memoryview", "array", "mask"])
 def test_anything_referring_to_an_array_keeps_the_set_from_being_written(hold):
     r = render(RED, mode="rgb")
-    kept = {"view": lambda: r.rgb[:, ::2], "memoryview": lambda: memoryview(r.xyz),
-            "array": lambda: r.object_id, "mask": lambda: r.mask}[hold]()
+    if hold == "view":
+        kept = r.rgb[:, ::2]
+    elif hold == "memoryview":
+        kept = memoryview(r.xyz)
+    elif hold == "array":
+        kept = r.object_id
+    else:
+        kept = r.mask
     snapshot = np.array(kept, copy=True)
     del r
     later = [render(s, mode="rgb") for s in (BLUE, GREEN, BLUE)]
