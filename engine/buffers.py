@@ -2,7 +2,7 @@
 
 A 1080p frame writes about 60 MB of output (RGB and XYZ float32, object ids, the mask) and
 reads and writes a 41 MB G-buffer. Fresh pages cost a page fault per 4 KiB on their first
-write, and on this project's VM a frame whose outputs were fresh took 65-75 ms against 33
+write, and on this project's VM a frame whose outputs were fresh took 65-78 ms against 33
 ms when they were not (benchmark scene, RGB mode; glibc returns blocks of that size to the
 system on ``free``, so every frame or every other one got fresh pages; with numpy's
 transparent-huge-page advice the first frames of a process cost 0.3-0.5 s more, the kernel
