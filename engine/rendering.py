@@ -1046,7 +1046,9 @@ def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, set
     layer_face, layer_bary = layer_buffers(settings.height, settings.width, MAX_LAYERS)
     over = view_layers(transmitters, rays, face_id, bary, geometry.positions, geometry.faces,
                        layer_face, layer_bary)
-    used = int(np.count_nonzero((layer_face >= 0).any(axis=(1, 2))))
+    # layers that hold a face, without an (L, H, W) temporary (8 MB at 1080p, fresh pages
+    # and a huge-page compaction stall of 0.3 s in some frames)
+    used = sum(1 for layer in layer_face if layer.max() >= 0)
     if affine and camera.perspective:
         _affine_layers(layer_face[:used], layer_bary[:used], cam_coords, geometry.faces, camera.near)
     return Surfaces(face_id, bary, layer_face[:used], layer_bary[:used]), int(over)
