@@ -535,7 +535,8 @@ def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: 
     clock.lap("tables")
     geometry, camera, view = _vertex_stage(scene, settings, material_names)
     clock.lap("vertex")
-    surfaces, layered = _visibility_stage(scene, geometry, camera, settings, material_names, tables)
+    surfaces, layered, unseen = _visibility_stage(scene, geometry, camera, settings,
+                                                  material_names, tables)
     polygons = _polygon_stage(scene, settings, material_names, geometry, camera)
     if layered:
         notes.append(f"{layered} pixels see more than {MAX_LAYERS} transmitting surfaces in front "
@@ -552,8 +553,7 @@ def _render(scene: Scene, settings: RenderSettings, notes: list[str], spectrum: 
     if ahead is not None:
         ahead.wait_points()  # the worker compiles the flat and Gouraud points' kernel first
     colours, clamped = _point_stage(geometry, view, lights, materials, tables, occluders,
-                                    face_polygon,
-                                    unseen_faces(scene, geometry, camera, tables, material_names))
+                                    face_polygon, unseen)
     texturing = None
     if textured:
         texturing, more = _texturing_stage(scene, geometry, camera, view, lights, materials,
@@ -1016,25 +1016,30 @@ def _vertex_stage(scene: Scene, settings: RenderSettings,
 
 
 def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, settings: RenderSettings,
-                      material_names: tuple[str, ...], tables: ChannelTables) -> tuple[Surfaces, int]:
+                      material_names: tuple[str, ...],
+                      tables: ChannelTables) -> tuple[Surfaces, int, np.ndarray | None]:
     """What each pixel shows: the G-buffer of the nearest opaque surface (face id (H, W) int32
     and barycentrics (H, W, 2) of each pixel centre, in this thread's kept arrays,
     :func:`~engine.buffers.gbuffer`) and, in a scene with transmitting materials, the
     transmitting layers in front of it, nearest first (up to :data:`MAX_LAYERS`, found by casting the pixels' view
-    rays against a BVH of the transmitting faces). Also returns how many pixels had more."""
+    rays against a BVH of the transmitting faces). Also returns how many pixels had more, and
+    the faces no pixel can show (:func:`unseen_faces`)."""
     cam_coords = _camera_space(camera, geometry.positions)
     hidden = hidden_back_faces(scene, cam_coords, geometry.face_back, camera.near)
     transmit = None
     if tables.transmit.shape[0]:
         transmits = np.array([scene.materials[n].transmits for n in material_names])
         transmit = transmits[geometry.face_material]
+    unseen = unseen_faces(hidden, transmit)
+    if transmit is not None:  # drawn as layers, not into the G-buffer
         hidden = transmit if hidden is None else hidden | transmit
     affine = settings.interpolation == "affine"
     face_id, bary, _ = rasterize(cam_coords, geometry.faces, camera.projection(), depth=False,
                                  skip=hidden, out=gbuffer(settings.height, settings.width),
                                  affine=affine)
     if transmit is None or not transmit.any():
-        return Surfaces(face_id, bary, np.zeros((0, 1, 1), np.int32), np.zeros((0, 1, 1, 2))), 0
+        return (Surfaces(face_id, bary, np.zeros((0, 1, 1), np.int32), np.zeros((0, 1, 1, 2))), 0,
+                unseen)
     meshes = _scene_meshes(scene, settings, {name: i for i, name in enumerate(material_names)})
     bvh = meshes.transmit_bvh(transmit)
     transmitters = make_occluders(bvh, geometry.faces, geometry.face_material, tables.transmit,
@@ -1051,7 +1056,7 @@ def _visibility_stage(scene: Scene, geometry: Geometry, camera: CameraFrame, set
     used = sum(1 for layer in layer_face if layer.max() >= 0)
     if affine and camera.perspective:
         _affine_layers(layer_face[:used], layer_bary[:used], cam_coords, geometry.faces, camera.near)
-    return Surfaces(face_id, bary, layer_face[:used], layer_bary[:used]), int(over)
+    return Surfaces(face_id, bary, layer_face[:used], layer_bary[:used]), int(over), unseen
 
 
 def _affine_layers(layer_face: np.ndarray, layer_bary: np.ndarray, cam_coords: np.ndarray,
@@ -1176,15 +1181,15 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
     """Radiance of every flat polygon (:func:`flat_polygon_points`: once per polygon, at its
     area centroid with its Newell normal, turned towards the viewer; a triangle of a mesh
     without polygons is its own polygon, shaded at its centroid with its face normal), given
-    to each of its faces, and at both sides of every Gouraud vertex; empty arrays where no
-    face uses the model. Visibility is that of the shaded point (docs/design.md, "Shadows"):
+    to each of its faces, and at the Gouraud vertices; empty arrays where no face uses the
+    model. Visibility is that of the shaded point (docs/design.md, "Shadows"):
     a polygon's shadow rays start ε off its plane and skip its faces, a vertex's start ε
     along its normal and skip the faces using it. Only faces a pixel can show are shaded
     (``unseen`` (F,) bool: faces none can, :func:`unseen_faces`; None: any), and a vertex on
     the side its faces show (0 for faces seen from the front, 1 from behind: what the pixel
-    pass reads); the other colours stay 0. The points are shaded in
-    :func:`spatial_order`, so that a packet's shadow rays start side by side. Also returns how many values were clamped to the
-    float32 range."""
+    pass reads); the other colours stay 0. The points are shaded in :func:`spatial_order`,
+    so that a packet's shadow rays start side by side. Also returns how many values were
+    clamped to the float32 range."""
     channels = tables.background.shape[0]
     vertex_colour = np.zeros((2, 0, channels), dtype=np.float32)
     clamped = 0
@@ -1238,17 +1243,14 @@ def _point_stage(geometry: Geometry, view: View, lights: Lights, materials: Mate
     return PointColours(face_colour, vertex_colour), int(clamped)
 
 
-def unseen_faces(scene: Scene, geometry: Geometry, camera: CameraFrame,
-                 tables: ChannelTables, material_names: tuple[str, ...]) -> np.ndarray | None:
+def unseen_faces(hidden: np.ndarray | None, transmit: np.ndarray | None) -> np.ndarray | None:
     """(F,) bool: faces no pixel can show, opaque or through a transmitting surface: the
-    hidden back faces of closed objects (:func:`hidden_back_faces`) that are not themselves
-    transmitting (those are seen through their front faces); None if none."""
-    hidden = hidden_back_faces(scene, _camera_space(camera, geometry.positions),
-                               geometry.face_back, camera.near)
-    if hidden is not None and tables.transmit.shape[0]:
-        transmits = np.array([scene.materials[n].transmits for n in material_names])
-        hidden = hidden & ~transmits[geometry.face_material]
-    return hidden
+    hidden back faces of closed objects (``hidden``, :func:`hidden_back_faces`) that are not
+    themselves transmitting (``transmit`` (F,) bool, or None: none is; those are seen through
+    their front faces); None if none."""
+    if hidden is None or transmit is None:
+        return hidden
+    return hidden & ~transmit
 
 
 def spatial_order(points: np.ndarray) -> np.ndarray:

@@ -73,17 +73,17 @@ def test_points_shaded_in_order_and_where_seen_give_the_full_image(monkeypatch, 
 
 
 def test_unseen_faces_are_the_opaque_hidden_back_faces():
-    """unseen_faces: the back faces of the closed sphere and box (the camera outside both),
-    not the plane's (open), and none of a transmitting object's."""
+    """The faces no pixel can show (the visibility stage's, unseen_faces): the back faces of
+    the closed sphere and box (the camera outside both), not the plane's (open), and none
+    of a transmitting object's."""
     for kt, expect_any in ((0.0, True), (0.5, False)):
         scene = _scene("gouraud", kt)
         settings = rendering.effective_settings(scene)
-        names = tuple(scene.materials)
-        geometry, camera, _ = rendering._vertex_stage(scene, settings, names)
         sampling = rendering.render_sampling(settings, scene)
         tables, names = rendering._tables_stage(scene, sampling, False,
                                                 rendering.light_entries(scene), None)
-        unseen = rendering.unseen_faces(scene, geometry, camera, tables, names)
+        geometry, camera, _ = rendering._vertex_stage(scene, settings, names)
+        _, _, unseen = rendering._visibility_stage(scene, geometry, camera, settings, names, tables)
         objects = geometry.face_object
         if not expect_any:
             assert unseen is None or not unseen[objects < 2].any()
