@@ -211,6 +211,40 @@ def test_flat_texture_equals_the_rgb_material(tmp_path, mode, shading):
     np.testing.assert_allclose(textured.xyz, plain.xyz, rtol=0, atol=2e-6 * scale)
 
 
+@pytest.mark.parametrize("mode", ["spectral", "rgb"])
+def test_three_textures_on_many_faces_equal_the_rgb_material(tmp_path, mode):
+    """ka, kd and ks each with a one-colour texture of its own, on a plane of 512 faces lit by
+    two point lights: the pass that takes a row's pixels of one material a run at a time
+    (runs across faces, a texel for each term, Q summed over the lights) renders like
+    ``{ rgb = [...] }`` of the texels' linear colours."""
+    colours = {"a": (40, 200, 90), "d": (180, 90, 30), "s": (90, 140, 200)}
+    for name, c in colours.items():
+        Image.fromarray(np.full((4, 4, 3), c, np.uint8)).save(tmp_path / f"{name}.png")
+
+    def scene(coefficient):
+        data = {
+            "render": {"width": 64, "height": 48, "samples": 31, "mode": mode},
+            "camera": {"eye": [0.4, 1.2, 1.8], "target": [0.0, 0.0, 0.0], "fov": 60.0},
+            "ambient": {"spectrum": "D65", "intensity": 0.3},
+            "light": [{"type": "point", "position": [0.5, 1.0, 0.5], "spectrum": "D65",
+                       "intensity": 2.0},
+                      {"type": "point", "position": [-0.7, 0.6, -0.2], "spectrum": "A",
+                       "intensity": 1.0}],
+            "material": {"m": {"ka": coefficient("a"), "kd": coefficient("d"),
+                               "ks": coefficient("s"), "shininess": 8.0}},
+            "object": [{"mesh": "plane", "params": {"size": 2.0, "subdivisions": 16},
+                        "material": "m"}],
+        }
+        return scene_from_dict(data, base_dir=tmp_path, source="three textures")
+
+    textured = render(scene(lambda n: {"texture": f"{n}.png"}))
+    plain = render(scene(lambda n: {"rgb": [float(x) for x in linear(colours[n])]}))
+    assert textured.mask.sum() > 1000
+    scale = float(np.abs(plain.rgb).max())
+    np.testing.assert_allclose(textured.rgb, plain.rgb, rtol=0, atol=2e-6 * scale)
+    np.testing.assert_allclose(textured.xyz, plain.xyz, rtol=0, atol=2e-6 * scale)
+
+
 def test_spectral_output_of_a_textured_render_integrates_to_its_xyz(tmp_path):
     """With the per-pixel spectrum kept (N = 31 samples + XYZ channels), the spectrum of a
     textured pixel integrates (the sampling's XYZ weights) to the XYZ the render reports."""

@@ -349,25 +349,40 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
     r0 = isc[7]
     r1 = isc[8]
     uj0 = np.uint64(j0)
-    for r in range(n):
-        j = uj0 + np.uint64(r)
-        f = np.uint64(fid_row[j])
-        b1 = bary_row[u2 * j]
-        b2 = bary_row[u2 * j + u1]
-        b0 = 1.0 - b1 - b2
-        v0 = u2 * np.uint64(faces[u3 * f])
-        v1 = u2 * np.uint64(faces[u3 * f + u1])
-        v2 = u2 * np.uint64(faces[u3 * f + u2])
-        uu[r] = b0 * uvs[v0] + b1 * uvs[v1] + b2 * uvs[v2]
-        vv[r] = b0 * uvs[v0 + u1] + b1 * uvs[v1 + u1] + b2 * uvs[v2 + u1]
-    if tx.material_lod[m]:
-        for r in range(n):
-            j = j0 + r
-            f = fid_row[j]
-            dudx[r], dvdx[r], dudy[r], dvdy[r] = _uv_derivatives(
-                uv_map[f, 0], uv_map[f, 1], uv_map[f, 2], uv_map[f, 3], uv_map[f, 4],
-                uv_map[f, 5], uv_map[f, 6], uv_map[f, 7], uv_map[f, 8], j + 0.5, y)
+    lod = tx.material_lod[m]
+    # u, v (and their derivatives) a face at a time: its vertices' UVs loaded once, and per
+    # pixel a loop LLVM vectorises
+    r0_ = 0
+    while r0_ < n:
+        f = fid_row[j0 + r0_]
+        r1_ = r0_ + 1
+        while r1_ < n and fid_row[np.uint64(j0 + r1_)] == f:
+            r1_ += 1
+        uf = np.uint64(f)
+        v0 = u2 * np.uint64(faces[u3 * uf])
+        v1 = u2 * np.uint64(faces[u3 * uf + u1])
+        v2 = u2 * np.uint64(faces[u3 * uf + u2])
+        ua, va = uvs[v0], uvs[v0 + u1]
+        ub, vb = uvs[v1], uvs[v1 + u1]
+        uc, vc = uvs[v2], uvs[v2 + u1]
+        for r in range(np.uint64(r0_), np.uint64(r1_)):
+            j = uj0 + r
+            b1 = bary_row[u2 * j]
+            b2 = bary_row[u2 * j + u1]
+            b0 = 1.0 - b1 - b2
+            uu[r] = b0 * ua + b1 * ub + b2 * uc
+            vv[r] = b0 * va + b1 * vb + b2 * vc
+        if lod:
+            g0, g1, g2 = uv_map[uf, 0], uv_map[uf, 1], uv_map[uf, 2]
+            g3, g4, g5 = uv_map[uf, 3], uv_map[uf, 4], uv_map[uf, 5]
+            g6, g7, g8 = uv_map[uf, 6], uv_map[uf, 7], uv_map[uf, 8]
+            for r in range(r0_, r1_):
+                dudx[r], dvdx[r], dudy[r], dvdy[r] = _uv_derivatives(
+                    g0, g1, g2, g3, g4, g5, g6, g7, g8, j0 + r + 0.5, y)
+        r0_ = r1_
     looked_up = -1
+    ambient_pending = False
+    qa0 = qa1 = qa2 = qa3 = qa4 = qa5 = qa6 = qa7 = qa8 = 0.0
     for e in range(3):
         ti = mt[m, e]
         if ti < 0:
@@ -448,38 +463,37 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
             looked_up = ti
         if e == 0:  # Q = the ambient basis table, the run's constant
             o = 9 * b_row
-            q0, q1, q2 = ba_f[o], ba_f[o + 1], ba_f[o + 2]
-            q3, q4, q5 = ba_f[o + 3], ba_f[o + 4], ba_f[o + 5]
-            q6, q7, q8 = ba_f[o + 6], ba_f[o + 7], ba_f[o + 8]
+            qa0, qa1, qa2 = ba_f[o], ba_f[o + 1], ba_f[o + 2]
+            qa3, qa4, qa5 = ba_f[o + 3], ba_f[o + 4], ba_f[o + 5]
+            qa6, qa7, qa8 = ba_f[o + 6], ba_f[o + 7], ba_f[o + 8]
+            if mt[m, 1] == ti:  # the diffuse term's texel too: added in its loop, first
+                ambient_pending = True
+                continue
             for r in range(n):
                 a = u3 * (uj0 + np.uint64(r))
                 x0 = t0[r]
                 x1 = t1[r]
                 x2 = t2[r]
-                acc_f[a] += x0 * q0 + x1 * q3 + x2 * q6
-                acc_f[a + u1] += x0 * q1 + x1 * q4 + x2 * q7
-                acc_f[a + u2] += x0 * q2 + x1 * q5 + x2 * q8
-        elif filtered:  # Q per Phong point, with the shadows' spectral transmittances
-            ue = np.uint64(e - 1)
-            for r in range(n):
-                j = uj0 + np.uint64(r)
-                o = u9 * (u2 * np.uint64(point_of[j]) + ue)  # (W, 2, 3, 3)
-                x0 = t0[r]
-                x1 = t1[r]
-                x2 = t2[r]
-                a = u3 * j
-                acc_f[a] += (x0 * tq_f[o] + x1 * tq_f[o + u3]
-                             + x2 * tq_f[o + np.uint64(6)])
-                acc_f[a + u1] += (x0 * tq_f[o + u1] + x1 * tq_f[o + np.uint64(4)]
-                                  + x2 * tq_f[o + np.uint64(7)])
-                acc_f[a + u2] += (x0 * tq_f[o + u2] + x1 * tq_f[o + np.uint64(5)]
-                                  + x2 * tq_f[o + np.uint64(8)])
-        else:  # Q = Σ_L g_L · B_L
-            gh_e = gh[:, e - 1]  # (L, ≥ K)
-            ob = 9 * n_lights * (2 * b_row + e - 1)  # (B, 2, L, 3, 3)
-            for r in range(n):
-                j = uj0 + np.uint64(r)
-                k = np.uint64(point_of[j])
+                acc_f[a] += x0 * qa0 + x1 * qa3 + x2 * qa6
+                acc_f[a + u1] += x0 * qa1 + x1 * qa4 + x2 * qa7
+                acc_f[a + u2] += x0 * qa2 + x1 * qa5 + x2 * qa8
+            continue
+        # diffuse or specular; an ambient term of the same texel is added first, in the same
+        # loop (per pixel the same sums in the same order as two loops)
+        pending = ambient_pending
+        ambient_pending = False
+        ue = np.uint64(e - 1)
+        gh_e = gh[:, e - 1]  # (L, ≥ K)
+        ob = 9 * n_lights * (2 * b_row + e - 1)  # (B, 2, L, 3, 3)
+        for r in range(n):
+            j = uj0 + np.uint64(r)
+            k = np.uint64(point_of[j])
+            if filtered:  # Q per Phong point, with the shadows' spectral transmittances
+                o = u9 * (u2 * k + ue)  # (W, 2, 3, 3)
+                q0, q1, q2 = tq_f[o], tq_f[o + u1], tq_f[o + u2]
+                q3, q4, q5 = tq_f[o + u3], tq_f[o + np.uint64(4)], tq_f[o + np.uint64(5)]
+                q6, q7, q8 = tq_f[o + np.uint64(6)], tq_f[o + np.uint64(7)], tq_f[o + np.uint64(8)]
+            else:  # Q = Σ_L g_L · B_L
                 q0 = q1 = q2 = q3 = q4 = q5 = q6 = q7 = q8 = 0.0
                 for li in range(n_lights):
                     g = gh_e[li, k]
@@ -493,14 +507,20 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
                     q6 += g * bl_f[ol + np.uint64(6)]
                     q7 += g * bl_f[ol + np.uint64(7)]
                     q8 += g * bl_f[ol + np.uint64(8)]
-                x0 = t0[r]
-                x1 = t1[r]
-                x2 = t2[r]
-                a = u3 * j
-                acc_f[a] += x0 * q0 + x1 * q3 + x2 * q6
-                acc_f[a + u1] += x0 * q1 + x1 * q4 + x2 * q7
-                acc_f[a + u2] += x0 * q2 + x1 * q5 + x2 * q8
-
+            x0 = t0[r]
+            x1 = t1[r]
+            x2 = t2[r]
+            a = u3 * j
+            s0 = acc_f[a]
+            s1 = acc_f[a + u1]
+            s2 = acc_f[a + u2]
+            if pending:
+                s0 += x0 * qa0 + x1 * qa3 + x2 * qa6
+                s1 += x0 * qa1 + x1 * qa4 + x2 * qa7
+                s2 += x0 * qa2 + x1 * qa5 + x2 * qa8
+            acc_f[a] = s0 + (x0 * q0 + x1 * q3 + x2 * q6)
+            acc_f[a + u1] = s1 + (x0 * q1 + x1 * q4 + x2 * q7)
+            acc_f[a + u2] = s2 + (x0 * q2 + x1 * q5 + x2 * q8)
 
 @njit(cache=True, error_model="numpy")
 def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, acc, q, texel):
@@ -565,15 +585,20 @@ def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, 
     # three-channel render go to _phong_rgb_run, a stage at a time
     fs = np.empty((RUN_FIELDS if three else 0, width))
     isc = np.empty((RUN_INDICES if three else 0, width), dtype=np.int64)
-    run_end = 0
-    for j in range(width):
-        if j < run_end:
-            continue
-        f = fid_row[j]
+    # the row is walked in runs of one face (its material and shading read once a run);
+    # consecutive runs of one material's Phong faces join into one _phong_rgb_run
+    j0 = 0
+    while j0 < width:
+        f = fid_row[j0]
+        face_end = j0 + 1
+        while face_end < width and fid_row[np.uint64(face_end)] == f:  # unsigned: no wraparound
+            face_end += 1
         if f < 0:
+            j0 = face_end
             continue
         m = face_material[f]
         if mt[m, 0] < 0 and mt[m, 1] < 0 and mt[m, 2] < 0:
+            j0 = face_end
             continue
         if three and face_shading[f] == 2:
             runs = True
@@ -583,199 +608,206 @@ def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, 
                                 or tex_filter[ti] == NEAREST):
                     runs = False
             if runs:
-                run_end = j + 1
+                run_end = face_end
+                last = f
                 while run_end < width:
-                    f1 = fid_row[run_end]
-                    if f1 < 0 or face_material[f1] != m or face_shading[f1] != 2:
-                        break
+                    f1 = fid_row[np.uint64(run_end)]
+                    if f1 != last:
+                        if f1 < 0 or face_material[f1] != m or face_shading[f1] != 2:
+                            break
+                        last = f1
                     run_end += 1
-                _phong_rgb_run(j, run_end, y, m, fid_row, bary_row, point_of, gh, tq_f,
+                _phong_rgb_run(j0, run_end, y, m, fid_row, bary_row, point_of, gh, tq_f,
                                n_lights, filtered, geometry, tx, acc_f, fs, isc)
+                j0 = run_end
                 continue
-        b1 = bary_row[2 * j]
-        b2 = bary_row[2 * j + 1]
-        b0 = 1.0 - b1 - b2
-        v0 = faces[f, 0]
-        v1 = faces[f, 1]
-        v2 = faces[f, 2]
-        u = b0 * uvs[v0, 0] + b1 * uvs[v1, 0] + b2 * uvs[v2, 0]
-        v = b0 * uvs[v0, 1] + b1 * uvs[v1, 1] + b2 * uvs[v2, 1]
-        dudx = dvdx = dudy = dvdy = 0.0
-        if needs_lod[m]:
-            dudx, dvdx, dudy, dvdy = _uv_derivatives(
-                uv_map[f, 0], uv_map[f, 1], uv_map[f, 2], uv_map[f, 3], uv_map[f, 4],
-                uv_map[f, 5], uv_map[f, 6], uv_map[f, 7], uv_map[f, 8], j + 0.5, y)
-        mode = face_shading[f]
-        looked_up = -1
-        k_ch = 0
-        for e in range(3):
-            ti = mt[m, e]
-            if ti < 0:
-                continue
-            spectral = tex_spectral[ti]
-            nk = 1 if spectral else 3
-            if ti != looked_up:  # ka defaults to kd's texture: one lookup for both
-                # sample_texture's lookup, written out: see its docstring
-                k_ch = tex_channels[ti]
-                first = tex_first[ti]
-                wrap = tex_wrap[ti]
-                filt = tex_filter[ti]
-                su = tex_transform[ti, 0]
-                sv = tex_transform[ti, 1]
-                s = u * su + tex_transform[ti, 2]
-                t = v * sv + tex_transform[ti, 3]
-                if filt == NEAREST:
-                    a = level_offset[first] + k_ch * _nearest_tap(
-                        level_width[first], level_height[first], wrap, s, t)
-                    for ch in range(k_ch):
-                        texel[ch] = texels[a + ch]
-                else:
-                    lev = first
-                    frac = 0.0
-                    if filt == TRILINEAR:
-                        l0, frac = _level_of_detail(level_width[first], level_height[first],
-                                                    tex_levels[ti], su, sv, dudx, dvdx, dudy, dvdy)
-                        lev = first + l0
-                    for lv in range(2 if frac > 0.0 else 1):
-                        weight = frac if lv else 1.0 - frac
-                        ia, ib, ic, id_, w00, w01, w10, w11 = _bilinear_taps(
-                            level_width[lev + lv], level_height[lev + lv], wrap, s, t)
-                        off = level_offset[lev + lv]
-                        # unsigned indices: no check for a negative (from-the-end) index
-                        ua = np.uint64(off + ia * k_ch)
-                        ub = np.uint64(off + ib * k_ch)
-                        uc = np.uint64(off + ic * k_ch)
-                        ud = np.uint64(off + id_ * k_ch)
-                        if k_ch == 3:
-                            one = np.uint64(1)
-                            two = np.uint64(2)
-                            red = (w00 * texels[ua] + w01 * texels[ub] + w10 * texels[uc]
-                                   + w11 * texels[ud])
-                            green = (w00 * texels[ua + one] + w01 * texels[ub + one]
-                                     + w10 * texels[uc + one] + w11 * texels[ud + one])
-                            blue = (w00 * texels[ua + two] + w01 * texels[ub + two]
-                                    + w10 * texels[uc + two] + w11 * texels[ud + two])
-                            if lv:
-                                texel[0] += weight * red
-                                texel[1] += weight * green
-                                texel[2] += weight * blue
-                            else:
-                                texel[0] = 0.0 + weight * red
-                                texel[1] = 0.0 + weight * green
-                                texel[2] = 0.0 + weight * blue
-                            continue
-                        for uch in range(np.uint64(k_ch)):
-                            val = (w00 * texels[ua + uch] + w01 * texels[ub + uch]
-                                   + w10 * texels[uc + uch] + w11 * texels[ud + uch])
-                            texel[uch] = (texel[uch] if lv else 0.0) + weight * val
-                looked_up = ti
-            if three and not spectral:
-                if mode == 0 or (mode == 2 and (e == 0 or filtered)):
-                    if mode == 0:
-                        o = 9 * (3 * face_row[f] + e)  # (R, 9 slots, 3)
-                        q0, q1, q2 = fc_f[o], fc_f[o + 1], fc_f[o + 2]
-                        q3, q4, q5 = fc_f[o + 3], fc_f[o + 4], fc_f[o + 5]
-                        q6, q7, q8 = fc_f[o + 6], fc_f[o + 7], fc_f[o + 8]
-                    elif e == 0:
-                        o = 9 * material_basis[m]
-                        q0, q1, q2 = ba_f[o], ba_f[o + 1], ba_f[o + 2]
-                        q3, q4, q5 = ba_f[o + 3], ba_f[o + 4], ba_f[o + 5]
-                        q6, q7, q8 = ba_f[o + 6], ba_f[o + 7], ba_f[o + 8]
+        for j in range(j0, face_end):
+            b1 = bary_row[2 * j]
+            b2 = bary_row[2 * j + 1]
+            b0 = 1.0 - b1 - b2
+            v0 = faces[f, 0]
+            v1 = faces[f, 1]
+            v2 = faces[f, 2]
+            u = b0 * uvs[v0, 0] + b1 * uvs[v1, 0] + b2 * uvs[v2, 0]
+            v = b0 * uvs[v0, 1] + b1 * uvs[v1, 1] + b2 * uvs[v2, 1]
+            dudx = dvdx = dudy = dvdy = 0.0
+            if needs_lod[m]:
+                dudx, dvdx, dudy, dvdy = _uv_derivatives(
+                    uv_map[f, 0], uv_map[f, 1], uv_map[f, 2], uv_map[f, 3], uv_map[f, 4],
+                    uv_map[f, 5], uv_map[f, 6], uv_map[f, 7], uv_map[f, 8], j + 0.5, y)
+            mode = face_shading[f]
+            looked_up = -1
+            k_ch = 0
+            for e in range(3):
+                ti = mt[m, e]
+                if ti < 0:
+                    continue
+                spectral = tex_spectral[ti]
+                nk = 1 if spectral else 3
+                if ti != looked_up:  # ka defaults to kd's texture: one lookup for both
+                    # sample_texture's lookup, written out: see its docstring
+                    k_ch = tex_channels[ti]
+                    first = tex_first[ti]
+                    wrap = tex_wrap[ti]
+                    filt = tex_filter[ti]
+                    su = tex_transform[ti, 0]
+                    sv = tex_transform[ti, 1]
+                    s = u * su + tex_transform[ti, 2]
+                    t = v * sv + tex_transform[ti, 3]
+                    if filt == NEAREST:
+                        a = level_offset[first] + k_ch * _nearest_tap(
+                            level_width[first], level_height[first], wrap, s, t)
+                        for ch in range(k_ch):
+                            texel[ch] = texels[a + ch]
                     else:
-                        o = 9 * (2 * point_of[j] + e - 1)  # (W, 2, 3, 3)
-                        q0, q1, q2 = tq_f[o], tq_f[o + 1], tq_f[o + 2]
-                        q3, q4, q5 = tq_f[o + 3], tq_f[o + 4], tq_f[o + 5]
-                        q6, q7, q8 = tq_f[o + 6], tq_f[o + 7], tq_f[o + 8]
-                elif mode == 1:
-                    side = vc_side if face_back[f] else 0
-                    oa = side + 9 * (3 * vertex_row[v0] + e)
-                    ob = side + 9 * (3 * vertex_row[v1] + e)
-                    oc = side + 9 * (3 * vertex_row[v2] + e)
-                    q0 = b0 * vc_f[oa] + b1 * vc_f[ob] + b2 * vc_f[oc]
-                    q1 = b0 * vc_f[oa + 1] + b1 * vc_f[ob + 1] + b2 * vc_f[oc + 1]
-                    q2 = b0 * vc_f[oa + 2] + b1 * vc_f[ob + 2] + b2 * vc_f[oc + 2]
-                    q3 = b0 * vc_f[oa + 3] + b1 * vc_f[ob + 3] + b2 * vc_f[oc + 3]
-                    q4 = b0 * vc_f[oa + 4] + b1 * vc_f[ob + 4] + b2 * vc_f[oc + 4]
-                    q5 = b0 * vc_f[oa + 5] + b1 * vc_f[ob + 5] + b2 * vc_f[oc + 5]
-                    q6 = b0 * vc_f[oa + 6] + b1 * vc_f[ob + 6] + b2 * vc_f[oc + 6]
-                    q7 = b0 * vc_f[oa + 7] + b1 * vc_f[ob + 7] + b2 * vc_f[oc + 7]
-                    q8 = b0 * vc_f[oa + 8] + b1 * vc_f[ob + 8] + b2 * vc_f[oc + 8]
-                else:  # Phong diffuse or specular: Q = Σ_L f_L · B_L
-                    k = point_of[j]
-                    o = 9 * n_lights * (2 * material_basis[m] + e - 1)  # (B, 2, L, 3, 3)
-                    q0 = q1 = q2 = q3 = q4 = q5 = q6 = q7 = q8 = 0.0
-                    for li in range(n_lights):
-                        g = gh[li, e - 1, k]
-                        if g == 0.0:
-                            continue
-                        ol = o + 9 * li
-                        q0 += g * bl_f[ol]
-                        q1 += g * bl_f[ol + 1]
-                        q2 += g * bl_f[ol + 2]
-                        q3 += g * bl_f[ol + 3]
-                        q4 += g * bl_f[ol + 4]
-                        q5 += g * bl_f[ol + 5]
-                        q6 += g * bl_f[ol + 6]
-                        q7 += g * bl_f[ol + 7]
-                        q8 += g * bl_f[ol + 8]
-                t0 = texel[0]
-                t1 = texel[1]
-                t2 = texel[2]
-                acc_f[3 * j] += t0 * q0 + t1 * q3 + t2 * q6
-                acc_f[3 * j + 1] += t0 * q1 + t1 * q4 + t2 * q7
-                acc_f[3 * j + 2] += t0 * q2 + t1 * q5 + t2 * q8
-                continue
-            if mode == 0:  # FLAT
-                r = face_row[f]
-                for kk in range(nk):
-                    for c in range(nch):
-                        q[kk, c] = face_colours[r, 3 * e + kk, c]
-            elif mode == 1:  # GOURAUD
-                side = 1 if face_back[f] else 0
-                r0 = vertex_row[v0]
-                r1 = vertex_row[v1]
-                r2 = vertex_row[v2]
-                for kk in range(nk):
-                    s_ = 3 * e + kk
-                    for c in range(nch):
-                        q[kk, c] = (b0 * vc[side, r0, s_, c] + b1 * vc[side, r1, s_, c]
-                                    + b2 * vc[side, r2, s_, c])
-            else:
-                k = point_of[j]
-                b = material_basis[m]
-                if e == 0:
-                    for kk in range(nk):
-                        for c in range(nch):
-                            q[kk, c] = unit_ambient[c] if spectral else basis_ambient[b, kk, c]
-                elif filtered:
-                    for kk in range(nk):
-                        for c in range(nch):
-                            q[kk, c] = tq[k, e - 1, kk, c]
-                else:
-                    for kk in range(nk):
-                        for c in range(nch):
-                            q[kk, c] = 0.0
-                    for li in range(n_lights):
-                        g = gh[li, e - 1, k]
-                        if g == 0.0:
-                            continue
-                        if spectral:
-                            for c in range(nch):
-                                q[0, c] += g * unit_lights[li, c]
+                        lev = first
+                        frac = 0.0
+                        if filt == TRILINEAR:
+                            l0, frac = _level_of_detail(level_width[first],
+                                                        level_height[first], tex_levels[ti],
+                                                        su, sv, dudx, dvdx, dudy, dvdy)
+                            lev = first + l0
+                        for lv in range(2 if frac > 0.0 else 1):
+                            weight = frac if lv else 1.0 - frac
+                            ia, ib, ic, id_, w00, w01, w10, w11 = _bilinear_taps(
+                                level_width[lev + lv], level_height[lev + lv], wrap, s, t)
+                            off = level_offset[lev + lv]
+                            # unsigned indices: no check for a negative (from-the-end) index
+                            ua = np.uint64(off + ia * k_ch)
+                            ub = np.uint64(off + ib * k_ch)
+                            uc = np.uint64(off + ic * k_ch)
+                            ud = np.uint64(off + id_ * k_ch)
+                            if k_ch == 3:
+                                one = np.uint64(1)
+                                two = np.uint64(2)
+                                red = (w00 * texels[ua] + w01 * texels[ub] + w10 * texels[uc]
+                                       + w11 * texels[ud])
+                                green = (w00 * texels[ua + one] + w01 * texels[ub + one]
+                                         + w10 * texels[uc + one] + w11 * texels[ud + one])
+                                blue = (w00 * texels[ua + two] + w01 * texels[ub + two]
+                                        + w10 * texels[uc + two] + w11 * texels[ud + two])
+                                if lv:
+                                    texel[0] += weight * red
+                                    texel[1] += weight * green
+                                    texel[2] += weight * blue
+                                else:
+                                    texel[0] = 0.0 + weight * red
+                                    texel[1] = 0.0 + weight * green
+                                    texel[2] = 0.0 + weight * blue
+                                continue
+                            for uch in range(np.uint64(k_ch)):
+                                val = (w00 * texels[ua + uch] + w01 * texels[ub + uch]
+                                       + w10 * texels[uc + uch] + w11 * texels[ud + uch])
+                                texel[uch] = (texel[uch] if lv else 0.0) + weight * val
+                    looked_up = ti
+                if three and not spectral:
+                    if mode == 0 or (mode == 2 and (e == 0 or filtered)):
+                        if mode == 0:
+                            o = 9 * (3 * face_row[f] + e)  # (R, 9 slots, 3)
+                            q0, q1, q2 = fc_f[o], fc_f[o + 1], fc_f[o + 2]
+                            q3, q4, q5 = fc_f[o + 3], fc_f[o + 4], fc_f[o + 5]
+                            q6, q7, q8 = fc_f[o + 6], fc_f[o + 7], fc_f[o + 8]
+                        elif e == 0:
+                            o = 9 * material_basis[m]
+                            q0, q1, q2 = ba_f[o], ba_f[o + 1], ba_f[o + 2]
+                            q3, q4, q5 = ba_f[o + 3], ba_f[o + 4], ba_f[o + 5]
+                            q6, q7, q8 = ba_f[o + 6], ba_f[o + 7], ba_f[o + 8]
                         else:
-                            for kk in range(3):
+                            o = 9 * (2 * point_of[j] + e - 1)  # (W, 2, 3, 3)
+                            q0, q1, q2 = tq_f[o], tq_f[o + 1], tq_f[o + 2]
+                            q3, q4, q5 = tq_f[o + 3], tq_f[o + 4], tq_f[o + 5]
+                            q6, q7, q8 = tq_f[o + 6], tq_f[o + 7], tq_f[o + 8]
+                    elif mode == 1:
+                        side = vc_side if face_back[f] else 0
+                        oa = side + 9 * (3 * vertex_row[v0] + e)
+                        ob = side + 9 * (3 * vertex_row[v1] + e)
+                        oc = side + 9 * (3 * vertex_row[v2] + e)
+                        q0 = b0 * vc_f[oa] + b1 * vc_f[ob] + b2 * vc_f[oc]
+                        q1 = b0 * vc_f[oa + 1] + b1 * vc_f[ob + 1] + b2 * vc_f[oc + 1]
+                        q2 = b0 * vc_f[oa + 2] + b1 * vc_f[ob + 2] + b2 * vc_f[oc + 2]
+                        q3 = b0 * vc_f[oa + 3] + b1 * vc_f[ob + 3] + b2 * vc_f[oc + 3]
+                        q4 = b0 * vc_f[oa + 4] + b1 * vc_f[ob + 4] + b2 * vc_f[oc + 4]
+                        q5 = b0 * vc_f[oa + 5] + b1 * vc_f[ob + 5] + b2 * vc_f[oc + 5]
+                        q6 = b0 * vc_f[oa + 6] + b1 * vc_f[ob + 6] + b2 * vc_f[oc + 6]
+                        q7 = b0 * vc_f[oa + 7] + b1 * vc_f[ob + 7] + b2 * vc_f[oc + 7]
+                        q8 = b0 * vc_f[oa + 8] + b1 * vc_f[ob + 8] + b2 * vc_f[oc + 8]
+                    else:  # Phong diffuse or specular: Q = Σ_L f_L · B_L
+                        k = point_of[j]
+                        o = 9 * n_lights * (2 * material_basis[m] + e - 1)  # (B, 2, L, 3, 3)
+                        q0 = q1 = q2 = q3 = q4 = q5 = q6 = q7 = q8 = 0.0
+                        for li in range(n_lights):
+                            g = gh[li, e - 1, k]
+                            if g == 0.0:
+                                continue
+                            ol = o + 9 * li
+                            q0 += g * bl_f[ol]
+                            q1 += g * bl_f[ol + 1]
+                            q2 += g * bl_f[ol + 2]
+                            q3 += g * bl_f[ol + 3]
+                            q4 += g * bl_f[ol + 4]
+                            q5 += g * bl_f[ol + 5]
+                            q6 += g * bl_f[ol + 6]
+                            q7 += g * bl_f[ol + 7]
+                            q8 += g * bl_f[ol + 8]
+                    t0 = texel[0]
+                    t1 = texel[1]
+                    t2 = texel[2]
+                    acc_f[3 * j] += t0 * q0 + t1 * q3 + t2 * q6
+                    acc_f[3 * j + 1] += t0 * q1 + t1 * q4 + t2 * q7
+                    acc_f[3 * j + 2] += t0 * q2 + t1 * q5 + t2 * q8
+                    continue
+                if mode == 0:  # FLAT
+                    r = face_row[f]
+                    for kk in range(nk):
+                        for c in range(nch):
+                            q[kk, c] = face_colours[r, 3 * e + kk, c]
+                elif mode == 1:  # GOURAUD
+                    side = 1 if face_back[f] else 0
+                    r0 = vertex_row[v0]
+                    r1 = vertex_row[v1]
+                    r2 = vertex_row[v2]
+                    for kk in range(nk):
+                        s_ = 3 * e + kk
+                        for c in range(nch):
+                            q[kk, c] = (b0 * vc[side, r0, s_, c] + b1 * vc[side, r1, s_, c]
+                                        + b2 * vc[side, r2, s_, c])
+                else:
+                    k = point_of[j]
+                    b = material_basis[m]
+                    if e == 0:
+                        for kk in range(nk):
+                            for c in range(nch):
+                                q[kk, c] = unit_ambient[c] if spectral else basis_ambient[b, kk, c]
+                    elif filtered:
+                        for kk in range(nk):
+                            for c in range(nch):
+                                q[kk, c] = tq[k, e - 1, kk, c]
+                    else:
+                        for kk in range(nk):
+                            for c in range(nch):
+                                q[kk, c] = 0.0
+                        for li in range(n_lights):
+                            g = gh[li, e - 1, k]
+                            if g == 0.0:
+                                continue
+                            if spectral:
                                 for c in range(nch):
-                                    q[kk, c] += g * basis_lights[b, e - 1, li, kk, c]
-            if spectral:
-                for c in range(min(k_ch, n_samples)):
-                    acc[j, c] += texel[c] * q[0, c]
-            else:
-                t0 = texel[0]
-                t1 = texel[1]
-                t2 = texel[2]
-                for c in range(nch):
-                    acc[j, c] += t0 * q[0, c] + t1 * q[1, c] + t2 * q[2, c]
+                                    q[0, c] += g * unit_lights[li, c]
+                            else:
+                                for kk in range(3):
+                                    for c in range(nch):
+                                        q[kk, c] += g * basis_lights[b, e - 1, li, kk, c]
+                if spectral:
+                    for c in range(min(k_ch, n_samples)):
+                        acc[j, c] += texel[c] * q[0, c]
+                else:
+                    t0 = texel[0]
+                    t1 = texel[1]
+                    t2 = texel[2]
+                    for c in range(nch):
+                        acc[j, c] += t0 * q[0, c] + t1 * q[1, c] + t2 * q[2, c]
 
+        j0 = face_end
 
 @njit(cache=True, error_model="numpy")
 def textured_transmittance(kt_texture, kt_basis, texels, levels, tex, transform, uvs, faces, m,
