@@ -332,14 +332,17 @@ def interleaved_order(n):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _span(lo, hi, s, dy, ox, r):
+def _span(lo, hi, s, dy, inv_dy, ox, r):
     """Narrow the pixel range [lo, hi] of a row to the pixels whose centre can be on the inner
-    side of an edge (E = s·(r − dy·(x − ox)) ≥ 0, with x the centre): the root x* = ox + r/dy,
-    widened by one pixel, so that the exact per-pixel test inside the range decides. Returns
-    the range unchanged where the root is not finite or too large to locate to a pixel."""
+    side of an edge (E = s·(r − dy·(x − ox)) ≥ 0, with x the centre): the root
+    x* = ox + r·(1/dy), widened by one pixel, so that the exact per-pixel test inside the range
+    decides. ``inv_dy`` is 1/dy, computed once a triangle: a row then costs no division, and
+    the product's rounding (a few ulps of r/dy, under 3e-4 pixel where |r/dy| < 1e12) is far inside
+    the widening, so the pixels covered do not change. Returns the range unchanged where the
+    root is not finite or too large to locate to a pixel."""
     if dy == 0.0:
         return lo, hi
-    u = r / dy
+    u = r * inv_dy
     if not abs(u) < 1e12 or not abs(ox) < 1e12:
         return lo, hi
     x = ox + u - 0.5  # pixel index whose centre is at the root
@@ -450,15 +453,18 @@ def _draw_triangle(f, corners, weights, hyperbolic, window, scratch):
     s0, o0x, o0y, d0x, d0y, t0 = _edge_setup(x1, y1, x2, y2)
     s1, o1x, o1y, d1x, d1y, t1 = _edge_setup(x2, y2, x0, y0)
     s2, o2x, o2y, d2x, d2y, t2 = _edge_setup(x0, y0, x1, y1)
+    i0 = 1.0 / d0y if d0y != 0.0 else 0.0  # _span's 1/dy, once a triangle
+    i1 = 1.0 / d1y if d1y != 0.0 else 0.0
+    i2 = 1.0 / d2y if d2y != 0.0 else 0.0
     for py in range(by0, by1 + 1):
         cy = py + 0.5
         r0 = d0x * (cy - o0y)
         r1 = d1x * (cy - o1y)
         r2 = d2x * (cy - o2y)
         lo, hi = float(bx0), float(bx1)
-        lo, hi = _span(lo, hi, s0, d0y, o0x, r0)
-        lo, hi = _span(lo, hi, s1, d1y, o1x, r1)
-        lo, hi = _span(lo, hi, s2, d2y, o2x, r2)
+        lo, hi = _span(lo, hi, s0, d0y, i0, o0x, r0)
+        lo, hi = _span(lo, hi, s1, d1y, i1, o1x, r1)
+        lo, hi = _span(lo, hi, s2, d2y, i2, o2x, r2)
         row = (py - ty0) * tile - tx0
         # Branch-free body (selects): LLVM vectorizes this loop.
         for px in range(int(lo), int(hi) + 1):
