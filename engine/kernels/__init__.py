@@ -25,8 +25,8 @@ import hashlib
 import os
 
 KERNELS = ("raster.camera_coordinates", "raster.project_vertices", "raster.classify_faces",
-           "raster.clip_faces", "raster.bin_triangles", "raster._rasterize_tiles",
-           "shading.back_facing", "shading.shade_point_chunks", "shading.shade_pixel_rows",
+           "raster.clip_faces", "raster._count_tiles", "raster._fill_tiles",
+           "raster._rasterize_tiles", "shading.back_facing", "shading.shade_point_chunks", "shading.shade_pixel_rows",
            "visibility._build", "visibility.view_layers")
 """The kernels a render may run (each calls helpers compiled into it)."""
 

@@ -26,15 +26,19 @@ Conventions:
   renormalised (interpolating a/w and 1/w, then dividing). ``affine=True`` keeps the λ_i
   themselves (screen-space linear, as early hardware did: docs/shading.md, "Interpolation
   problems"); the depth test is the same either way.
-* Parallelism: the image is cut into square tiles; triangles are binned (in parallel) to the
-  tiles their bounding box touches, and each tile is rasterized by one thread (``prange``)
-  into tile-sized buffers, so z-buffer updates never race. These kernels stay ``prange``
-  loops, unlike the shading passes (:mod:`engine.kernels.threads`): as plain kernels the
-  binning's per-triangle helper (:func:`_triangle`, inline, taking the triangles' arrays)
-  counted references at every call (binning 328k triangles took 85 ms on one thread instead
-  of 35), and the per-vertex and per-face loops writing into an argument array instead of a
-  fresh one were not vectorised (classifying 328k faces: 2.9 ms instead of 2.0), for less
-  than 2 s of compile together.
+* Parallelism: the image is cut into square tiles; triangles are binned to the tiles their
+  bounding box touches (:func:`_count_tiles`, in parts on threads), and each tile is
+  rasterized by one thread (:func:`_rasterize_tiles`, likewise) into tile-sized buffers, so
+  z-buffer updates never race. Both are plain ``nogil`` kernels run by
+  :func:`~engine.kernels.threads.run_parts`, as the shading passes are, and read the
+  triangles' arrays through uncounted views (:func:`~engine.kernels.threads.uncounted`):
+  as ``prange`` loops their gufuncs cost 3.6 s more CPU to compile (docs/design.md, "Parts
+  on threads, not prange"), and without the views the binning's per-triangle helper
+  (:func:`_triangle`, inline, taking the triangles' arrays) counted references at every call
+  (binning 328k triangles took 85 ms on one thread instead of 35). The per-vertex and
+  per-face loops (:func:`project_vertices`, :func:`classify_faces`) stay ``prange``: writing
+  into an argument array instead of a fresh one, they were not vectorised (classifying 328k
+  faces: 2.9 ms instead of 2.0), for under a second of compile.
 
 Triangle indices: ``t < F`` is face t drawn from its projected vertices (when all three are
 in front), ``t = F + s`` is slot s of the clipped pieces (two slots per clipped face).
@@ -48,7 +52,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import check_cache
-from .threads import uncounted
+from .threads import run_parts, uncounted
 
 TILE = 32
 """Tile side in pixels."""
@@ -260,33 +264,57 @@ def _tile_range(t, tris, width, height, tile):
     return bx0 // tile, bx1 // tile, by0 // tile, by1 // tile
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
 def bin_triangles(tris, width, height, tile):
     """Bin triangles to tiles. Returns ``(offsets (T+1,), items (K,) int32)``: the triangles
     of tile ``k`` (row-major tiles of ``tile`` × ``tile`` pixels) are
-    ``items[offsets[k]:offsets[k+1]]``, in increasing triangle order. One parallel pass over
-    chunks of triangles finds each triangle's tile range and counts, per chunk, the
-    triangles of every tile; the lists are then filled in one serial pass over those ranges
-    (no helper call per triangle: a few stores each). One ``prange`` loop rather than a
-    second one for the fill: each costs the compile a gufunc (docs/design.md, "Parts on
-    threads, not prange")."""
+    ``items[offsets[k]:offsets[k+1]]``, in increasing triangle order. One pass over chunks
+    of triangles, on threads (:func:`_count_tiles`), finds each triangle's tile range and
+    counts, per chunk, the triangles of every tile; the lists are then filled in one serial
+    pass over those ranges (:func:`_fill_tiles`)."""
     tiles_x = (width + tile - 1) // tile
     tiles_y = (height + tile - 1) // tile
-    n_tiles = tiles_x * tiles_y
     n_tri = tris.faces.shape[0] + tris.cface.shape[0]
     n_chunks = max(1, min(64, n_tri // 2048))
-    counts = np.zeros((n_chunks, n_tiles), dtype=np.int64)
+    counts = np.zeros((n_chunks, tiles_x * tiles_y), dtype=np.int64)
     ranges = np.empty((n_tri, 4), dtype=np.int64)
-    for c in prange(n_chunks):
+    run_parts(_count_tiles, tris, width, height, tile, counts, ranges)
+    return _fill_tiles(ranges, counts, tiles_x)
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def _count_tiles(part, parts, tris, width, height, tile, counts, ranges):
+    """Part ``part`` of ``parts`` of :func:`bin_triangles`' counting: for the triangles of
+    chunks [part·C // parts, (part + 1)·C // parts) of C = ``counts.shape[0]``, their tile
+    ranges into ``ranges`` (n, 4) and their tiles' counts into ``counts[chunk]``. The
+    triangles' arrays are read through uncounted views: :func:`_triangle`, inline in the
+    loop, would count references at every call (an atomic add on a line the threads share;
+    binning 328k triangles took 85 ms on one thread instead of 35 so)."""
+    t_ = tris
+    view = Triangles(uncounted(t_.vxy), uncounted(t_.vkey), uncounted(t_.faces),
+                     uncounted(t_.kind), uncounted(t_.cxy), uncounted(t_.ckey),
+                     uncounted(t_.cbeta), uncounted(t_.cface))
+    tiles_x = (width + tile - 1) // tile
+    n_chunks = counts.shape[0]
+    n_tri = ranges.shape[0]
+    for c in range(part * n_chunks // parts, (part + 1) * n_chunks // parts):
+        c_row = counts[c]
         for t in range(c * n_tri // n_chunks, (c + 1) * n_tri // n_chunks):
-            tx0, tx1, ty0, ty1 = _tile_range(t, tris, width, height, tile)
+            tx0, tx1, ty0, ty1 = _tile_range(t, view, width, height, tile)
             ranges[t, 0] = tx0
             ranges[t, 1] = tx1
             ranges[t, 2] = ty0
             ranges[t, 3] = ty1
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
-                    counts[c, ty * tiles_x + tx] += 1
+                    c_row[ty * tiles_x + tx] += 1
+    return 0
+
+
+@njit(cache=True, error_model="numpy")
+def _fill_tiles(ranges, counts, tiles_x):
+    """:func:`bin_triangles`' lists from the triangles' tile ranges and the chunks' counts
+    (:func:`_count_tiles`): ``(offsets, items)``, in increasing triangle order a tile."""
+    n_chunks, n_tiles = counts.shape
     offsets = np.zeros(n_tiles + 1, dtype=np.int64)
     fill = np.zeros(n_tiles, dtype=np.int64)
     total = 0
@@ -297,7 +325,7 @@ def bin_triangles(tris, width, height, tile):
             total += counts[c, k]
     offsets[n_tiles] = total
     items = np.empty(total, dtype=np.int32)
-    for t in range(n_tri):
+    for t in range(ranges.shape[0]):
         for ty in range(ranges[t, 2], ranges[t, 3] + 1):
             for tx in range(ranges[t, 0], ranges[t, 1] + 1):
                 k = ty * tiles_x + tx
@@ -353,67 +381,72 @@ def _span(lo, hi, s, dy, inv_dy, ox, r):
     return lo, hi
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
-def _rasterize_tiles(tris, bins, projection, tile, affine, gbuffer):
-    """Rasterize every tile into ``gbuffer``: ``face_id``, ``bary`` (written at covered pixels
-    only: it must come zeroed) and, unless it has no rows, ``zbuf``; ``affine``: screen-space
-    barycentrics instead of perspective-correct ones.
+@njit(cache=True, error_model="numpy", nogil=True)
+def _rasterize_tiles(part, parts, tris, bins, projection, tile, affine, gbuffer):
+    """Part ``part`` of ``parts`` of the rasterization (:func:`rasterize` runs the parts on
+    threads, :func:`~engine.kernels.threads.run_parts`): the tiles
+    ``bins.order[part·T // parts:(part + 1)·T // parts]``, into ``gbuffer``: ``face_id``,
+    ``bary`` (written at covered pixels only: it must come zeroed) and, unless it has no
+    rows, ``zbuf``; ``affine``: screen-space barycentrics instead of perspective-correct
+    ones.
 
     Each tile keeps its depth, face and barycentrics in tile-sized scratch arrays (in the
-    L1 cache) while its triangles are drawn, and writes the G-buffer once at the end."""
-    offsets, items, order = bins.offsets, bins.items, bins.order
-    face_id, bary, zbuf = gbuffer.face_id, gbuffer.bary, gbuffer.zbuf
+    L1 cache) while its triangles are drawn, and writes the G-buffer once at the end. The
+    arrays are read and written through uncounted views (:func:`_count_tiles`: why)."""
+    t_ = tris
+    tris = Triangles(uncounted(t_.vxy), uncounted(t_.vkey), uncounted(t_.faces),
+                     uncounted(t_.kind), uncounted(t_.cxy), uncounted(t_.ckey),
+                     uncounted(t_.cbeta), uncounted(t_.cface))
+    offsets, items, order = uncounted(bins.offsets), uncounted(bins.items), uncounted(bins.order)
+    face_id, bary = uncounted(gbuffer.face_id), uncounted(gbuffer.bary)
+    zbuf = uncounted(gbuffer.zbuf)
     perspective, width, height = projection.perspective, projection.width, projection.height
     hyperbolic = perspective and not affine  # weight by 1/w
     faces, cbeta, cface = tris.faces, tris.cbeta, tris.cface
     tiles_x = (width + tile - 1) // tile
     n_tiles = order.shape[0]
-    n_items = min(n_tiles, 64)
     keep_z = zbuf.shape[0] > 0
     nf = faces.shape[0]
-    for item in prange(n_items):
-        tz = np.empty(tile * tile)
-        tf = np.empty(tile * tile, dtype=np.int32)
-        tb1 = np.empty(tile * tile)
-        tb2 = np.empty(tile * tile)
-        for kk in range(item * n_tiles // n_items, (item + 1) * n_tiles // n_items):
-            k = order[kk]
-            tx0 = (k % tiles_x) * tile
-            ty0 = (k // tiles_x) * tile
-            tx1 = min(tx0 + tile, width) - 1
-            ty1 = min(ty0 + tile, height) - 1
-            tz[:] = -np.inf  # the only scratch to clear: the others are read where tz was set
-            for it in range(offsets[k], offsets[k + 1]):
-                t = items[it]
-                _, x0, y0, x1, y1, x2, y2, z0, z1, z2 = _triangle(t, tris)
-                if t < nf:
-                    f = t
-                    p01, p11, p21, p02, p12, p22 = 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
-                else:
-                    s = t - nf
-                    f = cface[s]
-                    p01, p11, p21 = cbeta[s, 0, 1], cbeta[s, 1, 1], cbeta[s, 2, 1]
-                    p02, p12, p22 = cbeta[s, 0, 2], cbeta[s, 1, 2], cbeta[s, 2, 2]
-                # uncounted views: the scratch, made in this body, is counted at each call
-                # (NRT_incref/decref were 10 % of a 328k-triangle frame); tz, tf, tb1 and tb2
-                # themselves stay alive for the write-out below
-                _draw_triangle(f, (x0, y0, x1, y1, x2, y2, z0, z1, z2),
-                               (p01, p11, p21, p02, p12, p22), hyperbolic,
-                               (tx0, ty0, tx1, ty1, width, height, tile),
-                               (uncounted(tz), uncounted(tf), uncounted(tb1), uncounted(tb2)))
-            for py in range(ty0, ty1 + 1):
-                row = (py - ty0) * tile - tx0
+    tz_ = np.empty(tile * tile)
+    tf_ = np.empty(tile * tile, dtype=np.int32)
+    tb1_ = np.empty(tile * tile)
+    tb2_ = np.empty(tile * tile)
+    tz, tf, tb1, tb2 = uncounted(tz_), uncounted(tf_), uncounted(tb1_), uncounted(tb2_)
+    for kk in range(part * n_tiles // parts, (part + 1) * n_tiles // parts):
+        k = order[kk]
+        tx0 = (k % tiles_x) * tile
+        ty0 = (k // tiles_x) * tile
+        tx1 = min(tx0 + tile, width) - 1
+        ty1 = min(ty0 + tile, height) - 1
+        tz[:] = -np.inf  # the only scratch to clear: the others are read where tz was set
+        for it in range(offsets[k], offsets[k + 1]):
+            t = items[it]
+            _, x0, y0, x1, y1, x2, y2, z0, z1, z2 = _triangle(t, tris)
+            if t < nf:
+                f = t
+                p01, p11, p21, p02, p12, p22 = 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+            else:
+                s = t - nf
+                f = cface[s]
+                p01, p11, p21 = cbeta[s, 0, 1], cbeta[s, 1, 1], cbeta[s, 2, 1]
+                p02, p12, p22 = cbeta[s, 0, 2], cbeta[s, 1, 2], cbeta[s, 2, 2]
+            _draw_triangle(f, (x0, y0, x1, y1, x2, y2, z0, z1, z2),
+                           (p01, p11, p21, p02, p12, p22), hyperbolic,
+                           (tx0, ty0, tx1, ty1, width, height, tile), (tz, tf, tb1, tb2))
+        for py in range(ty0, ty1 + 1):
+            row = (py - ty0) * tile - tx0
+            for px in range(tx0, tx1 + 1):
+                q = row + px
+                if tz[q] > -np.inf:
+                    face_id[py, px] = tf[q]
+                    bary[py, px, 0] = tb1[q]
+                    bary[py, px, 1] = tb2[q]
+                else:  # bary stays 0 (the array comes zeroed): untouched pages cost nothing
+                    face_id[py, px] = -1
+            if keep_z:
                 for px in range(tx0, tx1 + 1):
-                    q = row + px
-                    if tz[q] > -np.inf:
-                        face_id[py, px] = tf[q]
-                        bary[py, px, 0] = tb1[q]
-                        bary[py, px, 1] = tb2[q]
-                    else:  # bary stays 0 (the array comes zeroed): untouched pages cost nothing
-                        face_id[py, px] = -1
-                if keep_z:
-                    for px in range(tx0, tx1 + 1):
-                        zbuf[py, px] = tz[row + px]
+                    zbuf[py, px] = tz[row + px]
+    return 0
 
 
 @njit(cache=True, error_model="numpy")
@@ -584,5 +617,6 @@ def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=N
     tris = Triangles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface)
     offsets, items = bin_triangles(tris, width, height, int(tile))
     bins = Bins(offsets, items, interleaved_order(offsets.shape[0] - 1))
-    _rasterize_tiles(tris, bins, projection, int(tile), bool(affine), GBuffer(face_id, bary, zbuf))
+    run_parts(_rasterize_tiles, tris, bins, projection, int(tile), bool(affine),
+              GBuffer(face_id, bary, zbuf))
     return face_id, bary, zbuf if depth else None
