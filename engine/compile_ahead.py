@@ -211,10 +211,15 @@ def _read_payload() -> bytes:
     return payload
 
 
-PARENT_SHARE = ("lighting.light_factors", "shading.gather_row")
+PARENT_SHARE = ("lighting.combine_terms", "lighting.view_vectors", "lighting.light_factors",
+                "shading.gather_row", "shading.store_row")
 """Functions of the row pass the render compiles itself, first, while the worker compiles
 :data:`WORKER_FIRST`: the worker's kernels then load them from the cache (numba loads a
-called function's cached machine code and IR instead of compiling it)."""
+called function's cached machine code and IR instead of compiling it). In the order the
+worker needs them: the first three when it types the row pass (``shade_row``, at the start of
+the points' kernel), the last two for the shading pass. With these five the two processes end
+their compiles within a second of each other on 2 CPUs (docs/benchmarks.md, "Start-up and
+compile time")."""
 WORKER_FIRST = ("lighting.shadow_factors",)
 """What the worker compiles before the points' kernel, while the render compiles
 :data:`PARENT_SHARE`."""
@@ -224,30 +229,38 @@ def row_pass_calls(shading: tuple) -> dict[str, tuple]:
     """Calls that compile (or load) the row pass's largest functions for the types the
     shading pass (arguments ``shading``, :func:`engine.rendering.kernel_arguments`) calls
     them with, and do no work (no points, a row of background): ``"module.function"`` →
-    ``(dispatcher, arguments)``. Without lights, only ``gather_row``.
+    ``(dispatcher, arguments)``. Without lights, no ``light_factors`` or ``shadow_factors``.
 
     Why: on 2 CPUs the row pass the worker compiles for the points and the shading pass is
     the longest chain of the demo's compile (light_factors, shadow_factors, shade_row, then
     the two kernels, in one process), while the render's own kernels (rasterizer, BVH) take
-    a third of the time; compiling two of its functions in the render evens the two out
+    less; compiling five of its functions in the render evens the two out
     (docs/benchmarks.md, "Start-up and compile time"). tests/test_startup.py checks that these
     are the types of the render's own calls (one specialisation each)."""
     import numpy as np
 
-    from .kernels.lighting import POINT_FIELDS, light_factors, shadow_factors
-    from .kernels.shading import gather_row
+    from .kernels.lighting import (POINT_FIELDS, combine_terms, light_factors, shadow_factors,
+                                   view_vectors)
+    from .kernels.shading import gather_row, store_row
 
-    (surfaces, geometry, colours, polygons, _, lights, materials, tables, occluders, *_) = shading
+    (surfaces, geometry, colours, polygons, view, lights, materials, tables, occluders,
+     frame, *_) = shading
     width = surfaces.face_id.shape[1]
     n_lights = lights.kind.shape[0]
     pt = np.zeros((POINT_FIELDS, width))
     gh = np.zeros((max(n_lights, 1), 3, width))
     zero = np.int64(0)
+    acc = np.zeros((width, tables.background.shape[0]))
+    pt_material = np.empty(width, dtype=np.int32)
+    idx = np.empty(width, dtype=np.int64)
     calls = {"shading.gather_row": (gather_row, (
         zero, surfaces.face_id[0], surfaces.bary[0].reshape(2 * width), geometry, colours,
-        polygons, np.bool_(False), occluders.epsilon, tables.background,
-        np.empty((width, tables.background.shape[0])), pt, np.empty(width, dtype=np.int32),
-        np.empty(width, dtype=np.int64), materials))}
+        polygons, np.bool_(False), occluders.epsilon, tables.background, acc, pt,
+        pt_material, idx, materials)),
+        "lighting.combine_terms": (combine_terms, (pt_material, idx, zero, gh, n_lights,
+                                                   tables, acc)),
+        "lighting.view_vectors": (view_vectors, (pt, zero, view)),
+        "shading.store_row": (store_row, (zero, acc, frame))}
     if n_lights:
         calls["lighting.light_factors"] = (light_factors, (pt, zero, zero, lights, False, gh[0]))
         calls["lighting.shadow_factors"] = (shadow_factors, (

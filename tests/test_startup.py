@@ -291,7 +291,9 @@ def test_a_cold_render_loads_the_kernels_its_worker_compiled(tmp_path):
             "    s = kernel.stats\n"
             "    print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n"
             "for name in ('lighting.light_factors', 'lighting.shadow_factors',\n"
-            "             'shading.gather_row', 'lighting.shade_row'):\n"
+            "             'shading.gather_row', 'lighting.shade_row',\n"
+            "             'lighting.combine_terms', 'lighting.view_vectors',\n"
+            "             'shading.store_row'):\n"
             "    print(len(cached_signatures(name)))\n")
     out = tmp_path / "xyz.npy"
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(ROOT))
@@ -301,7 +303,7 @@ def test_a_cold_render_loads_the_kernels_its_worker_compiled(tmp_path):
     lines = printed.splitlines()
     # the two kernels loaded (a hit each, no miss), light_factors compiled here (a miss)
     assert lines[:3] == ["1 0", "1 0", "0 1"], printed
-    assert lines[3:] == ["1", "1", "1", "1"], printed
+    assert lines[3:] == ["1"] * 7, printed
     expected = render(load_scene(SCENES / "spheres.toml"), width=40, height=30)
     assert np.array_equal(np.load(out), expected.xyz)
 
