@@ -34,13 +34,14 @@ import threading
 from pathlib import Path
 from typing import Any
 
-COLD_COMPILE_SECONDS = "about 15-20 s"
-"""What compiling the demo's kernels takes on a cold cache on 2 idle cores, in the render and
-its worker: 14.0 s of wall clock for the README's first command in a fresh install and
-14.2-15.6 s in benchmarks/startup.py's cold runs at one time of the day, 20.0 s and
-18.5-19.7 s an hour later on the same idle VM, whose host was then slower for everything
-(docs/benchmarks.md, "Start-up and compile time"). Kept here, not in the kernels package,
-whose every edit drops the kernel cache (:func:`engine.kernels.drop_stale_cache`)."""
+COLD_COMPILE_SECONDS = "about 13-18 s"
+"""What compiling the demo's kernels takes on a cold cache on 2 cores, in the render and its
+worker: the README's first command on empty caches took 13.6-16.8 s of wall clock (six runs,
+25-30 s of CPU) on the project's VM while its host was busy; before the rasterizer's kernels
+became plain ones, 14.0 s when the host was quiet and 18.5-20.0 s when it was slower for
+everything (docs/benchmarks.md, "Start-up and compile time"). Kept here, not in
+the kernels package, whose every edit drops the kernel cache
+(:func:`engine.kernels.drop_stale_cache`)."""
 COLD_COMPILE_SECONDS_FULL = "about 35-45 s"
 """The same for a scene whose shading pass is the full specialisation (textured or
 transmitting materials, :func:`engine.rendering.full_shading`): a cold ``spectrashade
