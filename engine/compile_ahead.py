@@ -42,11 +42,13 @@ became plain ones, 14.0 s when the host was quiet and 18.5-20.0 s when it was sl
 everything (docs/benchmarks.md, "Start-up and compile time"). Kept here, not in
 the kernels package, whose every edit drops the kernel cache
 (:func:`engine.kernels.drop_stale_cache`)."""
-COLD_COMPILE_SECONDS_FULL = "about 35-45 s"
+COLD_COMPILE_SECONDS_FULL = "about 30-45 s"
 """The same for a scene whose shading pass is the full specialisation (textured or
 transmitting materials, :func:`engine.rendering.full_shading`): a cold ``spectrashade
-render`` of data/scenes/filters.toml took 42.2 s of wall clock (61 s of CPU), of
-stained_glass.toml 36.2 s (53 s), on the same VM as the demo's 13.9 s."""
+render`` of data/scenes/stained_glass.toml took 35.3-42.9 s of wall clock (67-76 s of CPU,
+three runs) and of filters.toml 33.5-33.9 s (61-62 s) on the VM whose demo took 13.6-16.8 s,
+while its host was busy; before the render compiled ``texture_row`` itself
+(:data:`PARENT_SHARE`), 50.9-54.0 s and 43.2 s."""
 
 
 def cold_compile_estimate(scene: Any) -> str:
@@ -213,17 +215,19 @@ def _read_payload() -> bytes:
 
 
 PARENT_SHARE = ("lighting.combine_terms", "lighting.view_vectors", "lighting.light_factors",
-                "shading.gather_row", "shading.store_row")
+                "texturing.texture_row", "shading.gather_row", "shading.store_row")
 """Functions of the row pass the render compiles itself, first, while the worker compiles
 :data:`WORKER_FIRST`: the worker's kernels then load them from the cache (numba loads a
 called function's cached machine code and IR instead of compiling it). In the order the
 worker needs them: the first three when it types the row pass (``shade_row``, at the start of
-the points' kernel), the last two for the shading pass. With these five the two processes end
-their compiles within a second of each other on 2 CPUs (docs/benchmarks.md, "Start-up and
-compile time")."""
-WORKER_FIRST = ("lighting.shadow_factors",)
+the points' kernel), the others for the shading pass; ``texture_row`` (with the textured
+runs it calls, 14 s of CPU) only for the full shading pass (scenes with textures or
+transmission). With them the two processes end their compiles within a second of each other
+on 2 CPUs for the demo (docs/benchmarks.md, "Start-up and compile time")."""
+WORKER_FIRST = ("lighting.shadow_factors", "lighting.filtered_terms")
 """What the worker compiles before the points' kernel, while the render compiles
-:data:`PARENT_SHARE`."""
+:data:`PARENT_SHARE`: the row pass's shadow rays (``filtered_terms``, with the filtered rays
+and textured transmittances, only for the full shading pass)."""
 
 
 def row_pass_calls(shading: tuple) -> dict[str, tuple]:
@@ -240,12 +244,13 @@ def row_pass_calls(shading: tuple) -> dict[str, tuple]:
     are the types of the render's own calls (one specialisation each)."""
     import numpy as np
 
-    from .kernels.lighting import (POINT_FIELDS, combine_terms, light_factors, shadow_factors,
-                                   view_vectors)
+    from .kernels.lighting import (POINT_FIELDS, combine_terms, filtered_terms, light_factors,
+                                   shadow_factors, view_vectors)
     from .kernels.shading import gather_row, store_row
+    from .kernels.texturing import texture_row
 
     (surfaces, geometry, colours, polygons, view, lights, materials, tables, occluders,
-     frame, *_) = shading
+     frame, texturing, kt) = shading
     width = surfaces.face_id.shape[1]
     n_lights = lights.kind.shape[0]
     pt = np.zeros((POINT_FIELDS, width))
@@ -262,10 +267,22 @@ def row_pass_calls(shading: tuple) -> dict[str, tuple]:
                                                    tables, acc)),
         "lighting.view_vectors": (view_vectors, (pt, zero, view)),
         "shading.store_row": (store_row, (zero, acc, frame))}
+    no_vertex = np.empty(0, dtype=np.int64)
     if n_lights:
         calls["lighting.light_factors"] = (light_factors, (pt, zero, zero, lights, False, gh[0]))
         calls["lighting.shadow_factors"] = (shadow_factors, (
-            pt, zero, zero, lights, occluders, gh[0], np.empty(0, dtype=np.int64)))
+            pt, zero, zero, lights, occluders, gh[0], no_vertex))
+    if texturing is not None and kt is not None:  # the full shading pass (textures, kt)
+        nch = tables.background.shape[0]
+        tq = np.zeros((0, 2, 3, nch))
+        calls["texturing.texture_row"] = (texture_row, (
+            zero, surfaces.face_id[0], surfaces.bary[0].reshape(2 * width),
+            np.zeros(width, dtype=np.int64), gh, tq, n_lights, geometry, texturing, acc,
+            np.zeros((3, nch)), np.zeros(3)))
+        if n_lights:
+            calls["lighting.filtered_terms"] = (filtered_terms, (
+                pt, pt_material, idx, zero, zero, lights, occluders, gh[0], tables, acc,
+                texturing, tq, no_vertex))
     return calls
 
 

@@ -308,6 +308,32 @@ def test_a_cold_render_loads_the_kernels_its_worker_compiled(tmp_path):
     assert np.array_equal(np.load(out), expected.xyz)
 
 
+def test_the_full_passes_warm_up_calls_have_the_types_of_the_render():
+    """For a scene with textures and transmitting surfaces (the full shading pass) the render
+    compiles texture_row ahead and its worker filtered_terms (compile_ahead.PARENT_SHARE,
+    WORKER_FIRST); the lean pass has neither. Their warm-up calls (row_pass_calls) have the
+    types of the shading pass's own calls: after a render, the warm-up calls add no
+    specialisation to numba's cache (a call of other types would compile and cache one;
+    tests that call the row pass themselves may have cached others)."""
+    from conftest import SCENES
+    from engine import load_scene, render
+    from engine.compile_ahead import row_pass_calls
+    from engine.kernels import cached_signatures
+    from engine.rendering import kernel_arguments
+
+    full = ("texturing.texture_row", "lighting.filtered_terms")
+    lean = row_pass_calls(kernel_arguments(load_scene(SCENES / "spheres.toml"))[1])
+    assert not set(full) & set(lean)
+    scene = load_scene(SCENES / "stained_glass.toml")
+    render(scene, width=24, height=16)
+    calls = row_pass_calls(kernel_arguments(scene)[1])
+    for name in full:
+        before = cached_signatures(name)
+        function, arguments = calls[name]
+        function(*arguments)
+        assert before and cached_signatures(name) == before, name
+
+
 def test_a_kernel_cache_compiled_from_other_sources_is_dropped(tmp_path):
     from engine.kernels import drop_stale_cache
 
