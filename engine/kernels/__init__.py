@@ -27,13 +27,15 @@ import os
 KERNELS = ("raster.camera_coordinates", "raster.project_vertices", "raster.classify_faces",
            "raster.clip_faces", "raster._count_tiles", "raster._fill_tiles",
            "raster._rasterize_tiles", "shading.back_facing", "shading.shade_point_chunks", "shading.shade_pixel_rows",
-           "visibility._build", "visibility.view_layers")
+           "visibility._build", "visibility._view_layer_rows")
 """The kernels a render may run (each calls helpers compiled into it)."""
 
-CONDITIONAL_KERNELS = ("raster.clip_faces", "visibility._build", "visibility.view_layers")
+CONDITIONAL_KERNELS = ("raster.clip_faces", "visibility._build",
+                       "visibility._view_layer_rows")
 """Kernels only some scenes run: ``clip_faces`` only when a face crosses the near plane,
 ``_build`` (the BVH) only when some light casts shadows or a material transmits,
-``view_layers`` only when a material transmits."""
+``_view_layer_rows`` (view rays through the transmitting layers) only when a material
+transmits."""
 
 
 def kernel(name: str):

@@ -1193,7 +1193,6 @@ def _insert_layer(t, f, u, v, m, n, ht, hf, hu, hv, hm, capacity):
     return min(n + 1, capacity)
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
 def view_layers(transmitters, rays, face_id, bary, positions, faces, layer_face, layer_bary):
     """The transmitting layers in front of each pixel's opaque surface, nearest first.
 
@@ -1202,22 +1201,42 @@ def view_layers(transmitters, rays, face_id, bary, positions, faces, layer_face,
     surface of the G-buffer (``face_id``, ``bary``; no end over the background), beyond the
     near plane. Writes ``layer_face`` (M, H, W) int32 (−1: no layer) and ``layer_bary``
     (M, H, W, 2), the hits' barycentrics b1, b2 in their faces (Möller–Trumbore's u, v).
-    Returns the number of pixels with more than M layers: their farther layers are dropped."""
+    Returns the number of pixels with more than M layers: their farther layers are dropped.
+    The rows are cast in parts on threads (:func:`_view_layer_rows`)."""
+    return run_parts(_view_layer_rows, transmitters, rays, face_id, bary, positions, faces,
+                     layer_face, layer_bary)
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def _view_layer_rows(part, parts, transmitters, rays, face_id, bary, positions, faces,
+                     layer_face, layer_bary):
+    """Rows part, part + parts, … of :func:`view_layers` (interleaved: the transmitting
+    faces may cover a band of the image); returns their pixels with more than M layers.
+    A plain kernel on a thread rather than a ``prange`` loop (5–8 s more CPU to compile as
+    a gufunc); the arrays its inline helpers take in the per-pixel loop are uncounted
+    views (:func:`~engine.kernels.threads.uncounted`: why)."""
     n_layers = layer_face.shape[0]
     height, width = face_id.shape
-    over = np.zeros(height, dtype=np.int64)
-    eye, right, up, fwd = rays.eye, rays.right, rays.up, rays.forward
+    eye, right, up, fwd = (uncounted(rays.eye), uncounted(rays.right), uncounted(rays.up),
+                           uncounted(rays.forward))
     o = transmitters
-    lo, hi, child, count, tris, face = o.lo, o.hi, o.child, o.count, o.tris, o.face
-    face_filter = o.face_filter
+    lo, hi, child = uncounted(o.lo), uncounted(o.hi), uncounted(o.child)
+    count, tris, face = uncounted(o.count), uncounted(o.tris), uncounted(o.face)
+    face_filter = uncounted(o.face_filter)
+    face_id, bary = uncounted(face_id), uncounted(bary)
+    positions, faces = uncounted(positions), uncounted(faces)
+    layer_face, layer_bary = uncounted(layer_face), uncounted(layer_bary)
     cap = n_layers + 1
-    for i in prange(height):
-        stack = np.empty(STACK, dtype=np.int64)
-        ht = np.empty(cap)
-        hf = np.empty(cap, dtype=np.int64)
-        hu = np.empty(cap)
-        hv = np.empty(cap)
-        hm = np.empty(cap, dtype=np.int64)
+    stack_ = np.empty(STACK, dtype=np.int64)
+    ht_ = np.empty(cap)
+    hf_ = np.empty(cap, dtype=np.int64)
+    hu_ = np.empty(cap)
+    hv_ = np.empty(cap)
+    hm_ = np.empty(cap, dtype=np.int64)
+    stack, ht, hf = uncounted(stack_), uncounted(ht_), uncounted(hf_)
+    hu, hv, hm = uncounted(hu_), uncounted(hv_), uncounted(hm_)
+    over = 0
+    for i in range(part, height, parts):
         yn = 1.0 - 2.0 * (i + 0.5) / height
         for j in range(width):
             xn = 2.0 * (j + 0.5) / width - 1.0
@@ -1285,5 +1304,5 @@ def view_layers(transmitters, rays, face_id, bary, positions, faces, layer_face,
                     layer_bary[layer, i, j, 1] = hv[layer]
                 else:
                     layer_face[layer, i, j] = -1
-            over[i] += total > n_layers
-    return over.sum()
+            over += total > n_layers
+    return over
