@@ -281,6 +281,16 @@ def bin_triangles(tris, width, height, tile):
     return _fill_tiles(ranges, counts, tiles_x)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _uncounted_triangles(tris):
+    """``tris`` with every array an uncounted view (:func:`~engine.kernels.threads.uncounted`),
+    for the rasterizer's kernels on threads, whose per-triangle helpers take the arrays.
+    Inlined into the kernel that holds ``tris`` for the whole call, so no view outlives it."""
+    return Triangles(uncounted(tris.vxy), uncounted(tris.vkey), uncounted(tris.faces),
+                     uncounted(tris.kind), uncounted(tris.cxy), uncounted(tris.ckey),
+                     uncounted(tris.cbeta), uncounted(tris.cface))
+
+
 @njit(cache=True, error_model="numpy", nogil=True)
 def _count_tiles(part, parts, tris, width, height, tile, counts, ranges):
     """Part ``part`` of ``parts`` of :func:`bin_triangles`' counting: for the triangles of
@@ -289,10 +299,7 @@ def _count_tiles(part, parts, tris, width, height, tile, counts, ranges):
     triangles' arrays are read through uncounted views: :func:`_triangle`, inline in the
     loop, would count references at every call (an atomic add on a line the threads share;
     binning 328k triangles took 85 ms on one thread instead of 35 so)."""
-    t_ = tris
-    view = Triangles(uncounted(t_.vxy), uncounted(t_.vkey), uncounted(t_.faces),
-                     uncounted(t_.kind), uncounted(t_.cxy), uncounted(t_.ckey),
-                     uncounted(t_.cbeta), uncounted(t_.cface))
+    view = _uncounted_triangles(tris)
     tiles_x = (width + tile - 1) // tile
     n_chunks = counts.shape[0]
     n_tri = ranges.shape[0]
@@ -363,11 +370,11 @@ def interleaved_order(n):
 def _span(lo, hi, s, dy, inv_dy, ox, r):
     """Narrow the pixel range [lo, hi] of a row to the pixels whose centre can be on the inner
     side of an edge (E = s·(r − dy·(x − ox)) ≥ 0, with x the centre): the root
-    x* = ox + r·(1/dy), widened by one pixel, so that the exact per-pixel test inside the range
-    decides. ``inv_dy`` is 1/dy, computed once a triangle: a row then costs no division, and
-    the product's rounding (a few ulps of r/dy, under 3e-4 pixel where |r/dy| < 1e12) is far inside
-    the widening, so the pixels covered do not change. Returns the range unchanged where the
-    root is not finite or too large to locate to a pixel."""
+    x* = ox + r·(1/dy), widened by one pixel, so that the exact per-pixel test inside the
+    range decides. ``inv_dy`` is 1/dy, computed once a triangle: a row then costs no
+    division, and the product's rounding (a few ulps of r/dy, under 3e-4 pixel where
+    |r/dy| < 1e12) is far inside the widening, so the pixels covered do not change. Returns
+    the range unchanged where the root is not finite or too large to locate to a pixel."""
     if dy == 0.0:
         return lo, hi
     u = r * inv_dy
@@ -393,10 +400,7 @@ def _rasterize_tiles(part, parts, tris, bins, projection, tile, affine, gbuffer)
     Each tile keeps its depth, face and barycentrics in tile-sized scratch arrays (in the
     L1 cache) while its triangles are drawn, and writes the G-buffer once at the end. The
     arrays are read and written through uncounted views (:func:`_count_tiles`: why)."""
-    t_ = tris
-    tris = Triangles(uncounted(t_.vxy), uncounted(t_.vkey), uncounted(t_.faces),
-                     uncounted(t_.kind), uncounted(t_.cxy), uncounted(t_.ckey),
-                     uncounted(t_.cbeta), uncounted(t_.cface))
+    tris = _uncounted_triangles(tris)
     offsets, items, order = uncounted(bins.offsets), uncounted(bins.items), uncounted(bins.order)
     face_id, bary = uncounted(gbuffer.face_id), uncounted(gbuffer.bary)
     zbuf = uncounted(gbuffer.zbuf)

@@ -1217,24 +1217,19 @@ def _view_layer_rows(part, parts, transmitters, rays, face_id, bary, positions, 
     views (:func:`~engine.kernels.threads.uncounted`: why)."""
     n_layers = layer_face.shape[0]
     height, width = face_id.shape
-    eye, right, up, fwd = (uncounted(rays.eye), uncounted(rays.right), uncounted(rays.up),
-                           uncounted(rays.forward))
+    eye, right, up, fwd = rays.eye, rays.right, rays.up, rays.forward
     o = transmitters
-    lo, hi, child = uncounted(o.lo), uncounted(o.hi), uncounted(o.child)
-    count, tris, face = uncounted(o.count), uncounted(o.tris), uncounted(o.face)
-    face_filter = uncounted(o.face_filter)
-    face_id, bary = uncounted(face_id), uncounted(bary)
-    positions, faces = uncounted(positions), uncounted(faces)
-    layer_face, layer_bary = uncounted(layer_face), uncounted(layer_bary)
+    lo, hi, tris = uncounted(o.lo), uncounted(o.hi), uncounted(o.tris)  # the helpers' arrays
+    child, count, face, face_filter = o.child, o.count, o.face, o.face_filter
     cap = n_layers + 1
-    stack_ = np.empty(STACK, dtype=np.int64)
-    ht_ = np.empty(cap)
+    stack = np.empty(STACK, dtype=np.int64)
+    ht_ = np.empty(cap)  # _insert_layer's scratch, held here, passed as uncounted views
     hf_ = np.empty(cap, dtype=np.int64)
     hu_ = np.empty(cap)
     hv_ = np.empty(cap)
     hm_ = np.empty(cap, dtype=np.int64)
-    stack, ht, hf = uncounted(stack_), uncounted(ht_), uncounted(hf_)
-    hu, hv, hm = uncounted(hu_), uncounted(hv_), uncounted(hm_)
+    ht, hf, hu = uncounted(ht_), uncounted(hf_), uncounted(hu_)
+    hv, hm = uncounted(hv_), uncounted(hm_)
     over = 0
     for i in range(part, height, parts):
         yn = 1.0 - 2.0 * (i + 0.5) / height
