@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from engine.kernels import visibility
 from engine.kernels.visibility import (MAX_DEPTH, MAX_FILTER_HITS, PACKET, RAY_FIELDS, STACK,
                                        _box_hit, _inverse, _inverse_lanes, _packet_box,
                                        _packet_triangle, build_bvh, filtered_towards,
@@ -203,6 +204,11 @@ def _three_objects():
                               [[0, 2, 1], [1, 2, 3]], process=False),
               trimesh.creation.torus(major_radius=0.8, minor_radius=0.25)]
     meshes[2].apply_translation([1.8, 0.0, 0.0])
+    return _concatenated(meshes)
+
+
+def _concatenated(meshes):
+    """(positions, faces, face objects, unit face normals) of ``meshes`` concatenated."""
     positions, faces, objects, base = [], [], [], 0
     for k, m in enumerate(meshes):
         positions.append(np.asarray(m.vertices, dtype=float))
@@ -216,17 +222,52 @@ def _three_objects():
     return positions, faces, objects, n
 
 
-def test_face_support_bits_against_brute_force():
+def _brute_force_supports(positions, faces, objects, normals, margin):
+    """Each face's support bits from every vertex of its object, in numpy."""
+    want = np.zeros(faces.shape[0], dtype=np.int8)
+    for k in np.unique(objects):
+        fk = np.flatnonzero(objects == k)
+        verts = positions[np.unique(faces[fk])]
+        for chunk in np.array_split(fk, max(1, fk.size // 512)):
+            values = verts @ normals[chunk].T - np.einsum("ij,ij->i", normals[chunk], positions[faces[chunk, 0]])
+            want[chunk] = (values.max(axis=0) <= margin) * 1 + (values.min(axis=0) >= -margin) * 2
+    return want
+
+
+@pytest.mark.parametrize("hull_faces", [0, 10 ** 9], ids=["hull walks", "tree branch-and-bound"])
+def test_face_support_bits_against_brute_force(monkeypatch, hull_faces):
+    # both ways to the bits: every object's hull (the plane has none: qhull finds no volume,
+    # and its tree answers), and every object's tree
+    monkeypatch.setattr(visibility, "HULL_FACES", hull_faces)
     positions, faces, objects, normals = _three_objects()
     bvh = build_bvh(positions, faces, face_object=objects, face_normals=normals)
-    for f in range(faces.shape[0]):
-        verts = positions[np.unique(faces[objects == objects[f]])]
-        values = (verts - positions[faces[f, 0]]) @ normals[f]
-        want = (1 if values.max() <= bvh.support_margin else 0) + (2 if values.min() >= -bvh.support_margin else 0)
-        assert bvh.face_support[f] == want, f
+    want = _brute_force_supports(positions, faces, objects, normals, bvh.support_margin)
+    np.testing.assert_array_equal(bvh.face_support, want)
     assert set(bvh.face_support[objects == 0]) == {1}  # the sphere: convex
     assert set(bvh.face_support[objects == 1]) == {3}  # the plane: both sides
     assert 0 in set(bvh.face_support[objects == 2])  # the torus: not convex
+
+
+def test_large_objects_support_bits_from_their_hulls_against_brute_force():
+    # objects above HULL_FACES take the hull walks: a convex sphere, a lumpy one (some faces
+    # on the hull, most not), a torus (its outer faces on the hull) and a capsule (flat
+    # neighbours along its sides), far from the origin, where roundoff is largest
+    rng = np.random.default_rng(5)
+    lumpy = trimesh.creation.icosphere(subdivisions=5)
+    lumpy.vertices *= (1.0 + 0.02 * rng.random(len(lumpy.vertices)))[:, None]
+    meshes = [trimesh.creation.icosphere(subdivisions=5), lumpy,
+              trimesh.creation.torus(major_radius=1.0, minor_radius=0.3, major_sections=128,
+                                     minor_sections=72),
+              trimesh.creation.capsule(height=2.0, radius=0.5, count=[96, 96])]
+    for k, m in enumerate(meshes):
+        m.apply_translation([300.0 + 3.0 * k, -200.0, 100.0])
+    assert all(len(m.faces) >= visibility.HULL_FACES for m in meshes)
+    positions, faces, objects, normals = _concatenated(meshes)
+    bvh = build_bvh(positions, faces, face_object=objects, face_normals=normals)
+    want = _brute_force_supports(positions, faces, objects, normals, bvh.support_margin)
+    np.testing.assert_array_equal(bvh.face_support, want)
+    assert set(bvh.face_support[objects == 0]) == {1}
+    assert {0, 1} <= set(bvh.face_support[objects == 1])
 
 
 def test_two_level_bvh_and_its_shortcuts_answer_as_one_tree():

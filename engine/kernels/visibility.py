@@ -29,7 +29,9 @@ Bundles: :class:`BVH` and :class:`Occluders` (the BVH with the face data the tra
 from __future__ import annotations
 
 import math
+import os
 from collections import namedtuple
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit, prange
@@ -187,8 +189,14 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
         lo, hi, child, count, order = _build(t_lo, t_hi, t_c)
         node_object = np.full(count.shape[0], -1, dtype=np.int32)
     else:
-        lo, hi, child, count, order, node_object = _two_level(
-            t_lo, t_hi, t_c, np.asarray(face_object, dtype=np.int64)[ids])
+        tree_object = np.asarray(face_object, dtype=np.int64)[ids]
+        # the large objects' hulls on threads (qhull releases the GIL) while the trees build
+        big = np.flatnonzero(np.bincount(tree_object) >= HULL_FACES)
+        with ThreadPoolExecutor(max_workers=max(1, min(big.size, os.cpu_count() or 1))) as pool:
+            hulls = {int(k): pool.submit(_object_hull, np.asarray(positions, dtype=np.float64),
+                                         faces[ids[tree_object == k]]) for k in big}
+            lo, hi, child, count, order, node_object = _two_level(t_lo, t_hi, t_c, tree_object)
+            hulls = {k: h.result() for k, h in hulls.items()}
     tris = np.ascontiguousarray(np.concatenate([tri[order, 0], e1[order], e2[order]], axis=1))
     parent, leaf = node_links(child, count, tris.shape[0])
     none = (np.zeros(0, np.int32), np.zeros((0, 4)), np.zeros(0, np.int8), 0.0)
@@ -207,8 +215,7 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     # an object's root: its node whose parent is above the objects (or the root itself)
     tops = objects_here[(parent[objects_here] < 0) | (node_object[np.maximum(parent[objects_here], 0)] < 0)]
     roots[node_object[tops]] = tops
-    support = np.zeros(faces.shape[0], dtype=np.int8)
-    run_parts(_face_supports, lo, hi, child, count, tris, roots[fobj], plane, margin, support)
+    support = _support_bits(faces, fobj, plane, margin, lo, hi, child, count, tris, roots, hulls)
     return bvh._replace(face_object=fobj, face_plane=plane, face_support=support,
                         support_margin=margin)
 
@@ -281,6 +288,135 @@ def _two_level(t_lo, t_hi, t_c, tri_object):
         node_base += n - 1
         tri_base += order.shape[0]
     return lo, hi, child, count, np.concatenate(orders), node_object
+
+
+HULL_FACES = 16384
+"""Objects of at least this many (non-degenerate) faces get their support bits from their
+vertices' convex hull (:func:`_hull_supports`); smaller ones, and those whose points span no
+volume, from the branch-and-bound over their own tree (:func:`_face_supports`)."""
+
+HULL_DIRECTIONS = 64
+"""Directions (a Fibonacci sphere) whose extreme hull vertices are where the hull walks of
+:func:`_hull_supports` start when a face has no vertex on the hull, or looks for its minimum."""
+
+
+def _support_bits(faces, fobj, plane, margin, lo, hi, child, count, tris, roots, hulls):
+    """``face_support`` (:class:`BVH`) of every face: each face's bits against the vertices of
+    its object's non-degenerate faces, from the object's hull in ``hulls`` (object → the
+    :func:`_object_hull` of its faces, or None) where it has one, else from its tree.
+
+    The branch-and-bound over an object's tree (:func:`_face_supports`) must open every node
+    whose box reaches past the face's plane; on a dense smooth convex mesh those are the
+    leaves in a cap around the face, whose size grows with the mesh (about 500 leaves a face
+    for an icosphere of 328k triangles: 7.5 s of CPU). Large objects instead get their bits
+    from a walk on their convex hull (:func:`_hull_supports`): the largest (smallest) n·v
+    over the object's vertices is the largest (smallest) over its hull's vertices, and on a
+    convex polytope a vertex no neighbour beats is the maximum. The hull is qhull's in
+    float64; the walk reads the vertices' own positions, and ``margin`` (far above qhull's
+    roundoff) absorbs the rest."""
+    support = np.zeros(faces.shape[0], dtype=np.int8)
+    hulls = {k: h for k, h in hulls.items() if h is not None}
+    root = roots[fobj]
+    for k in hulls:
+        root = np.where(fobj == k, -1, root)
+    run_parts(_face_supports, lo, hi, child, count, tris, root, plane, margin, support)
+    directions = _fibonacci_directions(HULL_DIRECTIONS)
+    for k, (points, adj_start, adj, of_vertex) in hulls.items():
+        fk = np.flatnonzero(fobj == k)
+        front = of_vertex[faces[fk]]
+        start = np.where(front[:, 0] >= 0, front[:, 0], np.where(front[:, 1] >= 0, front[:, 1], front[:, 2]))
+        top = np.empty(directions.shape[0], dtype=np.int64)
+        bottom = np.empty(directions.shape[0], dtype=np.int64)
+        for a in range(0, directions.shape[0], 16):
+            values = points @ directions[a:a + 16].T
+            top[a:a + 16] = values.argmax(axis=0)
+            bottom[a:a + 16] = values.argmin(axis=0)
+        run_parts(_hull_supports, fk, plane, margin, points, adj_start, adj,
+                  np.ascontiguousarray(start), directions, top, bottom, support)
+    return support
+
+
+def _object_hull(positions, object_faces):
+    """The convex hull of the vertices of ``object_faces`` (n, 3) for :func:`_hull_supports`:
+    ``(points, adj_start, adj, of_vertex)``, the hull vertices' positions (H, 3), their
+    neighbours along the hull's edges (CSR: ``adj[adj_start[h]:adj_start[h + 1]]``), and the
+    hull vertex of each vertex of ``positions`` (−1: not on the hull). None where qhull finds
+    no volume (a planar or straight object)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    vertices = np.unique(object_faces)
+    points = positions[vertices]
+    try:
+        # centred: qhull's roundoff scales with the coordinates' size
+        hull = ConvexHull(points - points.mean(axis=0), qhull_options="Qt")
+    except (QhullError, ValueError):
+        return None
+    local = np.full(vertices.shape[0], -1, dtype=np.int64)
+    local[hull.vertices] = np.arange(hull.vertices.shape[0])
+    h = hull.vertices.shape[0]
+    tri = local[hull.simplices]
+    a = tri.ravel()
+    b = tri[:, [1, 2, 0]].ravel()
+    # both directions of every edge as a·h + b keys, sorted: the runs of one first vertex
+    # are its neighbour lists (each neighbour twice, once from each triangle of the edge,
+    # which costs the walks a few tests and saves a unique over millions of keys)
+    keys = np.sort(np.concatenate([a * h + b, b * h + a]))
+    adj_start = np.searchsorted(keys // h, np.arange(h + 1)).astype(np.int64)
+    of_vertex = np.full(positions.shape[0], -1, dtype=np.int64)
+    of_vertex[vertices[hull.vertices]] = np.arange(h)
+    return np.ascontiguousarray(positions[vertices[hull.vertices]]), adj_start, keys % h, of_vertex
+
+
+def _fibonacci_directions(n):
+    """n unit vectors spread evenly over the sphere (the Fibonacci lattice), (n, 3)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    r = np.sqrt(1.0 - z * z)
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * k
+    return np.ascontiguousarray(np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1))
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def _hull_supports(part, parts, fk, plane, margin, points, adj_start, adj, start, directions,
+                   top, bottom, out):
+    """``out[f]`` (:class:`BVH`'s ``face_support``) for the faces f = ``fk[i]``, i = part,
+    part + parts, … (:func:`~engine.kernels.threads.run_parts`) of one object, from its convex
+    hull (:func:`_object_hull`): bit 1 unless a hull vertex has n·v − d > ``margin``, bit 2
+    unless one has n·v − d < −``margin``, (n, d) = ``plane[f]``. Each is a steepest-ascent
+    walk of s·(n·v − d) (s = 1, then −1) along the hull's edges, which stops at a vertex
+    that beats the margin (the bit is off) or that no neighbour beats (the maximum: the bit
+    is on). The first walk starts at the face's own vertex ``start[i]`` when it is on the
+    hull, the walks otherwise at the extreme vertex (``top``, ``bottom``) of the nearest of
+    ``directions``."""
+    for i in range(part, fk.shape[0], parts):
+        f = fk[i]
+        nx, ny, nz, d = plane[f, 0], plane[f, 1], plane[f, 2], plane[f, 3]
+        best = -2.0
+        near = 0
+        for a in range(directions.shape[0]):
+            dot = nx * directions[a, 0] + ny * directions[a, 1] + nz * directions[a, 2]
+            if dot > best:
+                best = dot
+                near = a
+        bits = 0
+        for side in range(2):
+            s = 1.0 if side == 0 else -1.0
+            c = (start[i] if start[i] >= 0 else top[near]) if side == 0 else bottom[near]
+            value = s * (nx * points[c, 0] + ny * points[c, 1] + nz * points[c, 2] - d)
+            while value <= margin:
+                step = c
+                for e in range(adj_start[c], adj_start[c + 1]):
+                    u = adj[e]
+                    v = s * (nx * points[u, 0] + ny * points[u, 1] + nz * points[u, 2] - d)
+                    if v > value:
+                        value = v
+                        step = u
+                if step == c:  # no neighbour beats it: the maximum, within the margin
+                    bits += 1 if side == 0 else 2
+                    break
+                c = step
+        out[f] = bits
+    return 0
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
