@@ -1,7 +1,7 @@
 """Shadows, spot and area lights: accuracy against exact visibility, acne, contact gaps, the
 area light's error against K, and the cost of shadows at 1920×1080.
 
-    python benchmarks/shadows.py [--repeats 3] [--only accuracy,acne,contact,cost,area,transmission]
+    python benchmarks/shadows.py [--repeats 3] [--only accuracy,acne,contact,cost,area,transmission,build]
 
 Prints Markdown tables:
 
@@ -18,7 +18,11 @@ Prints Markdown tables:
   against K, with the same scene without shadows;
 * transmission (1920×1080, data/scenes/filters.toml): ms per frame against N with the gels
   transmitting (N samples shaded and integrated per pixel, layers, filtered shadow rays) and
-  with the gels made opaque (kt = 0: the XYZ-only contraction, 3 channels a pixel), paired.
+  with the gels made opaque (kt = 0: the XYZ-only contraction, 3 channels a pixel), paired;
+* build: seconds to build the occluder BVH (what a shadowed scene's first render pays for its
+  meshes) against the size of a mesh, with large objects' support bits from their convex
+  hulls (the default) and from the branch-and-bound over their trees
+  (``visibility.HULL_FACES`` raised past every object), and whether the bits agree.
 """
 
 from __future__ import annotations
@@ -272,12 +276,60 @@ def transmission_table(repeats: int, width: int, height: int) -> None:
         print(f"| {label} | {channels} | {t_off * 1e3:.0f} | {t_on * 1e3:.0f} | {statistics.median(ratios):.1f} |")
 
 
+def build_table(repeats: int) -> None:
+    import trimesh
+
+    from engine.kernels import visibility
+
+    print("\n### Building the occluder BVH (two-level, per object; seconds, best of "
+          f"{repeats}, {visibility.HULL_FACES} faces and more: hull walks)\n")
+    print("| objects | faces | support bits from hulls | from the trees | bits agree |")
+    print("|---|---:|---:|---:|---|")
+    rng = np.random.default_rng(2)
+    lumpy = trimesh.creation.icosphere(subdivisions=6)
+    lumpy.vertices *= (1.0 + 0.02 * rng.random(len(lumpy.vertices)))[:, None]
+    cases = {
+        "icosphere, 5 subdivisions, on a plane": [trimesh.creation.icosphere(subdivisions=5)],
+        "icosphere, 6, on a plane": [trimesh.creation.icosphere(subdivisions=6)],
+        "icosphere, 7, on a plane": [trimesh.creation.icosphere(subdivisions=7)],
+        "lumpy icosphere (6) and a torus of 131k faces": [
+            lumpy, trimesh.creation.torus(major_radius=1.0, minor_radius=0.3, major_sections=512,
+                                          minor_sections=128)],
+        "64 icospheres (4) of 5120 faces": [trimesh.creation.icosphere(subdivisions=4) for _ in range(64)],
+    }
+    default = visibility.HULL_FACES
+    for name, meshes in cases.items():
+        plane = trimesh.creation.box([40.0, 0.01, 40.0])
+        plane.apply_translation([0.0, -1.5, 0.0])
+        for k, m in enumerate(meshes):
+            m.apply_translation([2.5 * (k % 8), 0.0, 2.5 * (k // 8)])
+        parts = meshes + [plane]
+        positions = np.concatenate([m.vertices for m in parts])
+        offsets = np.cumsum([0] + [len(m.vertices) for m in parts])
+        faces = np.concatenate([m.faces + o for m, o in zip(parts, offsets)])
+        objects = np.concatenate([np.full(len(m.faces), k) for k, m in enumerate(parts)])
+        normals = np.concatenate([m.face_normals for m in parts])
+        times, bits = [], []
+        for hull_faces in (default, 10 ** 12):
+            visibility.HULL_FACES = hull_faces
+            best = np.inf
+            for _ in range(repeats if hull_faces == default else 1):
+                t = time.perf_counter()
+                bvh = visibility.build_bvh(positions, faces, face_object=objects, face_normals=normals)
+                best = min(best, time.perf_counter() - t)
+            times.append(best)
+            bits.append(bvh.face_support)
+        visibility.HULL_FACES = default
+        same = "yes" if np.array_equal(bits[0], bits[1]) else "NO"
+        print(f"| {name} | {faces.shape[0]:,} | {times[0]:.2f} | {times[1]:.2f} | {same} |", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--width", type=int, default=1920)
     parser.add_argument("--height", type=int, default=1080)
-    parser.add_argument("--only", default="accuracy,acne,contact,cost,area,transmission")
+    parser.add_argument("--only", default="accuracy,acne,contact,cost,area,transmission,build")
     args = parser.parse_args()
     only = set(args.only.split(","))
     t0 = time.perf_counter()
@@ -293,6 +345,8 @@ def main() -> None:
         area_table(args.repeats, args.width, args.height)
     if "transmission" in only:
         transmission_table(args.repeats, args.width, args.height)
+    if "build" in only:
+        build_table(args.repeats)
     print(f"\n({time.perf_counter() - t0:.0f} s)")
 
 

@@ -234,22 +234,33 @@ def _brute_force_supports(positions, faces, objects, normals, margin):
     return want
 
 
+def _count_hulls(monkeypatch):
+    """Force the hull walks on every large object; returns the list its hulls are added to."""
+    monkeypatch.setattr(visibility, "QHULL_SECONDS", 0.0)
+    made, original = [], visibility._object_hull
+    monkeypatch.setattr(visibility, "_object_hull", lambda *a: made.append(original(*a)) or made[-1])
+    return made
+
+
 @pytest.mark.parametrize("hull_faces", [0, 10 ** 9], ids=["hull walks", "tree branch-and-bound"])
 def test_face_support_bits_against_brute_force(monkeypatch, hull_faces):
     # both ways to the bits: every object's hull (the plane has none: qhull finds no volume,
     # and its tree answers), and every object's tree
     monkeypatch.setattr(visibility, "HULL_FACES", hull_faces)
+    made = _count_hulls(monkeypatch)
     positions, faces, objects, normals = _three_objects()
     bvh = build_bvh(positions, faces, face_object=objects, face_normals=normals)
     want = _brute_force_supports(positions, faces, objects, normals, bvh.support_margin)
     np.testing.assert_array_equal(bvh.face_support, want)
+    # the plane has no hull (the hulls are made on threads, in any order)
+    assert sorted(h is None for h in made) == ([False, False, True] if hull_faces == 0 else [])
     assert set(bvh.face_support[objects == 0]) == {1}  # the sphere: convex
     assert set(bvh.face_support[objects == 1]) == {3}  # the plane: both sides
     assert 0 in set(bvh.face_support[objects == 2])  # the torus: not convex
 
 
-def test_large_objects_support_bits_from_their_hulls_against_brute_force():
-    # objects above HULL_FACES take the hull walks: a convex sphere, a lumpy one (some faces
+def test_large_objects_support_bits_from_their_hulls_against_brute_force(monkeypatch):
+    # objects above HULL_FACES, made to take the hull walks: a convex sphere, a lumpy one (some faces
     # on the hull, most not), a torus (its outer faces on the hull) and a capsule (flat
     # neighbours along its sides), far from the origin, where roundoff is largest
     rng = np.random.default_rng(5)
@@ -262,8 +273,10 @@ def test_large_objects_support_bits_from_their_hulls_against_brute_force():
     for k, m in enumerate(meshes):
         m.apply_translation([300.0 + 3.0 * k, -200.0, 100.0])
     assert all(len(m.faces) >= visibility.HULL_FACES for m in meshes)
+    made = _count_hulls(monkeypatch)
     positions, faces, objects, normals = _concatenated(meshes)
     bvh = build_bvh(positions, faces, face_object=objects, face_normals=normals)
+    assert len(made) == 4 and all(h is not None for h in made)
     want = _brute_force_supports(positions, faces, objects, normals, bvh.support_margin)
     np.testing.assert_array_equal(bvh.face_support, want)
     assert set(bvh.face_support[objects == 0]) == {1}
@@ -551,3 +564,19 @@ def test_an_uncounted_view_is_the_array():
     total, rows, cols, s0, s1 = through(a, b)
     assert (total, rows, cols, s0, s1) == (a.sum(), 3, 2, a.strides[0], a.strides[1])
     np.testing.assert_array_equal(b, 2.0 * a)
+
+
+def test_support_bits_choose_the_hull_only_where_the_tree_would_cost_more(monkeypatch):
+    # a dense smooth sphere: the branch-and-bound opens a cap of leaves a face, estimated at
+    # far more than qhull's run; a torus of as many faces: most faces answered in a few nodes
+    made = []
+    original = visibility._object_hull
+    monkeypatch.setattr(visibility, "_object_hull", lambda *a: made.append(a[1].shape[0]) or original(*a))
+    sphere = trimesh.creation.icosphere(subdivisions=6)
+    torus = trimesh.creation.torus(major_radius=1.0, minor_radius=0.3, major_sections=320,
+                                   minor_sections=128)
+    torus.apply_translation([3.0, 0.0, 0.0])
+    positions, faces, objects, normals = _concatenated([sphere, torus])
+    bvh = build_bvh(positions, faces, face_object=objects, face_normals=normals)
+    assert made == [len(sphere.faces)]
+    assert set(bvh.face_support[objects == 0]) == {1}

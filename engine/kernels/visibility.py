@@ -34,6 +34,7 @@ from collections import namedtuple
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
+import numba
 from numba import njit, prange
 
 from . import check_cache
@@ -189,14 +190,8 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
         lo, hi, child, count, order = _build(t_lo, t_hi, t_c)
         node_object = np.full(count.shape[0], -1, dtype=np.int32)
     else:
-        tree_object = np.asarray(face_object, dtype=np.int64)[ids]
-        # the large objects' hulls on threads (qhull releases the GIL) while the trees build
-        big = np.flatnonzero(np.bincount(tree_object) >= HULL_FACES)
-        with ThreadPoolExecutor(max_workers=max(1, min(big.size, os.cpu_count() or 1))) as pool:
-            hulls = {int(k): pool.submit(_object_hull, np.asarray(positions, dtype=np.float64),
-                                         faces[ids[tree_object == k]]) for k in big}
-            lo, hi, child, count, order, node_object = _two_level(t_lo, t_hi, t_c, tree_object)
-            hulls = {k: h.result() for k, h in hulls.items()}
+        lo, hi, child, count, order, node_object = _two_level(
+            t_lo, t_hi, t_c, np.asarray(face_object, dtype=np.int64)[ids])
     tris = np.ascontiguousarray(np.concatenate([tri[order, 0], e1[order], e2[order]], axis=1))
     parent, leaf = node_links(child, count, tris.shape[0])
     none = (np.zeros(0, np.int32), np.zeros((0, 4)), np.zeros(0, np.int8), 0.0)
@@ -215,7 +210,8 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     # an object's root: its node whose parent is above the objects (or the root itself)
     tops = objects_here[(parent[objects_here] < 0) | (node_object[np.maximum(parent[objects_here], 0)] < 0)]
     roots[node_object[tops]] = tops
-    support = _support_bits(faces, fobj, plane, margin, lo, hi, child, count, tris, roots, hulls)
+    support = _support_bits(np.asarray(positions, dtype=np.float64), faces, ids, fobj, plane,
+                            margin, lo, hi, child, count, tris, roots)
     return bvh._replace(face_object=fobj, face_plane=plane, face_support=support,
                         support_margin=margin)
 
@@ -291,38 +287,68 @@ def _two_level(t_lo, t_hi, t_c, tri_object):
 
 
 HULL_FACES = 16384
-"""Objects of at least this many (non-degenerate) faces get their support bits from their
-vertices' convex hull (:func:`_hull_supports`); smaller ones, and those whose points span no
-volume, from the branch-and-bound over their own tree (:func:`_face_supports`)."""
+"""Objects of at least this many (non-degenerate) faces may get their support bits from their
+vertices' convex hull (:func:`_support_bits`); smaller ones get them from the
+branch-and-bound over their own tree (:func:`_face_supports`)."""
+
+HULL_SAMPLE = 256
+"""Faces of a large object whose branch-and-bound :func:`_support_bits` runs to estimate what
+the object's would cost."""
+
+VISIT_SECONDS = 17e-9
+QHULL_SECONDS = 14e-6
+"""What a node of the branch-and-bound costs (one thread), and what qhull costs a point of
+a dense smooth mesh (nearly all of them hull vertices), measured on icospheres of 82k and
+328k faces: they choose between the two ways to the bits, not the bits."""
 
 HULL_DIRECTIONS = 64
 """Directions (a Fibonacci sphere) whose extreme hull vertices are where the hull walks of
 :func:`_hull_supports` start when a face has no vertex on the hull, or looks for its minimum."""
 
 
-def _support_bits(faces, fobj, plane, margin, lo, hi, child, count, tris, roots, hulls):
+def _support_bits(positions, faces, ids, fobj, plane, margin, lo, hi, child, count, tris, roots):
     """``face_support`` (:class:`BVH`) of every face: each face's bits against the vertices of
-    its object's non-degenerate faces, from the object's hull in ``hulls`` (object → the
-    :func:`_object_hull` of its faces, or None) where it has one, else from its tree.
+    its object's non-degenerate faces ``ids``.
 
     The branch-and-bound over an object's tree (:func:`_face_supports`) must open every node
     whose box reaches past the face's plane; on a dense smooth convex mesh those are the
-    leaves in a cap around the face, whose size grows with the mesh (about 500 leaves a face
-    for an icosphere of 328k triangles: 7.5 s of CPU). Large objects instead get their bits
-    from a walk on their convex hull (:func:`_hull_supports`): the largest (smallest) n·v
-    over the object's vertices is the largest (smallest) over its hull's vertices, and on a
-    convex polytope a vertex no neighbour beats is the maximum. The hull is qhull's in
-    float64; the walk reads the vertices' own positions, and ``margin`` (far above qhull's
-    roundoff) absorbs the rest."""
-    support = np.zeros(faces.shape[0], dtype=np.int8)
-    hulls = {k: h for k, h in hulls.items() if h is not None}
+    leaves in a cap around the face, whose size grows with the mesh (about 1700 nodes a face
+    for an icosphere of 328k triangles: 7.5 s of CPU). So an object of at least
+    :data:`HULL_FACES` faces whose branch-and-bound would cost more than its convex hull
+    (estimated from :data:`HULL_SAMPLE` of its faces) gets its bits from walks on the hull
+    (:func:`_hull_supports`): the largest (smallest) n·v over the object's vertices is the
+    largest (smallest) over its hull's vertices, and on a convex polytope a vertex no
+    neighbour beats is the maximum. The hull is qhull's in float64; the walk reads the
+    vertices' own positions, and ``margin`` (far above qhull's roundoff) absorbs the rest.
+    An object qhull finds flat (no volume) goes back to the branch-and-bound."""
+    n_faces = faces.shape[0]
+    support = np.zeros(n_faces, dtype=np.int8)
+    sizes = np.bincount(fobj[ids], minlength=roots.shape[0])
     root = roots[fobj]
-    for k in hulls:
-        root = np.where(fobj == k, -1, root)
-    run_parts(_face_supports, lo, hi, child, count, tris, root, plane, margin, support)
-    directions = _fibonacci_directions(HULL_DIRECTIONS)
-    for k, (points, adj_start, adj, of_vertex) in hulls.items():
+    large = sizes[fobj] >= HULL_FACES
+    hull_objects = []
+    for k in np.unique(fobj[large]):
         fk = np.flatnonzero(fobj == k)
+        sample = fk[::max(1, fk.size // HULL_SAMPLE)]
+        # the sample's bits, and what the rest of the object's would cost (one thread's
+        # qhull against every thread's branch-and-bound)
+        visits = run_parts(_face_supports, lo, hi, child, count, tris, root, plane, margin,
+                           sample, support)
+        tree_seconds = visits / sample.size * fk.size * VISIT_SECONDS / numba.get_num_threads()
+        if np.unique(faces[ids[fobj[ids] == k]]).size * QHULL_SECONDS < tree_seconds:
+            hull_objects.append(int(k))
+    with ThreadPoolExecutor(max_workers=max(1, min(len(hull_objects), os.cpu_count() or 1))) as pool:
+        # qhull releases the GIL: objects' hulls side by side
+        hulls = dict(zip(hull_objects, pool.map(
+            lambda k: _object_hull(positions, faces[ids[fobj[ids] == k]]), hull_objects)))
+    walked = np.zeros(n_faces, dtype=bool)
+    directions = _fibonacci_directions(HULL_DIRECTIONS)
+    for k, hull in hulls.items():
+        if hull is None:
+            continue
+        points, adj_start, adj, of_vertex = hull
+        fk = np.flatnonzero(fobj == k)
+        walked[fk] = True
         front = of_vertex[faces[fk]]
         start = np.where(front[:, 0] >= 0, front[:, 0], np.where(front[:, 1] >= 0, front[:, 1], front[:, 2]))
         top = np.empty(directions.shape[0], dtype=np.int64)
@@ -333,6 +359,8 @@ def _support_bits(faces, fobj, plane, margin, lo, hi, child, count, tris, roots,
             bottom[a:a + 16] = values.argmin(axis=0)
         run_parts(_hull_supports, fk, plane, margin, points, adj_start, adj,
                   np.ascontiguousarray(start), directions, top, bottom, support)
+    run_parts(_face_supports, lo, hi, child, count, tris, root, plane, margin,
+              np.flatnonzero(~walked), support)
     return support
 
 
@@ -420,14 +448,17 @@ def _hull_supports(part, parts, fk, plane, margin, points, adj_start, adj, start
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _face_supports(part, parts, lo, hi, child, count, tris, root, plane, margin, out):
+def _face_supports(part, parts, lo, hi, child, count, tris, root, plane, margin, todo, out):
     """``out[f]``: bit 1 when every vertex of the object under node ``root[f]`` (−1: none)
     has n·v − d ≤ margin for face f's plane (n, d) = ``plane[f]``, bit 2 when every one has
-    n·v − d ≥ −margin, for the faces f = part, part + parts, … (part ``part`` of ``parts``,
-    :func:`~engine.kernels.threads.run_parts`). A branch-and-bound over the object's tree: a
-    node is opened only while its box can hold a vertex that breaks a bit still set."""
+    n·v − d ≥ −margin, for the faces f = ``todo[i]``, i = part, part + parts, … (part
+    ``part`` of ``parts``, :func:`~engine.kernels.threads.run_parts`). A branch-and-bound
+    over the object's tree: a node is opened only while its box can hold a vertex that
+    breaks a bit still set. Returns the number of nodes opened."""
     stack = np.empty(STACK, dtype=np.int64)
-    for f in range(part, out.shape[0], parts):
+    total = 0
+    for i in range(part, todo.shape[0], parts):
+        f = todo[i]
         r = root[f]
         if r < 0:
             out[f] = 0
@@ -438,6 +469,7 @@ def _face_supports(part, parts, lo, hi, child, count, tris, root, plane, margin,
         sp = 1
         stack[0] = r
         while sp > 0 and (front or back):
+            total += 1
             sp -= 1
             node = stack[sp]
             bmax = (max(nx * lo[node, 0], nx * hi[node, 0]) + max(ny * lo[node, 1], ny * hi[node, 1])
@@ -465,7 +497,7 @@ def _face_supports(part, parts, lo, hi, child, count, tris, root, plane, margin,
                     if value < -margin:
                         back = False
         out[f] = (1 if front else 0) + (2 if back else 0)
-    return 0
+    return total
 
 
 @njit(cache=True, error_model="numpy", inline="always")
