@@ -36,6 +36,7 @@ from spectra.naming import did_you_mean
 from .errors import SceneError
 from .mesh_files import file_polygons, match_polygons
 from .values import as_int, as_number, as_vector
+from .vectors import cross_rows
 
 
 class _LazyTrimesh(types.ModuleType):
@@ -1024,7 +1025,7 @@ def _face_geometry(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray,
     for e in (nxt, prv):
         m = _absmax3(e)[..., None]
         np.divide(e, m, out=e, where=m > 0)
-    cross = np.cross(nxt, prv)  # (F, 3 corners, 3); same direction at every corner
+    cross = cross_rows(nxt, prv)  # (F, 3 corners, 3); same direction at every corner
     sin_part = _norm3(cross)
     dot = nxt[..., 0] * prv[..., 0] + nxt[..., 1] * prv[..., 1] + nxt[..., 2] * prv[..., 2]
     angles = np.arctan2(sin_part, dot)  # no NaN: atan2(0, 0) = 0
@@ -1073,7 +1074,7 @@ def is_closed_solid(vertices: np.ndarray, faces: np.ndarray) -> bool:
     if not np.array_equal(keys, np.sort(b * n + a)):
         return False  # an edge without its reverse: a boundary
     tri = vertices[faces]
-    volume = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0
+    volume = float(np.einsum("ij,ij->i", tri[:, 0], cross_rows(tri[:, 1], tri[:, 2])).sum()) / 6.0
     return volume > 0.0
 
 
@@ -1102,7 +1103,7 @@ def is_convex_solid(vertices: np.ndarray, faces: np.ndarray, face_normals: np.nd
     except Exception:  # degenerate (flat) point sets have no hull volume
         return False
     tri = vertices[faces]
-    volume = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0
+    volume = float(np.einsum("ij,ij->i", tri[:, 0], cross_rows(tri[:, 1], tri[:, 2])).sum()) / 6.0
     return abs(hull - volume) <= 1e-6 * hull
 
 

@@ -42,6 +42,7 @@ from .tables import (ChannelTables, TextureTables, build_tables, build_texture_t
                      build_transmittance_textures, constant_attenuation, scene_light_spectrum,
                      scene_textures, scene_transmits, table_layout)
 from .textures import FILTERS, WRAPS, flat_levels, levels_max
+from .vectors import cross_rows
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 MAX_LAYERS = 4
@@ -859,7 +860,7 @@ def uv_maps(positions: np.ndarray, faces: np.ndarray, uvs: np.ndarray, camera: C
         h = np.stack([half_w * (camera.scale_x * x + one), half_h * (one - camera.scale_y * y), one],
                      axis=1)
     c0, c1, c2 = h[:, :, 0], h[:, :, 1], h[:, :, 2]  # columns: the three vertices
-    adj = np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=1)
+    adj = np.stack([cross_rows(c1, c2), cross_rows(c2, c0), cross_rows(c0, c1)], axis=1)
     uv = uvs[faces[idx]]  # (n, 3 vertices, 2)
     rows = np.stack([uv[:, :, 0], uv[:, :, 1], np.ones(uv.shape[:2])], axis=1)
     g = (rows @ adj).reshape(-1, 9)
@@ -1310,7 +1311,7 @@ def flat_polygon_points(geometry: Geometry, view: View, face_polygon: np.ndarray
         member = multi[of_face]
         rows = of_face[member]
         tri = positions[faces[flat[member]]]
-        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        cross = cross_rows(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         total = np.zeros((counts.size, 3))
         np.add.at(total, rows, cross)
         length = np.linalg.norm(total, axis=1)

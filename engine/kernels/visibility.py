@@ -37,6 +37,7 @@ import numpy as np
 import numba
 from numba import njit, prange
 
+from ..vectors import cross_rows
 from . import check_cache
 from .texturing import textured_transmittance
 from .threads import run_parts, uncounted
@@ -179,7 +180,7 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     tri = np.asarray(positions, dtype=np.float64)[faces[ids]]
     e1 = tri[:, 1] - tri[:, 0]
     e2 = tri[:, 2] - tri[:, 0]
-    keep = np.any(np.cross(e1, e2) != 0.0, axis=1)
+    keep = np.any(cross_rows(e1, e2) != 0.0, axis=1)
     ids, tri, e1, e2 = ids[keep], tri[keep], e1[keep], e2[keep]
     if ids.size == 0:
         return empty_bvh()
