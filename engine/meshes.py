@@ -1020,20 +1020,32 @@ def _face_geometry(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray,
     # edges leaving each corner k: to the next and to the previous corner
     nxt = np.roll(tri, -1, axis=1) - tri
     prv = np.roll(tri, 1, axis=1) - tri
-    # scale edges to unit max-norm: angles and directions do not change, products cannot
-    # overflow or underflow
-    for e in (nxt, prv):
-        m = _absmax3(e)[..., None]
-        np.divide(e, m, out=e, where=m > 0)
-    cross = cross_rows(nxt, prv)  # (F, 3 corners, 3); same direction at every corner
-    sin_part = _norm3(cross)
+    cross, sin_part, lengths = _corner_products(nxt, prv)
     dot = nxt[..., 0] * prv[..., 0] + nxt[..., 1] * prv[..., 1] + nxt[..., 2] * prv[..., 2]
     angles = np.arctan2(sin_part, dot)  # no NaN: atan2(0, 0) = 0
-    lengths = _norm3(nxt) * _norm3(prv)
     flat = sin_part[:, 0] <= _COLLINEAR * lengths[:, 0]
     normals = _unit_rows(cross[:, 0], zero=flat)
     angles[flat] = 0.0
     return normals, angles
+
+
+def _face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """:func:`_face_geometry`'s unit face normals (the same bits) without the angles: corner
+    0's products only, a third of the work on a mesh of 300k faces."""
+    tri = vertices[faces]
+    cross, sin_part, lengths = _corner_products(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    return _unit_rows(cross, zero=sin_part <= _COLLINEAR * lengths)
+
+
+def _corner_products(nxt: np.ndarray, prv: np.ndarray):
+    """For a corner's edges to the next and the previous corner (…, 3), scaled in place to
+    unit max-norm (angles and directions do not change, products cannot overflow or
+    underflow): their cross product, its length and the product of the edges' lengths."""
+    for e in (nxt, prv):
+        m = _absmax3(e)[..., None]
+        np.divide(e, m, out=e, where=m > 0)
+    cross = cross_rows(nxt, prv)  # a face's corners give one direction
+    return cross, _norm3(cross), _norm3(nxt) * _norm3(prv)
 
 
 def _vertex_normals(
@@ -1221,7 +1233,7 @@ def build_mesh(
         if det < 0:
             faces = faces[:, [0, 2, 1]]
 
-    face_normals, _ = _face_geometry(vertices, faces)
+    face_normals = _face_normals(vertices, faces)
     uvs, polygons = _uvs(tm, where), _polygons(tm, where)
     if not all(np.isfinite(a).all() for a in (vertices, vn, face_normals)):
         raise _fail(where, "transformed vertex coordinates overflow; expected finite values")

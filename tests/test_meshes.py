@@ -788,3 +788,22 @@ def test_mesh_bounds_are_the_vertices_extremes():
     assert m.bounds is m.bounds
     empty = Mesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
     assert np.isnan(empty.bounds).all() and empty.bounds.shape == (2, 3)
+
+
+def test_face_normals_alone_are_the_bits_of_the_face_geometry():
+    # build_mesh's second pass (after the transform) takes the normals without the angles
+    from engine.meshes import _face_geometry, _face_normals
+
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(3000, 3)) * 10.0 ** rng.integers(-8, 8, size=(3000, 1))
+    f = rng.integers(0, 3000, size=(20000, 3))
+    f[:50, 1] = f[:50, 0]  # zero-area faces
+    v[10] = 2.0 * v[11] - v[12]  # three collinear corners
+    f[50] = [10, 11, 12]
+    normals = _face_normals(v, f)
+    np.testing.assert_array_equal(normals, _face_geometry(v, f)[0])
+    assert (normals[:51] == 0.0).all()
+    # the rest unit, or 0 where corners 10^16 apart in scale make a face collinear in float64
+    length = np.linalg.norm(normals[51:], axis=1)
+    assert (np.abs(length - 1.0) < 1e-15).sum() > 19000
+    assert ((np.abs(length - 1.0) < 1e-15) | (length == 0.0)).all()
