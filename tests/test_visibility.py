@@ -578,5 +578,5 @@ def test_support_bits_choose_the_hull_only_where_the_tree_would_cost_more(monkey
     torus.apply_translation([3.0, 0.0, 0.0])
     positions, faces, objects, normals = _concatenated([sphere, torus])
     bvh = build_bvh(positions, faces, face_object=objects, face_normals=normals)
-    assert made == [len(sphere.faces)]
+    assert made == [len(sphere.vertices)]
     assert set(bvh.face_support[objects == 0]) == {1}

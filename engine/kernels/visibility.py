@@ -184,9 +184,12 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     ids, tri, e1, e2 = ids[keep], tri[keep], e1[keep], e2[keep]
     if ids.size == 0:
         return empty_bvh()
-    t_lo = np.ascontiguousarray(tri.min(axis=1))
-    t_hi = np.ascontiguousarray(tri.max(axis=1))
-    t_c = np.ascontiguousarray(tri.mean(axis=1))
+    # reductions over the corners written out: numpy's strided ones over axis 1 take 3-4
+    # times as long (160 ms at 650k faces); the same values (a mean's sum is in that order)
+    v0, v1, v2 = tri[:, 0], tri[:, 1], tri[:, 2]
+    t_lo = np.minimum(np.minimum(v0, v1), v2)
+    t_hi = np.maximum(np.maximum(v0, v1), v2)
+    t_c = (v0 + v1 + v2) / 3
     if face_object is None:
         lo, hi, child, count, order = _build(t_lo, t_hi, t_c)
         node_object = np.full(count.shape[0], -1, dtype=np.int32)
@@ -327,7 +330,7 @@ def _support_bits(positions, faces, ids, fobj, plane, margin, lo, hi, child, cou
     sizes = np.bincount(fobj[ids], minlength=roots.shape[0])
     root = roots[fobj]
     large = sizes[fobj] >= HULL_FACES
-    hull_objects = []
+    hull_vertices = {}  # object: the vertices of its non-degenerate faces
     for k in np.unique(fobj[large]):
         fk = np.flatnonzero(fobj == k)
         sample = fk[::max(1, fk.size // HULL_SAMPLE)]
@@ -336,12 +339,13 @@ def _support_bits(positions, faces, ids, fobj, plane, margin, lo, hi, child, cou
         visits = run_parts(_face_supports, lo, hi, child, count, tris, root, plane, margin,
                            sample, support)
         tree_seconds = visits / sample.size * fk.size * VISIT_SECONDS / numba.get_num_threads()
-        if np.unique(faces[ids[fobj[ids] == k]]).size * QHULL_SECONDS < tree_seconds:
-            hull_objects.append(int(k))
-    with ThreadPoolExecutor(max_workers=max(1, min(len(hull_objects), os.cpu_count() or 1))) as pool:
+        vertices = np.unique(faces[ids[fobj[ids] == k]])
+        if vertices.size * QHULL_SECONDS < tree_seconds:
+            hull_vertices[int(k)] = vertices
+    with ThreadPoolExecutor(max_workers=max(1, min(len(hull_vertices), os.cpu_count() or 1))) as pool:
         # qhull releases the GIL: objects' hulls side by side
-        hulls = dict(zip(hull_objects, pool.map(
-            lambda k: _object_hull(positions, faces[ids[fobj[ids] == k]]), hull_objects)))
+        hulls = dict(zip(hull_vertices, pool.map(lambda v: _object_hull(positions, v),
+                                                 hull_vertices.values())))
     walked = np.zeros(n_faces, dtype=bool)
     directions = _fibonacci_directions(HULL_DIRECTIONS)
     for k, hull in hulls.items():
@@ -355,9 +359,9 @@ def _support_bits(positions, faces, ids, fobj, plane, margin, lo, hi, child, cou
         top = np.empty(directions.shape[0], dtype=np.int64)
         bottom = np.empty(directions.shape[0], dtype=np.int64)
         for a in range(0, directions.shape[0], 16):
-            values = points @ directions[a:a + 16].T
-            top[a:a + 16] = values.argmax(axis=0)
-            bottom[a:a + 16] = values.argmin(axis=0)
+            values = directions[a:a + 16] @ points.T  # (16, H): rows contiguous for argmax
+            top[a:a + 16] = values.argmax(axis=1)
+            bottom[a:a + 16] = values.argmin(axis=1)
         run_parts(_hull_supports, fk, plane, margin, points, adj_start, adj,
                   np.ascontiguousarray(start), directions, top, bottom, support)
     run_parts(_face_supports, lo, hi, child, count, tris, root, plane, margin,
@@ -365,15 +369,15 @@ def _support_bits(positions, faces, ids, fobj, plane, margin, lo, hi, child, cou
     return support
 
 
-def _object_hull(positions, object_faces):
-    """The convex hull of the vertices of ``object_faces`` (n, 3) for :func:`_hull_supports`:
-    ``(points, adj_start, adj, of_vertex)``, the hull vertices' positions (H, 3), their
-    neighbours along the hull's edges (CSR: ``adj[adj_start[h]:adj_start[h + 1]]``), and the
-    hull vertex of each vertex of ``positions`` (−1: not on the hull). None where qhull finds
-    no volume (a planar or straight object)."""
+def _object_hull(positions, vertices):
+    """The convex hull of an object's vertices ``positions[vertices]``, for
+    :func:`_hull_supports`: ``(points, adj_start, adj, of_vertex)``, the hull vertices'
+    positions (H, 3), their neighbours along the hull's edges (CSR:
+    ``adj[adj_start[h]:adj_start[h + 1]]``), and the hull vertex of each vertex of
+    ``positions`` (−1: not on the hull). None where qhull finds no volume (a planar or
+    straight object)."""
     from scipy.spatial import ConvexHull, QhullError
 
-    vertices = np.unique(object_faces)
     points = positions[vertices]
     try:
         # centred: qhull's roundoff scales with the coordinates' size
