@@ -37,7 +37,6 @@ import numpy as np
 import numba
 from numba import njit, prange
 
-from ..vectors import cross_rows
 from . import check_cache
 from .texturing import textured_transmittance
 from .threads import run_parts, uncounted
@@ -175,28 +174,22 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     (see :class:`BVH`): one binned-SAH tree per object under a tree over the objects, with
     each face's support bits. With one object the tree is the same as without."""
     check_cache()  # before a kernel is loaded or compiled, not after (it would be dropped)
-    faces = np.asarray(faces, dtype=np.int64)
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    positions = np.ascontiguousarray(positions, dtype=np.float64)
     ids = np.arange(faces.shape[0], dtype=np.int64) if use is None else np.flatnonzero(use)
-    tri = np.asarray(positions, dtype=np.float64)[faces[ids]]
-    e1 = tri[:, 1] - tri[:, 0]
-    e2 = tri[:, 2] - tri[:, 0]
-    keep = np.any(cross_rows(e1, e2) != 0.0, axis=1)
-    ids, tri, e1, e2 = ids[keep], tri[keep], e1[keep], e2[keep]
+    # the triangles' boxes and centroids in one pass, no (F, 3, 3) temporaries: fresh pages
+    # cost this machine about 4 ms a MB, and numpy's version made 300 MB of them at 650k faces
+    t_lo, t_hi, t_c, keep = _triangle_boxes(positions, faces, ids)
+    ids, t_lo, t_hi, t_c = ids[keep], t_lo[keep], t_hi[keep], t_c[keep]
     if ids.size == 0:
         return empty_bvh()
-    # reductions over the corners written out: numpy's strided ones over axis 1 take 3-4
-    # times as long (160 ms at 650k faces); the same values (a mean's sum is in that order)
-    v0, v1, v2 = tri[:, 0], tri[:, 1], tri[:, 2]
-    t_lo = np.minimum(np.minimum(v0, v1), v2)
-    t_hi = np.maximum(np.maximum(v0, v1), v2)
-    t_c = (v0 + v1 + v2) / 3
     if face_object is None:
         lo, hi, child, count, order = _build(t_lo, t_hi, t_c)
         node_object = np.full(count.shape[0], -1, dtype=np.int32)
     else:
         lo, hi, child, count, order, node_object = _two_level(
             t_lo, t_hi, t_c, np.asarray(face_object, dtype=np.int64)[ids])
-    tris = np.ascontiguousarray(np.concatenate([tri[order, 0], e1[order], e2[order]], axis=1))
+    tris = _leaf_triangles(positions, faces, ids[order])
     parent, leaf = node_links(child, count, tris.shape[0])
     none = (np.zeros(0, np.int32), np.zeros((0, 4)), np.zeros(0, np.int8), 0.0)
     bvh = BVH(lo, hi, child, count, tris, ids[order].astype(np.int32), leaf, node_object,
@@ -205,7 +198,7 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
         return bvh
     n = np.ascontiguousarray(face_normals, dtype=np.float64)
     plane = np.ascontiguousarray(np.concatenate(
-        [n, np.einsum("ij,ij->i", n, np.asarray(positions, dtype=np.float64)[faces[:, 0]])[:, None]],
+        [n, np.einsum("ij,ij->i", n, positions[faces[:, 0]])[:, None]],
         axis=1))
     margin = SUPPORT_SCALE * float(np.linalg.norm(t_hi.max(axis=0) - t_lo.min(axis=0)))
     fobj = np.ascontiguousarray(face_object, dtype=np.int32)
@@ -214,10 +207,53 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     # an object's root: its node whose parent is above the objects (or the root itself)
     tops = objects_here[(parent[objects_here] < 0) | (node_object[np.maximum(parent[objects_here], 0)] < 0)]
     roots[node_object[tops]] = tops
-    support = _support_bits(np.asarray(positions, dtype=np.float64), faces, ids, fobj, plane,
-                            margin, lo, hi, child, count, tris, roots)
+    support = _support_bits(positions, faces, ids, fobj, plane, margin, lo, hi, child, count,
+                            tris, roots)
     return bvh._replace(face_object=fobj, face_plane=plane, face_support=support,
                         support_margin=margin)
+
+
+@njit(cache=True, error_model="numpy")
+def _triangle_boxes(positions, faces, ids):
+    """For the faces ``ids``: each triangle's box (lo, hi) and centroid (F, 3), and whether
+    its area is not 0 (e1 × e2 ≠ 0 with e1 = v1 − v0, e2 = v2 − v0), as numpy computes them
+    (the centroid's sum in corner order, then / 3)."""
+    n = ids.shape[0]
+    lo = np.empty((n, 3))
+    hi = np.empty((n, 3))
+    centre = np.empty((n, 3))
+    keep = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        f = ids[i]
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        for k in range(3):
+            x, y, z = positions[a, k], positions[b, k], positions[c, k]
+            lo[i, k] = min(min(x, y), z)
+            hi[i, k] = max(max(x, y), z)
+            centre[i, k] = (x + y + z) / 3
+        e1x = positions[b, 0] - positions[a, 0]
+        e1y = positions[b, 1] - positions[a, 1]
+        e1z = positions[b, 2] - positions[a, 2]
+        e2x = positions[c, 0] - positions[a, 0]
+        e2y = positions[c, 1] - positions[a, 1]
+        e2z = positions[c, 2] - positions[a, 2]
+        keep[i] = (e1y * e2z - e1z * e2y != 0.0 or e1z * e2x - e1x * e2z != 0.0
+                   or e1x * e2y - e1y * e2x != 0.0)
+    return lo, hi, centre, keep
+
+
+@njit(cache=True, error_model="numpy")
+def _leaf_triangles(positions, faces, ids):
+    """``tris`` (:class:`BVH`): (v0, v1 − v0, v2 − v0) of the faces ``ids``, (T, 9)."""
+    tris = np.empty((ids.shape[0], 9))
+    for i in range(ids.shape[0]):
+        f = ids[i]
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        for k in range(3):
+            tris[i, k] = positions[a, k]
+            tris[i, 3 + k] = positions[b, k] - positions[a, k]
+            tris[i, 6 + k] = positions[c, k] - positions[a, k]
+    return tris
 
 
 SUPPORT_SCALE = 1e-12
