@@ -1096,7 +1096,10 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
     n_packets = (n + P - 1) // P
     n_pad = n_packets * P
     # per ray (the last packet padded with rays of length 0, which nothing blocks)
-    ray = np.zeros((RAY_FIELDS, n_pad))
+    ray = np.empty((RAY_FIELDS, n_pad))
+    for q in range(RAY_FIELDS):  # only the padding zeroed: a memset of the whole was 2 % of a frame
+        for r in range(n, n_pad):
+            ray[q, r] = 0.0
     for r in range(n):
         ox = origins[0, r]
         oy = origins[1, r]
