@@ -580,3 +580,23 @@ def test_support_bits_choose_the_hull_only_where_the_tree_would_cost_more(monkey
     bvh = build_bvh(positions, faces, face_object=objects, face_normals=normals)
     assert made == [len(sphere.vertices)]
     assert set(bvh.face_support[objects == 0]) == {1}
+
+
+def test_bvh_triangles_from_kernels_and_numpy_are_the_same(monkeypatch):
+    # build_bvh prepares a large mesh's triangles in kernels and a small one's in numpy
+    rng = np.random.default_rng(4)
+    positions = rng.normal(size=(400, 3)) * 10.0 ** rng.integers(-3, 4, size=(400, 1))
+    faces = rng.integers(0, 400, size=(3000, 3))
+    faces[:40, 2] = faces[:40, 0]  # zero-area faces, left out by both
+    objects = np.repeat(np.arange(3), 1000)
+    normals = np.zeros((3000, 3))
+    normals[:, 2] = 1.0
+    built = []
+    for kernel_faces in (10 ** 9, 0):
+        monkeypatch.setattr(visibility, "KERNEL_FACES", kernel_faces)
+        built.append(build_bvh(positions, faces, face_object=objects, face_normals=normals))
+    for name, a, b in zip(built[0]._fields, built[0], built[1]):
+        np.testing.assert_array_equal(a, b, err_msg=name)
+    tri = positions[faces]
+    area = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    assert built[0].tris.shape[0] == np.count_nonzero(np.any(area != 0.0, axis=1)) <= 2960

@@ -37,6 +37,7 @@ import numpy as np
 import numba
 from numba import njit, prange
 
+from ..vectors import cross_rows
 from . import check_cache
 from .texturing import textured_transmittance
 from .threads import run_parts, uncounted
@@ -177,9 +178,12 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     faces = np.ascontiguousarray(faces, dtype=np.int64)
     positions = np.ascontiguousarray(positions, dtype=np.float64)
     ids = np.arange(faces.shape[0], dtype=np.int64) if use is None else np.flatnonzero(use)
-    # the triangles' boxes and centroids in one pass, no (F, 3, 3) temporaries: fresh pages
-    # cost this machine about 4 ms a MB, and numpy's version made 300 MB of them at 650k faces
-    t_lo, t_hi, t_c, keep = _triangle_boxes(positions, faces, ids)
+    # large meshes: the triangles' boxes and centroids in one pass, no (F, 3, 3) temporaries
+    # (fresh pages cost this machine about 4 ms a MB, and numpy made 300 MB of them at 650k
+    # faces); small ones in numpy, which compiles nothing (the kernels cost a cold first run
+    # about 1 s of CPU)
+    large = ids.size >= KERNEL_FACES
+    t_lo, t_hi, t_c, keep = (_triangle_boxes if large else _triangle_boxes_numpy)(positions, faces, ids)
     ids, t_lo, t_hi, t_c = ids[keep], t_lo[keep], t_hi[keep], t_c[keep]
     if ids.size == 0:
         return empty_bvh()
@@ -189,7 +193,7 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     else:
         lo, hi, child, count, order, node_object = _two_level(
             t_lo, t_hi, t_c, np.asarray(face_object, dtype=np.int64)[ids])
-    tris = _leaf_triangles(positions, faces, ids[order])
+    tris = (_leaf_triangles if large else _leaf_triangles_numpy)(positions, faces, ids[order])
     parent, leaf = node_links(child, count, tris.shape[0])
     none = (np.zeros(0, np.int32), np.zeros((0, 4)), np.zeros(0, np.int8), 0.0)
     bvh = BVH(lo, hi, child, count, tris, ids[order].astype(np.int32), leaf, node_object,
@@ -211,6 +215,26 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
                             tris, roots)
     return bvh._replace(face_object=fobj, face_plane=plane, face_support=support,
                         support_margin=margin)
+
+
+KERNEL_FACES = 100_000
+"""Faces from which :func:`build_bvh` prepares the triangles in kernels rather than numpy."""
+
+
+def _triangle_boxes_numpy(positions, faces, ids):
+    """:func:`_triangle_boxes` in numpy: the same values."""
+    tri = positions[faces[ids]]
+    v0, v1, v2 = tri[:, 0], tri[:, 1], tri[:, 2]
+    keep = np.any(cross_rows(v1 - v0, v2 - v0) != 0.0, axis=1)
+    return (np.minimum(np.minimum(v0, v1), v2), np.maximum(np.maximum(v0, v1), v2),
+            (v0 + v1 + v2) / 3, keep)
+
+
+def _leaf_triangles_numpy(positions, faces, ids):
+    """:func:`_leaf_triangles` in numpy: the same values."""
+    tri = positions[faces[ids]]
+    return np.ascontiguousarray(np.concatenate([tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]],
+                                               axis=1))
 
 
 @njit(cache=True, error_model="numpy")
