@@ -449,34 +449,3 @@ def test_an_unreachable_scheduler_is_bad_input(tmp_path):
     study = load_study(_write_study(tmp_path / "in"))
     with pytest.raises(SceneError, match="cannot reach tcp://127.0.0.1:9"):
         run_batch(study, tmp_path / "out", scheduler="tcp://127.0.0.1:9", stream=None, timeout=0.5)
-
-
-def test_a_ctrl_c_that_library_code_swallows_still_interrupts_the_study(cluster, tmp_path, monkeypatch,
-                                                                      capsys):
-    # A Ctrl-C lands wherever the main thread is; if a library catches the KeyboardInterrupt
-    # (here: the first case's image writing), the study still stops after that case, exits 130
-    # and keeps the rows it has
-    import signal
-
-    from engine.cli import main
-    from engine.tools import batch
-
-    original = batch.write_case_images
-    calls = []
-
-    def swallowing(*args):
-        calls.append(1)
-        if len(calls) == 1:
-            try:
-                signal.raise_signal(signal.SIGINT)
-            except KeyboardInterrupt:
-                pass
-        return original(*args)
-
-    monkeypatch.setattr(batch, "write_case_images", swallowing)
-    study = _write_study(tmp_path / "in")
-    out = tmp_path / "out"
-    assert main(["batch", str(study), "-o", str(out), "--scheduler", cluster.address]) == 130
-    assert "--resume" in capsys.readouterr().err
-    assert len(calls) == 1 and len(_csv_rows(out / "results.csv")) == 1
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

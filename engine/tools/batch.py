@@ -409,30 +409,6 @@ class _Cluster:
                 pass
 
 
-@contextlib.contextmanager
-def _ctrl_c_noted():
-    """While a study runs, a Ctrl-C also sets the event this yields, besides raising
-    KeyboardInterrupt wherever the main thread is: library code on the way (Dask's waits on
-    its event loop, matplotlib's) may catch that exception, and the study checks the event
-    after every case and before it finishes. Only with Python's own SIGINT handler in
-    place (not where SIGINT is ignored, nor off the main thread)."""
-    noted = threading.Event()
-    if (threading.current_thread() is not threading.main_thread()
-            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
-        yield noted
-        return
-
-    def handler(signum, frame):
-        noted.set()
-        signal.default_int_handler(signum, frame)
-
-    signal.signal(signal.SIGINT, handler)
-    try:
-        yield noted
-    finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-
-
 def run_batch(study: Study, out_dir: str | os.PathLike, *, scheduler: str | None = None,
               workers: int | None = None, resume: bool = False, stream: TextIO | None = sys.stderr,
               timeout: float = 60.0) -> BatchResult:
@@ -450,13 +426,6 @@ def run_batch(study: Study, out_dir: str | os.PathLike, *, scheduler: str | None
         _write_study_json(study, out)
     table = ResultsTable(out / "results.csv", columns(study))
     result = BatchResult(study, out, table)
-    with _ctrl_c_noted() as ctrl_c:
-        return _run_study(study, out, scheduler, workers, stream, timeout, table, result, ctrl_c,
-                          t_start)
-
-
-def _run_study(study, out, scheduler, workers, stream, timeout, table, result, ctrl_c, t_start):
-    """:func:`run_batch` once its output folder and table are set up."""
     try:
         result.skipped = table.open({c.case_id for c in study.cases})
         todo = [c for c in study.cases if c.case_id not in table.rows]
@@ -464,8 +433,7 @@ def _run_study(study, out, scheduler, workers, stream, timeout, table, result, c
         failures.start()
         try:
             if todo:
-                _run_on_dask(study, todo, result, failures, scheduler, workers, stream, timeout,
-                             ctrl_c)
+                _run_on_dask(study, todo, result, failures, scheduler, workers, stream, timeout)
         finally:
             failures.close()
             result.failures = failures.messages
@@ -482,8 +450,6 @@ def _run_study(study, out, scheduler, workers, stream, timeout, table, result, c
         result.files = {"results.csv": table.path, **result.files}
         if failures.count:
             result.files["failures.csv"] = out / "failures.csv"
-        if ctrl_c.is_set():  # a Ctrl-C that some library code caught on its way
-            raise KeyboardInterrupt
     except KeyboardInterrupt:  # also while the cluster closes or the Parquet is written
         result.interrupted = True
         raise BatchInterrupted(result) from None
@@ -495,7 +461,7 @@ def _run_study(study, out, scheduler, workers, stream, timeout, table, result, c
 
 def _run_on_dask(study: Study, todo: list[Case], result: BatchResult, failures: Failures,
                  scheduler: str | None, workers: int | None, stream: TextIO | None,
-                 timeout: float, ctrl_c: threading.Event) -> None:
+                 timeout: float) -> None:
     from distributed import as_completed
 
     from ..kernels import kernels_cached
@@ -544,8 +510,6 @@ def _run_on_dask(study: Study, todo: list[Case], result: BatchResult, failures: 
             f.release()
             result.ran = done
             progress.update(done, failures.count)
-            if ctrl_c.is_set():
-                raise KeyboardInterrupt
         result.compute_s = time.perf_counter() - t0
         progress.update(done, failures.count, final=True)
     except KeyboardInterrupt:
