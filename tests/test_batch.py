@@ -187,7 +187,13 @@ def _batch(args: list[str], **kw) -> subprocess.CompletedProcess:
 
 
 def _popen_batch(args: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "engine.cli", "batch", *args], cwd=ROOT,
+    # SIGINT at its default in the child, whatever this process inherited: a shell starts a
+    # background job with SIGINT ignored, and a Python started so keeps ignoring it (the
+    # batch then runs to the end through the test's Ctrl-C); set in the child's own Python,
+    # not in a preexec_fn, which is unsafe in a process with threads
+    start = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+             "sys.argv[0] = 'spectrashade'; runpy.run_module('engine.cli', run_name='__main__')")
+    return subprocess.Popen([sys.executable, "-c", start, "batch", *args], cwd=ROOT,
                             env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
