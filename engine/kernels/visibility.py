@@ -387,33 +387,35 @@ def _support_bits(positions, faces, ids, fobj, plane, margin, lo, hi, child, cou
     An object qhull finds flat (no volume) goes back to the branch-and-bound."""
     n_faces = faces.shape[0]
     support = np.zeros(n_faces, dtype=np.int8)
-    sizes = np.bincount(fobj[ids], minlength=roots.shape[0])
+    done = np.zeros(n_faces, dtype=bool)  # faces whose bits are in ``support``
+    tree_object = fobj[ids]
     root = roots[fobj]
-    large = sizes[fobj] >= HULL_FACES
-    hull_vertices = {}  # object: the vertices of its non-degenerate faces
-    for k in np.unique(fobj[large]):
+    candidates = {}  # object: (its faces, the vertices of its non-degenerate faces)
+    for k in np.flatnonzero(np.bincount(tree_object, minlength=roots.shape[0]) >= HULL_FACES):
         fk = np.flatnonzero(fobj == k)
         sample = fk[::max(1, fk.size // HULL_SAMPLE)]
         # the sample's bits, and what the rest of the object's would cost (one thread's
         # qhull against every thread's branch-and-bound)
         visits = run_parts(_face_supports, lo, hi, child, count, tris, root, plane, margin,
                            sample, support)
+        done[sample] = True
         tree_seconds = visits / sample.size * fk.size * VISIT_SECONDS / numba.get_num_threads()
-        vertices = np.unique(faces[ids[fobj[ids] == k]])
+        vertices = np.unique(faces[ids[tree_object == k]])
         if vertices.size * QHULL_SECONDS < tree_seconds:
-            hull_vertices[int(k)] = vertices
-    with ThreadPoolExecutor(max_workers=max(1, min(len(hull_vertices), os.cpu_count() or 1))) as pool:
-        # qhull releases the GIL: objects' hulls side by side
-        hulls = dict(zip(hull_vertices, pool.map(lambda v: _object_hull(positions, v),
-                                                 hull_vertices.values())))
-    walked = np.zeros(n_faces, dtype=bool)
+            candidates[int(k)] = fk, vertices
+    hulls = {}
+    if candidates:
+        with ThreadPoolExecutor(max_workers=min(len(candidates), os.cpu_count() or 1)) as pool:
+            # qhull releases the GIL: objects' hulls side by side
+            hulls = dict(zip(candidates, pool.map(lambda c: _object_hull(positions, c[1]),
+                                                  candidates.values())))
     directions = _fibonacci_directions(HULL_DIRECTIONS)
     for k, hull in hulls.items():
         if hull is None:
             continue
         points, adj_start, adj, of_vertex = hull
-        fk = np.flatnonzero(fobj == k)
-        walked[fk] = True
+        fk = candidates[k][0]
+        done[fk] = True
         front = of_vertex[faces[fk]]
         start = np.where(front[:, 0] >= 0, front[:, 0], np.where(front[:, 1] >= 0, front[:, 1], front[:, 2]))
         top = np.empty(directions.shape[0], dtype=np.int64)
@@ -425,7 +427,7 @@ def _support_bits(positions, faces, ids, fobj, plane, margin, lo, hi, child, cou
         run_parts(_hull_supports, fk, plane, margin, points, adj_start, adj,
                   np.ascontiguousarray(start), directions, top, bottom, support)
     run_parts(_face_supports, lo, hi, child, count, tris, root, plane, margin,
-              np.flatnonzero(~walked), support)
+              np.flatnonzero(~done), support)
     return support
 
 
