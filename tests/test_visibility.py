@@ -10,7 +10,7 @@ import trimesh
 from engine.kernels import visibility
 from engine.kernels.visibility import (MAX_DEPTH, MAX_FILTER_HITS, PACKET, RAY_FIELDS, STACK,
                                        _box_hit, _inverse, _inverse_lanes, _packet_box,
-                                       _packet_triangle, build_bvh, filtered_towards,
+                                       _packet_sphere, _packet_triangle, _sphere_hit, build_bvh, filtered_towards,
                                        make_occluders, node_links, occluded_rays,
                                        occluded_towards, ray_triangle, shadow_origin)
 
@@ -600,3 +600,62 @@ def test_bvh_triangles_from_kernels_and_numpy_are_the_same(monkeypatch):
     tri = positions[faces]
     area = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     assert built[0].tris.shape[0] == np.count_nonzero(np.any(area != 0.0, axis=1)) <= 2960
+
+
+def test_object_spheres_hold_their_objects_and_every_ray_that_meets_them():
+    """An object's sphere (centre and r², the root-box test's companion) holds every vertex of
+    the object, and every ray that ray_triangle finds meeting one of the object's triangles
+    passes _sphere_hit, rays grazing the silhouette included (aimed at the vertices farthest
+    from the centre and along the edges between them, where rounding decides), for objects
+    near the origin and 10⁴ from it; rays that enter the root box but miss the sphere exist
+    (the test culls), and _packet_sphere answers as _sphere_hit lane by lane."""
+    rng = np.random.default_rng(11)
+    for shift in (0.0, 1e4):
+        positions, faces, objects, normals = _three_objects()
+        positions = positions + shift
+        bvh = build_bvh(positions, faces, face_object=objects, face_normals=normals)
+        sphere = bvh.object_sphere
+        assert sphere.shape == (3, 4) and np.all(bvh.object_root >= 0)
+        culled = met = 0
+        for k in range(3):
+            fk = np.flatnonzero(objects == k)
+            verts = positions[np.unique(faces[fk])]
+            d2 = ((verts - sphere[k, :3]) ** 2).sum(axis=1)
+            assert np.all(d2 <= sphere[k, 3])
+            # the sphere is no looser than it must be: its radius is the farthest vertex's
+            assert np.sqrt(sphere[k, 3]) <= np.sqrt(d2.max()) * (1 + 1e-8) + 1e-8 * abs(shift)
+            far = np.argsort(d2)[-20:]
+            n = 1600
+            a, b = verts[rng.choice(far, n)], verts[rng.choice(far, n)]
+            w = rng.random((n, 1)) * (rng.random((n, 1)) < 0.5)
+            target = a + w * (b - a)                         # a far vertex, or an edge towards one
+            lo, hi = bvh.lo[bvh.object_root[k]], bvh.hi[bvh.object_root[k]]
+            corner = np.where(rng.random((n // 4, 3)) < 0.5, lo, hi)
+            target[: n // 4] = corner + 0.05 * (lo + hi - 2 * corner) * rng.random((n // 4, 1))
+            o = target + rng.normal(size=(n, 3)) * 3.0
+            d = target - o
+            length = np.linalg.norm(d, axis=1)
+            d /= length[:, None]
+            t_max = np.where(rng.random(n) < 0.3, np.inf, length * rng.uniform(0.9, 1.5, n))
+            root = int(bvh.object_root[k])
+            # the triangles a ray aimed there can graze: those using a far vertex
+            far_ids = np.flatnonzero(np.isin(np.arange(len(positions)), np.unique(faces[fk])))[far]
+            slots = np.flatnonzero((bvh.face_object[bvh.face] == k)
+                                   & np.isin(faces[bvh.face], far_ids).any(axis=1))
+            ray = np.zeros((RAY_FIELDS, n))
+            ray[0:3], ray[3:6], ray[6] = o.T, d.T, t_max
+            ray[7:10] = np.vectorize(_inverse)(d.T)
+            for r in range(n):
+                inside = _sphere_hit(sphere, k, *o[r], *d[r], t_max[r])
+                hits = [ray_triangle(bvh.tris, i, *o[r], *d[r])[0] for i in slots]
+                if any(0.0 < t < t_max[r] for t in hits):
+                    assert inside, (shift, k, r)
+                    met += 1
+                elif not inside and _box_hit(bvh.lo, bvh.hi, root, *o[r], *ray[7:10, r], t_max[r]):
+                    culled += 1
+            for p0 in range(0, n - PACKET + 1, PACKET):
+                bits = _packet_sphere(sphere, k, ray, p0)
+                for j in range(PACKET):
+                    r = p0 + j
+                    assert bool((bits >> j) & 1) == _sphere_hit(sphere, k, *o[r], *d[r], t_max[r])
+        assert met > 500 and culled > 100, (met, culled)

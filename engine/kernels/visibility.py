@@ -68,7 +68,7 @@ EPSILON_SCALE = 1e-7
 """Shadow-ray origin offset along the geometric normal, times the scene's bounding-box diagonal."""
 
 BVH = namedtuple("BVH", "lo hi child count tris face leaf node_object face_object "
-                        "face_plane face_support support_margin")
+                        "face_plane face_support support_margin object_root object_sphere")
 BVH.__doc__ = """A flattened BVH over T triangles in N nodes: ``lo``, ``hi`` (N, 3) float64
 node bounds; ``child`` (N,) int32, an inner node's left child (the right one follows it) or a
 leaf's first triangle; ``count`` (N,) int32, a leaf's number of triangles (0: an inner node);
@@ -84,8 +84,12 @@ objects' boxes whose leaves are the roots of the objects' own trees, and then
 unit normal n and n·v0, and ``face_support`` (F,) int8 bit 1 when the face's plane supports
 its object from the front (every vertex of the object has n·v − n·v0 ≤ ``support_margin``,
 world units), bit 2 from behind (≥ −``support_margin``): a convex object's faces have bit 1,
-a planar object's both. Without objects those face arrays have no rows and ``node_object``
-is all −1 (:func:`trace` then skips no object)."""
+a planar object's both. ``object_root`` (K,) int32 is the root node of each object's tree
+(−1: an object without faces in the BVH) and ``object_sphere`` (K, 4) float64 a sphere
+holding it, centre and squared radius (:func:`_object_spheres`): a ray that passes an
+object's root box but not its sphere skips the object's tree (:func:`_sphere_hit`).
+Without objects those face and object arrays have no rows and ``node_object`` is all −1
+(:func:`trace` then skips no object)."""
 
 Occluders = namedtuple("Occluders", BVH._fields + (
     "faces", "face_filter", "kt", "epsilon", "polygon", "kt_texture", "kt_basis", "kt_texels",
@@ -125,7 +129,8 @@ def empty_bvh() -> BVH:
     return BVH(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int32), np.zeros(0, np.int32),
                np.zeros((0, 9)), np.zeros(0, np.int32),
                np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0, np.int32),
-               np.zeros((0, 4)), np.zeros(0, np.int8), 0.0)
+               np.zeros((0, 4)), np.zeros(0, np.int8), 0.0, np.zeros(0, np.int32),
+               np.zeros((0, 4)))
 
 
 def make_occluders(bvh: BVH, faces: np.ndarray, face_filter: np.ndarray | None = None,
@@ -195,7 +200,8 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
             t_lo, t_hi, t_c, np.asarray(face_object, dtype=np.int64)[ids])
     tris = (_leaf_triangles if large else _leaf_triangles_numpy)(positions, faces, ids[order])
     parent, leaf = node_links(child, count, tris.shape[0])
-    none = (np.zeros(0, np.int32), np.zeros((0, 4)), np.zeros(0, np.int8), 0.0)
+    none = (np.zeros(0, np.int32), np.zeros((0, 4)), np.zeros(0, np.int8), 0.0,
+            np.zeros(0, np.int32), np.zeros((0, 4)))
     bvh = BVH(lo, hi, child, count, tris, ids[order].astype(np.int32), leaf, node_object,
               *none)
     if face_object is None:
@@ -213,12 +219,78 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     roots[node_object[tops]] = tops
     support = _support_bits(positions, faces, ids, fobj, plane, margin, lo, hi, child, count,
                             tris, roots)
+    sphere = (_object_spheres if large else _object_spheres_numpy)(
+        positions, faces, ids[order], fobj, roots, lo, hi)
     return bvh._replace(face_object=fobj, face_plane=plane, face_support=support,
-                        support_margin=margin)
+                        support_margin=margin, object_root=roots.astype(np.int32),
+                        object_sphere=sphere)
 
 
 KERNEL_FACES = 100_000
 """Faces from which :func:`build_bvh` prepares the triangles in kernels rather than numpy."""
+
+SPHERE_MARGIN = 1e-9
+"""How much :func:`_object_spheres` widens a sphere's radius R, times R plus the largest
+|coordinate| of its centre: far above the rounding of :func:`_sphere_hit` and of
+:func:`ray_triangle` (a few units of 1e-16 of those sizes), far below anything a ray could
+see."""
+
+
+def _object_spheres_numpy(positions, faces, ids, fobj, roots, lo, hi):
+    """(K, 4): for each object k with a root ``roots[k]`` ≥ 0, the centre c of its root box
+    (``lo``, ``hi``) and r², r = (1 + m)·R + m·max|c|, R the largest |v − c| over the
+    vertices of its faces among ``ids`` (grouped by object, as the two-level tree orders
+    them), m = :data:`SPHERE_MARGIN`; r² = −1 for an object without a root. Every point of
+    the object's triangles is within R of c (a triangle is the convex hull of its
+    vertices), so within r of it with rounding."""
+    sphere = np.zeros((roots.shape[0], 4))
+    sphere[:, 3] = -1.0
+    has = roots >= 0
+    centre = (lo[roots[has]] + hi[roots[has]]) / 2
+    sphere[has, :3] = centre
+    obj = fobj[ids]
+    if np.any(obj[1:] < obj[:-1]):
+        ids = ids[np.argsort(obj, kind="stable")]
+        obj = fobj[ids]
+    starts = np.flatnonzero(np.r_[True, obj[1:] != obj[:-1]])
+    r2 = np.zeros(ids.shape[0])
+    for k in range(3):
+        d = positions[faces[ids, k]] - sphere[obj, :3]
+        r2 = np.maximum(r2, d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+    radius = np.zeros(roots.shape[0])
+    radius[obj[starts]] = np.sqrt(np.maximum.reduceat(r2, starts))
+    r = (1.0 + SPHERE_MARGIN) * radius + SPHERE_MARGIN * np.abs(sphere[:, :3]).max(axis=1)
+    sphere[has, 3] = r[has] * r[has]
+    return sphere
+
+
+@njit(cache=True, error_model="numpy")
+def _object_spheres(positions, faces, ids, fobj, roots, lo, hi):
+    """:func:`_object_spheres_numpy` in one pass over the faces (large meshes: no (F, 3)
+    temporaries); the same values."""
+    n_obj = roots.shape[0]
+    sphere = np.zeros((n_obj, 4))
+    radius2 = np.zeros(n_obj)
+    for k in range(n_obj):
+        sphere[k, 3] = -1.0
+        if roots[k] >= 0:
+            for a in range(3):
+                sphere[k, a] = (lo[roots[k], a] + hi[roots[k], a]) / 2
+    for i in range(ids.shape[0]):
+        f = ids[i]
+        k = fobj[f]
+        for c in range(3):
+            v = faces[f, c]
+            dx = positions[v, 0] - sphere[k, 0]
+            dy = positions[v, 1] - sphere[k, 1]
+            dz = positions[v, 2] - sphere[k, 2]
+            radius2[k] = max(radius2[k], dx * dx + dy * dy + dz * dz)
+    for k in range(n_obj):
+        if roots[k] >= 0:
+            big = max(abs(sphere[k, 0]), max(abs(sphere[k, 1]), abs(sphere[k, 2])))
+            r = (1.0 + SPHERE_MARGIN) * math.sqrt(radius2[k]) + SPHERE_MARGIN * big
+            sphere[k, 3] = r * r
+    return sphere
 
 
 def _triangle_boxes_numpy(positions, faces, ids):
@@ -764,6 +836,24 @@ def _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _sphere_hit(sphere, k, ox, oy, oz, dx, dy, dz, t_max):
+    """Whether the ray O + t·D, 0 ≤ t ≤ t_max (D a unit vector), passes within r of centre c,
+    ``sphere[k]`` = (c, r²): the point of the segment nearest c is O + t*·D, t* = (c − O)·D
+    clamped to [0, t_max]. A ray that :func:`ray_triangle` finds meeting a triangle of the
+    object does (:func:`_object_spheres`' margin holds the rounding of both)."""
+    wx = sphere[k, 0] - ox
+    wy = sphere[k, 1] - oy
+    wz = sphere[k, 2] - oz
+    t = wx * dx + wy * dy + wz * dz
+    t = t if t > 0.0 else 0.0
+    t = t if t < t_max else t_max
+    ex = wx - t * dx
+    ey = wy - t * dy
+    ez = wz - t * dz
+    return ex * ex + ey * ey + ez * ez <= sphere[k, 3]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _cached_occluder(lo, hi, leaf, tris, face, faces, face_filter, polygon, i, ox, oy, oz, dx,
                      dy, dz, ix, iy, iz, t_max, skip_face, skip_polygon, skip_vertex):
     """Whether triangle slot ``i`` (any int64; out of range: no) blocks the ray in the sense
@@ -831,7 +921,10 @@ def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stac
     The tree of the object of ``skip_face`` is skipped where the ray cannot meet it
     (:func:`_own_object`). First tests the triangle that blocked the last ray traced with this ``stack``
     (:data:`CACHE_SLOT`, :func:`_cached_occluder`): in an umbra it blocks the next ray too,
-    and the traversal is skipped. Returns −1 as soon as an opaque face is met (any-hit, and
+    and the traversal is skipped. An object's tree is entered only by rays that pass its
+    sphere as well as its root box (:func:`_sphere_hit`: a sphere bounds a rounded object
+    far more tightly than its box, whose corners send the rays that pass near it down the
+    tree). Returns −1 as soon as an opaque face is met (any-hit, and
     remembered in the cache), else the number of transmitting faces met, recorded in ``hit_m`` (their rows of ``occluders.kt``) and ``hit_t``
     (with textured transmittances also their faces and barycentrics, :data:`HIT_U`); two
     hits of one material at the same t (a ray through the edge two triangles of a surface
@@ -839,15 +932,17 @@ def trace(occluders, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex, stac
     is :func:`_traverse`, which takes the bundle's arrays one by one."""
     o = occluders
     return _traverse(o.lo, o.hi, o.child, o.count, o.tris, o.face, o.leaf, o.node_object,
-                     o.face_object, o.face_plane, o.face_support, o.support_margin, o.faces,
-                     o.face_filter, o.polygon, o.kt_texture.shape[0] > 0, ox, oy, oz, dx, dy,
-                     dz, t_max, skip_face, skip_vertex, stack, hit_t, hit_m)
+                     o.face_object, o.face_plane, o.face_support, o.support_margin,
+                     o.object_root, o.object_sphere, o.faces, o.face_filter, o.polygon,
+                     o.kt_texture.shape[0] > 0, ox, oy, oz, dx, dy, dz, t_max, skip_face,
+                     skip_vertex, stack, hit_t, hit_m)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _traverse(lo, hi, child, count, tris, face, leaf, node_object, face_object, face_plane,
-              face_support, support_margin, faces, face_filter, polygon, kt_textured, ox, oy,
-              oz, dx, dy, dz, t_max, skip_face, skip_vertex, stack, hit_t, hit_m):
+              face_support, support_margin, object_root, object_sphere, faces, face_filter,
+              polygon, kt_textured, ox, oy, oz, dx, dy, dz, t_max, skip_face, skip_vertex,
+              stack, hit_t, hit_m):
     """:func:`trace` with :class:`Occluders`' fields as separate arguments (``kt_textured``:
     some kt is a texture), for loops over rays that take the bundle apart once
     (:func:`filtered_towards`): a call with the bundle costs every array's reference count
@@ -857,6 +952,7 @@ def _traverse(lo, hi, child, count, tris, face, leaf, node_object, face_object, 
     result = np.int64(0)
     if count.shape[0] > 0:
         filters = face_filter.shape[0] > 0
+        has_sphere = object_root.shape[0] > 0
         skip_polygon = polygon[skip_face] if polygon.shape[0] > 0 and skip_face >= 0 else -1
         ix = _inverse(dx)
         iy = _inverse(dy)
@@ -876,6 +972,10 @@ def _traverse(lo, hi, child, count, tris, face, leaf, node_object, face_object, 
             if own >= 0 and node_object[node] == own:
                 continue
             if not _box_hit(lo, hi, node, ox, oy, oz, ix, iy, iz, t_max):
+                continue
+            ob = node_object[node]
+            if (ob >= 0 and has_sphere and object_root[ob] == node
+                    and not _sphere_hit(object_sphere, ob, ox, oy, oz, dx, dy, dz, t_max)):
                 continue
             cnt = count[node]
             if cnt == 0:
@@ -1009,6 +1109,30 @@ def _packet_box(lo, hi, node, ray, p0):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _packet_sphere(sphere, k, ray, p0):
+    """Bit k set where ray p0 + k of ``ray`` passes :func:`_sphere_hit` of ``sphere[k]``: its
+    operations for the :data:`PACKET` rays at once."""
+    cx, cy, cz, r2 = sphere[k, 0], sphere[k, 1], sphere[k, 2], sphere[k, 3]
+    bits = np.int64(0)
+    for j in range(PACKET):
+        dx = ray[3, p0 + j]
+        dy = ray[4, p0 + j]
+        dz = ray[5, p0 + j]
+        wx = cx - ray[0, p0 + j]
+        wy = cy - ray[1, p0 + j]
+        wz = cz - ray[2, p0 + j]
+        t = wx * dx + wy * dy + wz * dz
+        t = t if t > 0.0 else 0.0
+        t_max = ray[6, p0 + j]
+        t = t if t < t_max else t_max
+        ex = wx - t * dx
+        ey = wy - t * dy
+        ez = wz - t * dz
+        bits |= np.int64(ex * ex + ey * ey + ez * ez <= r2) << j
+    return bits
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _packet_triangle(tris, i, ray, p0):
     """Bit k set where :func:`ray_triangle` of triangle i and ray p0 + k gives 0 < t < t_max:
     its operations for the :data:`PACKET` rays at once, every lane computed and the early
@@ -1084,9 +1208,10 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
 
     The same answers, bit for bit, as :func:`shadow_ray` ray by ray: a ray is blocked when a
     triangle it does not skip, in a leaf whose boxes (root to leaf) it enters by
-    :func:`_box_hit`, outside the tree of its own object (:func:`_own_object`), is met by
-    :func:`ray_triangle` at 0 < t < t_max; which of them is found first does not change the
-    answer. How, for speed (docs/design.md, "Shadows"):
+    :func:`_box_hit`, outside the tree of its own object (:func:`_own_object`), whose
+    object's sphere it passes (:func:`_sphere_hit`), is met by :func:`ray_triangle` at
+    0 < t < t_max; which of them is found first does not change the answer. How, for speed
+    (docs/design.md, "Shadows"):
 
     * the rays' set-up (direction, t_max, 1/direction, :func:`ray_towards_light`'s and
       :func:`_inverse`'s operations as selects) and their own objects are computed first, in
@@ -1117,6 +1242,8 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
     has_polygon = polygon.shape[0] > 0
     face_support, face_plane, face_object = o.face_support, o.face_plane, o.face_object
     has_support = face_support.shape[0] > 0
+    object_root, object_sphere = o.object_root, o.object_sphere
+    has_sphere = object_root.shape[0] > 0
     limit = 4.0 * o.support_margin
     P = PACKET
     n_packets = (n + P - 1) // P
@@ -1182,6 +1309,10 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
             own[r] = face_object[g] if outside else -1
     stack_node = np.empty(STACK, dtype=np.int64)
     stack_mask = np.empty(STACK, dtype=np.int64)
+    # a root above the objects is entered by every ray that enters one of its children's boxes
+    # (a parent's box holds its children's, :func:`_cached_occluder`), so its own test decides
+    # nothing, and a root that is no object's has no own-object or sphere test either
+    top_split = count[0] == 0 and node_object[0] < 0
     cached = np.int64(-1)   # the triangle slot of the last occluder found
     for pk in range(n_packets):
         p0 = pk * P
@@ -1203,9 +1334,16 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
                     got |= _packet_triangle(tris, i, ray, p0) & inside & ~skips
                 alive &= ~got
         if alive != 0:
-            sp = 1
-            stack_node[0] = 0
-            stack_mask[0] = alive
+            if top_split:   # the root's children, not the root: its box test never culls more
+                sp = 2
+                stack_node[0] = child[0] + 1
+                stack_mask[0] = alive
+                stack_node[1] = child[0]
+                stack_mask[1] = alive
+            else:
+                sp = 1
+                stack_node[0] = 0
+                stack_mask[0] = alive
             while sp > 0:
                 sp -= 1
                 node = stack_node[sp]
@@ -1218,6 +1356,11 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
                 mask &= _packet_box(lo, hi, node, ray, p0)
                 if mask == 0:
                     continue
+                ob = node_object[node]
+                if ob >= 0 and has_sphere and object_root[ob] == node:
+                    mask &= _packet_sphere(object_sphere, ob, ray, p0)
+                    if mask == 0:
+                        continue
                 cnt = count[node]
                 if cnt == 0:
                     left = child[node]
@@ -1312,6 +1455,7 @@ def filtered_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
     tris, face, leaf = uncounted(o.tris), uncounted(o.face), uncounted(o.leaf)
     node_object, face_object = uncounted(o.node_object), uncounted(o.face_object)
     face_plane, face_support = uncounted(o.face_plane), uncounted(o.face_support)
+    object_root, object_sphere = uncounted(o.object_root), uncounted(o.object_sphere)
     faces, face_filter, polygon = uncounted(o.faces), uncounted(o.face_filter), uncounted(o.polygon)
     kt, kt_texture, kt_basis = uncounted(o.kt), uncounted(o.kt_texture), uncounted(o.kt_basis)
     kt_texels, kt_levels, kt_tex = uncounted(o.kt_texels), uncounted(o.kt_levels), uncounted(o.kt_tex)
@@ -1333,8 +1477,8 @@ def filtered_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
             hits[r] = 0
             continue
         h = _traverse(lo, hi, child, count, tris, face, leaf, node_object, face_object,
-                      face_plane, face_support, support_margin, faces, face_filter, polygon,
-                      kt_textured, ox, oy, oz, dx, dy, dz, t_max, skip_face[r],
+                      face_plane, face_support, support_margin, object_root, object_sphere,
+                      faces, face_filter, polygon, kt_textured, ox, oy, oz, dx, dy, dz, t_max, skip_face[r],
                       skip_vertex[r] if has_vertex else np.int64(-1), stack, hit_t, hit_m)
         hits[r] = h
         if h > 0:
