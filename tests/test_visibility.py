@@ -659,3 +659,37 @@ def test_object_spheres_hold_their_objects_and_every_ray_that_meets_them():
                     r = p0 + j
                     assert bool((bits >> j) & 1) == _sphere_hit(sphere, k, *o[r], *d[r], t_max[r])
         assert met > 500 and culled > 100, (met, culled)
+
+
+def test_the_top_tree_keeps_a_large_object_near_its_root():
+    """The tree over the objects splits by the surface area heuristic, with the largest box
+    alone as a candidate: a box as large as the scene whose centre lies among the others' is
+    split off at once (a median split of the centres sent it down a path of halves it made
+    as large as itself), and a ground plane under a grid of spheres has its root within two
+    levels of the top, where a median split put it 6 levels down."""
+    small_lo = np.array([[x, 0.0, 0.0] for x in range(8)], dtype=float)
+    box_lo = np.concatenate([small_lo[:4], [[-100.0, -100.0, -100.0]], small_lo[4:]])
+    box_hi = box_lo + 1.0
+    box_hi[4] = 100.0
+    first, second = visibility._top_split(box_lo, box_hi, (box_lo + box_hi) / 2, np.arange(9))
+    assert first.tolist() == [4] and sorted(second.tolist()) == [0, 1, 2, 3, 5, 6, 7, 8]
+    # equal boxes in a row: the cheapest cut is the middle one
+    row_lo = np.array([[2.0 * x, 0.0, 0.0] for x in range(8)])
+    first, second = visibility._top_split(row_lo, row_lo + 1.0, row_lo + 0.5, np.arange(8))
+    assert sorted(first.tolist()) == [0, 1, 2, 3] and sorted(second.tolist()) == [4, 5, 6, 7]
+    meshes = [trimesh.creation.icosphere(subdivisions=1, radius=0.2).apply_translation([x, 0.2, z])
+              for x in range(-4, 4) for z in range(-4, 4)]
+    meshes.append(trimesh.Trimesh([[-5, 0, -5], [5, 0, -5], [-5, 0, 5], [5, 0, 5]],
+                                  [[0, 2, 1], [1, 2, 3]], process=False))
+    positions, faces, objects, normals = _concatenated(meshes)
+    bvh = build_bvh(positions, faces, face_object=objects, face_normals=normals)
+    parent, _ = node_links(bvh.child, bvh.count, bvh.tris.shape[0])
+
+    def depth(node):
+        d = 0
+        while parent[node] >= 0:
+            node, d = parent[node], d + 1
+        return d
+
+    assert depth(bvh.object_root[64]) <= 2
+    assert max(depth(r) for r in bvh.object_root[:64]) <= 9

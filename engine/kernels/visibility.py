@@ -369,30 +369,28 @@ def _two_level(t_lo, t_hi, t_c, tri_object):
         lo, hi, child, count, order = _build(np.ascontiguousarray(t_lo[idx]), np.ascontiguousarray(t_hi[idx]),
                                              np.ascontiguousarray(t_c[idx]))
         subtrees.append((int(k), idx[order], lo, hi, child, count))
-    # the top tree: median splits of the objects' box centres on the widest axis; sibling
-    # slots adjacent, as the traversal expects; a leaf slot is an object's root
+    # the top tree: surface-area splits of the objects' boxes (_top_split); sibling slots
+    # adjacent, as the traversal expects; a leaf slot is an object's root
     box_lo = np.array([st[2][0] for st in subtrees])
     box_hi = np.array([st[3][0] for st in subtrees])
     centre = (box_lo + box_hi) / 2
     top_lo, top_hi, top_child, slot_of = [None], [None], [0], {}
-    stack = [(0, list(range(len(subtrees))))]
+    stack = [(0, np.arange(len(subtrees)))]
     while stack:
         slot, members = stack.pop()
         top_lo[slot] = box_lo[members].min(axis=0)
         top_hi[slot] = box_hi[members].max(axis=0)
         if len(members) == 1:
-            slot_of[members[0]] = slot
+            slot_of[int(members[0])] = slot
             continue
-        axis = int(np.argmax(centre[members].max(axis=0) - centre[members].min(axis=0)))
-        members = sorted(members, key=lambda m: (centre[m, axis], m))
-        half = len(members) // 2
+        first, second = _top_split(box_lo, box_hi, centre, members)
         left = len(top_lo)
         top_lo += [None, None]
         top_hi += [None, None]
         top_child += [0, 0]
         top_child[slot] = left
-        stack.append((left + 1, members[half:]))
-        stack.append((left, members[:half]))
+        stack.append((left + 1, second))
+        stack.append((left, first))
     n_top = len(top_lo)
     n_nodes = n_top + sum(st[5].shape[0] - 1 for st in subtrees)
     lo = np.empty((n_nodes, 3))
@@ -420,6 +418,44 @@ def _two_level(t_lo, t_hi, t_c, tri_object):
         node_base += n - 1
         tri_base += order.shape[0]
     return lo, hi, child, count, np.concatenate(orders), node_object
+
+
+def _top_split(box_lo, box_hi, centre, members):
+    """The objects ``members`` (int array, ≥ 2) split in two for the top tree: over the three
+    axes, the members sorted by their boxes' centres (ties by index) and cut where
+    A(left)·n_left + A(right)·n_right is least, A a box's half surface area (the surface
+    area heuristic, swept over every cut). A median split of the centres put a ground
+    plane's box, as large as the scene, on a path of halves it made as large: every ray
+    then entered all of them (the 257 objects of render_speed's many-objects scene: 22 of
+    a packet's 29 nodes were above the objects); here it is a child of the root.""" 
+    n = members.shape[0]
+    best_cost, best = np.inf, None
+    for axis in range(3):
+        order = members[np.lexsort((members, centre[members, axis]))]
+        lo, hi = box_lo[order], box_hi[order]
+        left = np.maximum.accumulate(hi, axis=0) - np.minimum.accumulate(lo, axis=0)
+        right = (np.maximum.accumulate(hi[::-1], axis=0) - np.minimum.accumulate(lo[::-1], axis=0))[::-1]
+        left, right = left[:-1], right[1:]
+        cost = ((left[:, 0] * left[:, 1] + left[:, 1] * left[:, 2] + left[:, 2] * left[:, 0])
+                * np.arange(1, n)
+                + (right[:, 0] * right[:, 1] + right[:, 1] * right[:, 2] + right[:, 2] * right[:, 0])
+                * np.arange(n - 1, 0, -1))
+        k = int(np.argmin(cost))
+        if cost[k] < best_cost:
+            best_cost, best = cost[k], (order[:k + 1], order[k + 1:])
+    # and the largest box alone against the rest, which no cut of a centre order gives when
+    # the large box's centre lies among the others' (a ground plane under its objects)
+    ext = box_hi[members] - box_lo[members]
+    area = ext[:, 0] * ext[:, 1] + ext[:, 1] * ext[:, 2] + ext[:, 2] * ext[:, 0]
+    big = int(np.argmax(area))
+    rest = np.delete(members, big)
+    r = box_hi[rest].max(axis=0) - box_lo[rest].min(axis=0)
+    cost = area[big] + (r[0] * r[1] + r[1] * r[2] + r[2] * r[0]) * (n - 1)
+    if cost < best_cost:
+        best_cost, best = cost, (members[big:big + 1], rest)
+    if best is None:  # boxes of NaN extent: halves in index order
+        return members[: n // 2], members[n // 2:]
+    return best
 
 
 HULL_FACES = 16384
