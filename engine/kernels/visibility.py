@@ -1257,8 +1257,8 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
       is tested for the whole packet in one vectorized loop (:func:`_packet_box`), a leaf's
       triangles likewise (:func:`_packet_triangle`), and a ray leaves the packet when
       blocked. The mask of a node holds exactly the rays whose per-ray traversal reaches it;
-    * the occluder cache: before going down, a packet tests the leaf of the last occluder
-      found (its box, then its triangles). A ray that enters a leaf's box enters every
+    * the occluder cache: the first node a packet visits is the leaf of the last occluder
+      found, through the same tests as any node. A ray that enters a leaf's box enters every
       ancestor's box by :func:`_box_hit` (a parent's box holds its children's, and every
       operation of the test is monotonic in the box's bounds: :func:`_cached_occluder`), so
       a hit there is one that the traversal would reach.
@@ -1357,18 +1357,6 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
         for k in range(m):
             if ray[6, p0 + k] > 0.0:
                 alive |= np.int64(1) << k
-        if cached >= 0 and alive != 0:
-            lf = leaf[cached]
-            inside = alive & _packet_box(lo, hi, lf, ray, p0) & ~_packet_own(own, node_object[lf], p0)
-            if inside != 0:
-                got = np.int64(0)
-                for i in range(child[lf], child[lf] + count[lf]):
-                    f = face[i]
-                    skips = _packet_skips(f, polygon[f] if has_polygon else -1, skip, skip_polygon, p0)
-                    if has_vertex:
-                        skips |= _packet_vertex_skips(faces, f, skip_v, p0)
-                    got |= _packet_triangle(tris, i, ray, p0) & inside & ~skips
-                alive &= ~got
         if alive != 0:
             if top_split:   # the root's children, not the root: its box test never culls more
                 sp = 2
@@ -1380,6 +1368,10 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
                 sp = 1
                 stack_node[0] = 0
                 stack_mask[0] = alive
+            if cached >= 0:  # the occluder cache's leaf first, through the same tests
+                stack_node[sp] = leaf[cached]
+                stack_mask[sp] = alive
+                sp += 1
             while sp > 0:
                 sp -= 1
                 node = stack_node[sp]
