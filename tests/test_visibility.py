@@ -693,3 +693,26 @@ def test_the_top_tree_keeps_a_large_object_near_its_root():
 
     assert depth(bvh.object_root[64]) <= 2
     assert max(depth(r) for r in bvh.object_root[:64]) <= 9
+
+
+def test_nested_objects_keep_the_two_level_tree_within_its_depth():
+    """300 concentric shells whose radii grow 1.6 × a shell (each box holds the next): the
+    surface area heuristic alone peels the four or five largest off a level, 68 levels in
+    all, past the traversal's stack; the top tree switches to median splits in time, the
+    whole tree stays within MAX_DEPTH, and rays from inside, between and outside the inner
+    shells answer as brute force."""
+    meshes = [trimesh.creation.icosphere(subdivisions=0, radius=1.6 ** k) for k in range(300)]
+    positions, faces, objects, normals = _concatenated(meshes)
+    bvh = build_bvh(positions, faces, face_object=objects, face_normals=normals)
+    assert visibility._tree_depth(bvh.count, bvh.child) <= MAX_DEPTH
+    rng = np.random.default_rng(8)
+    n = 600
+    origins = rng.normal(size=(n, 3)) * rng.uniform(0.0, 6.0, (n, 1))
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    t_max = rng.uniform(0.1, 3.0, n)
+    occ = make_occluders(bvh, faces)
+    got = occluded_rays(occ, origins, d, t_max, np.full(n, -1), np.full(n, -1)) < 0
+    want = brute_force(positions, faces, origins, d, t_max, np.full(n, -1))
+    np.testing.assert_array_equal(got, want)
+    assert 0.1 < want.mean() < 0.9

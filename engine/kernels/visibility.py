@@ -375,22 +375,37 @@ def _two_level(t_lo, t_hi, t_c, tri_object):
     box_hi = np.array([st[3][0] for st in subtrees])
     centre = (box_lo + box_hi) / 2
     top_lo, top_hi, top_child, slot_of = [None], [None], [0], {}
-    stack = [(0, np.arange(len(subtrees)))]
+    # the whole tree within MAX_DEPTH (the traversal's stacks): the heuristic's splits down to
+    # a depth from which median splits (ceil(log2 n) levels at most) and the deepest object
+    # tree still fit; the heuristic alone could peel nested objects off one a level
+    n_objects = len(subtrees)
+    depths = [_tree_depth(st[5], st[4]) for st in subtrees]
+    sah_depth = MAX_DEPTH - max(depths) - int(np.ceil(np.log2(n_objects)))
+    deepest = 0
+    stack = [(0, np.arange(n_objects), 0)]
     while stack:
-        slot, members = stack.pop()
+        slot, members, depth = stack.pop()
         top_lo[slot] = box_lo[members].min(axis=0)
         top_hi[slot] = box_hi[members].max(axis=0)
         if len(members) == 1:
             slot_of[int(members[0])] = slot
+            deepest = max(deepest, depth + depths[int(members[0])])
             continue
-        first, second = _top_split(box_lo, box_hi, centre, members)
+        if depth < sah_depth:
+            first, second = _top_split(box_lo, box_hi, centre, members)
+        else:
+            first, second = _median_split(centre, members)
         left = len(top_lo)
         top_lo += [None, None]
         top_hi += [None, None]
         top_child += [0, 0]
         top_child[slot] = left
-        stack.append((left + 1, second))
-        stack.append((left, first))
+        stack.append((left + 1, second, depth + 1))
+        stack.append((left, first, depth + 1))
+    if deepest > MAX_DEPTH + 2:  # only where an object's own tree is nearly MAX_DEPTH deep
+        raise ValueError(f"the shadow rays' BVH would be {deepest} levels deep: its traversal "
+                         f"holds {MAX_DEPTH + 2}; split the scene's {n_objects} objects' "
+                         "deepest meshes, or merge objects")
     n_top = len(top_lo)
     n_nodes = n_top + sum(st[5].shape[0] - 1 for st in subtrees)
     lo = np.empty((n_nodes, 3))
@@ -418,6 +433,24 @@ def _two_level(t_lo, t_hi, t_c, tri_object):
         node_base += n - 1
         tri_base += order.shape[0]
     return lo, hi, child, count, np.concatenate(orders), node_object
+
+
+def _tree_depth(count, child):
+    """Levels below the root of a flattened tree (:class:`BVH`'s ``count``, ``child``)."""
+    frontier, depth = np.zeros(1, dtype=np.int64), -1
+    while frontier.size:
+        depth += 1
+        inner = child[frontier[count[frontier] == 0]].astype(np.int64)
+        frontier = np.concatenate([inner, inner + 1])
+    return depth
+
+
+def _median_split(centre, members):
+    """``members`` halved at the median of their centres on the axis where they spread most
+    (ties by index): the top tree's split where depth must be bounded."""
+    axis = int(np.argmax(centre[members].max(axis=0) - centre[members].min(axis=0)))
+    order = members[np.lexsort((members, centre[members, axis]))]
+    return order[: order.shape[0] // 2], order[order.shape[0] // 2:]
 
 
 def _top_split(box_lo, box_hi, centre, members):
