@@ -68,13 +68,15 @@ EPSILON_SCALE = 1e-7
 """Shadow-ray origin offset along the geometric normal, times the scene's bounding-box diagonal."""
 
 BVH = namedtuple("BVH", "lo hi child count tris face leaf node_object face_object "
-                        "face_plane face_support support_margin object_root object_sphere")
+                        "face_plane face_support support_margin object_root object_sphere "
+                        "parent")
 BVH.__doc__ = """A flattened BVH over T triangles in N nodes: ``lo``, ``hi`` (N, 3) float64
 node bounds; ``child`` (N,) int32, an inner node's left child (the right one follows it) or a
 leaf's first triangle; ``count`` (N,) int32, a leaf's number of triangles (0: an inner node);
 ``tris`` (T, 9) float64, each triangle's v0, e1 = v1 − v0, e2 = v2 − v0 in leaf order;
 ``face`` (T,) int32, its face index; ``leaf`` (T,) int32 the leaf holding each triangle slot
-(for the occluder cache, :func:`_cached_occluder`). A node's box holds its children's (the
+(for the occluder cache, :func:`_cached_occluder`); ``parent`` (N,) int32 each node's
+parent (−1 at the root: :func:`occluded_towards`'s way up from an occluder's leaf). A node's box holds its children's (the
 occluder cache relies on it). No nodes (N = 0): nothing can occlude.
 
 Built per object (:func:`build_bvh` with ``face_object``), it is two-level: a tree over the
@@ -130,7 +132,7 @@ def empty_bvh() -> BVH:
                np.zeros((0, 9)), np.zeros(0, np.int32),
                np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0, np.int32),
                np.zeros((0, 4)), np.zeros(0, np.int8), 0.0, np.zeros(0, np.int32),
-               np.zeros((0, 4)))
+               np.zeros((0, 4)), np.zeros(0, np.int32))
 
 
 def make_occluders(bvh: BVH, faces: np.ndarray, face_filter: np.ndarray | None = None,
@@ -203,7 +205,7 @@ def build_bvh(positions: np.ndarray, faces: np.ndarray, use: np.ndarray | None =
     none = (np.zeros(0, np.int32), np.zeros((0, 4)), np.zeros(0, np.int8), 0.0,
             np.zeros(0, np.int32), np.zeros((0, 4)))
     bvh = BVH(lo, hi, child, count, tris, ids[order].astype(np.int32), leaf, node_object,
-              *none)
+              *none, parent)
     if face_object is None:
         return bvh
     n = np.ascontiguousarray(face_normals, dtype=np.float64)
@@ -1267,6 +1269,23 @@ def _packet_own(own, obj, p0):
     return bits
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _top_down_start(stack_node, stack_mask, top_split, child, alive):
+    """Start a packet's way down the tree with ``alive``: the root's children where the root
+    is above the objects (``top_split``: a ray that enters a child's box enters the root's by
+    the same test, so the root's test decides nothing), else the root; returns the stack's
+    size."""
+    if top_split:
+        stack_node[0] = child[0] + 1
+        stack_mask[0] = alive
+        stack_node[1] = child[0]
+        stack_mask[1] = alive
+        return 2
+    stack_node[0] = 0
+    stack_mask[0] = alive
+    return 1
+
+
 @njit(cache=True, error_model="numpy")
 def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face, skip_vertex, n,
                      out):
@@ -1290,11 +1309,16 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
       is tested for the whole packet in one vectorized loop (:func:`_packet_box`), a leaf's
       triangles likewise (:func:`_packet_triangle`), and a ray leaves the packet when
       blocked. The mask of a node holds exactly the rays whose per-ray traversal reaches it;
-    * the occluder cache: the first node a packet visits is the leaf of the last occluder
-      found, through the same tests as any node. A ray that enters a leaf's box enters every
-      ancestor's box by :func:`_box_hit` (a parent's box holds its children's, and every
-      operation of the test is monotonic in the box's bounds: :func:`_cached_occluder`), so
-      a hit there is one that the traversal would reach.
+    * the occluder cache: a packet goes first through the tree of the object of the last
+      occluder found, from the occluder's leaf outwards: it enters the object's root by the
+      usual tests, then visits the leaf, then the sibling of each node on the way up to
+      that root (every node of the tree once, the occluder's neighbours first: the next
+      pixels' occluders are there), and then goes down from the top without that root.
+      A ray that enters a node's box enters every ancestor's box by :func:`_box_hit` (a
+      parent's box holds its children's, and every operation of the test is monotonic in
+      the box's bounds: :func:`_cached_occluder`), so the triangles it tests on the way up
+      are those the way down from the root would test. Without objects the leaf is the
+      first node of the way down.
 
     One call a row of rays: every function boundary a ray passes with the bundle (an inlined
     one too) costs two atomic reference-count updates per array, so the bundle's arrays are
@@ -1306,7 +1330,7 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
             out[r] = False
         return
     lo, hi, child, count, tris, face = o.lo, o.hi, o.child, o.count, o.tris, o.face
-    leaf, node_object = o.leaf, o.node_object
+    leaf, node_object, parent = o.leaf, o.node_object, o.parent
     polygon = o.polygon
     has_polygon = polygon.shape[0] > 0
     face_support, face_plane, face_object = o.face_support, o.face_plane, o.face_object
@@ -1391,23 +1415,48 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
             if ray[6, p0 + k] > 0.0:
                 alive |= np.int64(1) << k
         if alive != 0:
-            if top_split:   # the root's children, not the root: its box test never culls more
-                sp = 2
-                stack_node[0] = child[0] + 1
-                stack_mask[0] = alive
-                stack_node[1] = child[0]
-                stack_mask[1] = alive
-            else:
-                sp = 1
-                stack_node[0] = 0
-                stack_mask[0] = alive
-            if cached >= 0:  # the occluder cache's leaf first, through the same tests
-                stack_node[sp] = leaf[cached]
-                stack_mask[sp] = alive
-                sp += 1
-            while sp > 0:
+            # where the last occluder lies in an object's tree, the packet first goes through
+            # that tree from the occluder's leaf outwards (the leaf, then the sibling of each
+            # node on the way up to the object's root), entered like any node through the
+            # object's root (``gate``), and then down from the top without that root
+            sp = 0
+            gate = np.int64(-1)
+            up = np.int64(-1)   # the last node of the way up (−1: not going up)
+            m0 = np.int64(0)    # the rays that entered the gate
+            start_leaf = np.int64(-1)
+            if cached >= 0:
+                start_leaf = leaf[cached]
+                ob = node_object[start_leaf]
+                if ob >= 0:
+                    gate = object_root[ob]
+                    stack_node[0] = gate
+                    stack_mask[0] = alive
+                    sp = 1
+            top_down = gate < 0
+            if top_down:
+                sp = _top_down_start(stack_node, stack_mask, top_split, child, alive)
+                if start_leaf >= 0:  # no objects: the occluder's leaf first
+                    stack_node[sp] = start_leaf
+                    stack_mask[sp] = alive
+                    sp += 1
+            while True:
+                if sp == 0:
+                    if alive == 0 or top_down:
+                        break
+                    if up >= 0 and up != gate and (alive & m0) != 0:
+                        parent_of = parent[up]
+                        stack_node[0] = 2 * child[parent_of] + 1 - up   # up's sibling
+                        stack_mask[0] = m0
+                        sp = 1
+                        up = parent_of
+                        continue
+                    top_down = True
+                    sp = _top_down_start(stack_node, stack_mask, top_split, child, alive)
+                    continue
                 sp -= 1
                 node = stack_node[sp]
+                if node == gate and top_down:  # its tree is done
+                    continue
                 mask = stack_mask[sp] & alive
                 if mask == 0:
                     continue
@@ -1422,6 +1471,13 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
                     mask &= _packet_sphere(object_sphere, ob, ray, p0)
                     if mask == 0:
                         continue
+                if node == gate:  # the rays that enter the object's tree: the way up begins
+                    m0 = mask
+                    up = start_leaf
+                    stack_node[0] = start_leaf
+                    stack_mask[0] = mask
+                    sp = 1
+                    continue
                 cnt = count[node]
                 if cnt == 0:
                     left = child[node]
