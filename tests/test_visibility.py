@@ -716,3 +716,36 @@ def test_nested_objects_keep_the_two_level_tree_within_its_depth():
     want = brute_force(positions, faces, origins, d, t_max, np.full(n, -1))
     np.testing.assert_array_equal(got, want)
     assert 0.1 < want.mean() < 0.9
+
+
+@pytest.mark.parametrize("directional", [False, True])
+def test_rows_blocked_by_objects_of_one_leaf_against_brute_force(directional):
+    """occluded_towards where the occluders are objects whose whole tree is one leaf (quads of
+    two triangles, a tetrahedron) hovering over a ground grid: rows of rays from the ground,
+    many blocked, so that the occluder cache starts packet after packet at such an object
+    (its root is its leaf: it is tested as it is entered, with no way up), against brute
+    force over every triangle."""
+    meshes = [trimesh.Trimesh([[-4, 0, -4], [4, 0, -4], [-4, 0, 4], [4, 0, 4]], [[0, 2, 1], [1, 2, 3]],
+                              process=False).subdivide().subdivide().subdivide()]
+    for k, (x, z) in enumerate([(-1.5, -1.0), (0.5, 0.8), (1.8, -1.6)]):
+        quad = trimesh.Trimesh([[-0.5, 0, -0.5], [0.5, 0, -0.5], [-0.5, 0, 0.5], [0.5, 0, 0.5]],
+                               [[0, 1, 2], [1, 3, 2]], process=False)
+        meshes.append(quad.apply_translation([x, 0.8 + 0.3 * k, z]))
+    meshes.append(trimesh.creation.box(extents=[0.6, 0.6, 0.6]).apply_translation([-0.5, 1.0, 1.5]))
+    positions, faces, objects, normals = _concatenated(meshes)
+    bvh = build_bvh(positions, faces, face_object=objects, face_normals=normals)
+    assert all(bvh.count[r] > 0 for r in bvh.object_root[1:4])   # the quads' trees are leaves
+    gx, gz = np.meshgrid(np.linspace(-3.9, 3.9, 160), np.linspace(-3.9, 3.9, 60))
+    origins = np.stack([gx.ravel(), np.full(gx.size, 1e-7), gz.ravel()], axis=1)
+    q, d, t_max = _rays_towards_light(origins, directional)
+    skip = np.full(len(origins), -1, dtype=np.int64)
+    expected = brute_force(positions, faces, origins, d, t_max, skip)
+    assert 0.05 < expected.mean() < 0.7
+    occ = make_occluders(bvh, faces)
+    got = np.empty(len(origins), dtype=bool)
+    for start in range(0, len(origins), 160):   # a row of the grid a call
+        out = np.empty(160, dtype=np.bool_)
+        occluded_towards(occ, directional, q[0], q[1], q[2], np.ascontiguousarray(origins[start:start + 160].T),
+                         skip[start:start + 160], NO_VERTEX, 160, out)
+        got[start:start + 160] = out
+    np.testing.assert_array_equal(got, expected)

@@ -1317,8 +1317,9 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
       A ray that enters a node's box enters every ancestor's box by :func:`_box_hit` (a
       parent's box holds its children's, and every operation of the test is monotonic in
       the box's bounds: :func:`_cached_occluder`), so the triangles it tests on the way up
-      are those the way down from the root would test. Without objects the leaf is the
-      first node of the way down.
+      are those the way down from the root would test. An object whose tree is one leaf is
+      that leaf, tested as it is entered; without objects the leaf is the first node of the
+      way down.
 
     One call a row of rays: every function boundary a ray passes with the bundle (an inlined
     one too) costs two atomic reference-count updates per array, so the bundle's arrays are
@@ -1471,14 +1472,14 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
                     mask &= _packet_sphere(object_sphere, ob, ray, p0)
                     if mask == 0:
                         continue
-                if node == gate:  # the rays that enter the object's tree: the way up begins
+                cnt = count[node]
+                if node == gate and cnt == 0:  # the rays that enter the object's tree: the way up
                     m0 = mask
                     up = start_leaf
                     stack_node[0] = start_leaf
                     stack_mask[0] = mask
                     sp = 1
                     continue
-                cnt = count[node]
                 if cnt == 0:
                     left = child[node]
                     stack_node[sp] = left + 1
