@@ -1330,13 +1330,17 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
         for r in range(n):
             out[r] = False
         return
-    lo, hi, child, count, tris, face = o.lo, o.hi, o.child, o.count, o.tris, o.face
-    leaf, node_object, parent = o.leaf, o.node_object, o.parent
-    polygon = o.polygon
+    # the bundle's arrays as uncounted views (the caller holds them for the call): the
+    # per-packet helpers' counts of them were 7 % of this function's time
+    lo, hi, child, count = uncounted(o.lo), uncounted(o.hi), uncounted(o.child), uncounted(o.count)
+    tris, face, leaf = uncounted(o.tris), uncounted(o.face), uncounted(o.leaf)
+    node_object, parent = uncounted(o.node_object), uncounted(o.parent)
+    polygon = uncounted(o.polygon)
     has_polygon = polygon.shape[0] > 0
-    face_support, face_plane, face_object = o.face_support, o.face_plane, o.face_object
+    face_support, face_plane = uncounted(o.face_support), uncounted(o.face_plane)
+    face_object = uncounted(o.face_object)
     has_support = face_support.shape[0] > 0
-    object_root, object_sphere = o.object_root, o.object_sphere
+    object_root, object_sphere = uncounted(o.object_root), uncounted(o.object_sphere)
     has_sphere = object_root.shape[0] > 0
     limit = 4.0 * o.support_margin
     P = PACKET
@@ -1382,7 +1386,7 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
         skip[r] = sf
         if has_polygon and sf >= 0:
             skip_polygon[r] = polygon[sf]
-    faces = o.faces
+    faces = uncounted(o.faces)
     has_vertex = skip_vertex.shape[0] > 0
     skip_v = np.full(n_pad if has_vertex else 0, -1, dtype=np.int64)
     for r in range(n if has_vertex else 0):
