@@ -241,8 +241,7 @@ see."""
 def _object_spheres_numpy(positions, faces, ids, fobj, roots, lo, hi):
     """(K, 4): for each object k with a root ``roots[k]`` ≥ 0, the centre c of its root box
     (``lo``, ``hi``) and r², r = (1 + m)·R + m·max|c|, R the largest |v − c| over the
-    vertices of its faces among ``ids`` (grouped by object, as the two-level tree orders
-    them), m = :data:`SPHERE_MARGIN`; r² = −1 for an object without a root. Every point of
+    vertices of its faces among ``ids``, m = :data:`SPHERE_MARGIN`; r² = −1 for an object without a root. Every point of
     the object's triangles is within R of c (a triangle is the convex hull of its
     vertices), so within r of it with rounding."""
     sphere = np.zeros((roots.shape[0], 4))
@@ -251,16 +250,11 @@ def _object_spheres_numpy(positions, faces, ids, fobj, roots, lo, hi):
     centre = (lo[roots[has]] + hi[roots[has]]) / 2
     sphere[has, :3] = centre
     obj = fobj[ids]
-    if np.any(obj[1:] < obj[:-1]):
-        ids = ids[np.argsort(obj, kind="stable")]
-        obj = fobj[ids]
-    starts = np.flatnonzero(np.r_[True, obj[1:] != obj[:-1]])
-    r2 = np.zeros(ids.shape[0])
+    radius2 = np.zeros(roots.shape[0])
     for k in range(3):
         d = positions[faces[ids, k]] - sphere[obj, :3]
-        r2 = np.maximum(r2, d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
-    radius = np.zeros(roots.shape[0])
-    radius[obj[starts]] = np.sqrt(np.maximum.reduceat(r2, starts))
+        np.maximum.at(radius2, obj, d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+    radius = np.sqrt(radius2)
     r = (1.0 + SPHERE_MARGIN) * radius + SPHERE_MARGIN * np.abs(sphere[:, :3]).max(axis=1)
     sphere[has, 3] = r[has] * r[has]
     return sphere
@@ -455,6 +449,12 @@ def _median_split(centre, members):
     return order[: order.shape[0] // 2], order[order.shape[0] // 2:]
 
 
+def _half_areas(extent):
+    """Half the surface area of boxes of ``extent`` (..., 3): xy + yz + zx."""
+    x, y, z = extent[..., 0], extent[..., 1], extent[..., 2]
+    return x * y + y * z + z * x
+
+
 def _top_split(box_lo, box_hi, centre, members):
     """The objects ``members`` (int array, ≥ 2) split in two for the top tree: over the three
     axes, the members sorted by their boxes' centres (ties by index) and cut where
@@ -470,22 +470,16 @@ def _top_split(box_lo, box_hi, centre, members):
         lo, hi = box_lo[order], box_hi[order]
         left = np.maximum.accumulate(hi, axis=0) - np.minimum.accumulate(lo, axis=0)
         right = (np.maximum.accumulate(hi[::-1], axis=0) - np.minimum.accumulate(lo[::-1], axis=0))[::-1]
-        left, right = left[:-1], right[1:]
-        cost = ((left[:, 0] * left[:, 1] + left[:, 1] * left[:, 2] + left[:, 2] * left[:, 0])
-                * np.arange(1, n)
-                + (right[:, 0] * right[:, 1] + right[:, 1] * right[:, 2] + right[:, 2] * right[:, 0])
-                * np.arange(n - 1, 0, -1))
+        cost = _half_areas(left[:-1]) * np.arange(1, n) + _half_areas(right[1:]) * np.arange(n - 1, 0, -1)
         k = int(np.argmin(cost))
         if cost[k] < best_cost:
             best_cost, best = cost[k], (order[:k + 1], order[k + 1:])
     # and the largest box alone against the rest, which no cut of a centre order gives when
     # the large box's centre lies among the others' (a ground plane under its objects)
-    ext = box_hi[members] - box_lo[members]
-    area = ext[:, 0] * ext[:, 1] + ext[:, 1] * ext[:, 2] + ext[:, 2] * ext[:, 0]
+    area = _half_areas(box_hi[members] - box_lo[members])
     big = int(np.argmax(area))
     rest = np.delete(members, big)
-    r = box_hi[rest].max(axis=0) - box_lo[rest].min(axis=0)
-    cost = area[big] + (r[0] * r[1] + r[1] * r[2] + r[2] * r[0]) * (n - 1)
+    cost = area[big] + _half_areas(box_hi[rest].max(axis=0) - box_lo[rest].min(axis=0)) * (n - 1)
     if cost < best_cost:
         best_cost, best = cost, (members[big:big + 1], rest)
     if best is None:  # boxes of NaN extent: halves in index order
@@ -1181,8 +1175,10 @@ def _packet_box(lo, hi, node, ray, p0):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _packet_sphere(sphere, k, ray, p0):
-    """Bit k set where ray p0 + k of ``ray`` passes :func:`_sphere_hit` of ``sphere[k]``: its
-    operations for the :data:`PACKET` rays at once."""
+    """Bit j set where ray p0 + j of ``ray`` passes :func:`_sphere_hit` of ``sphere[k]``: its
+    operations for the :data:`PACKET` rays at once, written out (as :func:`_packet_box` is):
+    calling the inline :func:`_sphere_hit` per lane gave the same bits and cost
+    :func:`occluded_towards` 0.3–0.5 s more to compile."""
     cx, cy, cz, r2 = sphere[k, 0], sphere[k, 1], sphere[k, 2], sphere[k, 3]
     bits = np.int64(0)
     for j in range(PACKET):
@@ -1267,23 +1263,6 @@ def _packet_own(own, obj, p0):
         for k in range(PACKET):
             bits |= np.int64(own[p0 + k] == obj) << k
     return bits
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _top_down_start(stack_node, stack_mask, top_split, child, alive):
-    """Start a packet's way down the tree with ``alive``: the root's children where the root
-    is above the objects (``top_split``: a ray that enters a child's box enters the root's by
-    the same test, so the root's test decides nothing), else the root; returns the stack's
-    size."""
-    if top_split:
-        stack_node[0] = child[0] + 1
-        stack_mask[0] = alive
-        stack_node[1] = child[0]
-        stack_mask[1] = alive
-        return 2
-    stack_node[0] = 0
-    stack_mask[0] = alive
-    return 1
 
 
 @njit(cache=True, error_model="numpy")
@@ -1424,6 +1403,7 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
             # that tree from the occluder's leaf outwards (the leaf, then the sibling of each
             # node on the way up to the object's root), entered like any node through the
             # object's root (``gate``), and then down from the top without that root
+            # (without objects, the occluder's leaf alone before the way down)
             sp = 0
             gate = np.int64(-1)
             up = np.int64(-1)   # the last node of the way up (−1: not going up)
@@ -1432,18 +1412,11 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
             if cached >= 0:
                 start_leaf = leaf[cached]
                 ob = node_object[start_leaf]
-                if ob >= 0:
-                    gate = object_root[ob]
-                    stack_node[0] = gate
-                    stack_mask[0] = alive
-                    sp = 1
-            top_down = gate < 0
-            if top_down:
-                sp = _top_down_start(stack_node, stack_mask, top_split, child, alive)
-                if start_leaf >= 0:  # no objects: the occluder's leaf first
-                    stack_node[sp] = start_leaf
-                    stack_mask[sp] = alive
-                    sp += 1
+                gate = object_root[ob] if ob >= 0 else np.int64(-1)
+                stack_node[0] = gate if ob >= 0 else start_leaf
+                stack_mask[0] = alive
+                sp = 1
+            top_down = False
             while True:
                 if sp == 0:
                     if alive == 0 or top_down:
@@ -1455,8 +1428,17 @@ def occluded_towards(occluders, kind_directional, qx, qy, qz, origins, skip_face
                         sp = 1
                         up = parent_of
                         continue
-                    top_down = True
-                    sp = _top_down_start(stack_node, stack_mask, top_split, child, alive)
+                    top_down = True   # the root's children where the root is above the objects
+                    if top_split:
+                        stack_node[0] = child[0] + 1
+                        stack_mask[0] = alive
+                        stack_node[1] = child[0]
+                        stack_mask[1] = alive
+                        sp = 2
+                    else:
+                        stack_node[0] = 0
+                        stack_mask[0] = alive
+                        sp = 1
                     continue
                 sp -= 1
                 node = stack_node[sp]
