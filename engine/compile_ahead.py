@@ -261,7 +261,7 @@ def row_pass_calls(shading: tuple) -> dict[str, tuple]:
     idx = np.empty(width, dtype=np.int64)
     calls = {"shading.gather_row": (gather_row, (
         zero, surfaces.face_id[0], surfaces.bary[0].reshape(2 * width), geometry, colours,
-        polygons, np.bool_(False), occluders.epsilon, tables.background, acc, pt,
+        polygons, np.zeros((0, 4)), occluders.epsilon, tables.background, acc, pt,
         pt_material, idx, materials)),
         "lighting.combine_terms": (combine_terms, (pt_material, idx, zero, gh, n_lights,
                                                    tables, acc)),

@@ -11,8 +11,9 @@ from engine.kernels import visibility
 from engine.kernels.visibility import (MAX_DEPTH, MAX_FILTER_HITS, PACKET, RAY_FIELDS, STACK,
                                        _box_hit, _inverse, _inverse_lanes, _packet_box,
                                        _packet_sphere, _packet_triangle, _sphere_hit, build_bvh, filtered_towards,
-                                       make_occluders, node_links, occluded_rays,
-                                       occluded_towards, ray_triangle, shadow_origin)
+                                       lights_above_facet, make_occluders, node_links,
+                                       occluded_rays, occluded_towards, ray_triangle,
+                                       shadow_origin)
 
 
 def _faces_met(positions, faces, origin, d, t_max):
@@ -177,6 +178,60 @@ def test_shadow_origin_hanika_offset():
     np.testing.assert_allclose(o, expected, atol=1e-15)
     o_back = np.array(shadow_origin(*P, *b, *p, *tilt, 0.0, 0.0, 1.0, -1.0, 0.0))
     np.testing.assert_allclose(o_back, P, atol=1e-15)   # seen from behind, P is above the planes
+
+
+def _picks_offset_everywhere(tri, f, light, directional, b):
+    """Whether ray_origin's test (f·L > 0, L normalised from P, as lighting.light_vector does)
+    holds at every point P = b · tri (rows of b: barycentrics), computed in numpy as the
+    kernels do it."""
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    P = np.stack([b0 * tri[0, a] + b1 * tri[1, a] + b2 * tri[2, a] for a in range(3)], axis=1)
+    if directional:
+        L = np.broadcast_to(light, P.shape)
+    else:
+        u = light - P
+        L = u * (1.0 / np.sqrt((u * u).sum(axis=1)))[:, None]
+    return bool(np.all(f[0] * L[:, 0] + f[1] * L[:, 1] + f[2] * L[:, 2] > 0.0))
+
+
+def test_lights_above_facet_only_where_no_point_of_the_face_needs_hanikas_origin():
+    """Where lights_above_facet says every light is above the face's plane, ray_origin's
+    test picks P + ε·f at every point of the face (numpy, 2000 barycentrics per face, the
+    vertices included), so Hanika's point it skips is never read: random faces and lights,
+    point and directional, near the plane and far from it, 10⁴ from the origin; where the
+    light is in the plane, below it, or the normal is 0 or NaN, it says no."""
+    rng = np.random.default_rng(7)
+    b = rng.dirichlet((1.0, 1.0, 1.0), size=2000)
+    b = np.concatenate([b, np.eye(3)])
+    said_yes = 0
+    for trial in range(400):
+        scale = 1e4 if trial % 4 == 3 else 1.0
+        tri = (rng.normal(size=(3, 3)) + rng.normal(size=3) * 3) * scale
+        n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+        f = n / np.linalg.norm(n) * (1 if trial % 2 else -1)
+        centre = tri.mean(axis=0)
+        height = 10.0 ** rng.uniform(-12, 1) * scale * rng.choice([-1.0, 1.0])
+        light = centre + f * height + rng.normal(size=3) * scale
+        directional = trial % 5 == 0
+        if directional:
+            light = (light - centre) / np.linalg.norm(light - centre)
+        rows = np.array([[1.0 if directional else 0.0, *light]])
+        yes = lights_above_facet(rows, *f, *tri[0], *tri[1], *tri[2])
+        said_yes += yes
+        if yes:
+            assert _picks_offset_everywhere(tri, f, light, directional, b), (trial, tri, light)
+    assert 100 < said_yes < 390   # both answers are exercised
+    tri = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    up = np.array([0.0, 0, 1])
+    one = lambda q, kind=0.0, f=up: lights_above_facet(np.array([[kind, *q]]), *f, *tri.ravel())
+    assert one((0.2, 0.2, 5.0)) and one((0.0, 0.0, 1.0), 1.0)
+    assert not one((5.0, 5.0, 0.0))                      # in the face's plane
+    assert not one((0.2, 0.2, -5.0)) and not one((0.0, 0.6, -0.8), 1.0)
+    assert not one((3.0, 0.0, 1e-9))                      # above, but within the margin
+    assert not one((0.2, 0.2, 5.0), f=np.zeros(3)) and not one((0.2, 0.2, 5.0), f=np.full(3, np.nan))
+    both = np.array([[0.0, 0.2, 0.2, 5.0], [0.0, 0.2, 0.2, -5.0]])
+    assert not lights_above_facet(both, *up, *tri.ravel())      # every light must be above
+    assert lights_above_facet(np.zeros((0, 4)), *up, *tri.ravel())
 
 
 def test_a_vertex_skips_every_face_using_it():

@@ -226,6 +226,28 @@ def light_emitter(lights, li):
     return spot or lobe, spot, lobe, a[0], a[1], a[2], cone, falloff, cos_outer, cos_inner
 
 
+@njit(cache=True, error_model="numpy")
+def shadow_light_rows(lights):
+    """(S, 4) float64, one row per light with shadows: 1.0 for a directional light (then the
+    unit vector towards it), 0.0 for the others (then its position), as
+    :func:`~engine.kernels.visibility.lights_above_facet` takes them. (0, 4): no light casts
+    shadows."""
+    n = 0
+    for li in range(lights.kind.shape[0]):
+        n += 1 if lights.shadows[li] else 0
+    rows = np.empty((n, 4))
+    s = 0
+    for li in range(lights.kind.shape[0]):
+        if lights.shadows[li]:
+            kind, qx, qy, qz, _, _, _, _ = light_source(lights, li)
+            rows[s, 0] = 1.0 if kind == DIRECTIONAL else 0.0
+            rows[s, 1] = qx
+            rows[s, 2] = qy
+            rows[s, 3] = qz
+            s += 1
+    return rows
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def shadow_scratch(occluders, n_channels):
     """Scratch of the shadow rays: the traversal stack, the recorded filter hits

@@ -31,11 +31,11 @@ from numba import njit, prange
 
 from . import check_cache
 from .lighting import (BLINN, FACE, FNX, FNY, FNZ, HAS_SPECULAR, NX, NY, NZ, OX, OY, OZ,
-                       POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, shade_row)
+                       POINT_FIELDS, PX, PY, PZ, SHININESS, SIGN, shade_row, shadow_light_rows)
 from .texturing import (TRILINEAR, no_texturing, texture_row, textured_transmittance,
                         uv_derivatives)
 from .threads import run_parts, uncounted
-from .visibility import shadow_origin
+from .visibility import lights_above_facet, shadow_origin
 
 FLAT, GOURAUD, PHONG = 0, 1, 2
 FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -426,15 +426,18 @@ def scanline_weights(p, x, y, polygons):
 
 
 @njit(cache=True, error_model="numpy")
-def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, background, acc, pt,
-               pt_material, idx, materials):
+def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadow_lights, eps, background,
+               acc, pt, pt_material, idx, materials):
     """Fill image row ``i`` for the shading pass: background pixels (``background`` (C,); an
     empty array leaves them alone: a layer pass) and flat and Gouraud pixels go straight into
     ``acc`` (W, C); Phong pixels become points of ``pt``, their pixel indices in ``idx``:
     position and unit normal interpolated (the normal renormalised, the face normal where
     the interpolated one vanishes, turned towards the viewer for faces seen from behind),
-    the material's fields, and with ``shadows`` the face normal, the side (±1), the
-    shadow-ray origin and the face (rows shade_row reads only for shadow rays). Gouraud
+    the material's fields, and where ``shadow_lights`` (S, 4), the lights with shadows
+    (:func:`~engine.kernels.lighting.shadow_light_rows`), has rows, the face normal, the
+    side (±1), the face and the shadow-ray origin at the terminator (rows shade_row reads
+    only for shadow rays; the origin only where some light may lie below the face's plane,
+    :func:`~engine.kernels.visibility.lights_above_facet`, as elsewhere no ray starts there). Gouraud
     pixels follow :func:`scanline_weights` when ``polygons`` (:class:`Polygons`) has faces.
     Returns the number of Phong points.
 
@@ -457,6 +460,7 @@ def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, 
     has_specular = materials.has_specular
     fill_background = background.shape[0] > 0
     scanline = polygons.face_polygon.shape[0] > 0
+    shadows = shadow_lights.shape[0] > 0
     un = np.uint64(nch)
     one = np.uint64(1)
     two = np.uint64(2)
@@ -589,7 +593,11 @@ def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadows, eps, 
                     fnz_row[uk + t] = fnz
                     sign_row[uk + t] = side
                     face_row[uk + t] = ff
-                for t in range(n_run):  # the shadow rays' origins: P recomputed, bitwise the same
+            # the shadow rays' origins at the terminator (P recomputed, bitwise the same), for
+            # the faces some light may lie below: the others' rays all start at P + ε·f
+            if shadows and not lights_above_facet(shadow_lights, side * fnx, side * fny,
+                                                  side * fnz, x0, y0, z0, x1, y1, z1, x2, y2, z2):
+                for t in range(n_run):
                     ub = two * (uj + t)
                     b1 = bary_row[ub]
                     b2 = bary_row[ub + one]
@@ -685,9 +693,7 @@ def shade_pixel_rows(part, parts, surfaces, geometry, colours, polygons, view, l
     face_material = geometry.face_material
     n_layers = surfaces.layer_face.shape[0]
     contract = tables.xyz_weights.shape[0] > 0
-    shadows = np.bool_(False)  # not the literal False: gather_row gets one specialisation
-    for li in range(lights.kind.shape[0]):
-        shadows = shadows or lights.shadows[li]
+    shadow_lights = shadow_light_rows(lights)
     eps = occluders.epsilon
     no_background = background[:0]
     textured = False
@@ -729,7 +735,7 @@ def shade_pixel_rows(part, parts, surfaces, geometry, colours, polygons, view, l
             f = fid_row[j]
             obj_row[j] = face_object[f] if f >= 0 else -1
         k = gather_row(i, fid_row, bary[i].reshape(2 * width), geometry, colours, polygons,
-                       shadows, eps, background, acc, pt, pt_material, idx, materials)
+                       shadow_lights, eps, background, acc, pt, pt_material, idx, materials)
         shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, acc,
                   texturing, tq, kt, no_vertex)
         if texturing is not None and textured:
@@ -748,8 +754,8 @@ def shade_pixel_rows(part, parts, surfaces, geometry, colours, polygons, view, l
                 if not any_layer:
                     continue
                 lb_row = surfaces.layer_bary[layer, i].reshape(2 * width)
-                k = gather_row(i, lf_row, lb_row, geometry, colours, polygons, shadows, eps,
-                               no_background, lacc, pt, pt_material, idx, materials)
+                k = gather_row(i, lf_row, lb_row, geometry, colours, polygons, shadow_lights,
+                               eps, no_background, lacc, pt, pt_material, idx, materials)
                 shade_row(pt, pt_material, idx, k, view, lights, occluders, gh, tables, lacc,
                           texturing, tq, kt, no_vertex)
                 # the layer's own textures, at its barycentrics

@@ -1626,6 +1626,40 @@ def ray_origin(px, py, pz, ox, oy, oz, fx, fy, fz, eps, lx, ly, lz):
     return ox, oy, oz
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def lights_above_facet(shadow_lights, fx, fy, fz, x0, y0, z0, x1, y1, z1, x2, y2, z2):
+    """Whether every light of ``shadow_lights`` (S, 4): (1 directional or 0, then the unit
+    vector towards it or its position) lies clearly above the plane of the triangle
+    (x0, y0, z0), (x1, y1, z1), (x2, y2, z2), on the side of its normal f (turned to the side
+    shaded): then :func:`ray_origin` picks P + ε·f at every point P of the triangle, never
+    Hanika's point, which need not be computed.
+
+    (Q − P)·f is affine in P, so it is above 0 over the triangle when it is at the vertices;
+    each vertex must clear it by 10⁻⁷ of |Q − v|₁ + |v|₁ (a directional light: f·L > 10⁻⁷),
+    far more than the rounding of P's interpolation and of the normalised L·f of
+    :func:`ray_origin`'s test, so that test cannot come out otherwise at any pixel. A
+    degenerate f (0) or NaN fails it: Hanika's point is computed then."""
+    for s in range(shadow_lights.shape[0]):
+        qx = shadow_lights[s, 1]
+        qy = shadow_lights[s, 2]
+        qz = shadow_lights[s, 3]
+        if shadow_lights[s, 0] != 0.0:
+            if not fx * qx + fy * qy + fz * qz > 1e-7:
+                return False
+            continue
+        for v in range(3):
+            vx = x0 if v == 0 else (x1 if v == 1 else x2)
+            vy = y0 if v == 0 else (y1 if v == 1 else y2)
+            vz = z0 if v == 0 else (z1 if v == 1 else z2)
+            ux = qx - vx
+            uy = qy - vy
+            uz = qz - vz
+            tol = 1e-7 * (abs(ux) + abs(uy) + abs(uz) + abs(vx) + abs(vy) + abs(vz))
+            if not ux * fx + uy * fy + uz * fz > tol:
+                return False
+    return True
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def occluded_rays(occluders, origins, directions, t_max, skip_face, skip_vertex):
     """(R,) int64: :func:`trace` for R rays (unit ``directions``), −1 where blocked. For tests
