@@ -306,7 +306,22 @@ def test_loopback_cluster_rows_equal_serial_renders(cluster, tmp_path):
                                                   if r["light"] == l]) for k in range(2)]))
 
 
+def _base_scene_holders(address: str) -> list[str]:
+    """The names of the workers holding a base scene of the running study."""
+    from distributed import Client
+
+    def holders(dask_scheduler):
+        return sorted({ws.name for key, ts in dask_scheduler.tasks.items()
+                       if str(key).startswith("spectrashade-scene-") for ws in ts.who_has})
+
+    with Client(address, timeout=30) as client:
+        return client.run_on_scheduler(holders)
+
+
 def test_a_lost_worker_loses_no_case(tmp_path):
+    """Every worker holding the base scene is killed mid-study (with scattered scenes, which
+    Dask's memory manager may leave on one worker, the cases left failed, "cancelled:
+    already forgotten"); a new worker joins if none is left. Every case still completes."""
     from engine.tools.batch import warm_up
 
     warm_up()
@@ -317,8 +332,14 @@ def test_a_lost_worker_loses_no_case(tmp_path):
         proc = _popen_batch([str(study), "-o", str(out), "--scheduler", c.address, "--workers", "2"])
         try:
             _wait_for_rows(out / "results.csv", 1, proc)
-            c.workers[0].kill()  # SIGKILL: no goodbye to the scheduler
-            c.workers[0].wait(10)
+            names = _base_scene_holders(c.address)
+            assert names and set(names) <= {"w0", "w1"}
+            for name in names:
+                w = c.workers[int(name[1:])]
+                w.kill()  # SIGKILL: no goodbye to the scheduler
+                w.wait(10)
+            if len(names) == 2:
+                c.add_worker("w2")
             stdout, stderr = proc.communicate(timeout=180)
         finally:
             _stop(proc)

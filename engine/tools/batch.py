@@ -8,7 +8,8 @@ Nothing in a task touches a file: workers may be other machines.
 
 The tasks run on a ``dask.distributed`` cluster: a local one of N worker processes
 (``LocalCluster``, one thread each) by default, or the scheduler at ``--scheduler ADDRESS``.
-The base scenes are sent to every worker once (``scatter(broadcast=True)``); the kernels are
+The base scenes are tasks of their own (:func:`base_scene`), fetched once by each worker that
+needs them and computed again if the workers holding them are lost; the kernels are
 loaded on every worker from numba's on-disk cache before the first case (the cache is filled
 here first when it is cold, so that workers do not all compile at once). A worker that is
 lost takes its tasks with it and the scheduler runs them on another worker
@@ -459,6 +460,27 @@ def run_batch(study: Study, out_dir: str | os.PathLike, *, scheduler: str | None
     return result
 
 
+def base_scene(scene: Any) -> Any:
+    """The task whose result is a base scene: the scene itself, from the task's arguments."""
+    return scene
+
+
+def _base_scene_futures(client: Any, scenes: list, token: str) -> list:
+    """A future for each base scene, as a task (:func:`base_scene`) rather than scattered data,
+    so that the scheduler can compute it again where the workers holding it are lost. Scattered
+    data cannot be: Dask's active memory manager keeps one replica of it whenever no task waits
+    on the others, and a worker lost with that replica made the cases still to run fail
+    ("cancelled: already forgotten"; seen in tests/test_batch.py's lost worker). Each worker
+    fetches a scene once, from the one that computed it, when its first case needs it."""
+    import dask
+
+    # the scenes travel in the graph once (a mesh scene passes the 10 MB a graph may have
+    # before Dask warns): the warning's advice, futures, is what this is
+    with dask.config.set({"distributed.admin.large-graph-warning-threshold": "4GB"}):
+        return [client.submit(base_scene, scene, pure=False, key=f"spectrashade-scene-{k}-{token}")
+                for k, scene in enumerate(scenes)]
+
+
 def _run_on_dask(study: Study, todo: list[Case], result: BatchResult, failures: Failures,
                  scheduler: str | None, workers: int | None, stream: TextIO | None,
                  timeout: float) -> None:
@@ -484,8 +506,8 @@ def _run_on_dask(study: Study, todo: list[Case], result: BatchResult, failures: 
         warm = client.run(warm_up)
         result.warm_up_s = max(warm.values(), default=0.0)
         result.workers = len(warm)
-        scenes = client.scatter(study.scenes, broadcast=True, hash=False)
         token = secrets.token_hex(3)
+        scenes = _base_scene_futures(client, study.scenes, token)
         t0 = time.perf_counter()
         for case in todo:
             f = client.submit(run_case, scenes[case.scene], study.task(case), pure=False,
