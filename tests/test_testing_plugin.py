@@ -165,10 +165,12 @@ def test_the_heatmap_option_collects_heatmaps_in_one_folder(pytester, tmp_path):
 
 
 def test_the_examples_suite_is_green_and_its_xfail_really_fails(pytester):
-    result = pytester.runpytest(*PLUGIN, "-p", "no:cacheprovider", str(EXAMPLES))
+    # the examples lie in this project, whose addopts run two processes: "-n 0" runs them in
+    # this one (xdist's controller does not count the deselected tests)
+    one = ("-p", "no:cacheprovider", "-n", "0")
+    result = pytester.runpytest(*PLUGIN, *one, str(EXAMPLES))
     result.assert_outcomes(passed=10, xfailed=1)
-    result = pytester.runpytest(*PLUGIN, "-p", "no:cacheprovider", "--runxfail", "-k", "wrong",
-                                str(EXAMPLES))
+    result = pytester.runpytest(*PLUGIN, *one, "--runxfail", "-k", "wrong", str(EXAMPLES))
     result.assert_outcomes(failed=1, deselected=10)
     result.stdout.fnmatch_lines(["*1. bluish green *ΔE *51.4*"])
     assert _heatmap_path(result.stdout.str()).is_file()
