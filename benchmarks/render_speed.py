@@ -182,6 +182,25 @@ def peer_comparison(ours: dict, name: str, subdivisions: tuple[int, ...], args) 
                   f"({min(r):.2f}–{max(r):.2f}) |", flush=True)
 
 
+def cpu_description() -> str:
+    """The processor's model (/proc/cpuinfo, where there is one) and what numba compiles for:
+    LLVM's name of the host CPU and its widest vector extension. The project's VM has
+    changed between Intel with AVX-512 and AMD with AVX2, and every figure with it."""
+    import llvmlite.binding as llvm
+
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            model = next((line.split(":", 1)[1].strip() for line in fh
+                          if line.startswith("model name")), model)
+    except OSError:
+        pass
+    features = llvm.get_host_cpu_features()
+    widest = next((name for key, name in (("avx512f", "AVX-512"), ("avx2", "AVX2"), ("avx", "AVX"))
+                   if features.get(key)), "SSE")
+    return f"{model} (LLVM target {llvm.get_host_cpu_name()}, {widest})"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=5)
@@ -196,7 +215,7 @@ def main() -> None:
     for name in names:
         if name not in SCENES:
             ap.error(f"--scenes: unknown scene {name!r}; expected some of {', '.join(SCENES)}")
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+    print(f"machine: {cpu_description()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, numba threads "
           f"{__import__('numba').config.NUMBA_NUM_THREADS}")
     print(f"\n{args.width}×{args.height}, Phong shading; ms per frame, median of {args.repeats} "
