@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 
 def _modules_after(code: str) -> set[str]:
     out = subprocess.run([sys.executable, "-c", code + "\nimport sys\nprint('\\n'.join(sys.modules))"],
@@ -22,27 +24,57 @@ def test_importing_the_engine_leaves_out_plotting_exr_and_colour_science():
     assert not {m for m in mods if m.startswith(("matplotlib", "OpenEXR", "colour"))}
 
 
-def test_kernels_compiled_before_the_first_render_stay_cached(tmp_path):
+COLD_DEMO = ("import numpy as np\n"
+             "from engine import load_scene, render\n"
+             "from engine.kernels import cached_signatures, kernels_cached\n"
+             "from engine.kernels.lighting import light_factors\n"
+             "from engine.kernels.raster import Projection, rasterize\n"
+             "from engine.kernels.shading import shade_pixel_rows, shade_point_chunks\n"
+             "cam = np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.0, 1.0, 2.0]])\n"
+             "rasterize(cam, np.array([[0, 1, 2]]), Projection(0.1, True, 1.0, 1.0, 8, 8))\n"
+             "r = render(load_scene({scene!r}), width=40, height=30)\n"
+             "np.save({out!r}, r.xyz)\n"
+             "for kernel in (shade_point_chunks, shade_pixel_rows, light_factors):\n"
+             "    s = kernel.stats\n"
+             "    print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n"
+             "for name in ('lighting.light_factors', 'lighting.shadow_factors',\n"
+             "             'shading.gather_row', 'lighting.shade_row',\n"
+             "             'lighting.combine_terms', 'lighting.view_vectors',\n"
+             "             'shading.store_row'):\n"
+             "    print(len(cached_signatures(name)))\n"
+             "print(kernels_cached())\n")
+
+
+@pytest.fixture(scope="module")
+def cold_demo(tmp_path_factory):
+    """One fresh process on an empty numba cache (the compile is the cost: one for the two
+    tests that read it): a direct rasterize() call compiles the rasterizer's kernels, then
+    the demo renders at 40×30 (its worker compiling the points' kernel and the shading
+    pass); it prints the hits and misses of the two kernels and light_factors, the cached
+    specialisations of the row pass's shared functions and kernels_cached(). Returns
+    (printed lines, the image's xyz)."""
+    import os
+
+    import numpy as np
+
+    from conftest import ROOT, SCENES
+
+    folder = tmp_path_factory.mktemp("cold-demo")
+    out = folder / "xyz.npy"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(folder / "cache"), PYTHONPATH=str(ROOT))
+    printed = subprocess.run([sys.executable, "-c", COLD_DEMO.format(
+        scene=str(SCENES / "spheres.toml"), out=str(out))], env=env, check=True,
+        capture_output=True, text=True).stdout
+    return printed.splitlines(), np.load(out)
+
+
+def test_kernels_compiled_before_the_first_render_stay_cached(cold_demo):
     """The stale-cache check runs before the first kernel of a process, whichever entry point
     runs it: kernels compiled by a direct rasterize() call (no render yet) are not dropped
     by the check of a render that follows (they would be missing from the cache, and
     compiled again by the next process)."""
-    import os
-
-    from conftest import ROOT, SCENES
-
-    code = ("import numpy as np\n"
-            "from engine import load_scene, render\n"
-            "from engine.kernels import kernels_cached\n"
-            "from engine.kernels.raster import Projection, rasterize\n"
-            "cam = np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.0, 1.0, 2.0]])\n"
-            "rasterize(cam, np.array([[0, 1, 2]]), Projection(0.1, True, 1.0, 1.0, 8, 8))\n"
-            "render(load_scene({scene!r}), width=16, height=12)\n"
-            "print(kernels_cached())\n")
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(ROOT))
-    out = subprocess.run([sys.executable, "-c", code.format(scene=str(SCENES / "spheres.toml"))],
-                         env=env, check=True, capture_output=True, text=True).stdout
-    assert out.split() == ["True"]
+    lines, _ = cold_demo
+    assert lines[-1] == "True", lines
 
 
 def test_colour_plotting_still_imports_after_spectra():
@@ -265,7 +297,7 @@ def test_a_worker_exits_when_its_parent_dies():
     raise AssertionError("the worker outlived its parent")
 
 
-def test_a_cold_render_loads_the_kernels_its_worker_compiled(tmp_path):
+def test_a_cold_render_loads_the_kernels_its_worker_compiled(cold_demo):
     """On an empty numba cache (a fresh process) the demo (flat, Gouraud and Phong faces,
     shadows) is compiled in two processes: the worker compiles the points' kernel and the
     shading pass, which the render loads from the cache (cache hits, no compile of its own),
@@ -273,39 +305,17 @@ def test_a_cold_render_loads_the_kernels_its_worker_compiled(tmp_path):
     worker loads. Each function of the row pass the two share has one specialisation in the
     cache afterwards: the warm-up calls (compile_ahead.row_pass_calls) have the types of the
     render's own calls. The image is that of a warm in-process render, bit for bit."""
-    import os
-
     import numpy as np
 
-    from conftest import ROOT, SCENES
+    from conftest import SCENES
     from engine import load_scene, render
 
-    code = ("import numpy as np\n"
-            "from engine import load_scene, render\n"
-            "from engine.kernels import cached_signatures\n"
-            "from engine.kernels.shading import shade_pixel_rows, shade_point_chunks\n"
-            "from engine.kernels.lighting import light_factors\n"
-            "r = render(load_scene({scene!r}), width=40, height=30)\n"
-            "np.save({out!r}, r.xyz)\n"
-            "for kernel in (shade_point_chunks, shade_pixel_rows, light_factors):\n"
-            "    s = kernel.stats\n"
-            "    print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n"
-            "for name in ('lighting.light_factors', 'lighting.shadow_factors',\n"
-            "             'shading.gather_row', 'lighting.shade_row',\n"
-            "             'lighting.combine_terms', 'lighting.view_vectors',\n"
-            "             'shading.store_row'):\n"
-            "    print(len(cached_signatures(name)))\n")
-    out = tmp_path / "xyz.npy"
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(ROOT))
-    printed = subprocess.run([sys.executable, "-c", code.format(scene=str(SCENES / "spheres.toml"),
-                                                                out=str(out))],
-                             env=env, check=True, capture_output=True, text=True).stdout
-    lines = printed.splitlines()
+    lines, xyz = cold_demo
     # the two kernels loaded (a hit each, no miss), light_factors compiled here (a miss)
-    assert lines[:3] == ["1 0", "1 0", "0 1"], printed
-    assert lines[3:] == ["1"] * 7, printed
+    assert lines[:3] == ["1 0", "1 0", "0 1"], lines
+    assert lines[3:10] == ["1"] * 7, lines
     expected = render(load_scene(SCENES / "spheres.toml"), width=40, height=30)
-    assert np.array_equal(np.load(out), expected.xyz)
+    assert np.array_equal(xyz, expected.xyz)
 
 
 def test_the_full_passes_warm_up_calls_have_the_types_of_the_render():
