@@ -438,8 +438,8 @@ def gather_row(i, fid_row, bary_row, geometry, colours, polygons, shadow_lights,
     side (±1), the face and the shadow-ray origin at the terminator (rows shade_row reads
     only for shadow rays; the origin only where some light may lie below the face's plane,
     :func:`~engine.kernels.visibility.lights_above_facet`, as elsewhere no ray starts
-    there). Gouraud pixels follow :func:`scanline_weights` when ``polygons`` (:class:`Polygons`) has faces.
-    Returns the number of Phong points.
+    there). Gouraud pixels follow :func:`scanline_weights` when ``polygons``
+    (:class:`Polygons`) has faces. Returns the number of Phong points.
 
     The row is walked in runs of consecutive pixels of one face: a run loads its face's
     vertices and fields once, and its pixels only interpolate them."""

@@ -76,8 +76,9 @@ leaf's first triangle; ``count`` (N,) int32, a leaf's number of triangles (0: an
 ``tris`` (T, 9) float64, each triangle's v0, e1 = v1 − v0, e2 = v2 − v0 in leaf order;
 ``face`` (T,) int32, its face index; ``leaf`` (T,) int32 the leaf holding each triangle slot
 (for the occluder cache, :func:`_cached_occluder`); ``parent`` (N,) int32 each node's
-parent (−1 at the root: :func:`occluded_towards`'s way up from an occluder's leaf). A node's box holds its children's (the
-occluder cache relies on it). No nodes (N = 0): nothing can occlude.
+parent (−1 at the root: :func:`occluded_towards`'s way up from an occluder's leaf). A node's
+box holds its children's (the occluder cache relies on it). No nodes (N = 0): nothing can
+occlude.
 
 Built per object (:func:`build_bvh` with ``face_object``), it is two-level: a tree over the
 objects' boxes whose leaves are the roots of the objects' own trees, and then
@@ -241,9 +242,9 @@ see."""
 def _object_spheres_numpy(positions, faces, ids, fobj, roots, lo, hi):
     """(K, 4): for each object k with a root ``roots[k]`` ≥ 0, the centre c of its root box
     (``lo``, ``hi``) and r², r = (1 + m)·R + m·max|c|, R the largest |v − c| over the
-    vertices of its faces among ``ids``, m = :data:`SPHERE_MARGIN`; r² = −1 for an object without a root. Every point of
-    the object's triangles is within R of c (a triangle is the convex hull of its
-    vertices), so within r of it with rounding."""
+    vertices of its faces among ``ids``, m = :data:`SPHERE_MARGIN`; r² = −1 for an object
+    without a root. Every point of the object's triangles is within R of c (a triangle is
+    the convex hull of its vertices), so within r of it with rounding."""
     sphere = np.zeros((roots.shape[0], 4))
     sphere[:, 3] = -1.0
     has = roots >= 0
@@ -1647,17 +1648,21 @@ def lights_above_facet(shadow_lights, fx, fy, fz, x0, y0, z0, x1, y1, z1, x2, y2
             if not fx * qx + fy * qy + fz * qz > 1e-7:
                 return False
             continue
-        for v in range(3):
-            vx = x0 if v == 0 else (x1 if v == 1 else x2)
-            vy = y0 if v == 0 else (y1 if v == 1 else y2)
-            vz = z0 if v == 0 else (z1 if v == 1 else z2)
-            ux = qx - vx
-            uy = qy - vy
-            uz = qz - vz
-            tol = 1e-7 * (abs(ux) + abs(uy) + abs(uz) + abs(vx) + abs(vy) + abs(vz))
-            if not ux * fx + uy * fy + uz * fz > tol:
-                return False
+        if not (_clearly_above(qx, qy, qz, x0, y0, z0, fx, fy, fz)
+                and _clearly_above(qx, qy, qz, x1, y1, z1, fx, fy, fz)
+                and _clearly_above(qx, qy, qz, x2, y2, z2, fx, fy, fz)):
+            return False
     return True
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _clearly_above(qx, qy, qz, vx, vy, vz, fx, fy, fz):
+    """(Q − v)·f > 10⁻⁷ (|Q − v|₁ + |v|₁): :func:`lights_above_facet`'s test at vertex v."""
+    ux = qx - vx
+    uy = qy - vy
+    uz = qz - vz
+    tol = 1e-7 * (abs(ux) + abs(uy) + abs(uz) + abs(vx) + abs(vy) + abs(vz))
+    return ux * fx + uy * fy + uz * fz > tol
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
