@@ -205,7 +205,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="values of N (default 3,4,5,8,10,16,31,61,121)")
     w.add_argument("--placement", type=_placement_list, default=None, metavar="P,P,...",
                    help="placements (default box,midpoint; also prefiltered)")
-    w.add_argument("--repeats", type=_positive_int, default=3, help="timed renders per setting (median)")
+    w.add_argument("--repeats", type=_positive_int, default=5,
+                   help="timed renders per setting (median and quartiles)")
     _add_size(w)
     w.add_argument("--no-rgb", action="store_true", help="leave out the RGB-mode row")
     w.add_argument("--observer", metavar="NAME", help=OBSERVER_HELP)
