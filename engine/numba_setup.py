@@ -18,6 +18,9 @@ CPU). :func:`set_up_numba` does that refresh itself, without two costs that come
 * numba compares compile flags slowly (:func:`faster_flag_comparison`): 13 % of the CPU of
   compiling the demo's kernels on an empty cache.
 
+And the kernels are compiled at LLVM's ``-O1`` instead of numba's default ``-O3`` unless
+``NUMBA_OPT`` is set (:func:`use_default_opt_level`).
+
 This module is outside ``engine/kernels/`` on purpose: every edit there drops the kernels'
 cache (:func:`engine.kernels.drop_stale_cache`).
 """
@@ -31,6 +34,34 @@ import sys
 
 _done = False
 
+OPT_LEVEL = "1"
+"""The LLVM optimisation level (``NUMBA_OPT``) the kernels are compiled at unless the
+environment sets one (:func:`use_default_opt_level`)."""
+
+
+def use_default_opt_level() -> None:
+    """Set ``NUMBA_OPT`` to :data:`OPT_LEVEL` in this process's environment unless it is set,
+    before numba compiles anything; the compile-ahead worker and local Dask workers inherit it.
+
+    Why: at ``-O1`` the kernels compile in less time and run faster than at numba's default
+    ``-O3``, with the same bits (no kernel uses ``fastmath``, so LLVM keeps IEEE semantics at
+    every level). On the project's 2-core AMD EPYC VM (Zen 3, AVX2), each measured back to
+    back with its own fresh cache: the demo's cold first run 26.6 s and 45.7 s of CPU against
+    30.1 s and 54.8 s; 1080p frames (median of 7) on the benchmark scene 57–66 against 70 ms
+    (RGB) and 57–58 against 69–71 ms (N = 31), on the high-coverage scene 64–75 against
+    86–94 ms, the demo scene with its shadows 68–102 against 99–106 ms; the 64 images of
+    the check set (every scene of data/scenes, shadows, textures, transmission) bit for bit
+    the same (docs/benchmarks.md, "Optimisation level"). Why ``-O3`` runs slower here is not
+    known: its machine code is barely larger (the cached kernels 0–6 % larger, but
+    ``view_vectors``, 40 %).
+
+    numba reads its ``NUMBA_`` environment again before every compile
+    (``numba.core.config.reload_config``), so this holds even when numba was imported first;
+    a ``NUMBA_OPT`` set by the user is left as it is. Other numba code in the process is
+    compiled at the same level. The kernels' cache does not record the level: kernels
+    cached at another level are loaded as they are (the same bits)."""
+    os.environ.setdefault("NUMBA_OPT", OPT_LEVEL)
+
 
 def set_up_numba() -> None:
     """numba's CPU-target refresh, once per process, as the module docstring says. Silent when
@@ -40,6 +71,7 @@ def set_up_numba() -> None:
         return
     _done = True
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    use_default_opt_level()  # before the refresh below creates numba's code generator
     try:
         from numba.core import config
         from numba.core.registry import cpu_target

@@ -411,6 +411,42 @@ def test_numba_set_up_finds_blas_without_importing_scipy_linalg():
         assert out == [expected]
 
 
+def test_kernels_compile_at_the_default_opt_level_unless_numba_opt_is_set():
+    """Importing the kernels sets NUMBA_OPT to numba_setup.OPT_LEVEL unless it is set, and
+    numba's full optimisation pipeline then runs at that level, also when numba was imported
+    (its configuration read) before the engine; a user's NUMBA_OPT is kept."""
+    from engine.numba_setup import OPT_LEVEL
+
+    def run(first: str, given: str | None) -> list[str]:
+        code = "\n".join([
+            "import os",
+            first,
+            "from numba.core import codegen, config",
+            "seen = []",
+            "builder = codegen.CPUCodegen._pass_builder",
+            "def spy(self, **kw):",
+            "    seen.append(int(kw.get('opt', config.OPT)))",
+            "    return builder(self, **kw)",
+            "codegen.CPUCodegen._pass_builder = spy",
+            "import engine.kernels",
+            "from numba import njit",
+            "assert njit(lambda x: x + 1)(1) == 2",
+            "print(os.environ['NUMBA_OPT'], max(seen))",  # the cheap pass runs at 0, the full at OPT
+        ])
+        import os
+
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_OPT"}
+        if given is not None:
+            env["NUMBA_OPT"] = given
+        return subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                              capture_output=True, text=True).stdout.split()
+
+    assert OPT_LEVEL == "1"
+    for first in ("import numba", "import engine"):
+        assert run(first, None) == ["1", "1"]
+        assert run(first, "3") == ["3", "3"]
+
+
 def test_numba_flags_compare_and_hash_as_numba_defines_them():
     """After :func:`faster_flag_comparison`, compile flags (numba's ``Flags``) compare equal
     exactly when numba's definition, ``values() == values()``, says so, and equal flags hash

@@ -24,6 +24,10 @@ from __future__ import annotations
 import hashlib
 import os
 
+from ..numba_setup import use_default_opt_level
+
+use_default_opt_level()  # before the kernel modules import numba (engine/numba_setup.py)
+
 KERNELS = ("raster.camera_coordinates", "raster.project_vertices", "raster.classify_faces",
            "raster.clip_faces", "raster._count_tiles", "raster._fill_tiles",
            "raster._rasterize_tiles", "shading.back_facing", "shading.shade_point_chunks", "shading.shade_pixel_rows",
