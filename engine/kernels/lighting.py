@@ -128,15 +128,21 @@ def emission(spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner, lx, ly
     With c = cos of the angle between the axis and the way from the light to P (c = −axis·L):
     spot_L is 0 where c ≤ cos(cone), 1 where c ≥ cos(cone − falloff) and in between the
     smoothstep t²(3 − 2t) of t = (cone − angle)/falloff, the angle in degrees (1 at
-    cone − falloff, 0 at cone); lobe_L = max(c, 0). A factor not asked for is 1."""
+    cone − falloff, 0 at cone); lobe_L = max(c, 0). A factor not asked for is 1. The angle
+    (an acos, a call) is computed only inside the falloff band, the only place it is read.
+    A NaN c reads the band's smoothstep of a NaN t clamped by min/max, as before."""
     c = -(ax * lx + ay * ly + az * lz)
     s = 1.0
     if spot:
-        angle = math.degrees(math.acos(min(max(c, -1.0), 1.0)))
-        t = (cone - angle) / falloff if falloff > 0.0 else 1.0
-        t = min(max(t, 0.0), 1.0)
-        smooth = t * t * (3.0 - 2.0 * t)
-        s = 0.0 if c <= cos_outer else (1.0 if c >= cos_inner else smooth)
+        if c <= cos_outer:
+            s = 0.0
+        elif c >= cos_inner:
+            s = 1.0
+        else:
+            angle = math.degrees(math.acos(min(max(c, -1.0), 1.0)))
+            t = (cone - angle) / falloff if falloff > 0.0 else 1.0
+            t = min(max(t, 0.0), 1.0)
+            s = t * t * (3.0 - 2.0 * t)
     if lobe:
         s = s * max(c, 0.0)
     return s
@@ -372,8 +378,26 @@ def light_factors(pt, k_end, li, lights, with_specular, gh):
     kind, qx, qy, qz, c1, c2, c3, attenuate = light_source(lights, li)
     directed, spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner = light_emitter(lights, li)
     # separate loops for what is invariant: LLVM unswitched one loop testing these itself only
-    # while the function stayed small, and a loop with emission's acos (a call) stays scalar
-    if directed:  # spot lights and area-light samples: scalar
+    # while the function stayed small, and a loop with emission's acos (a call) stays scalar;
+    # an area-light sample (lobe, no spot) has no acos, so its loops are those of a point light
+    if directed and not spot and not with_specular:  # area-light samples: the lobe, no acos
+        for k in range(k_end):
+            _, _, _, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
+                                                         attenuate, True, False, True, ax, ay,
+                                                         az, cone, falloff, cos_outer, cos_inner)
+            gh[0, k] = f_L * n_dot_l if lit else 0.0
+            gh[1, k] = 0.0
+    elif directed and not spot:
+        for k in range(k_end):
+            lx, ly, lz, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
+                                                            attenuate, True, False, True, ax, ay,
+                                                            az, cone, falloff, cos_outer,
+                                                            cos_inner)
+            gh[0, k] = f_L * n_dot_l if lit else 0.0
+            gh[1, k] = f_L if lit and pt[HAS_SPECULAR, k] != 0.0 else 0.0
+            gh[2, k] = specular_cosine(pt[NX, k], pt[NY, k], pt[NZ, k], lx, ly, lz, pt[VX, k],
+                                       pt[VY, k], pt[VZ, k], n_dot_l, pt[BLINN, k] != 0.0)
+    elif directed:  # spot lights: scalar
         for k in range(k_end):
             lx, ly, lz, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
                                                             attenuate, True, spot, lobe, ax, ay,
