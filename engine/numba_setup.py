@@ -79,6 +79,10 @@ def set_up_numba() -> None:
         return
     if config.DISABLE_JIT:
         return
+    # numba read NUMBA_OPT when it was imported; if that was before use_default_opt_level, the
+    # code generator the refresh below creates would take the old level (each compile
+    # reloads the configuration, the code generator is made once)
+    config.reload_config()
     faster_flag_comparison()
     blas = load_alone("scipy.linalg.cython_blas")
     try:

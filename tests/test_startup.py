@@ -415,6 +415,8 @@ def test_kernels_compile_at_the_default_opt_level_unless_numba_opt_is_set():
     """Importing the kernels sets NUMBA_OPT to numba_setup.OPT_LEVEL unless it is set, and
     numba's full optimisation pipeline then runs at that level, also when numba was imported
     (its configuration read) before the engine; a user's NUMBA_OPT is kept."""
+    import os
+
     from engine.numba_setup import OPT_LEVEL
 
     def run(first: str, given: str | None) -> list[str]:
@@ -433,8 +435,6 @@ def test_kernels_compile_at_the_default_opt_level_unless_numba_opt_is_set():
             "assert njit(lambda x: x + 1)(1) == 2",
             "print(os.environ['NUMBA_OPT'], max(seen))",  # the cheap pass runs at 0, the full at OPT
         ])
-        import os
-
         env = {k: v for k, v in os.environ.items() if k != "NUMBA_OPT"}
         if given is not None:
             env["NUMBA_OPT"] = given
@@ -445,6 +445,15 @@ def test_kernels_compile_at_the_default_opt_level_unless_numba_opt_is_set():
     for first in ("import numba", "import engine"):
         assert run(first, None) == ["1", "1"]
         assert run(first, "3") == ["3", "3"]
+    # numba imported first: set_up_numba reloads its configuration before it creates the code
+    # generator (whose target machine takes the level once)
+    code = ("import os, numba\nfrom numba.core import config\nbefore = int(config.OPT)\n"
+            "from engine.numba_setup import set_up_numba\nset_up_numba()\n"
+            "print(before, int(config.OPT))")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_OPT"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True,
+                         text=True).stdout.split()
+    assert out == ["3", "1"]
 
 
 def test_numba_flags_compare_and_hash_as_numba_defines_them():
