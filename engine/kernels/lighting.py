@@ -161,7 +161,8 @@ def specular_cosine(nx, ny, nz, lx, ly, lz, vx, vy, vz, n_dot_l, blinn):
     x_phong = (vx * (2.0 * n_dot_l * nx - lx) + vy * (2.0 * n_dot_l * ny - ly)
                + vz * (2.0 * n_dot_l * nz - lz))
     x = x_blinn if blinn else x_phong
-    return min(max(x, 0.0), 1.0)
+    x = 0.0 if x < 0.0 else x  # min(max(x, 0), 1) as selects (NaN stays NaN, as with min/max)
+    return 1.0 if x > 1.0 else x
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -365,6 +366,35 @@ def _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3, attenuate, directed, sp
     return lx, ly, lz, f_L, n_dot_l, reach and n_dot_l > 0.0
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _diffuse_loop(pt, k_end, gh, kind, qx, qy, qz, c1, c2, c3, attenuate, directed, spot, lobe,
+                  ax, ay, az, cone, falloff, cos_outer, cos_inner):
+    """``gh[0, k]`` = g_L and ``gh[1, k]`` = 0 at points [0, k_end) (no specular term): one
+    loop of :func:`light_factors`, whose call passes ``directed``, ``spot`` and ``lobe`` as
+    constants for the case it is (:func:`_diffuse_factor`'s arguments)."""
+    for k in range(k_end):
+        _, _, _, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
+                                                     attenuate, directed, spot, lobe, ax, ay, az,
+                                                     cone, falloff, cos_outer, cos_inner)
+        gh[0, k] = f_L * n_dot_l if lit else 0.0
+        gh[1, k] = 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _specular_loop(pt, k_end, gh, kind, qx, qy, qz, c1, c2, c3, attenuate, directed, spot, lobe,
+                   ax, ay, az, cone, falloff, cos_outer, cos_inner):
+    """As :func:`_diffuse_loop`, with ``gh[1, k]`` = f_L·s_L where the point has a specular
+    term and the light reaches it (else 0), and ``gh[2, k]`` the specular cosine."""
+    for k in range(k_end):
+        lx, ly, lz, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
+                                                        attenuate, directed, spot, lobe, ax, ay,
+                                                        az, cone, falloff, cos_outer, cos_inner)
+        gh[0, k] = f_L * n_dot_l if lit else 0.0
+        gh[1, k] = f_L if lit and pt[HAS_SPECULAR, k] != 0.0 else 0.0
+        gh[2, k] = specular_cosine(pt[NX, k], pt[NY, k], pt[NZ, k], lx, ly, lz, pt[VX, k],
+                                   pt[VY, k], pt[VZ, k], n_dot_l, pt[BLINN, k] != 0.0)
+
+
 @njit(cache=True, error_model="numpy")
 def light_factors(pt, k_end, li, lights, with_specular, gh):
     """g_L and h_L of light ``li`` at points [0, k_end), before visibility: ``gh[0, k]`` =
@@ -380,23 +410,14 @@ def light_factors(pt, k_end, li, lights, with_specular, gh):
     # separate loops for what is invariant: LLVM unswitched one loop testing these itself only
     # while the function stayed small, and a loop with emission's acos (a call) stays scalar;
     # an area-light sample (lobe, no spot) has no acos, so its loops are those of a point light
-    if directed and not spot and not with_specular:  # area-light samples: the lobe, no acos
-        for k in range(k_end):
-            _, _, _, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
-                                                         attenuate, True, False, True, ax, ay,
-                                                         az, cone, falloff, cos_outer, cos_inner)
-            gh[0, k] = f_L * n_dot_l if lit else 0.0
-            gh[1, k] = 0.0
-    elif directed and not spot:
-        for k in range(k_end):
-            lx, ly, lz, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
-                                                            attenuate, True, False, True, ax, ay,
-                                                            az, cone, falloff, cos_outer,
-                                                            cos_inner)
-            gh[0, k] = f_L * n_dot_l if lit else 0.0
-            gh[1, k] = f_L if lit and pt[HAS_SPECULAR, k] != 0.0 else 0.0
-            gh[2, k] = specular_cosine(pt[NX, k], pt[NY, k], pt[NZ, k], lx, ly, lz, pt[VX, k],
-                                       pt[VY, k], pt[VZ, k], n_dot_l, pt[BLINN, k] != 0.0)
+    # with the lobe's factor. The flags passed as constants select each loop's code.
+    if directed and not spot:  # area-light samples
+        if with_specular:
+            _specular_loop(pt, k_end, gh, kind, qx, qy, qz, c1, c2, c3, attenuate, True, False,
+                           True, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+        else:
+            _diffuse_loop(pt, k_end, gh, kind, qx, qy, qz, c1, c2, c3, attenuate, True, False,
+                          True, ax, ay, az, cone, falloff, cos_outer, cos_inner)
     elif directed:  # spot lights: scalar
         for k in range(k_end):
             lx, ly, lz, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
@@ -410,23 +431,12 @@ def light_factors(pt, k_end, li, lights, with_specular, gh):
                 gh[2, k] = specular_cosine(pt[NX, k], pt[NY, k], pt[NZ, k], lx, ly, lz,
                                            pt[VX, k], pt[VY, k], pt[VZ, k], n_dot_l,
                                            pt[BLINN, k] != 0.0)
-    elif not with_specular:
-        for k in range(k_end):
-            _, _, _, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
-                                                         attenuate, False, spot, lobe, ax, ay,
-                                                         az, cone, falloff, cos_outer, cos_inner)
-            gh[0, k] = f_L * n_dot_l if lit else 0.0
-            gh[1, k] = 0.0
+    elif with_specular:  # point and directional lights: SIMD
+        _specular_loop(pt, k_end, gh, kind, qx, qy, qz, c1, c2, c3, attenuate, False, spot, lobe,
+                       ax, ay, az, cone, falloff, cos_outer, cos_inner)
     else:
-        for k in range(k_end):
-            lx, ly, lz, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
-                                                            attenuate, False, spot, lobe, ax, ay,
-                                                            az, cone, falloff, cos_outer,
-                                                            cos_inner)
-            gh[0, k] = f_L * n_dot_l if lit else 0.0
-            gh[1, k] = f_L if lit and pt[HAS_SPECULAR, k] != 0.0 else 0.0
-            gh[2, k] = specular_cosine(pt[NX, k], pt[NY, k], pt[NZ, k], lx, ly, lz, pt[VX, k],
-                                       pt[VY, k], pt[VZ, k], n_dot_l, pt[BLINN, k] != 0.0)
+        _diffuse_loop(pt, k_end, gh, kind, qx, qy, qz, c1, c2, c3, attenuate, False, spot, lobe,
+                      ax, ay, az, cone, falloff, cos_outer, cos_inner)
     if not with_specular:
         return
     large = 0  # specular points whose n is not a whole number up to SMALL_EXPONENT
