@@ -395,6 +395,18 @@ def _specular_loop(pt, k_end, gh, kind, qx, qy, qz, c1, c2, c3, attenuate, direc
                                    pt[VY, k], pt[VZ, k], n_dot_l, pt[BLINN, k] != 0.0)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _factor_loops(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
+                  directed, spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner):
+    """:func:`_specular_loop` or, without a specular term, :func:`_diffuse_loop`."""
+    if with_specular:
+        _specular_loop(pt, k_end, gh, kind, qx, qy, qz, c1, c2, c3, attenuate, directed, spot,
+                       lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+    else:
+        _diffuse_loop(pt, k_end, gh, kind, qx, qy, qz, c1, c2, c3, attenuate, directed, spot,
+                      lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+
+
 @njit(cache=True, error_model="numpy")
 def light_factors(pt, k_end, li, lights, with_specular, gh):
     """g_L and h_L of light ``li`` at points [0, k_end), before visibility: ``gh[0, k]`` =
@@ -411,32 +423,15 @@ def light_factors(pt, k_end, li, lights, with_specular, gh):
     # while the function stayed small, and a loop with emission's acos (a call) stays scalar;
     # an area-light sample (lobe, no spot) has no acos, so its loops are those of a point light
     # with the lobe's factor. The flags passed as constants select each loop's code.
-    if directed and not spot:  # area-light samples
-        if with_specular:
-            _specular_loop(pt, k_end, gh, kind, qx, qy, qz, c1, c2, c3, attenuate, True, False,
-                           True, ax, ay, az, cone, falloff, cos_outer, cos_inner)
-        else:
-            _diffuse_loop(pt, k_end, gh, kind, qx, qy, qz, c1, c2, c3, attenuate, True, False,
-                          True, ax, ay, az, cone, falloff, cos_outer, cos_inner)
-    elif directed:  # spot lights: scalar
-        for k in range(k_end):
-            lx, ly, lz, f_L, n_dot_l, lit = _diffuse_factor(pt, k, kind, qx, qy, qz, c1, c2, c3,
-                                                            attenuate, True, spot, lobe, ax, ay,
-                                                            az, cone, falloff, cos_outer,
-                                                            cos_inner)
-            gh[0, k] = f_L * n_dot_l if lit else 0.0
-            specular = with_specular and lit and pt[HAS_SPECULAR, k] != 0.0
-            gh[1, k] = f_L if specular else 0.0
-            if with_specular:
-                gh[2, k] = specular_cosine(pt[NX, k], pt[NY, k], pt[NZ, k], lx, ly, lz,
-                                           pt[VX, k], pt[VY, k], pt[VZ, k], n_dot_l,
-                                           pt[BLINN, k] != 0.0)
-    elif with_specular:  # point and directional lights: SIMD
-        _specular_loop(pt, k_end, gh, kind, qx, qy, qz, c1, c2, c3, attenuate, False, spot, lobe,
-                       ax, ay, az, cone, falloff, cos_outer, cos_inner)
-    else:
-        _diffuse_loop(pt, k_end, gh, kind, qx, qy, qz, c1, c2, c3, attenuate, False, spot, lobe,
-                      ax, ay, az, cone, falloff, cos_outer, cos_inner)
+    if spot:  # scalar
+        _factor_loops(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
+                      True, True, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+    elif directed:  # area-light samples
+        _factor_loops(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
+                      True, False, True, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+    else:  # point and directional lights: SIMD
+        _factor_loops(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
+                      False, False, False, ax, ay, az, cone, falloff, cos_outer, cos_inner)
     if not with_specular:
         return
     large = 0  # specular points whose n is not a whole number up to SMALL_EXPONENT

@@ -127,12 +127,12 @@ def tie_groups(timings: list[Timing], noise: float = NOISE) -> list[int]:
     appearance in ``timings``."""
     group = [-1] * len(timings)
     order = sorted(range(len(timings)), key=lambda i: timings[i].median)
-    leaders = []
+    count = 0
     for i in order:
         if group[i] >= 0:
             continue
-        group[i] = len(leaders)
-        leaders.append(i)
+        group[i] = count
+        count += 1
         for j in order:
             if group[j] < 0 and tied(timings[i], timings[j], noise):
                 group[j] = group[i]
