@@ -19,7 +19,9 @@ CPU). :func:`set_up_numba` does that refresh itself, without two costs that come
   compiling the demo's kernels on an empty cache.
 
 And the kernels are compiled at LLVM's ``-O1`` instead of numba's default ``-O3`` unless
-``NUMBA_OPT`` is set (:func:`use_default_opt_level`).
+``NUMBA_OPT`` is set (:func:`use_default_opt_level`), and processes that compile into one
+cache folder at the same time cannot leave a specialisation's index entry pointing at
+another's machine code (:func:`safe_cache_writes`).
 
 This module is outside ``engine/kernels/`` on purpose: every edit there drops the kernels'
 cache (:func:`engine.kernels.drop_stale_cache`).
@@ -27,8 +29,10 @@ cache (:func:`engine.kernels.drop_stale_cache`).
 
 from __future__ import annotations
 
+import contextlib
 import importlib.machinery
 import importlib.util
+import itertools
 import os
 import sys
 
@@ -169,3 +173,88 @@ def faster_flag_comparison() -> bool:
     TargetConfig.__eq__ = __eq__
     TargetConfig.__hash__ = __hash__
     return True
+
+
+def safe_cache_writes() -> bool:
+    """Make numba's cache writes (``numba.core.caching.IndexDataCacheFile``) safe for several
+    processes compiling into one cache folder at once, and its reads check that a data file
+    holds the specialisation its index entry names; True if done (numba 0.60–0.69, whose
+    class this was checked against), False otherwise.
+
+    Why: numba saves a new specialisation by reading the function's index, taking the first
+    data file number the index does not use, writing the index and then the data, with
+    nothing held between the read and the writes. Two processes saving two specialisations
+    of one function at the same time (two pytest-xdist workers, ``spectrashade batch``'s
+    local workers, a render and its compile-ahead worker, on a cold cache) both take the
+    same number: one index entry is lost, and for a while, or for good when the writes
+    interleave as index A, index B, data B, data A, the survivor names the other
+    specialisation's file. A later process then loads machine code compiled for other
+    argument types: ``_face_supports`` has a C-contiguous and an any-layout specialisation,
+    ``_phong_rgb_run`` one for a literal 0, and a caller compiled against such a callee keeps
+    its code. Eight processes each compiling one specialisation of one function at once left
+    6–7 entries of 8 in five of six trials (tests/test_startup.py).
+
+    The replacement ``save`` holds an exclusive ``flock`` on the cache folder from reading
+    the index to writing it (POSIX; elsewhere it is not held), and writes the data before
+    the index, so a process reading without the lock finds an entry only once its data file
+    is whole. The replacement ``load`` treats a data file whose signature differs from the
+    entry's (files left by a numba without this) as missing: numba compiles and saves it
+    again. Files, names and formats are numba's own, so other numba code and other numba
+    installations read and write the same cache as before."""
+    try:
+        import numba
+        from numba.core import caching
+        from numba.core.typing.templates import Signature
+    except ImportError:
+        return False
+    version = tuple(int(part) for part in numba.__version__.split(".")[:2] if part.isdigit())
+    cls = getattr(caching, "IndexDataCacheFile", None)
+    if not (0, 60) <= version < (0, 70) or cls is None or not all(
+            hasattr(cls, name) for name in ("_load_index", "_save_index", "_save_data", "_data_name")):
+        return False
+    if getattr(cls.save, "_spectrashade", False):
+        return True
+    numba_load = cls.load
+
+    def save(self, key, data):
+        with _folder_lock(self._cache_path):
+            overloads = self._load_index()
+            data_name = overloads.get(key)
+            if data_name is None:
+                existing = set(overloads.values())
+                data_name = next(name for name in map(self._data_name, itertools.count(1))
+                                 if name not in existing)
+            self._save_data(data_name, data)
+            overloads[key] = data_name
+            self._save_index(overloads)
+
+    def load(self, key):
+        data = numba_load(self, key)
+        # CompileResult._reduce: (library, fndesc, environment, signature, ...)
+        if isinstance(data, tuple) and len(data) > 3 and isinstance(data[3], Signature) \
+                and isinstance(key, tuple) and key and tuple(data[3].args) != tuple(key[0]):
+            return None
+        return data
+
+    save._spectrashade = True
+    cls.save = save
+    cls.load = load
+    return True
+
+
+@contextlib.contextmanager
+def _folder_lock(folder: str):
+    """An exclusive ``flock`` on ``folder`` (a directory's file descriptor) while the block
+    runs; nothing where ``fcntl`` or the folder is missing (numba then writes unlocked)."""
+    try:
+        import fcntl
+
+        fd = os.open(folder, os.O_RDONLY)
+    except (ImportError, OSError):
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing the descriptor releases the lock

@@ -456,6 +456,96 @@ def test_kernels_compile_at_the_default_opt_level_unless_numba_opt_is_set():
     assert out == ["3", "1"]
 
 
+_CACHED_FUNCTION = """from numba import njit
+
+@njit(cache=True)
+def f(x):
+    return x * 2 + 1
+"""
+_SPECIALISATIONS = ("int8", "int16", "int32", "int64", "uint8", "uint16", "float32", "float64")
+
+
+def _cache_entries(folder, module_folder) -> list[tuple[tuple, tuple]]:
+    """(index key's argument types, data file's signature's argument types) of every entry of
+    numba's cache index in ``folder`` (one function's, from a module in ``module_folder``)."""
+    import pickle
+
+    (index,) = folder.glob("*.nbi")
+    with open(index, "rb") as f:
+        pickle.load(f)  # numba's version
+        _stamp, overloads = pickle.loads(f.read())
+    sys.path.insert(0, str(module_folder))  # the data's function descriptor names its module
+    try:
+        return [(tuple(key[0]), tuple(pickle.loads((folder / name).read_bytes())[3].args))
+                for key, name in overloads.items()]
+    finally:
+        sys.path.remove(str(module_folder))
+
+
+def _cached_function_env(tmp_path):
+    import os
+
+    from conftest import ROOT
+
+    (tmp_path / "cachedfn.py").write_text(_CACHED_FUNCTION)
+    return dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"),
+                PYTHONPATH=os.pathsep.join([str(ROOT), str(tmp_path)]))
+
+
+def test_processes_compiling_one_function_at_once_keep_every_specialisation(tmp_path):
+    """Eight processes, started together after their imports, each compile and save one
+    specialisation of one cached function into one folder: the index holds all eight, each
+    naming the data file of its own signature (numba alone lost one or two of eight in five
+    of six trials: engine.numba_setup.safe_cache_writes)."""
+    import time
+
+    env = _cached_function_env(tmp_path)
+    go = tmp_path / "go"
+    code = ("import sys, time, numpy as np\nimport engine.kernels\nimport cachedfn\n"
+            f"while not __import__('os').path.exists({str(go)!r}): time.sleep(0.005)\n"
+            "print(repr(cachedfn.f(getattr(np, sys.argv[1])(3))))")
+    procs = [subprocess.Popen([sys.executable, "-c", code, t], env=env, stdout=subprocess.PIPE,
+                              text=True) for t in _SPECIALISATIONS]
+    time.sleep(3.0)  # imports done: the compiles and saves start at once
+    go.touch()
+    outs = [p.communicate(timeout=120)[0].strip() for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    assert outs == ["7.0" if t.startswith("float") else "7" for t in _SPECIALISATIONS]
+    (folder,) = {p.parent for p in (tmp_path / "cache").rglob("*.nbi")}
+    entries = _cache_entries(folder, tmp_path)
+    assert sorted(str(key[0]) for key, _ in entries) == sorted(_SPECIALISATIONS)
+    assert all(key == data for key, data in entries)
+
+
+def test_a_cache_entry_naming_another_specialisations_file_is_compiled_again(tmp_path):
+    """An index whose two entries name each other's data files (what numba's unlocked saves
+    leave when they interleave): a process loads neither wrong file, compiles both again
+    (numba alone ran the float64 code for the int64 call: 7.0), and saves them right."""
+    import pickle
+
+    from numba.core.serialize import dumps
+
+    env = _cached_function_env(tmp_path)
+    code = ("import numpy as np\nimport engine.kernels\nimport cachedfn\n"
+            "print(repr(cachedfn.f(np.int64(3))), repr(cachedfn.f(3.0)))")
+    run = lambda: subprocess.run([sys.executable, "-c", code], env=env, check=True,  # noqa: E731
+                                 capture_output=True, text=True).stdout.split()
+    assert run() == ["7", "7.0"]
+    (index,) = (tmp_path / "cache").rglob("*.nbi")
+    with open(index, "rb") as f:
+        version = pickle.load(f)
+        stamp, overloads = pickle.loads(f.read())
+    a, b = overloads
+    overloads[a], overloads[b] = overloads[b], overloads[a]
+    with open(index, "wb") as f:
+        pickle.dump(version, f, protocol=-1)
+        f.write(dumps((stamp, overloads)))
+    assert any(key != data for key, data in _cache_entries(index.parent, tmp_path))
+    assert run() == ["7", "7.0"]
+    entries = _cache_entries(index.parent, tmp_path)
+    assert len(entries) == 2 and all(key == data for key, data in entries)
+
+
 def test_numba_flags_compare_and_hash_as_numba_defines_them():
     """After :func:`faster_flag_comparison`, compile flags (numba's ``Flags``) compare equal
     exactly when numba's definition, ``values() == values()``, says so, and equal flags hash
