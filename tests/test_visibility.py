@@ -336,6 +336,11 @@ def test_large_objects_support_bits_from_their_hulls_against_brute_force(monkeyp
     np.testing.assert_array_equal(bvh.face_support, want)
     assert set(bvh.face_support[objects == 0]) == {1}
     assert {0, 1} <= set(bvh.face_support[objects == 1])
+    # the sampled faces (every k-th) went in as a contiguous array, like the others: one
+    # specialisation of the branch-and-bound kernel, not a second for numba's layout "A"
+    assert [t.layout for t in visibility._face_supports.signatures[0] if hasattr(t, "layout")]
+    assert {t.layout for sig in visibility._face_supports.signatures for t in sig
+            if hasattr(t, "layout")} == {"C"}
 
 
 def test_two_level_bvh_and_its_shortcuts_answer_as_one_tree():

@@ -587,7 +587,7 @@ def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, 
     isc = np.empty((RUN_INDICES if three else 0, width), dtype=np.int64)
     # the row is walked in runs of one face (its material and shading read once a run);
     # consecutive runs of one material's Phong faces join into one _phong_rgb_run
-    j0 = 0
+    j0 = np.int64(0)  # not a literal 0: _phong_rgb_run would be compiled for Literal[int](0) too
     while j0 < width:
         f = fid_row[j0]
         face_end = j0 + 1

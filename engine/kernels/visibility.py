@@ -531,7 +531,9 @@ def _support_bits(positions, faces, ids, fobj, plane, margin, lo, hi, child, cou
     candidates = {}  # object: (its faces, the vertices of its non-degenerate faces)
     for k in np.flatnonzero(np.bincount(tree_object, minlength=roots.shape[0]) >= HULL_FACES):
         fk = np.flatnonzero(fobj == k)
-        sample = fk[::max(1, fk.size // HULL_SAMPLE)]
+        # a contiguous copy: a strided view has numba layout 'A', which would compile
+        # _face_supports a second time (its other call passes a contiguous array)
+        sample = np.ascontiguousarray(fk[::max(1, fk.size // HULL_SAMPLE)])
         # the sample's bits, and what the rest of the object's would cost (one thread's
         # qhull against every thread's branch-and-bound)
         visits = run_parts(_face_supports, lo, hi, child, count, tris, root, plane, margin,
