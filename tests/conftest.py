@@ -129,3 +129,28 @@ def top_view_ground_xz(view: float, width: int, height: int) -> tuple[np.ndarray
     u = (1.0 - 2.0 * (np.arange(height) + 0.5) / height) * half
     xx, uu = np.meshgrid(x, u, indexing="xy")
     return xx, -uu
+
+
+FULL_KERNEL_FILES = frozenset({"test_textures.py", "test_assets.py", "test_kt_textures.py",
+                               "test_transmission.py", "test_interpolation.py"})
+"""Test files whose renders run the full specialisation of the shading pass (textured or
+transmitting materials, ``engine.rendering.full_shading``), whose cold compile is the
+longest of all (50-75 s of CPU in the fresh-clone suite)."""
+
+
+def pytest_xdist_make_scheduler(config, log):
+    """With ``--dist loadfile`` (the default, pyproject.toml), :data:`FULL_KERNEL_FILES` are one
+    unit of work, run by one xdist worker, so that the full shading kernel is compiled by that
+    worker alone and not by both at once (in a cold suite both did: test_textures.py and
+    test_assets.py each spent 50-75 s compiling it); the other worker loads it from numba's
+    cache when it needs it later. Other files are distributed a file at a time, as usual."""
+    if config.getoption("dist", None) != "loadfile":
+        return None
+    from xdist.scheduler import LoadFileScheduling
+
+    class FullKernelTogether(LoadFileScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            file = super()._split_scope(nodeid)
+            return "full shading kernel" if Path(file).name in FULL_KERNEL_FILES else file
+
+    return FullKernelTogether(config, log)
