@@ -34,21 +34,19 @@ import threading
 from pathlib import Path
 from typing import Any
 
-COLD_COMPILE_SECONDS = "about 13-18 s"
+COLD_COMPILE_SECONDS = "about 15-60 s"
 """What compiling the demo's kernels takes on a cold cache on 2 cores, in the render and its
-worker: the README's first command on empty caches took 13.6-16.8 s of wall clock (six runs,
-25-30 s of CPU) on the project's VM while its host was busy; before the rasterizer's kernels
-became plain ones, 14.0 s when the host was quiet and 18.5-20.0 s when it was slower for
-everything (docs/benchmarks.md, "Start-up and compile time"). Kept here, not in
-the kernels package, whose every edit drops the kernel cache
-(:func:`engine.kernels.drop_stale_cache`)."""
-COLD_COMPILE_SECONDS_FULL = "about 30-45 s"
+worker: the README's first command on an empty numba cache took 12.6-16.8 s of wall clock on
+the project's earlier Intel VM, and 26-39 s on its AMD EPYC VM, whose speed varies through the
+day: 32-64 s (56-104 s of CPU) within one hour of 2026-12-17 for the same code
+(docs/benchmarks.md, "Start-up and compile time"). Kept here, not in the kernels package,
+whose every edit drops the kernel cache (:func:`engine.kernels.drop_stale_cache`)."""
+COLD_COMPILE_SECONDS_FULL = "about 35-90 s"
 """The same for a scene whose shading pass is the full specialisation (textured or
 transmitting materials, :func:`engine.rendering.full_shading`): a cold ``spectrashade
-render`` of data/scenes/stained_glass.toml took 35.3-42.9 s of wall clock (67-76 s of CPU,
-three runs) and of filters.toml 33.5-33.9 s (61-62 s) on the VM whose demo took 13.6-16.8 s,
-while its host was busy; before the render compiled ``texture_row`` itself
-(:data:`PARENT_SHARE`), 50.9-54.0 s and 43.2 s."""
+render`` of data/scenes/stained_glass.toml took 35.3-42.9 s of wall clock (67-76 s of CPU)
+on the Intel VM whose demo took 13.6-16.8 s, and 67.9 s (132 s of CPU) on the AMD VM in the
+hour its demo took 50-64 s."""
 
 
 def cold_compile_estimate(scene: Any) -> str:
