@@ -245,7 +245,9 @@ def safe_cache_writes() -> bool:
 @contextlib.contextmanager
 def _folder_lock(folder: str):
     """An exclusive ``flock`` on ``folder`` (a directory's file descriptor) while the block
-    runs; nothing where ``fcntl`` or the folder is missing (numba then writes unlocked)."""
+    runs; nothing where ``fcntl`` is missing, the folder cannot be opened or the file system
+    refuses the lock (some network file systems: ``ENOLCK``): numba then writes unlocked, as
+    it always did, rather than fail the compile."""
     try:
         import fcntl
 
@@ -254,7 +256,10 @@ def _folder_lock(folder: str):
         yield
         return
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError:
+            pass
         yield
     finally:
         os.close(fd)  # closing the descriptor releases the lock

@@ -546,6 +546,36 @@ def test_a_cache_entry_naming_another_specialisations_file_is_compiled_again(tmp
     assert len(entries) == 2 and all(key == data for key, data in entries)
 
 
+def test_the_cache_folder_lock_excludes_other_processes_and_never_fails_a_save(tmp_path,
+                                                                             monkeypatch):
+    """While _folder_lock holds a folder, another process cannot flock it; a folder that is
+    missing, or a file system that refuses the lock (ENOLCK), runs the block unlocked."""
+    import errno
+    import fcntl
+
+    from engine.numba_setup import _folder_lock
+
+    probe = ("import fcntl, os, sys\nfd = os.open(sys.argv[1], os.O_RDONLY)\n"
+             "try:\n    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)\n    print('free')\n"
+             "except BlockingIOError:\n    print('held')")
+    try_lock = lambda: subprocess.run([sys.executable, "-c", probe, str(tmp_path)],  # noqa: E731
+                                      check=True, capture_output=True, text=True).stdout.strip()
+    with _folder_lock(str(tmp_path)):
+        assert try_lock() == "held"
+    assert try_lock() == "free"
+    ran = []
+    with _folder_lock(str(tmp_path / "missing")):
+        ran.append("missing")
+
+    def refuse(fd, operation):
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(fcntl, "flock", refuse)
+    with _folder_lock(str(tmp_path)):
+        ran.append("refused")
+    assert ran == ["missing", "refused"]
+
+
 def test_numba_flags_compare_and_hash_as_numba_defines_them():
     """After :func:`faster_flag_comparison`, compile flags (numba's ``Flags``) compare equal
     exactly when numba's definition, ``values() == values()``, says so, and equal flags hash
