@@ -257,6 +257,37 @@ def _serial_case(folder: Path, light: str, patch: str, mode: str) -> dict[str, f
     return out
 
 
+def _post_mortem(row: dict[str, str], folder: Path) -> str:
+    """What a mismatched cluster row tells on a second look: the case run again, in a fresh
+    process with this session's caches (the same answer as the cluster's points at the
+    shared numba or colour-table cache, the serial one at the worker's own history), and
+    copies of both caches next to the test's files for a later look (the session's
+    colour-table folder is deleted when the session ends)."""
+    import shutil
+
+    from engine.kernels import kernel
+
+    keep = folder.parent / "post-mortem"
+    tables = os.environ.get("SPECTRASHADE_CACHE_DIR")
+    if tables and Path(tables).is_dir():
+        shutil.copytree(tables, keep / "colour-tables", dirs_exist_ok=True)
+    kernels = Path(kernel("shading.shade_pixel_rows")._cache._cache_path)
+    (keep / "numba").mkdir(parents=True, exist_ok=True)
+    for f in kernels.glob("*.nb[ic]"):
+        shutil.copy2(f, keep / "numba" / f.name)
+    code = ("import sys\nfrom engine.tools.study import load_study\nfrom engine.tools import batch\n"
+            "study = load_study(sys.argv[1])\n"
+            "case = next(c for c in study.cases if c.case_id == sys.argv[2])\n"
+            "r = batch.run_case(study.scenes[case.scene], study.task(case))\n"
+            "print(r['de2000_mean'], r['luminance'], r['luminance_rgb'])")
+    again = subprocess.run([sys.executable, "-c", code, str(folder / "study.toml"), row["case_id"]],
+                           cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300)
+    return (f"\ncluster row: de2000_mean {row['de2000_mean']}, luminance {row['luminance']}, "
+            f"luminance_rgb {row['luminance_rgb']}, worker {row['worker']}, case {row['case']}; "
+            f"the case again in a fresh process: {again.stdout.strip() or again.stderr[-500:]}; "
+            f"caches copied to {keep}")
+
+
 def _assert_rows_match_serial(rows: list[dict[str, str]], folder: Path) -> None:
     expected = {(l, p, m) for l in LIGHTS for p in PATCHES for m in ("exact", "spectral")}
     assert {(r["light"], r["material"], r["mode"]) for r in rows} == expected
@@ -268,9 +299,13 @@ def _assert_rows_match_serial(rows: list[dict[str, str]], folder: Path) -> None:
             assert key in r, key
             if isinstance(value, int):
                 assert int(r[key]) == value, (key, r)
-            else:
-                np.testing.assert_allclose(float(r[key]), value, rtol=1e-9, atol=1e-9,
-                                           err_msg=f"{key} of {r['light']}, {r['material']}, {r['mode']}")
+            elif not np.isclose(float(r[key]), value, rtol=1e-9, atol=1e-9):
+                # an intermittent mismatch, seen in 2 of 4 fresh-clone suites on 2026-12-17
+                # and never alone: the message carries what a second look finds
+                np.testing.assert_allclose(
+                    float(r[key]), value, rtol=1e-9, atol=1e-9,
+                    err_msg=f"{key} of {r['light']}, {r['material']}, {r['mode']}; serial "
+                            f"luminance_rgb {ref['luminance_rgb']}" + _post_mortem(r, folder))
         if r["mode"] == "exact":
             assert float(r["de2000_exact_max"]) == 0.0
 
