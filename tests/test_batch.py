@@ -300,7 +300,7 @@ def _assert_rows_match_serial(rows: list[dict[str, str]], folder: Path) -> None:
             if isinstance(value, int):
                 assert int(r[key]) == value, (key, r)
             elif not np.isclose(float(r[key]), value, rtol=1e-9, atol=1e-9):
-                # an intermittent mismatch, seen in 2 of 4 fresh-clone suites on 2026-12-17
+                # an intermittent mismatch, seen in 2 of 7 fresh-clone suites on 2026-12-17
                 # and never alone: the message carries what a second look finds
                 np.testing.assert_allclose(
                     float(r[key]), value, rtol=1e-9, atol=1e-9,
