@@ -143,8 +143,7 @@ def faster_flag_comparison() -> bool:
         from numba.core.targetconfig import TargetConfig
     except ImportError:
         return False
-    version = tuple(int(part) for part in numba.__version__.split(".")[:2] if part.isdigit())
-    if not (0, 60) <= version < (0, 70):
+    if not _checked_numba(numba):
         return False
     if getattr(TargetConfig.__eq__, "_spectrashade", False):
         return True
@@ -175,6 +174,13 @@ def faster_flag_comparison() -> bool:
     return True
 
 
+def _checked_numba(numba) -> bool:
+    """Whether the installed numba is one whose internals the patches here were checked
+    against (0.60–0.69)."""
+    version = tuple(int(part) for part in numba.__version__.split(".")[:2] if part.isdigit())
+    return (0, 60) <= version < (0, 70)
+
+
 def safe_cache_writes() -> bool:
     """Make numba's cache writes (``numba.core.caching.IndexDataCacheFile``) safe for several
     processes compiling into one cache folder at once, and its reads check that a data file
@@ -189,9 +195,9 @@ def safe_cache_writes() -> bool:
     same number: one index entry is lost, and for a while, or for good when the writes
     interleave as index A, index B, data B, data A, the survivor names the other
     specialisation's file. A later process then loads machine code compiled for other
-    argument types: ``_face_supports`` has a C-contiguous and an any-layout specialisation,
-    ``_phong_rgb_run`` one for a literal 0, and a caller compiled against such a callee keeps
-    its code. Eight processes each compiling one specialisation of one function at once left
+    argument types (as ``_face_supports``' C-contiguous and any-layout specialisations and
+    ``_phong_rgb_run``'s for a literal 0 could, before each was made one), and a caller
+    compiled against such a callee keeps its code. Eight processes each compiling one specialisation of one function at once left
     6–7 entries of 8 in five of six trials (tests/test_startup.py).
 
     The replacement ``save`` holds an exclusive ``flock`` on the cache folder from reading
@@ -207,9 +213,8 @@ def safe_cache_writes() -> bool:
         from numba.core.typing.templates import Signature
     except ImportError:
         return False
-    version = tuple(int(part) for part in numba.__version__.split(".")[:2] if part.isdigit())
     cls = getattr(caching, "IndexDataCacheFile", None)
-    if not (0, 60) <= version < (0, 70) or cls is None or not all(
+    if not _checked_numba(numba) or cls is None or not all(
             hasattr(cls, name) for name in ("_load_index", "_save_index", "_save_data", "_data_name")):
         return False
     if getattr(cls.save, "_spectrashade", False):
