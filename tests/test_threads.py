@@ -122,3 +122,107 @@ def test_transmission_on_threads_equals_one_thread():
             numba.set_num_threads(old)
         assert np.array_equal(alone.xyz, threaded.xyz) and np.array_equal(alone.rgb, threaded.rgb)
         assert np.ptp(threaded.rgb) > 0.1
+
+
+def _uncounted_sources() -> list[tuple[str, str, int, str, bool]]:
+    """(file, function, line, argument, held) for every ``uncounted(x)`` or
+    ``_uncounted_triangles(x)`` in engine/kernels: ``held`` when x is a parameter of the
+    function, a field of one, or a name bound to one of those (``o = occluders``)."""
+    import ast
+    from pathlib import Path
+
+    found = []
+    for path in sorted((Path(__file__).resolve().parents[1] / "engine" / "kernels").glob("*.py")):
+        for fn in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(fn, ast.FunctionDef):
+                continue
+            params = {a.arg for a in fn.args.args}
+            aliases = set()
+            for node in ast.walk(fn):
+                if isinstance(node, ast.Assign) and len(node.targets) == 1 \
+                        and isinstance(node.targets[0], ast.Name):
+                    v = node.value.value if isinstance(node.value, ast.Attribute) else node.value
+                    if isinstance(v, ast.Name) and v.id in params:
+                        aliases.add(node.targets[0].id)
+            for node in ast.walk(fn):
+                if isinstance(node, ast.Call) and getattr(node.func, "id", None) in (
+                        "uncounted", "_uncounted_triangles"):
+                    arg = node.args[0]
+                    base = arg.value if isinstance(arg, ast.Attribute) else arg
+                    held = isinstance(base, ast.Name) and (base.id in params or base.id in aliases)
+                    found.append((path.name, fn.name, node.lineno, ast.unparse(arg), held))
+    return found
+
+
+def test_every_uncounted_view_is_of_an_array_its_caller_holds():
+    """numba frees a local array after its last use, not at the end of its function, so an
+    uncounted view of an array made in the same function points into freed memory (the
+    rasterizer's tile scratch and the view layers' insertion scratch did, until 2026-12-17).
+    Every view in the kernels is taken of an argument or an argument's field."""
+    found = _uncounted_sources()
+    assert len(found) > 50  # the scan sees the kernels' views
+    assert [f for f in found if not f[4]] == []
+
+
+def test_numba_frees_a_local_array_after_its_last_use():
+    """The premise of the check above, measured: an array allocated after a local array's
+    last use gets its memory (glibc's allocator), and an uncounted view of the local then
+    reads the new array's zeros, not the ones written through it."""
+    from numba import njit
+
+    from engine.kernels.threads import uncounted
+
+    @njit
+    def sum_through_view(n):
+        a = np.empty(n)
+        view = uncounted(a)
+        view[:] = 1.0
+        b = np.zeros(n)  # a is dead here: b may take its memory
+        return view.sum(), view.ctypes.data == b.ctypes.data
+
+    total, reused = sum_through_view(64)
+    # glibc hands a freed block of this size to the next allocation of its size at once
+    assert reused and total == 0.0
+
+
+def test_the_rasterizer_is_exact_while_another_thread_allocates_from_its_heap():
+    """The use-after-free above, as a user met it: the tile scratch was freed before the tiles
+    were drawn, so another thread allocating from the same heap (MALLOC_ARENA_MAX=1 makes every
+    thread share one) took it while it was written. Before the fix the child aborted on heap
+    corruption (SIGABRT or SIGSEGV) within 100 rasterizations, in every one of 9 runs; now 300
+    give the same G-buffer bit for bit."""
+    import subprocess
+    import sys
+
+    code = """
+import sys, threading
+import numpy as np
+from engine.kernels.raster import Projection, rasterize
+from engine.meshes import icosphere_arrays
+vertices, faces = icosphere_arrays(3, 1.0)
+cam = vertices + np.array([0.0, 0.0, 4.0])
+projection = Projection(near=0.1, perspective=True, scale_x=3.0, scale_y=3.0, width=96, height=96)
+face_ref, bary_ref, _ = rasterize(cam, faces, projection)
+stop = False
+sys.setswitchinterval(1e-5)
+def allocate():
+    kept = []
+    while not stop:
+        for n in (1024, 512, 1030, 518, 2048):  # float64s: the tile scratch's sizes and more
+            kept.append(np.full(n, 7.0))
+        del kept[:-40]
+thread = threading.Thread(target=allocate, daemon=True)
+thread.start()
+differ = 0
+for _ in range(300):
+    face_id, bary, _ = rasterize(cam, faces, projection)
+    differ += not (np.array_equal(face_id, face_ref) and np.array_equal(bary, bary_ref))
+stop = True
+thread.join()
+print(differ)
+"""
+    env = dict(os.environ, MALLOC_ARENA_MAX="1")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, (out.returncode, out.stderr[-2000:])
+    assert out.stdout.split() == ["0"]

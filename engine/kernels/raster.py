@@ -390,6 +390,18 @@ def _span(lo, hi, s, dy, inv_dy, ox, r):
 
 @njit(cache=True, error_model="numpy", nogil=True)
 def _rasterize_tiles(part, parts, tris, bins, projection, tile, affine, gbuffer):
+    """Part ``part`` of ``parts`` of the rasterization (:func:`_draw_tiles`), with its
+    tile-sized scratch. The scratch is made here and passed down as arguments because
+    :func:`_draw_tiles` reads and writes it through uncounted views: numba frees a local
+    array after its last use, not at the end of its function, so views of an array made in
+    the same function would point into freed memory (:func:`~engine.kernels.threads.uncounted`)."""
+    n = tile * tile
+    return _draw_tiles(part, parts, tris, bins, projection, tile, affine, gbuffer,
+                       np.empty(n), np.empty(n, dtype=np.int32), np.empty(n), np.empty(n))
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def _draw_tiles(part, parts, tris, bins, projection, tile, affine, gbuffer, tz_, tf_, tb1_, tb2_):
     """Part ``part`` of ``parts`` of the rasterization (:func:`rasterize` runs the parts on
     threads, :func:`~engine.kernels.threads.run_parts`): the tiles
     ``bins.order[part·T // parts:(part + 1)·T // parts]``, into ``gbuffer``: ``face_id``,
@@ -398,8 +410,10 @@ def _rasterize_tiles(part, parts, tris, bins, projection, tile, affine, gbuffer)
     ones.
 
     Each tile keeps its depth, face and barycentrics in tile-sized scratch arrays (in the
-    L1 cache) while its triangles are drawn, and writes the G-buffer once at the end. The
-    arrays are read and written through uncounted views (:func:`_count_tiles`: why)."""
+    L1 cache) while its triangles are drawn, and writes the G-buffer once at the end:
+    ``tz_`` (tile², float64 depth keys), ``tf_`` (int32 faces), ``tb1_``, ``tb2_`` (float64
+    barycentrics). The arrays are read and written through uncounted views
+    (:func:`_count_tiles`: why)."""
     tris = _uncounted_triangles(tris)
     offsets, items, order = uncounted(bins.offsets), uncounted(bins.items), uncounted(bins.order)
     face_id, bary = uncounted(gbuffer.face_id), uncounted(gbuffer.bary)
@@ -411,10 +425,6 @@ def _rasterize_tiles(part, parts, tris, bins, projection, tile, affine, gbuffer)
     n_tiles = order.shape[0]
     keep_z = zbuf.shape[0] > 0
     nf = faces.shape[0]
-    tz_ = np.empty(tile * tile)
-    tf_ = np.empty(tile * tile, dtype=np.int32)
-    tb1_ = np.empty(tile * tile)
-    tb2_ = np.empty(tile * tile)
     tz, tf, tb1, tb2 = uncounted(tz_), uncounted(tf_), uncounted(tb1_), uncounted(tb2_)
     for kk in range(part * n_tiles // parts, (part + 1) * n_tiles // parts):
         k = order[kk]

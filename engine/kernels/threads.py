@@ -74,8 +74,16 @@ def uncounted(typingctx, a):
     loops on threads: every array argument of an inline helper in a loop is counted up and
     down again (an atomic add, on a cache line every thread shares) where numba's pruning
     cannot pair the counts, which a helper with more than one exit defeats; the view's
-    counts are a test of a null pointer. It must not outlive ``a``: use it only inside the
-    function that holds ``a``, never store or return it."""
+    counts are a test of a null pointer.
+
+    The view must not outlive ``a``, so take it only of an argument of the calling function
+    or a field of one (its caller holds them for the whole call), never of an array made in
+    the same function: numba frees a local array after its *last use*, not at the end of its
+    function, so a view of ``np.empty(n)`` points into freed memory from the next statement
+    on, where the next allocation of that size lands (wrong frames, and segfaults when
+    another thread allocates from the same heap). Scratch is made by a caller and passed in
+    (:func:`engine.kernels.raster._rasterize_tiles`); tests/test_threads.py checks every use.
+    Never store or return the view."""
     if not isinstance(a, types.Array):
         return None
 

@@ -1737,6 +1737,20 @@ def view_layers(transmitters, rays, face_id, bary, positions, faces, layer_face,
 @njit(cache=True, error_model="numpy", nogil=True)
 def _view_layer_rows(part, parts, transmitters, rays, face_id, bary, positions, faces,
                      layer_face, layer_bary):
+    """Rows part, part + parts, … of :func:`view_layers` (:func:`_cast_layer_rows`), with
+    the scratch of its layer insertion (M + 1 hits' distance, face, u, v and material),
+    made here and passed down as arguments: :func:`_cast_layer_rows` uses it through
+    uncounted views, which must not outlive their arrays, and numba frees a local array
+    after its last use (:func:`~engine.kernels.threads.uncounted`)."""
+    cap = layer_face.shape[0] + 1
+    return _cast_layer_rows(part, parts, transmitters, rays, face_id, bary, positions, faces,
+                            layer_face, layer_bary, np.empty(cap), np.empty(cap, dtype=np.int64),
+                            np.empty(cap), np.empty(cap), np.empty(cap, dtype=np.int64))
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def _cast_layer_rows(part, parts, transmitters, rays, face_id, bary, positions, faces,
+                     layer_face, layer_bary, ht_, hf_, hu_, hv_, hm_):
     """Rows part, part + parts, … of :func:`view_layers` (interleaved: the transmitting
     faces may cover a band of the image); returns their pixels with more than M layers.
     A plain kernel on a thread rather than a ``prange`` loop (5–8 s more CPU to compile as
@@ -1750,11 +1764,6 @@ def _view_layer_rows(part, parts, transmitters, rays, face_id, bary, positions, 
     child, count, face, face_filter = o.child, o.count, o.face, o.face_filter
     cap = n_layers + 1
     stack = np.empty(STACK, dtype=np.int64)
-    ht_ = np.empty(cap)  # _insert_layer's scratch, held here, passed as uncounted views
-    hf_ = np.empty(cap, dtype=np.int64)
-    hu_ = np.empty(cap)
-    hv_ = np.empty(cap)
-    hm_ = np.empty(cap, dtype=np.int64)
     ht, hf, hu = uncounted(ht_), uncounted(hf_), uncounted(hu_)
     hv, hm = uncounted(hv_), uncounted(hm_)
     over = 0
