@@ -124,33 +124,52 @@ def test_transmission_on_threads_equals_one_thread():
         assert np.ptp(threaded.rgb) > 0.1
 
 
-def _uncounted_sources() -> list[tuple[str, str, int, str, bool]]:
+def _uncounted_sources(sources: dict[str, str] | None = None) -> list[tuple[str, str, int, str, bool]]:
     """(file, function, line, argument, held) for every ``uncounted(x)`` or
     ``_uncounted_triangles(x)`` in engine/kernels: ``held`` when x is a parameter of the
-    function, a field of one, or a name bound to one of those (``o = occluders``)."""
+    function, a field of one, or a name bound to one of those (``o = occluders``), and the
+    function binds that name to nothing else (but views: ``tris = _uncounted_triangles(tris)``)."""
     import ast
     from pathlib import Path
 
+    viewers = ("uncounted", "_uncounted_triangles")
+    if sources is None:
+        kernels = Path(__file__).resolve().parents[1] / "engine" / "kernels"
+        sources = {p.name: p.read_text() for p in sorted(kernels.glob("*.py"))}
     found = []
-    for path in sorted((Path(__file__).resolve().parents[1] / "engine" / "kernels").glob("*.py")):
-        for fn in ast.walk(ast.parse(path.read_text())):
+    for name, text in sources.items():
+        for fn in ast.walk(ast.parse(text)):
             if not isinstance(fn, ast.FunctionDef):
                 continue
             params = {a.arg for a in fn.args.args}
-            aliases = set()
+            aliases, rebound = set(), set()
             for node in ast.walk(fn):
                 if isinstance(node, ast.Assign) and len(node.targets) == 1 \
                         and isinstance(node.targets[0], ast.Name):
                     v = node.value.value if isinstance(node.value, ast.Attribute) else node.value
                     if isinstance(v, ast.Name) and v.id in params:
                         aliases.add(node.targets[0].id)
+                        continue
+                targets = (node.targets if isinstance(node, ast.Assign) else [node.target]
+                           if isinstance(node, (ast.AugAssign, ast.AnnAssign, ast.For)) else [])
+                value = getattr(node, "value", None)
+                calls = value.elts if isinstance(value, ast.Tuple) else [value]
+                if all(isinstance(c, ast.Call) and getattr(c.func, "id", None) in viewers
+                       for c in calls):
+                    continue
+                while targets:  # names bound (not a[i] = ..., which binds none)
+                    t = targets.pop()
+                    if isinstance(t, ast.Name):
+                        rebound.add(t.id)
+                    elif isinstance(t, (ast.Tuple, ast.List, ast.Starred)):
+                        targets += t.elts if not isinstance(t, ast.Starred) else [t.value]
             for node in ast.walk(fn):
-                if isinstance(node, ast.Call) and getattr(node.func, "id", None) in (
-                        "uncounted", "_uncounted_triangles"):
+                if isinstance(node, ast.Call) and getattr(node.func, "id", None) in viewers:
                     arg = node.args[0]
                     base = arg.value if isinstance(arg, ast.Attribute) else arg
-                    held = isinstance(base, ast.Name) and (base.id in params or base.id in aliases)
-                    found.append((path.name, fn.name, node.lineno, ast.unparse(arg), held))
+                    held = (isinstance(base, ast.Name) and base.id not in rebound
+                            and (base.id in params or base.id in aliases))
+                    found.append((name, fn.name, node.lineno, ast.unparse(arg), held))
     return found
 
 
@@ -162,6 +181,28 @@ def test_every_uncounted_view_is_of_an_array_its_caller_holds():
     found = _uncounted_sources()
     assert len(found) > 50  # the scan sees the kernels' views
     assert [f for f in found if not f[4]] == []
+
+
+def test_the_uncounted_check_tells_held_arrays_from_local_ones():
+    code = """
+def good(a, bundle, n):
+    o = bundle
+    x, y = uncounted(a), uncounted(o.lo)
+    t = _uncounted_triangles(bundle.tris)
+    a[0] = 1.0
+def local(n):
+    a = np.empty(n)
+    return uncounted(a)
+def rebound(a, n):
+    a = np.empty(n)
+    return uncounted(a)
+def unpacked(a, n):
+    a, b = np.empty(n), np.empty(n)
+    return uncounted(a)
+"""
+    held = {(f[1], f[3]): f[4] for f in _uncounted_sources({"example.py": code})}
+    assert held == {("good", "a"): True, ("good", "o.lo"): True, ("good", "bundle.tris"): True,
+                    ("local", "a"): False, ("rebound", "a"): False, ("unpacked", "a"): False}
 
 
 def test_numba_frees_a_local_array_after_its_last_use():
