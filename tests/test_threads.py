@@ -226,16 +226,7 @@ def test_numba_frees_a_local_array_after_its_last_use():
     assert reused and total == 0.0
 
 
-def test_the_rasterizer_is_exact_while_another_thread_allocates_from_its_heap():
-    """The use-after-free above, as a user met it: the tile scratch was freed before the tiles
-    were drawn, so another thread allocating from the same heap (MALLOC_ARENA_MAX=1 makes every
-    thread share one) took it while it was written. Before the fix the child aborted on heap
-    corruption (SIGABRT or SIGSEGV) within 100 rasterizations, in every one of 9 runs; now 300
-    give the same G-buffer bit for bit."""
-    import subprocess
-    import sys
-
-    code = """
+_RASTERIZE_AGAIN_AND_AGAIN = """
 import sys, threading
 import numpy as np
 from engine.kernels.raster import Projection, rasterize
@@ -252,18 +243,33 @@ def allocate():
         for n in (1024, 512, 1030, 518, 2048):  # float64s: the tile scratch's sizes and more
             kept.append(np.full(n, 7.0))
         del kept[:-40]
-thread = threading.Thread(target=allocate, daemon=True)
-thread.start()
+if sys.argv[1] == "allocating":
+    thread = threading.Thread(target=allocate, daemon=True)
+    thread.start()
 differ = 0
-for _ in range(300):
+for _ in range(int(sys.argv[2])):
     face_id, bary, _ = rasterize(cam, faces, projection)
     differ += not (np.array_equal(face_id, face_ref) and np.array_equal(bary, bary_ref))
 stop = True
-thread.join()
 print(differ)
 """
-    env = dict(os.environ, MALLOC_ARENA_MAX="1")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         timeout=600)
+
+
+@pytest.mark.parametrize("arenas, other_thread, times", [("2", "none", 1000), ("1", "allocating", 300)])
+def test_the_rasterizer_is_exact_when_threads_share_the_heap(arenas, other_thread, times):
+    """The use-after-free above, as a user met it: the tile scratch was freed before the tiles
+    were drawn, so another thread allocating from the same heap took it while it was written.
+    glibc gives threads their own heaps ("arenas") up to 8 per core; MALLOC_ARENA_MAX, which
+    containers often set to 2, makes them share. With 2 arenas and the rasterizer's two parts
+    on two threads, 4-300 of 300 rasterizations were wrong in each of 8 runs before the fix
+    (and 133 of 300 renders of the demo at 320×240, whole tiles drawn from the other part's
+    triangles); with 1 arena and a thread allocating, the child aborted on heap corruption
+    within 100. Now every G-buffer is the first one bit for bit."""
+    import subprocess
+    import sys
+
+    env = dict(os.environ, MALLOC_ARENA_MAX=arenas, NUMBA_NUM_THREADS="2")
+    out = subprocess.run([sys.executable, "-c", _RASTERIZE_AGAIN_AND_AGAIN, other_thread, str(times)],
+                         env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, (out.returncode, out.stderr[-2000:])
     assert out.stdout.split() == ["0"]
