@@ -124,7 +124,8 @@ def test_transmission_on_threads_equals_one_thread():
         assert np.ptp(threaded.rgb) > 0.1
 
 
-def _uncounted_sources(sources: dict[str, str] | None = None) -> list[tuple[str, str, int, str, bool]]:
+def _uncounted_sources(sources: dict[str, str] | None = None
+                       ) -> list[tuple[str, str, int, str, bool]]:
     """(file, function, line, argument, held) for every ``uncounted(x)`` or
     ``_uncounted_triangles(x)`` in engine/kernels: ``held`` when x is a parameter of the
     function, a field of one, or a name bound to one of those (``o = occluders``), and the
@@ -255,7 +256,8 @@ print(differ)
 """
 
 
-@pytest.mark.parametrize("arenas, other_thread, times", [("2", "none", 1000), ("1", "allocating", 300)])
+@pytest.mark.parametrize("arenas, other_thread, times",
+                         [("2", "none", 1000), ("1", "allocating", 300)])
 def test_the_rasterizer_is_exact_when_threads_share_the_heap(arenas, other_thread, times):
     """The use-after-free above, as a user met it: the tile scratch was freed before the tiles
     were drawn, so another thread allocating from the same heap took it while it was written.
@@ -269,7 +271,7 @@ def test_the_rasterizer_is_exact_when_threads_share_the_heap(arenas, other_threa
     import sys
 
     env = dict(os.environ, MALLOC_ARENA_MAX=arenas, NUMBA_NUM_THREADS="2")
-    out = subprocess.run([sys.executable, "-c", _RASTERIZE_AGAIN_AND_AGAIN, other_thread, str(times)],
-                         env=env, capture_output=True, text=True, timeout=600)
+    out = subprocess.run([sys.executable, "-c", _RASTERIZE_AGAIN_AND_AGAIN, other_thread,
+                          str(times)], env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, (out.returncode, out.stderr[-2000:])
     assert out.stdout.split() == ["0"]
