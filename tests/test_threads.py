@@ -275,3 +275,49 @@ def test_the_rasterizer_is_exact_when_threads_share_the_heap(arenas, other_threa
                           str(times)], env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, (out.returncode, out.stderr[-2000:])
     assert out.stdout.split() == ["0"]
+
+
+_RENDER_AGAIN_AND_AGAIN = """
+import sys, threading
+import numpy as np
+from engine import load_scene, render
+stop = False
+sys.setswitchinterval(1e-5)
+def allocate():
+    kept = []
+    while not stop:
+        for n in (64, 130, 512, 1024, 1030, 2048, 4100):
+            kept.append(np.full(n, 7.0))
+        del kept[:-60]
+threading.Thread(target=allocate, daemon=True).start()
+differ = {}
+for name, (w, h) in (("spheres.toml", (160, 120)), ("filters.toml", (96, 72))):
+    scene = load_scene(f"{sys.argv[1]}/data/scenes/{name}")
+    for mode in ("rgb", "spectral"):
+        first = render(scene, mode=mode, width=w, height=h)
+        rgb, ids = first.rgb.copy(), first.object_id.copy()
+        differ[f"{name} {mode}"] = sum(
+            not (np.array_equal(r.rgb, rgb) and np.array_equal(r.object_id, ids))
+            for r in (render(scene, mode=mode, width=w, height=h) for _ in range(int(sys.argv[2]))))
+stop = True
+print(differ)
+"""
+
+
+def test_renders_are_exact_when_threads_share_the_heap():
+    """Every kernel of a render, not only the rasterizer's: the demo (point lights, shadow
+    rays) and filters.toml (transmission: view layers, filtered shadow rays), RGB and
+    spectral, rendered 25 times each on numba's two threads with one heap for every thread
+    and another thread allocating, are all bitwise their first render. Before 5685ca8 the
+    child died of a segfault in its first renders."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    env = dict(os.environ, MALLOC_ARENA_MAX="1", NUMBA_NUM_THREADS="2")
+    out = subprocess.run([sys.executable, "-c", _RENDER_AGAIN_AND_AGAIN, str(ROOT), "25"], env=env,
+                         capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, (out.returncode, out.stderr[-2000:])
+    assert out.stdout.strip() == str({f"{s} {m}": 0 for s in ("spheres.toml", "filters.toml")
+                                      for m in ("rgb", "spectral")})
