@@ -233,17 +233,21 @@ class _Meshes:
     boundaries: tuple[np.ndarray, np.ndarray] | None = None  # polygon boundary edges, on first use
     bvh: BVH | None = None           # built on first use (a render with shadows), then kept
     bvh_seconds: float = 0.0
-    transmit_key: bytes | None = None  # which faces the kept transmit_bvh holds
-    transmit_bvh_kept: BVH | None = None
+    transmit_kept: tuple[bytes, BVH] | None = None  # (which faces, their BVH), one object
     epsilon_kept: float | None = None
 
     def transmit_bvh(self, transmit: np.ndarray) -> BVH:
-        """The BVH over the transmitting faces ``transmit`` (F,) bool, kept for the same set."""
+        """The BVH over the transmitting faces ``transmit`` (F,) bool, kept for the same set.
+        The set and its BVH are kept as one tuple, replaced in one assignment: threads
+        rendering these meshes with different sets at once (the meshes are shared,
+        :func:`_scene_meshes`) each get their own set's BVH."""
         key = np.packbits(transmit).tobytes()
-        if self.transmit_key != key:
-            self.transmit_bvh_kept = build_bvh(self.positions, self.faces, use=transmit)
-            self.transmit_key = key
-        return self.transmit_bvh_kept
+        kept = self.transmit_kept
+        if kept is not None and kept[0] == key:
+            return kept[1]
+        bvh = build_bvh(self.positions, self.faces, use=transmit)
+        self.transmit_kept = (key, bvh)
+        return bvh
 
     def polygon_boundaries(self) -> tuple[np.ndarray, np.ndarray]:
         """(offsets (P + 1,), edges (E, 2)) int64: the boundary edges of every polygon (edges of
