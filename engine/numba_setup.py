@@ -17,6 +17,9 @@ CPU). :func:`set_up_numba` does that refresh itself, without two costs that come
   microseconds.
 * numba compares compile flags slowly (:func:`faster_flag_comparison`): 13 % of the CPU of
   compiling the demo's kernels on an empty cache.
+* numba copies an inlined function's IR a block at a time, each copy copying the function's
+  whole scope (:func:`faster_inlining`): the demo's cold first run took 36–40 s against
+  20–24 s with one copy.
 
 And the kernels are compiled at LLVM's ``-O1`` instead of numba's default ``-O3`` unless
 ``NUMBA_OPT`` is set (:func:`use_default_opt_level`), and processes that compile into one
@@ -268,3 +271,68 @@ def _folder_lock(folder: str):
         yield
     finally:
         os.close(fd)  # closing the descriptor releases the lock
+
+
+_COPY_BLOCK = "new_block = copy.deepcopy(the_ir.blocks[block_label])"
+_COPY_BLOCK_SHARED = "new_block = copy.deepcopy(the_ir.blocks[block_label], memo)"
+_NEW_BLOCKS = "kernel_copy.blocks = {}"
+
+
+def faster_inlining() -> bool:
+    """Make numba copy a function's IR for inlining (``inline="always"``) with one
+    ``copy.deepcopy`` memo for all its blocks instead of one per block; True if done (numba
+    0.60–0.69 whose ``InlineWorker.inline_ir`` has the expected text), False otherwise.
+
+    Why: numba inlines a callee by deep-copying its IR twice at every call site
+    (``inline_closurecall.InlineWorker.inline_ir``'s ``copy_ir``), a block at a time. Every
+    variable refers to the function's scope, which holds every variable, so each block's
+    copy copies the whole scope again: the cost grows as blocks × variables. With one memo
+    the scope and every shared object are copied once, and the copy is the same IR (one
+    scope, as the original has; numba asserts the callee has one). Under cProfile the
+    copies were 15 s of a 73 s cold render of the demo. Measured without a profiler, the
+    demo's cold first run took 40.2 and 36.1 s (66 and 58 s of CPU, 39 and 35 s of it in
+    the compile-ahead worker, which compiles the shading pass) against 23.8 and 20.4 s (41
+    and 36 s) with one memo, alternated, the PNG identical; the 64-image check set compiled
+    afresh is bitwise the same.
+
+    The method is numba's own source with that one change, compiled in its module's
+    namespace; if the source is not found or not the expected text, numba is left as it
+    is."""
+    try:
+        import inspect
+        import textwrap
+
+        import numba
+        from numba.core import inline_closurecall as module
+    except ImportError:
+        return False
+    worker = getattr(module, "InlineWorker", None)
+    if not _checked_numba(numba) or worker is None or not hasattr(worker, "inline_ir"):
+        return False
+    if getattr(worker.inline_ir, "_spectrashade", False):
+        return True
+    try:
+        source = textwrap.dedent(inspect.getsource(worker.inline_ir))
+    except (OSError, TypeError):
+        return False
+    if source.count(_COPY_BLOCK) != 1 or source.count(_NEW_BLOCKS) != 1:
+        return False
+    lines = []
+    for line in source.splitlines():
+        if line.strip() == _NEW_BLOCKS:
+            lines.append(line)
+            line = line.replace(_NEW_BLOCKS, "memo = {}  # one memo for all the blocks")
+        lines.append(line.replace(_COPY_BLOCK, _COPY_BLOCK_SHARED))
+    namespace: dict = {}
+    try:
+        exec(compile("\n".join(lines), inspect.getsourcefile(worker.inline_ir) or "<numba>",
+                     "exec"), module.__dict__, namespace)
+    except Exception:  # a surprise in numba's source: leave numba as it is
+        return False
+    inline_ir = namespace.get("inline_ir")
+    if inline_ir is None:
+        return False
+    inline_ir._spectrashade = True
+    inline_ir._numba_original = worker.inline_ir
+    worker.inline_ir = inline_ir
+    return True

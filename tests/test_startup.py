@@ -1,5 +1,6 @@
 """What importing the engine costs: no plotting, EXR or matplotlib modules at start-up."""
 
+import os
 import subprocess
 import sys
 
@@ -665,3 +666,71 @@ def test_the_program_holds_the_collector_off_until_numba_is_set_up(tmp_path):
                              env=env, check=True, capture_output=True, text=True).stdout.split("\n")
         assert out[0] == f"False True True {threads}"
         assert out[1] == "True 0"
+
+
+_INLINED = '''
+import numpy as np
+from numba import njit
+import engine.kernels  # installs faster_inlining unless {plain}
+from numba.core.inline_closurecall import InlineWorker
+
+@njit(inline="always")
+def clipped_sum(a, lo, hi):  # several blocks: a loop and branches
+    s = 0.0
+    for i in range(a.shape[0]):
+        v = a[i]
+        if v < lo:
+            v = lo
+        elif v > hi:
+            v = hi
+        s += v * v if v > 0 else -v
+    return s
+
+@njit
+def twice(a):  # two call sites: two copies of the callee
+    return clipped_sum(a, -1.0, 2.0) + clipped_sum(a[::-1], 0.0, 1.0) * 3.0
+
+a = np.linspace(-3.0, 4.0, 29)
+print(getattr(InlineWorker.inline_ir, "_spectrashade", False), repr(twice(a)))
+'''
+
+
+def test_inlined_functions_compile_to_the_same_results_with_one_copy_memo(tmp_path):
+    """faster_inlining (one deepcopy memo for all the blocks of an inlined function's IR) is
+    installed with the kernels and compiles an inlined helper with loops and branches, at
+    two call sites, to what numba's own inlining gives and to the sum in Python."""
+    import numpy as np
+
+    def clipped_sum(a, lo, hi):
+        return sum(float(v) * float(v) if v > 0 else -float(v) for v in np.clip(a, lo, hi))
+
+    a = np.linspace(-3.0, 4.0, 29)
+    expected = clipped_sum(a, -1.0, 2.0) + clipped_sum(a[::-1], 0.0, 1.0) * 3.0
+    results = {}
+    for plain in (False, True):
+        code = _INLINED.format(plain=plain)
+        if plain:  # numba's own inline_ir back in place before the function is compiled
+            code = code.replace("import engine.kernels", "import engine.kernels\n"
+                                "from numba.core.inline_closurecall import InlineWorker as W\n"
+                                "W.inline_ir = W.inline_ir._numba_original\n#")
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / f"cache-{plain}"))
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, check=True, timeout=300).stdout.split()
+        results[plain] = out
+    assert results[False][0] == "True" and results[True][0] == "False"
+    assert results[False][1] == results[True][1]
+    assert abs(float(results[False][1]) - expected) <= 1e-12 * abs(expected)
+
+
+def test_inlining_is_left_to_numba_when_its_source_is_not_the_expected_one(monkeypatch):
+    from numba.core.inline_closurecall import InlineWorker
+
+    import engine.kernels  # noqa: F401  (installs the patch)
+    import engine.numba_setup as setup
+
+    patched = InlineWorker.inline_ir
+    assert patched._spectrashade  # installed when engine.kernels was imported
+    monkeypatch.setattr(InlineWorker, "inline_ir", patched._numba_original)
+    monkeypatch.setattr(setup, "_COPY_BLOCK", "new_block = a_line_numba_does_not_have()")
+    assert setup.faster_inlining() is False
+    assert InlineWorker.inline_ir is patched._numba_original
