@@ -34,11 +34,13 @@ import threading
 from pathlib import Path
 from typing import Any
 
-COLD_COMPILE_SECONDS = "about 15-60 s"
+COLD_COMPILE_SECONDS = "about 15-45 s"
 """What compiling the demo's kernels takes on a cold cache on 2 cores, in the render and its
 worker: the README's first command on an empty numba cache took 12.6-16.8 s of wall clock on
 the project's earlier Intel VM, and 26-39 s on its AMD EPYC VM, whose speed varies through the
-day: 32-64 s (56-104 s of CPU) within one hour of 2026-12-17 for the same code
+day: 32-64 s (56-104 s of CPU) within one hour of 2026-12-17 for the same code; since
+numba's inlining copies were made cheaper (:func:`engine.numba_setup.faster_inlining`),
+20.4-23.8 s (36-41 s of CPU) there, which the VM's slow hours would double
 (docs/benchmarks.md, "Start-up and compile time"). Kept here, not in the kernels package,
 whose every edit drops the kernel cache (:func:`engine.kernels.drop_stale_cache`)."""
 COLD_COMPILE_SECONDS_FULL = "about 35-90 s"
