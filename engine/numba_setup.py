@@ -298,10 +298,10 @@ def faster_inlining() -> bool:
     The method is numba's own source with that one change, compiled in its module's
     namespace; if the source is not found or not the expected text, numba is left as it
     is."""
-    try:
-        import inspect
-        import textwrap
+    import linecache
+    import textwrap
 
+    try:
         import numba
         from numba.core import inline_closurecall as module
     except ImportError:
@@ -311,10 +311,13 @@ def faster_inlining() -> bool:
         return False
     if getattr(worker.inline_ir, "_spectrashade", False):
         return True
-    try:
-        source = textwrap.dedent(inspect.getsource(worker.inline_ir))
-    except (OSError, TypeError):
-        return False
+    # the method's lines, from its code object's first line to its last statement's (every
+    # process that imports the kernels runs this: inspect.getsource, which tokenises the
+    # file to find the end, took 6-14 ms against 2 ms)
+    code = worker.inline_ir.__code__
+    last = max((line for _, _, line in code.co_lines() if line is not None), default=0)
+    source = textwrap.dedent("".join(linecache.getlines(code.co_filename)
+                                     [code.co_firstlineno - 1:last]))
     if source.count(_COPY_BLOCK) != 1 or source.count(_NEW_BLOCKS) != 1:
         return False
     lines = []
@@ -325,8 +328,7 @@ def faster_inlining() -> bool:
         lines.append(line.replace(_COPY_BLOCK, _COPY_BLOCK_SHARED))
     namespace: dict = {}
     try:
-        exec(compile("\n".join(lines), inspect.getsourcefile(worker.inline_ir) or "<numba>",
-                     "exec"), module.__dict__, namespace)
+        exec(compile("\n".join(lines), code.co_filename, "exec"), module.__dict__, namespace)
     except Exception:  # a surprise in numba's source: leave numba as it is
         return False
     inline_ir = namespace.get("inline_ir")
