@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 import select
 import signal
+import subprocess
+import sys
 import threading
 
 import numba
@@ -227,23 +229,29 @@ def test_numba_frees_a_local_array_after_its_last_use():
     assert reused and total == 0.0
 
 
-_RASTERIZE_AGAIN_AND_AGAIN = """
-import sys, threading
+_ALLOCATING_THREAD = """
+import sys
 import numpy as np
+stop = False
+sys.setswitchinterval(1e-5)
+def allocate():  # arrays of the kernels' scratch sizes and more, float64s, until stop
+    kept = []
+    while not stop:
+        for n in (64, 130, 512, 518, 1024, 1030, 2048, 4100):
+            kept.append(np.full(n, 7.0))
+        del kept[:-60]
+"""
+"""The child scripts' other thread: it allocates from the heap while the kernels run."""
+
+
+_RASTERIZE_AGAIN_AND_AGAIN = _ALLOCATING_THREAD + """
+import threading
 from engine.kernels.raster import Projection, rasterize
 from engine.meshes import icosphere_arrays
 vertices, faces = icosphere_arrays(3, 1.0)
 cam = vertices + np.array([0.0, 0.0, 4.0])
 projection = Projection(near=0.1, perspective=True, scale_x=3.0, scale_y=3.0, width=96, height=96)
 face_ref, bary_ref, _ = rasterize(cam, faces, projection)
-stop = False
-sys.setswitchinterval(1e-5)
-def allocate():
-    kept = []
-    while not stop:
-        for n in (1024, 512, 1030, 518, 2048):  # float64s: the tile scratch's sizes and more
-            kept.append(np.full(n, 7.0))
-        del kept[:-40]
 if sys.argv[1] == "allocating":
     thread = threading.Thread(target=allocate, daemon=True)
     thread.start()
@@ -267,9 +275,6 @@ def test_the_rasterizer_is_exact_when_threads_share_the_heap(arenas, other_threa
     (and 133 of 300 renders of the demo at 320×240, whole tiles drawn from the other part's
     triangles); with 1 arena and a thread allocating, the child aborted on heap corruption
     within 100. Now every G-buffer is the first one bit for bit."""
-    import subprocess
-    import sys
-
     env = dict(os.environ, MALLOC_ARENA_MAX=arenas, NUMBA_NUM_THREADS="2")
     out = subprocess.run([sys.executable, "-c", _RASTERIZE_AGAIN_AND_AGAIN, other_thread,
                           str(times)], env=env, capture_output=True, text=True, timeout=600)
@@ -277,18 +282,9 @@ def test_the_rasterizer_is_exact_when_threads_share_the_heap(arenas, other_threa
     assert out.stdout.split() == ["0"]
 
 
-_RENDER_AGAIN_AND_AGAIN = """
-import sys, threading
-import numpy as np
+_RENDER_AGAIN_AND_AGAIN = _ALLOCATING_THREAD + """
+import threading
 from engine import load_scene, render
-stop = False
-sys.setswitchinterval(1e-5)
-def allocate():
-    kept = []
-    while not stop:
-        for n in (64, 130, 512, 1024, 1030, 2048, 4100):
-            kept.append(np.full(n, 7.0))
-        del kept[:-60]
 threading.Thread(target=allocate, daemon=True).start()
 differ = {}
 for name, (w, h) in (("spheres.toml", (160, 120)), ("filters.toml", (96, 72))):
@@ -310,9 +306,6 @@ def test_renders_are_exact_when_threads_share_the_heap():
     spectral, rendered 25 times each on numba's two threads with one heap for every thread
     and another thread allocating, are all bitwise their first render. Before 5685ca8 the
     child died of a segfault in its first renders."""
-    import subprocess
-    import sys
-
     from conftest import ROOT
 
     env = dict(os.environ, MALLOC_ARENA_MAX="1", NUMBA_NUM_THREADS="2")
