@@ -214,16 +214,20 @@ def _read_payload() -> bytes:
     return payload
 
 
-PARENT_SHARE = ("lighting.combine_terms", "lighting.view_vectors", "lighting.light_factors",
-                "texturing.texture_row", "shading.gather_row", "shading.store_row")
+PARENT_SHARE = ("lighting.light_factors", "texturing.texture_row", "shading.gather_row",
+                "shading.store_row")
 """Functions of the row pass the render compiles itself, first, while the worker compiles
 :data:`WORKER_FIRST`: the worker's kernels then load them from the cache (numba loads a
 called function's cached machine code and IR instead of compiling it). In the order the
-worker needs them: the first three when it types the row pass (``shade_row``, at the start of
-the points' kernel), the others for the shading pass; ``texture_row`` (with the textured
+worker needs them: ``light_factors`` when it types the row pass (``shade_row``, at the start
+of the points' kernel), the others for the shading pass; ``texture_row`` (with the textured
 runs it calls, 14 s of CPU) only for the full shading pass (scenes with textures or
-transmission). With them the two processes end their compiles within a second of each other
-on 2 CPUs for the demo (docs/benchmarks.md, "Start-up and compile time")."""
+transmission). The worker compiles the row pass's small functions (``combine_terms``,
+``view_vectors``) itself: since numba's inlining copies were made cheaper
+(:func:`engine.numba_setup.faster_inlining`) its kernels compile in less time than the
+render's, and with those two in the render it ended 2–7 s before the render did; the demo's
+cold render now takes 20.5–23.7 s where it took 24.5–25.4 s, alternated
+(docs/benchmarks.md, "Start-up and compile time")."""
 WORKER_FIRST = ("lighting.shadow_factors", "lighting.filtered_terms")
 """What the worker compiles before the points' kernel, while the render compiles
 :data:`PARENT_SHARE`: the row pass's shadow rays (``filtered_terms``, with the filtered rays
