@@ -1,8 +1,10 @@
 """numba's first-use set-up, done once per process before the first kernel runs.
 
-The first call of any kernel, even one loaded from numba's cache, makes numba refresh its CPU
-target: import and register all of numba's implementations and start its runtime (0.2 s of
-CPU). :func:`set_up_numba` does that refresh itself, without two costs that come with it:
+Before every compile and every load from its cache numba refreshes its CPU target: imports
+and registers all of numba's typing and lowering and starts its runtime (0.15-0.25 s in a
+warm render). The kernels load from the cache without it (:func:`lean_cache_loads`); the
+first refresh of a process, when something compiles (:func:`at_first_refresh`), is made
+without two costs that come with it:
 
 * numba checks for a BLAS by importing ``scipy.linalg.cython_blas``, which runs all of
   scipy.linalg's ``__init__`` first (0.1 s of CPU with the numpy submodules it imports, and
@@ -10,18 +12,19 @@ CPU). :func:`set_up_numba` does that refresh itself, without two costs that come
   loaded on its own for numba's check and taken out of ``sys.modules`` after it, so that a
   later ``import scipy.linalg`` (or numba's own, should a kernel ever call BLAS) runs as
   usual and finds the same module.
-* ``OMP_WAIT_POLICY`` is set to ``PASSIVE`` unless it is set already, before numba loads its
-  OpenMP threading layer: a frame runs a few parallel loops, and between them libgomp's
-  default policy keeps the idle threads spinning, taking the cores from the main thread and
-  from other processes (0.1 s of CPU in a warm demo render); a sleeping thread wakes in
-  microseconds.
-* numba compares compile flags slowly (:func:`faster_flag_comparison`): 13 % of the CPU of
-  compiling the demo's kernels on an empty cache.
 * numba copies an inlined function's IR a block at a time, each copy copying the function's
-  whole scope (:func:`faster_inlining`): the demo's cold first run took 36–40 s against
-  20–24 s with one copy.
+  whole scope (:func:`faster_inlining`, installed then): the demo's cold first run took
+  36–40 s against 20–24 s with one copy.
 
-And the kernels are compiled at LLVM's ``-O1`` instead of numba's default ``-O3`` unless
+And :func:`set_up_numba` sets ``OMP_WAIT_POLICY`` to ``PASSIVE`` unless it is set already,
+before numba loads its OpenMP threading layer: a frame runs a few parallel loops, and
+between them libgomp's default policy keeps the idle threads spinning, taking the cores
+from the main thread and from other processes (0.1 s of CPU in a warm demo render); a
+sleeping thread wakes in microseconds. It also makes numba compare compile flags faster
+(:func:`faster_flag_comparison`): they were 13 % of the CPU of compiling the demo's kernels
+on an empty cache.
+
+The kernels are compiled at LLVM's ``-O1`` instead of numba's default ``-O3`` unless
 ``NUMBA_OPT`` is set (:func:`use_default_opt_level`), and processes that compile into one
 cache folder at the same time cannot leave a specialisation's index entry pointing at
 another's machine code (:func:`safe_cache_writes`).
@@ -71,14 +74,15 @@ def use_default_opt_level() -> None:
 
 
 def set_up_numba() -> None:
-    """numba's CPU-target refresh, once per process, as the module docstring says. Silent when
-    numba's internals differ or the JIT is disabled: the first kernel call then does it."""
+    """numba's set-up, once per process, as the module docstring says. Silent when numba's
+    internals differ or the JIT is disabled: the first kernel call then refreshes numba's
+    CPU target as numba does."""
     global _done
     if _done:
         return
     _done = True
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-    use_default_opt_level()  # before the refresh below creates numba's code generator
+    use_default_opt_level()  # before the CPU target's code generator is made
     try:
         from numba.core import config
         from numba.core.registry import cpu_target
@@ -87,16 +91,122 @@ def set_up_numba() -> None:
     if config.DISABLE_JIT:
         return
     # numba read NUMBA_OPT when it was imported; if that was before use_default_opt_level, the
-    # code generator the refresh below creates would take the old level (each compile
+    # code generator made with the CPU target context would take the old level (each compile
     # reloads the configuration, the code generator is made once)
     config.reload_config()
     faster_flag_comparison()
-    blas = load_alone("scipy.linalg.cython_blas")
-    try:
+    at_first_refresh()
+    if not lean_cache_loads():  # numba refreshes before its first cached load: now, then
         cpu_target.target_context.refresh()
-    finally:
-        if blas is not None:
-            sys.modules.pop("scipy.linalg.cython_blas", None)
+
+
+def at_first_refresh() -> bool:
+    """Make numba's first CPU-target refresh in the process (``CPUContext.
+    load_additional_registries``: the first compile, or a cached load of a function outside
+    the kernels, :func:`lean_cache_loads`) find scipy's BLAS with ``scipy.linalg.cython_blas``
+    loaded on its own (:func:`load_alone`), not with all of scipy.linalg, as the module
+    docstring says, and install :func:`faster_inlining` first; True if done (numba
+    0.60–0.69), False otherwise (:func:`faster_inlining` is then installed now).
+
+    Why at the first refresh: a render whose kernels are all cached never refreshes
+    (:func:`lean_cache_loads`), and importing numba's inlining module for the patch took
+    0.06–0.1 s of its start-up; a compile refreshes before it types or inlines anything."""
+    try:
+        import numba
+        from numba.core.cpu import CPUContext
+    except ImportError:
+        return False
+    if not _checked_numba(numba) or not hasattr(CPUContext, "load_additional_registries"):
+        faster_inlining()
+        return False
+    numba_load = CPUContext.load_additional_registries
+    if getattr(numba_load, "_spectrashade", False):
+        return True
+    first = [True]
+
+    def load_additional_registries(self):
+        if not first[0]:
+            return numba_load(self)
+        first[0] = False
+        faster_inlining()
+        blas = load_alone("scipy.linalg.cython_blas")
+        try:
+            return numba_load(self)
+        finally:
+            if blas is not None:
+                sys.modules.pop("scipy.linalg.cython_blas", None)
+
+    load_additional_registries._spectrashade = True
+    load_additional_registries._numba_original = numba_load
+    CPUContext.load_additional_registries = load_additional_registries
+    return True
+
+
+_KERNEL_MODULES = "engine.kernels."
+_LOAD_REFRESH = "target_context.refresh()"
+
+
+def lean_cache_loads() -> bool:
+    """Let the engine's kernels load from numba's cache without the CPU-target refresh numba
+    does before every load (``numba.core.caching.Cache.load_overload``), starting only
+    numba's runtime; True if done (numba 0.60–0.69 whose method has the expected text),
+    False otherwise.
+
+    Why: the refresh imports and registers numba's typing and lowering of every builtin,
+    numpy function and extension, which a *compile* needs and does itself
+    (``CompilerBase.__init__`` refreshes both contexts), while a cached function's machine
+    code needs only the symbols it links to: numba's runtime (NRT, registered by
+    ``rtsys.initialize``, done here), its C helpers and the C maths library (registered when
+    the CPU target context is made) and the threading layer (started by the cached
+    function's own ``reload_init``). In a warm render of the demo the refresh took
+    0.15–0.25 s of about 1.1 s. The kernels call no function whose numba module registers a
+    symbol on import (as ``numba.cpython.hashing`` does); functions of other modules load
+    as numba loads them, and a compile later in the process refreshes as usual."""
+    try:
+        import numba
+        from numba.core import caching
+        from numba.core.runtime import rtsys
+    except ImportError:
+        return False
+    cls = getattr(caching, "Cache", None)
+    if not _checked_numba(numba) or cls is None or not all(
+            hasattr(cls, name) for name in ("load_overload", "_load_overload",
+                                            "_guard_against_spurious_io_errors")):
+        return False
+    numba_load = cls.load_overload
+    if getattr(numba_load, "_spectrashade", False):
+        return True
+    if _LOAD_REFRESH not in _function_source(numba_load):
+        return False
+
+    def load_overload(self, sig, target_context):
+        module = getattr(getattr(self, "_py_func", None), "__module__", None) or ""
+        if not module.startswith(_KERNEL_MODULES):
+            return numba_load(self, sig, target_context)
+        rtsys.initialize(target_context)
+        with self._guard_against_spurious_io_errors():
+            return self._load_overload(sig, target_context)
+
+    load_overload._spectrashade = True
+    load_overload._numba_original = numba_load
+    cls.load_overload = load_overload
+    return True
+
+
+def _function_source(function) -> str:
+    """The source lines of ``function``, from its code object's first line to its last
+    statement's; "" when they cannot be read. (Every process that imports the kernels runs
+    this: inspect.getsource, which tokenises the file to find the end, took 6-14 ms against
+    2 ms.)"""
+    import linecache
+    import textwrap
+
+    code = getattr(function, "__code__", None)
+    if code is None:
+        return ""
+    last = max((line for _, _, line in code.co_lines() if line is not None), default=0)
+    return textwrap.dedent("".join(linecache.getlines(code.co_filename)
+                                   [code.co_firstlineno - 1:last]))
 
 
 def load_alone(name: str):
@@ -298,9 +408,6 @@ def faster_inlining() -> bool:
     The method is numba's own source with that one change, compiled in its module's
     namespace; if the source is not found or not the expected text, numba is left as it
     is."""
-    import linecache
-    import textwrap
-
     try:
         import numba
         from numba.core import inline_closurecall as module
@@ -311,13 +418,8 @@ def faster_inlining() -> bool:
         return False
     if getattr(worker.inline_ir, "_spectrashade", False):
         return True
-    # the method's lines, from its code object's first line to its last statement's (every
-    # process that imports the kernels runs this: inspect.getsource, which tokenises the
-    # file to find the end, took 6-14 ms against 2 ms)
     code = worker.inline_ir.__code__
-    last = max((line for _, _, line in code.co_lines() if line is not None), default=0)
-    source = textwrap.dedent("".join(linecache.getlines(code.co_filename)
-                                     [code.co_firstlineno - 1:last]))
+    source = _function_source(worker.inline_ir)
     if source.count(_COPY_BLOCK) != 1 or source.count(_NEW_BLOCKS) != 1:
         return False
     lines = []

@@ -381,18 +381,21 @@ def test_the_sources_digest_follows_every_kernel_module(tmp_path):
 # numba's set-up (engine/numba_setup.py) and the program's start-up (engine/cli.py)
 
 def test_numba_set_up_finds_blas_without_importing_scipy_linalg():
-    """numba's BLAS check passes with scipy's BLAS module loaded on its own; scipy.linalg is
-    not imported by it, imports as usual afterwards (holding the same module), and a kernel
-    that calls BLAS still runs; OMP_WAIT_POLICY defaults to PASSIVE, a caller's value kept."""
+    """numba's BLAS check, in its first CPU-target refresh (here the first compile), passes
+    with scipy's BLAS module loaded on its own; scipy.linalg is not imported by it, imports
+    as usual afterwards (holding the same module), and a function that calls BLAS still
+    runs; OMP_WAIT_POLICY defaults to PASSIVE, a caller's value kept."""
     code = "\n".join([
         "import os, sys",
         "import numpy as np",
         "from engine.numba_setup import set_up_numba",
         "set_up_numba()",
+        "assert 'numba.np.arraymath' not in sys.modules",  # no refresh yet (lean_cache_loads)
+        "from numba import njit",
+        "assert njit(lambda x: x + 1)(1) == 2",  # the first compile: the first refresh
         "assert 'scipy.linalg' not in sys.modules and 'scipy.linalg.cython_blas' not in sys.modules",
         "from numba.np import arraymath",
         "assert arraymath._HAVE_BLAS",
-        "from numba import njit",
         "dot = njit(lambda a, b: np.dot(a, b))",
         "a = np.arange(9.0).reshape(3, 3)",
         "assert (dot(a, a) == a @ a).all()",
@@ -668,10 +671,84 @@ def test_the_program_holds_the_collector_off_until_numba_is_set_up(tmp_path):
         assert out[1] == "True 0"
 
 
+_LEAN_RENDER = """
+import sys
+import numpy as np
+from engine import kernels, load_scene, numba_setup, render
+from numba.core import caching
+if sys.argv[3] != "lean":  # numba's own loads, each after its CPU-target refresh
+    caching.Cache.load_overload = caching.Cache.load_overload._numba_original
+    numba_setup.lean_cache_loads = lambda: False  # what set_up_numba does on another numba
+result = render(load_scene(sys.argv[1]), width=24, height=16)
+np.save(sys.argv[2], result.xyz)
+misses = sum(sum(kernels.kernel(name).stats.cache_misses.values()) for name in kernels.KERNELS)
+print("numba.np.arraymath" in sys.modules, misses)
+"""
+
+
+def test_cached_kernels_load_without_numbas_refresh_to_the_same_image(tmp_path):
+    """With every kernel cached, a fresh process renders without numba's CPU-target refresh
+    (numba_setup.lean_cache_loads: the refresh imports numba.np.arraymath, among others, and
+    no kernel is compiled), to the image a process that loads the kernels numba's own way
+    renders, bit for bit: the demo (the lean shading pass) and stained_glass (textures and
+    transmission: the full one). The first process compiles what is not cached yet."""
+    import numpy as np
+
+    from conftest import SCENES
+
+    for scene in ("spheres.toml", "stained_glass.toml"):
+        printed, images = {}, {}
+        for mode in ("numba", "lean"):
+            out = tmp_path / f"{scene}-{mode}.npy"
+            printed[mode] = subprocess.run(
+                [sys.executable, "-c", _LEAN_RENDER, str(SCENES / scene), str(out), mode],
+                check=True, capture_output=True, text=True, timeout=600).stdout.split()
+            images[mode] = np.load(out)
+        assert printed["lean"] == ["False", "0"], (scene, printed)
+        assert printed["numba"][0] == "True", (scene, printed)
+        assert images["lean"].tobytes() == images["numba"].tobytes(), scene
+
+
+_OUTSIDE_KERNELS = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import engine.kernels
+import doubled
+print(doubled.f(20), "numba.np.arraymath" in sys.modules, sum(doubled.f.stats.cache_hits.values()))
+"""
+
+
+def test_functions_outside_the_kernels_load_the_way_numba_loads_them(tmp_path):
+    """A cached function of another module loads after numba's refresh, as numba does: the
+    engine's lean loads are for its kernels only (their symbols are known)."""
+    import os
+
+    (tmp_path / "doubled.py").write_text(_CACHED_FUNCTION)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    runs = [subprocess.run([sys.executable, "-c", _OUTSIDE_KERNELS, str(tmp_path)], env=env,
+                           check=True, capture_output=True, text=True).stdout.split()
+            for _ in range(2)]
+    assert runs == [["41", "True", "0"], ["41", "True", "1"]]
+
+
+def test_cache_loads_are_left_to_numba_when_its_source_is_not_the_expected_one(monkeypatch):
+    from numba.core import caching
+
+    import engine.kernels  # noqa: F401  (installs the patch)
+    import engine.numba_setup as setup
+
+    patched = caching.Cache.load_overload
+    assert patched._spectrashade
+    monkeypatch.setattr(caching.Cache, "load_overload", patched._numba_original)
+    monkeypatch.setattr(setup, "_LOAD_REFRESH", "a_line_numba_does_not_have()")
+    assert setup.lean_cache_loads() is False
+    assert caching.Cache.load_overload is patched._numba_original
+
+
 _INLINED = '''
 import numpy as np
 from numba import njit
-import engine.kernels  # installs faster_inlining unless {plain}
+import engine.kernels  # installs faster_inlining at the first compile
 from numba.core.inline_closurecall import InlineWorker
 
 @njit(inline="always")
@@ -691,14 +768,16 @@ def twice(a):  # two call sites: two copies of the callee
     return clipped_sum(a, -1.0, 2.0) + clipped_sum(a[::-1], 0.0, 1.0) * 3.0
 
 a = np.linspace(-3.0, 4.0, 29)
-print(getattr(InlineWorker.inline_ir, "_spectrashade", False), repr(twice(a)))
+value = repr(twice(a))  # the first compile installs the patch (numba_setup.at_first_refresh)
+print(getattr(InlineWorker.inline_ir, "_spectrashade", False), value)
 '''
 
 
 def test_inlined_functions_compile_to_the_same_results_with_one_copy_memo(tmp_path):
     """faster_inlining (one deepcopy memo for all the blocks of an inlined function's IR) is
-    installed with the kernels and compiles an inlined helper with loops and branches, at
-    two call sites, to what numba's own inlining gives and to the sum in Python."""
+    installed at the first compile of a process that imported the kernels, and compiles an
+    inlined helper with loops and branches, at two call sites, to what numba's own inlining
+    (a process without the engine) gives and to the sum in Python."""
     import numpy as np
 
     def clipped_sum(a, lo, hi):
@@ -708,11 +787,9 @@ def test_inlined_functions_compile_to_the_same_results_with_one_copy_memo(tmp_pa
     expected = clipped_sum(a, -1.0, 2.0) + clipped_sum(a[::-1], 0.0, 1.0) * 3.0
     results = {}
     for plain in (False, True):
-        code = _INLINED.format(plain=plain)
-        if plain:  # numba's own inline_ir back in place before the function is compiled
-            code = code.replace("import engine.kernels", "import engine.kernels\n"
-                                "from numba.core.inline_closurecall import InlineWorker as W\n"
-                                "W.inline_ir = W.inline_ir._numba_original\n#")
+        code = _INLINED
+        if plain:  # numba alone
+            code = code.replace("import engine.kernels", "pass")
         env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / f"cache-{plain}"))
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                              text=True, check=True, timeout=300).stdout.split()
@@ -728,8 +805,9 @@ def test_inlining_is_left_to_numba_when_its_source_is_not_the_expected_one(monke
     import engine.kernels  # noqa: F401  (installs the patch)
     import engine.numba_setup as setup
 
+    assert setup.faster_inlining() is True
     patched = InlineWorker.inline_ir
-    assert patched._spectrashade  # installed when engine.kernels was imported
+    assert patched._spectrashade
     monkeypatch.setattr(InlineWorker, "inline_ir", patched._numba_original)
     monkeypatch.setattr(setup, "_COPY_BLOCK", "new_block = a_line_numba_does_not_have()")
     assert setup.faster_inlining() is False

@@ -24,11 +24,13 @@ from __future__ import annotations
 import hashlib
 import os
 
-from ..numba_setup import faster_inlining, safe_cache_writes, use_default_opt_level
+from ..numba_setup import (at_first_refresh, lean_cache_loads, safe_cache_writes,
+                           use_default_opt_level)
 
 use_default_opt_level()  # before the kernel modules import numba (engine/numba_setup.py)
 safe_cache_writes()  # before any kernel is compiled and saved to numba's cache
-faster_inlining()  # before any kernel is compiled
+lean_cache_loads()  # before any kernel is loaded from it
+at_first_refresh()  # before any kernel is compiled (it installs faster_inlining)
 
 KERNELS = ("raster.camera_coordinates", "raster.project_vertices", "raster.classify_faces",
            "raster.clip_faces", "raster._count_tiles", "raster._fill_tiles",
