@@ -20,9 +20,10 @@ reported as the median of the runs with their range (min–max); the machine's l
 * where the warm render's CPU goes: one process doing what the command does, timed per phase
   (process CPU seconds; the garbage collector held off until numba is set up, as the
   program does): the imports, reading the scene, numba's first-use set-up
-  (engine/numba_setup.py: its target context's ``refresh``, which imports and registers
-  numba's implementations; the first cached kernel would trigger it), loading the cached
-  kernels (numba's ``Cache.load_overload``), the rest of the render, and writing the PNG.
+  (engine/numba_setup.py: its patches; numba's target refresh, which imports and registers
+  all of numba's implementations, is left to the first compile, and the cached kernels load
+  without it, ``lean_cache_loads``), loading the cached kernels (numba's
+  ``Cache.load_overload``), the rest of the render, and writing the PNG.
 * imports: ``import engine``, ``import spectra``, ``from engine import render`` (numba, the
   kernels and the colour side) and ``import engine.cli``.
 * per-kernel compile table: one process per scene on an empty cache, compiling in-process
