@@ -158,10 +158,13 @@ def lean_cache_loads() -> bool:
     code needs only the symbols it links to: numba's runtime (NRT, registered by
     ``rtsys.initialize``, done here), its C helpers and the C maths library (registered when
     the CPU target context is made) and the threading layer (started by the cached
-    function's own ``reload_init``). In a warm render of the demo the refresh took
-    0.15–0.25 s of about 1.1 s. The kernels call no function whose numba module registers a
-    symbol on import (as ``numba.cpython.hashing`` does); functions of other modules load
-    as numba loads them, and a compile later in the process refreshes as usual."""
+    function's own ``reload_init``), and the hash secret ``numba.cpython.hashing``
+    registers when it is imported (imported here). Those are all the symbols numba registers
+    (its ``llvmlite.binding.add_symbol`` calls); a symbol missing when machine code is
+    loaded ends the process (LLVM's MCJIT), so functions of other modules, which a
+    third-party numba extension might serve, load as numba loads them. In a warm render of
+    the demo the refresh took 0.15–0.25 s of about 1.1 s; a compile later in the process
+    refreshes as usual."""
     try:
         import numba
         from numba.core import caching
@@ -184,6 +187,7 @@ def lean_cache_loads() -> bool:
         if not module.startswith(_KERNEL_MODULES):
             return numba_load(self, sig, target_context)
         rtsys.initialize(target_context)
+        import numba.cpython.hashing  # noqa: F401  (its symbols, registered on import)
         with self._guard_against_spurious_io_errors():
             return self._load_overload(sig, target_context)
 

@@ -709,6 +709,24 @@ def test_cached_kernels_load_without_numbas_refresh_to_the_same_image(tmp_path):
         assert images["lean"].tobytes() == images["numba"].tobytes(), scene
 
 
+def test_lean_cache_loads_register_every_symbol_numba_registers():
+    """numba_setup.lean_cache_loads registers, before a kernel's machine code is loaded, the
+    symbols numba's CPU-target refresh would: the runtime's (nrt.py), the hash secret
+    (hashing.py, on import), and those registered when the target context is made (base.py,
+    externals.py) or the threading layer starts (parallel.py, the kernel's reload_init). A
+    numba that registers symbols anywhere else fails here, before a missing symbol could end
+    a process."""
+    from pathlib import Path
+
+    import numba
+
+    root = Path(numba.__file__).parent
+    sites = sorted(str(path.relative_to(root)) for path in root.rglob("*.py")
+                   if "tests" not in path.parts and "add_symbol(" in path.read_text())
+    assert sites == ["core/base.py", "core/externals.py", "core/runtime/nrt.py",
+                     "cpython/hashing.py", "np/ufunc/parallel.py"]
+
+
 _OUTSIDE_KERNELS = """
 import sys
 sys.path.insert(0, sys.argv[1])
