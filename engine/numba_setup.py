@@ -2,7 +2,8 @@
 
 Before every compile and every load from its cache numba refreshes its CPU target: imports
 and registers all of numba's typing and lowering and starts its runtime (0.15-0.25 s in a
-warm render). The kernels load from the cache without it (:func:`lean_cache_loads`); the
+warm render). The kernels load from the cache without it (:func:`lean_cache_loads`), and
+without parsing the bitcode numba keeps for linking them (:func:`lazy_linking_modules`); the
 first refresh of a process, when something compiles (:func:`at_first_refresh`), is made
 without two costs that come with it:
 
@@ -188,13 +189,115 @@ def lean_cache_loads() -> bool:
             return numba_load(self, sig, target_context)
         rtsys.initialize(target_context)
         import numba.cpython.hashing  # noqa: F401  (its symbols, registered on import)
-        with self._guard_against_spurious_io_errors():
-            return self._load_overload(sig, target_context)
+        _lean_load[0] = True  # numba loads under its compiler lock: one load at a time
+        try:
+            with self._guard_against_spurious_io_errors():
+                return self._load_overload(sig, target_context)
+        finally:
+            _lean_load[0] = False
 
     load_overload._spectrashade = True
     load_overload._numba_original = numba_load
     cls.load_overload = load_overload
+    lazy_linking_modules()
     return True
+
+
+_lean_load = [False]
+_PARSE_SHARED = "self._shared_module = ll.parse_bitcode(shared_bitcode)"
+_LOAD_SYMBOLS = "self._codegen._engine._load_defined_symbols(self._shared_module)"
+
+
+def lazy_linking_modules() -> bool:
+    """Let a kernel loaded by :func:`lean_cache_loads` parse the LLVM bitcode numba caches
+    with its machine code (the module another function's compile links in) only when a
+    compile links it; True if done (numba 0.60–0.69 whose ``CPUCodeLibrary._unserialize``
+    has the expected text), False otherwise.
+
+    Why: numba parses that bitcode on every load, to link it later and to list the symbols
+    the library defines (which its JIT engine checks before it looks a symbol up); a render
+    links none, and the eleven kernels of the demo hold 0.95 MB of it: 90 ms of a warm
+    render's 0.17 s of loading. The symbols are read instead from the machine code's ELF
+    symbol table (:func:`elf_defined_symbols`), which lists the same names (every kernel's
+    were compared, tests/test_startup.py); machine code that is not 64-bit little-endian
+    ELF is loaded as numba loads it."""
+    try:
+        import numba
+        from numba.core import codegen
+    except ImportError:
+        return False
+    cls = getattr(codegen, "CPUCodeLibrary", None)
+    if not _checked_numba(numba) or cls is None or not all(
+            hasattr(cls, name) for name in ("_unserialize", "_get_module_for_linking",
+                                            "_set_compiled_object", "_finalize_final_module")):
+        return False
+    numba_unserialize = cls.__dict__["_unserialize"].__func__
+    if getattr(numba_unserialize, "_spectrashade", False):
+        return True
+    source = _function_source(numba_unserialize)
+    if _PARSE_SHARED not in source or _LOAD_SYMBOLS not in source:
+        return False
+    numba_linking = cls._get_module_for_linking
+    import llvmlite.binding as ll
+
+    def _unserialize(cls_, codegen_, state):
+        name, kind, data = state
+        symbols = elf_defined_symbols(data[0]) if _lean_load[0] and kind == "object" else None
+        if symbols is None:
+            return numba_unserialize(cls_, codegen_, state)
+        object_code, shared_bitcode = data
+        self = codegen_.create_library(name)
+        assert isinstance(self, cls_)
+        self.enable_object_caching()
+        self._set_compiled_object(object_code)
+        self._spectrashade_bitcode = shared_bitcode
+        self._finalize_final_module()
+        self._codegen._engine._defined_symbols |= symbols
+        return self
+
+    def _get_module_for_linking(self):
+        bitcode = self.__dict__.pop("_spectrashade_bitcode", None)
+        if bitcode is not None and self._shared_module is None:
+            self._shared_module = ll.parse_bitcode(bitcode)
+        return numba_linking(self)
+
+    _unserialize._spectrashade = True
+    _unserialize._numba_original = numba_unserialize
+    _get_module_for_linking._numba_original = numba_linking
+    cls._unserialize = classmethod(_unserialize)
+    cls._get_module_for_linking = _get_module_for_linking
+    return True
+
+
+def elf_defined_symbols(object_code: bytes) -> set[str] | None:
+    """The names of the symbols ``object_code`` (a 64-bit little-endian ELF relocatable
+    object, as LLVM emits on x86-64 and AArch64 Linux) defines: the entries of its symbol
+    tables with a section (``st_shndx`` ≠ 0) and a name, other than section and file
+    symbols. None for anything else."""
+    import struct
+
+    if len(object_code) < 64 or object_code[:4] != b"\x7fELF" or object_code[4:6] != b"\x02\x01":
+        return None
+    try:
+        (sh_offset,) = struct.unpack_from("<Q", object_code, 0x28)
+        sh_size, sh_count = struct.unpack_from("<HH", object_code, 0x3A)
+        sections = [struct.unpack_from("<IIQQQQIIQQ", object_code, sh_offset + i * sh_size)
+                    for i in range(sh_count)]
+        names = set()
+        for _, kind, _, _, offset, size, link, _, _, entry_size in sections:
+            if kind != 2 or entry_size == 0:  # SHT_SYMTAB
+                continue
+            strings = sections[link][4]
+            for k in range(size // entry_size):
+                name, info, _, section, _, _ = struct.unpack_from("<IBBHQQ", object_code,
+                                                                  offset + k * entry_size)
+                if section == 0 or name == 0 or (info & 0xF) in (3, 4):  # STT_SECTION, STT_FILE
+                    continue
+                start = strings + name
+                names.add(object_code[start:object_code.index(b"\0", start)].decode())
+    except (struct.error, ValueError, IndexError, UnicodeDecodeError):
+        return None
+    return names
 
 
 def _function_source(function) -> str:

@@ -727,6 +727,97 @@ def test_lean_cache_loads_register_every_symbol_numba_registers():
                      "cpython/hashing.py", "np/ufunc/parallel.py"]
 
 
+_LAZY_LINKING = """
+import sys
+import numpy as np
+import llvmlite.binding as ll
+from numba import njit
+from numba.core import codegen
+from engine import load_scene, render
+from engine.kernels.raster import camera_coordinates
+from engine.numba_setup import elf_defined_symbols
+loaded = {}  # library name -> (machine code, bitcode, whether the bitcode was left unparsed)
+lean_unserialize = codegen.CPUCodeLibrary.__dict__["_unserialize"].__func__
+def recording(cls, codegen_, state):
+    library = lean_unserialize(cls, codegen_, state)
+    if state[1] == "object":
+        loaded[state[0]] = (*state[2], library._shared_module is None)
+    return library
+codegen.CPUCodeLibrary._unserialize = classmethod(recording)
+points = np.arange(12.0).reshape(4, 3)
+eye, right, up, forward = np.array([0.5, -1.0, 2.0]), np.eye(3)[0], np.eye(3)[1], np.eye(3)[2]
+direct = camera_coordinates(points, eye, right, up, forward)
+for scene in sys.argv[1:]:
+    render(load_scene(scene), width=24, height=16)
+# the symbols each loaded kernel's machine code defines, read from its ELF symbol table, are
+# those its bitcode defines
+for name, (machine_code, bitcode, unparsed) in loaded.items():
+    module = ll.parse_bitcode(bitcode)
+    defined = {g.name for group in (module.functions, module.global_variables)
+               for g in group if not g.is_declaration}
+    assert unparsed and elf_defined_symbols(machine_code) == defined, name
+library = next(iter(camera_coordinates.overloads.values())).library
+lazy = "_spectrashade_bitcode" in library.__dict__ and library._shared_module is None
+@njit
+def via(points, eye, right, up, forward):  # links camera_coordinates' library: parses it
+    return camera_coordinates(points, eye, right, up, forward) * 2.0
+linked = via(points, eye, right, up, forward)
+print(len(loaded), lazy, library._shared_module is not None, np.array_equal(linked, direct * 2.0))
+"""
+
+
+def test_loaded_kernels_parse_their_linking_bitcode_only_when_a_compile_links_them():
+    """A kernel loaded from the cache (numba_setup.lazy_linking_modules) keeps the bitcode
+    numba caches for linking unparsed, and the symbols its machine code defines are read from
+    the ELF symbol table: for every kernel the demo and stained_glass load, the same names
+    as the bitcode's defined functions and globals. A function compiled afterwards that calls
+    a loaded kernel links it (the bitcode parsed then) and computes what the kernel does. The
+    first process fills the cache."""
+    from conftest import SCENES
+
+    scenes = [str(SCENES / "spheres.toml"), str(SCENES / "stained_glass.toml")]
+    runs = [subprocess.run([sys.executable, "-c", _LAZY_LINKING, *scenes], check=True,
+                           capture_output=True, text=True, timeout=600).stdout.split()
+            for _ in range(2)]
+    checked, lazy, parsed, same = runs[1]
+    assert int(checked) >= 12  # the demo's and stained_glass's kernels, camera_coordinates
+    assert (lazy, parsed, same) == ("True", "True", "True"), runs
+
+
+def test_elf_defined_symbols_refuses_what_is_not_a_64_bit_little_endian_elf():
+    from engine.numba_setup import elf_defined_symbols
+
+    assert elf_defined_symbols(b"") is None
+    assert elf_defined_symbols(b"MZ" + bytes(100)) is None
+    assert elf_defined_symbols(b"\x7fELF\x01\x01" + bytes(100)) is None  # 32-bit
+    import struct
+
+    header = bytearray(64)  # section headers said to lie past the end of the bytes
+    header[:6] = b"\x7fELF\x02\x01"
+    struct.pack_into("<Q", header, 0x28, 1000)
+    struct.pack_into("<HH", header, 0x3A, 64, 3)
+    assert elf_defined_symbols(bytes(header)) is None
+    struct.pack_into("<HH", header, 0x3A, 64, 0)  # no sections: nothing defined
+    assert elf_defined_symbols(bytes(header)) == set()
+
+
+def test_linking_modules_are_left_to_numba_when_its_source_is_not_the_expected_one(monkeypatch):
+    from numba.core import codegen
+
+    import engine.kernels  # noqa: F401  (installs the patch)
+    import engine.numba_setup as setup
+
+    cls = codegen.CPUCodeLibrary
+    patched = cls.__dict__["_unserialize"].__func__
+    assert patched._spectrashade
+    monkeypatch.setattr(cls, "_unserialize", classmethod(patched._numba_original))
+    monkeypatch.setattr(cls, "_get_module_for_linking",
+                        cls._get_module_for_linking._numba_original)
+    monkeypatch.setattr(setup, "_PARSE_SHARED", "a_line_numba_does_not_have()")
+    assert setup.lazy_linking_modules() is False
+    assert cls.__dict__["_unserialize"].__func__ is patched._numba_original
+
+
 _OUTSIDE_KERNELS = """
 import sys
 sys.path.insert(0, sys.argv[1])
