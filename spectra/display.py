@@ -119,6 +119,16 @@ def clip_counts(rgb: np.ndarray, *, exposure: float = 1.0) -> dict[str, int]:
     ``{"negative": pixels with a channel < 0 (out of gamut), "over": pixels with a channel > 1
     after exposure}``.
     """
-    exposed = np.asarray(rgb) * exposure
-    return {"negative": int(np.count_nonzero(np.any(exposed < 0, axis=-1))),
-            "over": int(np.count_nonzero(np.any(exposed > 1, axis=-1)))}
+    values = np.asarray(rgb)
+    # a channel at a time over (pixels, channels) views: np.any over a last axis of 3 took
+    # 80 ms of a 1080p frame's PNG write, these 10 ms; x · 1.0 is x, so exposure 1 is skipped
+    with np.errstate(invalid="ignore"):  # inf · 0 is NaN, which is neither < 0 nor > 1
+        exposed = values if exposure == 1.0 else values * exposure
+    channels = exposed.reshape(-1, exposed.shape[-1])
+    if channels.shape[1] == 0:
+        return {"negative": 0, "over": 0}
+    negative, over = channels[:, 0] < 0, channels[:, 0] > 1
+    for c in range(1, channels.shape[1]):
+        negative |= channels[:, c] < 0
+        over |= channels[:, c] > 1
+    return {"negative": int(np.count_nonzero(negative)), "over": int(np.count_nonzero(over))}

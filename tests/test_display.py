@@ -244,3 +244,19 @@ def test_clip_counts():
     assert clip_counts(rgb, exposure=2.0) == {"negative": 2, "over": 4}  # (0,0) hits 1.0 exactly
     assert clip_counts(rgb, exposure=0.1) == {"negative": 2, "over": 0}
     assert clip_counts(np.full((4, 4, 3), 0.5)) == {"negative": 0, "over": 0}
+
+
+@pytest.mark.parametrize("exposure", [1.0, 2.0, 0.3, 1e-320, 0.0])
+def test_clip_counts_is_the_count_of_pixels_with_any_channel_out(exposure):
+    """Against the definition, np.any over the channels of the exposed values, on values with
+    every kind of edge (negative and positive zeros, exactly 1, infinities, NaN, subnormals
+    that underflow under a small exposure), a strided view and other channel counts."""
+    rng = np.random.default_rng(7)
+    rgb = rng.choice([-0.0, 0.0, 1.0, -1e-310, 5e-324, np.inf, -np.inf, np.nan, 0.5, 1.5, -0.2],
+                     size=(40, 30, 3))
+    for values in (rgb, rgb[::2, ::3], rgb[..., :2], rgb.reshape(-1, 3)):
+        with np.errstate(invalid="ignore"):
+            exposed = values * exposure
+        expected = {"negative": int(np.count_nonzero(np.any(exposed < 0, axis=-1))),
+                    "over": int(np.count_nonzero(np.any(exposed > 1, axis=-1)))}
+        assert clip_counts(values, exposure=exposure) == expected
