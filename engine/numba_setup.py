@@ -166,17 +166,12 @@ def lean_cache_loads() -> bool:
     third-party numba extension might serve, load as numba loads them. In a warm render of
     the demo the refresh took 0.15–0.25 s of about 1.1 s; a compile later in the process
     refreshes as usual."""
-    try:
-        import numba
-        from numba.core import caching
-        from numba.core.runtime import rtsys
-    except ImportError:
+    cls = _numba_class("numba.core.caching", "Cache", (
+        "load_overload", "_load_overload", "_guard_against_spurious_io_errors"))
+    if cls is None:
         return False
-    cls = getattr(caching, "Cache", None)
-    if not _checked_numba(numba) or cls is None or not all(
-            hasattr(cls, name) for name in ("load_overload", "_load_overload",
-                                            "_guard_against_spurious_io_errors")):
-        return False
+    from numba.core.runtime import rtsys
+
     numba_load = cls.load_overload
     if getattr(numba_load, "_spectrashade", False):
         return True
@@ -221,15 +216,10 @@ def lazy_linking_modules() -> bool:
     symbol table (:func:`elf_defined_symbols`), which lists the same names (every kernel's
     were compared, tests/test_startup.py); machine code that is not 64-bit little-endian
     ELF is loaded as numba loads it."""
-    try:
-        import numba
-        from numba.core import codegen
-    except ImportError:
-        return False
-    cls = getattr(codegen, "CPUCodeLibrary", None)
-    if not _checked_numba(numba) or cls is None or not all(
-            hasattr(cls, name) for name in ("_unserialize", "_get_module_for_linking",
-                                            "_set_compiled_object", "_finalize_final_module")):
+    cls = _numba_class("numba.core.codegen", "CPUCodeLibrary", (
+        "_unserialize", "_get_module_for_linking", "_set_compiled_object",
+        "_finalize_final_module"))
+    if cls is None:
         return False
     numba_unserialize = cls.__dict__["_unserialize"].__func__
     if getattr(numba_unserialize, "_spectrashade", False):
@@ -394,6 +384,21 @@ def faster_flag_comparison() -> bool:
     return True
 
 
+def _numba_class(module: str, name: str, attributes: tuple[str, ...]):
+    """numba's class ``name`` of ``module`` when numba is installed, is a version the patches
+    here were checked against (:func:`_checked_numba`) and the class has ``attributes``;
+    None otherwise."""
+    try:
+        import numba
+
+        cls = getattr(importlib.import_module(module), name, None)
+    except ImportError:
+        return None
+    if not _checked_numba(numba) or cls is None or not all(hasattr(cls, a) for a in attributes):
+        return None
+    return cls
+
+
 def _checked_numba(numba) -> bool:
     """Whether the installed numba is one whose internals the patches here were checked
     against (0.60–0.69)."""
@@ -427,16 +432,12 @@ def safe_cache_writes() -> bool:
     entry's (files left by a numba without this) as missing: numba compiles and saves it
     again. Files, names and formats are numba's own, so other numba code and other numba
     installations read and write the same cache as before."""
-    try:
-        import numba
-        from numba.core import caching
-        from numba.core.typing.templates import Signature
-    except ImportError:
+    cls = _numba_class("numba.core.caching", "IndexDataCacheFile", (
+        "_load_index", "_save_index", "_save_data", "_data_name"))
+    if cls is None:
         return False
-    cls = getattr(caching, "IndexDataCacheFile", None)
-    if not _checked_numba(numba) or cls is None or not all(
-            hasattr(cls, name) for name in ("_load_index", "_save_index", "_save_data", "_data_name")):
-        return False
+    from numba.core.typing.templates import Signature
+
     if getattr(cls.save, "_spectrashade", False):
         return True
     numba_load = cls.load
