@@ -22,11 +22,13 @@ over-exposed one saturates per channel, shifting its hue towards the primaries. 
 outputs (EXR) are never clipped. :func:`clip_counts` tells how many pixels were affected.
 
 Code values are ``round(255 · v)`` for the first three mappings (so encoded 1.0 → 255 and
-0.5 → 128).
+0.5 → 128). For ``srgb`` they are looked up rather than computed (:func:`srgb_code_bins`):
+the same codes, four times faster than the power.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -77,7 +79,7 @@ def encode(values: np.ndarray, method: str = "srgb", *, gamma: float = DEFAULT_G
     v = np.asarray(values, dtype=np.float64)
     if method == "log":
         return encode_log(v, log_min)
-    clipped = np.clip(np.nan_to_num(v, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+    clipped = _clipped(v)
     if method == "srgb":
         return srgb_encoding(clipped)
     if method == "gamma":
@@ -87,6 +89,73 @@ def encode(values: np.ndarray, method: str = "srgb", *, gamma: float = DEFAULT_G
     if method == "linear":
         return clipped
     raise SpectrumError(f"unknown display mapping {method!r}; known: {', '.join(DISPLAY_MAPPINGS)}")
+
+
+def _clipped(v: np.ndarray) -> np.ndarray:
+    """``v`` (float64) clipped to [0, 1], NaN → 0 (+inf → 1, −inf → 0)."""
+    return np.clip(np.nan_to_num(v, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+
+
+SRGB_BINS = 4096
+"""Bins of [0, 1] of the sRGB code table (:func:`srgb_code_bins`): 1/4096 is narrower than
+the narrowest code (1/(255 · 12.92) = 3.0e-4 wide, on the curve's linear part)."""
+
+
+@functools.lru_cache(maxsize=1)
+def srgb_code_bins() -> tuple[np.ndarray, np.ndarray] | None:
+    """The 8-bit sRGB code ``round(255 · srgb_encoding(v))`` of a clipped value v in [0, 1]
+    as a table lookup: ``(start_code, step)``, (SRGB_BINS + 1,) each, for the bins
+    [i / SRGB_BINS, (i + 1) / SRGB_BINS): the code at the bin's start, and the value in the
+    bin where the code goes up by one (+inf where it does not); the code of v is
+    ``start_code[i] + (v >= step[i])`` with i = ⌊v · SRGB_BINS⌋.
+
+    Built from the formula itself: the smallest float64 of each code 1–255 by bisection over
+    the bit patterns of [0, 1] (the codes do not decrease with v), so that the lookup gives
+    the formula's code for every value. The table is checked against the formula at every
+    code's step and the 64 floats either side of it, at every bin edge and 4 floats either
+    side, and at 65,536 spread values; None if any differs or a bin would hold two steps
+    (:func:`display_map` then evaluates the formula)."""
+    def code(v):
+        return np.round(srgb_encoding(v) * 255.0)
+
+    target = np.arange(1.0, 256.0)
+    lo = np.zeros(255, dtype=np.int64)  # the bits of 0.0, code 0; below every code's step
+    hi = np.full(255, np.float64(1.0).view(np.int64))  # the bits of 1.0, code 255
+    while np.any(hi - lo > 1):
+        mid = (lo + hi) // 2
+        up = code(mid.view(np.float64)) >= target
+        hi = np.where(up, mid, hi)
+        lo = np.where(up, lo, mid)
+    steps = hi.view(np.float64)
+    edges = np.arange(SRGB_BINS + 1) / SRGB_BINS
+    start_code = code(edges)
+    bin_of_step = np.floor(steps * SRGB_BINS).astype(np.int64)
+    inside = steps > edges[bin_of_step]  # a step on an edge is in start_code already
+    if np.any(np.diff(steps) <= 0) or np.any(np.bincount(bin_of_step[inside],
+                                                           minlength=SRGB_BINS + 1) > 1):
+        return None
+    step = np.full(SRGB_BINS + 1, np.inf)
+    step[bin_of_step[inside]] = steps[inside]
+    table = (start_code.astype(np.uint8), step)
+    near = np.concatenate([_floats_around(steps, 64), _floats_around(edges, 4),
+                           np.linspace(0.0, 1.0, 65536)])
+    if not np.array_equal(srgb_codes(near, table), code(near)):
+        return None
+    return table
+
+
+def _floats_around(values: np.ndarray, n: int) -> np.ndarray:
+    """The floats of [0, 1] within ``n`` representable floats of each of ``values``."""
+    bits = values.view(np.int64)[:, None] + np.arange(-n, n + 1)
+    around = bits.reshape(-1).view(np.float64)
+    return around[(around >= 0.0) & (around <= 1.0)]
+
+
+def srgb_codes(clipped: np.ndarray, table: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """uint8 sRGB codes of values in [0, 1] (no NaN) from :func:`srgb_code_bins`' table."""
+    start_code, step = table
+    i = (clipped * SRGB_BINS).astype(np.intp)  # exact (a power of 2), then ⌊·⌋ for v ≥ 0
+    return start_code[i] + (clipped >= step[i])
 
 
 _BLOCK = 1 << 16
@@ -106,8 +175,12 @@ def display_map(rgb: np.ndarray, method: str = "srgb", *, exposure: float = 1.0,
     values = np.asarray(rgb)
     flat = values.reshape(-1)
     out = np.empty(flat.shape, dtype=np.uint8)
+    table = srgb_code_bins() if method == "srgb" else None
     for start in range(0, max(flat.size, 1), _BLOCK):  # an empty array still checks method
         exposed = np.asarray(flat[start:start + _BLOCK], dtype=np.float64) * exposure
+        if table is not None:
+            out[start:start + _BLOCK] = srgb_codes(_clipped(exposed), table)
+            continue
         coded = encode(exposed, method, gamma=gamma, log_min=log_min)
         out[start:start + _BLOCK] = coded if method == "log" else np.round(coded * 255.0)
     return out.reshape(values.shape)

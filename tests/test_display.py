@@ -116,6 +116,36 @@ def test_srgb_curve_equals_colour():
     assert np.all(np.diff(out.astype(int)) >= 0)
 
 
+def test_srgb_codes_by_table_are_colours_codes_at_every_step():
+    """The sRGB codes display_map looks up (spectra.display.srgb_code_bins) are those of
+    colour-science's sRGB encoding, computed here: at the smallest value of every code and
+    the 300 floats either side of it (found here from colour's codes by bisection), at every
+    bin edge, and at a million spread values; and the same as display_map's evaluation of the
+    formula when there is no table."""
+    from spectra import display
+
+    assert display.srgb_code_bins() is not None  # built and checked on this machine
+
+    def colour_code(v):
+        return np.round(255 * np.asarray(colour.cctf_encoding(v, function="sRGB")))
+
+    lo = np.zeros(255, dtype=np.int64)
+    hi = np.full(255, np.float64(1.0).view(np.int64))
+    target = np.arange(1.0, 256.0)
+    while np.any(hi - lo > 1):
+        mid = (lo + hi) // 2
+        up = colour_code(mid.view(np.float64)) >= target
+        hi, lo = np.where(up, mid, hi), np.where(up, lo, mid)
+    around = (hi[:, None] + np.arange(-300, 301)).reshape(-1).view(np.float64)
+    edges = np.arange(display.SRGB_BINS + 1) / display.SRGB_BINS
+    spread = np.random.default_rng(3).uniform(0.0, 1.0, 1_000_000)
+    v = np.concatenate([around[(around >= 0) & (around <= 1)], edges, spread])
+    np.testing.assert_array_equal(display_map(v, "srgb"), colour_code(v).astype(np.uint8))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(display, "srgb_code_bins", lambda: None)
+        np.testing.assert_array_equal(display_map(v, "srgb"), colour_code(v).astype(np.uint8))
+
+
 def test_srgb_clips():
     np.testing.assert_array_equal(display_map(np.array([-0.2, -1e-9, -50.0]), "srgb"), 0)
     np.testing.assert_array_equal(display_map(np.array([1.0001, 3.0, 1e9]), "srgb"), 255)
