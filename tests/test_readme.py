@@ -148,14 +148,17 @@ def test_the_contents_line_follows_the_section_order():
 
 
 def test_the_python_section_table_lists_every_key_named_otherwise():
-    """"A scene's attributes are named like the file's keys, except" the table's: every key of
-    the scene-file reference's example (docs/scene-format.md) is an attribute of the same name or is in the table, and
-    the table's rows hold."""
-    block = re.findall(r"```toml\n(.*?)```", (ROOT / "docs" / "scene-format.md").read_text(encoding="utf-8"), re.S)[0]
+    """The scene's attributes "are named like the file's keys, except" the table's
+    (docs/scene-format.md, "The scene in Python", which the README's Python section points
+    to): every key of the reference's example is an attribute of the same name or is in the
+    table, and the table's rows hold."""
+    reference = (ROOT / "docs" / "scene-format.md").read_text(encoding="utf-8")
+    block = re.findall(r"```toml\n(.*?)```", reference, re.S)[0]
     data = tomllib.loads(block)
     scene = scene_from_dict(data, base_dir=ROOT / "data" / "scenes", source="README.md")
-    section = README.split("A scene's attributes are named like the file's keys", 1)[1]
-    table = section.split("\n\n")[1]
+    assert "docs/scene-format.md#the-scene-in-python" in README
+    section = reference.split("## The scene in Python", 1)[1].split("\n## ", 1)[0]
+    table = "\n".join(line for line in section.splitlines() if line.startswith("|"))
     listed = set()
     for row in table.splitlines()[2:]:
         listed |= set(re.findall(r"`(\w+)`", row.split("|")[1]))
