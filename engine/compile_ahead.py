@@ -138,7 +138,10 @@ def shading_cached(scene: Any) -> bool:
         return any((not isinstance(sig[-1], types.NoneType)) == full for sig in signatures)
 
     name = "shading.shade_pixel_rows"
-    if has_one(kernel(name).signatures):
+    loaded = getattr(kernel(name), "signatures", None)
+    if loaded is None:  # a plain function (NUMBA_DISABLE_JIT): nothing is compiled
+        return True
+    if has_one(loaded):
         return True
     signatures = cached_signatures(name)
     return signatures is None or has_one(signatures)  # None: cannot be told

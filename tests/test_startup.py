@@ -818,6 +818,34 @@ def test_linking_modules_are_left_to_numba_when_its_source_is_not_the_expected_o
     assert cls.__dict__["_unserialize"].__func__ is patched._numba_original
 
 
+def test_numba_disable_jit_renders_the_same_image_as_the_kernels(tmp_path):
+    """With NUMBA_DISABLE_JIT=1 (numba's debugging mode: the kernels run as Python)
+    ``spectrashade render`` of the demo succeeds without the compile notice, and the image is
+    bit for bit the compiled kernels' (error_model="numpy" and no fastmath: the same float64
+    operations); threads.uncounted is then the array itself."""
+    import os
+
+    import numpy as np
+
+    from conftest import SCENES
+    from engine import load_scene, render
+
+    scene = SCENES / "spheres.toml"
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    run = subprocess.run([sys.executable, "-m", "engine.cli", "render", str(scene), "-o",
+                          str(tmp_path / "d.png"), "--width", "12", "--height", "9"],
+                         env=env, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert "compiling" not in run.stderr and (tmp_path / "d.png").is_file()
+    code = ("import sys, warnings, numpy as np\nwarnings.simplefilter('ignore', RuntimeWarning)\n"
+            "from engine import load_scene, render\n"
+            "np.save(sys.argv[2], render(load_scene(sys.argv[1]), width=12, height=9).xyz)\n")
+    subprocess.run([sys.executable, "-c", code, str(scene), str(tmp_path / "xyz.npy")],
+                   env=env, check=True, capture_output=True, timeout=600)
+    expected = render(load_scene(scene), width=12, height=9).xyz
+    assert np.load(tmp_path / "xyz.npy").tobytes() == expected.tobytes()
+
+
 _OUTSIDE_KERNELS = """
 import sys
 sys.path.insert(0, sys.argv[1])

@@ -25,7 +25,7 @@ import threading
 from concurrent.futures import ThreadPoolExecutor, wait
 
 import numba
-from numba.core import types
+from numba.core import config, types
 from numba.extending import intrinsic
 
 _pool: ThreadPoolExecutor | None = None
@@ -95,3 +95,8 @@ def uncounted(typingctx, a):
         return view._getvalue()
 
     return a(a), codegen
+
+
+if config.DISABLE_JIT:  # the kernels run as Python (NUMBA_DISABLE_JIT): the view is the array
+    def uncounted(a):  # noqa: F811
+        return a
