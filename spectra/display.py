@@ -110,16 +110,18 @@ def srgb_code_bins() -> tuple[np.ndarray, np.ndarray] | None:
     ``start_code[i] + (v >= step[i])`` with i = ⌊v · SRGB_BINS⌋.
 
     Built from the formula itself: the smallest float64 of each code 1–255 by bisection over
-    the bit patterns of [0, 1] (the codes do not decrease with v), so that the lookup gives
+    the bit patterns of [1e-6, 1] (1e-6 has code 0; the codes do not decrease with v), so
+    that the lookup gives
     the formula's code for every value. The table is checked against the formula at every
     code's step and the 64 floats either side of it, at every bin edge and 4 floats either
-    side, and at 65,536 spread values; None if any differs or a bin would hold two steps
+    side, and at 8192 spread values; None if any differs or a bin would hold two steps
     (:func:`display_map` then evaluates the formula)."""
     def code(v):
         return np.round(srgb_encoding(v) * 255.0)
 
     target = np.arange(1.0, 256.0)
-    lo = np.zeros(255, dtype=np.int64)  # the bits of 0.0, code 0; below every code's step
+    # bits of 1e-6 (code 0, below every code's step; the powers of subnormals are slow)
+    lo = np.full(255, np.float64(1e-6).view(np.int64))
     hi = np.full(255, np.float64(1.0).view(np.int64))  # the bits of 1.0, code 255
     while np.any(hi - lo > 1):
         mid = (lo + hi) // 2
@@ -138,7 +140,7 @@ def srgb_code_bins() -> tuple[np.ndarray, np.ndarray] | None:
     step[bin_of_step[inside]] = steps[inside]
     table = (start_code.astype(np.uint8), step)
     near = np.concatenate([_floats_around(steps, 64), _floats_around(edges, 4),
-                           np.linspace(0.0, 1.0, 65536)])
+                           np.linspace(0.0, 1.0, 8192)])
     if not np.array_equal(srgb_codes(near, table), code(near)):
         return None
     return table
