@@ -112,12 +112,8 @@ def at_first_refresh() -> bool:
     Why at the first refresh: a render whose kernels are all cached never refreshes
     (:func:`lean_cache_loads`), and importing numba's inlining module for the patch took
     0.06–0.1 s of its start-up; a compile refreshes before it types or inlines anything."""
-    try:
-        import numba
-        from numba.core.cpu import CPUContext
-    except ImportError:
-        return False
-    if not _checked_numba(numba) or not hasattr(CPUContext, "load_additional_registries"):
+    CPUContext = _numba_class("numba.core.cpu", "CPUContext", ("load_additional_registries",))
+    if CPUContext is None:
         faster_inlining()
         return False
     numba_load = CPUContext.load_additional_registries
@@ -348,12 +344,8 @@ def faster_flag_comparison() -> bool:
     the same on both (the others read their default on both); anything else (another class,
     an unknown key) goes to numba's own ``__eq__``. tests/test_startup.py checks both
     against numba's on the flags of real compiles."""
-    try:
-        import numba
-        from numba.core.targetconfig import TargetConfig
-    except ImportError:
-        return False
-    if not _checked_numba(numba):
+    TargetConfig = _numba_class("numba.core.targetconfig", "TargetConfig", ())
+    if TargetConfig is None:
         return False
     if getattr(TargetConfig.__eq__, "_spectrashade", False):
         return True
@@ -516,14 +508,10 @@ def faster_inlining() -> bool:
     The method is numba's own source with that one change, compiled in its module's
     namespace; if the source is not found or not the expected text, numba is left as it
     is."""
-    try:
-        import numba
-        from numba.core import inline_closurecall as module
-    except ImportError:
+    worker = _numba_class("numba.core.inline_closurecall", "InlineWorker", ("inline_ir",))
+    if worker is None:
         return False
-    worker = getattr(module, "InlineWorker", None)
-    if not _checked_numba(numba) or worker is None or not hasattr(worker, "inline_ir"):
-        return False
+    module = sys.modules[worker.__module__]
     if getattr(worker.inline_ir, "_spectrashade", False):
         return True
     code = worker.inline_ir.__code__

@@ -111,11 +111,10 @@ def srgb_code_bins() -> tuple[np.ndarray, np.ndarray] | None:
 
     Built from the formula itself: the smallest float64 of each code 1–255 by bisection over
     the bit patterns of [1e-6, 1] (1e-6 has code 0; the codes do not decrease with v), so
-    that the lookup gives
-    the formula's code for every value. The table is checked against the formula at every
-    code's step and the 64 floats either side of it, at every bin edge and 4 floats either
-    side, and at 8192 spread values; None if any differs or a bin would hold two steps
-    (:func:`display_map` then evaluates the formula)."""
+    that the lookup gives the formula's code for every value. The table is checked against
+    the formula at every code's step and the 64 floats either side of it, at every bin edge
+    and 4 floats either side, and at 8192 spread values; None if any differs or a bin would
+    hold two steps (:func:`display_map` then evaluates the formula)."""
     def code(v):
         return np.round(srgb_encoding(v) * 255.0)
 
@@ -197,11 +196,11 @@ def clip_counts(rgb: np.ndarray, *, exposure: float = 1.0) -> dict[str, int]:
     values = np.asarray(rgb)
     # a channel at a time over (pixels, channels) views: np.any over a last axis of 3 took
     # 80 ms of a 1080p frame's PNG write, these 10 ms; x · 1.0 is x, so exposure 1 is skipped
+    if values.shape[-1] == 0:  # no channel is out (and (-1, 0) is no shape to reshape to)
+        return {"negative": 0, "over": 0}
     with np.errstate(invalid="ignore"):  # inf · 0 is NaN, which is neither < 0 nor > 1
         exposed = values if exposure == 1.0 else values * exposure
     channels = exposed.reshape(-1, exposed.shape[-1])
-    if channels.shape[1] == 0:
-        return {"negative": 0, "over": 0}
     negative, over = channels[:, 0] < 0, channels[:, 0] > 1
     for c in range(1, channels.shape[1]):
         negative |= channels[:, c] < 0

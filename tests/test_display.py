@@ -284,7 +284,7 @@ def test_clip_counts_is_the_count_of_pixels_with_any_channel_out(exposure):
     rng = np.random.default_rng(7)
     rgb = rng.choice([-0.0, 0.0, 1.0, -1e-310, 5e-324, np.inf, -np.inf, np.nan, 0.5, 1.5, -0.2],
                      size=(40, 30, 3))
-    for values in (rgb, rgb[::2, ::3], rgb[..., :2], rgb.reshape(-1, 3)):
+    for values in (rgb, rgb[::2, ::3], rgb[..., :2], rgb[..., :0], rgb.reshape(-1, 3)):
         with np.errstate(invalid="ignore"):
             exposed = values * exposure
         expected = {"negative": int(np.count_nonzero(np.any(exposed < 0, axis=-1))),
