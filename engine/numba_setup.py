@@ -42,6 +42,7 @@ import importlib.util
 import itertools
 import os
 import sys
+import types
 
 _done = False
 
@@ -72,6 +73,64 @@ def use_default_opt_level() -> None:
     compiled at the same level. The kernels' cache does not record the level: kernels
     cached at another level are loaded as they are (the same bits)."""
     os.environ.setdefault("NUMBA_OPT", OPT_LEVEL)
+
+
+_SCIPY_PROBE = "    try:\n        import scipy\n    except ImportError:\n        pass\n"
+_YAML_PROBE = "try:\n    import yaml\n    _HAVE_YAML = True\nexcept ImportError:\n    _HAVE_YAML = False\n"
+_YAML_USE = "yaml.safe_load(f)"
+
+
+def import_numba() -> None:
+    """Import numba without the two imports of other packages its import makes for things a
+    render does not use; does nothing when numba is imported already or its files do not
+    hold the expected text (then ``import numba`` is numba's own).
+
+    * numba imports scipy (24 ms here, with the scipy modules its ``__init__`` imports) only
+      to refuse a scipy older than 1.0; the import of ``numba/__init__.py`` runs with
+      ``sys.modules["scipy"] = None``, so its ``import scipy`` fails as it does where scipy
+      is not installed, and numba goes on. The entry is taken out afterwards: the first
+      compile's BLAS check and colour-science import scipy as usual.
+    * numba's configuration imports yaml (24 ms) to read a ``.numba_config.yaml`` in the
+      current folder, if there is one. It gets a stand-in module whose first attribute
+      access imports yaml, so that such a file is still read (when numba reloads its
+      configuration, as every compile does) and yaml is imported only then.
+    """
+    if "numba" in sys.modules:
+        return
+    spec = importlib.util.find_spec("numba")
+    folder = os.path.dirname(spec.origin) if spec is not None and spec.origin else None
+    if folder is None:
+        return
+    try:
+        with open(os.path.join(folder, "__init__.py"), encoding="utf-8") as f:
+            init = f.read()
+        with open(os.path.join(folder, "core", "config.py"), encoding="utf-8") as f:
+            config = f.read()
+    except OSError:
+        return
+    stand_ins = {}
+    if "scipy" not in sys.modules and _SCIPY_PROBE in init:
+        stand_ins["scipy"] = None
+    if "yaml" not in sys.modules and _YAML_PROBE in config and config.count("yaml.") == 1 \
+            and _YAML_USE in config:
+        stand_ins["yaml"] = _LazyModule("yaml")
+    sys.modules.update(stand_ins)
+    try:
+        import numba  # noqa: F401
+    finally:
+        for name, stand_in in stand_ins.items():
+            if sys.modules.get(name, 0) is stand_in:
+                del sys.modules[name]
+
+
+class _LazyModule(types.ModuleType):
+    """A module whose first attribute access imports the real one of its name and forwards
+    to it (:func:`import_numba`'s yaml)."""
+
+    def __getattr__(self, attribute: str):
+        if attribute.startswith("__"):
+            raise AttributeError(attribute)
+        return getattr(importlib.import_module(self.__name__), attribute)
 
 
 def set_up_numba() -> None:
@@ -191,6 +250,7 @@ def lean_cache_loads() -> bool:
     load_overload._numba_original = numba_load
     cls.load_overload = load_overload
     lazy_linking_modules()
+    lean_environments()
     return True
 
 
@@ -252,6 +312,59 @@ def lazy_linking_modules() -> bool:
     _get_module_for_linking._numba_original = numba_linking
     cls._unserialize = classmethod(_unserialize)
     cls._get_module_for_linking = _get_module_for_linking
+    return True
+
+
+_IMPORT_FOR_GLOBALS = "mod = importlib.import_module(modname)\n    env = Environment(mod.__dict__)"
+
+
+def lean_environments() -> bool:
+    """Let a kernel loaded by :func:`lean_cache_loads` rebuild the environments of numba's
+    own functions compiled into it without importing their modules; True if done (numba
+    0.60–0.69 whose ``numba.core.environment._rebuild_env`` has the expected text).
+
+    Why: numba pickles a compiled function's environment (``Environment``: the constants it
+    raises exceptions with, and its module's globals) by the module's name, and its rebuild
+    imports that module for the globals. The demo's kernels hold 68 environments of
+    ``numba.np.arrayobj`` (numba's array code compiled into them), whose import (with the
+    string, slicing and sorting modules it imports) took 45 ms of a warm render. Only
+    object-mode code reads an environment's globals (``numba.core.pylowering``); nopython
+    code reads its constants. So while a kernel loads, the environment of a ``numba.*``
+    module not yet imported gets globals holding only the module's ``__name__``, which is
+    what numba pickles it by, and its constants; other environments are rebuilt as numba
+    rebuilds them."""
+    try:
+        from numba.core import environment
+    except ImportError:
+        return False
+    numba_rebuild = getattr(environment, "_rebuild_env", None)
+    if numba_rebuild is None or not _checked_numba(sys.modules["numba"]):
+        return False
+    if getattr(numba_rebuild, "_spectrashade", False):
+        return True
+    if _IMPORT_FOR_GLOBALS not in _function_source(numba_rebuild) \
+            or not hasattr(environment, "lookup_environment"):
+        return False
+    Environment = environment.Environment
+
+    def _rebuild_env(modname, consts, env_name):
+        if not (_lean_load[0] and isinstance(modname, str) and modname.startswith("numba.")
+                and modname not in sys.modules):
+            return numba_rebuild(modname, consts, env_name)
+        env = environment.lookup_environment(env_name)
+        if env is not None:
+            return env
+        env = Environment({"__name__": modname})
+        env.consts[:] = consts
+        env.env_name = env_name
+        Environment._memo[env_name] = env
+        return env
+
+    # pickled by reference as numba's (an Environment's __reduce__ names the module's function)
+    _rebuild_env.__module__, _rebuild_env.__qualname__ = environment.__name__, "_rebuild_env"
+    _rebuild_env._spectrashade = True
+    _rebuild_env._numba_original = numba_rebuild
+    environment._rebuild_env = _rebuild_env
     return True
 
 

@@ -25,6 +25,33 @@ def test_importing_the_engine_leaves_out_plotting_exr_and_colour_science():
     assert not {m for m in mods if m.startswith(("matplotlib", "OpenEXR", "colour"))}
 
 
+def test_a_warm_png_render_leaves_out_scipy_yaml_pillow_and_numbas_array_code(tmp_path):
+    """``spectrashade render`` of the demo to a PNG, everything cached, imports neither scipy
+    nor yaml (numba_setup.import_numba), nor Pillow (engine/output/png.py writes the file),
+    nor numba.np.arrayobj (numba_setup.lean_environments); numba's configuration still
+    holds yaml's loader behind its stand-in, and Pillow decodes the file."""
+    from PIL import Image
+
+    from conftest import SCENES
+
+    code = "\n".join([
+        "import sys",
+        "from engine import cli",
+        "assert cli.main(['render', sys.argv[1], '-o', sys.argv[2], '-q']) == 0",
+        "from numba.core import config",
+        "print(callable(config.yaml.safe_load))",
+    ])
+    for run in range(2):  # the first may compile or fill the table cache
+        mods = _modules_after(code.replace("sys.argv[1]", repr(str(SCENES / "spheres.toml")))
+                              .replace("sys.argv[2]", repr(str(tmp_path / "d.png"))))
+    assert "True" in mods and "numba" in mods  # the printed line, then the module names
+    assert not {m for m in mods if m.split(".")[0] in ("scipy", "PIL")}
+    assert "yaml" in mods  # imported by the stand-in's first use above, not before
+    assert "numba.np.arrayobj" not in mods and "numba.cpython.charseq" not in mods
+    with Image.open(tmp_path / "d.png") as im:
+        assert im.size == (640, 480) and im.mode == "RGB"
+
+
 COLD_DEMO = ("import numpy as np\n"
              "from engine import load_scene, render\n"
              "from engine.kernels import cached_signatures, kernels_cached\n"
@@ -682,14 +709,15 @@ if sys.argv[3] != "lean":  # numba's own loads, each after its CPU-target refres
 result = render(load_scene(sys.argv[1]), width=24, height=16)
 np.save(sys.argv[2], result.xyz)
 misses = sum(sum(kernels.kernel(name).stats.cache_misses.values()) for name in kernels.KERNELS)
-print("numba.np.arraymath" in sys.modules, misses)
+print("numba.np.arraymath" in sys.modules, "numba.np.arrayobj" in sys.modules, misses)
 """
 
 
 def test_cached_kernels_load_without_numbas_refresh_to_the_same_image(tmp_path):
     """With every kernel cached, a fresh process renders without numba's CPU-target refresh
     (numba_setup.lean_cache_loads: the refresh imports numba.np.arraymath, among others, and
-    no kernel is compiled), to the image a process that loads the kernels numba's own way
+    no kernel is compiled) and without importing the modules of numba's functions compiled
+    into the kernels (lean_environments), to the image a process that loads the kernels numba's own way
     renders, bit for bit: the demo (the lean shading pass) and stained_glass (textures and
     transmission: the full one). The first process compiles what is not cached yet."""
     import numpy as np
@@ -704,8 +732,10 @@ def test_cached_kernels_load_without_numbas_refresh_to_the_same_image(tmp_path):
                 [sys.executable, "-c", _LEAN_RENDER, str(SCENES / scene), str(out), mode],
                 check=True, capture_output=True, text=True, timeout=600).stdout.split()
             images[mode] = np.load(out)
-        assert printed["lean"] == ["False", "0"], (scene, printed)
-        assert printed["numba"][0] == "True", (scene, printed)
+        # lean: no refresh, nor numba's array code for its functions' environments
+        # (numba_setup.lean_environments)
+        assert printed["lean"] == ["False", "False", "0"], (scene, printed)
+        assert printed["numba"][:2] == ["True", "True"], (scene, printed)
         assert images["lean"].tobytes() == images["numba"].tobytes(), scene
 
 
@@ -949,3 +979,69 @@ def test_inlining_is_left_to_numba_when_its_source_is_not_the_expected_one(monke
     monkeypatch.setattr(setup, "_COPY_BLOCK", "new_block = a_line_numba_does_not_have()")
     assert setup.faster_inlining() is False
     assert InlineWorker.inline_ir is patched._numba_original
+
+
+def test_lean_environments_keep_the_constants_and_pickle_as_numbas(monkeypatch):
+    """While a kernel loads (numba_setup.lean_environments), the environment of a numba
+    module not imported gets its name as globals and its constants, is memoised under its
+    name and pickles by reference to numba's ``_rebuild_env``; one of an imported module, or
+    any outside a load, is numba's (which imports the module)."""
+    import pickle
+
+    from numba.core import environment
+
+    import engine.kernels  # noqa: F401  (installs the patch)
+    import engine.numba_setup as setup
+
+    rebuild = environment._rebuild_env
+    assert rebuild._spectrashade
+    absent = "numba.spectrashade_never_imported"
+    monkeypatch.setattr(setup, "_lean_load", [True])
+    env = rebuild(absent, [1.5, "raised"], "spectrashade-test-env-1")
+    assert env.globals == {"__name__": absent} and list(env.consts) == [1.5, "raised"]
+    assert env.env_name == "spectrashade-test-env-1"
+    assert environment.lookup_environment("spectrashade-test-env-1") is env
+    assert rebuild(absent, [], "spectrashade-test-env-1") is env  # memoised, as numba's
+    imported = rebuild("numba.core.environment", [7], "spectrashade-test-env-2")
+    assert imported.globals is environment.__dict__ and list(imported.consts) == [7]
+    data = pickle.dumps(env)
+    assert b"numba.core.environment" in data and b"engine" not in data
+    assert pickle.loads(data) is env
+    monkeypatch.setattr(setup, "_lean_load", [False])
+    with pytest.raises(ModuleNotFoundError, match=absent):
+        rebuild(absent, [], "spectrashade-test-env-3")
+
+
+def test_environments_are_left_to_numba_when_its_source_is_not_the_expected_one(monkeypatch):
+    from numba.core import environment
+
+    import engine.kernels  # noqa: F401  (installs the patch)
+    import engine.numba_setup as setup
+
+    patched = environment._rebuild_env
+    monkeypatch.setattr(environment, "_rebuild_env", patched._numba_original)
+    monkeypatch.setattr(setup, "_IMPORT_FOR_GLOBALS", "a_line_numba_does_not_have()")
+    assert setup.lean_environments() is False
+    assert environment._rebuild_env is patched._numba_original
+
+
+def test_numba_is_imported_as_numba_imports_itself_when_its_source_is_not_the_expected_one(
+        tmp_path):
+    """import_numba leaves scipy and yaml to numba when numba's probes of them read
+    otherwise (here: with the expected text changed), and leaves no stand-in behind either
+    way."""
+    code = "\n".join([
+        "import sys",
+        "from engine import numba_setup",
+        "if sys.argv[1] == 'changed':",
+        "    numba_setup._SCIPY_PROBE = numba_setup._YAML_PROBE = 'not in numba'",
+        "numba_setup.import_numba()",
+        "from numba.core import config",
+        "print('scipy' in sys.modules, type(config.yaml).__name__,",
+        "      isinstance(sys.modules.get('yaml'), numba_setup._LazyModule))",
+    ])
+    out = {mode: subprocess.run([sys.executable, "-c", code, mode], check=True,
+                                capture_output=True, text=True).stdout.split()
+           for mode in ("as is", "changed")}
+    assert out["as is"] == ["False", "_LazyModule", "False"]
+    assert out["changed"] == ["True", "module", "False"]

@@ -24,10 +24,11 @@ from __future__ import annotations
 import hashlib
 import os
 
-from ..numba_setup import (at_first_refresh, lean_cache_loads, safe_cache_writes,
+from ..numba_setup import (at_first_refresh, import_numba, lean_cache_loads, safe_cache_writes,
                            use_default_opt_level)
 
 use_default_opt_level()  # before the kernel modules import numba (engine/numba_setup.py)
+import_numba()  # without scipy and yaml
 safe_cache_writes()  # before any kernel is compiled and saved to numba's cache
 lean_cache_loads()  # before any kernel is loaded from it
 at_first_refresh()  # before any kernel is compiled (it installs faster_inlining)
