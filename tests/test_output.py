@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import zlib
 
 import colour
 import numpy as np
@@ -176,6 +177,60 @@ def test_png_at_the_compress_level_holds_colour_sciences_srgb_image(tmp_path):
     for path in ("new.png", "old.png"):
         with Image.open(tmp_path / path) as im:
             np.testing.assert_array_equal(np.asarray(im), expected.astype(np.uint8))
+
+
+def _png_chunk_list(data: bytes) -> list[tuple[bytes, bytes]]:
+    """(type, data) of every chunk of a PNG file, each chunk's CRC-32 checked."""
+    import struct
+
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    pos, found = 8, []
+    while pos < len(data):
+        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        body = data[pos + 8:pos + 8 + length]
+        (crc,) = struct.unpack(">I", data[pos + 8 + length:pos + 12 + length])
+        assert crc == zlib.crc32(kind + body), kind
+        found.append((kind, body))
+        pos += 12 + length
+    assert pos == len(data)
+    return found
+
+
+def test_png_layout_chunk_by_chunk(tmp_path):
+    """The file is PNG's layout: IHDR (size, 8 bits, truecolour, no interlace), the colour
+    chunks in the order given, tEXt for Latin-1 text and iTXt (UTF-8) otherwise, the image in
+    IDAT chunks of at most IDAT_BYTES whose zlib stream holds every scanline with filter
+    type FILTER, IEND; Pillow decodes the same pixels and text and verifies the CRCs."""
+    import struct
+
+    from engine.output.png import FILTER, IDAT_BYTES
+
+    img = RNG.integers(0, 256, size=(700, 720, 3), dtype=np.uint8)  # noise: > 1 MiB of zlib
+    gama = struct.pack(">I", 45455)
+    path = tmp_path / "layout.png"
+    write_png(path, img, metadata={"Software": "spectrashade", "Title": "Ljós – λ 550 nm"},
+              chunks=[(b"gAMA", gama), (b"cICP", bytes([1, 13, 0, 1]))])
+    found = _png_chunk_list(path.read_bytes())
+    kinds = [kind for kind, _ in found]
+    assert kinds[:5] == [b"IHDR", b"gAMA", b"cICP", b"tEXt", b"iTXt"] and kinds[-1] == b"IEND"
+    assert found[0][1] == struct.pack(">IIBBBBB", 720, 700, 8, 2, 0, 0, 0)
+    assert found[3][1] == b"Software\0spectrashade"
+    assert found[4][1] == b"Title\0\0\0\0\0" + "Ljós – λ 550 nm".encode("utf-8")
+    idat = [body for kind, body in found if kind == b"IDAT"]
+    assert len(idat) == 2 and [len(body) for body in idat][0] == IDAT_BYTES
+    assert kinds[5:-1] == [b"IDAT"] * 2
+    scanlines = np.frombuffer(zlib.decompress(b"".join(idat)), np.uint8).reshape(700, 1 + 720 * 3)
+    assert np.all(scanlines[:, 0] == FILTER)
+    # filter 2 ("Up"): each byte minus the byte above, modulo 256; the first row as it is
+    np.testing.assert_array_equal(np.cumsum(scanlines[:, 1:], axis=0, dtype=np.uint8),
+                                  img.reshape(700, -1))
+    with Image.open(path) as im:
+        im.verify()
+    with Image.open(path) as im:
+        assert im.mode == "RGB" and im.text == {"Software": "spectrashade",
+                                                "Title": "Ljós – λ 550 nm"}
+        assert abs(im.info["gamma"] - 0.45455) < 1e-9
+        np.testing.assert_array_equal(np.asarray(im), img)
 
 
 def test_png_greyscale_round_trip(tmp_path):
