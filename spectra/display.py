@@ -34,6 +34,7 @@ import math
 import numpy as np
 
 from .errors import SpectrumError
+from .table_cache import cached
 
 DISPLAY_MAPPINGS = ("srgb", "gamma", "linear", "log")
 """Names accepted by :func:`display_map`."""
@@ -103,6 +104,13 @@ the narrowest code (1/(255 · 12.92) = 3.0e-4 wide, on the curve's linear part).
 
 @functools.lru_cache(maxsize=1)
 def srgb_code_bins() -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`build_srgb_code_bins`' table, from the table cache (:mod:`spectra.table_cache`,
+    whose key digests this package's source) when it holds it: built, it takes 10–13 ms of
+    a process, more than the lookup saves on a 640×480 image."""
+    return cached("srgb code bins", (SRGB_BINS,), build_srgb_code_bins)
+
+
+def build_srgb_code_bins() -> tuple[np.ndarray, np.ndarray] | None:
     """The 8-bit sRGB code ``round(255 · srgb_encoding(v))`` of a clipped value v in [0, 1]
     as a table lookup: ``(start_code, step)``, (SRGB_BINS + 1,) each, for the bins
     [i / SRGB_BINS, (i + 1) / SRGB_BINS): the code at the bin's start, and the value in the

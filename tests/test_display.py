@@ -117,14 +117,17 @@ def test_srgb_curve_equals_colour():
 
 
 def test_srgb_codes_by_table_are_colours_codes_at_every_step():
-    """The sRGB codes display_map looks up (spectra.display.srgb_code_bins) are those of
-    colour-science's sRGB encoding, computed here: at the smallest value of every code and
+    """The sRGB codes display_map looks up (spectra.display.srgb_code_bins, the table the
+    table cache holds, which is the one built now) are those of colour-science's sRGB encoding, computed here: at the smallest value of every code and
     the 300 floats either side of it (found here from colour's codes by bisection), at every
     bin edge, and at a million spread values; and the same as display_map's evaluation of the
     formula when there is no table."""
     from spectra import display
 
-    assert display.srgb_code_bins() is not None  # built and checked on this machine
+    table = display.srgb_code_bins()  # from the table cache when it holds it
+    built = display.build_srgb_code_bins()  # built and checked on this machine now
+    assert table is not None and built is not None
+    assert all(np.array_equal(a, b) and a.dtype == b.dtype for a, b in zip(table, built))
 
     def colour_code(v):
         return np.round(255 * np.asarray(colour.cctf_encoding(v, function="sRGB")))
