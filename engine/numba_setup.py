@@ -2,10 +2,12 @@
 
 Before every compile and every load from its cache numba refreshes its CPU target: imports
 and registers all of numba's typing and lowering and starts its runtime (0.15-0.25 s in a
-warm render). The kernels load from the cache without it (:func:`lean_cache_loads`), and
-without parsing the bitcode numba keeps for linking them (:func:`lazy_linking_modules`); the
-first refresh of a process, when something compiles (:func:`at_first_refresh`), is made
-without two costs that come with it:
+warm render). The kernels load from the cache without it (:func:`lean_cache_loads`),
+without parsing the bitcode numba keeps for linking them (:func:`lazy_linking_modules`) and
+without importing the numba modules whose functions are compiled into them
+(:func:`lean_environments`); numba itself is imported without scipy and yaml
+(:func:`import_numba`). The first refresh of a process, when something compiles
+(:func:`at_first_refresh`), is made without two costs that come with it:
 
 * numba checks for a BLAS by importing ``scipy.linalg.cython_blas``, which runs all of
   scipy.linalg's ``__init__`` first (0.1 s of CPU with the numpy submodules it imports, and
