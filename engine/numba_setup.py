@@ -114,8 +114,8 @@ def import_numba() -> None:
     if "scipy" not in sys.modules and _SCIPY_PROBE in init:
         stand_ins["scipy"] = None
     if "yaml" not in sys.modules and _YAML_PROBE in config and config.count("yaml.") == 1 \
-            and _YAML_USE in config:
-        stand_ins["yaml"] = _LazyModule("yaml")
+            and _YAML_USE in config and importlib.util.find_spec("yaml") is not None:
+        stand_ins["yaml"] = _LazyModule("yaml")  # (without yaml, numba's probe says so itself)
     sys.modules.update(stand_ins)
     try:
         import numba  # noqa: F401
