@@ -253,6 +253,7 @@ def lean_cache_loads() -> bool:
     cls.load_overload = load_overload
     lazy_linking_modules()
     lean_environments()
+    cached_runtime()
     return True
 
 
@@ -368,6 +369,123 @@ def lean_environments() -> bool:
     _rebuild_env._numba_original = numba_rebuild
     environment._rebuild_env = _rebuild_env
     return True
+
+
+_COMPILE_RUNTIME = ("ir_mod, library = create_nrt_module(ctx)\n\n"
+                    "    library.add_ir_module(ir_mod)\n    library.finalize()")
+_runtime_from_cache = [False]  # whether this process's runtime functions were loaded
+
+
+def cached_runtime() -> bool:
+    """Keep the machine code of numba's runtime functions in a file next to the kernels'
+    cache and load it from there; True if done (numba 0.60–0.69 whose
+    ``numba.core.runtime.nrtdynmod.compile_nrt_functions`` has the expected text).
+
+    Why: every process that starts numba's runtime (``rtsys.initialize``, before its first
+    kernel) builds the LLVM module of the reference-count and memory functions
+    (``NRT_incref``, ``NRT_decref``, ``NRT_MemInfo_data_fast``, …) and compiles it: 27 ms
+    of the first kernel load of a warm render. The module depends only on numba, llvmlite,
+    the CPU (numba's ``magic_tuple``: triple, CPU name, features) and numba's optimisation
+    and NRT debug settings, which name the file (:func:`_runtime_file`). It is loaded as
+    numba loads a cached kernel (``unserialize_library``, with :func:`lazy_linking_modules`'
+    symbols and bitcode); a missing, unreadable or foreign file is replaced by the module
+    compiled as numba compiles it (with its machine code kept), and a folder that cannot be
+    written leaves it at that."""
+    try:
+        from numba.core.runtime import nrtdynmod
+    except ImportError:
+        return False
+    numba_compile = getattr(nrtdynmod, "compile_nrt_functions", None)
+    if numba_compile is None or not _checked_numba(sys.modules["numba"]):
+        return False
+    if getattr(numba_compile, "_spectrashade", False):
+        return True
+    if _COMPILE_RUNTIME not in _function_source(numba_compile) \
+            or not hasattr(nrtdynmod, "create_nrt_module"):
+        return False
+
+    def compile_nrt_functions(ctx):
+        path, key = _runtime_file(ctx)
+        library = _load_runtime(ctx, path, key) if path else None
+        if library is not None:
+            _runtime_from_cache[0] = True
+            return library
+        ir_mod, library = nrtdynmod.create_nrt_module(ctx)
+        library.enable_object_caching()  # so that its machine code can be written
+        library.add_ir_module(ir_mod)
+        library.finalize()
+        if path:
+            _save_runtime(path, key, library)
+        return library
+
+    compile_nrt_functions._spectrashade = True
+    compile_nrt_functions._numba_original = numba_compile
+    nrtdynmod.compile_nrt_functions = compile_nrt_functions
+    return True
+
+
+def _runtime_file(ctx) -> tuple[str | None, str]:
+    """The file of :func:`cached_runtime` (in the kernels' numba cache folder) and the key it
+    must hold; (None, key) when the folder cannot be told."""
+    import hashlib
+
+    import llvmlite
+    import numba
+    from numba.core import config
+
+    key = repr(("numba runtime", numba.__version__, llvmlite.__version__,
+                ctx.codegen().magic_tuple(), str(config.OPT), config.DEBUG_NRT,
+                config.DEBUG_NRT_STACK_LIMIT, config.MACHINE_BITS, sys.version_info[:2]))
+    try:
+        from .kernels import kernel
+
+        folder = kernel("raster.camera_coordinates")._cache._cache_path
+    except Exception:  # noqa: BLE001 - no kernel cache to keep it in: numba compiles it
+        return None, key
+    name = hashlib.sha256(key.encode()).hexdigest()[:16]
+    return os.path.join(folder, f"numba-runtime-{name}.nbo"), key
+
+
+def _load_runtime(ctx, path: str, key: str):
+    """The runtime library stored at ``path`` under ``key``, loaded; None if there is none."""
+    import pickle
+
+    try:
+        with open(path, "rb") as f:
+            stored = pickle.load(f)
+        if stored["key"] != key:
+            return None
+        name, kind, (object_code, bitcode) = stored["state"]
+    except Exception:  # noqa: BLE001 - missing, truncated or foreign: compiled and written again
+        return None
+    if kind != "object" or not isinstance(object_code, bytes) or not isinstance(bitcode, bytes):
+        return None
+    lean = _lean_load[0]
+    _lean_load[0] = True  # loaded as the kernels are: symbols from the ELF, bitcode unparsed
+    try:
+        return ctx.codegen().unserialize_library((name, kind, (object_code, bitcode)))
+    finally:
+        _lean_load[0] = lean
+
+
+def _save_runtime(path: str, key: str, library) -> None:
+    """Write the compiled runtime library to ``path`` atomically; nothing if it cannot be."""
+    import pickle
+
+    try:
+        state = library.serialize_using_object_code()
+        tmp = f"{path}.{os.getpid()}-{os.urandom(4).hex()}.tmp"
+        # mode 0o666 less the umask, as numba's own cache files (mkstemp's would be 0o600)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                pickle.dump({"key": key, "state": state}, f, protocol=pickle.HIGHEST_PROTOCOL)
+            os.replace(tmp, path)
+        except BaseException:
+            os.unlink(tmp)
+            raise
+    except Exception:  # noqa: BLE001 - an unwritable folder: the next process compiles it too
+        pass
 
 
 def elf_defined_symbols(object_code: bytes) -> set[str] | None:

@@ -703,21 +703,25 @@ import sys
 import numpy as np
 from engine import kernels, load_scene, numba_setup, render
 from numba.core import caching
+from numba.core.runtime import nrtdynmod
 if sys.argv[3] != "lean":  # numba's own loads, each after its CPU-target refresh
     caching.Cache.load_overload = caching.Cache.load_overload._numba_original
     numba_setup.lean_cache_loads = lambda: False  # what set_up_numba does on another numba
+    nrtdynmod.compile_nrt_functions = nrtdynmod.compile_nrt_functions._numba_original
 result = render(load_scene(sys.argv[1]), width=24, height=16)
 np.save(sys.argv[2], result.xyz)
 misses = sum(sum(kernels.kernel(name).stats.cache_misses.values()) for name in kernels.KERNELS)
-print("numba.np.arraymath" in sys.modules, "numba.np.arrayobj" in sys.modules, misses)
+print("numba.np.arraymath" in sys.modules, "numba.np.arrayobj" in sys.modules, misses,
+      numba_setup._runtime_from_cache[0])
 """
 
 
 def test_cached_kernels_load_without_numbas_refresh_to_the_same_image(tmp_path):
     """With every kernel cached, a fresh process renders without numba's CPU-target refresh
     (numba_setup.lean_cache_loads: the refresh imports numba.np.arraymath, among others, and
-    no kernel is compiled) and without importing the modules of numba's functions compiled
-    into the kernels (lean_environments), to the image a process that loads the kernels numba's own way
+    no kernel is compiled), without importing the modules of numba's functions compiled
+    into the kernels (lean_environments) and with numba's runtime functions loaded rather
+    than compiled (cached_runtime), to the image a process that loads the kernels numba's own way
     renders, bit for bit: the demo (the lean shading pass) and stained_glass (textures and
     transmission: the full one). The first process compiles what is not cached yet."""
     import numpy as np
@@ -726,7 +730,7 @@ def test_cached_kernels_load_without_numbas_refresh_to_the_same_image(tmp_path):
 
     for scene in ("spheres.toml", "stained_glass.toml"):
         printed, images = {}, {}
-        for mode in ("numba", "lean"):
+        for mode in ("lean", "numba", "lean"):  # the first fills the caches if need be
             out = tmp_path / f"{scene}-{mode}.npy"
             printed[mode] = subprocess.run(
                 [sys.executable, "-c", _LEAN_RENDER, str(SCENES / scene), str(out), mode],
@@ -734,8 +738,10 @@ def test_cached_kernels_load_without_numbas_refresh_to_the_same_image(tmp_path):
             images[mode] = np.load(out)
         # lean: no refresh, nor numba's array code for its functions' environments
         # (numba_setup.lean_environments)
-        assert printed["lean"] == ["False", "False", "0"], (scene, printed)
+        # and numba's runtime functions loaded, not compiled (numba_setup.cached_runtime)
+        assert printed["lean"] == ["False", "False", "0", "True"], (scene, printed)
         assert printed["numba"][:2] == ["True", "True"], (scene, printed)
+        assert printed["numba"][3] == "False", (scene, printed)
         assert images["lean"].tobytes() == images["numba"].tobytes(), scene
 
 
@@ -1045,3 +1051,56 @@ def test_numba_is_imported_as_numba_imports_itself_when_its_source_is_not_the_ex
            for mode in ("as is", "changed")}
     assert out["as is"] == ["False", "_LazyModule", "False"]
     assert out["changed"] == ["True", "module", "False"]
+
+
+_RUNTIME = """
+import numpy as np
+from engine import numba_setup
+from engine.kernels.raster import camera_coordinates
+points = np.arange(12.0).reshape(4, 3)
+out = camera_coordinates(points, np.zeros(3), np.eye(3)[0], np.eye(3)[1], np.eye(3)[2])
+from numba.core.registry import cpu_target
+print(numba_setup._runtime_from_cache[0], out.tolist() == points.tolist(),
+      numba_setup._runtime_file(cpu_target.target_context)[0])
+"""
+
+
+def test_numbas_runtime_functions_are_compiled_once_and_a_bad_file_is_replaced():
+    """numba_setup.cached_runtime: a process whose file of numba's runtime functions holds
+    garbage, or another key, compiles them and writes the file; the next loads it (and a
+    kernel computes as before: camera coordinates with the identity basis at the origin)."""
+    import hashlib
+    import os
+    import pickle
+
+    def run():
+        return subprocess.run([sys.executable, "-c", _RUNTIME], check=True, capture_output=True,
+                              text=True, timeout=600).stdout.split()
+
+    path = run()[2]  # the file of this numba, llvmlite, CPU and settings; the kernel compiled
+    assert os.path.basename(path).startswith("numba-runtime-")
+    for bad in (b"not a pickle", pickle.dumps({"key": "another numba", "state": None})):
+        tmp = path + ".test-tmp"
+        with open(tmp, "wb") as f:
+            f.write(bad)
+        os.replace(tmp, path)  # whole, for any process reading it meanwhile
+        assert run() == ["False", "True", path]
+        with open(path, "rb") as f:
+            stored = pickle.load(f)
+        assert hashlib.sha256(stored["key"].encode()).hexdigest()[:16] in path
+        assert stored["state"][0] == "nrt" and stored["state"][1] == "object"
+        assert run() == ["True", "True", path]
+
+
+def test_the_runtime_is_left_to_numba_when_its_source_is_not_the_expected_one(monkeypatch):
+    from numba.core.runtime import nrtdynmod
+
+    import engine.kernels  # noqa: F401  (installs the patch)
+    import engine.numba_setup as setup
+
+    patched = nrtdynmod.compile_nrt_functions
+    assert patched._spectrashade
+    monkeypatch.setattr(nrtdynmod, "compile_nrt_functions", patched._numba_original)
+    monkeypatch.setattr(setup, "_COMPILE_RUNTIME", "a_line_numba_does_not_have()")
+    assert setup.cached_runtime() is False
+    assert nrtdynmod.compile_nrt_functions is patched._numba_original
