@@ -336,18 +336,13 @@ def lean_environments() -> bool:
     module not yet imported gets globals holding only the module's ``__name__``, which is
     what numba pickles it by, and its constants; other environments are rebuilt as numba
     rebuilds them."""
-    try:
-        from numba.core import environment
-    except ImportError:
-        return False
-    numba_rebuild = getattr(environment, "_rebuild_env", None)
-    if numba_rebuild is None or not _checked_numba(sys.modules["numba"]):
+    numba_rebuild = _numba_function("numba.core.environment", "_rebuild_env",
+                                    _IMPORT_FOR_GLOBALS, ("lookup_environment", "Environment"))
+    if numba_rebuild is None:
         return False
     if getattr(numba_rebuild, "_spectrashade", False):
         return True
-    if _IMPORT_FOR_GLOBALS not in _function_source(numba_rebuild) \
-            or not hasattr(environment, "lookup_environment"):
-        return False
+    environment = sys.modules["numba.core.environment"]
     Environment = environment.Environment
 
     def _rebuild_env(modname, consts, env_name):
@@ -391,18 +386,13 @@ def cached_runtime() -> bool:
     symbols and bitcode); a missing, unreadable or foreign file is replaced by the module
     compiled as numba compiles it (with its machine code kept), and a folder that cannot be
     written leaves it at that."""
-    try:
-        from numba.core.runtime import nrtdynmod
-    except ImportError:
-        return False
-    numba_compile = getattr(nrtdynmod, "compile_nrt_functions", None)
-    if numba_compile is None or not _checked_numba(sys.modules["numba"]):
+    numba_compile = _numba_function("numba.core.runtime.nrtdynmod", "compile_nrt_functions",
+                                    _COMPILE_RUNTIME, ("create_nrt_module",))
+    if numba_compile is None:
         return False
     if getattr(numba_compile, "_spectrashade", False):
         return True
-    if _COMPILE_RUNTIME not in _function_source(numba_compile) \
-            or not hasattr(nrtdynmod, "create_nrt_module"):
-        return False
+    nrtdynmod = sys.modules["numba.core.runtime.nrtdynmod"]
 
     def compile_nrt_functions(ctx):
         path, key = _runtime_file(ctx)
@@ -622,6 +612,24 @@ def _numba_class(module: str, name: str, attributes: tuple[str, ...]):
     if not _checked_numba(numba) or cls is None or not all(hasattr(cls, a) for a in attributes):
         return None
     return cls
+
+
+def _numba_function(module: str, name: str, text: str, attributes: tuple[str, ...] = ()):
+    """numba's function ``name`` of ``module`` when numba is a version the patches here were
+    checked against (:func:`_checked_numba`), the module has ``attributes`` and the function's
+    source holds ``text``, or the function when it is already one of the patches here
+    (``_spectrashade``); None otherwise."""
+    try:
+        found = importlib.import_module(module)
+    except ImportError:
+        return None
+    function = getattr(found, name, None)
+    if (function is None or not _checked_numba(sys.modules["numba"])
+            or not all(hasattr(found, a) for a in attributes)):
+        return None
+    if getattr(function, "_spectrashade", False) or text in _function_source(function):
+        return function
+    return None
 
 
 def _checked_numba(numba) -> bool:

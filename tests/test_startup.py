@@ -1018,17 +1018,26 @@ def test_lean_environments_keep_the_constants_and_pickle_as_numbas(monkeypatch):
         rebuild(absent, [], "spectrashade-test-env-3")
 
 
-def test_environments_are_left_to_numba_when_its_source_is_not_the_expected_one(monkeypatch):
-    from numba.core import environment
+@pytest.mark.parametrize("module, name, install, text", [
+    ("numba.core.environment", "_rebuild_env", "lean_environments", "_IMPORT_FOR_GLOBALS"),
+    ("numba.core.runtime.nrtdynmod", "compile_nrt_functions", "cached_runtime",
+     "_COMPILE_RUNTIME")])
+def test_numba_functions_are_left_to_numba_when_their_source_is_not_the_expected_one(
+        monkeypatch, module, name, install, text):
+    """numba_setup's patches of numba's module functions (environments, runtime) install
+    nothing when the function's source lacks the line they were written against."""
+    import importlib
 
-    import engine.kernels  # noqa: F401  (installs the patch)
+    import engine.kernels  # noqa: F401  (installs the patches)
     import engine.numba_setup as setup
 
-    patched = environment._rebuild_env
-    monkeypatch.setattr(environment, "_rebuild_env", patched._numba_original)
-    monkeypatch.setattr(setup, "_IMPORT_FOR_GLOBALS", "a_line_numba_does_not_have()")
-    assert setup.lean_environments() is False
-    assert environment._rebuild_env is patched._numba_original
+    found = importlib.import_module(module)
+    patched = getattr(found, name)
+    assert patched._spectrashade
+    monkeypatch.setattr(found, name, patched._numba_original)
+    monkeypatch.setattr(setup, text, "a_line_numba_does_not_have()")
+    assert getattr(setup, install)() is False
+    assert getattr(found, name) is patched._numba_original
 
 
 def test_numba_is_imported_as_numba_imports_itself_when_its_source_is_not_the_expected_one(
@@ -1090,17 +1099,3 @@ def test_numbas_runtime_functions_are_compiled_once_and_a_bad_file_is_replaced()
         assert hashlib.sha256(stored["key"].encode()).hexdigest()[:16] in path
         assert stored["state"][0] == "nrt" and stored["state"][1] == "object"
         assert run() == ["True", "True", path]
-
-
-def test_the_runtime_is_left_to_numba_when_its_source_is_not_the_expected_one(monkeypatch):
-    from numba.core.runtime import nrtdynmod
-
-    import engine.kernels  # noqa: F401  (installs the patch)
-    import engine.numba_setup as setup
-
-    patched = nrtdynmod.compile_nrt_functions
-    assert patched._spectrashade
-    monkeypatch.setattr(nrtdynmod, "compile_nrt_functions", patched._numba_original)
-    monkeypatch.setattr(setup, "_COMPILE_RUNTIME", "a_line_numba_does_not_have()")
-    assert setup.cached_runtime() is False
-    assert nrtdynmod.compile_nrt_functions is patched._numba_original
