@@ -17,6 +17,7 @@ Bad input (unknown names, wrong types, unreadable files) raises
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 import io
@@ -302,8 +303,6 @@ def icosphere_arrays(subdivisions: int, radius: float) -> tuple[np.ndarray, np.n
     entry is keyed by trimesh's version too), so that a warm render of spheres does not
     import trimesh. Only up to :data:`CACHED_SUBDIVISIONS` (2562 vertices): finer spheres
     are megabytes, and trimesh's import is small beside building them. Fresh copies."""
-    from importlib import metadata
-
     from spectra.table_cache import cached
 
     def compute():
@@ -313,8 +312,18 @@ def icosphere_arrays(subdivisions: int, radius: float) -> tuple[np.ndarray, np.n
     if subdivisions > CACHED_SUBDIVISIONS:
         return compute()
     vertices, faces = cached("trimesh icosphere",
-                             (metadata.version("trimesh"), subdivisions, float(radius)), compute)
+                             (trimesh_version(), subdivisions, float(radius)), compute)
     return vertices.copy(), faces.copy()
+
+
+@functools.lru_cache(maxsize=1)
+def trimesh_version() -> str:
+    """trimesh's installed version, from its distribution metadata (without importing it),
+    read once a process: each read parses the metadata file (2 ms; the demo's six spheres
+    asked six times)."""
+    from importlib import metadata
+
+    return metadata.version("trimesh")
 
 
 def _box(*, extents=(2.0, 2.0, 2.0), where: str = "") -> trimesh.Trimesh:

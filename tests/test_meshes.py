@@ -807,3 +807,23 @@ def test_face_normals_alone_are_the_bits_of_the_face_geometry():
     length = np.linalg.norm(normals[51:], axis=1)
     assert (np.abs(length - 1.0) < 1e-15).sum() > 19000
     assert ((np.abs(length - 1.0) < 1e-15) | (length == 0.0)).all()
+
+
+def test_icospheres_are_trimeshs_bit_for_bit_and_its_version_is_read_once():
+    """icosphere_arrays gives trimesh.creation.icosphere's vertices and faces exactly (from
+    the table cache or computed), finer spheres included; the cache key's trimesh version is
+    the installed distribution's, read once a process."""
+    from importlib import metadata
+
+    from engine.meshes import CACHED_SUBDIVISIONS, icosphere_arrays, trimesh_version
+
+    for subdivisions in range(CACHED_SUBDIVISIONS + 2):
+        vertices, faces = icosphere_arrays(subdivisions, 0.75)
+        tm = trimesh.creation.icosphere(subdivisions=subdivisions, radius=0.75)
+        assert vertices.tobytes() == np.asarray(tm.vertices, dtype=np.float64).tobytes()
+        np.testing.assert_array_equal(faces, tm.faces)
+    assert trimesh_version() == metadata.version("trimesh") == trimesh.__version__
+    trimesh_version.cache_clear()
+    trimesh_version()
+    trimesh_version()
+    assert trimesh_version.cache_info().misses == 1
