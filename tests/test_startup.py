@@ -1074,20 +1074,25 @@ print(numba_setup._runtime_from_cache[0], out.tolist() == points.tolist(),
 """
 
 
-def test_numbas_runtime_functions_are_compiled_once_and_a_bad_file_is_replaced():
+def test_numbas_runtime_functions_are_compiled_once_and_a_bad_file_is_replaced(tmp_path):
     """numba_setup.cached_runtime: a process whose file of numba's runtime functions holds
     garbage, or another key, compiles them and writes the file; the next loads it (and a
-    kernel computes as before: camera coordinates with the identity basis at the origin)."""
+    kernel computes as before: camera coordinates with the identity basis at the origin).
+    In a cache folder of its own: any other process that starts numba's runtime in the
+    shared one would mend a bad file there before this test's next process reads it."""
     import hashlib
     import os
     import pickle
 
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+
     def run():
         return subprocess.run([sys.executable, "-c", _RUNTIME], check=True, capture_output=True,
-                              text=True, timeout=600).stdout.split()
+                              text=True, timeout=600, env=env).stdout.split()
 
     path = run()[2]  # the file of this numba, llvmlite, CPU and settings; the kernel compiled
     assert os.path.basename(path).startswith("numba-runtime-")
+    assert path.startswith(str(tmp_path / "cache")) and os.path.isfile(path)
     for bad in (b"not a pickle", pickle.dumps({"key": "another numba", "state": None})):
         tmp = path + ".test-tmp"
         with open(tmp, "wb") as f:
