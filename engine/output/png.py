@@ -63,7 +63,10 @@ def _text_chunk(key: str, value: str) -> tuple[bytes, bytes]:
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:
-    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+    """A PNG chunk: length, type, data and the CRC-32 of type and data (no copy of the data
+    to compute it)."""
+    crc = zlib.crc32(data, zlib.crc32(kind))
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", crc)
 
 
 def write_png(path, image: np.ndarray, *, metadata: dict[str, str] | None = None,
