@@ -459,23 +459,39 @@ def _load_runtime(ctx, path: str, key: str):
 
 
 def _save_runtime(path: str, key: str, library) -> None:
-    """Write the compiled runtime library to ``path`` atomically; nothing if it cannot be."""
+    """Write the compiled runtime library to ``path`` (:func:`replace_cache_file`); nothing if
+    it cannot be."""
     import pickle
 
     try:
         state = library.serialize_using_object_code()
-        tmp = f"{path}.{os.getpid()}-{os.urandom(4).hex()}.tmp"
-        # mode 0o666 less the umask, as numba's own cache files (mkstemp's would be 0o600)
+    except Exception:  # noqa: BLE001 - no machine code to keep: the next process compiles it
+        return
+    replace_cache_file(path, pickle.dumps({"key": key, "state": state},
+                                          protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def replace_cache_file(path: str, data: bytes) -> bool:
+    """Write ``data`` to the cache file ``path`` through a temporary file in its folder and a
+    rename, so that a concurrent reader sees the old file or the new one, never part of one;
+    mode 0o666 less the umask, as numba's own cache files (mkstemp's 0o600 would lock other
+    users out of a shared cache). False, and nothing left behind, if the folder cannot be
+    written. (Outputs, which must also survive a crash, go through
+    ``engine.output.atomic.atomic_write``, which syncs them to disk first.)"""
+    tmp = f"{path}.{os.getpid()}-{os.urandom(4).hex()}.tmp"
+    try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                pickle.dump({"key": key, "state": state}, f, protocol=pickle.HIGHEST_PROTOCOL)
-            os.replace(tmp, path)
-        except BaseException:
+    except OSError:
+        return False
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except OSError:
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
-            raise
-    except Exception:  # noqa: BLE001 - an unwritable folder: the next process compiles it too
-        pass
+        return False
+    return True
 
 
 def elf_defined_symbols(object_code: bytes) -> set[str] | None:

@@ -24,8 +24,8 @@ from __future__ import annotations
 import hashlib
 import os
 
-from ..numba_setup import (at_first_refresh, import_numba, lean_cache_loads, safe_cache_writes,
-                           use_default_opt_level)
+from ..numba_setup import (at_first_refresh, import_numba, lean_cache_loads, replace_cache_file,
+                           safe_cache_writes, use_default_opt_level)
 
 use_default_opt_level()  # before the kernel modules import numba (engine/numba_setup.py)
 import_numba()  # without scipy and yaml
@@ -129,13 +129,7 @@ def drop_stale_cache(cache_dir: str, digest: str) -> int:
                 dropped += 1
             except OSError:
                 pass
-    try:  # written atomically: a concurrent process reads the old stamp or the new one
-        tmp = f"{stamp}.{os.getpid()}.tmp"
-        with open(tmp, "w") as f:
-            f.write(digest)
-        os.replace(tmp, stamp)
-    except OSError:
-        pass
+    replace_cache_file(stamp, digest.encode())  # a concurrent process reads the old or the new
     return dropped
 
 
