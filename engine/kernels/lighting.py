@@ -407,6 +407,33 @@ def _factor_loops(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, at
                       lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner)
 
 
+# The three cases of light_factors are functions of their own, not inlined into it: compiled
+# inside the row pass's compile, the one function holding six loops took 7.7-10.2 s of CPU,
+# these four 4.9-6.1 s (docs/design.md, "One loop per invariant case in light_factors")
+@njit(cache=True, error_model="numpy")
+def _spot_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
+                        lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner):
+    """:func:`_factor_loops` for a spot light (:func:`light_factors`)."""
+    _factor_loops(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
+                  True, True, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+
+
+@njit(cache=True, error_model="numpy")
+def _area_sample_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
+                         ax, ay, az, cone, falloff, cos_outer, cos_inner):
+    """:func:`_factor_loops` for an area-light sample: a cosine lobe, no spot code."""
+    _factor_loops(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
+                  True, False, True, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+
+
+@njit(cache=True, error_model="numpy")
+def _point_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
+                         ax, ay, az, cone, falloff, cos_outer, cos_inner):
+    """:func:`_factor_loops` for a point or directional light: no emission factor (SIMD)."""
+    _factor_loops(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
+                  False, False, False, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+
+
 @njit(cache=True, error_model="numpy")
 def light_factors(pt, k_end, li, lights, with_specular, gh):
     """g_L and h_L of light ``li`` at points [0, k_end), before visibility: ``gh[0, k]`` =
@@ -422,16 +449,16 @@ def light_factors(pt, k_end, li, lights, with_specular, gh):
     # separate loops for what is invariant: LLVM unswitched one loop testing these itself only
     # while the function stayed small, and a loop with emission's acos (a call) stays scalar;
     # an area-light sample (lobe, no spot) has no acos, so its loops are those of a point light
-    # with the lobe's factor. The flags passed as constants select each loop's code.
+    # with the lobe's factor
     if spot:  # scalar
-        _factor_loops(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
-                      True, True, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+        _spot_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3,
+                            attenuate, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner)
     elif directed:  # area-light samples
-        _factor_loops(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
-                      True, False, True, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+        _area_sample_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3,
+                             attenuate, ax, ay, az, cone, falloff, cos_outer, cos_inner)
     else:  # point and directional lights: SIMD
-        _factor_loops(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
-                      False, False, False, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+        _point_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3,
+                             attenuate, ax, ay, az, cone, falloff, cos_outer, cos_inner)
     if not with_specular:
         return
     large = 0  # specular points whose n is not a whole number up to SMALL_EXPONENT
