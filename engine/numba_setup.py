@@ -25,7 +25,8 @@ between them libgomp's default policy keeps the idle threads spinning, taking th
 from the main thread and from other processes (0.1 s of CPU in a warm demo render); a
 sleeping thread wakes in microseconds. It also makes numba compare compile flags faster
 (:func:`faster_flag_comparison`): they were 13 % of the CPU of compiling the demo's kernels
-on an empty cache.
+on an empty cache; and while numba compiles, the cyclic garbage collector runs less often
+(:func:`collect_less_while_compiling`): its collections were 6-8 % of that CPU.
 
 The kernels are compiled at LLVM's ``-O1`` instead of numba's default ``-O3`` unless
 ``NUMBA_OPT`` is set (:func:`use_default_opt_level`), and processes that compile into one
@@ -39,6 +40,7 @@ cache (:func:`engine.kernels.drop_stale_cache`).
 from __future__ import annotations
 
 import contextlib
+import gc
 import importlib.machinery
 import importlib.util
 import itertools
@@ -157,9 +159,63 @@ def set_up_numba() -> None:
     # reloads the configuration, the code generator is made once)
     config.reload_config()
     faster_flag_comparison()
+    collect_less_while_compiling()
     at_first_refresh()
     if not lean_cache_loads():  # numba refreshes before its first cached load: now, then
         cpu_target.target_context.refresh()
+
+
+COMPILE_GC_THRESHOLDS = (50_000, 20, 100)
+"""The garbage collector's thresholds (``gc.set_threshold``) while numba compiles."""
+
+_compile_collection = None
+"""The listener :func:`collect_less_while_compiling` registered, once per process."""
+
+
+def collect_less_while_compiling() -> bool:
+    """Register a numba compile-event listener (``numba:compile``, which numba signals only
+    when it compiles, not when it loads a cached function): from the start of the outermost
+    compile to its end (numba compiles a callee inside its caller's compile; an error ends it
+    too) the garbage collector's thresholds are :data:`COMPILE_GC_THRESHOLDS` instead of the
+    process's (Python's default: 700, 10, 10), which are set again after it. True if
+    registered (now or before), False where numba has no event API.
+
+    Why: a compile makes millions of short-lived objects (IR nodes, types, LLVM IR text), and
+    at the default thresholds the collector ran 1,841 times in the render's process of a cold
+    demo render and 1,184 times in its compile-ahead worker, 1.2-1.5 and 1.0 s of their
+    16-20 s of CPU, each full collection scanning every object the compiles keep. With this
+    listener it runs 92 and 161 times (most of them outside the compiles), 0.5-0.7 and
+    0.4-0.5 s; the processes' peak memory grew from 255 to 276 MB and from 260 to 277 MB
+    (docs/benchmarks.md, "Start-up and compile time").
+    The collector is not turned off: garbage cycles are still collected during a compile."""
+    global _compile_collection
+    if _compile_collection is not None:
+        return True
+    try:
+        from numba.core import event
+    except ImportError:
+        return False
+
+    class CompileCollection(event.Listener):
+        def __init__(self) -> None:
+            self.depth = 0
+            self.saved: tuple[int, ...] | None = None
+
+        def on_start(self, ev) -> None:
+            if self.depth == 0:
+                self.saved = gc.get_threshold()
+                gc.set_threshold(*COMPILE_GC_THRESHOLDS)
+            self.depth += 1
+
+        def on_end(self, ev) -> None:
+            self.depth -= 1
+            if self.depth == 0 and self.saved is not None:
+                gc.set_threshold(*self.saved)
+                self.saved = None
+
+    _compile_collection = CompileCollection()
+    event.register("numba:compile", _compile_collection)
+    return True
 
 
 def at_first_refresh() -> bool:

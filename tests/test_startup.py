@@ -698,6 +698,49 @@ def test_the_program_holds_the_collector_off_until_numba_is_set_up(tmp_path):
         assert out[1] == "True 0"
 
 
+def test_the_collector_runs_less_often_only_while_numba_compiles():
+    """numba_setup.collect_less_while_compiling: from the outermost compile's start to its
+    end (a callee compiled inside its caller, a compile that fails) the collector's
+    thresholds are COMPILE_GC_THRESHOLDS; before, between and after, the process's own
+    (here a custom set, which must come back as it was, not as Python's default)."""
+    code = "\n".join([
+        "import gc",
+        "import numba",
+        "from numba.core import event",
+        "from engine import numba_setup",
+        "gc.set_threshold(1234, 5, 6)",
+        "numba_setup.set_up_numba()",
+        "assert numba_setup.collect_less_while_compiling()  # once: a second call adds none",
+        "seen = []",
+        "class Probe(event.Listener):",
+        "    def on_start(self, ev): seen.append(('start', ev.data['dispatcher'].py_func.__name__, gc.get_threshold()))",
+        "    def on_end(self, ev): seen.append(('end', ev.data['dispatcher'].py_func.__name__, gc.get_threshold()))",
+        "event.register('numba:compile', Probe())",
+        "@numba.njit",
+        "def inner(x): return x * 2",
+        "@numba.njit",
+        "def outer(x): return inner(x) + 1",
+        "@numba.njit",
+        "def broken(x): return x.no_such_attribute",
+        "assert outer(3) == 7",
+        "print(gc.get_threshold())",
+        "try:",
+        "    broken(1)",
+        "except numba.core.errors.TypingError:",
+        "    pass",
+        "print(gc.get_threshold())",
+        "print(seen)",
+    ])
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                         text=True).stdout.splitlines()
+    from engine.numba_setup import COMPILE_GC_THRESHOLDS
+    assert out[0] == out[1] == "(1234, 5, 6)"
+    during = COMPILE_GC_THRESHOLDS
+    assert eval(out[2]) == [("start", "outer", during), ("start", "inner", during),
+                            ("end", "inner", during), ("end", "outer", (1234, 5, 6)),
+                            ("start", "broken", during), ("end", "broken", (1234, 5, 6))]
+
+
 _LEAN_RENDER = """
 import sys
 import numpy as np
