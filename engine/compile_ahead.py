@@ -124,18 +124,29 @@ def _cpus() -> int:
 
 def shading_cached(scene: Any) -> bool:
     """Whether this process has, or numba's cache holds, the specialisation of the shading
-    pass a render of ``scene`` runs, the lean or the full one (its last argument, kt, None or
-    not: :func:`engine.rendering.full_shading`); True if that cannot be told. The process's
-    own dispatcher is asked first: reading a cache index costs 1 ms a frame."""
+    pass a render of ``scene`` runs: the lean or the full one (its last argument, kt, None or
+    not: :func:`engine.rendering.full_shading`), with or without the spot and area-sample code
+    (its lights' ``directed`` field None or not: :func:`engine.rendering.scene_directed_lights`);
+    True if that cannot be told. The process's own dispatcher is asked first: reading a cache
+    index costs 1 ms a frame."""
     from numba.core import types
 
     from .kernels import cached_signatures, kernel
-    from .rendering import full_shading
+    from .kernels.lighting import Lights
+    from .rendering import full_shading, scene_directed_lights
 
     full = full_shading(scene)
+    directed = scene_directed_lights(scene)
+
+    def lights_directed(sig) -> bool:
+        for t in sig:
+            if getattr(t, "instance_class", None) is Lights:
+                return not isinstance(t.types[Lights._fields.index("directed")], types.NoneType)
+        return directed  # no lights' type to tell by
 
     def has_one(signatures) -> bool:
-        return any((not isinstance(sig[-1], types.NoneType)) == full for sig in signatures)
+        return any((not isinstance(sig[-1], types.NoneType)) == full
+                   and lights_directed(sig) == directed for sig in signatures)
 
     name = "shading.shade_pixel_rows"
     loaded = getattr(kernel(name), "signatures", None)
@@ -276,7 +287,8 @@ def row_pass_calls(shading: tuple) -> dict[str, tuple]:
         "shading.store_row": (store_row, (zero, acc, frame))}
     no_vertex = np.empty(0, dtype=np.int64)
     if n_lights:
-        calls["lighting.light_factors"] = (light_factors, (pt, zero, zero, lights, False, gh[0]))
+        calls["lighting.light_factors"] = (light_factors, (pt, zero, zero, lights, False, gh[0],
+                                                            lights.directed))
         calls["lighting.shadow_factors"] = (shadow_factors, (
             pt, zero, zero, lights, occluders, gh[0], no_vertex))
     if texturing is not None and kt is not None:  # the full shading pass (textures, kt)

@@ -27,7 +27,7 @@ from .buffers import Outputs, gbuffer, layer_buffers, released_outputs, remember
 from .camera import CameraFrame, camera_frame
 from .errors import SceneError, spectral_output_error
 from .kernels import check_cache
-from .kernels.lighting import DIRECTIONAL, POINT, SPOT, Lights, Materials, View
+from .kernels.lighting import DIRECTIONAL, POINT, SPOT, Lights, Materials, View, directed_lights
 from .kernels.raster import camera_coordinates, interleaved_order, raster_positions, rasterize
 from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, Points, Polygons,
                               Surfaces, back_facing, frame_bound, shade_pixels, shade_points)
@@ -816,6 +816,13 @@ def full_shading(scene: Scene) -> bool:
     return bool(scene_textures(scene)) or scene_transmits(scene)
 
 
+def scene_directed_lights(scene: Scene) -> bool:
+    """Whether a render of ``scene`` has a spot light or an area light, so that its
+    :class:`~engine.kernels.lighting.Lights` bundle's ``directed`` is True and its kernels are
+    the specialisation with the spot and area-sample code (:func:`light_bundle`)."""
+    return any(light.type in ("spot", "area") for light in scene.lights)
+
+
 def feature_bundles(full: bool, tables: ChannelTables,
                     texturing: Texturing | None = None) -> tuple[Texturing | None, np.ndarray | None]:
     """The last two arguments of :func:`~engine.kernels.shading.shade_pixels`, ``(texturing,
@@ -1576,7 +1583,8 @@ def light_bundle(scene: Scene, entries: LightEntries | None = None,
         if light.type == "spot":
             cone[e], falloff[e] = light.cone, light.falloff
         lobe[e] = light.type == "area"
-    return Lights(kind, position, direction, att, constant, axis, cone, falloff, lobe, shadows)
+    return Lights(kind, position, direction, att, constant, axis, cone, falloff, lobe, shadows,
+                  directed_lights(kind, lobe))
 
 
 def material_bundle(scene: Scene, names: tuple[str, ...]) -> Materials:

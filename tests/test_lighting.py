@@ -20,7 +20,8 @@ import pytest
 
 from engine.kernels.lighting import (BLINN, DIRECTIONAL, FACE, FNX, HAS_SPECULAR, NX, OX, POINT,
                                      POINT_FIELDS, PX, SHININESS, SIGN, SPOT, Lights, Materials,
-                                     SurfacePoint, View, phong_radiance, shade_row)
+                                     SurfacePoint, View, directed_lights, phong_radiance,
+                                     shade_row)
 from engine.kernels.visibility import build_bvh, make_occluders, no_occluders
 from engine.tables import channel_tables
 
@@ -39,7 +40,9 @@ def make_lights(kind, position, direction, attenuation, constant, axis=None, con
                   np.asarray(constant, bool), np.zeros((n, 3)) if axis is None else np.asarray(axis, float),
                   z if cone is None else np.asarray(cone, float), z if falloff is None else np.asarray(falloff, float),
                   np.zeros(n, bool) if lobe is None else np.asarray(lobe, bool),
-                  np.zeros(n, bool) if shadows is None else np.asarray(shadows, bool))
+                  np.zeros(n, bool) if shadows is None else np.asarray(shadows, bool),
+                  directed_lights(np.asarray(kind, np.int8), np.zeros(n, bool) if lobe is None
+                                  else np.asarray(lobe, bool)))
 
 
 def brute_visibility(O, L, t_max, triangles, kt_of_triangle, skip):
@@ -343,6 +346,45 @@ def test_row_pass_specular_powers_equal_phong_radiance_bit_for_bit(shininess):
         phong_radiance(surface(P[j], N[j], material[j]), view, lights, materials, tables,
                        no_occluders(3), out, None)
         assert np.array_equal(acc[j], out), j
+
+
+def test_point_lights_shade_the_same_without_the_spot_and_area_code():
+    """Lights.directed None (no spot light or area sample: light_factors' spot and area
+    loops pruned before typing) and True give the row pass the same bits for point and
+    directional lights, and both phong_radiance's; directed_lights tells the two apart."""
+    rng = np.random.default_rng(23)
+    lights, materials, tables, view = random_setup(rng, 3)
+    assert lights.directed is True
+    keep = (lights.kind != SPOT) & ~lights.lobe  # the point and directional lights
+    plain = Lights(*(np.ascontiguousarray(a[keep]) for a in lights[:-1]), None)
+    assert directed_lights(plain.kind, plain.lobe) is None
+    tables = channel_tables(tables.ambient, np.ascontiguousarray(tables.diffuse[:, keep]),
+                            np.ascontiguousarray(tables.specular[:, keep]), tables.background)
+    k = 200
+    P, N = random_points(rng, k)
+    material = (np.arange(k) % 4).astype(np.int32)
+    pt = np.zeros((POINT_FIELDS, k))
+    pt[PX:PX + 3] = P.T
+    pt[NX:NX + 3] = N.T
+    pt[SIGN] = 1.0
+    pt[FACE] = -1.0
+    pt[HAS_SPECULAR] = materials.has_specular[material]
+    pt[BLINN] = materials.blinn[material]
+    pt[SHININESS] = materials.shininess[material]
+    results = []
+    for directed in (None, True):
+        gh = np.empty((plain.kind.shape[0], 3, k))
+        acc = np.empty((k, 3))
+        shade_row(pt.copy(), material, np.arange(k), k, view, plain._replace(directed=directed),
+                  no_occluders(3), gh, tables, acc, None, np.empty((0, 2, 3, 3)), None,
+                  np.empty(0, np.int64))
+        results.append(acc)
+    assert np.array_equal(results[0], results[1])
+    out = np.empty(3)
+    for j in range(k):
+        phong_radiance(surface(P[j], N[j], material[j]), view, plain, materials, tables,
+                       no_occluders(3), out, None)
+        assert np.array_equal(results[0][j], out), j
 
 
 def test_no_light_is_ambient_only():

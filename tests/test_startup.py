@@ -68,7 +68,8 @@ COLD_DEMO = ("import numpy as np\n"
              "for name in ('lighting.light_factors', 'lighting.shadow_factors',\n"
              "             'shading.gather_row', 'lighting.shade_row',\n"
              "             'lighting.combine_terms', 'lighting.view_vectors',\n"
-             "             'shading.store_row'):\n"
+             "             'shading.store_row', 'lighting._point_light_factors',\n"
+             "             'lighting._spot_light_factors', 'lighting._area_sample_factors'):\n"
              "    print(len(cached_signatures(name)))\n"
              "print(kernels_cached())\n")
 
@@ -158,20 +159,22 @@ def test_shading_arguments_have_the_types_a_render_passes():
     are those of the render's own call of shade_pixel_rows, for scenes with and without
     shadows, flat and
     Gouraud faces, transmission, and in every mode; one specialisation for the lean scenes
-    (feature bundles None) and one for the full ones, whatever the mode."""
+    (feature bundles None) and one for the full ones, whatever the mode, each with or without
+    the spot and area-sample code (the lights' ``directed`` None or True)."""
     from pathlib import Path
 
     import numba
 
     from engine import load_scene, render
     from engine.kernels.shading import shade_pixel_rows
-    from engine.rendering import full_shading
+    from engine.rendering import full_shading, scene_directed_lights
 
     scenes = Path(__file__).resolve().parents[1] / "data" / "scenes"
     cases = [("spheres.toml", {}), ("spheres.toml", {"spectrum": True}),
              ("spheres.toml", {"mode": "rgb"}), ("spheres.toml", {"mode": "exact"}),
              ("filters.toml", {}), ("filters.toml", {"mode": "exact"}),
-             ("colorchecker.toml", {"shading": "phong"})]
+             ("colorchecker.toml", {"shading": "phong"}), ("shadows.toml", {}),
+             ("shadows.toml", {"mode": "rgb"})]
     seen = {}
     for name, kw in cases:
         scene = load_scene(scenes / name)
@@ -181,8 +184,12 @@ def test_shading_arguments_have_the_types_a_render_passes():
         assert part + types in shade_pixel_rows.signatures, (name, kw)
         full = full_shading(scene)
         assert (types[-2] != numba.types.none, types[-1] != numba.types.none) == (full, full)
-        seen.setdefault(full, set()).add(types)
-    assert {full: len(types) for full, types in seen.items()} == {False: 1, True: 1}
+        directed = scene_directed_lights(scene)
+        lights = types[5]  # (surfaces, geometry, colours, polygons, view, lights, ...)
+        assert (lights.types[-1] != numba.types.none) == directed, name
+        seen.setdefault((full, directed), set()).add(types)
+    assert {kind: len(types) for kind, types in seen.items()} == {
+        (False, False): 1, (False, True): 1, (True, False): 1}
 
 
 def test_the_worker_is_needed_only_for_an_uncached_specialisation(monkeypatch):
@@ -197,9 +204,11 @@ def test_the_worker_is_needed_only_for_an_uncached_specialisation(monkeypatch):
     from engine import compile_ahead, load_scene
 
     opaque, transmitting = load_scene(SCENES / "spheres.toml"), load_scene(SCENES / "filters.toml")
+    spot = load_scene(SCENES / "shadows.toml")  # opaque, with a spot light
     lean = _shading_types(opaque)
     full = _shading_types(transmitting)
-    assert lean != full
+    directed = _shading_types(spot)
+    assert len({lean, full, directed}) == 3
     monkeypatch.setattr(compile_ahead, "_cpus", lambda: 2)
     reads = []
 
@@ -219,6 +228,15 @@ def test_the_worker_is_needed_only_for_an_uncached_specialisation(monkeypatch):
         assert compile_ahead.needed(opaque) == opaque_needed, (loaded, cached)
         assert reads == ([] if lean in loaded else ["shading.shade_pixel_rows"])
         assert compile_ahead.needed(transmitting) == transmitting_needed, (loaded, cached)
+        # the point-light-only lean kernel does not serve a scene with a spot light
+        assert compile_ahead.needed(spot) is True
+    for loaded, cached in [([directed], []), ([], [directed]), ([lean], [directed])]:
+        monkeypatch.setattr(engine.kernels, "kernel",
+                            lambda name, s=loaded: SimpleNamespace(signatures=s))
+        monkeypatch.setattr(engine.kernels, "cached_signatures",
+                            lambda name, c=cached: cached_signatures(name, c))
+        assert compile_ahead.needed(spot) is False, (loaded, cached)
+        assert compile_ahead.needed(opaque) is (lean not in loaded), (loaded, cached)
 
 
 def _patched_worker(monkeypatch, code):
@@ -332,7 +350,9 @@ def test_a_cold_render_loads_the_kernels_its_worker_compiled(cold_demo):
     and the render compiles its share of the row pass (compile_ahead.PARENT_SHARE), which the
     worker loads. Each function of the row pass the two share has one specialisation in the
     cache afterwards: the warm-up calls (compile_ahead.row_pass_calls) have the types of the
-    render's own calls. The image is that of a warm in-process render, bit for bit."""
+    render's own calls. The demo's lights are point lights: the spot and area-sample loops
+    of light_factors are not compiled at all (Lights.directed None). The image is that of a
+    warm in-process render, bit for bit."""
     import numpy as np
 
     from conftest import SCENES
@@ -342,6 +362,7 @@ def test_a_cold_render_loads_the_kernels_its_worker_compiled(cold_demo):
     # the two kernels loaded (a hit each, no miss), light_factors compiled here (a miss)
     assert lines[:3] == ["1 0", "1 0", "0 1"], lines
     assert lines[3:10] == ["1"] * 7, lines
+    assert lines[10:13] == ["1", "0", "0"], lines  # point, spot, area-sample loops
     expected = render(load_scene(SCENES / "spheres.toml"), width=40, height=30)
     assert np.array_equal(xyz, expected.xyz)
 

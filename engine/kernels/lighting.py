@@ -63,7 +63,7 @@ from .visibility import (STACK, filter_transmittance, filtered_towards, hit_scra
 POINT, DIRECTIONAL, SPOT = 0, 1, 2
 
 Lights = namedtuple("Lights", "kind position direction attenuation constant axis cone falloff "
-                              "lobe shadows")
+                              "lobe shadows directed")
 Lights.__doc__ = """The kernels' lights, L of them (an area light is K point-light entries,
 :mod:`engine.lights`): ``kind`` (L,) int8 (POINT, DIRECTIONAL, SPOT); ``position`` (L, 3)
 world position of point and spot lights; ``direction`` (L, 3) unit vector *towards* a
@@ -72,7 +72,17 @@ c3; ``constant`` (L,) bool, True where f_L does not depend on distance (it is th
 the tables, and the kernels use f_L = 1); ``axis`` (L, 3) unit vector the light travels
 along (a spot light's axis, an area sample's emitting normal); ``cone``, ``falloff`` (L,)
 degrees (spot lights); ``lobe`` (L,) bool, a cosine lobe max(cos θ_l, 0) about the axis
-(area samples); ``shadows`` (L,) bool, shadow rays are traced for the light."""
+(area samples); ``shadows`` (L,) bool, shadow rays are traced for the light; ``directed``
+None when no light is a spot light or an area sample (:func:`directed_lights`), else True:
+the kernels are then compiled without the spot and area-sample code of
+:func:`light_factors` (a None argument's branch is pruned before typing), another
+specialisation than the one that has it."""
+
+
+def directed_lights(kind, lobe) -> bool | None:
+    """``Lights.directed`` of lights ``kind`` (L,) and ``lobe`` (L,): True if some light is a
+    spot light or an area sample (it has an emission factor), else None."""
+    return True if bool(np.any(kind == SPOT)) or bool(np.any(lobe)) else None
 
 SurfacePoint = namedtuple("SurfacePoint", "position normal material origin facet face vertex")
 SurfacePoint.__doc__ = """A point to shade: ``position`` P and unit ``normal`` N (3,) float64,
@@ -435,7 +445,7 @@ def _point_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2,
 
 
 @njit(cache=True, error_model="numpy")
-def light_factors(pt, k_end, li, lights, with_specular, gh):
+def light_factors(pt, k_end, li, lights, with_specular, gh, directed):
     """g_L and h_L of light ``li`` at points [0, k_end), before visibility: ``gh[0, k]`` =
     g_L, ``gh[1, k]`` = h_L (``gh[2]`` is scratch for the specular cosine).
 
@@ -443,22 +453,31 @@ def light_factors(pt, k_end, li, lights, with_specular, gh):
     the cosine is raised to n where h_L > 0: in a second SIMD loop when every such n is a
     whole number up to :data:`SMALL_EXPONENT` (:func:`small_powers`), else in a scalar loop
     (exp and log have no SIMD form here). ``with_specular`` False: no point has a specular
-    term, h_L = 0 and no specular work is done."""
+    term, h_L = 0 and no specular work is done. ``directed``: ``lights.directed``; None
+    compiles the point and directional lights' loops only (the demo's render compiled the
+    spot and area-sample loops for 2.3-2.8 s of CPU, and its cold first run took 15.3-18.0 s
+    without them against 18.0-20.3 s, alternated: docs/benchmarks.md)."""
     kind, qx, qy, qz, c1, c2, c3, attenuate = light_source(lights, li)
-    directed, spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner = light_emitter(lights, li)
     # separate loops for what is invariant: LLVM unswitched one loop testing these itself only
     # while the function stayed small, and a loop with emission's acos (a call) stays scalar;
     # an area-light sample (lobe, no spot) has no acos, so its loops are those of a point light
     # with the lobe's factor
-    if spot:  # scalar
-        _spot_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3,
-                            attenuate, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner)
-    elif directed:  # area-light samples
-        _area_sample_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3,
-                             attenuate, ax, ay, az, cone, falloff, cos_outer, cos_inner)
-    else:  # point and directional lights: SIMD
+    if directed is None:  # no spot light or area sample among the lights: their code pruned
         _point_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3,
-                             attenuate, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+                             attenuate, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0)
+    else:
+        emits, spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner = light_emitter(lights,
+                                                                                           li)
+        if spot:  # scalar
+            _spot_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3,
+                                attenuate, lobe, ax, ay, az, cone, falloff, cos_outer,
+                                cos_inner)
+        elif emits:  # area-light samples
+            _area_sample_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3,
+                                 attenuate, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+        else:  # point and directional lights: SIMD
+            _point_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3,
+                                 attenuate, ax, ay, az, cone, falloff, cos_outer, cos_inner)
     if not with_specular:
         return
     large = 0  # specular points whose n is not a whole number up to SMALL_EXPONENT
@@ -779,12 +798,12 @@ def shade_row(pt, material, idx, k_end, view, lights, occluders, gh, tables, acc
         if tq.shape[0] > 0:
             tq[:k_end] = 0.0
         for li in range(n_lights):
-            light_factors(pt, k_end, li, lights, with_specular, gh[0])
+            light_factors(pt, k_end, li, lights, with_specular, gh[0], lights.directed)
             filtered_terms(pt, material, idx, k_end, li, lights, occluders, gh[0], tables, acc,
                            tx, tq, vertex)
         return
     for li in range(n_lights):
-        light_factors(pt, k_end, li, lights, with_specular, gh[li])
+        light_factors(pt, k_end, li, lights, with_specular, gh[li], lights.directed)
         if lights.shadows[li]:
             shadow_factors(pt, k_end, li, lights, occluders, gh[li], vertex)
     combine_terms(material, idx, k_end, gh, n_lights, tables, acc)
