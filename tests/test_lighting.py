@@ -45,6 +45,20 @@ def make_lights(kind, position, direction, attenuation, constant, axis=None, con
                                   else np.asarray(lobe, bool)))
 
 
+def point_rows(P, N, material, materials):
+    """The row pass's point rows (POINT_FIELDS, K) of points P, N (K, 3) of ``material`` (K,):
+    their own facet (SIGN 1), no face to skip, the materials' specular fields."""
+    pt = np.zeros((POINT_FIELDS, P.shape[0]))
+    pt[PX:PX + 3] = P.T
+    pt[NX:NX + 3] = N.T
+    pt[SIGN] = 1.0
+    pt[FACE] = -1.0
+    pt[HAS_SPECULAR] = materials.has_specular[material]
+    pt[BLINN] = materials.blinn[material]
+    pt[SHININESS] = materials.shininess[material]
+    return pt
+
+
 def brute_visibility(O, L, t_max, triangles, kt_of_triangle, skip):
     """(V, T): 0 if an opaque triangle (kt row None) is hit at 0 < t < t_max, else 1 and the
     product of the transmitting triangles' kt."""
@@ -329,14 +343,7 @@ def test_row_pass_specular_powers_equal_phong_radiance_bit_for_bit(shininess):
     P[:20] = P[0]
     N[:20] = unit(view.eye - P[0])  # N = V
     material = (np.arange(k) % 4).astype(np.int32)
-    pt = np.zeros((POINT_FIELDS, k))
-    pt[PX:PX + 3] = P.T
-    pt[NX:NX + 3] = N.T
-    pt[SIGN] = 1.0
-    pt[FACE] = -1.0
-    pt[HAS_SPECULAR] = 1.0
-    pt[BLINN] = materials.blinn[material]
-    pt[SHININESS] = materials.shininess[material]
+    pt = point_rows(P, N, material, materials)
     gh = np.empty((lights.kind.shape[0], 3, k))
     acc = np.empty((k, 3))
     shade_row(pt, material, np.arange(k), k, view, lights, no_occluders(3), gh, tables, acc,
@@ -363,14 +370,7 @@ def test_point_lights_shade_the_same_without_the_spot_and_area_code():
     k = 200
     P, N = random_points(rng, k)
     material = (np.arange(k) % 4).astype(np.int32)
-    pt = np.zeros((POINT_FIELDS, k))
-    pt[PX:PX + 3] = P.T
-    pt[NX:NX + 3] = N.T
-    pt[SIGN] = 1.0
-    pt[FACE] = -1.0
-    pt[HAS_SPECULAR] = materials.has_specular[material]
-    pt[BLINN] = materials.blinn[material]
-    pt[SHININESS] = materials.shininess[material]
+    pt = point_rows(P, N, material, materials)
     results = []
     for directed in (None, True):
         gh = np.empty((plain.kind.shape[0], 3, k))
