@@ -40,8 +40,10 @@ worker: the README's first command on an empty numba cache took 12.6-16.8 s of w
 the project's earlier Intel VM, and 26-39 s on its AMD EPYC VM, whose speed varies through the
 day: 32-64 s (56-104 s of CPU) within one hour of 2026-12-17 for the same code; since
 numba's inlining copies were made cheaper (:func:`engine.numba_setup.faster_inlining`),
-20.4-23.8 s (36-41 s of CPU) there, which the VM's slow hours would double
-(docs/benchmarks.md, "Start-up and compile time"). Kept here, not in the kernels package,
+20.4-23.8 s (36-41 s of CPU) there, which the VM's slow hours would double; since scenes
+without spot or area lights compile none of their code (``Lights.directed``) and the
+collector runs less during compiles, 15.5-16.9 s after a fresh install (28-32 s of CPU) in a
+fast hour (docs/benchmarks.md, "Start-up and compile time"). Kept here, not in the kernels package,
 whose every edit drops the kernel cache (:func:`engine.kernels.drop_stale_cache`)."""
 COLD_COMPILE_SECONDS_FULL = "about 35-90 s"
 """The same for a scene whose shading pass is the full specialisation (textured or
