@@ -187,7 +187,10 @@ def collect_less_while_compiling() -> bool:
     listener it runs 92 and 161 times (most of them outside the compiles), 0.5-0.7 and
     0.4-0.5 s; the processes' peak memory grew from 255 to 276 MB and from 260 to 277 MB
     (docs/benchmarks.md, "Start-up and compile time").
-    The collector is not turned off: garbage cycles are still collected during a compile."""
+    The collector is not turned off: garbage cycles are still collected during a compile.
+    numba signals the event under its global compiler lock, so compiles in several threads
+    take turns and one depth count serves them; the thresholds are the process's, so other
+    threads collect less during a compile too."""
     global _compile_collection
     if _compile_collection is not None:
         return True
