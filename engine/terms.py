@@ -143,9 +143,10 @@ def term_inputs(tables: ChannelTables, lights: Lights, materials: Materials, ter
     else:
         keep = source == term.light
     c = np.ascontiguousarray
-    # the render's own directed flag, not the kept entries': a term pass then runs the
-    # specialisation the render compiled (the same values either way)
-    lights = Lights(*(c(a[keep]) for a in lights[:-1]), lights.directed)
+    # every array cut to the kept entries; the render's own directed flag, not the kept
+    # entries': a term pass then runs the specialisation the render compiled (the same values)
+    lights = lights._replace(**{name: c(value[keep]) for name, value in lights._asdict().items()
+                                if name != "directed"})
     t = t._replace(diffuse=c(t.diffuse[:, keep]), specular=c(t.specular[:, keep]))
     if term.kind == "diffuse":
         materials = Materials(materials.shininess, materials.blinn,

@@ -363,7 +363,9 @@ def test_point_lights_shade_the_same_without_the_spot_and_area_code():
     lights, materials, tables, view = random_setup(rng, 3)
     assert lights.directed is True
     keep = (lights.kind != SPOT) & ~lights.lobe  # the point and directional lights
-    plain = Lights(*(np.ascontiguousarray(a[keep]) for a in lights[:-1]), None)
+    plain = lights._replace(directed=None, **{
+        name: np.ascontiguousarray(value[keep]) for name, value in lights._asdict().items()
+        if name != "directed"})
     assert directed_lights(plain.kind, plain.lobe) is None
     tables = channel_tables(tables.ambient, np.ascontiguousarray(tables.diffuse[:, keep]),
                             np.ascontiguousarray(tables.specular[:, keep]), tables.background)

@@ -430,18 +430,19 @@ def _spot_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, 
 
 @njit(cache=True, error_model="numpy")
 def _area_sample_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
-                         ax, ay, az, cone, falloff, cos_outer, cos_inner):
-    """:func:`_factor_loops` for an area-light sample: a cosine lobe, no spot code."""
+                         ax, ay, az):
+    """:func:`_factor_loops` for an area-light sample: a cosine lobe about the axis (ax, ay,
+    az), no spot code (its cone arguments unread)."""
     _factor_loops(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
-                  True, False, True, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+                  True, False, True, ax, ay, az, 0.0, 0.0, 1.0, 1.0)
 
 
 @njit(cache=True, error_model="numpy")
-def _point_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
-                         ax, ay, az, cone, falloff, cos_outer, cos_inner):
-    """:func:`_factor_loops` for a point or directional light: no emission factor (SIMD)."""
+def _point_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate):
+    """:func:`_factor_loops` for a point or directional light: no emission factor (its
+    arguments unread; SIMD)."""
     _factor_loops(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3, attenuate,
-                  False, False, False, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+                  False, False, False, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0)
 
 
 @njit(cache=True, error_model="numpy")
@@ -464,7 +465,7 @@ def light_factors(pt, k_end, li, lights, with_specular, gh, directed):
     # with the lobe's factor
     if directed is None:  # no spot light or area sample among the lights: their code pruned
         _point_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3,
-                             attenuate, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0)
+                             attenuate)
     else:
         emits, spot, lobe, ax, ay, az, cone, falloff, cos_outer, cos_inner = light_emitter(lights,
                                                                                            li)
@@ -474,10 +475,10 @@ def light_factors(pt, k_end, li, lights, with_specular, gh, directed):
                                 cos_inner)
         elif emits:  # area-light samples
             _area_sample_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3,
-                                 attenuate, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+                                 attenuate, ax, ay, az)
         else:  # point and directional lights: SIMD
             _point_light_factors(pt, k_end, gh, with_specular, kind, qx, qy, qz, c1, c2, c3,
-                                 attenuate, ax, ay, az, cone, falloff, cos_outer, cos_inner)
+                                 attenuate)
     if not with_specular:
         return
     large = 0  # specular points whose n is not a whole number up to SMALL_EXPONENT
