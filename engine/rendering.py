@@ -26,11 +26,12 @@ from . import compile_ahead
 from .buffers import Outputs, gbuffer, layer_buffers, released_outputs, remember_outputs
 from .camera import CameraFrame, camera_frame
 from .errors import SceneError, spectral_output_error
-from .kernels import check_cache
+from .kernels import NUMPY_BELOW, check_cache
 from .kernels.lighting import DIRECTIONAL, POINT, SPOT, Lights, Materials, View, directed_lights
 from .kernels.raster import camera_coordinates, interleaved_order, raster_positions, rasterize
 from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, Points, Polygons,
-                              Surfaces, back_facing, frame_bound, shade_pixels, shade_points)
+                              Surfaces, back_facing, back_facing_numpy, frame_bound, shade_pixels,
+                              shade_points)
 from .kernels.visibility import (BVH, EPSILON_SCALE, CameraRays, KtTextures, Occluders, build_bvh,
                                  make_occluders, no_occluders, view_layers)
 from .lights import LightEntries, light_entries
@@ -1021,7 +1022,9 @@ def _vertex_stage(scene: Scene, settings: RenderSettings,
     camera = camera_frame(scene.camera, settings.width, settings.height)
     view = View(np.ascontiguousarray(camera.eye), np.ascontiguousarray(camera.view_direction()),
                 bool(camera.perspective))
-    face_back = back_facing(meshes.positions, meshes.faces, meshes.face_normals, view)
+    small = meshes.faces.shape[0] < NUMPY_BELOW
+    face_back = (back_facing_numpy if small else back_facing)(
+        meshes.positions, meshes.faces, meshes.face_normals, view)
     geometry = Geometry(meshes.positions, meshes.vertex_normals, meshes.faces, meshes.face_normals,
                         meshes.face_material, meshes.face_shading, face_back, meshes.face_object)
     return geometry, camera, view
@@ -1412,9 +1415,12 @@ def _colour_stage(scene: Scene, settings: RenderSettings,
 
 
 def _camera_space(camera: CameraFrame, positions: np.ndarray) -> np.ndarray:
-    """``camera.to_camera(positions)`` of (V, 3) points, bitwise, by a kernel."""
+    """``camera.to_camera(positions)`` of (V, 3) points, bitwise, by a kernel (by numpy below
+    :data:`~engine.kernels.NUMPY_BELOW` points)."""
     if not positions.size:
         return np.zeros((0, 3))
+    if positions.shape[0] < NUMPY_BELOW:
+        return camera.to_camera(positions)
     return camera_coordinates(np.ascontiguousarray(positions, dtype=np.float64), camera.eye,
                               camera.right, camera.up, camera.forward)
 

@@ -338,3 +338,58 @@ def test_camera_coordinates_are_to_camera_bit_for_bit():
     got = camera_coordinates(np.array([[1.0, 2.0, 3.0]]), frame.eye, frame.right, frame.up,
                              frame.forward)
     assert np.array_equal(got, [[1.0, 2.0, 2.0]])   # x right, y up, depth 5 − 3
+
+
+def test_small_meshes_numpy_maps_are_the_kernels_bit_for_bit():
+    """Below kernels.NUMPY_BELOW vertices or faces the projection, the near-plane classes and
+    the back faces are numpy expressions: the kernels' values exactly, for perspective and
+    orthographic projections, with vertices behind the near plane, on the eye's plane
+    (depth 0: 1/0) and behind the eye, and with and without faces to skip."""
+    from engine.kernels.raster import (classify_faces, classify_faces_numpy, project_vertices,
+                                       project_vertices_numpy)
+    from engine.kernels.lighting import View
+    from engine.kernels.shading import back_facing, back_facing_numpy
+
+    rng = np.random.default_rng(5)
+    cam = rng.normal(scale=3.0, size=(3000, 3))
+    cam[:10, 2] = 0.0
+    cam[10:20, 2] = 0.1  # on the near plane: in front
+    faces = rng.integers(0, cam.shape[0], size=(5000, 3))
+    normals = rng.normal(size=(faces.shape[0], 3))
+    skip = rng.random(faces.shape[0]) < 0.3
+    for perspective in (True, False):
+        projection = Projection(0.1, perspective, 1.7, 2.1, 640, 480)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            expected = project_vertices(cam, projection)
+        got = project_vertices_numpy(cam, projection)
+        for a, b in zip(got, expected):
+            assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
+        view = View(rng.normal(size=3), rng.normal(size=3), perspective)
+        assert np.array_equal(back_facing_numpy(cam, faces, normals, view),
+                              back_facing(cam, faces, normals, view))
+    for s in (np.zeros(0, dtype=bool), skip):
+        kind = classify_faces_numpy(cam, faces, 0.1, s)
+        assert kind.dtype == np.int8 and np.array_equal(kind, classify_faces(cam, faces, 0.1, s))
+    # the classes themselves: all in front, one behind, all behind
+    kind = classify_faces_numpy(np.array([[0, 0, 1.0], [0, 0, 0.1], [0, 0, 0.0]]),
+                                np.array([[0, 1, 0], [0, 1, 2], [2, 2, 2]]), 0.1, np.zeros(0, bool))
+    assert kind.tolist() == [1, 2, 0]  # _DIRECT, _CLIPPED, _CULLED
+
+
+def test_a_small_scene_renders_the_same_through_the_kernels(monkeypatch):
+    """The demo (small meshes: the numpy maps) renders bit for bit as with every map run by
+    its kernel (NUMPY_BELOW 0), in RGB and spectral mode."""
+    from conftest import SCENES
+    from engine import load_scene, render
+    from engine import rendering
+    from engine.kernels import raster
+
+    scene = load_scene(SCENES / "spheres.toml")
+    for mode in ("rgb", "spectral"):
+        small = render(scene, mode=mode, width=96, height=72)
+        with monkeypatch.context() as patch:
+            patch.setattr(raster, "NUMPY_BELOW", 0)
+            patch.setattr(rendering, "NUMPY_BELOW", 0)
+            kernels = render(scene, mode=mode, width=96, height=72)
+        assert np.array_equal(small.xyz, kernels.xyz) and np.array_equal(small.rgb, kernels.rgb)
+        assert np.array_equal(small.object_id, kernels.object_id)

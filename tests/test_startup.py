@@ -69,7 +69,9 @@ COLD_DEMO = ("import numpy as np\n"
              "             'shading.gather_row', 'lighting.shade_row',\n"
              "             'lighting.combine_terms', 'lighting.view_vectors',\n"
              "             'shading.store_row', 'lighting._point_light_factors',\n"
-             "             'lighting._spot_light_factors', 'lighting._area_sample_factors'):\n"
+             "             'lighting._spot_light_factors', 'lighting._area_sample_factors',\n"
+             "             'raster.camera_coordinates', 'raster.project_vertices',\n"
+             "             'raster.classify_faces', 'shading.back_facing'):\n"
              "    print(len(cached_signatures(name)))\n"
              "print(kernels_cached())\n")
 
@@ -351,8 +353,10 @@ def test_a_cold_render_loads_the_kernels_its_worker_compiled(cold_demo):
     worker loads. Each function of the row pass the two share has one specialisation in the
     cache afterwards: the warm-up calls (compile_ahead.row_pass_calls) have the types of the
     render's own calls. The demo's lights are point lights: the spot and area-sample loops
-    of light_factors are not compiled at all (Lights.directed None). The image is that of a
-    warm in-process render, bit for bit."""
+    of light_factors are not compiled at all (Lights.directed None); its meshes are small,
+    so the per-vertex and per-face maps run in numpy and their four kernels are not compiled
+    either (kernels.NUMPY_BELOW). The image is that of a warm in-process render, bit for
+    bit."""
     import numpy as np
 
     from conftest import SCENES
@@ -363,6 +367,7 @@ def test_a_cold_render_loads_the_kernels_its_worker_compiled(cold_demo):
     assert lines[:3] == ["1 0", "1 0", "0 1"], lines
     assert lines[3:10] == ["1"] * 7, lines
     assert lines[10:13] == ["1", "0", "0"], lines  # point, spot, area-sample loops
+    assert lines[13:17] == ["0"] * 4, lines  # the per-vertex and per-face maps' kernels
     expected = render(load_scene(SCENES / "spheres.toml"), width=40, height=30)
     assert np.array_equal(xyz, expected.xyz)
 
@@ -880,7 +885,9 @@ def test_loaded_kernels_parse_their_linking_bitcode_only_when_a_compile_links_th
                            capture_output=True, text=True, timeout=600).stdout.split()
             for _ in range(2)]
     checked, lazy, parsed, same = runs[1]
-    assert int(checked) >= 12  # the demo's and stained_glass's kernels, camera_coordinates
+    # the demo's and stained_glass's kernels and camera_coordinates (small meshes take the
+    # numpy forms of the other per-vertex and per-face maps, kernels.NUMPY_BELOW)
+    assert int(checked) >= 11
     assert (lazy, parsed, same) == ("True", "True", "True"), runs
 
 

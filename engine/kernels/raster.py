@@ -51,7 +51,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
-from . import check_cache
+from . import NUMPY_BELOW, check_cache
 from .threads import run_parts, uncounted
 
 TILE = 32
@@ -121,6 +121,36 @@ def project_vertices(cam, projection):
         vxy[v, 0] = (xn + 1.0) * 0.5 * width
         vxy[v, 1] = (1.0 - yn) * 0.5 * height
     return vxy, vkey
+
+
+def project_vertices_numpy(cam, projection):
+    """:func:`project_vertices` in numpy, for small meshes (:data:`~engine.kernels.NUMPY_BELOW`):
+    the same operations in the same order, so bitwise the same values."""
+    width, height = float(projection.width), float(projection.height)
+    if projection.perspective:
+        with np.errstate(divide="ignore", invalid="ignore"):  # behind the eye: not used
+            vkey = 1.0 / cam[:, 2]
+            xn = projection.scale_x * cam[:, 0] * vkey
+            yn = projection.scale_y * cam[:, 1] * vkey
+    else:
+        vkey = -cam[:, 2]
+        xn = projection.scale_x * cam[:, 0]
+        yn = projection.scale_y * cam[:, 1]
+    vxy = np.empty((cam.shape[0], 2))
+    with np.errstate(invalid="ignore"):
+        vxy[:, 0] = (xn + 1.0) * 0.5 * width
+        vxy[:, 1] = (1.0 - yn) * 0.5 * height
+    return vxy, vkey
+
+
+def classify_faces_numpy(cam, faces, near, skip):
+    """:func:`classify_faces` in numpy, for small meshes (:data:`~engine.kernels.NUMPY_BELOW`):
+    the same classes."""
+    inside = (cam[faces, 2] >= near).sum(axis=1)
+    kind = np.where(inside == 3, _DIRECT, np.where(inside == 0, _CULLED, _CLIPPED)).astype(np.int8)
+    if skip.shape[0] == faces.shape[0]:
+        kind[skip] = _CULLED
+    return kind
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
@@ -557,7 +587,8 @@ def raster_positions(cam, projection):
     projection = Projection(float(projection.near), bool(projection.perspective),
                             float(projection.scale_x), float(projection.scale_y),
                             int(projection.width), int(projection.height))
-    return project_vertices(cam, projection)
+    small = cam.shape[0] < NUMPY_BELOW
+    return (project_vertices_numpy if small else project_vertices)(cam, projection)
 
 
 def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=None,
@@ -617,11 +648,14 @@ def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=N
                 or not (face_id.flags.c_contiguous and bary.flags.c_contiguous)):
             raise ValueError("out: expected C-contiguous (H, W) int32 and (H, W, 2) float64 arrays")
     zbuf = np.empty((height, width) if depth else (0, 0))
-    vxy, vkey = project_vertices(cam, projection)
+    # small meshes in numpy: the kernels would cost a cold first run more than they save
+    vxy, vkey = (project_vertices_numpy if cam.shape[0] < NUMPY_BELOW else project_vertices)(
+        cam, projection)
     skip = np.zeros(0, np.bool_) if skip is None else np.ascontiguousarray(skip, dtype=np.bool_)
     if skip.shape[0] not in (0, faces.shape[0]):
         raise ValueError(f"skip has {skip.shape[0]} entries for {faces.shape[0]} faces")
-    kind = classify_faces(cam, faces, near, skip)
+    kind = (classify_faces_numpy if faces.shape[0] < NUMPY_BELOW else classify_faces)(
+        cam, faces, near, skip)
     clipped = np.flatnonzero(kind == _CLIPPED)
     if clipped.size:
         cxy, ckey, cbeta, cface = clip_faces(cam, faces, clipped, projection)

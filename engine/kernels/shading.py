@@ -85,6 +85,17 @@ their image under ``conversion`` (3, 3) (linear sRGB; XYZ in RGB mode);
 rows are shaded in (interleaved, for balanced work items)."""
 
 
+def back_facing_numpy(positions, faces, face_normals, view):
+    """:func:`back_facing` in numpy, for small meshes (:data:`~engine.kernels.NUMPY_BELOW`):
+    the same products summed in the same order, so the same values."""
+    if view.perspective:
+        t = view.eye - positions[faces[:, 0]]
+        tx, ty, tz = t[:, 0], t[:, 1], t[:, 2]
+    else:
+        tx, ty, tz = view.direction
+    return face_normals[:, 0] * tx + face_normals[:, 1] * ty + face_normals[:, 2] * tz < 0.0
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def back_facing(positions, faces, face_normals, view):
     """``(F,)`` bool: faces the viewer sees from behind (face normal · (eye − vertex 0) < 0, or
