@@ -230,20 +230,20 @@ def _read_payload() -> bytes:
     return payload
 
 
-PARENT_SHARE = ("lighting.light_factors", "texturing.texture_row", "shading.gather_row",
-                "shading.store_row")
+PARENT_SHARE = ("lighting.light_factors", "lighting.combine_terms", "lighting.view_vectors",
+                "texturing.texture_row", "shading.gather_row", "shading.store_row")
 """Functions of the row pass the render compiles itself, first, while the worker compiles
 :data:`WORKER_FIRST`: the worker's kernels then load them from the cache (numba loads a
 called function's cached machine code and IR instead of compiling it). In the order the
-worker needs them: ``light_factors`` when it types the row pass (``shade_row``, at the start
-of the points' kernel), the others for the shading pass; ``texture_row`` (with the textured
-runs it calls, 14 s of CPU) only for the full shading pass (scenes with textures or
-transmission). The worker compiles the row pass's small functions (``combine_terms``,
-``view_vectors``) itself: since numba's inlining copies were made cheaper
-(:func:`engine.numba_setup.faster_inlining`) its kernels compile in less time than the
-render's, and with those two in the render it ended 2–7 s before the render did; the demo's
-cold render now takes 20.5–23.7 s where it took 24.5–25.4 s, alternated
-(docs/benchmarks.md, "Start-up and compile time")."""
+worker needs them: ``light_factors``, ``combine_terms`` and ``view_vectors`` when it types
+the row pass (``shade_row``, at the start of the points' kernel), the others for the
+shading pass; ``texture_row`` (with the textured runs it calls, 14 s of CPU) only for the
+full shading pass (scenes with textures or transmission). The split follows what is left
+on each side. The two small functions went to the worker when numba's inlining copies were
+made cheaper (:func:`engine.numba_setup.faster_inlining`); they came back when small meshes'
+maps stopped compiling (:data:`engine.kernels.NUMPY_BELOW`, 1.8 s less on the render's
+side), after which the worker ended 2 s after the render's last compile. With them here
+the two end within 0.5 s of each other (docs/benchmarks.md, "Start-up and compile time")."""
 WORKER_FIRST = ("lighting.shadow_factors", "lighting.filtered_terms")
 """What the worker compiles before the points' kernel, while the render compiles
 :data:`PARENT_SHARE`: the row pass's shadow rays (``filtered_terms``, with the filtered rays
@@ -259,7 +259,7 @@ def row_pass_calls(shading: tuple) -> dict[str, tuple]:
     Why: on 2 CPUs the row pass the worker compiles for the points and the shading pass is
     the longest chain of the demo's compile (light_factors, shadow_factors, shade_row, then
     the two kernels, in one process), while the render's own kernels (rasterizer, BVH) take
-    less; compiling five of its functions in the render evens the two out
+    less; compiling its functions but ``shadow_factors`` in the render evens the two out
     (docs/benchmarks.md, "Start-up and compile time"). tests/test_startup.py checks that these
     are the types of the render's own calls (one specialisation each)."""
     import numpy as np
