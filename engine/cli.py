@@ -15,6 +15,7 @@ error (with a traceback to report), 130 on Ctrl-C.
 from __future__ import annotations
 
 import argparse
+import atexit
 import dataclasses
 import gc
 import os
@@ -497,9 +498,11 @@ def main(argv: list[str] | None = None) -> int:
 
     Without ``argv`` this process is the program (``spectrashade``, ``python -m engine.cli``),
     which exits after the command: its start-up runs with the garbage collector held off
-    (:func:`_hold_collection`). An in-process call with a list leaves the collector alone."""
+    (:func:`_hold_collection`), and what is left at the end is frozen (:func:`_freeze_at_exit`).
+    An in-process call with a list leaves the collector alone."""
     if argv is None:
         _hold_collection()
+        atexit.register(_freeze_at_exit)
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -553,6 +556,15 @@ def _hold_collection() -> None:
     if gc.isenabled():
         gc.disable()
         _collection_held = True
+
+
+def _freeze_at_exit() -> None:
+    """At the program's exit (an ``atexit`` handler of :func:`main` without ``argv``; the
+    interpreter collects after every handler has run): ``gc.freeze()``, so that its final
+    collection does not scan what the process holds. After a cold render that is numba's
+    compile results, and the scan took 0.6 s of the 0.75 s the demo's exit took (0.11 s
+    frozen); objects are still freed, and every other exit handler runs."""
+    gc.freeze()
 
 
 def _resume_collection() -> None:

@@ -65,8 +65,13 @@ WAIT_SECONDS = 900.0
 """How long a render waits for the worker before killing it and compiling in-process."""
 
 _ROOT = str(Path(__file__).resolve().parents[1])
-_WORKER_CODE = (f"import sys; sys.path.insert(0, {_ROOT!r}); "
-                "from engine.compile_ahead import main; main()")
+_WORKER_CODE = (f"import os, sys; sys.path.insert(0, {_ROOT!r}); "
+                "from engine.compile_ahead import main; main(); os._exit(0)")
+"""The worker's program. It ends with ``os._exit``: its work is in numba's cache files, each
+written and renamed by the time the kernel returns, while the interpreter's own exit would
+free the compiles' million objects and LLVM modules one by one (0.4-0.8 s of CPU after the
+demo's compile), and the render waits for the worker to exit. An error in ``main`` exits
+through the traceback with status 1, as before."""
 
 
 POINTS_DONE = b"points\n"
