@@ -1175,3 +1175,63 @@ def test_numbas_runtime_functions_are_compiled_once_and_a_bad_file_is_replaced(t
         assert hashlib.sha256(stored["key"].encode()).hexdigest()[:16] in path
         assert stored["state"][0] == "nrt" and stored["state"][1] == "object"
         assert run() == ["True", "True", path]
+
+
+_EXIT_FROZEN = """
+import atexit, gc, sys
+# registered before the program's own handlers, so it runs after them (atexit is LIFO)
+atexit.register(lambda: print(len(gc.get_objects()), gc.get_freeze_count() > 0))
+from engine import cli
+sys.argv = ["spectrashade", "render", sys.argv[1], "-o", sys.argv[2], "-q",
+            "--width", "32", "--height", "24"]
+sys.exit(cli.main())
+"""
+
+
+def test_the_program_leaves_nothing_for_the_collector_at_exit(tmp_path):
+    """The program (cli.main without argv) freezes what it holds when it exits
+    (cli._freeze_at_exit), so the interpreter's final collection scans nothing: after a
+    render, no object is left in the collector's generations (8775 were, unfrozen). An
+    in-process call with a list registers nothing."""
+    from conftest import SCENES
+
+    out = subprocess.run([sys.executable, "-c", _EXIT_FROZEN, str(SCENES / "spheres.toml"),
+                          str(tmp_path / "a.png")], check=True, capture_output=True,
+                         text=True, timeout=600).stdout.split()
+    assert out == ["0", "True"], out
+    assert (tmp_path / "a.png").stat().st_size > 0
+    import atexit
+
+    from engine import cli
+
+    registered = []
+    real_register = atexit.register
+
+    def register(function, *args, **kwargs):
+        registered.append(function)
+        return real_register(function, *args, **kwargs)
+
+    atexit.register = register
+    try:
+        assert cli.main(["render", str(SCENES / "spheres.toml"), "-o",
+                         str(tmp_path / "b.png"), "-q", "--width", "32", "--height", "24"]) == 0
+    finally:
+        atexit.register = real_register
+    assert cli._freeze_at_exit not in registered
+
+
+def test_a_worker_that_compiled_exits_with_status_0(monkeypatch):
+    """The real worker program (forced to start on a warm cache: it loads the kernels)
+    exits with status 0 through os._exit, the render waits for it and its image is the
+    in-process one."""
+    import numpy as np
+
+    from conftest import SCENES
+    from engine import compile_ahead, load_scene, render
+
+    scene = load_scene(SCENES / "spheres.toml")
+    expected = render(scene, width=48, height=36)
+    started = _patched_worker(monkeypatch, compile_ahead._WORKER_CODE)
+    got = render(scene, width=48, height=36)
+    assert len(started) == 1 and started[0].process.returncode == 0
+    assert np.array_equal(got.xyz, expected.xyz) and np.array_equal(got.rgb, expected.rgb)
