@@ -393,3 +393,39 @@ def test_a_small_scene_renders_the_same_through_the_kernels(monkeypatch):
             kernels = render(scene, mode=mode, width=96, height=72)
         assert np.array_equal(small.xyz, kernels.xyz) and np.array_equal(small.rgb, kernels.rgb)
         assert np.array_equal(small.object_id, kernels.object_id)
+
+
+def test_few_triangles_numpy_binning_is_the_kernels():
+    """Below kernels.NUMPY_BELOW triangles the tile lists are built in numpy: the kernels'
+    offsets and items exactly, for triangles inside, across and outside the image, huge and
+    NaN coordinates, culled faces and clipped pieces (used and unused slots), at two tile
+    sizes and an image whose size is not a multiple of the tile."""
+    from engine.kernels.raster import (_CLIPPED, _CULLED, _DIRECT, Triangles, bin_triangles,
+                                       bin_triangles_numpy)
+
+    rng = np.random.default_rng(3)
+    vxy = rng.uniform(-80.0, 400.0, size=(600, 2))
+    vxy[:5] = np.nan
+    vxy[5:10] = [1e300, -1e300]
+    vxy[10:15] = np.inf
+    faces = rng.integers(0, vxy.shape[0], size=(1500, 3))
+    kind = rng.choice(np.array([_DIRECT, _CULLED, _CLIPPED], dtype=np.int8), size=1500,
+                      p=[0.8, 0.1, 0.1])
+    n_slots = 2 * int((kind == _CLIPPED).sum())
+    cxy = rng.uniform(-50.0, 350.0, size=(n_slots, 3, 2))
+    cface = np.where(rng.random(n_slots) < 0.7, np.repeat(np.flatnonzero(kind == _CLIPPED), 2), -1)
+    tris = Triangles(vxy, np.ones(vxy.shape[0]), faces, kind, cxy, np.ones((n_slots, 3)),
+                     np.zeros((n_slots, 3, 3)), cface.astype(np.int64))
+    for width, height, tile in ((300, 200, 32), (317, 203, 16)):
+        offsets, items = bin_triangles(tris, width, height, tile)
+        got_offsets, got_items = bin_triangles_numpy(tris, width, height, tile)
+        assert got_offsets.dtype == offsets.dtype and got_items.dtype == items.dtype
+        assert np.array_equal(got_offsets, offsets) and np.array_equal(got_items, items)
+        assert items.size > 1000  # the case is not empty
+    # one triangle over the pixel centres of tiles (0, 0) and (1, 0) only
+    one = Triangles(np.array([[1.0, 1.0], [40.0, 1.0], [1.0, 20.0]]), np.ones(3),
+                    np.array([[0, 1, 2]]), np.array([_DIRECT], dtype=np.int8),
+                    np.zeros((0, 3, 2)), np.zeros((0, 3)), np.zeros((0, 3, 3)),
+                    np.zeros(0, dtype=np.int64))
+    offsets, items = bin_triangles_numpy(one, 64, 64, 32)
+    assert offsets.tolist() == [0, 1, 2, 2, 2] and items.tolist() == [0, 0]

@@ -40,24 +40,26 @@ KERNELS = ("raster.camera_coordinates", "raster.project_vertices", "raster.class
 """The kernels a render may run (each calls helpers compiled into it)."""
 
 CONDITIONAL_KERNELS = ("raster.camera_coordinates", "raster.project_vertices",
-                       "raster.classify_faces", "shading.back_facing", "raster.clip_faces",
-                       "visibility._build", "visibility._view_layer_rows")
+                       "raster.classify_faces", "shading.back_facing", "raster._count_tiles",
+                       "raster._fill_tiles", "raster.clip_faces", "visibility._build",
+                       "visibility._view_layer_rows")
 """Kernels only some scenes run: the per-vertex and per-face maps ``camera_coordinates``,
-``project_vertices``, ``classify_faces`` and ``back_facing`` only for meshes of
-:data:`NUMPY_BELOW` vertices or faces or more, ``clip_faces`` only when a face crosses the
+``project_vertices``, ``classify_faces`` and ``back_facing`` and the tile binning
+(``_count_tiles``, ``_fill_tiles``) only for meshes of :data:`NUMPY_BELOW` vertices, faces
+or triangles drawn or more, ``clip_faces`` only when a face crosses the
 near plane, ``_build`` (the BVH) only when some light casts shadows or a material transmits,
 ``_view_layer_rows`` (view rays through the transmitting layers) only when a material
 transmits."""
 
 NUMPY_BELOW = 10_000
-"""Vertex or face count below which the per-vertex and per-face maps before rasterization
-(camera coordinates, projection, near-plane classes, back faces) run as numpy expressions
-instead of their kernels, with bitwise the same values. Why: the four kernels cost a cold
-first run 1.8 s of CPU to compile, on the critical path of the demo (docs/benchmarks.md,
-"Start-up and compile time"), and numpy does such a map of a few thousand elements in tens of
-microseconds; from about ten thousand its temporaries (15 passes over the array for the
-camera coordinates) cost more than the kernels' single pass (0.3 ms against 6 ms at 164k
-vertices)."""
+"""Vertex, face or triangle count below which the per-vertex and per-face maps before
+rasterization (camera coordinates, projection, near-plane classes, back faces) and the
+binning of triangles to tiles run as numpy expressions instead of their kernels, with
+bitwise the same values. Why: the six kernels cost a cold first run 3 s of CPU to compile,
+on the critical path of the demo (docs/benchmarks.md, "Start-up and compile time"), and
+numpy does such a map of a few thousand elements in tens of microseconds; from about ten
+thousand its temporaries (15 passes over the array for the camera coordinates) cost more
+than the kernels' single pass (0.3 ms against 6 ms at 164k vertices)."""
 
 
 def kernel(name: str):

@@ -311,6 +311,55 @@ def bin_triangles(tris, width, height, tile):
     return _fill_tiles(ranges, counts, tiles_x)
 
 
+def _first_min(a, b):
+    """numba's (Python's) ``min(a, b)`` element-wise: ``b`` where ``b < a``, else ``a`` (a
+    NaN ``a`` is kept, a NaN ``b`` is not; ``np.minimum`` and ``np.fmin`` differ)."""
+    return np.where(b < a, b, a)
+
+
+def _first_max(a, b):
+    """numba's (Python's) ``max(a, b)`` element-wise: ``b`` where ``b > a``, else ``a``."""
+    return np.where(b > a, b, a)
+
+
+def bin_triangles_numpy(tris, width, height, tile):
+    """:func:`bin_triangles` in numpy, for few triangles (:data:`~engine.kernels.NUMPY_BELOW`):
+    the same tile ranges (:func:`_tile_range`'s operations element-wise, with numba's
+    ``min``/``max`` and its NaN behaviour) and the same lists, each tile's in increasing
+    triangle order (a stable sort of the (tile, triangle) pairs by tile)."""
+    nf = tris.faces.shape[0]
+    xy = np.concatenate([tris.vxy[tris.faces].reshape(nf, 3, 2), tris.cxy])  # (T, 3, 2)
+    ok = np.concatenate([tris.kind == _DIRECT, tris.cface >= 0])
+    x, y = xy[:, :, 0], xy[:, :, 1]
+    minx = _first_min(x[:, 0], _first_min(x[:, 1], x[:, 2]))
+    maxx = _first_max(x[:, 0], _first_max(x[:, 1], x[:, 2]))
+    miny = _first_min(y[:, 0], _first_min(y[:, 1], y[:, 2]))
+    maxy = _first_max(y[:, 0], _first_max(y[:, 1], y[:, 2]))
+    with np.errstate(invalid="ignore"):
+        lo_x = _first_max(0.0, np.ceil(_first_max(minx, -1.0) - 0.5))
+        hi_x = _first_min(width - 1.0, np.floor(_first_min(maxx, width + 1.0) - 0.5))
+        lo_y = _first_max(0.0, np.ceil(_first_max(miny, -1.0) - 0.5))
+        hi_y = _first_min(height - 1.0, np.floor(_first_min(maxy, height + 1.0) - 0.5))
+        drawn = ok & (lo_x <= hi_x) & (lo_y <= hi_y)
+    t = np.flatnonzero(drawn)
+    tx0 = lo_x[t].astype(np.int64) // tile
+    tx1 = hi_x[t].astype(np.int64) // tile
+    ty0 = lo_y[t].astype(np.int64) // tile
+    ty1 = hi_y[t].astype(np.int64) // tile
+    nx = tx1 - tx0 + 1
+    per = nx * (ty1 - ty0 + 1)
+    first = np.cumsum(per) - per
+    k = np.arange(int(per.sum())) - np.repeat(first, per)  # the pair's place in its triangle
+    tiles_x = (width + tile - 1) // tile
+    n_tiles = tiles_x * ((height + tile - 1) // tile)
+    tile_of = ((np.repeat(ty0, per) + k // np.repeat(nx, per)) * tiles_x
+               + np.repeat(tx0, per) + k % np.repeat(nx, per))
+    items = np.repeat(t, per)[np.argsort(tile_of, kind="stable")].astype(np.int32)
+    offsets = np.zeros(n_tiles + 1, dtype=np.int64)
+    np.cumsum(np.bincount(tile_of, minlength=n_tiles), out=offsets[1:])
+    return offsets, items
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _uncounted_triangles(tris):
     """``tris`` with every array an uncounted view (:func:`~engine.kernels.threads.uncounted`),
@@ -663,7 +712,8 @@ def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=N
         cxy, ckey, cbeta = np.zeros((0, 3, 2)), np.zeros((0, 3)), np.zeros((0, 3, 3))
         cface = np.zeros(0, dtype=np.int64)
     tris = Triangles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface)
-    offsets, items = bin_triangles(tris, width, height, int(tile))
+    few = faces.shape[0] + cface.shape[0] < NUMPY_BELOW
+    offsets, items = (bin_triangles_numpy if few else bin_triangles)(tris, width, height, int(tile))
     bins = Bins(offsets, items, interleaved_order(offsets.shape[0] - 1))
     run_parts(_rasterize_tiles, tris, bins, projection, int(tile), bool(affine),
               GBuffer(face_id, bary, zbuf))
