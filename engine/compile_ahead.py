@@ -236,19 +236,23 @@ def _read_payload() -> bytes:
 
 
 PARENT_SHARE = ("lighting.light_factors", "lighting.combine_terms", "lighting.view_vectors",
-                "texturing.texture_row", "shading.gather_row", "shading.store_row")
+                "shading.contract_xyz", "texturing.texture_row", "shading.gather_row",
+                "shading.store_row", "lighting.shadow_light_rows")
 """Functions of the row pass the render compiles itself, first, while the worker compiles
 :data:`WORKER_FIRST`: the worker's kernels then load them from the cache (numba loads a
 called function's cached machine code and IR instead of compiling it). In the order the
 worker needs them: ``light_factors``, ``combine_terms`` and ``view_vectors`` when it types
-the row pass (``shade_row``, at the start of the points' kernel), the others for the
-shading pass; ``texture_row`` (with the textured runs it calls, 14 s of CPU) only for the
+the row pass (``shade_row``, at the start of the points' kernel), ``contract_xyz`` for the
+points' kernel, the others for the shading pass; ``texture_row`` (with the textured runs it calls, 14 s of CPU) only for the
 full shading pass (scenes with textures or transmission). The split follows what is left
 on each side. The two small functions went to the worker when numba's inlining copies were
 made cheaper (:func:`engine.numba_setup.faster_inlining`); they came back when small meshes'
 maps stopped compiling (:data:`engine.kernels.NUMPY_BELOW`, 1.8 s less on the render's
 side), after which the worker ended 2 s after the render's last compile. With them here
-the two end within 0.5 s of each other (docs/benchmarks.md, "Start-up and compile time")."""
+the two ended within 0.5 s of each other; with the tile binning in numpy too, the worker
+ended 1.5 s after the render's last compile, and two more small functions
+(``contract_xyz``, ``shadow_light_rows``, 0.4 s) came here (docs/benchmarks.md, "Start-up
+and compile time")."""
 WORKER_FIRST = ("lighting.shadow_factors", "lighting.filtered_terms")
 """What the worker compiles before the points' kernel, while the render compiles
 :data:`PARENT_SHARE`: the row pass's shadow rays (``filtered_terms``, with the filtered rays
@@ -270,8 +274,8 @@ def row_pass_calls(shading: tuple) -> dict[str, tuple]:
     import numpy as np
 
     from .kernels.lighting import (POINT_FIELDS, combine_terms, filtered_terms, light_factors,
-                                   shadow_factors, view_vectors)
-    from .kernels.shading import gather_row, store_row
+                                   shadow_factors, shadow_light_rows, view_vectors)
+    from .kernels.shading import contract_xyz, gather_row, store_row
     from .kernels.texturing import texture_row
 
     (surfaces, geometry, colours, polygons, view, lights, materials, tables, occluders,
@@ -291,7 +295,9 @@ def row_pass_calls(shading: tuple) -> dict[str, tuple]:
         "lighting.combine_terms": (combine_terms, (pt_material, idx, zero, gh, n_lights,
                                                    tables, acc)),
         "lighting.view_vectors": (view_vectors, (pt, zero, view)),
-        "shading.store_row": (store_row, (zero, acc, frame))}
+        "shading.contract_xyz": (contract_xyz, (acc, zero, tables.xyz_weights)),
+        "shading.store_row": (store_row, (zero, acc, frame)),
+        "lighting.shadow_light_rows": (shadow_light_rows, (lights,))}
     no_vertex = np.empty(0, dtype=np.int64)
     if n_lights:
         calls["lighting.light_factors"] = (light_factors, (pt, zero, zero, lights, False, gh[0],

@@ -71,7 +71,9 @@ COLD_DEMO = ("import numpy as np\n"
              "             'shading.store_row', 'lighting._point_light_factors',\n"
              "             'lighting._spot_light_factors', 'lighting._area_sample_factors',\n"
              "             'raster.camera_coordinates', 'raster.project_vertices',\n"
-             "             'raster.classify_faces', 'shading.back_facing'):\n"
+             "             'raster.classify_faces', 'shading.back_facing',\n"
+             "             'raster._count_tiles', 'raster._fill_tiles',\n"
+             "             'shading.contract_xyz', 'lighting.shadow_light_rows'):\n"
              "    print(len(cached_signatures(name)))\n"
              "print(kernels_cached())\n")
 
@@ -354,9 +356,9 @@ def test_a_cold_render_loads_the_kernels_its_worker_compiled(cold_demo):
     cache afterwards: the warm-up calls (compile_ahead.row_pass_calls) have the types of the
     render's own calls. The demo's lights are point lights: the spot and area-sample loops
     of light_factors are not compiled at all (Lights.directed None); its meshes are small,
-    so the per-vertex and per-face maps run in numpy and their four kernels are not compiled
-    either (kernels.NUMPY_BELOW). The image is that of a warm in-process render, bit for
-    bit."""
+    so the per-vertex and per-face maps and the tile binning run in numpy and their six
+    kernels are not compiled either (kernels.NUMPY_BELOW). The image is that of a warm
+    in-process render, bit for bit."""
     import numpy as np
 
     from conftest import SCENES
@@ -367,7 +369,8 @@ def test_a_cold_render_loads_the_kernels_its_worker_compiled(cold_demo):
     assert lines[:3] == ["1 0", "1 0", "0 1"], lines
     assert lines[3:10] == ["1"] * 7, lines
     assert lines[10:13] == ["1", "0", "0"], lines  # point, spot, area-sample loops
-    assert lines[13:17] == ["0"] * 4, lines  # the per-vertex and per-face maps' kernels
+    assert lines[13:19] == ["0"] * 6, lines  # the per-vertex and per-face maps, the binning
+    assert lines[19:21] == ["1", "1"], lines  # two more functions of PARENT_SHARE
     expected = render(load_scene(SCENES / "spheres.toml"), width=40, height=30)
     assert np.array_equal(xyz, expected.xyz)
 
@@ -886,8 +889,9 @@ def test_loaded_kernels_parse_their_linking_bitcode_only_when_a_compile_links_th
             for _ in range(2)]
     checked, lazy, parsed, same = runs[1]
     # the demo's and stained_glass's kernels and camera_coordinates (small meshes take the
-    # numpy forms of the other per-vertex and per-face maps, kernels.NUMPY_BELOW)
-    assert int(checked) >= 11
+    # numpy forms of the other per-vertex and per-face maps and of the binning,
+    # kernels.NUMPY_BELOW)
+    assert int(checked) >= 9
     assert (lazy, parsed, same) == ("True", "True", "True"), runs
 
 
