@@ -36,18 +36,18 @@ at_first_refresh()  # before any kernel is compiled (it installs faster_inlining
 KERNELS = ("raster.camera_coordinates", "raster.project_vertices", "raster.classify_faces",
            "raster.clip_faces", "raster._count_tiles", "raster._fill_tiles",
            "raster._rasterize_tiles", "shading.back_facing", "shading.shade_point_chunks", "shading.shade_pixel_rows",
-           "visibility._build", "visibility._view_layer_rows")
+           "visibility._build_nodes", "visibility._view_layer_rows")
 """The kernels a render may run (each calls helpers compiled into it)."""
 
 CONDITIONAL_KERNELS = ("raster.camera_coordinates", "raster.project_vertices",
                        "raster.classify_faces", "shading.back_facing", "raster._count_tiles",
-                       "raster._fill_tiles", "raster.clip_faces", "visibility._build",
+                       "raster._fill_tiles", "raster.clip_faces", "visibility._build_nodes",
                        "visibility._view_layer_rows")
 """Kernels only some scenes run: the per-vertex and per-face maps ``camera_coordinates``,
 ``project_vertices``, ``classify_faces`` and ``back_facing`` and the tile binning
 (``_count_tiles``, ``_fill_tiles``) only for meshes of :data:`NUMPY_BELOW` vertices, faces
-or triangles drawn or more, ``clip_faces`` only when a face crosses the
-near plane, ``_build`` (the BVH) only when some light casts shadows or a material transmits,
+or triangles drawn or more, ``clip_faces`` only when a face crosses the near plane,
+``_build_nodes`` (the BVH) only when some light casts shadows or a material transmits,
 ``_view_layer_rows`` (view rays through the transmitting layers) only when a material
 transmits."""
 

@@ -715,10 +715,11 @@ def _half_area(lx, ly, lz, hx, hy, hz):
     return dx * dy + dy * dz + dz * dx
 
 
-@njit(cache=True, error_model="numpy")
 def _build(tri_lo, tri_hi, centroid):
-    """Binned-SAH build; returns (lo, hi, child, count, order): the node arrays and the
-    triangles' order in the leaves."""
+    """Binned-SAH build of the triangles' boxes ``tri_lo``, ``tri_hi`` (T, 3) and centroids
+    (T, 3); returns (lo, hi, child, count, order): the node arrays and the triangles' order
+    in the leaves (:func:`_build_nodes`, given its arrays here: allocating them in the
+    kernel compiled six numpy overloads into it, 0.4 s of a cold first run)."""
     n = centroid.shape[0]
     order = np.arange(n)
     max_nodes = 2 * n - 1
@@ -726,16 +727,25 @@ def _build(tri_lo, tri_hi, centroid):
     hi = np.empty((max_nodes, 3))
     child = np.zeros(max_nodes, dtype=np.int32)
     count = np.zeros(max_nodes, dtype=np.int32)
-    st_node = np.empty(2 * MAX_DEPTH + 4, dtype=np.int64)
-    st_s = np.empty(2 * MAX_DEPTH + 4, dtype=np.int64)
-    st_e = np.empty(2 * MAX_DEPTH + 4, dtype=np.int64)
-    st_d = np.empty(2 * MAX_DEPTH + 4, dtype=np.int64)
-    bin_lo = np.empty((BINS, 3))
-    bin_hi = np.empty((BINS, 3))
-    bin_n = np.empty(BINS, dtype=np.int64)
-    left_cost = np.empty(BINS)
-    cl = np.empty(3)
-    ch = np.empty(3)
+    stack = np.empty((4, 2 * MAX_DEPTH + 4), dtype=np.int64)
+    n_nodes = _build_nodes(tri_lo, tri_hi, centroid, order, lo, hi, child, count, stack,
+                           np.empty((2, BINS, 3)), np.empty(BINS, dtype=np.int64),
+                           np.empty(BINS), np.empty((2, 3)))
+    return lo[:n_nodes].copy(), hi[:n_nodes].copy(), child[:n_nodes].copy(), count[:n_nodes].copy(), order
+
+
+@njit(cache=True, error_model="numpy")
+def _build_nodes(tri_lo, tri_hi, centroid, order, lo, hi, child, count, stack, bin_box, bin_n,
+                 left_cost, centroid_box):
+    """:func:`_build`'s kernel: fills the node arrays ``lo``, ``hi`` (2T − 1, 3), ``child``,
+    ``count`` (2T − 1,) int32 and permutes ``order`` (T,) (0 … T − 1 on entry) into the leaves'
+    order; returns the number of nodes. Scratch: ``stack`` (4, 2·MAX_DEPTH + 4) int64 (node,
+    start, end, depth), ``bin_box`` (2, BINS, 3) (the bins' boxes), ``bin_n`` (BINS,) int64,
+    ``left_cost`` (BINS,), ``centroid_box`` (2, 3) (a node's centroids' box)."""
+    n = centroid.shape[0]
+    st_node, st_s, st_e, st_d = stack[0], stack[1], stack[2], stack[3]
+    bin_lo, bin_hi = bin_box[0], bin_box[1]
+    cl, ch = centroid_box[0], centroid_box[1]
     sp = 1
     st_node[0], st_s[0], st_e[0], st_d[0] = 0, 0, n, 0
     n_nodes = 1
@@ -847,7 +857,7 @@ def _build(tri_lo, tri_hi, centroid):
         sp += 1
         st_node[sp], st_s[sp], st_e[sp], st_d[sp] = left, s, mid, depth + 1
         sp += 1
-    return lo[:n_nodes].copy(), hi[:n_nodes].copy(), child[:n_nodes].copy(), count[:n_nodes].copy(), order
+    return n_nodes
 
 
 # --- the traversal ---------------------------------------------------------------------------
