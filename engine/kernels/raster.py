@@ -542,7 +542,7 @@ def _draw_tiles(part, parts, tris, bins, projection, tile, affine, gbuffer, tz_,
     return 0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _draw_triangle(f, corners, weights, hyperbolic, window, scratch):
     """Draw one triangle of face f into a tile's scratch buffers.
 
