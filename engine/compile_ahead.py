@@ -25,6 +25,7 @@ only the line saying the points' kernel is done (:data:`POINTS_DONE`).
 
 from __future__ import annotations
 
+import gc
 import os
 import pickle
 import struct
@@ -343,7 +344,16 @@ def compile_parent_share(scene: Any, spectrum: bool, overrides: dict[str, Any]) 
 def main() -> None:
     """The worker: read ``(scene, spectrum, overrides)`` from stdin, compile
     :data:`WORKER_FIRST`, then the points' kernel (if the scene has flat or Gouraud faces)
-    and say so (:data:`POINTS_DONE`), then the shading pass; exit 0."""
+    and say so (:data:`POINTS_DONE`), then the shading pass; exit 0.
+
+    The collector runs at :data:`~engine.numba_setup.COMPILE_GC_THRESHOLDS` for the worker's
+    whole life, not only during compiles: the worker does nothing else, lives for one
+    compile and is the longer side of a cold demo render; at Python's default thresholds it
+    still collected 158 times (0.5 s), between compiles and while loading the render's
+    share from the cache."""
+    from .numba_setup import COMPILE_GC_THRESHOLDS
+
+    gc.set_threshold(*COMPILE_GC_THRESHOLDS)
     scene, spectrum, overrides = pickle.loads(_read_payload())
 
     from .kernels.shading import shade_pixels, shade_points
@@ -353,6 +363,7 @@ def main() -> None:
     set_up_numba()
 
     points, shading = kernel_arguments(scene, spectrum, **overrides)
+    gc.freeze()  # what start-up made: the compiles' collections need not scan it again
     compile_share(shading, WORKER_FIRST)
     if points is not None:
         shade_points(*points)

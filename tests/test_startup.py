@@ -1239,3 +1239,38 @@ def test_a_worker_that_compiled_exits_with_status_0(monkeypatch):
     got = render(scene, width=48, height=36)
     assert len(started) == 1 and started[0].process.returncode == 0
     assert np.array_equal(got.xyz, expected.xyz) and np.array_equal(got.rgb, expected.rgb)
+
+
+def test_the_worker_collects_at_compile_thresholds_and_freezes_its_start_up():
+    """The worker program (fed its payload on stdin as compile_ahead.start does, stdin kept
+    open) runs the collector at numba_setup.COMPILE_GC_THRESHOLDS for its whole life and
+    freezes what its start-up made before compiling; it says the points' kernel is done and
+    exits 0 (os._exit). On a warm cache: it loads the kernels."""
+    import pickle
+    import struct
+
+    from conftest import SCENES
+    from engine import compile_ahead, load_scene, render
+    from engine.numba_setup import COMPILE_GC_THRESHOLDS
+
+    scene = load_scene(SCENES / "spheres.toml")
+    render(scene, width=8, height=6)  # the kernels cached
+    code = compile_ahead._WORKER_CODE.replace(
+        "main(); os._exit(0)",
+        "main(); import gc; print(*gc.get_threshold(), gc.get_freeze_count() > 0, flush=True); "
+        "os._exit(0)")
+    assert code != compile_ahead._WORKER_CODE
+    payload = pickle.dumps((scene, True, {}))
+    process = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                               stdout=subprocess.PIPE)
+    try:
+        process.stdin.write(struct.pack("<Q", len(payload)) + payload)
+        process.stdin.flush()
+        lines = [process.stdout.readline(), process.stdout.readline()]
+        assert process.wait(timeout=600) == 0
+    finally:
+        process.kill()
+        process.stdin.close()
+        process.stdout.close()
+    assert lines[0] == compile_ahead.POINTS_DONE, lines
+    assert lines[1].decode().split() == [*map(str, COMPILE_GC_THRESHOLDS), "True"], lines
