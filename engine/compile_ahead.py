@@ -45,7 +45,7 @@ numba's inlining copies were made cheaper (:func:`engine.numba_setup.faster_inli
 without spot or area lights compile none of their code (``Lights.directed``) and the
 collector runs less during compiles, 15.5-16.9 s after a fresh install (28-32 s of CPU) in a
 fast hour; since small meshes' maps and binning run in numpy (:data:`engine.kernels.NUMPY_BELOW`)
-and neither process's exit scans its objects, 13.6-15.7 s (26-29 s of CPU) there
+and neither process's exit scans its objects, 12.9-15.1 s (25-27 s of CPU) there
 (docs/benchmarks.md, "Start-up and compile time"). Kept here, not in the kernels package,
 whose every edit drops the kernel cache (:func:`engine.kernels.drop_stale_cache`)."""
 COLD_COMPILE_SECONDS_FULL = "about 35-90 s"
