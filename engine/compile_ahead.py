@@ -246,16 +246,13 @@ PARENT_SHARE = ("lighting.light_factors", "lighting.combine_terms", "lighting.vi
 called function's cached machine code and IR instead of compiling it). In the order the
 worker needs them: ``light_factors``, ``combine_terms`` and ``view_vectors`` when it types
 the row pass (``shade_row``, at the start of the points' kernel), ``contract_xyz`` for the
-points' kernel, the others for the shading pass; ``texture_row`` (with the textured runs it calls, 14 s of CPU) only for the
-full shading pass (scenes with textures or transmission). The split follows what is left
-on each side. The two small functions went to the worker when numba's inlining copies were
-made cheaper (:func:`engine.numba_setup.faster_inlining`); they came back when small meshes'
-maps stopped compiling (:data:`engine.kernels.NUMPY_BELOW`, 1.8 s less on the render's
-side), after which the worker ended 2 s after the render's last compile. With them here
-the two ended within 0.5 s of each other; with the tile binning in numpy too, the worker
-ended 1.5 s after the render's last compile, and two more small functions
-(``contract_xyz``, ``shadow_light_rows``, 0.4 s) came here (docs/benchmarks.md, "Start-up
-and compile time")."""
+points' kernel, the others for the shading pass; ``texture_row`` (with the textured runs it
+calls, 14 s of CPU) only for the full shading pass (scenes with textures or transmission).
+The split evens out the two processes' compile: since small meshes' maps and binning stopped
+compiling (:data:`engine.kernels.NUMPY_BELOW`, 3 s less on the render's side), the worker
+ended 1.5–2 s after the render's last compile with the four small functions on its side;
+with them here (1.6 s) the two end within about 0.5 s of each other (docs/benchmarks.md,
+"Start-up and compile time")."""
 WORKER_FIRST = ("lighting.shadow_factors", "lighting.filtered_terms")
 """What the worker compiles before the points' kernel, while the render compiles
 :data:`PARENT_SHARE`: the row pass's shadow rays (``filtered_terms``, with the filtered rays
@@ -347,10 +344,10 @@ def main() -> None:
     and say so (:data:`POINTS_DONE`), then the shading pass; exit 0.
 
     The collector runs at :data:`~engine.numba_setup.COMPILE_GC_THRESHOLDS` for the worker's
-    whole life, not only during compiles: the worker does nothing else, lives for one
-    compile and is the longer side of a cold demo render; at Python's default thresholds it
-    still collected 158 times (0.5 s), between compiles and while loading the render's
-    share from the cache."""
+    whole life, not only during compiles, and what its start-up made is frozen before the
+    first compile: the worker does nothing else, lives for one compile, and its side of a
+    cold demo render is as long as the render's; with Python's default thresholds between
+    compiles its collections took 0.47-0.51 s of CPU, now 0.14-0.15 s."""
     from .numba_setup import COMPILE_GC_THRESHOLDS
 
     gc.set_threshold(*COMPILE_GC_THRESHOLDS)

@@ -731,15 +731,16 @@ def _build(tri_lo, tri_hi, centroid):
     n_nodes = _build_nodes(tri_lo, tri_hi, centroid, order, lo, hi, child, count, stack,
                            np.empty((2, BINS, 3)), np.empty(BINS, dtype=np.int64),
                            np.empty(BINS), np.empty((2, 3)))
-    return lo[:n_nodes].copy(), hi[:n_nodes].copy(), child[:n_nodes].copy(), count[:n_nodes].copy(), order
+    return (lo[:n_nodes].copy(), hi[:n_nodes].copy(), child[:n_nodes].copy(),
+            count[:n_nodes].copy(), order)
 
 
 @njit(cache=True, error_model="numpy")
 def _build_nodes(tri_lo, tri_hi, centroid, order, lo, hi, child, count, stack, bin_box, bin_n,
                  left_cost, centroid_box):
     """:func:`_build`'s kernel: fills the node arrays ``lo``, ``hi`` (2T − 1, 3), ``child``,
-    ``count`` (2T − 1,) int32 and permutes ``order`` (T,) (0 … T − 1 on entry) into the leaves'
-    order; returns the number of nodes. Scratch: ``stack`` (4, 2·MAX_DEPTH + 4) int64 (node,
+    ``count`` (2T − 1,) int32 and permutes ``order`` (T,) (0 … T − 1 on entry) into the
+    leaves' order; returns the number of nodes. Scratch: ``stack`` (4, 2·MAX_DEPTH + 4) int64 (node,
     start, end, depth), ``bin_box`` (2, BINS, 3) (the bins' boxes), ``bin_n`` (BINS,) int64,
     ``left_cost`` (BINS,), ``centroid_box`` (2, 3) (a node's centroids' box)."""
     n = centroid.shape[0]
