@@ -400,8 +400,8 @@ def test_few_triangles_numpy_binning_is_the_kernels():
     offsets and items exactly, for triangles inside, across and outside the image, huge and
     NaN coordinates, culled faces and clipped pieces (used and unused slots), at two tile
     sizes and an image whose size is not a multiple of the tile."""
-    from engine.kernels.raster import (_CLIPPED, _CULLED, _DIRECT, Triangles, bin_triangles,
-                                       bin_triangles_numpy)
+    from engine.kernels.raster import (_CLIPPED, _CULLED, _DIRECT, Triangles,
+                                       bin_triangles_numpy, bin_triangles_threads)
 
     rng = np.random.default_rng(3)
     vxy = rng.uniform(-80.0, 400.0, size=(600, 2))
@@ -417,7 +417,7 @@ def test_few_triangles_numpy_binning_is_the_kernels():
     tris = Triangles(vxy, np.ones(vxy.shape[0]), faces, kind, cxy, np.ones((n_slots, 3)),
                      np.zeros((n_slots, 3, 3)), cface.astype(np.int64))
     for width, height, tile in ((300, 200, 32), (317, 203, 16)):
-        offsets, items = bin_triangles(tris, width, height, tile)
+        offsets, items = bin_triangles_threads(tris, width, height, tile)
         got_offsets, got_items = bin_triangles_numpy(tris, width, height, tile)
         assert got_offsets.dtype == offsets.dtype and got_items.dtype == items.dtype
         assert np.array_equal(got_offsets, offsets) and np.array_equal(got_items, items)

@@ -297,10 +297,20 @@ def _tile_range(t, tris, width, height, tile):
 def bin_triangles(tris, width, height, tile):
     """Bin triangles to tiles. Returns ``(offsets (T+1,), items (K,) int32)``: the triangles
     of tile ``k`` (row-major tiles of ``tile`` × ``tile`` pixels) are
-    ``items[offsets[k]:offsets[k+1]]``, in increasing triangle order. One pass over chunks
-    of triangles, on threads (:func:`_count_tiles`), finds each triangle's tile range and
-    counts, per chunk, the triangles of every tile; the lists are then filled in one serial
-    pass over those ranges (:func:`_fill_tiles`)."""
+    ``items[offsets[k]:offsets[k+1]]``, in increasing triangle order. Fewer than
+    :data:`~engine.kernels.NUMPY_BELOW` triangles are binned in numpy
+    (:func:`bin_triangles_numpy`), more by the kernels (:func:`bin_triangles_threads`); the
+    same lists either way."""
+    if tris.faces.shape[0] + tris.cface.shape[0] < NUMPY_BELOW:
+        return bin_triangles_numpy(tris, width, height, tile)
+    return bin_triangles_threads(tris, width, height, tile)
+
+
+def bin_triangles_threads(tris, width, height, tile):
+    """:func:`bin_triangles` by kernels. One pass over chunks of triangles, on threads
+    (:func:`_count_tiles`), finds each triangle's tile range and counts, per chunk, the
+    triangles of every tile; the lists are then filled in one serial pass over those ranges
+    (:func:`_fill_tiles`)."""
     tiles_x = (width + tile - 1) // tile
     tiles_y = (height + tile - 1) // tile
     n_tri = tris.faces.shape[0] + tris.cface.shape[0]
@@ -327,8 +337,7 @@ def bin_triangles_numpy(tris, width, height, tile):
     the same tile ranges (:func:`_tile_range`'s operations element-wise, with numba's
     ``min``/``max`` and its NaN behaviour) and the same lists, each tile's in increasing
     triangle order (a stable sort of the (tile, triangle) pairs by tile)."""
-    nf = tris.faces.shape[0]
-    xy = np.concatenate([tris.vxy[tris.faces].reshape(nf, 3, 2), tris.cxy])  # (T, 3, 2)
+    xy = np.concatenate([tris.vxy[tris.faces], tris.cxy])  # (T, 3, 2)
     ok = np.concatenate([tris.kind == _DIRECT, tris.cface >= 0])
     x, y = xy[:, :, 0], xy[:, :, 1]
     minx = _first_min(x[:, 0], _first_min(x[:, 1], x[:, 2]))
@@ -350,10 +359,11 @@ def bin_triangles_numpy(tris, width, height, tile):
     per = nx * (ty1 - ty0 + 1)
     first = np.cumsum(per) - per
     k = np.arange(int(per.sum())) - np.repeat(first, per)  # the pair's place in its triangle
+    nx_pair = np.repeat(nx, per)
     tiles_x = (width + tile - 1) // tile
     n_tiles = tiles_x * ((height + tile - 1) // tile)
-    tile_of = ((np.repeat(ty0, per) + k // np.repeat(nx, per)) * tiles_x
-               + np.repeat(tx0, per) + k % np.repeat(nx, per))
+    tile_of = ((np.repeat(ty0, per) + k // nx_pair) * tiles_x
+               + np.repeat(tx0, per) + k % nx_pair)
     items = np.repeat(t, per)[np.argsort(tile_of, kind="stable")].astype(np.int32)
     offsets = np.zeros(n_tiles + 1, dtype=np.int64)
     np.cumsum(np.bincount(tile_of, minlength=n_tiles), out=offsets[1:])
@@ -636,6 +646,7 @@ def raster_positions(cam, projection):
     projection = Projection(float(projection.near), bool(projection.perspective),
                             float(projection.scale_x), float(projection.scale_y),
                             int(projection.width), int(projection.height))
+    # small meshes in numpy: the kernel would cost a cold first run more than it saves
     small = cam.shape[0] < NUMPY_BELOW
     return (project_vertices_numpy if small else project_vertices)(cam, projection)
 
@@ -697,9 +708,7 @@ def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=N
                 or not (face_id.flags.c_contiguous and bary.flags.c_contiguous)):
             raise ValueError("out: expected C-contiguous (H, W) int32 and (H, W, 2) float64 arrays")
     zbuf = np.empty((height, width) if depth else (0, 0))
-    # small meshes in numpy: the kernels would cost a cold first run more than they save
-    vxy, vkey = (project_vertices_numpy if cam.shape[0] < NUMPY_BELOW else project_vertices)(
-        cam, projection)
+    vxy, vkey = raster_positions(cam, projection)
     skip = np.zeros(0, np.bool_) if skip is None else np.ascontiguousarray(skip, dtype=np.bool_)
     if skip.shape[0] not in (0, faces.shape[0]):
         raise ValueError(f"skip has {skip.shape[0]} entries for {faces.shape[0]} faces")
@@ -712,8 +721,7 @@ def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=N
         cxy, ckey, cbeta = np.zeros((0, 3, 2)), np.zeros((0, 3)), np.zeros((0, 3, 3))
         cface = np.zeros(0, dtype=np.int64)
     tris = Triangles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface)
-    few = faces.shape[0] + cface.shape[0] < NUMPY_BELOW
-    offsets, items = (bin_triangles_numpy if few else bin_triangles)(tris, width, height, int(tile))
+    offsets, items = bin_triangles(tris, width, height, int(tile))
     bins = Bins(offsets, items, interleaved_order(offsets.shape[0] - 1))
     run_parts(_rasterize_tiles, tris, bins, projection, int(tile), bool(affine),
               GBuffer(face_id, bary, zbuf))
