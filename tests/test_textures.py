@@ -370,6 +370,40 @@ def test_repeated_power_of_two_texture_equals_its_tiles_clamped(tmp_path, mode):
         assert not np.array_equal(renders[0].rgb, renders[1].rgb)  # the border differs
 
 
+def test_repeat_taps_equal_the_general_taps_bitwise():
+    """``texturing._repeat_taps`` (the vectorised taps of ``repeat``-wrapped power-of-two
+    levels, floor mod n taken in float64) gives each point the tap offsets and weights of
+    ``_bilinear_taps`` (the general per-point form, int64 floors), bit for bit: ordinary and
+    negative coordinates, integers and half-integers, coordinates past 2³¹ and 2⁵³ texels and
+    past the ±10¹⁸ bound, infinities and NaN, on levels of 1 × 1 up to 2²⁰ × 4 texels."""
+    from engine.kernels.texturing import REPEAT, _bilinear_taps, _repeat_taps
+
+    rng = np.random.default_rng(11)
+    special = np.array([0.0, -0.0, 0.5, 1.0, -1.0, 0.25, 1e-300, -1e-300, 2.0**31 + 0.25,
+                        -(2.0**40) - 0.75, 2.0**53, 3e17, -3e17, 1e18, -1e18, 1e19, -1e19,
+                        1e300, np.inf, -np.inf, np.nan])
+    u = np.concatenate([rng.uniform(-5, 5, 300), rng.uniform(-1e9, 1e9, 60),
+                        rng.integers(-64, 64, 40) / 8.0, special, rng.permutation(special)])
+    v = np.concatenate([rng.uniform(-5, 5, 300), rng.uniform(-1e9, 1e9, 60),
+                        rng.integers(-64, 64, 40) / 8.0, rng.permutation(special), special])
+    n = u.size
+    for w, h, su, ou, sv, ov, off in ((1, 1, 1.0, 0.0, 1.0, 0.0, 0), (8, 4, 2.0, -0.3, 3.0, 0.1, 30),
+                                      (1024, 256, 4.0, 0.0, 4.0, 0.0, 7),
+                                      (2**20, 4, 1.0, 0.5, 1.0, 0.0, 0)):
+        rows = [np.full(n, -1.0) for _ in range(2)] + [np.full(n, -1, np.int64) for _ in range(8)]
+        weights = [np.full(n, -1.0) for _ in range(4)]
+        _repeat_taps(n, u, v, su, ou, sv, ov, w, h, off, *rows, *weights)
+        offsets = np.array(rows[6:10])
+        got = np.array(weights)
+        for r in range(n):
+            a, b, c, d, wa, wb, wc, wd = _bilinear_taps(w, h, REPEAT, u[r] * su + ou, v[r] * sv + ov)
+            want = off + 3 * np.array([a, b, c, d])
+            assert np.array_equal(offsets[:, r], want), (w, h, u[r], v[r])
+            assert np.array_equal(got[:, r].view(np.int64),
+                                  np.array([wa, wb, wc, wd]).view(np.int64)), (w, h, u[r], v[r])
+            assert np.all((0 <= want - off) & (want - off < 3 * w * h))
+
+
 def test_spectral_exr_texture_round_trip(tmp_path):
     """A spectral EXR (ColorChecker patches at 1 nm, the engine's layout) seen head-on under
     illuminant A: in exact mode each texel's XYZ is colour-science's integral of texel × A; at

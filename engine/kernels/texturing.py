@@ -233,23 +233,30 @@ def uv_derivatives(uv_map, f, x, y):
                            uv_map[f, 5], uv_map[f, 6], uv_map[f, 7], uv_map[f, 8], x, y)
 
 
-RUN_FIELDS = 16
+RUN_FIELDS = 26
 """Float rows of :func:`_phong_rgb_run`'s scratch: u, v, the four UV derivatives, the trilinear
 weight, the texel's three channels, the four bilinear weights, the two axes' fractions
-(:func:`_repeat_taps`); its integer scratch holds the level, the four tap offsets and the
-two axes' tap pairs (:data:`RUN_INDICES`)."""
+(:func:`_repeat_taps`), a term's nine Q rows and one light's factors; its integer scratch
+holds the level, the four tap offsets and the two axes' tap pairs (:data:`RUN_INDICES`)."""
 RUN_INDICES = 9
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _repeat_axis(x, n, mask):
+def _repeat_axis(x, n, mask, inv_n):
     """``(fraction, i, i + 1 wrapped)`` of texel coordinate x (the tap centre's −0.5 applied)
-    on a ``repeat``-wrapped axis of n = mask + 1 texels, n a power of two: the floor bounded as
-    :func:`_floor_index` does, its low bits, and the fraction, 0 where it is not in [0, 1] (a
-    NaN coordinate), as :func:`_bilinear_taps` computes them; selects, no branches."""
-    x0 = np.int64(math.floor(min(max(x, -1.0e18), 1.0e18)))
-    f = x - x0
-    a = x0 & mask
+    on a ``repeat``-wrapped axis of n = mask + 1 texels, n a power of two (``inv_n`` = 1/n):
+    the floor bounded as :func:`_floor_index` does, its low bits, and the fraction, 0 where it
+    is not in [0, 1] (a NaN coordinate), as :func:`_bilinear_taps` computes them; selects, no
+    branches.
+
+    The low bits are taken as floor mod n in float64, then converted: every step is exact
+    (n a power of two and |floor| ≤ 10¹⁸, so floor·(1/n), its floor, n times that and the
+    difference are all representable) and the remainder, in [0, n), fits an int32, whose
+    conversion AVX2 does 4 lanes at a time (it has no vector float64 → int64 conversion, and
+    the int64 form converted one lane at a time there and back)."""
+    fl = np.floor(min(max(x, -1.0e18), 1.0e18))  # a float: numba's math.floor is an int64
+    f = x - fl
+    a = np.int64(np.int32(fl - n * np.floor(fl * inv_n))) & mask
     return (f if (f >= 0.0) & (f <= 1.0) else 0.0), a, (a + 1 if a + 1 < n else 0)
 
 
@@ -271,9 +278,10 @@ def _repeat_taps(n, uu, vv, su, ou, sv, ov, w, h, off, fx, fy, i0, i1, r0, r1, i
     mw = np.int64(w - 1)
     mh = np.int64(h - 1)
     for r in range(n):
-        fx[r], i0[r], i1[r] = _repeat_axis((uu[r] * su + ou) * fw - 0.5, w, mw)
+        fx[r], i0[r], i1[r] = _repeat_axis((uu[r] * su + ou) * fw - 0.5, w, mw, 1.0 / fw)
     for r in range(n):
-        fy[r], r0[r], r1[r] = _repeat_axis((1.0 - (vv[r] * sv + ov)) * fh - 0.5, h, mh)
+        fy[r], r0[r], r1[r] = _repeat_axis((1.0 - (vv[r] * sv + ov)) * fh - 0.5, h, mh,
+                                           1.0 / fh)
     for r in range(n):
         top = r0[r] * w
         bottom = r1[r] * w
@@ -339,6 +347,8 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
     w11 = fs[13]
     fx = fs[14]  # _repeat_taps' fractions and tap pairs
     fy = fs[15]
+    qr = fs[16:25]  # a term's Q per point, then its products with the texel
+    g_row = fs[25]  # one light's factor per point
     lev = isc[0]
     ia = isc[1]
     ib = isc[2]
@@ -434,6 +444,23 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
                         w01[r] = wb
                         w10[r] = wc
                         w11[r] = wd
+                if not trilinear:  # one level, weight 1 − 0: the products by 1 left out
+                    for r in range(n):
+                        ua = np.uint64(ia[r])
+                        ub = np.uint64(ib[r])
+                        uc = np.uint64(ic[r])
+                        ud = np.uint64(id_[r])
+                        wa = w00[r]
+                        wb = w01[r]
+                        wc = w10[r]
+                        wd = w11[r]
+                        t0[r] = 0.0 + (wa * texels[ua] + wb * texels[ub] + wc * texels[uc]
+                                       + wd * texels[ud])
+                        t1[r] = 0.0 + (wa * texels[ua + u1] + wb * texels[ub + u1]
+                                       + wc * texels[uc + u1] + wd * texels[ud + u1])
+                        t2[r] = 0.0 + (wa * texels[ua + u2] + wb * texels[ub + u2]
+                                       + wc * texels[uc + u2] + wd * texels[ud + u2])
+                    continue
                 for r in range(n):
                     if lv and not frac[r] > 0.0:
                         continue
@@ -478,49 +505,64 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
                 acc_f[a + u1] += x0 * qa1 + x1 * qa4 + x2 * qa7
                 acc_f[a + u2] += x0 * qa2 + x1 * qa5 + x2 * qa8
             continue
-        # diffuse or specular; an ambient term of the same texel is added first, in the same
-        # loop (per pixel the same sums in the same order as two loops)
+        # diffuse or specular: Q per point into nine rows (Q[k, c] in qr[3·k + c]), then each
+        # channel's product with the texel, then the sums into acc, each stage a loop of few
+        # streams that LLVM vectorises (the light loop inside one pixel loop kept it scalar,
+        # its Q and ambient blocks spilled); per pixel the same sums in the same order. An
+        # ambient term of the same texel is added first, in the last loop.
         pending = ambient_pending
         ambient_pending = False
         ue = np.uint64(e - 1)
-        gh_e = gh[:, e - 1]  # (L, ≥ K)
-        ob = 9 * n_lights * (2 * b_row + e - 1)  # (B, 2, L, 3, 3)
-        for r in range(n):
-            j = uj0 + np.uint64(r)
-            k = np.uint64(point_of[j])
-            if filtered:  # Q per Phong point, with the shadows' spectral transmittances
-                o = u9 * (u2 * k + ue)  # (W, 2, 3, 3)
-                q0, q1, q2 = tq_f[o], tq_f[o + u1], tq_f[o + u2]
-                q3, q4, q5 = tq_f[o + u3], tq_f[o + np.uint64(4)], tq_f[o + np.uint64(5)]
-                q6, q7, q8 = tq_f[o + np.uint64(6)], tq_f[o + np.uint64(7)], tq_f[o + np.uint64(8)]
-            else:  # Q = Σ_L g_L · B_L
-                q0 = q1 = q2 = q3 = q4 = q5 = q6 = q7 = q8 = 0.0
-                for li in range(n_lights):
-                    g = gh_e[li, k]
-                    ol = np.uint64(ob + 9 * li)
-                    q0 += g * bl_f[ol]
-                    q1 += g * bl_f[ol + u1]
-                    q2 += g * bl_f[ol + u2]
-                    q3 += g * bl_f[ol + u3]
-                    q4 += g * bl_f[ol + np.uint64(4)]
-                    q5 += g * bl_f[ol + np.uint64(5)]
-                    q6 += g * bl_f[ol + np.uint64(6)]
-                    q7 += g * bl_f[ol + np.uint64(7)]
-                    q8 += g * bl_f[ol + np.uint64(8)]
-            x0 = t0[r]
-            x1 = t1[r]
-            x2 = t2[r]
-            a = u3 * j
-            s0 = acc_f[a]
-            s1 = acc_f[a + u1]
-            s2 = acc_f[a + u2]
-            if pending:
-                s0 += x0 * qa0 + x1 * qa3 + x2 * qa6
-                s1 += x0 * qa1 + x1 * qa4 + x2 * qa7
-                s2 += x0 * qa2 + x1 * qa5 + x2 * qa8
-            acc_f[a] = s0 + (x0 * q0 + x1 * q3 + x2 * q6)
-            acc_f[a + u1] = s1 + (x0 * q1 + x1 * q4 + x2 * q7)
-            acc_f[a + u2] = s2 + (x0 * q2 + x1 * q5 + x2 * q8)
+        if filtered:  # Q per Phong point, with the shadows' spectral transmittances
+            for c in range(9):
+                qc = qr[c]
+                uc = np.uint64(c)
+                for r in range(n):
+                    k = np.uint64(point_of[uj0 + np.uint64(r)])
+                    qc[r] = tq_f[u9 * (u2 * k + ue) + uc]  # (W, 2, 3, 3)
+        else:  # Q = Σ_L g_L · B_L, from +0 as the per-pixel loop sums it
+            ob = 9 * n_lights * (2 * b_row + e - 1)  # (B, 2, L, 3, 3)
+            if n_lights == 0:
+                for c in range(9):
+                    qr[c, :n] = 0.0
+            for li in range(n_lights):
+                gh_l = gh[li, e - 1]
+                for r in range(n):
+                    g_row[r] = gh_l[np.uint64(point_of[uj0 + np.uint64(r)])]
+                for c in range(9):
+                    b = bl_f[ob + 9 * li + c]
+                    qc = qr[c]
+                    if li == 0:
+                        for r in range(n):
+                            qc[r] = 0.0 + g_row[r] * b
+                    else:
+                        for r in range(n):
+                            qc[r] += g_row[r] * b
+        for c in range(3):  # the product of channel c, in place of Q[0, c]
+            p = qr[c]
+            q1 = qr[3 + c]
+            q2 = qr[6 + c]
+            for r in range(n):
+                p[r] = t0[r] * p[r] + t1[r] * q1[r] + t2[r] * q2[r]
+        p0 = qr[0]
+        p1 = qr[1]
+        p2 = qr[2]
+        if pending:
+            for r in range(n):
+                a = u3 * (uj0 + np.uint64(r))
+                x0 = t0[r]
+                x1 = t1[r]
+                x2 = t2[r]
+                acc_f[a] = (acc_f[a] + (x0 * qa0 + x1 * qa3 + x2 * qa6)) + p0[r]
+                acc_f[a + u1] = (acc_f[a + u1] + (x0 * qa1 + x1 * qa4 + x2 * qa7)) + p1[r]
+                acc_f[a + u2] = (acc_f[a + u2] + (x0 * qa2 + x1 * qa5 + x2 * qa8)) + p2[r]
+        else:
+            for r in range(n):
+                a = u3 * (uj0 + np.uint64(r))
+                acc_f[a] += p0[r]
+                acc_f[a + u1] += p1[r]
+                acc_f[a + u2] += p2[r]
+
 
 @njit(cache=True, error_model="numpy")
 def texture_row(i, fid_row, bary_row, point_of, gh, tq, n_lights, geometry, tx, acc, q, texel):
