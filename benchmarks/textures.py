@@ -1,6 +1,6 @@
 """What textures cost: ``render_speed.py``'s scene with its floor textured, against untextured.
 
-    python benchmarks/textures.py [--repeats 3] [--width 1920 --height 1080] [--size 1024]
+    python benchmarks/textures.py [--repeats 5] [--width 1920 --height 1080] [--size 1024]
     python benchmarks/textures.py --figure docs/textures.png
     NUMBA_NUM_THREADS=1 python benchmarks/textures.py --pass [--repeats 7]
 
@@ -8,12 +8,12 @@ The floor (a plane of size 10 under an icosphere of 20480 triangles, two point l
 ambient, Phong interpolation; ``render_speed.benchmark_scene``) gets, in turn: its untextured
 ColorChecker reflectance; an RGB texture (a ``--size``² PNG of coloured noise, repeated 4 × 4,
 bilinear, then trilinear); a spectral EXR texture (``--size``/4 squared, 31 wavelengths,
-trilinear). For RGB mode, spectral N = 31 and exact mode, prints the median ms per frame
-(``total``) and of the ``shade`` stage, after a warm-up render of each, and the ratio of the
-frame to the untextured frame of the same mode; then the process's CPU time per frame and
-its ratio (on a loaded shared machine the CPU time is the steadier figure; run with
-``NUMBA_NUM_THREADS=1`` to count no idle worker threads). The floor covers about 45 % of the
-pixels.
+trilinear). For RGB mode, spectral N = 31 and exact mode, each textured floor is timed in
+``--repeats`` back-to-back pairs with the untextured one (after a warm-up render of each):
+the median ms per frame (``total``) and of the ``shade`` stage, the median (range) of the
+pairs' ratios of the textured frame to the untextured one, then the same for the process's
+CPU time (run with ``NUMBA_NUM_THREADS=1`` to count no idle worker threads). The floor
+covers about 45 % of the pixels.
 
 ``--pass`` times the texture pass alone (``texture_row`` over every row of the RGB frame,
 bilinear and trilinear, from a small driver with fixed light factors; the thread's CPU ms,
@@ -60,17 +60,30 @@ def textured_scene(folder: Path, kd, width: int, height: int):
     return scene_from_dict(data, base_dir=folder, source="benchmarks/textures.py")
 
 
-def time_frames(scene, repeats: int, **kw) -> tuple[float, float, float]:
-    """Median ms per frame: wall clock, its shade stage, and the process's CPU time."""
-    render(scene, **kw)  # warm-up: kernels from the numba cache, texture tables
-    total, shade, cpu = [], [], []
+def one_frame(scene, **kw) -> tuple[float, float, float]:
+    """One frame's wall clock, shade stage and process CPU time, in ms."""
+    t, c = time.perf_counter(), time.process_time()
+    result = render(scene, **kw)
+    total, cpu = time.perf_counter() - t, time.process_time() - c
+    return total * 1e3, result.timings["shade"] * 1e3, cpu * 1e3
+
+
+def paired_frames(plain, textured, repeats: int, **kw):
+    """``repeats`` back-to-back pairs, an untextured frame then a textured one (after a warm-up
+    render of each: kernels from the numba cache, texture tables): the textured frame's and
+    the untextured frame's medians (wall, shade, CPU; ms) and the per-pair ratios (wall, CPU).
+    A pair's two frames meet the same minute of a shared machine, whose speed drifts by
+    1.5 × within an hour; separate medians of each would measure the drift."""
+    render(plain, **kw)
+    render(textured, **kw)
+    a, b = [], []
     for _ in range(repeats):
-        t, c = time.perf_counter(), time.process_time()
-        result = render(scene, **kw)
-        total.append(time.perf_counter() - t)
-        cpu.append(time.process_time() - c)
-        shade.append(result.timings["shade"])
-    return tuple(statistics.median(x) * 1e3 for x in (total, shade, cpu))
+        a.append(one_frame(plain, **kw))
+        b.append(one_frame(textured, **kw))
+    med = lambda rows: tuple(statistics.median(x) for x in zip(*rows))  # noqa: E731
+    wall = [y[0] / x[0] for x, y in zip(a, b)]
+    cpu = [y[2] / x[2] for x, y in zip(a, b)]
+    return med(b), med(a), wall, cpu
 
 
 def texture_pass(folder: Path, repeats: int) -> None:
@@ -162,7 +175,7 @@ def figure(path: Path) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--figure", type=Path, help="write the filtering figure there and stop")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--width", type=int, default=1920)
     parser.add_argument("--height", type=int, default=1080)
     parser.add_argument("--size", type=int, default=1024)
@@ -188,20 +201,26 @@ def main() -> None:
         }
         scenes = {k: textured_scene(folder, v, args.width, args.height) for k, v in floors.items()}
         print(f"{args.width}×{args.height}, RGB texture {args.size}², spectral texture "
-              f"{max(args.size // 4, 1)}² × 31 wavelengths, median of {args.repeats}, ms per frame\n")
+              f"{max(args.size // 4, 1)}² × 31 wavelengths; {args.repeats} back-to-back pairs "
+              "(an untextured frame, then the textured one) per row: medians of ms per frame, "
+              "and of the pairs' ratios (their range in brackets)\n")
         print("| mode | floor | frame | shade stage | frame / untextured | CPU | CPU / untextured |")
         print("|---|---|---:|---:|---:|---:|---:|")
+        plain = scenes.pop("untextured")
+        ratio = lambda r: f"{statistics.median(r):.2f} ({min(r):.2f}–{max(r):.2f})"  # noqa: E731
         for label, kw in (("RGB", {"mode": "rgb"}),
                           ("spectral N = 31", {"mode": "spectral", "samples": 31}),
                           ("exact (1 nm)", {"mode": "exact"})):
-            base = base_cpu = None
+            rows, plain_times = [], []
             for name, scene in scenes.items():
-                total, shade, cpu = time_frames(scene, args.repeats, **kw)
-                base = total if base is None else base
-                base_cpu = cpu if base_cpu is None else base_cpu
-                print(f"| {label} | {name} | {total:.0f} | {shade:.0f} | {total / base:.2f} | "
-                      f"{cpu:.0f} | {cpu / base_cpu:.2f} |", flush=True)
-
+                (total, shade, cpu), base, wall_r, cpu_r = paired_frames(plain, scene,
+                                                                         args.repeats, **kw)
+                plain_times.append(base)
+                rows.append(f"| {label} | {name} | {total:.0f} | {shade:.0f} | {ratio(wall_r)} | "
+                            f"{cpu:.0f} | {ratio(cpu_r)} |")
+            total, shade, cpu = (statistics.median(x) for x in zip(*plain_times))
+            print(f"| {label} | untextured | {total:.0f} | {shade:.0f} | 1 | {cpu:.0f} | 1 |")
+            print("\n".join(rows), flush=True)
 
 if __name__ == "__main__":
     main()
