@@ -444,23 +444,6 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
                         w01[r] = wb
                         w10[r] = wc
                         w11[r] = wd
-                if not trilinear:  # one level, weight 1 − 0: the products by 1 left out
-                    for r in range(n):
-                        ua = np.uint64(ia[r])
-                        ub = np.uint64(ib[r])
-                        uc = np.uint64(ic[r])
-                        ud = np.uint64(id_[r])
-                        wa = w00[r]
-                        wb = w01[r]
-                        wc = w10[r]
-                        wd = w11[r]
-                        t0[r] = 0.0 + (wa * texels[ua] + wb * texels[ub] + wc * texels[uc]
-                                       + wd * texels[ud])
-                        t1[r] = 0.0 + (wa * texels[ua + u1] + wb * texels[ub + u1]
-                                       + wc * texels[uc + u1] + wd * texels[ud + u1])
-                        t2[r] = 0.0 + (wa * texels[ua + u2] + wb * texels[ub + u2]
-                                       + wc * texels[uc + u2] + wd * texels[ud + u2])
-                    continue
                 for r in range(n):
                     if lv and not frac[r] > 0.0:
                         continue
