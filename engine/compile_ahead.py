@@ -37,17 +37,11 @@ from typing import Any
 
 COLD_COMPILE_SECONDS = "about 15-45 s"
 """What compiling the demo's kernels takes on a cold cache on 2 cores, in the render and its
-worker: the README's first command on an empty numba cache took 12.6-16.8 s of wall clock on
-the project's earlier Intel VM, and 26-39 s on its AMD EPYC VM, whose speed varies through the
-day: 32-64 s (56-104 s of CPU) within one hour of 2026-12-17 for the same code; since
-numba's inlining copies were made cheaper (:func:`engine.numba_setup.faster_inlining`),
-20.4-23.8 s (36-41 s of CPU) there, which the VM's slow hours would double; since scenes
-without spot or area lights compile none of their code (``Lights.directed``) and the
-collector runs less during compiles, 15.5-16.9 s after a fresh install (28-32 s of CPU) in a
-fast hour; since small meshes' maps and binning run in numpy (:data:`engine.kernels.NUMPY_BELOW`)
-and neither process's exit scans its objects, 12.9-15.1 s (25-27 s of CPU) there
-(docs/benchmarks.md, "Start-up and compile time"). Kept here, not in the kernels package,
-whose every edit drops the kernel cache (:func:`engine.kernels.drop_stale_cache`)."""
+worker, as the message the first render prints says it: the README's first command after a
+fresh install took 12.9-15.1 s (25-27 s of CPU) on the project's AMD EPYC VM in a fast hour,
+and its slow hours double that (docs/benchmarks.md, "Start-up and compile time", has the
+history). Kept here, not in the kernels package, whose every edit drops the kernel cache
+(:func:`engine.kernels.drop_stale_cache`)."""
 COLD_COMPILE_SECONDS_FULL = "about 35-90 s"
 """The same for a scene whose shading pass is the full specialisation (textured or
 transmitting materials, :func:`engine.rendering.full_shading`): a cold ``spectrashade

@@ -391,8 +391,6 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
                     g0, g1, g2, g3, g4, g5, g6, g7, g8, j0 + r + 0.5, y)
         r0_ = r1_
     looked_up = -1
-    ambient_pending = False
-    qa0 = qa1 = qa2 = qa3 = qa4 = qa5 = qa6 = qa7 = qa8 = 0.0
     for e in range(3):
         ti = mt[m, e]
         if ti < 0:
@@ -476,9 +474,6 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
             qa0, qa1, qa2 = ba_f[o], ba_f[o + 1], ba_f[o + 2]
             qa3, qa4, qa5 = ba_f[o + 3], ba_f[o + 4], ba_f[o + 5]
             qa6, qa7, qa8 = ba_f[o + 6], ba_f[o + 7], ba_f[o + 8]
-            if mt[m, 1] == ti:  # the diffuse term's texel too: added in its loop, first
-                ambient_pending = True
-                continue
             for r in range(n):
                 a = u3 * (uj0 + np.uint64(r))
                 x0 = t0[r]
@@ -491,18 +486,13 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
         # diffuse or specular: Q per point into nine rows (Q[k, c] in qr[3·k + c]), then each
         # channel's product with the texel, then the sums into acc, each stage a loop of few
         # streams that LLVM vectorises (the light loop inside one pixel loop kept it scalar,
-        # its Q and ambient blocks spilled); per pixel the same sums in the same order. An
-        # ambient term of the same texel is added first, in the last loop.
-        pending = ambient_pending
-        ambient_pending = False
+        # its Q block spilled); per pixel the same sums in the same order
         ue = np.uint64(e - 1)
         if filtered:  # Q per Phong point, with the shadows' spectral transmittances
-            for c in range(9):
-                qc = qr[c]
-                uc = np.uint64(c)
-                for r in range(n):
-                    k = np.uint64(point_of[uj0 + np.uint64(r)])
-                    qc[r] = tq_f[u9 * (u2 * k + ue) + uc]  # (W, 2, 3, 3)
+            for r in range(n):
+                o = u9 * (u2 * np.uint64(point_of[uj0 + np.uint64(r)]) + ue)  # (W, 2, 3, 3)
+                for c in range(9):
+                    qr[c, r] = tq_f[o + np.uint64(c)]
         else:  # Q = Σ_L g_L · B_L, from +0 as the per-pixel loop sums it
             ob = 9 * n_lights * (2 * b_row + e - 1)  # (B, 2, L, 3, 3)
             if n_lights == 0:
@@ -530,21 +520,11 @@ def _phong_rgb_run(j0, j1, y, m, fid_row, bary_row, point_of, gh, tq_f, n_lights
         p0 = qr[0]
         p1 = qr[1]
         p2 = qr[2]
-        if pending:
-            for r in range(n):
-                a = u3 * (uj0 + np.uint64(r))
-                x0 = t0[r]
-                x1 = t1[r]
-                x2 = t2[r]
-                acc_f[a] = (acc_f[a] + (x0 * qa0 + x1 * qa3 + x2 * qa6)) + p0[r]
-                acc_f[a + u1] = (acc_f[a + u1] + (x0 * qa1 + x1 * qa4 + x2 * qa7)) + p1[r]
-                acc_f[a + u2] = (acc_f[a + u2] + (x0 * qa2 + x1 * qa5 + x2 * qa8)) + p2[r]
-        else:
-            for r in range(n):
-                a = u3 * (uj0 + np.uint64(r))
-                acc_f[a] += p0[r]
-                acc_f[a + u1] += p1[r]
-                acc_f[a + u2] += p2[r]
+        for r in range(n):
+            a = u3 * (uj0 + np.uint64(r))
+            acc_f[a] += p0[r]
+            acc_f[a + u1] += p1[r]
+            acc_f[a + u2] += p2[r]
 
 
 @njit(cache=True, error_model="numpy")
