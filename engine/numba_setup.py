@@ -776,6 +776,61 @@ def safe_cache_writes() -> bool:
     return True
 
 
+KERNELS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "kernels")
+"""The folder of the kernel modules (engine/kernels)."""
+
+
+def kernels_in_source_tree() -> bool:
+    """Whether the kernels are a source checkout's (the folder above ``engine`` holds
+    pyproject.toml: a clone on ``sys.path``, or an editable install) rather than an installed
+    package's."""
+    return os.path.isfile(os.path.join(os.path.dirname(os.path.dirname(KERNELS_DIR)),
+                                       "pyproject.toml"))
+
+
+def installed_kernels_cache() -> bool:
+    """Cache an installed package's kernels in numba's user-wide cache folder
+    (``numba.core.caching.UserWideCacheLocator``: ``$XDG_CACHE_HOME/numba`` or
+    ``~/.cache/numba``, a sub-folder per source folder), not in ``engine/kernels/__pycache__``
+    beside them; a source checkout's stay beside them, and ``NUMBA_CACHE_DIR`` still wins.
+    True if done (numba 0.60–0.69), False otherwise.
+
+    Why: pip's uninstall removes the files it installed, not numba's cache files, so the
+    folder ``site-packages/engine`` outlives the package, holding only those; Python then
+    imports it as a namespace package ahead of a later editable install's finder (appended
+    to ``sys.meta_path``), and ``engine.kernels.raster`` is not found: the README's first
+    command (``pip install .``, a render) and then its second (``pip install -e``) in one
+    environment broke every ``spectrashade`` run outside the checkout (pypa/pip#11835 names
+    numba's cache as one cause). The tables colour-science makes are in a user cache folder
+    for the same reason."""
+    caching = importlib.import_module("numba.core.caching")
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    user_wide = getattr(caching, "UserWideCacheLocator", None)
+    locators = getattr(impl, "_locator_classes", None)
+    if user_wide is None or not isinstance(locators, list) or not _checked_numba(
+            sys.modules["numba"]):
+        return False
+    if any(getattr(c, "_spectrashade", False) for c in locators):
+        return True
+
+    class InstalledKernelsLocator(user_wide):
+        """numba's user-wide locator for the kernel modules of an installed package."""
+
+        _spectrashade = True
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if (os.path.dirname(os.path.abspath(py_file)) != KERNELS_DIR
+                    or kernels_in_source_tree()):
+                return None
+            return super().from_function(py_func, py_file)
+
+    position = 1 if locators and locators[0] is getattr(caching, "UserProvidedCacheLocator",
+                                                         None) else 0
+    locators.insert(position, InstalledKernelsLocator)
+    return True
+
+
 @contextlib.contextmanager
 def _folder_lock(folder: str):
     """An exclusive ``flock`` on ``folder`` (a directory's file descriptor) while the block

@@ -1274,3 +1274,53 @@ def test_the_worker_collects_at_compile_thresholds_and_freezes_its_start_up():
         process.stdout.close()
     assert lines[0] == compile_ahead.POINTS_DONE, lines
     assert lines[1].decode().split() == [*map(str, COMPILE_GC_THRESHOLDS), "True"], lines
+
+
+_CACHED_KERNEL = """
+from numba import njit
+
+
+@njit(cache=True)
+def twice(x):
+    return 2 * x
+"""
+
+
+def test_an_installed_packages_kernels_are_cached_in_numbas_user_folder(tmp_path, monkeypatch):
+    """numba_setup.installed_kernels_cache: a kernel module of an installed package (no
+    pyproject.toml above ``engine``) is cached in numba's user-wide folder, so that pip's
+    uninstall leaves no ``site-packages/engine`` behind to shadow an editable install; the
+    same module in a source checkout is cached beside it, in ``__pycache__``; other modules
+    are left to numba's own locators; NUMBA_CACHE_DIR, when set, wins over both."""
+    import importlib.util
+
+    from numba.core import caching, config
+
+    import engine.kernels  # noqa: F401 - its import installs the locator
+    from engine import numba_setup
+
+    site = tmp_path / "site"
+    kernels_dir = site / "engine" / "kernels"
+    kernels_dir.mkdir(parents=True)
+    (kernels_dir / "fake.py").write_text(_CACHED_KERNEL)
+    (tmp_path / "elsewhere.py").write_text(_CACHED_KERNEL)
+    monkeypatch.setattr(numba_setup, "KERNELS_DIR", str(kernels_dir))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    monkeypatch.setattr(config, "CACHE_DIR", "")
+
+    def cache_folder(path):
+        spec = importlib.util.spec_from_file_location(f"m{abs(hash(str(path)))}", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return caching.CompileResultCacheImpl(module.twice.py_func)._locator.get_cache_path()
+
+    installed = cache_folder(kernels_dir / "fake.py")
+    assert installed.startswith(str(tmp_path / "xdg" / "numba")), installed
+    assert not (kernels_dir / "__pycache__").exists()
+    assert cache_folder(tmp_path / "elsewhere.py") == str(tmp_path / "__pycache__")
+    (site / "pyproject.toml").write_text("[project]\nname = 'x'\n")
+    assert cache_folder(kernels_dir / "fake.py") == str(kernels_dir / "__pycache__")
+    monkeypatch.setattr(config, "CACHE_DIR", str(tmp_path / "chosen"))
+    assert cache_folder(kernels_dir / "fake.py").startswith(str(tmp_path / "chosen"))
+    assert numba_setup.installed_kernels_cache()  # already installed: not again
+    assert sum(getattr(c, "_spectrashade", False) for c in caching.CacheImpl._locator_classes) == 1
