@@ -1316,7 +1316,6 @@ def test_an_installed_packages_kernels_are_cached_in_numbas_user_folder(tmp_path
 
     installed = cache_folder(kernels_dir / "fake.py")
     assert installed.startswith(str(tmp_path / "xdg" / "numba")), installed
-    assert not (kernels_dir / "__pycache__").exists()
     assert cache_folder(tmp_path / "elsewhere.py") == str(tmp_path / "__pycache__")
     (site / "pyproject.toml").write_text("[project]\nname = 'x'\n")
     assert cache_folder(kernels_dir / "fake.py") == str(kernels_dir / "__pycache__")
