@@ -429,3 +429,70 @@ def test_few_triangles_numpy_binning_is_the_kernels():
                     np.zeros(0, dtype=np.int64))
     offsets, items = bin_triangles_numpy(one, 64, 64, 32)
     assert offsets.tolist() == [0, 1, 2, 2, 2] and items.tolist() == [0, 0]
+
+
+def test_the_g_buffer_is_the_nearest_face_whatever_the_tiles_and_threads():
+    """Overlapping triangles in depth over an image whose size is no multiple of any tile:
+    every pixel centre gets the nearest face covering it, found here by brute force (edge
+    functions and depth of every face at every centre, in numpy), and the G-buffer is bit for
+    bit the same for tiles of 16, 64 (the default) and 128 pixels and for one and two
+    threads (a tile's depth test keeps the nearer face, or the lower index when as near,
+    whatever the order tiles and triangles are drawn in)."""
+    import numba
+
+    from engine.kernels.raster import TILE, interleaved_order, tile_order
+
+    W, H = 317, 203
+    rng = np.random.default_rng(11)
+    n = 60
+    centre = rng.uniform([-20.0, -20.0], [W + 20.0, H + 20.0], size=(n, 1, 2))
+    raster_xy = centre + rng.uniform(-70.0, 70.0, size=(n, 3, 2))
+    depth = rng.uniform(2.0, 9.0, size=(n, 3))
+    x_ndc = 2.0 * raster_xy[..., 0] / W - 1.0
+    y_ndc = 1.0 - 2.0 * raster_xy[..., 1] / H
+    cam = np.stack([x_ndc * depth, y_ndc * depth, depth], axis=-1).reshape(-1, 3)
+    faces = np.arange(3 * n).reshape(n, 3)
+    projection = Projection(near=0.1, perspective=True, scale_x=1.0, scale_y=1.0, width=W,
+                            height=H)
+
+    def g_buffer(tile, threads):
+        before = numba.get_num_threads()
+        numba.set_num_threads(threads)
+        try:
+            fid, bary, key = rasterize(cam, faces, projection, tile=tile)
+        finally:
+            numba.set_num_threads(before)
+        return fid, bary, key
+
+    fid, bary, key = g_buffer(TILE, 1)
+    # brute force: the centres inside each face (either winding) and its 1/depth there
+    px, py = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
+    a, b, c = (raster_xy[:, k, None, None, :] for k in range(3))
+    def edge(p, q):
+        return (q[..., 0] - p[..., 0]) * (py - p[..., 1]) - (q[..., 1] - p[..., 1]) * (px - p[..., 0])
+    e0, e1, e2 = edge(b, c), edge(c, a), edge(a, b)
+    area = e0 + e1 + e2
+    inside = ((e0 > 0) & (e1 > 0) & (e2 > 0)) | ((e0 < 0) & (e1 < 0) & (e2 < 0))
+    inv_depth = (e0 / depth[:, 0, None, None] + e1 / depth[:, 1, None, None]
+                 + e2 / depth[:, 2, None, None]) / area
+    inv_depth = np.where(inside, inv_depth, -np.inf)
+    nearest = np.where(np.isfinite(inv_depth.max(axis=0)), inv_depth.argmax(axis=0), -1)
+    # leave out centres within 1e-9 of an edge or of an equal depth: the rules decide there
+    margin = np.abs(np.stack([e0, e1, e2])).min(axis=0) / np.abs(area)
+    near_edge = (margin < 1e-9).any(axis=0)
+    top2 = np.sort(inv_depth, axis=0)[-2:]
+    with np.errstate(invalid="ignore"):  # −inf − (−inf) where fewer than two faces cover
+        close = np.isfinite(top2[0]) & (top2[1] - top2[0] < 1e-9)
+    clear = ~near_edge & ~close
+    assert clear.mean() > 0.99 and (nearest[clear] >= 0).mean() > 0.4  # a real case
+    assert np.array_equal(fid[clear], nearest[clear])
+    np.testing.assert_allclose(key[clear & (nearest >= 0)],
+                               inv_depth.max(axis=0)[clear & (nearest >= 0)], rtol=1e-12)
+    for tile, threads in ((16, 1), (64, 2), (128, 2), (16, 2)):
+        other = g_buffer(tile, threads)
+        assert all(np.array_equal(x, y) for x, y in zip((fid, bary, key), other)), (tile, threads)
+    # the draw order: whole rows of tiles, left to right, the rows interleaved
+    order = tile_order(5, 4)
+    assert sorted(order.tolist()) == list(range(20))
+    rows = order.reshape(4, 5)
+    assert np.array_equal(rows, interleaved_order(4)[:, None] * 5 + np.arange(5))

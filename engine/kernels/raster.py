@@ -54,8 +54,11 @@ from numba import njit, prange
 from . import NUMPY_BELOW, check_cache
 from .threads import run_parts, uncounted
 
-TILE = 32
-"""Tile side in pixels."""
+TILE = 64
+"""Tile side in pixels. 64 rather than 32: a tile's write-out is then stretches of 64 pixels
+of each G-buffer row (1 KiB of barycentrics), and a 1080p frame's draw took 0.82–0.93 × the
+time with tiles of 32 on one thread, both in rows (docs/benchmarks.md, "Tiles in rows");
+96 and 128 gave little more, and fewer tile rows balance two threads less well."""
 
 _CULLED, _DIRECT, _CLIPPED = 0, 1, 2
 
@@ -455,6 +458,17 @@ def interleaved_order(n):
     return (np.arange(n, dtype=np.int64) * stride) % n if n > 0 else np.zeros(0, np.int64)
 
 
+def tile_order(tiles_x, tiles_y):
+    """The order the rasterizer draws its ``tiles_x`` × ``tiles_y`` tiles in: whole rows of
+    tiles, left to right, the rows in :func:`interleaved_order`. A thread's contiguous part
+    of it then gets rows from all over the image (balance), and consecutive tiles of a row
+    write consecutive stretches of each G-buffer row, which the memory system streams
+    (distant tiles one after another made the tile's write-out the larger half of the pass:
+    docs/benchmarks.md, "Tiles in rows")."""
+    rows = interleaved_order(tiles_y)
+    return (rows[:, None] * tiles_x + np.arange(tiles_x, dtype=np.int64)[None, :]).reshape(-1)
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _span(lo, hi, s, dy, inv_dy, ox, r):
     """Narrow the pixel range [lo, hi] of a row to the pixels whose centre can be on the inner
@@ -498,8 +512,9 @@ def _draw_tiles(part, parts, tris, bins, projection, tile, affine, gbuffer, tz_,
     rows, ``zbuf``; ``affine``: screen-space barycentrics instead of perspective-correct
     ones.
 
-    Each tile keeps its depth, face and barycentrics in tile-sized scratch arrays (in the
-    L1 cache) while its triangles are drawn, and writes the G-buffer once at the end:
+    Each tile keeps its depth, face and barycentrics in tile-sized scratch arrays (28 bytes
+    a pixel, 112 KiB for a tile of 64, in the L2 cache) while its triangles are drawn, and
+    writes the G-buffer once at the end:
     ``tz_`` (tile², float64 depth keys), ``tf_`` (int32 faces), ``tb1_``, ``tb2_`` (float64
     barycentrics). The arrays are read and written through uncounted views
     (:func:`_count_tiles`: why)."""
@@ -722,7 +737,8 @@ def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=N
         cface = np.zeros(0, dtype=np.int64)
     tris = Triangles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface)
     offsets, items = bin_triangles(tris, width, height, int(tile))
-    bins = Bins(offsets, items, interleaved_order(offsets.shape[0] - 1))
+    tiles_x = (width + int(tile) - 1) // int(tile)
+    bins = Bins(offsets, items, tile_order(tiles_x, (offsets.shape[0] - 1) // tiles_x))
     run_parts(_rasterize_tiles, tris, bins, projection, int(tile), bool(affine),
               GBuffer(face_id, bary, zbuf))
     return face_id, bary, zbuf if depth else None
