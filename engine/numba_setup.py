@@ -79,6 +79,17 @@ def use_default_opt_level() -> None:
     os.environ.setdefault("NUMBA_OPT", OPT_LEVEL)
 
 
+def passive_omp_threads() -> None:
+    """Set ``OMP_WAIT_POLICY`` to ``PASSIVE`` in this process's environment unless it is set
+    (the module docstring says why). libgomp reads it once, when numba first loads it: at a
+    kernel's first ``prange``, or at a caller's ``numba.set_num_threads``, which may come
+    before any render. So this runs when the kernels are imported, not only in
+    :func:`set_up_numba`: a script that set numba's threads before its first render had
+    libgomp's threads spinning against the rasterizer's (its parts 14–20 ms instead of
+    11–12; docs/benchmarks.md, "Tiles in rows")."""
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+
 _SCIPY_PROBE = "    try:\n        import scipy\n    except ImportError:\n        pass\n"
 _YAML_PROBE = "try:\n    import yaml\n    _HAVE_YAML = True\nexcept ImportError:\n    _HAVE_YAML = False\n"
 _YAML_USE = "yaml.safe_load(f)"
@@ -145,7 +156,7 @@ def set_up_numba() -> None:
     if _done:
         return
     _done = True
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    passive_omp_threads()
     use_default_opt_level()  # before the CPU target's code generator is made
     try:
         from numba.core import config

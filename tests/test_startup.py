@@ -471,6 +471,39 @@ def test_numba_set_up_finds_blas_without_importing_scipy_linalg():
         assert out == [expected]
 
 
+def test_importing_the_kernels_makes_openmps_threads_passive_unless_the_caller_chose():
+    """``import engine.kernels`` sets OMP_WAIT_POLICY=PASSIVE unless it is set, before a
+    caller's ``numba.set_num_threads`` can load libgomp (which reads it then, once): libgomp
+    is not loaded by the import, it is by set_num_threads, and the variable is set by then."""
+    import os
+
+    code = "\n".join([
+        "import os",
+        "def gomp(): return any('libgomp' in line for line in open('/proc/self/maps'))",
+        "import engine.kernels.raster",
+        "loaded_by_import = gomp()",
+        "import numba",
+        "numba.set_num_threads(1)",
+        "print(loaded_by_import, gomp(), os.environ['OMP_WAIT_POLICY'])",
+    ])
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                         capture_output=True, text=True).stdout.split()
+    assert out[0] == "False" and out[2] == "PASSIVE"
+    if numba_threading_layer_is_omp():
+        assert out[1] == "True"  # the case that matters: libgomp loaded after the import
+    out = subprocess.run([sys.executable, "-c", code], env=dict(env, OMP_WAIT_POLICY="ACTIVE"),
+                         check=True, capture_output=True, text=True).stdout.split()
+    assert out[2] == "ACTIVE"
+
+
+def numba_threading_layer_is_omp() -> bool:
+    """Whether numba's threading layer here is OpenMP (libgomp), as on the project's machines."""
+    code = "import numba\nnumba.set_num_threads(1)\nprint(numba.threading_layer())"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    return out.stdout.strip() == "omp"
+
+
 def test_kernels_compile_at_the_default_opt_level_unless_numba_opt_is_set():
     """Importing the kernels sets NUMBA_OPT to numba_setup.OPT_LEVEL unless it is set, and
     numba's full optimisation pipeline then runs at that level, also when numba was imported

@@ -25,10 +25,11 @@ import hashlib
 import os
 
 from ..numba_setup import (at_first_refresh, import_numba, installed_kernels_cache,
-                           lean_cache_loads, replace_cache_file, safe_cache_writes,
-                           use_default_opt_level)
+                           lean_cache_loads, passive_omp_threads, replace_cache_file,
+                           safe_cache_writes, use_default_opt_level)
 
 use_default_opt_level()  # before the kernel modules import numba (engine/numba_setup.py)
+passive_omp_threads()  # before numba can load libgomp
 import_numba()  # without scipy and yaml
 safe_cache_writes()  # before any kernel is compiled and saved to numba's cache
 installed_kernels_cache()  # before the kernel modules' functions choose their cache folder
