@@ -28,7 +28,8 @@ from .camera import CameraFrame, camera_frame
 from .errors import SceneError, spectral_output_error
 from .kernels import NUMPY_BELOW, check_cache
 from .kernels.lighting import DIRECTIONAL, POINT, SPOT, Lights, Materials, View, directed_lights
-from .kernels.raster import camera_coordinates, interleaved_order, raster_positions, rasterize
+from .kernels.raster import (SHADE_BAND, camera_coordinates, interleaved_bands, raster_positions,
+                             rasterize)
 from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, Points, Polygons,
                               Surfaces, back_facing, back_facing_numpy, frame_bound, shade_pixels,
                               shade_points)
@@ -1391,7 +1392,7 @@ def _frame(settings: RenderSettings, sampling: Sampling, tables: ChannelTables,
                  n_spectrum=n_spectrum,
                  conversion=np.ascontiguousarray(to_other),
                  clamp=not bounded,
-                 row_order=np.ascontiguousarray(interleaved_order(height)))
+                 row_order=interleaved_bands(height, SHADE_BAND))
 
 
 def _colour_stage(scene: Scene, settings: RenderSettings,

@@ -440,7 +440,7 @@ def test_the_g_buffer_is_the_nearest_face_whatever_the_tiles_and_threads():
     whatever the order tiles and triangles are drawn in)."""
     import numba
 
-    from engine.kernels.raster import TILE, interleaved_order, tile_order
+    from engine.kernels.raster import TILE
 
     W, H = 317, 203
     rng = np.random.default_rng(11)
@@ -491,8 +491,19 @@ def test_the_g_buffer_is_the_nearest_face_whatever_the_tiles_and_threads():
     for tile, threads in ((16, 1), (64, 2), (128, 2), (16, 2)):
         other = g_buffer(tile, threads)
         assert all(np.array_equal(x, y) for x, y in zip((fid, bary, key), other)), (tile, threads)
-    # the draw order: whole rows of tiles, left to right, the rows interleaved
-    order = tile_order(5, 4)
-    assert sorted(order.tolist()) == list(range(20))
-    rows = order.reshape(4, 5)
-    assert np.array_equal(rows, interleaved_order(4)[:, None] * 5 + np.arange(5))
+
+
+def test_interleaved_bands_are_a_permutation_of_whole_bands():
+    """The order tiles are drawn and rows shaded in: every item once, in bands of consecutive
+    items (the last band shorter), the bands in interleaved_order."""
+    from engine.kernels.raster import interleaved_bands, interleaved_order
+
+    order = interleaved_bands(20, 5)  # a row of 5 tiles a band: 4 rows of tiles
+    assert np.array_equal(order.reshape(4, 5), interleaved_order(4)[:, None] * 5 + np.arange(5))
+    for n, band in ((1080, 32), (1081, 32), (7, 16), (1, 1), (0, 4)):
+        order = interleaved_bands(n, band)
+        assert order.dtype == np.int64 and sorted(order.tolist()) == list(range(n))
+        starts = [i for i in range(n) if i == 0 or order[i] != order[i - 1] + 1]
+        assert all(order[s] % band == 0 for s in starts)  # runs start at band boundaries
+        expected = [b * band for b in interleaved_order((n + band - 1) // band)]
+        assert [int(order[s]) for s in starts] == expected

@@ -458,15 +458,27 @@ def interleaved_order(n):
     return (np.arange(n, dtype=np.int64) * stride) % n if n > 0 else np.zeros(0, np.int64)
 
 
-def tile_order(tiles_x, tiles_y):
-    """The order the rasterizer draws its ``tiles_x`` × ``tiles_y`` tiles in: whole rows of
-    tiles, left to right, the rows in :func:`interleaved_order`. A thread's contiguous part
-    of it then gets rows from all over the image (balance), and consecutive tiles of a row
-    write consecutive stretches of each G-buffer row, which the memory system streams
-    (distant tiles one after another made the tile's write-out the larger half of the pass:
-    docs/benchmarks.md, "Tiles in rows")."""
-    rows = interleaved_order(tiles_y)
-    return (rows[:, None] * tiles_x + np.arange(tiles_x, dtype=np.int64)[None, :]).reshape(-1)
+def interleaved_bands(n, band):
+    """A permutation of range(n): bands of ``band`` consecutive items (the last one shorter),
+    each in order, the bands in :func:`interleaved_order`. A thread's contiguous part of it
+    gets bands from all over the image (balance), and consecutive items of a band touch
+    neighbouring memory. The rasterizer draws its tiles so (a band is a row of tiles:
+    consecutive tiles then write consecutive stretches of each G-buffer row, where distant
+    tiles one after another made the write-out the larger half of the pass), and the shading
+    pass its image rows (bands of :data:`SHADE_BAND` rows, whose pixels share faces, so
+    that a mesh larger than the L2 cache is read from it; docs/benchmarks.md, "Tiles in
+    rows" and "Rows in bands")."""
+    n_bands = (n + band - 1) // band
+    order = (interleaved_order(n_bands)[:, None] * band
+             + np.arange(band, dtype=np.int64)[None, :]).reshape(-1)
+    return order[order < n]
+
+
+SHADE_BAND = 32
+"""Image rows a band of the shading pass's row order (:func:`interleaved_bands`). Bands of 8
+to 32 rows made 1080p frames of 328k triangles take 0.89–0.96 × the time of single
+interleaved rows, those of 20k triangles 0.96–1.00 ×; 32 rows make 34 bands at 1080p,
+enough to balance two threads."""
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -738,7 +750,7 @@ def rasterize(cam, faces, projection, *, tile=TILE, depth=True, skip=None, out=N
     tris = Triangles(vxy, vkey, faces, kind, cxy, ckey, cbeta, cface)
     offsets, items = bin_triangles(tris, width, height, int(tile))
     tiles_x = (width + int(tile) - 1) // int(tile)
-    bins = Bins(offsets, items, tile_order(tiles_x, (offsets.shape[0] - 1) // tiles_x))
+    bins = Bins(offsets, items, interleaved_bands(offsets.shape[0] - 1, tiles_x))
     run_parts(_rasterize_tiles, tris, bins, projection, int(tile), bool(affine),
               GBuffer(face_id, bary, zbuf))
     return face_id, bary, zbuf if depth else None

@@ -82,7 +82,8 @@ their image under ``conversion`` (3, 3) (linear sRGB; XYZ in RGB mode);
 ``spectrum`` (H, W, n_spectrum) float32, the first ``n_spectrum`` channels (0: none);
 ``object_id`` (H, W) int32; ``clamp`` bool, clamp to the float32 range and count (False when
 :func:`frame_bound` has shown no value can exceed it); ``row_order`` (H,) int64, the order
-rows are shaded in (interleaved, for balanced work items)."""
+rows are shaded in (bands of rows spread over the image:
+:func:`~engine.kernels.raster.interleaved_bands`)."""
 
 
 def back_facing_numpy(positions, faces, face_normals, view):
