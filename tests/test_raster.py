@@ -488,7 +488,8 @@ def test_the_g_buffer_is_the_nearest_face_whatever_the_tiles_and_threads():
     assert np.array_equal(fid[clear], nearest[clear])
     np.testing.assert_allclose(key[clear & (nearest >= 0)],
                                inv_depth.max(axis=0)[clear & (nearest >= 0)], rtol=1e-12)
-    for tile, threads in ((16, 1), (64, 2), (128, 2), (16, 2)):
+    most = min(2, numba.config.NUMBA_NUM_THREADS)  # two where the machine allows
+    for tile, threads in ((16, 1), (64, most), (128, most), (16, most)):
         other = g_buffer(tile, threads)
         assert all(np.array_equal(x, y) for x, y in zip((fid, bary, key), other)), (tile, threads)
 
