@@ -465,9 +465,9 @@ def interleaved_bands(n, band):
     neighbouring memory. The rasterizer draws its tiles so (a band is a row of tiles:
     consecutive tiles then write consecutive stretches of each G-buffer row, where distant
     tiles one after another made the write-out the larger half of the pass), and the shading
-    pass its image rows (bands of :data:`SHADE_BAND` rows, whose pixels share faces, so
-    that a mesh larger than the L2 cache is read from it; docs/benchmarks.md, "Tiles in
-    rows" and "Rows in bands")."""
+    pass its image rows (bands of :data:`SHADE_BAND` rows: neighbouring rows show the same
+    faces, whose data then come from the L2 cache even for a mesh larger than it;
+    docs/benchmarks.md, "Tiles in rows" and "Rows in bands")."""
     n_bands = (n + band - 1) // band
     order = (interleaved_order(n_bands)[:, None] * band
              + np.arange(band, dtype=np.int64)[None, :]).reshape(-1)
