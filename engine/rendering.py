@@ -28,11 +28,10 @@ from .camera import CameraFrame, camera_frame
 from .errors import SceneError, spectral_output_error
 from .kernels import NUMPY_BELOW, check_cache
 from .kernels.lighting import DIRECTIONAL, POINT, SPOT, Lights, Materials, View, directed_lights
-from .kernels.raster import (SHADE_BAND, camera_coordinates, interleaved_bands, raster_positions,
-                             rasterize)
-from .kernels.shading import (FLAT, GOURAUD, PHONG, Frame, Geometry, PointColours, Points, Polygons,
-                              Surfaces, back_facing, back_facing_numpy, frame_bound, shade_pixels,
-                              shade_points)
+from .kernels.raster import camera_coordinates, interleaved_bands, raster_positions, rasterize
+from .kernels.shading import (FLAT, GOURAUD, PHONG, SHADE_BAND, Frame, Geometry, PointColours,
+                              Points, Polygons, Surfaces, back_facing, back_facing_numpy,
+                              frame_bound, shade_pixels, shade_points)
 from .kernels.visibility import (BVH, EPSILON_SCALE, CameraRays, KtTextures, Occluders, build_bvh,
                                  make_occluders, no_occluders, view_layers)
 from .lights import LightEntries, light_entries

@@ -465,20 +465,13 @@ def interleaved_bands(n, band):
     neighbouring memory. The rasterizer draws its tiles so (a band is a row of tiles:
     consecutive tiles then write consecutive stretches of each G-buffer row, where distant
     tiles one after another made the write-out the larger half of the pass), and the shading
-    pass its image rows (bands of :data:`SHADE_BAND` rows: neighbouring rows show the same
-    faces, whose data then come from the L2 cache even for a mesh larger than it;
-    docs/benchmarks.md, "Tiles in rows" and "Rows in bands")."""
+    pass its image rows (bands of :data:`~engine.kernels.shading.SHADE_BAND` rows:
+    neighbouring rows show the same faces, whose data then come from the L2 cache even for
+    a mesh larger than it; docs/benchmarks.md, "Tiles in rows" and "Rows in bands")."""
     n_bands = (n + band - 1) // band
     order = (interleaved_order(n_bands)[:, None] * band
              + np.arange(band, dtype=np.int64)[None, :]).reshape(-1)
     return order[order < n]
-
-
-SHADE_BAND = 32
-"""Image rows a band of the shading pass's row order (:func:`interleaved_bands`). Bands of 8
-to 32 rows made 1080p frames of 328k triangles take 0.89–0.96 × the time of single
-interleaved rows, those of 20k triangles 0.96–1.00 ×; 32 rows make 34 bands at 1080p,
-enough to balance two threads."""
 
 
 @njit(cache=True, error_model="numpy", inline="always")

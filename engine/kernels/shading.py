@@ -82,8 +82,14 @@ their image under ``conversion`` (3, 3) (linear sRGB; XYZ in RGB mode);
 ``spectrum`` (H, W, n_spectrum) float32, the first ``n_spectrum`` channels (0: none);
 ``object_id`` (H, W) int32; ``clamp`` bool, clamp to the float32 range and count (False when
 :func:`frame_bound` has shown no value can exceed it); ``row_order`` (H,) int64, the order
-rows are shaded in (bands of rows spread over the image:
+rows are shaded in (bands of :data:`SHADE_BAND` rows spread over the image:
 :func:`~engine.kernels.raster.interleaved_bands`)."""
+
+SHADE_BAND = 32
+"""Image rows a band of the shading pass's row order (``Frame.row_order``). Bands of 8 to
+32 rows made 1080p frames of 328k triangles take 0.89–0.96 × the time of single interleaved
+rows, those of 20k triangles 0.96–1.00 ×; 32 rows make 34 bands at 1080p, enough to balance
+two threads."""
 
 
 def back_facing_numpy(positions, faces, face_normals, view):

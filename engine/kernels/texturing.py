@@ -275,13 +275,14 @@ def _repeat_taps(n, uu, vv, su, ou, sv, ov, w, h, off, fx, fy, i0, i1, r0, r1, i
     divisions, does not vectorise."""
     fw = float(w)
     fh = float(h)
+    inv_w = 1.0 / fw
+    inv_h = 1.0 / fh
     mw = np.int64(w - 1)
     mh = np.int64(h - 1)
     for r in range(n):
-        fx[r], i0[r], i1[r] = _repeat_axis((uu[r] * su + ou) * fw - 0.5, w, mw, 1.0 / fw)
+        fx[r], i0[r], i1[r] = _repeat_axis((uu[r] * su + ou) * fw - 0.5, w, mw, inv_w)
     for r in range(n):
-        fy[r], r0[r], r1[r] = _repeat_axis((1.0 - (vv[r] * sv + ov)) * fh - 0.5, h, mh,
-                                           1.0 / fh)
+        fy[r], r0[r], r1[r] = _repeat_axis((1.0 - (vv[r] * sv + ov)) * fh - 0.5, h, mh, inv_h)
     for r in range(n):
         top = r0[r] * w
         bottom = r1[r] * w
